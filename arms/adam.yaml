@@ -1,0 +1,43 @@
+# ADAM (Aerospace Dual Arm Manipulator), left arm: 2 elastic links, 7 rotary joints, of which
+# joints 1, 2 and 4 move and 3, 5, 6 and 7 are held (joint 6 at pi/2).
+# Source: "Vibration Suppression Control of Constrained Spatial Flexible Manipulators", Table 1,
+# with the frames, geometry and drive data that the paper leaves unstated fixed as in the
+# project's ADAM reference. Values marked (assumed) are such choices, not measured data.
+#
+# Base frame: x up, y horizontal toward the wall (the wall normal), z along the wall.
+# At zero joint angles the arm hangs straight down; every link frame then has x_i = -x,
+# y_i = +y, z_i = -z, which is the base frame turned by 180 degrees about y.
+name: adam
+description: ADAM left arm, lumped-parameter model (paper Table 1 + assumed geometry)
+gravity: [-9.81, 0.0, 0.0]          # m/s^2, along -x (x is up)
+base:
+  rotation: {axis: [0, 1, 0], angle_deg: 180}   # link frame at zero angles (assumed)
+chain:
+  - {type: joint, name: theta1, axis: [0, 1, 0], drive_inertia: 0.1}    # about the wall normal; drive inertia (assumed)
+  - {type: joint, name: theta2, axis: [0, 0, 1], drive_inertia: 0.1}    # shoulder pitch; drive inertia (assumed)
+  - {type: joint, name: joint3, axis: [1, 0, 0], fixed_angle: 0.0}      # held at 0; roll axis (assumed)
+  - type: elastic_link                  # link 3 (paper Table 1); rigid part proximal (assumed)
+    name: link3
+    length: 0.5
+    elastic_length: 0.359
+    EI: 288.1                           # N m^2, both bending directions (round section)
+    GJ: 224.32                          # N m^2 (no twist coordinate in the reference model)
+    tip_mass: 0.7                       # kg, point mass at the elbow (no rotary inertia)
+    slope_coupling: true
+    deflections: [dy3, dz3]
+  - {type: joint, name: theta4, axis: [0, 0, 1], drive_inertia: 0.05}   # elbow; drive inertia (assumed)
+  - {type: joint, name: joint5, axis: [1, 0, 0], fixed_angle: 0.0}      # held at 0; roll axis (assumed)
+  - type: elastic_link                  # link 5 (paper Table 1)
+    name: link5
+    length: 0.5
+    elastic_length: 0.394
+    EI: 100.8
+    GJ: 78.54
+    tip_mass: 0.5                       # kg, includes hand and wrist force sensor (assumed)
+    slope_coupling: true
+    deflections: [dy5, dz5]
+  - {type: joint, name: joint6, axis: [0, 0, 1], fixed_angle_deg: 90}   # held at pi/2 (paper)
+  - {type: joint, name: joint7, axis: [1, 0, 0], fixed_angle: 0.0}      # held at 0; roll axis (assumed)
+  - {type: offset, translation: [0.125, 0.0, 0.0]}                      # rigid massless hand (assumed)
+end_effector:
+  point: [0.0, 0.0, 0.0]               # the hand's end: where the contact force acts

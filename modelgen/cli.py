@@ -1,0 +1,105 @@
+"""The ``modelgen`` command: a thin layer over the Python API."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ModelgenError
+
+
+def _model(path: str):
+    from .arm import load_arm
+    from .derive import derive
+
+    return derive(load_arm(path))
+
+
+def cmd_derive(args: argparse.Namespace) -> int:
+    from .arm import load_arm
+    from .derive import derive
+
+    start = time.perf_counter()
+    arm = load_arm(args.arm)
+    model = derive(arm, use_cache=not args.no_cache)
+    seconds = time.perf_counter() - start
+    n = model.n
+    print(f"arm           {arm.name} ({args.arm})")
+    print(f"coordinates   {n}: {', '.join(model.coordinates)}")
+    print(f"  joints      {model.n_joints}: {', '.join(model.joint_names)}")
+    print(f"  deflections {len(model.deflection_names)}: {', '.join(model.deflection_names)}")
+    print(f"stations      {', '.join(model.station_names)}")
+    print(f"{'quantity':<24}{'size':>8}{'CasADi ops':>12}")
+    sizes = {"mass_matrix": f"{n}x{n}", "bias_vector": f"{n}", "gravity_vector": f"{n}",
+             "stiffness_matrix": f"{n}x{n}", "end_effector_position": "3",
+             "end_effector_jacobian": f"3x{n}"}
+    ops = model.operation_counts()
+    for key, size in sizes.items():
+        print(f"{key:<24}{size:>8}{ops[key]:>12}")
+    print(f"symbolic program {len(model.symbolic.definitions)} intermediates, "
+          f"{model.symbolic.operation_count()} SymPy operations")
+    p0 = model.end_effector_position(np.zeros(n))
+    print(f"end-effector at q = 0: ({p0[0]:.4f}, {p0[1]:.4f}, {p0[2]:.4f}) m")
+    source = "loaded from cache" if model.from_cache else "derived"
+    print(f"time          {seconds:.3f} s ({source})")
+    return 0
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    from .latex import equations_latex
+
+    if not args.latex:
+        raise ModelgenError("show: choose an output format (only --latex for now)")
+    text = equations_latex(_model(args.arm), compact=args.compact)
+    if args.output:
+        out = Path(args.output)
+        out.write_text(text, encoding="utf-8")
+        print(f"wrote {out} ({len(text)} characters)")
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="modelgen",
+        description="Equations of motion and controller code for flexible robot arms.")
+    parser.add_argument("--version", action="version", version=f"modelgen {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("derive", help="derive the equations of motion and print a summary")
+    p.add_argument("arm", help="arm description (YAML)")
+    p.add_argument("--no-cache", action="store_true", help="derive afresh, do not use the cache")
+    p.set_defaults(func=cmd_derive)
+
+    p = sub.add_parser("show", help="write the derived equations (M, K, g, h)")
+    p.add_argument("arm", help="arm description (YAML)")
+    p.add_argument("--latex", action="store_true", help="as LaTeX")
+    p.add_argument("--compact", action="store_true",
+                   help="in intermediate quantities with their definitions (much shorter)")
+    p.add_argument("-o", "--output", help="file to write (default: standard output)")
+    p.set_defaults(func=cmd_show)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import logging
+
+    logging.basicConfig(level=logging.WARNING, format="modelgen: %(levelname)s: %(message)s")
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ModelgenError as exc:
+        print(f"modelgen: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,313 @@
+"""Recursive kinematics of a serial chain, written once for any scalar backend.
+
+The walk goes from the base outwards and carries, in world (base) coordinates, the frame's
+rotation ``R`` and origin ``p``, the linear and angular velocity Jacobians ``Jv``, ``Jw``
+(sparse: a dict from coordinate index to a 3-vector), the angular velocity ``w = Jw qd`` and
+the *bias accelerations* ``a_bias = Jv' qd``, ``alpha_bias = Jw' qd`` (the accelerations with
+``qdd = 0``). These give the equations of motion without differentiating anything:
+
+* ``M = sum m Jv^T Jv + Jw^T I Jw + drive inertia``,
+* ``h = sum m Jv^T a_bias + Jw^T (I alpha_bias + w x I w)`` (Kane's form of Hamilton's principle),
+* ``g = -sum m Jv^T g_vec``.
+
+A backend supplies ``sin``, ``cos``, ``is_zero`` and ``name`` (which may replace an expression
+by a fresh symbol, as the SymPy backend does to keep expressions small, or return it unchanged,
+as the CasADi backend does). Scalars are anything that supports ``+ - *`` with floats.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+from .arm import Arm, ElasticLink, Joint, Matrix3, Offset, PointMass, Vector3
+from .elastic import ElasticLinkModel
+
+Scalar = Any
+Vec = list
+Columns = dict  # coordinate index -> Vec
+
+
+class Backend(Protocol):
+    def sin(self, x: Scalar) -> Scalar: ...
+    def cos(self, x: Scalar) -> Scalar: ...
+    def is_zero(self, x: Scalar) -> bool: ...
+    def name(self, x: Scalar, hint: str) -> Scalar: ...
+
+
+# ---- small vector algebra that skips exact zeros --------------------------------------------
+
+
+def _add(b: Backend, *terms: Scalar) -> Scalar:
+    out: Scalar = 0
+    for t in terms:
+        if not b.is_zero(t):
+            out = t if (isinstance(out, (int, float)) and out == 0) else out + t
+    return out
+
+
+def _mul(b: Backend, x: Scalar, y: Scalar) -> Scalar:
+    if b.is_zero(x) or b.is_zero(y):
+        return 0
+    if isinstance(x, (int, float)) and x == 1:
+        return y
+    if isinstance(y, (int, float)) and y == 1:
+        return x
+    if isinstance(x, (int, float)) and x == -1:
+        return -y
+    if isinstance(y, (int, float)) and y == -1:
+        return -x
+    return x * y
+
+
+def dot(b: Backend, u: Sequence[Scalar], v: Sequence[Scalar]) -> Scalar:
+    return _add(b, *(_mul(b, x, y) for x, y in zip(u, v)))
+
+
+def _sub(b: Backend, x: Scalar, y: Scalar) -> Scalar:
+    if b.is_zero(y):
+        return x
+    return -y if b.is_zero(x) else x - y
+
+
+def cross(b: Backend, u: Sequence[Scalar], v: Sequence[Scalar]) -> Vec:
+    return [_sub(b, _mul(b, u[(i + 1) % 3], v[(i + 2) % 3]), _mul(b, u[(i + 2) % 3], v[(i + 1) % 3]))
+            for i in range(3)]
+
+
+def vadd(b: Backend, *vs: Sequence[Scalar]) -> Vec:
+    return [_add(b, *(v[i] for v in vs)) for i in range(3)]
+
+
+def vscale(b: Backend, s: Scalar, v: Sequence[Scalar]) -> Vec:
+    return [_mul(b, s, x) for x in v]
+
+
+def matvec(b: Backend, m: Sequence[Sequence[Scalar]], v: Sequence[Scalar]) -> Vec:
+    return [dot(b, row, v) for row in m]
+
+
+def matmul(b: Backend, a: Sequence[Sequence[Scalar]], c: Sequence[Sequence[Scalar]]) -> list:
+    return [[dot(b, a[i], [c[k][j] for k in range(3)]) for j in range(3)] for i in range(3)]
+
+
+def _is_zero_vec(b: Backend, v: Sequence[Scalar]) -> bool:
+    return all(b.is_zero(x) for x in v)
+
+
+def _snap(x: float) -> float:
+    """Round values within 1e-14 of 0 or +-1 (from cos(pi/2) and the like) onto them."""
+    for target in (0.0, 1.0, -1.0):
+        if abs(x - target) < 1e-14:
+            return target
+    return x
+
+
+def rotation_coefficients(axis: Vector3) -> list[list[tuple[float, float, float]]]:
+    """R(axis, a)[i][j] = c_ij cos(a) + s_ij sin(a) + k_ij for a unit axis (Rodrigues)."""
+    u = axis
+    eps = [[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]]
+    return [[(_snap((1.0 if i == j else 0.0) - u[i] * u[j]), _snap(eps[i][j]),
+              _snap(u[i] * u[j])) for j in range(3)] for i in range(3)]
+
+
+def rotation_matrix(b: Backend, axis: Vector3, angle: Scalar) -> list:
+    """The 3x3 rotation about the unit ``axis`` by ``angle`` (a float or a backend scalar)."""
+    if isinstance(angle, (int, float)):
+        c, s = math.cos(angle), math.sin(angle)
+        return [[_snap(cc * c + ss * s + kk) for cc, ss, kk in row]
+                for row in rotation_coefficients(axis)]
+    c, s = b.cos(angle), b.sin(angle)
+    return [[_add(b, _mul(b, cc, c), _mul(b, ss, s), kk) for cc, ss, kk in row]
+            for row in rotation_coefficients(axis)]
+
+
+# ---- the walk -------------------------------------------------------------------------------
+
+
+@dataclass
+class Frame:
+    """World-frame kinematic state of a body frame during the walk."""
+
+    R: list
+    p: Vec
+    Jv: Columns
+    Jw: Columns
+    w: Vec
+    a_bias: Vec
+    alpha_bias: Vec
+
+
+@dataclass
+class Station:
+    """A lumped mass met on the walk: its world position, Jacobians and bias acceleration."""
+
+    name: str
+    mass: float
+    frame: Frame
+    inertia: Matrix3 | None = None
+
+
+@dataclass
+class ChainKinematics:
+    """Everything the walk produces, in the backend's scalars."""
+
+    stations: list[Station] = field(default_factory=list)
+    end_effector: Frame | None = None
+    strain_energy: Scalar = 0
+    drive_inertia: dict[int, float] = field(default_factory=dict)
+
+
+def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
+               elastic_model: ElasticLinkModel) -> ChainKinematics:
+    """Walk ``arm``'s chain with coordinates ``q`` and rates ``qd`` (ordered as
+    ``arm.coordinates``) and collect stations, the end-effector frame and the strain energy."""
+    index = {name: i for i, name in enumerate(arm.coordinates)}
+    out = ChainKinematics()
+    frame = Frame(R=[[1.0 if i == j else 0.0 for j in range(3)] for i in range(3)],
+                  p=[0.0, 0.0, 0.0], Jv={}, Jw={}, w=[0, 0, 0], a_bias=[0, 0, 0],
+                  alpha_bias=[0, 0, 0])
+    frame = _translate(b, frame, list(arm.base_translation), {}, qd, "base")
+    frame = _rotate(b, frame, arm.base_axis, arm.base_angle, {}, qd, "base")
+
+    for element in arm.chain:
+        if isinstance(element, Joint):
+            if element.is_coordinate:
+                k = index[element.name]
+                out.drive_inertia[k] = element.drive_inertia
+                frame = _rotate(b, frame, element.axis, q[k], {k: 1.0}, qd, element.name)
+            else:
+                frame = _rotate(b, frame, element.axis, element.fixed_angle, {}, qd,
+                                element.name)
+        elif isinstance(element, Offset):
+            frame = _translate(b, frame, list(element.translation), {}, qd, "offset")
+            frame = _rotate(b, frame, element.axis, element.angle, {}, qd, "offset")
+        elif isinstance(element, PointMass):
+            at = _translate(b, frame, list(element.position), {}, qd, element.name)
+            out.stations.append(Station(element.name, element.mass, at))
+        elif isinstance(element, ElasticLink):
+            ids = [index[n] for n in element.deflections]
+            e = [q[i] for i in ids]
+            motion = elastic_model.tip_motion(element)
+            r0 = list(motion.translation)
+            rates = {ids[k]: list(v) for k, v in motion.translation_rates.items()}
+            r = vadd(b, r0, *(vscale(b, e[k], v) for k, v in motion.translation_rates.items()))
+            frame = _translate(b, frame, r, rates, qd, element.name)
+            out.stations.append(Station(element.name, element.tip_mass, frame,
+                                        element.tip_inertia))
+            for axis, coeffs in motion.rotations:
+                angle = _add(b, *(_mul(b, c, e[k]) for k, c in coeffs.items()))
+                frame = _rotate(b, frame, axis, angle, {ids[k]: c for k, c in coeffs.items()},
+                                qd, element.name)
+            out.strain_energy = _add(b, out.strain_energy,
+                                     elastic_model.strain_energy(element, e))
+        else:  # pragma: no cover - the description layer admits no other element
+            raise TypeError(f"unknown chain element {element!r}")
+
+    out.end_effector = _translate(b, frame, list(arm.end_effector), {}, qd, "ee")
+    return out
+
+
+def _name_vec(b: Backend, v: Sequence[Scalar], hint: str) -> Vec:
+    return [b.name(x, hint) for x in v]
+
+
+def _name_cols(b: Backend, cols: Columns, hint: str) -> Columns:
+    return {k: _name_vec(b, v, hint) for k, v in cols.items() if not _is_zero_vec(b, v)}
+
+
+def _rotate(b: Backend, f: Frame, axis: Vector3, angle: Scalar, rates: dict[int, float],
+            qd: Sequence[Scalar], hint: str) -> Frame:
+    """Turn the frame about its local unit ``axis`` by ``angle``; ``rates`` maps coordinate
+    index to d(angle)/dq for the angle's rate."""
+    if not rates and isinstance(angle, (int, float)) and angle == 0.0:
+        return f
+    R = [_name_vec(b, row, f"R_{hint}") for row in matmul(b, f.R, rotation_matrix(b, axis, angle))]
+    if not rates:
+        return Frame(R, f.p, f.Jv, f.Jw, f.w, f.a_bias, f.alpha_bias)
+    w_axis = _name_vec(b, matvec(b, f.R, axis), f"u_{hint}")
+    Jw = dict(f.Jw)
+    w_rel: Vec = [0, 0, 0]
+    for k, c in rates.items():
+        col = vscale(b, c, w_axis)
+        Jw[k] = vadd(b, Jw[k], col) if k in Jw else col
+        w_rel = vadd(b, w_rel, vscale(b, qd[k], col))
+    w = _name_vec(b, vadd(b, f.w, w_rel), f"w_{hint}")
+    alpha = _name_vec(b, vadd(b, f.alpha_bias, cross(b, f.w, w_rel)), f"al_{hint}")
+    return Frame(R, f.p, f.Jv, _name_cols(b, Jw, f"Jw_{hint}"), w, f.a_bias, alpha)
+
+
+def _translate(b: Backend, f: Frame, r: Vec, rates: dict[int, Vec], qd: Sequence[Scalar],
+               hint: str) -> Frame:
+    """Move the origin by the local vector ``r`` (affine in the coordinates: d r / d q_k =
+    ``rates[k]``), keeping the orientation."""
+    if _is_zero_vec(b, r) and not rates:
+        return f
+    d = _name_vec(b, matvec(b, f.R, r), f"d_{hint}")
+    p = _name_vec(b, vadd(b, f.p, d), f"p_{hint}")
+    Jv = dict(f.Jv)
+    for k, col in f.Jw.items():
+        Jv[k] = vadd(b, Jv.get(k, [0, 0, 0]), cross(b, col, d))
+    rdot: Vec = [0, 0, 0]
+    for k, v in rates.items():
+        col = matvec(b, f.R, v)
+        Jv[k] = vadd(b, Jv[k], col) if k in Jv else col
+        rdot = vadd(b, rdot, vscale(b, qd[k], col))
+    a = vadd(b, f.a_bias, cross(b, f.alpha_bias, d), cross(b, f.w, cross(b, f.w, d)),
+             vscale(b, 2.0, cross(b, f.w, rdot)))
+    return Frame(f.R, p, _name_cols(b, Jv, f"Jv_{hint}"), f.Jw, f.w,
+                 _name_vec(b, a, f"a_{hint}"), f.alpha_bias)
+
+
+# ---- equations of motion from the walk ------------------------------------------------------
+
+
+@dataclass
+class Dynamics:
+    """Equations of motion ``M qdd + h + g + dV_e/dq = tau`` in backend scalars (lists)."""
+
+    mass_matrix: list          # n x n
+    bias: list                 # n   (Coriolis and centrifugal)
+    gravity: list              # n
+    gravity_potential: Scalar  # J
+    strain_energy: Scalar      # J
+
+
+def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
+    """Assemble M, h, g from the stations of a walk (see the module docstring)."""
+    n = len(arm.coordinates)
+    M: list = [[0 for _ in range(n)] for _ in range(n)]
+    h: list = [0] * n
+    g: list = [0] * n
+    V: Scalar = 0
+    gvec = list(arm.gravity)
+    for k, inertia in kin.drive_inertia.items():
+        M[k][k] = _add(b, M[k][k], inertia)
+    for st in kin.stations:
+        f = st.frame
+        m = st.mass
+        V = _add(b, V, _mul(b, -m, dot(b, gvec, f.p)))
+        for i, ci in f.Jv.items():
+            h[i] = _add(b, h[i], _mul(b, m, dot(b, ci, f.a_bias)))
+            g[i] = _add(b, g[i], _mul(b, -m, dot(b, ci, gvec)))
+            for j, cj in f.Jv.items():
+                if j >= i:
+                    M[i][j] = _add(b, M[i][j], _mul(b, m, dot(b, ci, cj)))
+        if st.inertia is not None:
+            Rt = [[f.R[j][i] for j in range(3)] for i in range(3)]
+            Iw = [_name_vec(b, row, f"I_{st.name}")
+                  for row in matmul(b, matmul(b, f.R, st.inertia), Rt)]
+            Iw_w = matvec(b, Iw, f.w)
+            torque = vadd(b, matvec(b, Iw, f.alpha_bias), cross(b, f.w, Iw_w))
+            for i, ci in f.Jw.items():
+                h[i] = _add(b, h[i], dot(b, ci, torque))
+                Ici = matvec(b, Iw, ci)
+                for j, cj in f.Jw.items():
+                    if j >= i:
+                        M[i][j] = _add(b, M[i][j], dot(b, Ici, cj))
+    for i in range(n):
+        for j in range(i):
+            M[i][j] = M[j][i]
+    return Dynamics(M, h, g, V, kin.strain_energy)

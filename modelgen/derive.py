@@ -336,6 +336,13 @@ class Model:
         pos = self._call("station_positions", self._q(q))
         return {name: pos[:, i] for i, name in enumerate(self.station_names)}
 
+    def constraint_jacobian(self, q: Any, constraint: Any, t: float = 0.0) -> np.ndarray:
+        """j_phi = (d phi / d p) j_q over all coordinates, shape (n,) (paper Eq. 4).
+
+        ``constraint`` is a :class:`modelgen.Constraint`; ``t`` [s] the time for rheonomous
+        constraints."""
+        return constraint.jacobian(self, self._q(q), t)
+
     def potential_energy(self, q: Any) -> float:
         """Gravity plus strain energy [J]."""
         q = self._q(q)

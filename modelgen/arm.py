@@ -24,7 +24,7 @@ import re
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 import yaml
 
@@ -40,6 +40,9 @@ C_KEYWORDS = frozenset(
     typedef union unsigned void volatile while _Bool _Complex _Imaginary _Alignas _Alignof
     _Atomic _Generic _Noreturn _Static_assert _Thread_local bool true false NULL main""".split()
 )
+#: Python's soft keywords, fixed here so that validation does not depend on the interpreter
+#: (``type`` is one from Python 3.12 on).
+PYTHON_SOFT_KEYWORDS = frozenset(keyword.softkwlist) | {"_", "case", "match", "type"}
 #: Names the emitted code and the math namespace use themselves.
 RESERVED_NAMES = frozenset(
     "t x y z q qd np math sin cos tan sqrt exp log pi e I inputs outputs state params".split()
@@ -113,7 +116,7 @@ class PointMass:
     position: Vector3 = (0.0, 0.0, 0.0)
 
 
-Element = Union[Joint, Offset, ElasticLink, PointMass]
+Element = Joint | Offset | ElasticLink | PointMass
 
 
 @dataclass(frozen=True)
@@ -175,22 +178,63 @@ _TYPE_OF = {Joint: "joint", Offset: "offset", ElasticLink: "elastic_link", Point
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):
-    """A YAML loader that rejects a key given twice in one mapping."""
+    """A YAML loader that rejects a key given twice in one mapping.
+
+    It tracks the field path of the node being built (``arm_path``) so that the error names it.
+    """
+
+    arm_path = ""
+
+
+# YAML 1.1 (PyYAML) reads ``2.1e11`` or ``1e-3`` as strings; an engineer means numbers.
+_UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
 
 
 def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode) -> dict[Any, Any]:
+    path = loader.arm_path
     mapping: dict[Any, Any] = {}
     for key_node, value_node in node.value:
         key = loader.construct_object(key_node, deep=True)
-        if key in mapping:
+        try:
+            duplicate = key in mapping
+        except TypeError:
+            raise yaml.constructor.ConstructorError(
+                "while constructing a mapping", node.start_mark,
+                f"found an unhashable key ({type(key).__name__})", key_node.start_mark,
+            ) from None
+        key_path = _join(path, str(key))
+        if duplicate:
             raise ArmError(
                 f"key {key!r} given twice (line {key_node.start_mark.line + 1})",
+                field=key_path,
             )
-        mapping[key] = loader.construct_object(value_node, deep=True)
+        loader.arm_path = key_path
+        try:
+            mapping[key] = loader.construct_object(value_node, deep=True)
+        finally:
+            loader.arm_path = path
     return mapping
 
 
+def _construct_sequence(loader: _UniqueKeyLoader, node: yaml.SequenceNode) -> list[Any]:
+    path = loader.arm_path
+    items: list[Any] = []
+    for i, item_node in enumerate(node.value):
+        loader.arm_path = f"{path}[{i}]"
+        try:
+            items.append(loader.construct_object(item_node, deep=True))
+        finally:
+            loader.arm_path = path
+    return items
+
+
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG,
+                                 _construct_sequence)
 
 
 def load_arm(path: str | Path) -> Arm:
@@ -206,7 +250,7 @@ def load_arm(path: str | Path) -> Arm:
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     except ArmError as exc:
-        raise ArmError(exc.problem, source=source) from None
+        raise ArmError(exc.problem, source=source, field=exc.field) from None
     except yaml.YAMLError as exc:
         raise ArmError(f"not valid YAML: {exc}", source=source) from None
     return arm_from_dict(data, source=source)
@@ -241,7 +285,10 @@ class _Reader:
                non_negative: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(path, f"must be a number, got {_kind(value)}")
-        number = float(value)
+        try:
+            number = float(value)
+        except OverflowError:
+            raise self.fail(path, "must be finite, got a number too large") from None
         if not math.isfinite(number):
             raise self.fail(path, f"must be finite, got {value}")
         if positive and number <= 0:
@@ -277,7 +324,7 @@ class _Reader:
                 f"{value!r} is not a valid name: use ASCII letters, digits and '_', "
                 "starting with a letter (it becomes an identifier in emitted C and Python)",
             )
-        if keyword.iskeyword(value) or keyword.issoftkeyword(value) or value in C_KEYWORDS:
+        if keyword.iskeyword(value) or value in PYTHON_SOFT_KEYWORDS or value in C_KEYWORDS:
             raise self.fail(path, f"{value!r} is a keyword of C or Python; choose another name")
         if value in RESERVED_NAMES:
             raise self.fail(path, f"{value!r} is reserved by modelgen; choose another name")
@@ -362,12 +409,29 @@ def arm_from_dict(data: Any, *, source: str | None = None) -> Arm:
         raise r.fail("task", f"must be a mapping, got {_kind(task)}")
     if not isinstance(controller, Mapping):
         raise r.fail("controller", f"must be a mapping, got {_kind(controller)}")
+    _plain_data(r, task, "task")
+    _plain_data(r, controller, "controller")
 
     arm = Arm(name=name, gravity=gravity, base_translation=base_translation,
               base_axis=base_axis, base_angle=base_angle, chain=chain,
               end_effector=end_effector, task=task, controller=controller, source=source)
     _check_chain(r, arm)
     return arm
+
+
+def _plain_data(r: _Reader, value: Any, path: str) -> None:
+    """Free-form settings must be plain data (what :meth:`Arm.fingerprint` can serialise)."""
+    if isinstance(value, Mapping):
+        for key, item in value.items():
+            if not isinstance(key, str):
+                raise r.fail(_join(path, str(key)), f"keys must be strings, got {_kind(key)}")
+            _plain_data(r, item, _join(path, key))
+    elif isinstance(value, (list, tuple)):
+        for i, item in enumerate(value):
+            _plain_data(r, item, f"{path}[{i}]")
+    elif value is not None and not isinstance(value, (str, int, float, bool)):
+        raise r.fail(path, f"must be a string, number, boolean, list or mapping, "
+                           f"got {_kind(value)}")
 
 
 def _rotation(r: _Reader, value: Any, path: str) -> tuple[Vector3, float]:
@@ -383,7 +447,7 @@ def _element(r: _Reader, item: Any, path: str) -> Element:
     if not isinstance(item, Mapping):
         raise r.fail(path, f"must be a mapping with a 'type', got {_kind(item)}")
     kind = item.get("type")
-    if kind not in _ELEMENT_KEYS:
+    if not isinstance(kind, str) or kind not in _ELEMENT_KEYS:
         raise r.fail(_join(path, "type"),
                      f"must be one of {', '.join(sorted(_ELEMENT_KEYS))}, got {_kind(kind)}")
     allowed, required = _ELEMENT_KEYS[kind]
@@ -434,7 +498,8 @@ def _elastic_link(r: _Reader, d: dict, path: str) -> ElasticLink:
     ei = d["EI"]
     if isinstance(ei, Mapping):
         ei_map = r.mapping(ei, p("EI"), {"y", "z"}, set(bending))
-        EI = tuple((k, r.number(ei_map[k], f"{p('EI')}.{k}", positive=True)) for k in bending)
+        values = {k: r.number(ei_map[k], f"{p('EI')}.{k}", positive=True) for k in sorted(ei_map)}
+        EI = tuple((k, values[k]) for k in bending)
     else:
         value = r.number(ei, p("EI"), positive=True)
         EI = tuple((k, value) for k in bending)

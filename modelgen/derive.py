@@ -114,7 +114,8 @@ class SymbolicModel:
     compact: dict[str, sp.Matrix]
     _expanded: dict[str, sp.Matrix] = field(default_factory=dict, repr=False)
 
-    def used_definitions(self, names: tuple[str, ...] | None = None) -> list[tuple[sp.Symbol, sp.Expr]]:
+    def used_definitions(
+            self, names: tuple[str, ...] | None = None) -> list[tuple[sp.Symbol, sp.Expr]]:
         """The definitions the named outputs (default: all) depend on, in order."""
         needed: set[sp.Symbol] = set()
         for key in names or tuple(self.compact):
@@ -227,6 +228,11 @@ def derive_casadi(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, ca.Fun
     for key, expr in exprs.items():
         inputs, names = ([q, qd], ["q", "qd"]) if key in needs_qd else ([q], ["q"])
         functions[key] = ca.Function(key, inputs, [expr], names, [key])
+    tau = ca.SX.sym("tau", n)
+    rhs = tau - exprs["bias_vector"] - exprs["gravity_vector"] - exprs["elastic_force"]
+    functions["forward_dynamics"] = ca.Function(
+        "forward_dynamics", [q, qd, tau], [ca.solve(exprs["mass_matrix"], rhs)],
+        ["q", "qd", "tau"], ["qdd"])
     # Coriolis matrix from Christoffel symbols of M (automatic differentiation; used to check
     # the bias vector, which the walk builds without differentiating).
     M = exprs["mass_matrix"]
@@ -291,7 +297,8 @@ class Model:
     def _q(self, q: Any) -> np.ndarray:
         q = np.asarray(q, dtype=float).reshape(-1)
         if q.shape != (self.n,):
-            raise ValueError(f"expected {self.n} coordinates {self.coordinates}, got shape {q.shape}")
+            raise ValueError(
+                f"expected {self.n} coordinates {self.coordinates}, got shape {q.shape}")
         return q
 
     def _call(self, key: str, *args: Any) -> np.ndarray:
@@ -346,7 +353,7 @@ class Model:
     def potential_energy(self, q: Any) -> float:
         """Gravity plus strain energy [J]."""
         q = self._q(q)
-        return float(self._call("gravity_potential", q)) + float(self._call("strain_energy", q))
+        return self._call("gravity_potential", q).item() + self._call("strain_energy", q).item()
 
     def kinetic_energy(self, q: Any, qd: Any) -> float:
         """0.5 qd^T M(q) qd [J]."""
@@ -355,11 +362,8 @@ class Model:
 
     def forward_dynamics(self, q: Any, qd: Any, tau: Any = None) -> np.ndarray:
         """qdd from M qdd = tau - h - g - dV_e/dq; ``tau`` are generalised forces (n,)."""
-        q, qd = self._q(q), self._q(qd)
-        rhs = -(self.bias_vector(q, qd) + self.gravity_vector(q) + self.elastic_force(q))
-        if tau is not None:
-            rhs = rhs + self._q(tau)
-        return np.linalg.solve(self.mass_matrix(q), rhs)
+        tau = np.zeros(self.n) if tau is None else self._q(tau)
+        return self._call("forward_dynamics", self._q(q), self._q(qd), tau).reshape(-1)
 
     def operation_counts(self) -> dict[str, int]:
         """CasADi instruction count per function."""
@@ -429,7 +433,8 @@ def _load(path: Path, key: str) -> tuple[SymbolicModel, dict[str, ca.Function]] 
         return None
 
 
-def _store(path: Path, key: str, symbolic: SymbolicModel, functions: dict[str, ca.Function]) -> None:
+def _store(path: Path, key: str, symbolic: SymbolicModel,
+           functions: dict[str, ca.Function]) -> None:
     entry = {"key": key, "symbolic": SymbolicModel(symbolic.q, symbolic.qd, symbolic.definitions,
                                                    symbolic.compact),
              "functions": {k: f.serialize() for k, f in functions.items()}}

@@ -55,7 +55,8 @@ class CantileverLumpedModel:
     stiffness ``3 EI / l_e^3``. With ``slope_coupling`` the frame carried past the station
     turns by the cantilever tip slope ``3 delta / (2 l_e)``: first about the link's z axis for
     a y deflection (the sense of a positive joint angle), then, about the link's own y axis,
-    turning x toward z for a z deflection (a rotation about -y). A twist coordinate turns the carried frame about x, with
+    turning x toward z for a z deflection (a rotation about -y). A twist coordinate turns the
+    carried frame about x, with
     stiffness ``GJ / l_e``.
     """
 
@@ -93,7 +94,7 @@ class CantileverLumpedModel:
 
     def strain_energy(self, link: ElasticLink, deflections: list[Any]) -> Any:
         energy: Any = 0
-        for k, e in zip(self.stiffnesses(link), deflections):
+        for k, e in zip(self.stiffnesses(link), deflections, strict=True):
             energy = energy + 0.5 * k * e * e
         return energy
 

@@ -63,7 +63,7 @@ def _mul(b: Backend, x: Scalar, y: Scalar) -> Scalar:
 
 
 def dot(b: Backend, u: Sequence[Scalar], v: Sequence[Scalar]) -> Scalar:
-    return _add(b, *(_mul(b, x, y) for x, y in zip(u, v)))
+    return _add(b, *(_mul(b, x, y) for x, y in zip(u, v, strict=True)))
 
 
 def _sub(b: Backend, x: Scalar, y: Scalar) -> Scalar:
@@ -73,8 +73,8 @@ def _sub(b: Backend, x: Scalar, y: Scalar) -> Scalar:
 
 
 def cross(b: Backend, u: Sequence[Scalar], v: Sequence[Scalar]) -> Vec:
-    return [_sub(b, _mul(b, u[(i + 1) % 3], v[(i + 2) % 3]), _mul(b, u[(i + 2) % 3], v[(i + 1) % 3]))
-            for i in range(3)]
+    j, k = (1, 2, 0), (2, 0, 1)
+    return [_sub(b, _mul(b, u[j[i]], v[k[i]]), _mul(b, u[k[i]], v[j[i]])) for i in range(3)]
 
 
 def vadd(b: Backend, *vs: Sequence[Scalar]) -> Vec:

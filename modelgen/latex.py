@@ -28,7 +28,7 @@ def coordinate_latex(name: str) -> str:
 def symbol_names(model: Model) -> dict[sp.Symbol, str]:
     """LaTeX names for the coordinates and their rates."""
     names: dict[sp.Symbol, str] = {}
-    for q, qd in zip(model.symbolic.q, model.symbolic.qd):
+    for q, qd in zip(model.symbolic.q, model.symbolic.qd, strict=True):
         names[q] = coordinate_latex(q.name)
         names[qd] = rf"\dot{{{coordinate_latex(q.name)}}}"
     for symbol, _ in model.symbolic.definitions:

@@ -41,3 +41,18 @@ chain:
   - {type: offset, translation: [0.125, 0.0, 0.0]}                      # rigid massless hand (assumed)
 end_effector:
   point: [0.0, 0.0, 0.0]               # the hand's end: where the contact force acts
+task:
+  constraint: "y - 0.375"              # the wall, paper Eq. (25); the arm is on the side y < 0.375
+  nominal_posture_deg: {theta1: 0, theta2: 30, theta4: -30}   # forearm vertical, hand at the wall
+controller:                            # paper Section 6 and the ADAM reference, section 5
+  period: 0.01                         # s, sampling time
+  law: simplified                      # Eq. (17)-(18); 'full' for Eq. (16)
+  K_tp: 4.0                            # 1/s, position gain (4 I)
+  K_ti: 0.0                            # 1/s^2
+  K_fp: 0.4                            # force gain
+  K_fi: 0.0                            # force integral gain (raise it to remove the force offset)
+  K_v: 0.0                             # vibration suppression rate gain; 32 in experiment z-suppressed
+  K_p: 0.0                             # 1/s
+  Lambda: {theta1: 300.0, theta2: 300.0, theta4: 75.0}   # N m s/rad, servo velocity gains (assumed)
+  singular_jacobian: 0.02              # m/rad, damping threshold of the j_theta inverse
+  singular_coupling: 0.01              # kg m, damping threshold of the M21f pseudo-inverse

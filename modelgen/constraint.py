@@ -143,6 +143,8 @@ def _check_node(text: str, node: ast.AST) -> None:
                               f"{_ALLOWED_TEXT}")
         _check_node(text, node.operand)
     elif isinstance(node, ast.Call):
+        if isinstance(node.func, ast.Attribute):
+            raise _fail(text, "attribute access ('.') is not allowed; " + _ALLOWED_TEXT)
         if not isinstance(node.func, ast.Name):
             raise _fail(text, "only the elementary functions may be called; " + _ALLOWED_TEXT)
         if node.func.id not in FUNCTIONS:
@@ -269,7 +271,7 @@ class Constraint:
         vec = vec / norm
         d = _number(offset, "plane offset")
         terms = []
-        for coefficient, name in zip(vec, "xyz"):
+        for coefficient, name in zip(vec, "xyz", strict=True):
             if coefficient == 0.0:
                 continue
             c = float(coefficient)
@@ -385,7 +387,7 @@ class Constraint:
 
         Returns shape (n,), ordered as ``model.coordinates`` ([phi]/rad for joints and twists,
         [phi]/m for bending deflections)."""
-        q = model._q(q)
+        q = np.asarray(q, dtype=float).reshape(-1)
         p = model.end_effector_position(q)
         return self.gradient(p, t) @ model.end_effector_jacobian(q)
 

@@ -446,6 +446,7 @@ class Plant:
             opts["max_step_size"] = float(max_step)
         self._integrator = ca.integrator("plant", "cvodes", {"x": x, "p": u, "ode": ode},
                                          0.0, grid, opts)
+        self._rhs = ca.Function("rhs", [x, u], [ode])
         self._sense = ca.Function("sense", [q], [p, _wall_terms(wall, p, ca.SX.zeros(3))[1]])
         self.build_seconds = time.perf_counter() - start
         log.info("built the %s plant of %s (%d states) in %.3f s", drive.kind.value,
@@ -455,6 +456,19 @@ class Plant:
         """End-effector position p (3,) [m] and normal contact force f_n [N] at ``q``."""
         p, fn = self._sense(q)
         return np.asarray(p, dtype=float).reshape(-1), float(fn)
+
+    def acceleration(self, q: Any, qd: Any, u: Any) -> np.ndarray:
+        """The plant's qdd (n,) at ``q``, ``qd`` with the command ``u`` (n_joints,): the full
+        forward dynamics, or for the ideal drive ``[0; e_dd]`` (joint accelerations zero)."""
+        q = np.asarray(q, dtype=float).reshape(-1)
+        qd = np.asarray(qd, dtype=float).reshape(-1)
+        u = np.asarray(u, dtype=float).reshape(-1)
+        if self.drive.kind is DriveKind.IDEAL:
+            qd = np.concatenate([u, qd[self.nj:]])
+        xdot = np.asarray(self._rhs(self._pack(q, qd), u), dtype=float).reshape(-1)
+        if self.drive.kind is DriveKind.IDEAL:
+            return np.concatenate([np.zeros(self.nj), xdot[self.n:]])
+        return xdot[self.n:]
 
     def _pack(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         if self.drive.kind is DriveKind.IDEAL:
@@ -549,7 +563,11 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
     controller.reset(q[:nj].copy(), q[nj:].copy())
 
     rows = n_steps + 1
-    ts = start_time + period * np.arange(rows)
+    k0 = start_time / period
+    if abs(k0 - round(k0)) < 1e-9:  # on the grid k * period: t = 0 is exactly a sample
+        ts = (round(k0) + np.arange(rows)) * period
+    else:
+        ts = start_time + period * np.arange(rows)
     Q, QD = np.empty((rows, model.n)), np.empty((rows, model.n))
     FN, P = np.empty(rows), np.empty((rows, 3))
     U, PD, FD = np.empty((rows, nj)), np.empty((rows, 3)), np.empty(rows)

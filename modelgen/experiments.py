@@ -1,0 +1,494 @@
+"""Experiments as data: the wall, the drives, the initial posture, the reference and the gain
+overrides of a closed-loop run, read from YAML (``arms/adam-experiments.yaml`` holds ADAM's
+three experiments of the paper's Sec. 6, Figs. 5-7).
+
+The file format is described in the header of ``arms/adam-experiments.yaml``: a ``defaults``
+mapping merged under every entry of ``experiments`` (mappings merge key by key; numbers and
+lists replace), and an optional ``arm`` (a path relative to the file). Everything is validated
+when loaded: an unknown key, a missing field or a bad number raises
+:class:`~modelgen.errors.ExperimentError` naming the file, the field path and the problem.
+
+Time ``t = 0`` is an experiment's start event; a ``settle`` phase of that many seconds runs
+before it (samples at negative times) under the reference's values for ``t < 0``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .arm import _Reader, _UniqueKeyLoader
+from .derive import Model
+from .errors import ArmError, ExperimentError
+from .simulate import (
+    DEFAULT_ATOL,
+    DEFAULT_RTOL,
+    Controller,
+    Drive,
+    DriveKind,
+    Plant,
+    SimulationResult,
+    State,
+    Wall,
+    simulate,
+    static_deflections,
+    touching_posture,
+)
+
+log = logging.getLogger(__name__)
+
+#: Gain names an experiment may override (the paper's Eq. 22 and Eq. 19 names).
+GAIN_NAMES = frozenset({"K_tp", "K_ti", "K_fp", "K_fi", "K_v", "K_p"})
+#: Characters an experiment name may use (it names output files, e.g. ``z-suppressed.csv``).
+#: Times closer than this [s] count as equal when a profile changes (sample-grid rounding).
+TIME_TOLERANCE = 1e-9
+_EXPERIMENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*\Z")
+
+
+# ---- reference profiles -----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Change:
+    """From ``time`` [s] the value moves linearly to ``value`` over ``ramp`` [s] (0: a step)."""
+
+    time: float
+    value: tuple[float, ...]
+    ramp: float = 0.0
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A piecewise-linear signal: ``initial`` until the first change, then the ``changes`` in
+    order (steps or ramps). Values are tuples (length 1 for a scalar)."""
+
+    initial: tuple[float, ...]
+    changes: tuple[Change, ...] = ()
+
+    def __post_init__(self) -> None:
+        end = -math.inf
+        for c in self.changes:
+            if len(c.value) != len(self.initial):
+                raise ValueError("every change must have the size of the initial value")
+            if c.ramp < 0 or c.time < end - 1e-12:
+                raise ValueError("changes must be in time order, ramps must not overlap")
+            end = c.time + c.ramp
+
+    def value(self, t: float) -> np.ndarray:
+        """The signal at time ``t`` [s], shape (len(initial),). A change applies from
+        ``t >= time - 1e-9`` (robust to rounding of the sample grid)."""
+        current = np.asarray(self.initial, dtype=float)
+        for c in self.changes:
+            if t < c.time - TIME_TOLERANCE:
+                break
+            target = np.asarray(c.value, dtype=float)
+            if c.ramp > 0 and t < c.time + c.ramp:
+                return current + (target - current) * max(t - c.time, 0.0) / c.ramp
+            current = target
+        return current
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Desired contact force f_d(t) [N] and end-effector position p_d(t) = origin + offset(t)
+    [m]. ``origin`` None means the end-effector position at the beginning of the simulation:
+    bind it with :meth:`resolve`."""
+
+    force: Profile = field(default_factory=lambda: Profile((0.0,)))
+    position: Profile = field(default_factory=lambda: Profile((0.0, 0.0, 0.0)))
+    origin: tuple[float, float, float] | None = None
+
+    def resolve(self, p_start: Any) -> ResolvedReference:
+        """The reference with its origin fixed; ``p_start`` (3,) [m] is used when ``origin`` is
+        the start position."""
+        origin = self.origin if self.origin is not None else tuple(
+            float(x) for x in np.asarray(p_start, dtype=float).reshape(3))
+        return ResolvedReference(self, origin)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class ResolvedReference:
+    """A :class:`Reference` with a fixed origin; a :class:`modelgen.simulate.ReferenceProfile`."""
+
+    reference: Reference
+    origin: tuple[float, float, float]
+
+    def p_d(self, t: float) -> np.ndarray:
+        """p_d(t), shape (3,) [m]."""
+        return np.asarray(self.origin) + self.reference.position.value(t)
+
+    def f_d(self, t: float) -> float:
+        """f_d(t) [N]."""
+        return float(self.reference.force.value(t)[0])
+
+
+# ---- experiments ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class InitialPosture:
+    """The posture at the start of a run (at rest).
+
+    ``joints``: (name, angle [rad]) pairs; ``deflections``: ``None`` for the static values under
+    gravity, else (name, value) pairs; ``touch``: correct the joints by the least-norm change
+    that puts the end-effector on the wall with zero force.
+    """
+
+    joints: tuple[tuple[str, float], ...]
+    deflections: tuple[tuple[str, float], ...] | None = None
+    touch: bool = True
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One closed-loop experiment (adam-reference.md §6).
+
+    ``duration`` [s] after the start event t = 0, ``settle`` [s] before it, ``period`` [s] the
+    controller's sample period, ``output_substeps`` the finer output per sample, ``gains`` the
+    controller gain overrides (name, number or tuple of numbers), ``arm_path`` the arm file
+    named in the experiments file (resolved), ``source`` that file.
+    """
+
+    name: str
+    description: str
+    duration: float
+    period: float
+    settle: float
+    output_substeps: int
+    wall: Wall
+    drive: Drive
+    initial: InitialPosture
+    reference: Reference
+    gains: tuple[tuple[str, float | tuple[float, ...]], ...] = ()
+    arm_path: Path | None = None
+    source: str | None = None
+
+    @property
+    def gain_overrides(self) -> dict[str, float | tuple[float, ...]]:
+        """The controller gain overrides as a dict."""
+        return dict(self.gains)
+
+    def check(self, model: Model) -> None:
+        """Check the names against ``model`` (joints, deflections, drive gains); raises
+        :class:`ExperimentError`."""
+        where = f"experiments.{self.name}"
+        joints = [name for name, _ in self.initial.joints]
+        if sorted(joints) != sorted(model.joint_names):
+            raise ExperimentError(f"must give every joint of {model.arm.name} once: "
+                                  f"{', '.join(model.joint_names)} (got {', '.join(joints)})",
+                                  source=self.source, field=f"{where}.initial.joints")
+        if self.initial.deflections is not None:
+            names = [name for name, _ in self.initial.deflections]
+            if sorted(names) != sorted(model.deflection_names):
+                raise ExperimentError(
+                    f"must give every deflection of {model.arm.name} once: "
+                    f"{', '.join(model.deflection_names)} (got {', '.join(names)})",
+                    source=self.source, field=f"{where}.initial.deflections")
+        if self.drive.kind is DriveKind.VELOCITY_SERVO:
+            names = [name for name, _ in self.drive.gains]
+            if sorted(names) != sorted(model.joint_names):
+                raise ExperimentError(f"must give a gain for every joint of {model.arm.name}: "
+                                      f"{', '.join(model.joint_names)} (got {', '.join(names)})",
+                                      source=self.source, field=f"{where}.drive.gains")
+
+
+def initial_state(model: Model, experiment: Experiment) -> State:
+    """The experiment's initial state (at rest): the posture, the deflections (static under
+    gravity unless given) and, with ``touch``, the joints corrected to touch the wall with zero
+    force (:func:`modelgen.simulate.touching_posture`)."""
+    experiment.check(model)
+    given = dict(experiment.initial.joints)
+    theta = np.array([given[j] for j in model.joint_names])
+    if experiment.initial.deflections is None:
+        if experiment.initial.touch:
+            return State.at_rest(touching_posture(model, experiment.wall, theta))
+        return State.at_rest(np.concatenate([theta, static_deflections(model, theta)]))
+    values = dict(experiment.initial.deflections)
+    e = np.array([values[d] for d in model.deflection_names])
+    q = np.concatenate([theta, e])
+    if experiment.initial.touch:
+        wall, nj = experiment.wall, model.n_joints
+        for _ in range(50):
+            gap = wall.penetration(model.end_effector_position(q))
+            if abs(gap) < 1e-13:
+                break
+            row = wall.n @ model.end_effector_jacobian(q)[:, :nj]
+            q[:nj] -= row * gap / (row @ row)
+    return State.at_rest(q)
+
+
+def run_experiment(model: Model, controller: Controller, experiment: Experiment, *,
+                   rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
+                   max_step: float | None = None, plant: Plant | None = None
+                   ) -> SimulationResult:
+    """Run ``experiment`` on ``model`` with ``controller`` (built by the caller with the
+    experiment's :attr:`Experiment.gain_overrides`): from ``-settle`` to ``duration`` [s], the
+    reference's origin at the initial end-effector position. Returns the full result
+    (negative times are the settle phase)."""
+    state = initial_state(model, experiment)
+    reference = experiment.reference.resolve(model.end_effector_position(state.q))
+    return simulate(model, controller, wall=experiment.wall, drive=experiment.drive,
+                    duration=experiment.duration, period=experiment.period,
+                    reference=reference, initial_state=state, start_time=-experiment.settle,
+                    rtol=rtol, atol=atol, output_substeps=experiment.output_substeps,
+                    max_step=max_step, plant=plant)
+
+
+# ---- loading ----------------------------------------------------------------------------------
+
+
+class _ExperimentReader(_Reader):
+    """The arm reader's checks, raising :class:`ExperimentError`."""
+
+    def fail(self, path: str, problem: str) -> ExperimentError:  # type: ignore[override]
+        return ExperimentError(problem, source=self.source, field=path or None)
+
+
+_TOP_KEYS = {"arm", "defaults", "experiments", "description"}
+_EXPERIMENT_KEYS = {"description", "duration", "period", "settle", "output_substeps", "wall",
+                    "drive", "initial", "reference", "controller"}
+_REQUIRED = {"duration", "period", "wall", "drive", "initial"}
+_WALL_KEYS = {"normal", "offset", "stiffness", "friction", "friction_band"}
+
+
+def load_experiments(path: str | Path) -> dict[str, Experiment]:
+    """Read and validate an experiments file (YAML); returns experiments by name, in file
+    order. Raises :class:`ExperimentError`."""
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ExperimentError("file not found", source=source) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ExperimentError(f"cannot read the file ({exc})", source=source) from None
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except ArmError as exc:
+        raise ExperimentError(exc.problem, source=source) from None
+    except yaml.YAMLError as exc:
+        raise ExperimentError(f"not valid YAML: {exc}", source=source) from None
+    return experiments_from_dict(data, source=source, base_dir=path.parent)
+
+
+def experiments_from_dict(data: Any, *, source: str | None = None,
+                          base_dir: Path | None = None) -> dict[str, Experiment]:
+    """Validate experiments given as plain data (as read from YAML)."""
+    r = _ExperimentReader(source)
+    top = r.mapping(data, "", _TOP_KEYS, {"experiments"})
+    arm_path = None
+    if "arm" in top:
+        if not isinstance(top["arm"], str) or not top["arm"]:
+            raise r.fail("arm", "must be a path (a string) to the arm file")
+        arm_path = (base_dir or Path(".")) / top["arm"]
+    defaults = top.get("defaults") or {}
+    if not isinstance(defaults, Mapping):
+        raise r.fail("defaults", "must be a mapping")
+    r.mapping(defaults, "defaults", _EXPERIMENT_KEYS, set())
+    _check_sections(r, defaults, "defaults")
+    entries = top["experiments"]
+    if not isinstance(entries, Mapping) or not entries:
+        raise r.fail("experiments", "must be a non-empty mapping from names to experiments")
+    out: dict[str, Experiment] = {}
+    for name, entry in entries.items():
+        path = f"experiments.{name}"
+        if not isinstance(name, str) or not _EXPERIMENT_NAME.match(name):
+            raise r.fail(path, f"{name!r} is not a valid experiment name: use letters, digits, "
+                               "'_', '-' and '.', starting with a letter or digit (it names "
+                               "output files)")
+        if entry is None:
+            entry = {}
+        r.mapping(entry, path, _EXPERIMENT_KEYS, set())
+        _check_sections(r, entry, path)
+        merged = _merge(defaults, entry)
+        out[name] = _experiment(r, name, merged, path, arm_path)
+    return out
+
+
+#: Keys of the sections, checked before merging so that an error names where the key was written.
+_SECTION_KEYS = {
+    "wall": _WALL_KEYS, "drive": {"type", "gains"},
+    "initial": {"joints", "joints_deg", "deflections", "contact"},
+    "reference": {"force", "position"}, "controller": set(GAIN_NAMES),
+}
+
+
+def _check_sections(r: _ExperimentReader, d: Mapping, path: str) -> None:
+    for key, allowed in _SECTION_KEYS.items():
+        if isinstance(d.get(key), Mapping):
+            r.mapping(d[key], f"{path}.{key}", allowed, set())
+
+
+def _merge(base: Mapping, over: Mapping) -> dict:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _experiment(r: _ExperimentReader, name: str, d: dict, path: str,
+                arm_path: Path | None) -> Experiment:
+    p = lambda key: f"{path}.{key}"  # noqa: E731 - a local path builder
+    for key in sorted(_REQUIRED):
+        if key not in d:
+            raise r.fail(p(key), "missing required field (give it here or under 'defaults')")
+    description = d.get("description", "") or ""
+    if not isinstance(description, str):
+        raise r.fail(p("description"), "must be text")
+    duration = r.number(d["duration"], p("duration"), positive=True)
+    period = r.number(d["period"], p("period"), positive=True)
+    settle = r.number(d.get("settle", 0.0), p("settle"), non_negative=True)
+    for key, value in (("duration", duration), ("settle", settle)):
+        k = value / period
+        if abs(k - round(k)) > 1e-6:
+            raise r.fail(p(key), f"must be a whole number of periods ({period} s), got {value}")
+    substeps = d.get("output_substeps", 1)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise r.fail(p("output_substeps"), f"must be a whole number >= 1, got {substeps!r}")
+    return Experiment(
+        name=name, description=" ".join(description.split()), duration=duration,
+        period=period, settle=settle, output_substeps=substeps,
+        wall=_wall(r, d["wall"], p("wall")), drive=_drive(r, d["drive"], p("drive")),
+        initial=_initial(r, d["initial"], p("initial")),
+        reference=_reference(r, d.get("reference", {}), p("reference")),
+        gains=_gains(r, d.get("controller", {}) or {}, p("controller")),
+        arm_path=arm_path, source=r.source)
+
+
+def _wall(r: _ExperimentReader, value: Any, path: str) -> Wall:
+    w = r.mapping(value, path, _WALL_KEYS, {"normal", "offset", "stiffness"})
+    normal = r.unit_vector(w["normal"], f"{path}.normal")
+    return Wall(normal=normal, offset=r.number(w["offset"], f"{path}.offset"),
+                stiffness=r.number(w["stiffness"], f"{path}.stiffness", positive=True),
+                friction=r.number(w.get("friction", 0.0), f"{path}.friction",
+                                  non_negative=True),
+                friction_band=r.number(w.get("friction_band", 1e-3), f"{path}.friction_band",
+                                       positive=True))
+
+
+def _drive(r: _ExperimentReader, value: Any, path: str) -> Drive:
+    d = r.mapping(value, path, {"type", "gains"}, {"type"})
+    kinds = {k.value: k for k in DriveKind}
+    kind = kinds.get(d["type"]) if isinstance(d["type"], str) else None
+    if kind is None:
+        raise r.fail(f"{path}.type", f"must be one of {', '.join(kinds)}, got {d['type']!r}")
+    if kind is DriveKind.VELOCITY_SERVO:
+        if "gains" not in d:
+            raise r.fail(f"{path}.gains", "missing required field (Lambda per joint, "
+                                          "N m s/rad)")
+        gains = _named_numbers(r, d["gains"], f"{path}.gains", positive=True)
+        return Drive.velocity_servo(dict(gains))
+    if "gains" in d:
+        raise r.fail(f"{path}.gains", f"a drive of type {kind.value!r} takes no gains")
+    return Drive.ideal() if kind is DriveKind.IDEAL else Drive.free()
+
+
+def _named_numbers(r: _ExperimentReader, value: Any, path: str, *, positive: bool = False
+                   ) -> tuple[tuple[str, float], ...]:
+    if not isinstance(value, Mapping) or not value:
+        raise r.fail(path, "must be a non-empty mapping from names to numbers")
+    out = []
+    for key, number in value.items():
+        if not isinstance(key, str):
+            raise r.fail(path, f"key {key!r} must be a name")
+        out.append((key, r.number(number, f"{path}.{key}", positive=positive)))
+    return tuple(out)
+
+
+def _initial(r: _ExperimentReader, value: Any, path: str) -> InitialPosture:
+    d = r.mapping(value, path, {"joints", "joints_deg", "deflections", "contact"}, set())
+    if ("joints" in d) == ("joints_deg" in d):
+        raise r.fail(f"{path}.joints", "give 'joints' [rad] or 'joints_deg' [deg], one of them")
+    if "joints" in d:
+        joints = _named_numbers(r, d["joints"], f"{path}.joints")
+    else:
+        joints = tuple((k, math.radians(v)) for k, v in
+                       _named_numbers(r, d["joints_deg"], f"{path}.joints_deg"))
+    deflections = d.get("deflections", "static")
+    if deflections == "static":
+        defl = None
+    elif isinstance(deflections, Mapping):
+        defl = _named_numbers(r, deflections, f"{path}.deflections")
+    else:
+        raise r.fail(f"{path}.deflections", "must be 'static' or a mapping from deflection "
+                                            f"names to values [m], got {deflections!r}")
+    contact = d.get("contact", "touch")
+    if contact not in ("touch", "none"):
+        raise r.fail(f"{path}.contact", f"must be 'touch' or 'none', got {contact!r}")
+    return InitialPosture(joints=joints, deflections=defl, touch=contact == "touch")
+
+
+def _reference(r: _ExperimentReader, value: Any, path: str) -> Reference:
+    d = r.mapping(value or {}, path, {"force", "position"}, set())
+    force = _profile(r, d.get("force", {"initial": 0.0}), f"{path}.force", 1, "value")
+    pos = r.mapping(d.get("position", {}) or {}, f"{path}.position",
+                    {"origin", "initial", "changes"}, set())
+    origin_value = pos.get("origin", "start")
+    if origin_value == "start":
+        origin = None
+    else:
+        origin = r.vector(origin_value, f"{path}.position.origin")
+    position = _profile(r, {k: v for k, v in pos.items() if k != "origin"},
+                        f"{path}.position", 3, "offset")
+    return Reference(force=force, position=position, origin=origin)
+
+
+def _profile(r: _ExperimentReader, value: Any, path: str, size: int, key: str) -> Profile:
+    d = r.mapping(value, path, {"initial", "changes"}, set())
+    initial = _sized(r, d.get("initial", [0.0] * size if size > 1 else 0.0), f"{path}.initial",
+                     size)
+    changes_data = d.get("changes", []) or []
+    if not isinstance(changes_data, list):
+        raise r.fail(f"{path}.changes", "must be a list of {time, " + key + ", ramp}")
+    changes = []
+    end = -math.inf
+    for i, item in enumerate(changes_data):
+        cpath = f"{path}.changes[{i}]"
+        c = r.mapping(item, cpath, {"time", key, "ramp"}, {"time", key})
+        time = r.number(c["time"], f"{cpath}.time")
+        ramp = r.number(c.get("ramp", 0.0), f"{cpath}.ramp", non_negative=True)
+        if time < end:
+            raise r.fail(f"{cpath}.time", f"must not be before the end of the previous change "
+                                          f"({end} s)")
+        end = time + ramp
+        changes.append(Change(time, _sized(r, c[key], f"{cpath}.{key}", size), ramp))
+    return Profile(initial, tuple(changes))
+
+
+def _sized(r: _ExperimentReader, value: Any, path: str, size: int) -> tuple[float, ...]:
+    if size == 3:
+        return r.vector(value, path)
+    return (r.number(value, path),)
+
+
+def _gains(r: _ExperimentReader, value: Any, path: str
+           ) -> tuple[tuple[str, float | tuple[float, ...]], ...]:
+    g = r.mapping(value, path, set(GAIN_NAMES), set())
+    out: list[tuple[str, float | tuple[float, ...]]] = []
+    for key, number in g.items():
+        if isinstance(number, list):
+            if not number:
+                raise r.fail(f"{path}.{key}", "must be a number or a non-empty list of numbers")
+            out.append((key, tuple(r.number(x, f"{path}.{key}[{i}]", non_negative=True)
+                                   for i, x in enumerate(number))))
+        else:
+            out.append((key, r.number(number, f"{path}.{key}", non_negative=True)))
+    return tuple(out)
+
+
+__all__ = [
+    "GAIN_NAMES", "Change", "Experiment", "InitialPosture", "Profile", "Reference",
+    "ResolvedReference", "experiments_from_dict", "initial_state", "load_experiments",
+    "run_experiment",
+]

@@ -1,0 +1,240 @@
+"""Experiments as data: the ADAM file, validation messages, profiles, initial states, runs."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from modelgen import derive
+from modelgen.catalogue import ARMS_DIR, adam
+from modelgen.errors import ExperimentError, ModelgenError
+from modelgen.experiments import (
+    Change,
+    Profile,
+    experiments_from_dict,
+    initial_state,
+    load_experiments,
+    run_experiment,
+)
+from modelgen.simulate import DriveKind
+
+ADAM_EXPERIMENTS = ARMS_DIR / "adam-experiments.yaml"
+
+
+@pytest.fixture(scope="module")
+def model():
+    return derive(adam(), use_cache=False)
+
+
+@pytest.fixture(scope="module")
+def experiments():
+    return load_experiments(ADAM_EXPERIMENTS)
+
+
+def _data():
+    return yaml.safe_load(ADAM_EXPERIMENTS.read_text(encoding="utf-8"))
+
+
+def _write(tmp_path: Path, data) -> Path:
+    path = tmp_path / "bad-experiments.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return path
+
+
+# ---- the ADAM file -----------------------------------------------------------------------------
+
+
+def test_adam_file_holds_the_three_experiments_of_the_paper(experiments):
+    assert list(experiments) == ["y", "z", "z-suppressed"]
+    for exp in experiments.values():
+        assert exp.duration == 3.0 and exp.period == 0.01
+        assert exp.wall.normal == (0.0, 1.0, 0.0)
+        assert (exp.wall.offset, exp.wall.stiffness, exp.wall.friction,
+                exp.wall.friction_band) == (0.375, 1e4, 0.2, 1e-3)
+        assert exp.drive.kind is DriveKind.VELOCITY_SERVO
+        assert dict(exp.drive.gains) == {"theta1": 300.0, "theta2": 300.0, "theta4": 75.0}
+        joints = dict(exp.initial.joints)
+        assert joints["theta1"] == 0.0
+        assert joints["theta2"] == pytest.approx(math.radians(30))
+        assert joints["theta4"] == pytest.approx(math.radians(-30))
+        assert exp.initial.deflections is None and exp.initial.touch
+        assert exp.arm_path is not None and exp.arm_path.resolve() == ARMS_DIR / "adam.yaml"
+    y, z, zs = experiments["y"], experiments["z"], experiments["z-suppressed"]
+    assert y.settle == 0.0 and z.settle >= 2.0 and zs.settle == z.settle
+    assert y.gain_overrides == {"K_v": 0.0}
+    assert z.gain_overrides == {"K_v": 0.0}
+    assert zs.gain_overrides == {"K_v": 32.0}
+    start = np.array([0.1, 0.375, -0.2])
+    ry, rz = y.reference.resolve(start), z.reference.resolve(start)
+    assert ry.f_d(-0.01) == 0.0 and ry.f_d(0.0) == 10.0 and ry.f_d(2.9) == 10.0
+    np.testing.assert_allclose(ry.p_d(1.0), start)
+    assert rz.f_d(-3.0) == 10.0 and rz.f_d(1.0) == 10.0
+    np.testing.assert_allclose(rz.p_d(-0.01), start)
+    np.testing.assert_allclose(rz.p_d(0.0), start + [0.0, 0.0, 0.1])
+
+
+def test_profiles_step_and_ramp():
+    profile = Profile((0.0,), (Change(1.0, (2.0,), ramp=0.5), Change(2.0, (-1.0,))))
+    assert profile.value(0.99)[0] == 0.0
+    assert profile.value(1.0)[0] == 0.0
+    assert profile.value(1.25)[0] == pytest.approx(1.0)
+    assert profile.value(1.5)[0] == 2.0
+    assert profile.value(1.99)[0] == 2.0
+    assert profile.value(2.0)[0] == -1.0
+    with pytest.raises(ValueError):
+        Profile((0.0,), (Change(1.0, (1.0,), ramp=1.0), Change(1.5, (2.0,))))
+
+
+def test_a_user_experiment_merges_over_the_defaults():
+    data = _data()
+    data["experiments"] = {"slow-push": {
+        "description": "a ramp", "duration": 0.5,
+        "wall": {"stiffness": 5000.0},
+        "reference": {"force": {"initial": 0.0,
+                                "changes": [{"time": 0.0, "value": 5.0, "ramp": 0.2}]}},
+        "controller": {"K_fi": 0.1, "K_tp": [4.0, 4.0, 2.0]}}}
+    exp = experiments_from_dict(data)["slow-push"]
+    assert exp.wall.stiffness == 5000.0 and exp.wall.offset == 0.375   # merged, not replaced
+    assert exp.duration == 0.5 and exp.period == 0.01
+    assert exp.gain_overrides == {"K_fi": 0.1, "K_tp": (4.0, 4.0, 2.0)}
+    assert exp.reference.resolve(np.zeros(3)).f_d(0.1) == pytest.approx(2.5)
+
+
+# ---- validation --------------------------------------------------------------------------------
+
+
+def _error(tmp_path, data) -> str:
+    path = _write(tmp_path, data)
+    with pytest.raises(ExperimentError) as info:
+        load_experiments(path)
+    assert isinstance(info.value, ModelgenError)
+    message = str(info.value)
+    assert str(path) in message
+    return message
+
+
+def test_unknown_keys_are_named_with_their_path_and_a_hint(tmp_path):
+    data = _data()
+    data["experiments"]["y"]["wall"] = {"stifness": 1.0}
+    message = _error(tmp_path, data)
+    assert "experiments.y.wall.stifness" in message and "did you mean 'stiffness'" in message
+    data = _data()
+    data["defaults"]["drive"]["gain"] = {}
+    assert "defaults.drive.gain: unknown key" in _error(tmp_path, data)
+    data = _data()
+    data["experiments"]["z"]["controller"] = {"K_x": 1.0}
+    message = _error(tmp_path, data)
+    assert "experiments.z.controller.K_x" in message and "K_tp" in message
+    data = _data()
+    data["bogus"] = 1
+    assert "bogus: unknown key" in _error(tmp_path, data)
+
+
+def test_missing_fields_are_named(tmp_path):
+    data = _data()
+    del data["defaults"]["period"]
+    assert "experiments.y.period: missing required field" in _error(tmp_path, data)
+    data = _data()
+    del data["defaults"]["wall"]["offset"]
+    assert "experiments.y.wall.offset: missing required field" in _error(tmp_path, data)
+    data = _data()
+    del data["defaults"]["drive"]["gains"]
+    assert "experiments.y.drive.gains: missing required field" in _error(tmp_path, data)
+
+
+@pytest.mark.parametrize(("where", "value", "expected"), [
+    (("wall", "stiffness"), -1.0, "experiments.y.wall.stiffness: must be positive"),
+    (("wall", "friction"), "high", "experiments.y.wall.friction: must be a number"),
+    (("wall", "normal"), [0, 0, 0], "experiments.y.wall.normal: must not be the zero vector"),
+    (("period",), 0.0, "experiments.y.period: must be positive"),
+    (("duration",), 0.015, "experiments.y.duration: must be a whole number of periods"),
+    (("drive", "type"), "hydraulic", "experiments.y.drive.type: must be one of"),
+    (("drive", "gains", "theta1"), float("nan"), "experiments.y.drive.gains.theta1: must be"),
+    (("initial", "contact"), "glued", "experiments.y.initial.contact: must be 'touch'"),
+    (("output_substeps",), 0, "experiments.y.output_substeps: must be a whole number"),
+])
+def test_bad_values_are_rejected_with_the_field_path(tmp_path, where, value, expected):
+    data = _data()
+    entry = data["experiments"]["y"]
+    for key in where[:-1]:
+        entry = entry.setdefault(key, {})
+    entry[where[-1]] = value
+    assert expected in _error(tmp_path, data)
+
+
+def test_bad_reference_changes_are_rejected(tmp_path):
+    data = _data()
+    data["experiments"]["y"]["reference"]["force"]["changes"] = [
+        {"time": 1.0, "value": 1.0}, {"time": 0.5, "value": 2.0}]
+    assert "experiments.y.reference.force.changes[1].time" in _error(tmp_path, data)
+    data = _data()
+    data["experiments"]["z"]["reference"]["position"]["changes"] = [
+        {"time": 0.0, "offset": [0.0, 0.1]}]
+    message = _error(tmp_path, data)
+    assert "experiments.z.reference.position.changes[0].offset: must be a list of 3" in message
+
+
+def test_file_level_problems(tmp_path):
+    with pytest.raises(ExperimentError, match="file not found"):
+        load_experiments(tmp_path / "missing.yaml")
+    path = tmp_path / "dup.yaml"
+    path.write_text("experiments:\n  y: {}\n  y: {}\n", encoding="utf-8")
+    with pytest.raises(ExperimentError, match="given twice"):
+        load_experiments(path)
+    data = _data()
+    data["experiments"] = {"bad name": {}}
+    assert "not a valid experiment name" in _error(tmp_path, data)
+
+
+def test_names_are_checked_against_the_model(model, experiments):
+    data = _data()
+    data["defaults"]["initial"]["joints_deg"] = {"theta1": 0.0, "theta2": 30.0, "theta3": 0.0}
+    exp = experiments_from_dict(data, source="mine.yaml")["y"]
+    with pytest.raises(ExperimentError, match="mine.yaml: experiments.y.initial.joints"):
+        exp.check(model)
+    experiments["y"].check(model)
+
+
+# ---- initial states and runs -------------------------------------------------------------------
+
+
+def test_initial_state_touches_the_wall_at_rest_with_static_deflections(model, experiments):
+    state = initial_state(model, experiments["y"])
+    q = state.q
+    np.testing.assert_array_equal(state.qd, np.zeros(model.n))
+    assert model.end_effector_position(q)[1] == pytest.approx(0.375, abs=1e-12)
+    np.testing.assert_allclose((model.gravity_vector(q) + model.elastic_force(q))[3:], 0.0,
+                               atol=1e-9)
+    np.testing.assert_allclose(np.degrees(q[:3]), [0.0, 30.0, -30.0], atol=0.1)
+
+
+def test_run_experiment_settles_first_and_feeds_the_reference(model):
+    data = _data()
+    data["experiments"] = {"short": {
+        "duration": 0.05, "settle": 0.03, "output_substeps": 2,
+        "reference": {"force": {"initial": 3.0, "changes": [{"time": 0.0, "value": 5.0}]},
+                      "position": {"origin": "start",
+                                   "changes": [{"time": 0.02, "offset": [0.0, 0.0, 0.01]}]}}}}
+    exp = experiments_from_dict(data)["short"]
+    seen = []
+
+    class Recorder:
+        def reset(self, theta, e):
+            seen.append(("reset", theta.copy()))
+
+        def step(self, t, theta, e, f_n, p_d, f_d):
+            seen.append((t, p_d.copy(), f_d))
+            return np.zeros(3)
+
+    res = run_experiment(model, Recorder(), exp)
+    np.testing.assert_allclose(res.t, np.linspace(-0.03, 0.05, 9), atol=1e-12)
+    assert res.fine is not None and len(res.fine.t) == 2 * 8 + 1
+    start = res.p[0]
+    steps = seen[1:]
+    assert [f for _, _, f in steps] == [3.0] * 3 + [5.0] * 6
+    for t, p_d, _ in steps:
+        np.testing.assert_allclose(p_d, start + ([0, 0, 0.01] if t >= 0.02 - 1e-12 else 0.0))

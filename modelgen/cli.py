@@ -65,6 +65,28 @@ def cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_decompose(args: argparse.Namespace) -> int:
+    from .decompose import decompose
+
+    model = _model(args.arm)
+    dec = decompose(model, args.constraint, range_deg=args.range, samples=args.samples,
+                    threshold=args.threshold)
+    print(dec.report())
+    if args.plot:
+        print(f"wrote {dec.plot(args.plot)}")
+    return 0
+
+
+def cmd_emit(args: argparse.Namespace) -> int:
+    from .emit import emit
+    from .pipeline import build_pipeline
+
+    pipe = build_pipeline(args.arm, constraint=args.constraint)
+    for path in emit(pipe.law, args.lang, args.out, force=args.force):
+        print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -86,6 +108,28 @@ def build_parser() -> argparse.ArgumentParser:
                    help="in intermediate quantities with their definitions (much shorter)")
     p.add_argument("-o", "--output", help="file to write (default: standard output)")
     p.set_defaults(func=cmd_show)
+
+    p = sub.add_parser("decompose", help="split the coordinates into constrained and free "
+                                         "subsystems (constraint-Jacobian magnitudes)")
+    p.add_argument("arm", help="arm description (YAML)")
+    p.add_argument("--constraint", help="phi(x, y, z, t) = 0 as an expression, e.g. 'y - 0.375' "
+                                        "(default: the arm file's task section)")
+    p.add_argument("--threshold", type=float, help="free below this normalised |j_phi| "
+                                                   "(default 0.05)")
+    p.add_argument("--range", type=float, help="sampled joint range around the nominal "
+                                               "posture [deg] (default 20)")
+    p.add_argument("--samples", type=int, help="number of sampled configurations (default 200)")
+    p.add_argument("--plot", metavar="FILE.png", help="draw j_phi along a path on the constraint")
+    p.set_defaults(func=cmd_decompose)
+
+    p = sub.add_parser("emit", help="emit the controller and model functions as C or Python")
+    p.add_argument("arm", help="arm description (YAML)")
+    p.add_argument("--lang", required=True, choices=["c", "python"], help="target language")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--constraint", help="phi(x, y, z, t) = 0 (default: the arm file's task)")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite files in DIR that modelgen did not generate")
+    p.set_defaults(func=cmd_emit)
     return parser
 
 

@@ -385,9 +385,20 @@ def cache_dir() -> Path:
     return Path(base) / "modelgen"
 
 
+def _code_fingerprint() -> str:
+    """Hash of the modules a derivation runs, so that a changed construction never reuses an
+    entry made by the old one (even without a version bump)."""
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for name in ("arm.py", "elastic.py", "kinematics.py", "derive.py"):
+        digest.update((here / name).read_bytes())
+    return digest.hexdigest()
+
+
 def cache_key(arm: Arm, elastic_model: str) -> str:
-    """Hash of the description, the elastic model and modelgen's version."""
-    text = f"{arm.fingerprint()}|{elastic_model}|{__version__}|{CACHE_FORMAT}|{sp.__version__}"
+    """Hash of the description, the elastic model, modelgen's version and derivation code."""
+    text = (f"{arm.fingerprint()}|{elastic_model}|{__version__}|{CACHE_FORMAT}|"
+            f"{sp.__version__}|{ca.__version__}|{_code_fingerprint()}")
     return hashlib.sha256(text.encode()).hexdigest()
 
 

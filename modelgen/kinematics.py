@@ -119,7 +119,7 @@ def rotation_matrix(b: Backend, axis: Vector3, angle: Scalar) -> list:
         c, s = math.cos(angle), math.sin(angle)
         return [[_snap(cc * c + ss * s + kk) for cc, ss, kk in row]
                 for row in rotation_coefficients(axis)]
-    c, s = b.cos(angle), b.sin(angle)
+    c, s = b.name(b.cos(angle), "cos"), b.name(b.sin(angle), "sin")
     return [[_add(b, _mul(b, cc, c), _mul(b, ss, s), kk) for cc, ss, kk in row]
             for row in rotation_coefficients(axis)]
 

@@ -1,0 +1,165 @@
+"""The emission spec: everything a target needs, prepared once from the control law.
+
+A spec is target-neutral data: sizes, the members of the parameter, state, input and output
+records (with defaults), the step as a straight-line program and the model functions. A target
+(:mod:`modelgen.emit.targets`) prints it; templates only lay the printed lines out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import sympy as sp
+
+from ..control import (
+    STATUS_COUPLING_DAMPED,
+    STATUS_INTEGRATOR_CLAMPED,
+    STATUS_JACOBIAN_DAMPED,
+    STATUS_NOT_FINITE,
+    STATUS_SATURATED,
+    ControlLaw,
+    Program,
+)
+
+
+@dataclass(frozen=True)
+class Member:
+    """A record member: ``size`` None for a scalar; ``defaults`` for parameters."""
+
+    name: str
+    size: int | None
+    doc: str
+    defaults: tuple[float, ...] = ()
+
+    @property
+    def length(self) -> int:
+        return 1 if self.size is None else self.size
+
+
+@dataclass(frozen=True)
+class FunctionSpec:
+    """A model function: arguments (``"q"``, ``"theta"`` arrays, or ``"params"``), one output
+    array ``output`` of ``shape``, computed by ``program``."""
+
+    name: str
+    doc: str
+    args: tuple[tuple[str, int | None], ...]
+    output: str
+    shape: tuple[int, ...]
+    program: Program
+
+    @property
+    def size(self) -> int:
+        return math.prod(self.shape)
+
+
+@dataclass(frozen=True)
+class EmissionSpec:
+    """What the templates of every target are rendered from."""
+
+    arm: str
+    prefix: str
+    sizes: dict[str, int]
+    coordinates: tuple[str, ...]
+    joints: tuple[str, ...]
+    deflections: tuple[str, ...]
+    free_joints: tuple[str, ...]
+    free_deflections: tuple[str, ...]
+    constraint: str
+    law: str
+    params: tuple[Member, ...]
+    state: tuple[Member, ...]
+    inputs: tuple[Member, ...]
+    outputs: tuple[Member, ...]
+    step: Program
+    step_inputs: dict[str, list[sp.Symbol]]
+    step_state: dict[str, list[sp.Symbol]]
+    step_params: dict[str, list[sp.Symbol]]
+    functions: tuple[FunctionSpec, ...]
+    status: tuple[tuple[str, int, str], ...]
+
+
+_PARAM_DOCS = {
+    "period": "sampling period T [s]",
+    "K_tp": "position gain per axis [1/s] (Eq. 22)",
+    "K_ti": "position integral gain per axis [1/s^2] (Eq. 22)",
+    "K_fp": "force gain (Eq. 22)",
+    "K_fi": "force integral gain (Eq. 22)",
+    "K_v": "vibration rate gain per free deflection (Eq. 14)",
+    "K_p": "vibration position gain per free deflection [1/s] (Eq. 14)",
+    "Lambda": "servo velocity gains [N m s/rad] (Eq. 11)",
+    "theta_dot_limit": "command limits [rad/s] (HUGE_VAL/inf: none)",
+    "integrator_limit": "integrator bounds: position [m s], force [N s], deflection [m s]",
+    "singular_jacobian": "damping threshold of the j_theta inverse [m/rad]",
+    "singular_coupling": "damping threshold of the M21f pseudo-inverse [kg m]",
+    "G_r": "gear reduction ratios (Eq. 12)",
+    "K_sv": "voltage/velocity coefficients [V s/rad] (Eq. 12)",
+}
+
+_FUNCTION_DOCS = {
+    "mass_matrix": ("M(q), row-major [kg, kg m, kg m^2]", "M"),
+    "gravity_vector": ("g(q) = dV_g/dq [N m, N]", "g"),
+    "end_effector_position": ("p(q) in the base frame [m]", "p"),
+    "joint_jacobian": ("j_theta(q) = dp/dtheta, 3 x n_joints row-major [m/rad]", "J"),
+    "vibration_gain": ("K_ep(theta) = M21f^+ M22f K_v, free joints x free deflections "
+                       "(Eq. 19)", "K_ep"),
+}
+
+
+def _members(groups: dict[str, list[sp.Symbol]], docs: dict[str, str],
+             defaults: dict[str, list[float]] | None = None) -> tuple[Member, ...]:
+    out = []
+    for name, symbols in groups.items():
+        if not symbols:
+            continue
+        scalar = "[" not in symbols[0].name
+        out.append(Member(name, None if scalar else len(symbols), docs.get(name, ""),
+                          tuple(defaults[name]) if defaults else ()))
+    return tuple(out)
+
+
+def build_spec(law: ControlLaw) -> EmissionSpec:
+    """Prepare the emission spec of ``law`` (SymPy programs with their shapes and names)."""
+    model = law.model
+    sym = law.symbolic_step()
+    nj, nq = model.n_joints, model.n
+    nfe = len(law.free_deflection_index)
+    sizes = {"NQ": nq, "NJ": nj, "NE": nq - nj, "NFJ": len(law.free_joint_index), "NFE": nfe}
+    input_docs = {"theta": "joint angles [rad]", "e": "deflections [m, rad]",
+                  "p_d": "desired end-effector position [m]", "f_n": "measured normal "
+                  "contact force [N]", "f_d": "desired contact force [N]", "t": "time [s]"}
+    state_docs = {"I_p": "integral of p_d - p [m s]", "I_f": "integral of f_d - f_n [N s]",
+                  "I_e": "integral of the free deflections' Delta e [m s]",
+                  "saturated": "1 when the previous command was limited"}
+    output_docs = {"theta_dot_com": "joint velocity command [rad/s] (Eqs. 20-21)",
+                   "theta_dot_t": "positioning part [rad/s] (Eq. 22)",
+                   "theta_dot_f": "force part, constrained joints [rad/s] (Eq. 22)",
+                   "theta_dot_e": "vibration suppression part, free joints [rad/s] (Eq. 18)",
+                   "V_ref": "servo voltage commands [V] (Eq. 12)"}
+    outputs = tuple(Member(k, nj, output_docs[k]) for k in sym.step.outputs
+                    if not k.startswith(("next_", "flag_")))
+    functions = []
+    for name, (args, program) in sym.functions.items():
+        doc, out = _FUNCTION_DOCS[name]
+        arg_sizes = tuple((a, {"q": nq, "theta": nj}.get(a)) for a in args)
+        functions.append(FunctionSpec(name, doc, arg_sizes, out, program.shapes[out], program))
+    status = (
+        ("OK", 0, "nominal"),
+        ("JACOBIAN_DAMPED", STATUS_JACOBIAN_DAMPED, "j_theta near-singular: damped inverse"),
+        ("COUPLING_DAMPED", STATUS_COUPLING_DAMPED, "M21f near-singular: damped pseudo-inverse"),
+        ("SATURATED", STATUS_SATURATED, "a command was limited"),
+        ("INTEGRATOR_CLAMPED", STATUS_INTEGRATOR_CLAMPED, "an integrator hit its bound"),
+        ("NOT_FINITE", STATUS_NOT_FINITE, "an input or output was not finite: outputs zero, "
+                                          "state unchanged"),
+    )
+    return EmissionSpec(
+        arm=model.arm.name, prefix=model.arm.name, sizes=sizes, coordinates=model.coordinates,
+        joints=model.joint_names, deflections=model.deflection_names,
+        free_joints=tuple(law.decomposition.free_joints),
+        free_deflections=tuple(law.decomposition.free_deflections),
+        constraint=str(law.constraint.expression), law=law.gains.law,
+        params=_members(sym.params, _PARAM_DOCS, sym.param_values),
+        state=_members(sym.state, state_docs), inputs=_members(sym.inputs, input_docs),
+        outputs=outputs, step=sym.step, step_inputs=sym.inputs, step_state=sym.state,
+        step_params=sym.params, functions=tuple(functions), status=status)

@@ -1,0 +1,47 @@
+"""The pipeline from an arm file to its controller, one stage after another.
+
+description -> derived model -> constraint and decomposition -> control law. The CLI and
+``reproduce`` use this; each stage is also a public function of its own module.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .arm import Arm, load_arm
+from .constraint import Constraint
+from .control import ControlLaw, build_control_law
+from .decompose import Decomposition, decompose
+from .derive import Model, derive
+
+
+@dataclass(frozen=True, eq=False)
+class Pipeline:
+    """The results of every stage for one arm."""
+
+    arm: Arm
+    model: Model
+    constraint: Constraint
+    decomposition: Decomposition
+    law: ControlLaw
+
+
+def build_pipeline(arm: Arm | str | Path, *, constraint: Constraint | str | None = None,
+                   overrides: Mapping[str, Any] | None = None) -> Pipeline:
+    """Load (if a path), derive, decompose and build the control law of ``arm``.
+
+    ``constraint`` defaults to the arm file's task section; ``overrides`` change controller
+    gains (e.g. ``{"K_v": 32}``)."""
+    if not isinstance(arm, Arm):
+        arm = load_arm(arm)
+    model = derive(arm)
+    if constraint is None:
+        constraint = Constraint.from_task(arm.task, arm.source)
+    elif isinstance(constraint, str):
+        constraint = Constraint(constraint)
+    dec = decompose(model, constraint)
+    law = build_control_law(model, constraint, dec, overrides=overrides)
+    return Pipeline(arm, model, constraint, dec, law)

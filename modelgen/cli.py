@@ -87,6 +87,26 @@ def cmd_emit(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .reproduce import DEFAULT_ARM, reproduce
+
+    reproduce(args.arm or DEFAULT_ARM, out=args.out, experiments=args.experiments,
+              controller=args.controller, force=args.force)
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from .reproduce import reproduce
+
+    out = args.out or None
+    result = reproduce(args.arm, out=out, experiments=args.experiments,
+                       controller=args.controller, only=tuple(args.experiment),
+                       force=args.force)
+    for name in args.experiment:
+        print(f"{name}: {result.out / (name + '.csv')}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -130,6 +150,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true",
                    help="overwrite files in DIR that modelgen did not generate")
     p.set_defaults(func=cmd_emit)
+
+    controllers = ["python", "c", "reference"]
+    p = sub.add_parser("reproduce", help="the paper end to end: derive, decompose, emit, "
+                                         "compile, check and run the three experiments")
+    p.add_argument("--arm", help="arm description (default: arms/adam.yaml)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default ./modelgen-out/<arm>/)")
+    p.add_argument("--experiments", metavar="FILE",
+                   help="experiments file (default: <arm>-experiments.yaml beside the arm)")
+    p.add_argument("--controller", choices=controllers, default="python",
+                   help="controller in the loop: the emitted Python (default), the emitted C "
+                        "through ctypes, or the reference implementation")
+    p.add_argument("--force", action="store_true",
+                   help="overwrite files in DIR that modelgen did not generate")
+    p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser("simulate", help="run experiments of an arm's experiments file")
+    p.add_argument("arm", help="arm description (YAML)")
+    p.add_argument("--experiment", action="append", required=True, metavar="NAME",
+                   help="experiment to run (repeatable)")
+    p.add_argument("--experiments", metavar="FILE",
+                   help="experiments file (default: <arm>-experiments.yaml beside the arm)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default ./modelgen-out/<arm>/)")
+    p.add_argument("--controller", choices=controllers, default="python")
+    p.add_argument("--force", action="store_true")
+    p.set_defaults(func=cmd_simulate)
     return parser
 
 

@@ -70,7 +70,8 @@ class Gains:
 
     Vectors are per Cartesian axis (``K_tp``, ``K_ti``: (3,) [1/s], [1/s^2]), per joint
     (``Lambda`` [N m s/rad], ``theta_dot_limit`` [rad/s], ``G_r``, ``K_sv`` [V s/rad]) or per
-    free deflection (``K_v`` [1/s... dimensionless rate gain], ``K_p`` [1/s]).
+    free deflection (``K_v`` [1/s], ``K_p`` [1/s^2], the rate and position gains of the
+    target dynamics Eq. 14).
     ``integrator_limit`` bounds the integrator states (position [m s], force [N s],
     deflection [m s]); ``singular_jacobian`` [m/rad] and ``singular_coupling`` [kg m] are the
     ``sigma0`` of the damped pseudo-inverses.

@@ -1,0 +1,482 @@
+"""Modal analysis of the deflections: natural frequencies, damping ratios and mode shapes.
+
+Two problems at a configuration ``q`` (shape ``(n,)``, ordered as ``model.coordinates``):
+
+* **Joints locked** (``servo=None``): the deflection block of the linearised equations of
+  motion, ``K22 phi = omega^2 M22 phi`` with ``M22`` the deflection block of ``M(q)`` and
+  ``K22`` that of the stiffness matrix. Every mode is undamped; the frequencies are real.
+* **Servo in the loop** (``servo`` = per-joint velocity gains ``Lambda`` [N m s/rad]): each
+  joint is driven by the velocity servo ``tau = Lambda (theta_dot_com - theta_dot)`` with
+  ``theta_dot_com = 0``, so the whole linearised system is::
+
+      M(q) qdd + D qd + K_lin(q) q = 0,   D = diag(Lambda, 0),
+      K_lin = d/dq [g(q) + dV_e/dq(q)] = K + dg/dq          (gravity stiffness included)
+
+  (the Coriolis terms are quadratic in ``qd`` and drop out of the linearisation). Its
+  first-order form ``B xd = A x`` with ``x = [q; qd]``, ``A = [[0, I], [-K_lin, -D]]``,
+  ``B = diag(I, M)`` has eigenvalues ``s``. **Rule**: a mode is *oscillatory* when ``s`` is
+  complex, ``Im s > IMAG_TOL * |s|``; one mode is reported per conjugate pair (the one with
+  ``Im s > 0``), with the undamped natural frequency ``|s| / (2 pi)`` [Hz] and the damping ratio
+  ``zeta = -Re s / |s|``. Eigenvalues within ``RIGID_TOL`` times the largest finite ``|s|`` of
+  zero count as rigid (a zero double root splits numerically into a tiny spurious pair). Real
+  eigenvalues (the rigid-body motion of a joint with no position
+  stiffness, overdamped joint motion, or a statically unstable direction) and infinite ones
+  (coordinates that move no mass) are not modes; they are kept in
+  :attr:`Modes.non_oscillatory` for inspection.
+
+``gravity_stiffness`` chooses whether ``dg/dq`` enters the stiffness: by default it does with
+the servo and does not with locked joints (the plain ``K22``/``M22`` problem). With very stiff
+servos (``Lambda -> infinity``) the servo-in-loop frequencies tend to the locked ones computed
+*with the same* stiffness, so compare like with like when it matters (for ADAM the gravity
+stiffness moves the deflection frequencies by well under 1 %).
+
+``q`` should normally be a static equilibrium (the deflections from
+:func:`modelgen.static_deflection`); the linearisation is about ``q`` whatever it is.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import weakref
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from .derive import Model
+from .errors import ArmError, ModelgenError
+
+log = logging.getLogger(__name__)
+
+#: An eigenvalue ``s`` of the servo-in-loop system is oscillatory when ``Im s > IMAG_TOL |s|``.
+IMAG_TOL = 1e-9
+
+#: Eigenvalues with ``|s| <= RIGID_TOL * max |s|`` are rigid-body motion, not modes.
+RIGID_TOL = 1e-7
+
+_LINEAR_STIFFNESS: weakref.WeakKeyDictionary[Model, ca.Function] = weakref.WeakKeyDictionary()
+
+
+class ModesError(ModelgenError):
+    """A modal analysis cannot be done (bad gains, a deflection that moves no mass)."""
+
+
+@dataclass(frozen=True, eq=False)
+class Modes:
+    """Modes at one configuration, sorted by increasing frequency.
+
+    Attributes
+    ----------
+    frequencies_hz : numpy.ndarray, shape (k,)
+        Undamped natural frequencies [Hz] (``|s| / 2 pi`` with the servo).
+    damping_ratios : numpy.ndarray, shape (k,)
+        Damping ratios ``zeta = -Re s / |s|`` [-]; zeros with the joints locked.
+    shapes : Mapping[str, numpy.ndarray]
+        Coordinate name -> its component in each mode, shape (k,) [rad or m per unit mode],
+        over all of ``model.coordinates`` (joint components zero when locked). Each mode is
+        scaled so that its largest-magnitude component is exactly 1. Real when locked; complex
+        with the servo (the phase of each component relative to that largest one).
+    q : numpy.ndarray, shape (n,)
+        The configuration [rad, m].
+    servo : numpy.ndarray or None, shape (n_joints,)
+        The velocity gains ``Lambda`` [N m s/rad]; None when the joints are locked.
+    eigenvalues : numpy.ndarray, shape (k,), complex
+        ``s`` of each mode [rad/s] (``i omega`` when locked).
+    non_oscillatory : numpy.ndarray, shape (r,), complex
+        The eigenvalues the rule dropped (real or infinite) [rad/s]; empty when locked.
+    gravity_stiffness : bool
+        Whether ``dg/dq`` was part of the stiffness.
+    """
+
+    frequencies_hz: np.ndarray
+    damping_ratios: np.ndarray
+    shapes: Mapping[str, np.ndarray]
+    q: np.ndarray
+    servo: np.ndarray | None
+    eigenvalues: np.ndarray
+    non_oscillatory: np.ndarray
+    gravity_stiffness: bool
+
+    @property
+    def n_modes(self) -> int:
+        return int(self.frequencies_hz.shape[0])
+
+    @property
+    def locked(self) -> bool:
+        return self.servo is None
+
+    @property
+    def damped_frequencies_hz(self) -> np.ndarray:
+        """Damped frequencies ``Im s / 2 pi`` [Hz], shape (k,)."""
+        return self.eigenvalues.imag / (2.0 * math.pi)
+
+    def shape_matrix(self, coordinates: Sequence[str] | None = None) -> np.ndarray:
+        """The mode shapes as columns, shape (len(coordinates), k) (default: all coordinates
+        in model order)."""
+        names = list(self.shapes) if coordinates is None else list(coordinates)
+        return np.array([self.shapes[name] for name in names])
+
+    def table(self) -> str:
+        """A plain-text table: one line per mode with frequency, damping and dominant
+        coordinate."""
+        kind = "joints locked" if self.locked else "servo in the loop"
+        lines = [f"modes ({kind}): {self.n_modes}",
+                 f"{'mode':>4}  {'f [Hz]':>10}  {'zeta':>8}  dominant"]
+        names = list(self.shapes)
+        for k in range(self.n_modes):
+            column = np.abs(np.array([self.shapes[n][k] for n in names]))
+            lines.append(f"{k + 1:>4}  {self.frequencies_hz[k]:>10.4f}  "
+                         f"{self.damping_ratios[k]:>8.5f}  {names[int(np.argmax(column))]}")
+        return "\n".join(lines)
+
+
+@dataclass(frozen=True, eq=False)
+class ModesAlongPath:
+    """Modes at each configuration of a path.
+
+    Attributes
+    ----------
+    s : numpy.ndarray, shape (N,)
+        The path parameter (see ``s_label``).
+    q : numpy.ndarray, shape (N, n)
+        The configurations [rad, m].
+    locked : tuple of Modes, length N
+        Joints locked.
+    servo : tuple of Modes or None, length N
+        Servo in the loop, when gains were given.
+    s_label : str
+        Axis label of ``s``.
+    locked_order, servo_order : tuple of numpy.ndarray (int), length N
+        Mode tracking: column ``k`` of the path arrays (``locked_frequencies_hz`` ...) is mode
+        ``order[i][k]`` of ``locked[i]`` (or ``servo[i]``). With tracking (the default of
+        :func:`modes_along`) a column follows one mode through crossings by the similarity of
+        its shape to the previous configuration's (the modal assurance criterion); column
+        ``k`` is the ``k``-th lowest mode at the first configuration. Without tracking the
+        orders are the identity (columns sorted by frequency at every configuration).
+    """
+
+    s: np.ndarray
+    q: np.ndarray
+    locked: tuple[Modes, ...]
+    servo: tuple[Modes, ...] | None
+    s_label: str = "path parameter"
+    locked_order: tuple[np.ndarray, ...] | None = None
+    servo_order: tuple[np.ndarray, ...] | None = None
+
+    def _column(self, which: str, attr: str) -> np.ndarray | None:
+        modes = self.locked if which == "locked" else self.servo
+        if modes is None:
+            return None
+        orders = self.locked_order if which == "locked" else self.servo_order
+        if orders is None:
+            orders = tuple(np.arange(m.n_modes) for m in modes)
+        return _stack([getattr(m, attr)[o] for m, o in zip(modes, orders, strict=True)])
+
+    @property
+    def locked_frequencies_hz(self) -> np.ndarray:
+        """Locked frequencies [Hz], shape (N, m) (m deflections), columns by
+        ``locked_order``."""
+        out = self._column("locked", "frequencies_hz")
+        assert out is not None
+        return out
+
+    @property
+    def servo_frequencies_hz(self) -> np.ndarray | None:
+        """Servo-in-loop frequencies [Hz], shape (N, k_max), columns by ``servo_order``, NaN
+        where a configuration has fewer oscillatory modes."""
+        return self._column("servo", "frequencies_hz")
+
+    @property
+    def servo_damping_ratios(self) -> np.ndarray | None:
+        """Servo-in-loop damping ratios [-], shape (N, k_max), like the frequencies."""
+        return self._column("servo", "damping_ratios")
+
+    def plot(self, path: str | Path) -> Path:
+        """Draw the frequencies along the path (locked: solid, servo in the loop: dashed) and,
+        with the servo, the damping ratios below; one colour per tracked mode. Writes a PNG
+        (Agg backend); returns its path."""
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        path = Path(path)
+        if len(self.s) == 0:
+            raise ModesError("no configurations to plot")
+        rows = 1 if self.servo is None else 2
+        fig = Figure(figsize=(7.0, 3.2 * rows + 0.6), layout="constrained")
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+        ax = axes[0]
+        locked = self.locked_frequencies_hz
+        for k in range(locked.shape[1]):
+            ax.plot(self.s, locked[:, k], "-", color=f"C{k % 10}", label=f"mode {k + 1}, locked")
+        servo_f = self.servo_frequencies_hz
+        if servo_f is not None:
+            for k in range(servo_f.shape[1]):
+                ax.plot(self.s, servo_f[:, k], "--", color=f"C{k % 10}",
+                        label=f"mode {k + 1}, servo")
+        ax.set_ylabel("natural frequency [Hz]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8, loc="best", ncol=2)
+        ax.set_title("deflection modes along the path")
+        if servo_f is not None:
+            zeta = self.servo_damping_ratios
+            assert zeta is not None
+            for k in range(zeta.shape[1]):
+                axes[1].plot(self.s, zeta[:, k], "--", color=f"C{k % 10}", label=f"mode {k + 1}")
+            axes[1].set_ylabel("damping ratio (servo) [-]")
+            axes[1].grid(True, alpha=0.3)
+            axes[1].legend(fontsize=8, loc="best", ncol=2)
+        axes[-1].set_xlabel(self.s_label)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=120)
+        return path
+
+
+def _track(modes: Sequence[Modes]) -> tuple[np.ndarray, ...]:
+    """Follow each mode along a path by its shape (see :class:`ModesAlongPath`)."""
+    from scipy.optimize import linear_sum_assignment
+
+    orders: list[np.ndarray] = []
+    previous: np.ndarray | None = None
+    for m in modes:
+        phi = m.shape_matrix().astype(complex)
+        if previous is None or previous.shape[1] != phi.shape[1]:
+            order = np.arange(m.n_modes)  # start, or a change in the number of modes: restart
+        else:
+            norms = np.outer(np.linalg.norm(previous, axis=0), np.linalg.norm(phi, axis=0))
+            mac = np.abs(previous.conj().T @ phi) ** 2 / np.maximum(norms, 1e-300) ** 2
+            rows, cols = linear_sum_assignment(-mac)
+            order = cols[np.argsort(rows)]
+        orders.append(order)
+        previous = phi[:, order]
+    return tuple(orders)
+
+
+def _stack(rows: Sequence[np.ndarray]) -> np.ndarray:
+    width = max((len(r) for r in rows), default=0)
+    out = np.full((len(rows), width), np.nan)
+    for i, r in enumerate(rows):
+        out[i, :len(r)] = r
+    return out
+
+
+# ---- gains ------------------------------------------------------------------------------------
+
+
+def servo_gains(model: Model) -> np.ndarray:
+    """The velocity gains ``Lambda`` [N m s/rad] of the arm file's ``controller:`` section,
+    shape (n_joints,), in joint order. Raises :class:`ArmError` naming ``controller.Lambda``."""
+    section = model.arm.controller or {}
+    if "Lambda" not in section:
+        raise ArmError("missing required field (the servo velocity gains)",
+                       source=model.arm.source, field="controller.Lambda")
+    try:
+        return _servo_vector(model, section["Lambda"])
+    except ModesError as exc:
+        raise ArmError(str(exc), source=model.arm.source, field="controller.Lambda") from None
+
+
+def _servo_vector(model: Model, servo: Any) -> np.ndarray:
+    """Gains from an array (n_joints,), a scalar, a mapping joint -> gain or an object with a
+    ``Lambda`` attribute (:class:`modelgen.control.Gains`)."""
+    names = model.joint_names
+    if hasattr(servo, "Lambda"):
+        servo = servo.Lambda
+    if isinstance(servo, Mapping):
+        unknown = sorted(set(map(str, servo)) - set(names))
+        missing = [n for n in names if n not in servo]
+        if unknown or missing:
+            raise ModesError(f"servo gains by joint name need exactly {list(names)}"
+                             f"{f'; unknown {unknown}' if unknown else ''}"
+                             f"{f'; missing {missing}' if missing else ''}")
+        servo = [servo[n] for n in names]
+    try:
+        gains = np.asarray(servo, dtype=float)
+    except (TypeError, ValueError):
+        raise ModesError(f"servo gains must be numbers, got {servo!r}") from None
+    if gains.ndim == 0:
+        gains = np.full(len(names), float(gains))
+    if gains.shape != (len(names),):
+        raise ModesError(f"expected {len(names)} servo gains {list(names)}, got shape "
+                         f"{gains.shape}")
+    if not np.all(np.isfinite(gains)) or np.any(gains < 0):
+        raise ModesError(f"servo gains must be finite and non-negative [N m s/rad], got "
+                         f"{gains.tolist()}")
+    return gains
+
+
+# ---- the analysis -----------------------------------------------------------------------------
+
+
+def linear_stiffness(model: Model, q: Any, *, gravity: bool = True) -> np.ndarray:
+    """The linearised stiffness ``K_lin = d/dq [dV_e/dq + g]`` at ``q``, shape (n, n)
+    [N/m, N, N m/rad]; without ``gravity`` just ``K``. Exact (CasADi automatic
+    differentiation), symmetrised (it is a Hessian of the potential energy)."""
+    q = model._q(q)
+    if not gravity:
+        return model.stiffness_matrix(q)
+    fn = _LINEAR_STIFFNESS.get(model)
+    if fn is None:
+        qs = ca.SX.sym("q", model.n)
+        force = model.functions["gravity_vector"](qs) + model.functions["elastic_force"](qs)
+        fn = ca.Function("linear_stiffness", [qs], [ca.jacobian(force, qs)], ["q"], ["K_lin"])
+        _LINEAR_STIFFNESS[model] = fn
+    K = np.asarray(fn(q), dtype=float)
+    return 0.5 * (K + K.T)
+
+
+def deflection_modes(model: Model, q: Any, *, servo: Any = None,
+                     gravity_stiffness: bool | None = None) -> Modes:
+    """Natural frequencies, damping ratios and mode shapes at the configuration ``q``.
+
+    Parameters
+    ----------
+    model : Model
+    q : array_like, shape (n,)
+        Configuration ``[theta; e]`` [rad, m], ordered as ``model.coordinates``.
+    servo : array_like (n_joints,), float, Mapping[str, float] or Gains, optional
+        Per-joint velocity-servo gains ``Lambda`` [N m s/rad] (a mapping by joint name, or a
+        :class:`modelgen.control.Gains`; :func:`servo_gains` reads the arm file's). None locks
+        the joints.
+    gravity_stiffness : bool, optional
+        Include ``dg/dq`` in the stiffness. Default: True with the servo, False when locked.
+
+    Returns
+    -------
+    Modes
+        Locked: one mode per deflection coordinate (``m`` modes). With the servo: the
+        oscillatory modes by the rule of the module docstring (at most ``n``).
+
+    Raises
+    ------
+    ModesError
+        Bad gains, or (locked) a deflection block of the mass matrix that is not positive
+        definite (a deflection coordinate that moves no mass, e.g. a twist without inertia).
+    """
+    q = model._q(q)
+    if gravity_stiffness is None:
+        gravity_stiffness = servo is not None
+    nj, n = model.n_joints, model.n
+    M = model.mass_matrix(q)
+    K = linear_stiffness(model, q, gravity=gravity_stiffness)
+    if servo is None:
+        return _locked(model, q, M, K, gravity_stiffness)
+    gains = _servo_vector(model, servo)
+    D = np.zeros((n, n))
+    D[np.arange(nj), np.arange(nj)] = gains
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -D]])
+    B = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]])
+    s, vectors = scipy.linalg.eig(A, B)
+    finite = np.isfinite(s)
+    scale = np.max(np.abs(s[finite]), initial=0.0)
+    nonrigid = finite & (np.abs(s) > RIGID_TOL * scale)
+    oscillatory = nonrigid & (s.imag > IMAG_TOL * np.abs(s))
+    conjugate = nonrigid & (s.imag < -IMAG_TOL * np.abs(s))
+    dropped = s[~oscillatory & ~conjugate]
+    if np.any(dropped[np.isfinite(dropped)].real > 0):
+        log.warning("the linearised system at q = %s has a statically unstable direction "
+                    "(real eigenvalue > 0)", np.array2string(q, precision=4))
+    keep = np.flatnonzero(oscillatory)
+    keep = keep[np.argsort(np.abs(s[keep]))]
+    s_keep = s[keep]
+    omega = np.abs(s_keep)
+    zeta = -s_keep.real / omega
+    if np.any(zeta < -IMAG_TOL):
+        log.warning("an oscillatory mode is unstable (negative damping) at q = %s",
+                    np.array2string(q, precision=4))
+    shapes = _normalise(vectors[:n, keep])
+    return Modes(frequencies_hz=omega / (2.0 * math.pi), damping_ratios=zeta,
+                 shapes={name: shapes[i] for i, name in enumerate(model.coordinates)}, q=q,
+                 servo=gains, eigenvalues=s_keep, non_oscillatory=np.sort_complex(dropped),
+                 gravity_stiffness=gravity_stiffness)
+
+
+def _locked(model: Model, q: np.ndarray, M: np.ndarray, K: np.ndarray,
+            gravity_stiffness: bool) -> Modes:
+    nj, n = model.n_joints, model.n
+    M22, K22 = M[nj:, nj:], K[nj:, nj:]
+    m = n - nj
+    if m == 0:
+        values, vectors = np.zeros(0), np.zeros((0, 0))
+    else:
+        try:
+            values, vectors = scipy.linalg.eigh(K22, M22)
+        except np.linalg.LinAlgError:
+            raise ModesError(
+                "the deflection block of the mass matrix is not positive definite: a "
+                f"deflection of {list(model.deflection_names)} moves no mass (e.g. a twist "
+                "without tip inertia or mass carried past the tip)") from None
+    if np.any(values <= 0):
+        log.warning("dropping %d locked mode(s) with non-positive stiffness at q = %s "
+                    "(buckling under gravity?)", int(np.sum(values <= 0)),
+                    np.array2string(q, precision=4))
+        vectors = vectors[:, values > 0]
+        values = values[values > 0]
+    omega = np.sqrt(values)
+    full = np.zeros((n, len(values)))
+    full[nj:, :] = vectors
+    shapes = _normalise(full).real + 0.0  # no negative zeros
+    return Modes(frequencies_hz=omega / (2.0 * math.pi), damping_ratios=np.zeros(len(values)),
+                 shapes={name: shapes[i] for i, name in enumerate(model.coordinates)}, q=q,
+                 servo=None, eigenvalues=1j * omega, non_oscillatory=np.zeros(0, complex),
+                 gravity_stiffness=gravity_stiffness)
+
+
+def _normalise(vectors: np.ndarray) -> np.ndarray:
+    """Scale each column so that its largest-magnitude entry is exactly 1."""
+    out = np.array(vectors, dtype=complex)
+    for k in range(out.shape[1]):
+        i = int(np.argmax(np.abs(out[:, k])))
+        out[:, k] = out[:, k] / out[i, k]
+        out[i, k] = 1.0
+    return out
+
+
+def modes_along(model: Model, path_q: Any, *, servo: Any = None, s: Any = None,
+                s_label: str = "path parameter", gravity_stiffness: bool | None = None,
+                track: bool = True) -> ModesAlongPath:
+    """Modes (locked, and with the servo when ``servo`` is given) at each configuration of a
+    path.
+
+    Parameters
+    ----------
+    model : Model
+    path_q : array_like, shape (N, n)
+        Configurations [rad, m], ordered as ``model.coordinates``.
+    servo : optional
+        Servo gains as for :func:`deflection_modes`; None computes the locked modes only.
+    s : array_like, shape (N,), optional
+        The path parameter (default ``linspace(0, 1, N)``), labelled ``s_label``.
+    gravity_stiffness : bool, optional
+        As for :func:`deflection_modes`, applied to both problems when given.
+    track : bool
+        Follow modes through crossings by their shapes (see :class:`ModesAlongPath`); False
+        keeps every configuration's modes sorted by frequency.
+
+    Returns
+    -------
+    ModesAlongPath
+    """
+    path = np.asarray(path_q, dtype=float)
+    if path.ndim != 2 or path.shape[1] != model.n:
+        raise ValueError(f"expected a path of shape (N, {model.n}) over {model.coordinates}, "
+                         f"got shape {path.shape}")
+    N = path.shape[0]
+    s_arr = np.linspace(0.0, 1.0, N) if s is None else np.asarray(s, dtype=float).reshape(-1)
+    if s_arr.shape != (N,):
+        raise ValueError(f"s must have shape ({N},), got {s_arr.shape}")
+    gains = None if servo is None else _servo_vector(model, servo)
+    locked = tuple(deflection_modes(model, q, gravity_stiffness=gravity_stiffness)
+                   for q in path)
+    with_servo = None if gains is None else tuple(
+        deflection_modes(model, q, servo=gains, gravity_stiffness=gravity_stiffness)
+        for q in path)
+    return ModesAlongPath(
+        s=s_arr, q=path, locked=locked, servo=with_servo, s_label=s_label,
+        locked_order=_track(locked) if track else None,
+        servo_order=_track(with_servo) if track and with_servo is not None else None)

@@ -1,0 +1,305 @@
+"""The paper end to end: derive, decompose, emit, compile, check and run the experiments.
+
+:func:`reproduce` is what ``modelgen reproduce`` runs: for an arm (ADAM by default) and its
+experiments file it writes, into one folder, the emitted C and Python, one CSV and one plot per
+experiment, a comparison plot, and ``report.md`` with the decomposition, the figures of merit
+and the settled force checked against an independent static equilibrium.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .catalogue import ARMS_DIR
+from .control import ControllerState, ReferenceController
+from .emit import Target, emit
+from .emit.cbinding import CController
+from .errors import ModelgenError
+from .experiments import Experiment, initial_state, load_experiments, run_experiment
+from .pipeline import Pipeline, build_pipeline
+from .report import FiguresOfMerit, write_outputs, write_report
+from .simulate import DriveKind, SimulationResult, static_equilibrium
+
+log = logging.getLogger(__name__)
+
+DEFAULT_ARM = ARMS_DIR / "adam.yaml"
+CONTROLLERS = ("python", "c", "reference")
+
+
+def experiments_file(arm_path: str | Path) -> Path:
+    """The experiments file that goes with an arm file: ``<stem>-experiments.yaml``."""
+    arm_path = Path(arm_path)
+    return arm_path.with_name(f"{arm_path.stem}-experiments.yaml")
+
+
+def load_emitted_python(path: str | Path) -> Any:
+    """Import an emitted Python controller module from its file."""
+    import importlib.util
+
+    path = Path(path)
+    spec = importlib.util.spec_from_file_location(f"modelgen_emitted_{path.stem}", path)
+    if spec is None or spec.loader is None:  # pragma: no cover - a file we just wrote
+        raise ModelgenError(f"cannot import {path}")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def set_parameters(params: Any, overrides: Mapping[str, Any]) -> None:
+    """Set gains on an emitted parameter record (Python object or C struct): a number is
+    broadcast over an array parameter, a sequence is copied."""
+    for name, value in overrides.items():
+        if not hasattr(params, name):
+            raise ModelgenError(f"the emitted controller has no parameter {name!r}")
+        current = getattr(params, name)
+        if isinstance(current, float):
+            setattr(params, name, float(value))
+            continue
+        size = len(current)
+        values = np.broadcast_to(np.asarray(value, dtype=float), (size,))
+        for i in range(size):
+            current[i] = float(values[i])
+
+
+@dataclass(frozen=True)
+class SettledForce:
+    """The settled contact force of a run against the static equilibrium of the plant under
+    the control law's steady state (or f_d, when an integral term removes the error)."""
+
+    simulated: float
+    static: float
+    how: str
+
+    @property
+    def relative_error(self) -> float:
+        return abs(self.simulated - self.static) / max(abs(self.static), 1e-12)
+
+
+def static_settled_force(pipe: Pipeline, experiment: Experiment) -> tuple[float, str]:
+    """Solve the static equations of the plant (q_dot = 0) with the joint torques of the
+    velocity servo driven by the control law at rest, ``tau = Lambda_servo theta_dot_com(q)``,
+    for the experiment's final references. Returns (f_n [N], how it was obtained)."""
+    law = pipe.law.with_gains(_gains(pipe, experiment))
+    g = law.gains
+    end = experiment.duration
+    state0 = initial_state(pipe.model, experiment)
+    reference = experiment.reference.resolve(pipe.model.end_effector_position(state0.q))
+    f_d, p_d = reference.f_d(end), reference.p_d(end)
+    if g.K_fi > 0:
+        return float(f_d), "f_d (the force integral K_fi removes the error)"
+    if experiment.drive.kind is not DriveKind.VELOCITY_SERVO:
+        return float(f_d), "f_d (an ideal servo integrates the force error)"
+    controller = ReferenceController(law)
+    nj = pipe.model.n_joints
+    servo = experiment.drive.gain_vector(pipe.model)
+    wall = experiment.wall
+    zero = ControllerState(np.zeros(3), 0.0, np.zeros(len(law.free_deflection_index)))
+
+    def joint_torques(q: np.ndarray) -> np.ndarray:
+        f_n = wall.normal_force(pipe.model.end_effector_position(q))
+        step, _ = controller.compute(zero, end, q[:nj], q[nj:], f_n, p_d, f_d)
+        return servo * step.theta_dot_com
+
+    eq = static_equilibrium(pipe.model, wall, state0.q[:nj], state0.q[nj:], joint_torques)
+    return float(eq.f_n), "static equilibrium with tau = Lambda theta_dot_com(q)"
+
+
+def _gains(pipe: Pipeline, experiment: Experiment) -> Any:
+    from .control import build_control_law
+
+    return build_control_law(pipe.model, pipe.constraint, pipe.decomposition,
+                             overrides=experiment.gain_overrides).gains
+
+
+@dataclass(frozen=True)
+class ReproduceResult:
+    """What :func:`reproduce` produced."""
+
+    out: Path
+    pipeline: Pipeline
+    results: dict[str, SimulationResult]
+    figures: dict[str, FiguresOfMerit]
+    settled: dict[str, SettledForce]
+    c_python_max_difference: float | None
+    report: Path
+    timings: dict[str, float]
+
+
+def make_controller(kind: str, pipe: Pipeline, emitted: Mapping[str, Path],
+                    overrides: Mapping[str, Any]) -> Any:
+    """A controller for the simulator: the emitted Python (default), the emitted C through
+    ctypes, or the reference implementation; with the experiment's gain overrides."""
+    if kind == "reference":
+        return ReferenceController(pipe.law.with_gains(
+            pipe.law.gains.__class__.from_section(
+                pipe.arm.controller, joints=pipe.model.joint_names,
+                free_deflections=pipe.decomposition.free_deflections,
+                source=pipe.arm.source, overrides=overrides)))
+    if kind == "c":
+        ctl = CController(emitted["c"])
+    elif kind == "python":
+        ctl = load_emitted_python(emitted["python"] / f"{pipe.arm.name}_controller.py").Controller()
+    else:
+        raise ModelgenError(f"unknown controller {kind!r}; choose from {', '.join(CONTROLLERS)}")
+    set_parameters(ctl.state.params, overrides)
+    return ctl
+
+
+def check_c_against_python(emitted: Mapping[str, Path], pipe: Pipeline, *, samples: int = 200,
+                           seed: int = 1) -> float:
+    """Run the emitted C and Python steps on the same random test vector; the largest
+    difference of the commands relative to their size."""
+    rng = np.random.default_rng(seed)
+    c = make_controller("c", pipe, emitted, {})
+    py = make_controller("python", pipe, emitted, {})
+    model = pipe.model
+    nj, m = model.n_joints, model.n - model.n_joints
+    theta0 = np.asarray(pipe.decomposition.nominal, dtype=float)[:nj]
+    worst = 0.0
+    for k in range(samples):
+        theta = theta0 + rng.uniform(-0.3, 0.3, nj)
+        e = rng.uniform(-0.01, 0.01, m)
+        p_d = model.end_effector_position(np.r_[theta, e]) + rng.uniform(-0.02, 0.02, 3)
+        args = (0.01 * k, theta, e, rng.uniform(0, 20), p_d, rng.uniform(0, 20))
+        a, b = c.step(*args), py.step(*args)
+        if c.status != py.status:
+            raise ModelgenError(f"emitted C and Python disagree on the status at sample {k}: "
+                                f"{c.status} vs {py.status}")
+        worst = max(worst, float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300)))
+    return worst
+
+
+def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
+              experiments: str | Path | None = None, controller: str = "python",
+              only: tuple[str, ...] = (), progress: Callable[[str], None] = print,
+              force: bool = False) -> ReproduceResult:
+    """Run the whole pipeline and the experiments; write everything into ``out``
+    (default ``./modelgen-out/<arm name>/``)."""
+    timings: dict[str, float] = {}
+    start = time.perf_counter()
+
+    def step(label: str, t0: float) -> None:
+        timings[label] = time.perf_counter() - t0
+        progress(f"  {label:<32} {timings[label]:7.2f} s")
+
+    arm = Path(arm)
+    t0 = time.perf_counter()
+    progress(f"modelgen reproduce: {arm}")
+    pipe = build_pipeline(arm)
+    step("derive and decompose", t0)
+    progress("")
+    progress(pipe.decomposition.report())
+    progress("")
+    out = Path(out) if out is not None else Path("modelgen-out") / pipe.arm.name
+    out.mkdir(parents=True, exist_ok=True)
+
+    t0 = time.perf_counter()
+    emitted = {"c": out / "generated" / "c", "python": out / "generated" / "python"}
+    emit(pipe.law, Target.C, emitted["c"], force=force)
+    emit(pipe.law, Target.PYTHON, emitted["python"], force=force)
+    step("emit C and Python", t0)
+
+    t0 = time.perf_counter()
+    difference: float | None
+    try:
+        difference = check_c_against_python(emitted, pipe)
+        step("compile C, check against Python", t0)
+        progress(f"  emitted C vs Python on 200 inputs: max relative difference {difference:.1e}")
+    except ModelgenError as exc:
+        if controller == "c":
+            raise
+        difference = None
+        progress(f"  C not checked: {exc}")
+
+    exp_path = Path(experiments) if experiments is not None else experiments_file(arm)
+    all_experiments = load_experiments(exp_path)
+    names = only or tuple(all_experiments)
+    unknown = [n for n in names if n not in all_experiments]
+    if unknown:
+        raise ModelgenError(f"{exp_path}: no experiment named {', '.join(unknown)}; "
+                            f"known: {', '.join(all_experiments)}")
+    results: dict[str, SimulationResult] = {}
+    settled: dict[str, SettledForce] = {}
+    for name in names:
+        exp = all_experiments[name]
+        t0 = time.perf_counter()
+        progress(f"  experiment {name}: {exp.settle:g} s settling + {exp.duration:g} s ...")
+        ctl = make_controller(controller, pipe, emitted, exp.gain_overrides)
+        results[name] = run_experiment(pipe.model, ctl, exp)
+        step(f"experiment {name}", t0)
+    t0 = time.perf_counter()
+    figures, plots, csvs = write_outputs(results, out)
+    for name in results:
+        static, how = static_settled_force(pipe, all_experiments[name])
+        settled[name] = SettledForce(figures[name].settled_force, static, how)
+    step("figures of merit, plots, CSV", t0)
+
+    notes = _notes(pipe, all_experiments, names, settled, difference, controller)
+    report = write_report(out, decomposition="```\n" + pipe.decomposition.report() + "\n```",
+                          figures=figures, plots=plots, csv_files=csvs,
+                          title=f"modelgen reproduce: {pipe.arm.name}", notes=notes)
+    timings["total"] = time.perf_counter() - start
+    progress("")
+    progress(summary_table(figures, settled))
+    progress(f"wrote {report} and {len(plots)} plots, {len(csvs)} CSV files in {out} "
+             f"({timings['total']:.1f} s)")
+    return ReproduceResult(out, pipe, results, figures, settled, difference, report, timings)
+
+
+def summary_table(figures: Mapping[str, FiguresOfMerit],
+                  settled: Mapping[str, SettledForce]) -> str:
+    """One line per experiment: settled force (simulated, static), RMS of the deflections over
+    0.5-1.0 s and their 10 % decay times."""
+    names = next(iter(figures.values())).deflections if figures else ()
+    defl = [d.name for d in names]
+    head = (f"{'experiment':<14}{'f_n [N]':>9}{'static':>9}{'err':>7}  "
+            + "  ".join(f"{d + ' rms':>10}" for d in defl)
+            + "  " + "  ".join(f"{d + ' t10':>8}" for d in defl))
+    lines = [head, "-" * len(head)]
+    for name, f in figures.items():
+        s = settled[name]
+        rms = [f"{1e3 * d.rms[1]:>8.3f}mm" if len(d.rms) > 1 else f"{'-':>10}"
+               for d in f.deflections]
+        decay = [f"{'never':>8}" if math.isinf(d.decay_time) else f"{d.decay_time:>7.2f}s"
+                 for d in f.deflections]
+        lines.append(f"{name:<14}{s.simulated:>9.3f}{s.static:>9.3f}"
+                     f"{100 * s.relative_error:>6.2f}%  " + "  ".join(rms) + "  "
+                     + "  ".join(decay))
+    return "\n".join(lines)
+
+
+def _notes(pipe: Pipeline, experiments: Mapping[str, Experiment], names: tuple[str, ...],
+           settled: Mapping[str, SettledForce], difference: float | None,
+           controller: str) -> str:
+    lines = [f"Arm `{pipe.arm.source}`; constraint `phi = {pipe.constraint.expression}`; "
+             f"controller in the loop: emitted {controller}."
+             if controller != "reference" else
+             f"Arm `{pipe.arm.source}`; controller in the loop: the reference implementation.",
+             ""]
+    if difference is not None:
+        lines.append(f"Emitted C and Python agree on 200 random inputs to {difference:.1e} "
+                     "(relative).")
+        lines.append("")
+    lines.append("Settled contact force against the static equilibrium:")
+    lines.append("")
+    lines.append("| experiment | simulated [N] | static [N] | difference | static from |")
+    lines.append("|---|---|---|---|---|")
+    for name in names:
+        s = settled[name]
+        lines.append(f"| {name} | {s.simulated:.4f} | {s.static:.4f} | "
+                     f"{100 * s.relative_error:.2f} % | {s.how} |")
+    lines.append("")
+    lines.append(
+        "With a velocity servo of finite gain and no force integral (K_fi = 0) the law settles "
+        "below f_d: at rest the servo torque Lambda theta_dot_com must balance gravity and the "
+        "contact force, so a force error remains. Set `K_fi` in the arm file's controller "
+        "section to remove it.")
+    return "\n".join(lines)

@@ -1,0 +1,237 @@
+"""Modal analysis of the deflections (joints locked and with the velocity servo in the loop),
+against closed forms computed here from the arm's numbers, not from the model."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import modelgen
+from modelgen import catalogue
+from modelgen.errors import ArmError
+from modelgen.modes import (
+    Modes,
+    ModesError,
+    deflection_modes,
+    linear_stiffness,
+    modes_along,
+    servo_gains,
+)
+
+ADAM_LAMBDA = (300.0, 300.0, 75.0)  # N m s/rad, arms/adam.yaml controller.Lambda
+
+
+def derive(arm: modelgen.Arm) -> modelgen.Model:
+    return modelgen.derive(arm, use_cache=False)
+
+
+@pytest.fixture(scope="module")
+def adam() -> modelgen.Model:
+    return derive(catalogue.adam())
+
+
+@pytest.fixture(scope="module")
+def adam_nominal(adam: modelgen.Model) -> np.ndarray:
+    """ADAM at (theta1, theta2, theta4) = (0, 30, -30) deg with the static sag under gravity."""
+    theta = np.radians([0.0, 30.0, -30.0])
+    return np.concatenate([theta, modelgen.static_deflection(adam, theta)])
+
+
+# ---- closed forms ---------------------------------------------------------------------------
+
+
+def test_single_link_locked_frequency() -> None:
+    EI, le, m = 288.1, 0.359, 0.7
+    model = derive(catalogue.single_link(EI=EI, elastic_length=le, tip_mass=m))
+    modes = deflection_modes(model, np.zeros(model.n))
+    expected = math.sqrt(3.0 * EI / (m * le**3)) / (2.0 * math.pi)
+    assert expected == pytest.approx(26.0, abs=0.05)
+    assert modes.n_modes == 2  # y and z bending, same stiffness and mass
+    np.testing.assert_allclose(modes.frequencies_hz, [expected, expected], rtol=1e-12)
+    np.testing.assert_array_equal(modes.damping_ratios, [0.0, 0.0])
+    assert modes.locked and modes.servo is None
+    assert set(modes.shapes) == set(model.coordinates)
+    np.testing.assert_array_equal(modes.shapes["wrist"], [0.0, 0.0])
+
+
+def test_planar_two_link_locked_closed_form() -> None:
+    """Two tip masses on two serial cantilevers (in-plane bending, slope coupling on).
+
+    At dy = 0 the tip of link 1 moves along y1 (the link-1 frame's y axis) per unit dy1; the
+    tip slope 3 dy1 / (2 le1) turns link 2, moving its tip by L2 along y12 (the link-2 frame's
+    y axis, at angle theta2 to y1); dy2 moves the tip of link 2 along y12. Hence
+    M22 = [[m1 + m2 |y1 + c y12|^2, m2 (y1 + c y12).y12], [., m2]] with c = 3 L2 / (2 le1) and
+    y1 . y12 = cos(theta2), and K22 = diag(3 EI / le1^3, 3 EI / le2^3).
+    """
+    EI, (L1, L2), (le1, le2), (m1, m2) = 1.0e3, (0.5, 0.4), (0.4, 0.3), (1.0, 0.8)
+    model = derive(catalogue.planar_two_link(EI=EI, lengths=(L1, L2), elastic_lengths=(le1, le2),
+                                             masses=(m1, m2), drive_inertia=(0.02, 0.01)))
+    theta1, theta2 = 0.3, 0.7
+    c = 3.0 * L2 / (2.0 * le1)
+    a11 = m1 + m2 * (1.0 + 2.0 * c * math.cos(theta2) + c * c)
+    a12 = m2 * (math.cos(theta2) + c)
+    a22 = m2
+    k1, k2 = 3.0 * EI / le1**3, 3.0 * EI / le2**3
+    # det(K - w^2 M) = 0: det(M) w^4 - (k1 a22 + k2 a11) w^2 + k1 k2 = 0
+    det, b = a11 * a22 - a12 * a12, k1 * a22 + k2 * a11
+    root = math.sqrt(b * b - 4.0 * det * k1 * k2)
+    omega2 = np.array([(b - root) / (2.0 * det), (b + root) / (2.0 * det)])
+
+    modes = deflection_modes(model, [theta1, theta2, 0.0, 0.0])
+    np.testing.assert_allclose(modes.frequencies_hz, np.sqrt(omega2) / (2.0 * math.pi),
+                               rtol=1e-10)
+    # the shapes solve (K - w^2 M) phi = 0, scaled to a largest entry of 1
+    M = np.array([[a11, a12], [a12, a22]])
+    for k in range(2):
+        phi = np.array([modes.shapes["dy1"][k], modes.shapes["dy2"][k]])
+        assert np.max(np.abs(phi)) == pytest.approx(1.0)
+        residual = (np.diag([k1, k2]) - omega2[k] * M) @ phi
+        assert np.linalg.norm(residual) < 1e-8 * k2
+    assert modes.shapes["theta1"].tolist() == [0.0, 0.0]
+
+
+# ---- ADAM -------------------------------------------------------------------------------------
+
+
+def test_adam_locked(adam: modelgen.Model, adam_nominal: np.ndarray) -> None:
+    modes = deflection_modes(adam, adam_nominal)
+    assert isinstance(modes, Modes)
+    assert modes.n_modes == 4
+    f = modes.frequencies_hz
+    assert np.all(f > 0) and np.all(np.diff(f) > 0)
+    np.testing.assert_array_equal(modes.damping_ratios, np.zeros(4))
+    assert all(np.all(modes.shapes[j] == 0.0) for j in adam.joint_names)
+
+
+def test_adam_locked_closed_form(adam: modelgen.Model) -> None:
+    """ADAM's deflection block from its geometry (arms/adam.yaml), at zero deflection.
+
+    In the link-3 frame: dy3, dz3 move the elbow station (0.7 kg) along y, z. Link 5 (0.5 m,
+    after theta4 about z) ends at r = 0.5 x5 from the elbow, x5 = (cos t4, sin t4, 0),
+    y5 = (-sin t4, cos t4, 0), z5 = z. The elbow slope (3 / (2 le3) per metre of deflection)
+    turns link 5 about z for dy3 and about -y for dz3, so the hand station (0.5 kg) moves by
+    y + c z x r per dy3, z + c (-y) x r per dz3, and along y5, z5 per dy5, dz5.
+    """
+    t4 = math.radians(-30.0)
+    c = 3.0 / (2.0 * 0.359)
+    x, y, z = np.eye(3)
+    r = 0.5 * np.array([math.cos(t4), math.sin(t4), 0.0])
+    y5 = np.array([-math.sin(t4), math.cos(t4), 0.0])
+    J_elbow = np.column_stack([y, z, np.zeros(3), np.zeros(3)])
+    J_hand = np.column_stack([y + c * np.cross(z, r), z + c * np.cross(-y, r), y5, z])
+    M22 = 0.7 * J_elbow.T @ J_elbow + 0.5 * J_hand.T @ J_hand
+    k3, k5 = 3.0 * 288.1 / 0.359**3, 3.0 * 100.8 / 0.394**3
+    K22 = np.diag([k3, k3, k5, k5])
+    omega2 = np.sort(np.linalg.eigvals(np.linalg.solve(M22, K22)).real)
+    q = np.concatenate([np.radians([0.0, 30.0, -30.0]), np.zeros(4)])
+    modes = deflection_modes(adam, q)
+    np.testing.assert_allclose(modes.frequencies_hz, np.sqrt(omega2) / (2.0 * math.pi),
+                               rtol=1e-10)
+
+
+def test_adam_servo_in_loop(adam: modelgen.Model, adam_nominal: np.ndarray) -> None:
+    np.testing.assert_array_equal(servo_gains(adam), ADAM_LAMBDA)
+    modes = deflection_modes(adam, adam_nominal, servo=ADAM_LAMBDA)
+    assert not modes.locked and modes.gravity_stiffness
+    assert modes.n_modes >= 4
+    assert np.all(np.diff(modes.frequencies_hz) >= 0)
+    assert np.all((modes.damping_ratios > 0) & (modes.damping_ratios < 1))
+    # the rule: what is kept is complex, what is dropped is real (n = 7: 14 eigenvalues)
+    assert np.all(modes.eigenvalues.imag > 0)
+    assert np.all(modes.non_oscillatory.imag == 0)
+    assert 2 * modes.n_modes + len(modes.non_oscillatory) == 2 * adam.n
+    s = modes.eigenvalues
+    np.testing.assert_allclose(np.abs(s) / (2 * math.pi), modes.frequencies_hz, rtol=1e-12)
+    np.testing.assert_allclose(-s.real / np.abs(s), modes.damping_ratios, rtol=1e-12)
+    # each kept eigenpair solves the second-order problem (s^2 M + s D + K_lin) phi = 0
+    M = adam.mass_matrix(adam_nominal)
+    K = linear_stiffness(adam, adam_nominal)
+    D = np.diag([*ADAM_LAMBDA, 0.0, 0.0, 0.0, 0.0])
+    for k in range(modes.n_modes):
+        phi = np.array([modes.shapes[c][k] for c in adam.coordinates])
+        residual = (s[k] ** 2 * M + s[k] * D + K) @ phi
+        assert np.linalg.norm(residual) < 1e-8 * np.abs(s[k]) ** 2 * np.linalg.norm(M)
+    # the same gains by name, and by the arm file
+    by_name = deflection_modes(adam, adam_nominal, servo=dict(zip(adam.joint_names,
+                                                                  ADAM_LAMBDA, strict=True)))
+    np.testing.assert_allclose(by_name.frequencies_hz, modes.frequencies_hz, rtol=1e-12)
+
+
+def test_stiff_servo_tends_to_locked(adam: modelgen.Model, adam_nominal: np.ndarray) -> None:
+    locked = deflection_modes(adam, adam_nominal)
+    stiff = deflection_modes(adam, adam_nominal, servo=1e6)
+    assert stiff.n_modes == locked.n_modes == 4
+    np.testing.assert_allclose(stiff.frequencies_hz, locked.frequencies_hz, rtol=0.01)
+    assert np.all(stiff.damping_ratios < 1e-3)
+    # like with like (gravity stiffness in both): far closer
+    locked_g = deflection_modes(adam, adam_nominal, gravity_stiffness=True)
+    np.testing.assert_allclose(stiff.frequencies_hz, locked_g.frequencies_hz, rtol=1e-6)
+
+
+def test_gravity_stiffness_is_the_hessian_of_gravity(adam: modelgen.Model,
+                                                     adam_nominal: np.ndarray) -> None:
+    K_lin = linear_stiffness(adam, adam_nominal)
+    h = 1e-6
+    fd = np.empty_like(K_lin)
+    for j in range(adam.n):
+        dq = np.zeros(adam.n)
+        dq[j] = h
+        force = lambda q: adam.gravity_vector(q) + adam.elastic_force(q)  # noqa: E731
+        fd[:, j] = (force(adam_nominal + dq) - force(adam_nominal - dq)) / (2 * h)
+    np.testing.assert_allclose(K_lin, fd, atol=1e-5 * np.abs(K_lin).max())
+    np.testing.assert_array_equal(linear_stiffness(adam, adam_nominal, gravity=False),
+                                  adam.stiffness_matrix(adam_nominal))
+
+
+def test_modes_along_and_plot(adam: modelgen.Model, tmp_path) -> None:
+    theta2 = np.radians(np.linspace(10.0, 50.0, 5))
+    path = np.zeros((5, adam.n))
+    path[:, 1], path[:, 2] = theta2, -theta2
+    along = modes_along(adam, path, servo=ADAM_LAMBDA, s=np.degrees(theta2),
+                        s_label="theta2 = -theta4 [deg]")
+    assert along.locked_frequencies_hz.shape == (5, 4)
+    assert along.servo_frequencies_hz is not None and along.servo_frequencies_hz.shape[0] == 5
+    for k, q in enumerate(path):
+        np.testing.assert_allclose(along.locked_frequencies_hz[k],
+                                   deflection_modes(adam, q).frequencies_hz, rtol=1e-12)
+    png = along.plot(tmp_path / "modes.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    locked_only = modes_along(adam, path[:2])
+    assert locked_only.servo is None and locked_only.servo_frequencies_hz is None
+    locked_only.plot(tmp_path / "locked.png")
+
+
+def test_bad_input(adam: modelgen.Model, adam_nominal: np.ndarray) -> None:
+    with pytest.raises(ModesError, match="expected 3 servo gains"):
+        deflection_modes(adam, adam_nominal, servo=[1.0, 2.0])
+    with pytest.raises(ModesError, match="non-negative"):
+        deflection_modes(adam, adam_nominal, servo=[1.0, -2.0, 3.0])
+    with pytest.raises(ModesError, match="missing"):
+        deflection_modes(adam, adam_nominal, servo={"theta1": 1.0})
+    with pytest.raises(ValueError, match="expected 7 coordinates"):
+        deflection_modes(adam, np.zeros(3))
+    twist_no_inertia = derive(catalogue.single_link(twist=True))
+    with pytest.raises(ModesError, match="moves no mass"):
+        deflection_modes(twist_no_inertia, np.zeros(twist_no_inertia.n))
+    bare = derive(catalogue.planar_two_link())
+    with pytest.raises(ArmError, match="controller.Lambda"):
+        servo_gains(bare)
+
+
+def test_modes_tracked_through_a_crossing(adam: modelgen.Model) -> None:
+    """Near theta2 = -theta4 = 8 deg ADAM's two upper servo-in-loop modes cross in frequency:
+    sorted by frequency their damping ratios jump; tracked by shape they run on smoothly."""
+    theta2 = np.radians(np.linspace(4.0, 14.0, 11))
+    path = np.zeros((len(theta2), adam.n))
+    path[:, 1], path[:, 2] = theta2, -theta2
+    tracked = modes_along(adam, path, servo=ADAM_LAMBDA)
+    sorted_ = modes_along(adam, path, servo=ADAM_LAMBDA, track=False)
+    jump = lambda a: np.max(np.abs(np.diff(a, axis=0)))  # noqa: E731
+    assert jump(sorted_.servo_damping_ratios) > 0.01
+    assert jump(tracked.servo_damping_ratios) < 0.002
+    # the same modes, only the columns differ
+    np.testing.assert_allclose(np.sort(tracked.servo_frequencies_hz, axis=1),
+                               sorted_.servo_frequencies_hz, rtol=1e-12)
+    np.testing.assert_array_equal(tracked.servo_order[0], np.arange(4))

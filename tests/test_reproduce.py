@@ -1,0 +1,118 @@
+"""The paper's three claims, on the checked-in emitted controller in the loop, and the main job
+end to end."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from modelgen.experiments import load_experiments, run_experiment
+from modelgen.pipeline import build_pipeline
+from modelgen.report import figures_of_merit
+from modelgen.reproduce import (
+    load_emitted_python,
+    set_parameters,
+    static_settled_force,
+    summary_table,
+)
+
+ROOT = Path(__file__).resolve().parent.parent
+ADAM = ROOT / "arms" / "adam.yaml"
+EMITTED = ROOT / "generated" / "adam" / "python" / "adam_controller.py"
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return build_pipeline(ADAM), load_experiments(ROOT / "arms" / "adam-experiments.yaml")
+
+
+SHORT = {"windows": ((0.0, 0.5), (0.5, 1.0)), "settled_window": (1.0, 1.5)}
+
+
+def run(setup, name, merit=None, **changes):
+    pipe, experiments = setup
+    exp = dataclasses.replace(experiments[name], **changes)
+    ctl = load_emitted_python(EMITTED).Controller()
+    set_parameters(ctl.state.params, exp.gain_overrides)
+    result = run_experiment(pipe.model, ctl, exp)
+    return exp, result, figures_of_merit(result, name=name, **(merit or {}))
+
+
+@pytest.fixture(scope="module")
+def runs(setup):
+    return {"y": run(setup, "y"),
+            "z": run(setup, "z", SHORT, settle=2.0, duration=1.5),
+            "z-suppressed": run(setup, "z-suppressed", SHORT, settle=2.0, duration=1.5)}
+
+
+def test_y_constrained_deflections_settle_within_half_a_second_by_force_control(runs):
+    exp, _, fom = runs["y"]
+    assert exp.gain_overrides["K_v"] == 0.0
+    for name in ("dy3", "dy5"):
+        d = fom.deflection(name)
+        assert d.peak > 1e-5          # the force step really loads them
+        assert d.decay_time < 0.5
+
+
+def test_z_free_deflections_are_excited_and_decay_far_more_slowly(runs):
+    _, _, y = runs["y"]
+    _, _, z = runs["z"]
+    slowest_constrained_in_y = max(y.deflection(n).decay_time for n in ("dy3", "dy5"))
+    for name in ("dz3", "dz5"):
+        d = z.deflection(name)
+        assert d.peak > 5e-4          # > 0.5 mm
+        assert d.decay_time > 2.5 * slowest_constrained_in_y
+
+
+def test_z_suppressed_cuts_free_vibration_rms_to_a_third(runs):
+    _, _, z = runs["z"]
+    _, _, zs = runs["z-suppressed"]
+    window = z.windows.index((0.5, 1.0))
+    for name in ("dz3", "dz5"):
+        assert zs.deflection(name).rms[window] <= z.deflection(name).rms[window] / 3
+
+
+def test_settled_force_matches_the_static_equilibrium(setup, runs):
+    pipe, experiments = setup
+    _, result, fom = runs["y"]
+    static, how = static_settled_force(pipe, experiments["y"])
+    assert "static equilibrium" in how
+    assert fom.settled_force == pytest.approx(static, rel=0.02)
+    assert 0.5 < fom.settled_force < 10.0  # below f_d: the finite servo gain needs an error
+    text = summary_table({"y": fom}, {"y": type("S", (), {"simulated": fom.settled_force,
+                                                          "static": static,
+                                                          "relative_error": 0.0})()})
+    assert text.splitlines()[2].startswith("y")
+
+
+def test_force_integral_removes_the_force_error(setup):
+    _, result, fom = run(setup, "y", duration=3.0,
+                         gains=(("K_v", 0.0), ("K_fi", 2.0)))
+    assert fom.settled_force == pytest.approx(10.0, rel=0.02)
+
+
+def test_modelgen_reproduce_writes_the_paper_outputs(tmp_path):
+    out = tmp_path / "out"
+    result = subprocess.run([sys.executable, "-m", "modelgen.cli", "reproduce", "--out",
+                             str(out)], capture_output=True, text=True, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    for name in ("report.md", "y.png", "z.png", "z-suppressed.png", "z-vs-z-suppressed.png",
+                 "generated/c/adam_controller.c", "generated/python/adam_controller.py"):
+        assert (out / name).is_file(), name
+    for name in ("y", "z", "z-suppressed"):
+        with (out / f"{name}.csv").open() as fh:
+            rows = list(csv.reader(fh))
+        assert rows[0][:9] == ["t", "f_n", "x", "y", "z", "dy3", "dz3", "dy5", "dz5"]
+        assert rows[0][9:] == ["theta1", "theta2", "theta4", "theta1_com", "theta2_com",
+                               "theta4_com"]
+        t = np.array([float(r[0]) for r in rows[1:]])
+        assert t[0] == 0.0 and t[-1] == pytest.approx(3.0)
+    report = (out / "report.md").read_text()
+    assert "theta1, dz3, dz5" in report and "static equilibrium" in report
+    assert "emitted C vs Python" in result.stdout and "experiment z-suppressed" in result.stdout

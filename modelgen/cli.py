@@ -107,6 +107,57 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _posture(text: str, joints: tuple[str, ...]) -> dict[str, float]:
+    """``theta1=0,theta2=30`` [deg] -> {name: rad}."""
+    import math
+
+    out: dict[str, float] = {}
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        name, sep, value = item.partition("=")
+        if not sep or name.strip() not in joints:
+            raise ModelgenError(f"--posture: expected NAME=DEGREES with NAME one of "
+                                f"{', '.join(joints)}, got {item!r}")
+        try:
+            out[name.strip()] = math.radians(float(value))
+        except ValueError:
+            raise ModelgenError(f"--posture: {value!r} is not a number (degrees)") from None
+    return out
+
+
+def cmd_modes(args: argparse.Namespace) -> int:
+    from .constraint import static_deflection
+    from .modes import deflection_modes, modes_along, servo_gains
+    from .pipeline import build_pipeline
+
+    pipe = build_pipeline(args.arm)
+    model = pipe.model
+    nj = model.n_joints
+    theta = np.array(pipe.decomposition.nominal, dtype=float)[:nj]
+    if args.posture:
+        given = _posture(args.posture, model.joint_names)
+        theta = np.array([given.get(n, t) for n, t in zip(model.joint_names, theta,
+                                                           strict=True)])
+    q = np.concatenate([theta, static_deflection(model, theta)])
+    servo = servo_gains(model)
+    angles = ", ".join(f"{n} {np.degrees(v):.2f}" for n, v in zip(model.joint_names, q[:nj],
+                                                                  strict=True))
+    print(f"posture ({angles} deg), deflections static under gravity")
+    print(deflection_modes(model, q).table())
+    print()
+    print(deflection_modes(model, q, servo=servo).table())
+    if args.plot:
+        along = modes_along(model, pipe.decomposition.path_q, servo=servo,
+                            s=pipe.decomposition.path_s, s_label=pipe.decomposition.path_label)
+        print(f"wrote {along.plot(args.plot)}")
+    return 0
+
+
+def cmd_import_urdf(args: argparse.Namespace) -> int:
+    from .urdf import cmd_import_urdf as run
+
+    return run(args.urdf, args.flex, args.output, args.force)
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
@@ -175,6 +226,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", choices=controllers, default="python")
     p.add_argument("--force", action="store_true")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("modes", help="deflection-mode frequencies, joints locked and with the "
+                                     "servo in the loop")
+    p.add_argument("arm", help="arm description (YAML)")
+    p.add_argument("--posture", metavar="NAME=DEG,...",
+                   help="joint angles [deg] (default: the task's nominal posture on the "
+                        "constraint)")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="frequencies along a path on the constraint")
+    p.set_defaults(func=cmd_modes)
+
+    p = sub.add_parser("import-urdf", help="turn a URDF serial chain into an arm description")
+    p.add_argument("urdf", help="the robot's URDF file")
+    p.add_argument("--flex", required=True, metavar="FLEX.yaml",
+                   help="which links are elastic, with EI, GJ and elastic lengths")
+    p.add_argument("-o", "--output", required=True, metavar="ARM.yaml", help="file to write")
+    p.add_argument("--force", action="store_true", help="overwrite an existing file")
+    p.set_defaults(func=cmd_import_urdf)
     return parser
 
 

@@ -51,6 +51,7 @@ MODELS = {
     "chain3": lambda: catalogue.flexible_chain(3),
     "twisty": twisty_arm,
     "planar2": catalogue.planar_two_link,
+    "planar2_file": lambda: modelgen.load_arm(catalogue.ARMS_DIR / "planar2.yaml"),
 }
 
 
@@ -259,7 +260,7 @@ def test_slope_coupling_turns_the_distal_frame():
 # ---- energy ---------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name, duration", [("adam", 2.0), ("twisty", 0.5)])
+@pytest.mark.parametrize("name, duration", [("adam", 2.0), ("planar2_file", 2.0), ("twisty", 0.5)])
 def test_unforced_motion_conserves_energy(name, duration):
     """Relative energy drift below 1e-6 with an explicit 8th-order integrator (the twist
     arm, whose fast tumbling needs many small steps, over a shorter time to keep the suite

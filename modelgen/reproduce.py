@@ -25,8 +25,8 @@ from .emit.cbinding import CController
 from .errors import ModelgenError
 from .experiments import Experiment, initial_state, load_experiments, run_experiment
 from .pipeline import Pipeline, build_pipeline
-from .report import FiguresOfMerit, write_outputs, write_report
-from .simulate import DriveKind, SimulationResult, static_equilibrium
+from .report import FiguresOfMerit, figures_of_merit, write_outputs, write_report
+from .simulate import DEFAULT_ATOL, DEFAULT_RTOL, DriveKind, SimulationResult, static_equilibrium
 
 log = logging.getLogger(__name__)
 
@@ -119,6 +119,29 @@ def _gains(pipe: Pipeline, experiment: Experiment) -> Any:
                              overrides=experiment.gain_overrides).gains
 
 
+#: Below these a figure of merit is compared absolutely: deflections [m], forces [N], times [s].
+_FLOORS = {"rms": 1e-7, "peak": 1e-7, "f_n": 1e-3, "t10": 1e-2, "settled": 1e-7}
+
+
+def merit_change(base: FiguresOfMerit, other: FiguresOfMerit) -> tuple[float, str]:
+    """The largest relative change between two sets of figures of merit, and its name.
+
+    A value is compared relative to its size, or to a floor (:data:`_FLOORS`) where it is
+    smaller; deflections that the run does not excite (peak below the figures' floor) are
+    left out, their decay time being undefined."""
+    a, b = base.as_dict(), other.as_dict()
+    quiet = {d.name for d in base.deflections if d.peak < base.floor}
+    worst, where = 0.0, ""
+    for key, value in a.items():
+        if key.split("_")[0] in quiet or not math.isfinite(value):
+            continue
+        floor = next((f for k, f in _FLOORS.items() if k in key), 1e-7)
+        change = abs(b[key] - value) / max(abs(value), floor)
+        if change > worst:
+            worst, where = change, key
+    return worst, where
+
+
 @dataclass(frozen=True)
 class ReproduceResult:
     """What :func:`reproduce` produced."""
@@ -128,6 +151,7 @@ class ReproduceResult:
     results: dict[str, SimulationResult]
     figures: dict[str, FiguresOfMerit]
     settled: dict[str, SettledForce]
+    convergence: dict[str, tuple[float, str]]
     c_python_max_difference: float | None
     report: Path
     timings: dict[str, float]
@@ -242,7 +266,20 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
         settled[name] = SettledForce(figures[name].settled_force, static, how)
     step("figures of merit, plots, CSV", t0)
 
-    notes = _notes(pipe, all_experiments, names, settled, difference, controller)
+    t0 = time.perf_counter()
+    convergence: dict[str, tuple[float, str]] = {}
+    for name in names:
+        exp = all_experiments[name]
+        ctl = make_controller(controller, pipe, emitted, exp.gain_overrides)
+        finer = run_experiment(pipe.model, ctl, exp, rtol=DEFAULT_RTOL / 2,
+                               atol=DEFAULT_ATOL / 2)
+        convergence[name] = merit_change(figures[name], figures_of_merit(finer, name=name))
+    step("convergence (tolerances halved)", t0)
+    worst = max(convergence.items(), key=lambda kv: kv[1][0])
+    progress(f"  halving the integrator tolerances changes every figure of merit by at most "
+             f"{100 * worst[1][0]:.2g} % ({worst[0]}: {worst[1][1]})")
+
+    notes = _notes(pipe, all_experiments, names, settled, difference, controller, convergence)
     report = write_report(out, decomposition="```\n" + pipe.decomposition.report() + "\n```",
                           figures=figures, plots=plots, csv_files=csvs,
                           title=f"modelgen reproduce: {pipe.arm.name}", notes=notes)
@@ -251,7 +288,8 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
     progress(summary_table(figures, settled))
     progress(f"wrote {report} and {len(plots)} plots, {len(csvs)} CSV files in {out} "
              f"({timings['total']:.1f} s)")
-    return ReproduceResult(out, pipe, results, figures, settled, difference, report, timings)
+    return ReproduceResult(out, pipe, results, figures, settled, convergence, difference, report,
+                           timings)
 
 
 def summary_table(figures: Mapping[str, FiguresOfMerit],
@@ -278,7 +316,7 @@ def summary_table(figures: Mapping[str, FiguresOfMerit],
 
 def _notes(pipe: Pipeline, experiments: Mapping[str, Experiment], names: tuple[str, ...],
            settled: Mapping[str, SettledForce], difference: float | None,
-           controller: str) -> str:
+           controller: str, convergence: Mapping[str, tuple[float, str]]) -> str:
     lines = [f"Arm `{pipe.arm.source}`; constraint `phi = {pipe.constraint.expression}`; "
              f"controller in the loop: emitted {controller}."
              if controller != "reference" else
@@ -296,6 +334,12 @@ def _notes(pipe: Pipeline, experiments: Mapping[str, Experiment], names: tuple[s
         s = settled[name]
         lines.append(f"| {name} | {s.simulated:.4f} | {s.static:.4f} | "
                      f"{100 * s.relative_error:.2f} % | {s.how} |")
+    lines.append("")
+    lines.append("Integration (CVODES, relative tolerance "
+                 f"{DEFAULT_RTOL:g}, absolute {DEFAULT_ATOL:g}): halving both tolerances "
+                 "changes the figures of merit by at most "
+                 + ", ".join(f"{100 * c:.2g} % ({n}, {k})" for n, (c, k) in convergence.items())
+                 + ".")
     lines.append("")
     lines.append(
         "With a velocity servo of finite gain and no force integral (K_fi = 0) the law settles "

@@ -7,11 +7,9 @@ class ModelgenError(Exception):
     """Base class of every error modelgen raises for bad input."""
 
 
-class ArmError(ModelgenError):
-    """An arm description is invalid.
-
-    The message names the file, the field path (e.g. ``chain[3].EI``) and the problem.
-    """
+class FieldError(ModelgenError):
+    """A problem with one field of a file the user wrote: the message is
+    ``<file>: <field path>: <problem>`` (either part left out when unknown)."""
 
     def __init__(self, problem: str, *, source: str | None = None, field: str | None = None):
         self.source = source
@@ -19,22 +17,22 @@ class ArmError(ModelgenError):
         self.problem = problem
         where = ": ".join(part for part in (source, field) if part)
         super().__init__(f"{where}: {problem}" if where else problem)
+
+
+class ArmError(FieldError):
+    """An arm description is invalid.
+
+    The message names the file, the field path (e.g. ``chain[3].EI``) and the problem.
+    """
 
 
 class ConstraintError(ModelgenError):
     """A constraint expression or a decomposition request is invalid."""
 
 
-class ExperimentError(ModelgenError):
+class ExperimentError(FieldError):
     """An experiment description is invalid.
 
     The message names the file, the field path (e.g. ``experiments.y.wall.stiffness``) and the
     problem.
     """
-
-    def __init__(self, problem: str, *, source: str | None = None, field: str | None = None):
-        self.source = source
-        self.field = field
-        self.problem = problem
-        where = ": ".join(part for part in (source, field) if part)
-        super().__init__(f"{where}: {problem}" if where else problem)

@@ -72,7 +72,7 @@ import numpy as np
 import yaml
 
 from .arm import C_KEYWORDS, PYTHON_SOFT_KEYWORDS, RESERVED_NAMES, arm_from_dict
-from .errors import ArmError, ModelgenError
+from .errors import ArmError, FieldError
 
 log = logging.getLogger(__name__)
 
@@ -90,19 +90,12 @@ _REJECTED = ("prismatic", "floating", "planar")
 _IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 
 
-class UrdfError(ModelgenError):
+class UrdfError(FieldError):
     """A URDF or flex file cannot be imported.
 
     The message names the file, the field or element (e.g. ``elastic_links.forearm.EI``,
     ``joint 'slider'``) and the problem.
     """
-
-    def __init__(self, problem: str, *, source: str | None = None, field: str | None = None):
-        self.source = source
-        self.field = field
-        self.problem = problem
-        where = ": ".join(part for part in (source, field) if part)
-        super().__init__(f"{where}: {problem}" if where else problem)
 
 
 # ---- small helpers ------------------------------------------------------------------------------

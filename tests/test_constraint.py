@@ -25,13 +25,6 @@ WALL = "y - 0.375"
 NOMINAL = np.radians([0.0, 30.0, -30.0])
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _cache_dir(tmp_path_factory: pytest.TempPathFactory):
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("MODELGEN_CACHE_DIR", str(tmp_path_factory.mktemp("modelgen-cache")))
-        yield
-
-
 @pytest.fixture(scope="module")
 def adam() -> modelgen.Model:
     return modelgen.derive(catalogue.adam())

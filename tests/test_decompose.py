@@ -18,13 +18,6 @@ FREE = ("theta1", "dz3", "dz5")
 CONSTRAINED = ("theta2", "theta4", "dy3", "dy5")
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _cache_dir(tmp_path_factory: pytest.TempPathFactory):
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("MODELGEN_CACHE_DIR", str(tmp_path_factory.mktemp("modelgen-cache")))
-        yield
-
-
 @pytest.fixture(scope="module")
 def adam() -> modelgen.Model:
     return modelgen.derive(catalogue.adam())

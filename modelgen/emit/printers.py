@@ -16,18 +16,24 @@ def _float_literal(value: float) -> str:
     return text if any(c in text for c in ".eEn") else text + ".0"
 
 
-class CPrinter(C99CodePrinter):
-    """C99 with storage names, exact double literals and multiplications for small powers."""
+class _StoragePrinter:
+    """Symbols print as their storage (``storage[symbol]``, else their name); floats exactly."""
 
-    def __init__(self, storage: Mapping[sp.Symbol, str]):
-        super().__init__()
-        self.storage = dict(storage)
+    storage: dict[sp.Symbol, str]
 
     def _print_Symbol(self, expr: sp.Symbol) -> str:
         return self.storage.get(expr, expr.name)
 
     def _print_Float(self, expr: sp.Float) -> str:
         return _float_literal(float(expr))
+
+
+class CPrinter(_StoragePrinter, C99CodePrinter):
+    """C99 with storage names, exact double literals and multiplications for small powers."""
+
+    def __init__(self, storage: Mapping[sp.Symbol, str]):
+        super().__init__()
+        self.storage = dict(storage)
 
     def _print_Infinity(self, expr: sp.Expr) -> str:
         return "HUGE_VAL"
@@ -53,18 +59,12 @@ class CPrinter(C99CodePrinter):
         return text
 
 
-class PythonPrinter(PythonCodePrinter):
+class PythonPrinter(_StoragePrinter, PythonCodePrinter):
     """Python for a module that imports NumPy only (``from numpy import sin, cos, ...``)."""
 
     def __init__(self, storage: Mapping[sp.Symbol, str]):
         super().__init__({"fully_qualified_modules": False, "standard": "python3"})
         self.storage = dict(storage)
-
-    def _print_Symbol(self, expr: sp.Symbol) -> str:
-        return self.storage.get(expr, expr.name)
-
-    def _print_Float(self, expr: sp.Float) -> str:
-        return _float_literal(float(expr))
 
     def _print_Infinity(self, expr: sp.Expr) -> str:
         return "inf"

@@ -19,7 +19,10 @@ the ratio to the emitted C controller step. Measured:
   ``volatile`` sink; ``clock_gettime(CLOCK_MONOTONIC)`` around the loop; a loop with the same
   input changes and sink but no call is reported as the loop overhead (not subtracted). The
   step runs with the gains of experiment ``z-suppressed`` (K_v = 32), so the vibration part is
-  live, at the nominal posture with small deflections, f_n = 5 N, f_d = 10 N.
+  live, at the nominal posture with small deflections, f_n = 5 N, f_d = 10 N. Two more C rows
+  show where the step's time goes: its libm calls alone, the sine and cosine of its 7 angles
+  (one ``sincos`` call each) and its 20 ``fmin``/``fmax``, which gcc leaves as library calls
+  at -O2 (their NaN and signed-zero rules differ from the minsd/maxsd instructions).
 * Python, ``time.perf_counter_ns`` around a loop calibrated to about ``--target`` seconds per
   repeat, cycling over 64 precomputed slightly different inputs: the CasADi Functions of M(q)
   and of the forward kinematics p(q) (``model.functions[...](q)``, returning a DM); SymPy
@@ -130,6 +133,7 @@ def _c_array(values: Sequence[float]) -> str:
 
 DRIVER = r"""
 #define _POSIX_C_SOURCE 199309L
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -191,6 +195,38 @@ static double time_overhead(long n)
         in.p_d[2] = PD0[2] + d;
         in.f_n = F_N0 + d;
         sink += in.theta[0] + in.e[3] + in.f_n;
+    }
+    return (now_ns() - t0) / (double)n;
+}
+
+/* the libm calls of the step alone, on independent arguments: sin and cos of its 7 angles
+ * (gcc merges each pair into one sincos call) ... */
+static double time_trig(long n)
+{
+    long i;
+    int k;
+    double t0 = now_ns();
+    for (i = 0; i < n; ++i) {
+        const double d = DELTA * (double)(i & 1023);
+        double s = 0.0;
+        for (k = 0; k < 3; ++k) s += sin(THETA0[k] + d) + cos(THETA0[k] + d);
+        for (k = 0; k < 4; ++k) s += sin(4.0 * E0[k] + 0.04 * d) + cos(4.0 * E0[k] + 0.04 * d);
+        sink += s;
+    }
+    return (now_ns() - t0) / (double)n;
+}
+
+/* ... and its 20 fmin/fmax, which -O2 leaves as calls (NaN and signed-zero semantics) */
+static double time_minmax(long n)
+{
+    long i;
+    int k;
+    double t0 = now_ns();
+    for (i = 0; i < n; ++i) {
+        const double d = DELTA * (double)(i & 1023);
+        double s = 0.0;
+        for (k = 0; k < 10; ++k) s += fmin(F_D0 + k * d, 12.0) + fmax(F_N0 - k * d, -12.0);
+        sink += s;
     }
     return (now_ns() - t0) / (double)n;
 }
@@ -267,7 +303,8 @@ static casadi_work casadi_setup(void)
     cw.res = malloc(sizeof(*cw.res) * (size_t)(sz_res > 0 ? sz_res : 1));
     cw.iw = malloc(sizeof(*cw.iw) * (size_t)(sz_iw > 0 ? sz_iw : 1));
     cw.w = malloc(sizeof(*cw.w) * (size_t)(sz_w > 0 ? sz_w : 1));
-    cw.nnz = sp[2 + sp[1]];
+    /* compressed column storage; colind[0] == 1 is CasADi's mark of a dense matrix */
+    cw.nnz = sp[2] == 1 ? sp[0] * sp[1] : sp[2 + sp[1]];
     return cw;
 }
 
@@ -316,9 +353,15 @@ static void check(void)
     cw.res[0] = nz;
     mass_matrix(cw.arg, cw.res, cw.iw, cw.w, 0);
     memset(dense, 0, sizeof(dense));
-    for (c = 0; c < sp[1]; ++c)  /* column-compressed: colind at sp + 2, rows after it */
-        for (k = (int)sp[2 + c]; k < (int)sp[3 + c]; ++k)
-            dense[sp[3 + sp[1] + k] * 7 + c] = nz[k];
+    if (sp[2] == 1) {  /* dense, column-major */
+        for (c = 0; c < 7; ++c)
+            for (k = 0; k < 7; ++k)
+                dense[k * 7 + c] = nz[c * 7 + k];
+    } else {  /* column-compressed: colind at sp + 2, row indices after it */
+        for (c = 0; c < sp[1]; ++c)
+            for (k = (int)sp[2 + c]; k < (int)sp[3 + c]; ++k)
+                dense[sp[3 + sp[1] + k] * 7 + c] = nz[k];
+    }
     printf("check_casadi_M");
     for (k = 0; k < 49; ++k) printf(" %.17g", dense[k]);
     printf("\n");
@@ -340,6 +383,8 @@ int main(int argc, char **argv)
     for (r = 0; r < repeat; ++r) {
         printf("overhead %.4f\n", time_overhead(n));
         printf("c_step %.4f\n", time_step(n));
+        printf("trig %.4f\n", time_trig(n));
+        printf("minmax %.4f\n", time_minmax(n));
         printf("c_mass_matrix %.4f\n", time_mass_matrix(n));
         printf("casadi_c_mass_matrix %.4f\n", time_casadi(n));
     }
@@ -596,7 +641,7 @@ def run_pinocchio(args: argparse.Namespace, spec: dict[str, Any], work: Path
     seconds = time.perf_counter() - start
     try:
         return (_pinocchio_subprocess(str(python), spec, work),
-                f"a throwaway venv (`pip install pin`, {seconds:.0f} s)")
+                f"a throwaway venv, `pip install pin` took {seconds:.0f} s")
     except (RuntimeError, OSError) as exc:
         return None, f"pinocchio: installed but failed to run ({exc})"
 
@@ -683,6 +728,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     from modelgen.pipeline import build_pipeline
     from modelgen.reproduce import make_controller
 
+    extra = {}
+    if hasattr(os, "getloadavg"):  # other work on the machine shows up in the spread
+        extra["load average at start (1, 5, 15 min)"] = ", ".join(
+            f"{x:.2f}" for x in os.getloadavg())
     pipe = build_pipeline(ARM_FILE)
     model = pipe.model
     point = operating_point(pipe)
@@ -707,7 +756,6 @@ def main(argv: Sequence[str] | None = None) -> int:
                         repeat=args.repeat, target=args.target)
             pin_result, pin_note = run_pinocchio(args, spec, work)
 
-    extra = {}
     if pin_result is not None:
         extra["pinocchio"] = f"{pin_result['version']} (run in {pin_note})"
     print("## Emitted ADAM controller: ns per call\n")
@@ -722,6 +770,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             c_times["c_mass_matrix"]),
         Row("CasADi codegen M(q) (`CodeGenerator`, -O2)", "C loop",
             c_times["casadi_c_mass_matrix"]),
+        Row("the step's 7 sin+cos alone (libm `sincos`)", "C loop", c_times["trig"]),
+        Row("the step's 20 fmin/fmax alone (libm calls at -O2)", "C loop", c_times["minmax"]),
         Row("C loop overhead (input changes + sink, no call)", "C loop", c_times["overhead"]),
         Row("CasADi Function M(q) `functions['mass_matrix'](q)`", "Python",
             py_times["casadi_mass_matrix"]),

@@ -121,7 +121,9 @@ def _random_inputs(model, rng, k):
                           rng.normal(0, 1e-3)])
     else:  # elbow stretched: j_theta ~ singular
         theta = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3), rng.normal(0, 1e-2)])
-    e = rng.uniform(-0.01, 0.01, 4)
+    # deflections of up to 1 cm, and every fifth input up to 5 cm, so that the emitted C's
+    # small-angle sin/cos (|slope| < 0.1 rad) and its library branch are both exercised
+    e = rng.uniform(-0.05, 0.05, 4) if k % 5 == 0 else rng.uniform(-0.01, 0.01, 4)
     p_d = model.end_effector_position(np.r_[theta, e]) + rng.uniform(-0.05, 0.05, 3)
     return theta, e, rng.uniform(0, 20), p_d, rng.uniform(5, 15)
 

@@ -51,6 +51,29 @@ class CPrinter(_StoragePrinter, C99CodePrinter):
             return "(1.0/(" + "*".join([b] * -int(exp)) + "))"
         return super()._print_Pow(expr)
 
+    # sin and cos go through the source's small-angle helpers (deflection slopes are small
+    # angles, where a short polynomial is exact to double precision and 2-3x cheaper).
+    def _print_sin(self, expr: sp.Expr) -> str:
+        return f"mg_sin({self._print(expr.args[0])})"
+
+    def _print_cos(self, expr: sp.Expr) -> str:
+        return f"mg_cos({self._print(expr.args[0])})"
+
+    # The step checks its inputs are finite, so min/max need no NaN rules: comparisons
+    # compile inline, where fmin/fmax stay library calls at -O2.
+    def _print_Max(self, expr: sp.Max) -> str:
+        return self._minmax(expr.args, ">")
+
+    def _print_Min(self, expr: sp.Min) -> str:
+        return self._minmax(expr.args, "<")
+
+    def _minmax(self, args: tuple[sp.Expr, ...], op: str) -> str:
+        text = self._print(args[0])
+        for arg in args[1:]:
+            other = self._print(arg)
+            text = f"(({text}) {op} ({other}) ? ({text}) : ({other}))"
+        return text
+
     def _print_Piecewise(self, expr: sp.Piecewise) -> str:
         *pairs, (last, _) = expr.args
         text = self._print(last)

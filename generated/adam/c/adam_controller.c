@@ -3,6 +3,28 @@
 
 #include "adam_controller.h"
 
+/* sin and cos: below 0.1 rad (deflection slopes) a Taylor polynomial, exact to double
+ * precision there (relative error < 3e-16); elsewhere the C library. */
+static inline double mg_sin(double x)
+{
+    if (fabs(x) < 0.1) {
+        const double x2 = x * x;
+        return x * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0
+            + x2 * (1.0 / 362880.0 + x2 * (-1.0 / 39916800.0))))));
+    }
+    return sin(x);
+}
+
+static inline double mg_cos(double x)
+{
+    if (fabs(x) < 0.1) {
+        const double x2 = x * x;
+        return 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0
+            + x2 * (-1.0 / 3628800.0 + x2 * (1.0 / 479001600.0))))));
+    }
+    return cos(x);
+}
+
 void adam_controller_init(adam_controller_state *state)
 {
     state->params.period = 0.01;
@@ -60,10 +82,10 @@ int adam_controller_step(adam_controller_state *state,
         goto not_finite;
     }
     {
-        const double w0 = cos(inputs->theta[0]);
-        const double w1 = sin(inputs->theta[0]);
-        const double w2 = cos(inputs->theta[1]);
-        const double w3 = sin(inputs->theta[1]);
+        const double w0 = mg_cos(inputs->theta[0]);
+        const double w1 = mg_sin(inputs->theta[0]);
+        const double w2 = mg_cos(inputs->theta[1]);
+        const double w3 = mg_sin(inputs->theta[1]);
         const double w4 = -w0*w2;
         const double w5 = w0*w3;
         const double w6 = w1*w2;
@@ -74,24 +96,24 @@ int adam_controller_step(adam_controller_state *state,
         const double w11 = w0*w9;
         const double w12 = -w0*w8 + w1*w10;
         const double w13 = -w1*w9;
-        const double w14 = cos(4.178272980501393*inputs->e[1]);
-        const double w15 = sin(4.178272980501393*inputs->e[1]);
+        const double w14 = mg_cos(4.178272980501393*inputs->e[1]);
+        const double w15 = mg_sin(4.178272980501393*inputs->e[1]);
         const double w16 = -w1*w15 + w14*w4;
         const double w17 = -w1*w14 - w15*w4;
         const double w18 = w14*w3;
         const double w19 = -w15*w3;
         const double w20 = -w0*w15 + w14*w6;
         const double w21 = -w0*w14 - w15*w6;
-        const double w22 = cos(4.178272980501393*inputs->e[0]);
-        const double w23 = sin(4.178272980501393*inputs->e[0]);
+        const double w22 = mg_cos(4.178272980501393*inputs->e[0]);
+        const double w23 = mg_sin(4.178272980501393*inputs->e[0]);
         const double w24 = w16*w22 + w23*w5;
         const double w25 = -w16*w23 + w22*w5;
         const double w26 = w18*w22 + w2*w23;
         const double w27 = -w18*w23 + w2*w22;
         const double w28 = w20*w22 + w23*w7;
         const double w29 = -w20*w23 + w22*w7;
-        const double w30 = cos(inputs->theta[2]);
-        const double w31 = sin(inputs->theta[2]);
+        const double w30 = mg_cos(inputs->theta[2]);
+        const double w31 = mg_sin(inputs->theta[2]);
         const double w32 = w24*w30 + w25*w31;
         const double w33 = -w24*w31 + w25*w30;
         const double w34 = w26*w30 + w27*w31;
@@ -111,13 +133,13 @@ int adam_controller_step(adam_controller_state *state,
         const double w54 = w19*w40 - w21*w39;
         const double w55 = -w17*w40 + w21*w38;
         const double w56 = w17*w39 - w19*w38;
-        const double w57 = cos(3.807106598984771*inputs->e[3]);
-        const double w58 = sin(3.807106598984771*inputs->e[3]);
+        const double w57 = mg_cos(3.807106598984771*inputs->e[3]);
+        const double w58 = mg_sin(3.807106598984771*inputs->e[3]);
         const double w59 = w17*w58 + w32*w57;
         const double w61 = w19*w58 + w34*w57;
         const double w63 = w21*w58 + w36*w57;
-        const double w65 = cos(3.807106598984771*inputs->e[2]);
-        const double w66 = sin(3.807106598984771*inputs->e[2]);
+        const double w65 = mg_cos(3.807106598984771*inputs->e[2]);
+        const double w66 = mg_sin(3.807106598984771*inputs->e[2]);
         const double w67 = w33*w65 - w59*w66;
         const double w68 = w35*w65 - w61*w66;
         const double w69 = w37*w65 - w63*w66;
@@ -140,10 +162,10 @@ int adam_controller_step(adam_controller_state *state,
         const double w98 = state->I_p[1] + state->params.period*w92*w94;
         const double w99 = state->I_p[2] + state->params.period*w92*w95;
         const double w100 = state->I_f + state->params.period*w92*w96;
-        const double w101 = fmin(state->params.integrator_limit[0], fmax(w97, -state->params.integrator_limit[0]));
-        const double w102 = fmin(state->params.integrator_limit[0], fmax(w98, -state->params.integrator_limit[0]));
-        const double w103 = fmin(state->params.integrator_limit[0], fmax(w99, -state->params.integrator_limit[0]));
-        const double w104 = fmin(state->params.integrator_limit[1], fmax(w100, -state->params.integrator_limit[1]));
+        const double w101 = ((state->params.integrator_limit[0]) < (((w97) > (-state->params.integrator_limit[0]) ? (w97) : (-state->params.integrator_limit[0]))) ? (state->params.integrator_limit[0]) : (((w97) > (-state->params.integrator_limit[0]) ? (w97) : (-state->params.integrator_limit[0]))));
+        const double w102 = ((state->params.integrator_limit[0]) < (((w98) > (-state->params.integrator_limit[0]) ? (w98) : (-state->params.integrator_limit[0]))) ? (state->params.integrator_limit[0]) : (((w98) > (-state->params.integrator_limit[0]) ? (w98) : (-state->params.integrator_limit[0]))));
+        const double w103 = ((state->params.integrator_limit[0]) < (((w99) > (-state->params.integrator_limit[0]) ? (w99) : (-state->params.integrator_limit[0]))) ? (state->params.integrator_limit[0]) : (((w99) > (-state->params.integrator_limit[0]) ? (w99) : (-state->params.integrator_limit[0]))));
+        const double w104 = ((state->params.integrator_limit[1]) < (((w100) > (-state->params.integrator_limit[1]) ? (w100) : (-state->params.integrator_limit[1]))) ? (state->params.integrator_limit[1]) : (((w100) > (-state->params.integrator_limit[1]) ? (w100) : (-state->params.integrator_limit[1]))));
         const double w105 = state->params.K_ti[0]*w101 + state->params.K_tp[0]*w93;
         const double w107 = state->params.K_ti[2]*w103 + state->params.K_tp[2]*w95;
         const double w108 = (w72*w72) + (w74*w74) + (w83*w83);
@@ -155,7 +177,7 @@ int adam_controller_step(adam_controller_state *state,
         const double w114 = w108*(w111*w113 - (w112*w112)) + w109*(-w109*w111 + w110*w112) - w110*(-w109*w112 + w110*w113);
         const double w115 = (state->params.singular_jacobian*state->params.singular_jacobian)*(((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113)*((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113));
         const double w116 = ((w115 > 0) ? (w114/w115) : (0));
-        const double w117 = (state->params.singular_jacobian*state->params.singular_jacobian)*fmax(0, 1 - w116);
+        const double w117 = (state->params.singular_jacobian*state->params.singular_jacobian)*((0) > (1 - w116) ? (0) : (1 - w116));
         const double w118 = w108 + w117;
         const double w119 = w111 + w117;
         const double w120 = w113 + w117;
@@ -208,12 +230,12 @@ int adam_controller_step(adam_controller_state *state,
         const double w188 = inputs->e[3] - w186;
         const double w189 = state->I_e[0] + state->params.period*w187*w92;
         const double w190 = state->I_e[1] + state->params.period*w188*w92;
-        const double w191 = fmin(state->params.integrator_limit[2], fmax(w189, -state->params.integrator_limit[2]));
-        const double w192 = fmin(state->params.integrator_limit[2], fmax(w190, -state->params.integrator_limit[2]));
+        const double w191 = ((state->params.integrator_limit[2]) < (((w189) > (-state->params.integrator_limit[2]) ? (w189) : (-state->params.integrator_limit[2]))) ? (state->params.integrator_limit[2]) : (((w189) > (-state->params.integrator_limit[2]) ? (w189) : (-state->params.integrator_limit[2]))));
+        const double w192 = ((state->params.integrator_limit[2]) < (((w190) > (-state->params.integrator_limit[2]) ? (w190) : (-state->params.integrator_limit[2]))) ? (state->params.integrator_limit[2]) : (((w190) > (-state->params.integrator_limit[2]) ? (w190) : (-state->params.integrator_limit[2]))));
         const double w193 = (w180*w180) + (w181*w181);
         const double w194 = (state->params.singular_coupling*state->params.singular_coupling);
         const double w195 = ((w194 > 0) ? (w193/w194) : (0));
-        const double w196 = (state->params.singular_coupling*state->params.singular_coupling)*fmax(0, 1 - w195);
+        const double w196 = (state->params.singular_coupling*state->params.singular_coupling)*((0) > (1 - w195) ? (0) : (1 - w195));
         const double w197 = w193 + w196;
         const double w198 = 1.0/w197;
         const double w199 = w180*w198;
@@ -228,9 +250,9 @@ int adam_controller_step(adam_controller_state *state,
         const double w208 = w143 + w207;
         const double w209 = w144 + w149;
         const double w210 = w145 + w150;
-        const double w211 = fmin(state->params.theta_dot_limit[0], fmax(w208, -state->params.theta_dot_limit[0]));
-        const double w212 = fmin(state->params.theta_dot_limit[1], fmax(w209, -state->params.theta_dot_limit[1]));
-        const double w213 = fmin(state->params.theta_dot_limit[2], fmax(w210, -state->params.theta_dot_limit[2]));
+        const double w211 = ((state->params.theta_dot_limit[0]) < (((w208) > (-state->params.theta_dot_limit[0]) ? (w208) : (-state->params.theta_dot_limit[0]))) ? (state->params.theta_dot_limit[0]) : (((w208) > (-state->params.theta_dot_limit[0]) ? (w208) : (-state->params.theta_dot_limit[0]))));
+        const double w212 = ((state->params.theta_dot_limit[1]) < (((w209) > (-state->params.theta_dot_limit[1]) ? (w209) : (-state->params.theta_dot_limit[1]))) ? (state->params.theta_dot_limit[1]) : (((w209) > (-state->params.theta_dot_limit[1]) ? (w209) : (-state->params.theta_dot_limit[1]))));
+        const double w213 = ((state->params.theta_dot_limit[2]) < (((w210) > (-state->params.theta_dot_limit[2]) ? (w210) : (-state->params.theta_dot_limit[2]))) ? (state->params.theta_dot_limit[2]) : (((w210) > (-state->params.theta_dot_limit[2]) ? (w210) : (-state->params.theta_dot_limit[2]))));
         const double theta_dot_com_0 = w211;
         const double theta_dot_com_1 = w212;
         const double theta_dot_com_2 = w213;
@@ -318,10 +340,10 @@ not_finite:
 int adam_end_effector_position(const double q[7], double p[3])
 {
     (void)q;
-    const double w0 = cos(q[0]);
-    const double w1 = sin(q[0]);
-    const double w2 = cos(q[1]);
-    const double w3 = sin(q[1]);
+    const double w0 = mg_cos(q[0]);
+    const double w1 = mg_sin(q[0]);
+    const double w2 = mg_cos(q[1]);
+    const double w3 = mg_sin(q[1]);
     const double w4 = -w0*w2;
     const double w5 = w0*w3;
     const double w6 = w1*w2;
@@ -329,24 +351,24 @@ int adam_end_effector_position(const double q[7], double p[3])
     const double w8 = q[3]*w5 - q[4]*w1 + 0.5*w4;
     const double w9 = q[3]*w2 + 0.5*w3;
     const double w10 = q[3]*w7 - q[4]*w0 + 0.5*w6;
-    const double w11 = cos(4.178272980501393*q[4]);
-    const double w12 = sin(4.178272980501393*q[4]);
+    const double w11 = mg_cos(4.178272980501393*q[4]);
+    const double w12 = mg_sin(4.178272980501393*q[4]);
     const double w13 = -w1*w12 + w11*w4;
     const double w14 = -w1*w11 - w12*w4;
     const double w15 = w11*w3;
     const double w16 = -w12*w3;
     const double w17 = -w0*w12 + w11*w6;
     const double w18 = -w0*w11 - w12*w6;
-    const double w19 = cos(4.178272980501393*q[3]);
-    const double w20 = sin(4.178272980501393*q[3]);
+    const double w19 = mg_cos(4.178272980501393*q[3]);
+    const double w20 = mg_sin(4.178272980501393*q[3]);
     const double w21 = w13*w19 + w20*w5;
     const double w22 = -w13*w20 + w19*w5;
     const double w23 = w15*w19 + w2*w20;
     const double w24 = -w15*w20 + w19*w2;
     const double w25 = w17*w19 + w20*w7;
     const double w26 = -w17*w20 + w19*w7;
-    const double w27 = cos(q[2]);
-    const double w28 = sin(q[2]);
+    const double w27 = mg_cos(q[2]);
+    const double w28 = mg_sin(q[2]);
     const double w29 = w21*w27 + w22*w28;
     const double w30 = -w21*w28 + w22*w27;
     const double w31 = w23*w27 + w24*w28;
@@ -359,13 +381,13 @@ int adam_end_effector_position(const double q[7], double p[3])
     const double w38 = w35 + w8;
     const double w39 = w36 + w9;
     const double w40 = w10 + w37;
-    const double w41 = cos(3.807106598984771*q[6]);
-    const double w42 = sin(3.807106598984771*q[6]);
+    const double w41 = mg_cos(3.807106598984771*q[6]);
+    const double w42 = mg_sin(3.807106598984771*q[6]);
     const double w43 = w14*w42 + w29*w41;
     const double w44 = w16*w42 + w31*w41;
     const double w45 = w18*w42 + w33*w41;
-    const double w46 = cos(3.807106598984771*q[5]);
-    const double w47 = sin(3.807106598984771*q[5]);
+    const double w46 = mg_cos(3.807106598984771*q[5]);
+    const double w47 = mg_sin(3.807106598984771*q[5]);
     const double w48 = w30*w46 - w43*w47;
     const double w49 = w32*w46 - w44*w47;
     const double w50 = w34*w46 - w45*w47;
@@ -382,10 +404,10 @@ int adam_end_effector_position(const double q[7], double p[3])
 int adam_gravity_vector(const double q[7], double g[7])
 {
     (void)q;
-    const double w0 = cos(q[0]);
-    const double w1 = sin(q[0]);
-    const double w2 = cos(q[1]);
-    const double w3 = sin(q[1]);
+    const double w0 = mg_cos(q[0]);
+    const double w1 = mg_sin(q[0]);
+    const double w2 = mg_cos(q[1]);
+    const double w3 = mg_sin(q[1]);
     const double w4 = -w0*w2;
     const double w5 = w0*w3;
     const double w6 = w1*w2;
@@ -393,24 +415,24 @@ int adam_gravity_vector(const double q[7], double g[7])
     const double w8 = q[3]*w2 + 0.5*w3;
     const double w9 = q[3]*w7 - q[4]*w0 + 0.5*w6;
     const double w10 = w0*w8;
-    const double w11 = cos(4.178272980501393*q[4]);
-    const double w12 = sin(4.178272980501393*q[4]);
+    const double w11 = mg_cos(4.178272980501393*q[4]);
+    const double w12 = mg_sin(4.178272980501393*q[4]);
     const double w13 = -w1*w12 + w11*w4;
     const double w14 = -w1*w11 - w12*w4;
     const double w15 = w11*w3;
     const double w16 = -w12*w3;
     const double w17 = -w0*w12 + w11*w6;
     const double w18 = -w0*w11 - w12*w6;
-    const double w19 = cos(4.178272980501393*q[3]);
-    const double w20 = sin(4.178272980501393*q[3]);
+    const double w19 = mg_cos(4.178272980501393*q[3]);
+    const double w20 = mg_sin(4.178272980501393*q[3]);
     const double w21 = w13*w19 + w20*w5;
     const double w22 = -w13*w20 + w19*w5;
     const double w23 = w15*w19 + w2*w20;
     const double w24 = -w15*w20 + w19*w2;
     const double w25 = w17*w19 + w20*w7;
     const double w26 = -w17*w20 + w19*w7;
-    const double w27 = cos(q[2]);
-    const double w28 = sin(q[2]);
+    const double w27 = mg_cos(q[2]);
+    const double w28 = mg_sin(q[2]);
     const double w29 = -w21*w28 + w22*w27;
     const double w30 = w23*w27 + w24*w28;
     const double w31 = -w23*w28 + w24*w27;
@@ -444,10 +466,10 @@ int adam_gravity_vector(const double q[7], double g[7])
 int adam_joint_jacobian(const double q[7], double J[9])
 {
     (void)q;
-    const double w0 = cos(q[0]);
-    const double w1 = sin(q[0]);
-    const double w2 = cos(q[1]);
-    const double w3 = sin(q[1]);
+    const double w0 = mg_cos(q[0]);
+    const double w1 = mg_sin(q[0]);
+    const double w2 = mg_cos(q[1]);
+    const double w3 = mg_sin(q[1]);
     const double w4 = -w0*w2;
     const double w5 = w0*w3;
     const double w6 = w1*w2;
@@ -458,24 +480,24 @@ int adam_joint_jacobian(const double q[7], double J[9])
     const double w11 = w0*w9;
     const double w12 = -w0*w8 + w1*w10;
     const double w13 = -w1*w9;
-    const double w14 = cos(4.178272980501393*q[4]);
-    const double w15 = sin(4.178272980501393*q[4]);
+    const double w14 = mg_cos(4.178272980501393*q[4]);
+    const double w15 = mg_sin(4.178272980501393*q[4]);
     const double w16 = -w1*w15 + w14*w4;
     const double w17 = -w1*w14 - w15*w4;
     const double w18 = w14*w3;
     const double w19 = -w15*w3;
     const double w20 = -w0*w15 + w14*w6;
     const double w21 = -w0*w14 - w15*w6;
-    const double w22 = cos(4.178272980501393*q[3]);
-    const double w23 = sin(4.178272980501393*q[3]);
+    const double w22 = mg_cos(4.178272980501393*q[3]);
+    const double w23 = mg_sin(4.178272980501393*q[3]);
     const double w24 = w16*w22 + w23*w5;
     const double w25 = -w16*w23 + w22*w5;
     const double w26 = w18*w22 + w2*w23;
     const double w27 = -w18*w23 + w2*w22;
     const double w28 = w20*w22 + w23*w7;
     const double w29 = -w20*w23 + w22*w7;
-    const double w30 = cos(q[2]);
-    const double w31 = sin(q[2]);
+    const double w30 = mg_cos(q[2]);
+    const double w31 = mg_sin(q[2]);
     const double w32 = w24*w30 + w25*w31;
     const double w33 = -w24*w31 + w25*w30;
     const double w34 = w26*w30 + w27*w31;
@@ -493,13 +515,13 @@ int adam_joint_jacobian(const double q[7], double J[9])
     const double w52 = w19*w40 - w21*w39;
     const double w53 = -w17*w40 + w21*w38;
     const double w54 = w17*w39 - w19*w38;
-    const double w55 = cos(3.807106598984771*q[6]);
-    const double w56 = sin(3.807106598984771*q[6]);
+    const double w55 = mg_cos(3.807106598984771*q[6]);
+    const double w56 = mg_sin(3.807106598984771*q[6]);
     const double w57 = w17*w56 + w32*w55;
     const double w59 = w19*w56 + w34*w55;
     const double w61 = w21*w56 + w36*w55;
-    const double w63 = cos(3.807106598984771*q[5]);
-    const double w64 = sin(3.807106598984771*q[5]);
+    const double w63 = mg_cos(3.807106598984771*q[5]);
+    const double w64 = mg_sin(3.807106598984771*q[5]);
     const double w65 = w33*w63 - w57*w64;
     const double w66 = w35*w63 - w59*w64;
     const double w67 = w37*w63 - w61*w64;
@@ -527,10 +549,10 @@ int adam_joint_jacobian(const double q[7], double J[9])
 int adam_mass_matrix(const double q[7], double M[49])
 {
     (void)q;
-    const double w0 = cos(q[0]);
-    const double w1 = sin(q[0]);
-    const double w2 = cos(q[1]);
-    const double w3 = sin(q[1]);
+    const double w0 = mg_cos(q[0]);
+    const double w1 = mg_sin(q[0]);
+    const double w2 = mg_cos(q[1]);
+    const double w3 = mg_sin(q[1]);
     const double w4 = -w0*w2;
     const double w5 = w0*w3;
     const double w6 = w1*w2;
@@ -541,24 +563,24 @@ int adam_mass_matrix(const double q[7], double M[49])
     const double w11 = w0*w9;
     const double w12 = -w0*w8 + w1*w10;
     const double w13 = -w1*w9;
-    const double w14 = cos(4.178272980501393*q[4]);
-    const double w15 = sin(4.178272980501393*q[4]);
+    const double w14 = mg_cos(4.178272980501393*q[4]);
+    const double w15 = mg_sin(4.178272980501393*q[4]);
     const double w16 = -w1*w15 + w14*w4;
     const double w17 = -w1*w14 - w15*w4;
     const double w18 = w14*w3;
     const double w19 = -w15*w3;
     const double w20 = -w0*w15 + w14*w6;
     const double w21 = -w0*w14 - w15*w6;
-    const double w22 = cos(4.178272980501393*q[3]);
-    const double w23 = sin(4.178272980501393*q[3]);
+    const double w22 = mg_cos(4.178272980501393*q[3]);
+    const double w23 = mg_sin(4.178272980501393*q[3]);
     const double w24 = w16*w22 + w23*w5;
     const double w25 = -w16*w23 + w22*w5;
     const double w26 = w18*w22 + w2*w23;
     const double w27 = -w18*w23 + w2*w22;
     const double w28 = w20*w22 + w23*w7;
     const double w29 = -w20*w23 + w22*w7;
-    const double w30 = cos(q[2]);
-    const double w31 = sin(q[2]);
+    const double w30 = mg_cos(q[2]);
+    const double w31 = mg_sin(q[2]);
     const double w32 = w24*w30 + w25*w31;
     const double w33 = -w24*w31 + w25*w30;
     const double w34 = w26*w30 + w27*w31;
@@ -667,16 +689,16 @@ int adam_vibration_gain(const double theta[3], const adam_params *params, double
 {
     (void)theta;
     (void)params;
-    const double w0 = cos(theta[0]);
-    const double w1 = sin(theta[0]);
-    const double w2 = cos(theta[1]);
-    const double w3 = sin(theta[1]);
+    const double w0 = mg_cos(theta[0]);
+    const double w1 = mg_sin(theta[0]);
+    const double w2 = mg_cos(theta[1]);
+    const double w3 = mg_sin(theta[1]);
     const double w4 = -w0*w2;
     const double w5 = w0*w3;
     const double w6 = w1*w2;
     const double w7 = -w1*w3;
-    const double w30 = cos(theta[2]);
-    const double w31 = sin(theta[2]);
+    const double w30 = mg_cos(theta[2]);
+    const double w31 = mg_sin(theta[2]);
     const double w151 = 0.5*w4;
     const double w153 = 0.5*w6;
     const double w157 = w30*w4 + w31*w5;
@@ -698,7 +720,7 @@ int adam_vibration_gain(const double theta[3], const adam_params *params, double
     const double w193 = (w180*w180) + (w181*w181);
     const double w194 = (params->singular_coupling*params->singular_coupling);
     const double w195 = ((w194 > 0) ? (w193/w194) : (0));
-    const double w196 = (params->singular_coupling*params->singular_coupling)*fmax(0, 1 - w195);
+    const double w196 = (params->singular_coupling*params->singular_coupling)*((0) > (1 - w195) ? (0) : (1 - w195));
     const double w197 = w193 + w196;
     const double w198 = 1.0/w197;
     const double w199 = w180*w198;

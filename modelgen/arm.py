@@ -132,6 +132,7 @@ class Arm:
     end_effector: Vector3
     task: Mapping[str, Any] = field(default_factory=dict)
     controller: Mapping[str, Any] = field(default_factory=dict)
+    description: str = ""
     source: str | None = None
 
     @property
@@ -164,8 +165,13 @@ class Arm:
         return data
 
     def fingerprint(self) -> str:
-        """SHA-256 of the canonical description (independent of file layout and comments)."""
-        text = json.dumps(self.to_dict(), sort_keys=True, default=list)
+        """SHA-256 of the mechanical description: everything the equations of motion depend
+        on (independent of file layout, comments, the description text and the task and
+        controller sections)."""
+        data = self.to_dict()
+        for key in ("description", "task", "controller"):
+            data.pop(key)
+        text = json.dumps(data, sort_keys=True, default=list)
         return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -412,9 +418,13 @@ def arm_from_dict(data: Any, *, source: str | None = None) -> Arm:
     _plain_data(r, task, "task")
     _plain_data(r, controller, "controller")
 
+    description = top.get("description", "")
+    if not isinstance(description, str):
+        raise r.fail("description", f"must be text, got {_kind(description)}")
     arm = Arm(name=name, gravity=gravity, base_translation=base_translation,
               base_axis=base_axis, base_angle=base_angle, chain=chain,
-              end_effector=end_effector, task=task, controller=controller, source=source)
+              end_effector=end_effector, task=task, controller=controller,
+              description=description, source=source)
     _check_chain(r, arm)
     return arm
 

@@ -497,7 +497,47 @@ class ProgramBuilder:
             if symbol in used:
                 keep.append((symbol, expr))
                 used |= expr.free_symbols
-        return Program(tuple(keep[::-1]), flat, shapes)
+        return _eliminate_common(keep[::-1], flat, shapes, self.prefix)
+
+
+def _eliminate_common(assignments: list[tuple[sp.Symbol, sp.Expr]],
+                      outputs: dict[str, list[sp.Expr]], shapes: dict[str, tuple[int, ...]],
+                      prefix: str) -> Program:
+    """SymPy's common-subexpression elimination across the whole program, then a stable
+    topological order: each new temporary just before the first assignment that uses it."""
+    flat = [e for _, e in assignments] + [x for v in outputs.values() for x in v]
+    names = sp.numbered_symbols(f"{prefix}c", real=True)
+    temps, reduced = sp.cse(flat, symbols=names, optimizations=None, order="none")
+    n = len(assignments)
+    defs = {s: e for s, e in temps}
+    key: dict[sp.Symbol, float] = {}
+    for i, (symbol, _) in enumerate(assignments):
+        defs[symbol] = reduced[i]
+        key[symbol] = float(i)
+    users: dict[sp.Symbol, list[float]] = {t: [] for t, _ in temps}
+    for i, expr in enumerate(reduced):  # assignments and then outputs, in order
+        for t in expr.free_symbols & users.keys():
+            users[t].append(float(i))
+    for t, expr in reversed(temps):  # a temporary's users come after it in the list
+        key[t] = min(users[t], default=float(len(reduced))) - 0.5
+        for u in expr.free_symbols & users.keys():
+            users[u].append(key[t])
+    order: list[tuple[sp.Symbol, sp.Expr]] = []
+    done: set[sp.Symbol] = set()
+
+    def place(symbol: sp.Symbol) -> None:
+        if symbol in done:
+            return
+        for dep in sorted(defs[symbol].free_symbols & defs.keys(), key=key.__getitem__):
+            place(dep)
+        done.add(symbol)
+        order.append((symbol, defs[symbol]))
+
+    for symbol in sorted(defs, key=key.__getitem__):
+        place(symbol)
+    out_exprs = iter(reduced[n:])
+    new_outputs = {k: [next(out_exprs) for _ in v] for k, v in outputs.items()}
+    return Program(tuple(order), new_outputs, shapes)
 
 
 @dataclass(frozen=True)

@@ -752,3 +752,18 @@ def test_exponent_numbers_without_dot_are_numbers(tmp_path):
     link = load_arm(path).elastic_links[0]
     assert link.flexural_rigidity("y") == pytest.approx(288.1)
     assert link.elastic_length == pytest.approx(0.359)
+
+
+def test_fingerprint_covers_the_mechanics_only():
+    """Tuning gains or editing the task must not invalidate a cached derivation."""
+    import yaml as _yaml
+
+    data = _yaml.safe_load(ADAM.read_text())
+    base = arm_from_dict(data).fingerprint()
+    data["controller"]["K_fp"] = 0.8
+    data["task"]["constraint"] = "y - 0.4"
+    data["description"] = "another text"
+    assert arm_from_dict(data).fingerprint() == base
+    data["chain"][3]["tip_mass"] = 0.71
+    assert arm_from_dict(data).fingerprint() != base
+    assert arm_from_dict(data).description == "another text"

@@ -60,7 +60,7 @@ void adam_controller_init(adam_controller_state *state)
     state->saturated = 0.0;
 }
 
-/* The control step: 531 operations. */
+/* The control step: 487 operations. */
 int adam_controller_step(adam_controller_state *state,
     const adam_inputs *inputs, adam_outputs *outputs)
 {
@@ -90,22 +90,26 @@ int adam_controller_step(adam_controller_state *state,
         const double w5 = w0*w3;
         const double w6 = w1*w2;
         const double w7 = -w1*w3;
-        const double w8 = inputs->e[0]*w5 - inputs->e[1]*w1 + 0.5*w4;
+        const double wc0 = 0.5*w4;
+        const double w8 = inputs->e[0]*w5 - inputs->e[1]*w1 + wc0;
         const double w9 = inputs->e[0]*w2 + 0.5*w3;
-        const double w10 = inputs->e[0]*w7 - inputs->e[1]*w0 + 0.5*w6;
+        const double wc1 = 0.5*w6;
+        const double w10 = inputs->e[0]*w7 - inputs->e[1]*w0 + wc1;
         const double w11 = w0*w9;
         const double w12 = -w0*w8 + w1*w10;
         const double w13 = -w1*w9;
-        const double w14 = mg_cos(4.178272980501393*inputs->e[1]);
-        const double w15 = mg_sin(4.178272980501393*inputs->e[1]);
+        const double wc2 = 4.178272980501393*inputs->e[1];
+        const double w14 = mg_cos(wc2);
+        const double w15 = mg_sin(wc2);
         const double w16 = -w1*w15 + w14*w4;
         const double w17 = -w1*w14 - w15*w4;
         const double w18 = w14*w3;
         const double w19 = -w15*w3;
         const double w20 = -w0*w15 + w14*w6;
         const double w21 = -w0*w14 - w15*w6;
-        const double w22 = mg_cos(4.178272980501393*inputs->e[0]);
-        const double w23 = mg_sin(4.178272980501393*inputs->e[0]);
+        const double wc3 = 4.178272980501393*inputs->e[0];
+        const double w22 = mg_cos(wc3);
+        const double w23 = mg_sin(wc3);
         const double w24 = w16*w22 + w23*w5;
         const double w25 = -w16*w23 + w22*w5;
         const double w26 = w18*w22 + w2*w23;
@@ -123,48 +127,56 @@ int adam_controller_step(adam_controller_state *state,
         const double w38 = inputs->e[2]*w33 + inputs->e[3]*w17 + 0.5*w32;
         const double w39 = inputs->e[2]*w35 + inputs->e[3]*w19 + 0.5*w34;
         const double w40 = inputs->e[2]*w37 + inputs->e[3]*w21 + 0.5*w36;
-        const double w41 = w38 + w8;
+        const double wc4 = w38 + w8;
+        const double w41 = wc4;
         const double w42 = w39 + w9;
         const double w43 = w10 + w40;
-        const double w44 = -w38 - w8;
+        const double w44 = -wc4;
         const double w45 = w0*w39 + w11;
         const double w46 = -w0*w38 + w1*w40 + w12;
         const double w47 = -w1*w39 + w13;
         const double w54 = w19*w40 - w21*w39;
         const double w55 = -w17*w40 + w21*w38;
         const double w56 = w17*w39 - w19*w38;
-        const double w57 = mg_cos(3.807106598984771*inputs->e[3]);
-        const double w58 = mg_sin(3.807106598984771*inputs->e[3]);
+        const double wc5 = 3.807106598984771*inputs->e[3];
+        const double w57 = mg_cos(wc5);
+        const double w58 = mg_sin(wc5);
         const double w59 = w17*w58 + w32*w57;
         const double w61 = w19*w58 + w34*w57;
         const double w63 = w21*w58 + w36*w57;
-        const double w65 = mg_cos(3.807106598984771*inputs->e[2]);
-        const double w66 = mg_sin(3.807106598984771*inputs->e[2]);
+        const double wc6 = 3.807106598984771*inputs->e[2];
+        const double w65 = mg_cos(wc6);
+        const double w66 = mg_sin(wc6);
         const double w67 = w33*w65 - w59*w66;
         const double w68 = w35*w65 - w61*w66;
         const double w69 = w37*w65 - w63*w66;
-        const double w70 = w41 + 0.125*w67;
-        const double w71 = w42 + 0.125*w68;
-        const double w72 = w43 + 0.125*w69;
-        const double w73 = w44 - 0.125*w67;
-        const double w74 = 0.125*w0*w68 + w45;
-        const double w75 = -0.125*w0*w67 + 0.125*w1*w69 + w46;
-        const double w76 = -0.125*w1*w68 + w47;
-        const double w83 = 0.125*w19*w69 - 0.125*w21*w68 + w54;
-        const double w84 = -0.125*w17*w69 + 0.125*w21*w67 + w55;
-        const double w85 = 0.125*w17*w68 - 0.125*w19*w67 + w56;
+        const double wc7 = 0.125*w67;
+        const double w70 = w41 + wc7;
+        const double wc8 = 0.125*w68;
+        const double w71 = w42 + wc8;
+        const double wc9 = 0.125*w69;
+        const double w72 = w43 + wc9;
+        const double w73 = w44 - wc7;
+        const double w74 = w0*wc8 + w45;
+        const double w75 = -w0*wc7 + w1*wc9 + w46;
+        const double w76 = -w1*wc8 + w47;
+        const double w83 = w19*wc9 - w21*wc8 + w54;
+        const double w84 = -w17*wc9 + w21*wc7 + w55;
+        const double w85 = w17*wc8 - w19*wc7 + w56;
         const double w92 = 1 - state->saturated;
         const double w93 = inputs->p_d[0] - w70;
         const double w94 = inputs->p_d[1] - w71;
         const double w95 = inputs->p_d[2] - w72;
         const double w96 = inputs->f_d - inputs->f_n;
-        const double w97 = state->I_p[0] + state->params.period*w92*w93;
-        const double w98 = state->I_p[1] + state->params.period*w92*w94;
-        const double w99 = state->I_p[2] + state->params.period*w92*w95;
-        const double w100 = state->I_f + state->params.period*w92*w96;
-        const double w101 = ((state->params.integrator_limit[0]) < (((w97) > (-state->params.integrator_limit[0]) ? (w97) : (-state->params.integrator_limit[0]))) ? (state->params.integrator_limit[0]) : (((w97) > (-state->params.integrator_limit[0]) ? (w97) : (-state->params.integrator_limit[0]))));
-        const double w102 = ((state->params.integrator_limit[0]) < (((w98) > (-state->params.integrator_limit[0]) ? (w98) : (-state->params.integrator_limit[0]))) ? (state->params.integrator_limit[0]) : (((w98) > (-state->params.integrator_limit[0]) ? (w98) : (-state->params.integrator_limit[0]))));
-        const double w103 = ((state->params.integrator_limit[0]) < (((w99) > (-state->params.integrator_limit[0]) ? (w99) : (-state->params.integrator_limit[0]))) ? (state->params.integrator_limit[0]) : (((w99) > (-state->params.integrator_limit[0]) ? (w99) : (-state->params.integrator_limit[0]))));
+        const double wc10 = state->params.period*w92;
+        const double w97 = state->I_p[0] + w93*wc10;
+        const double w98 = state->I_p[1] + w94*wc10;
+        const double w99 = state->I_p[2] + w95*wc10;
+        const double w100 = state->I_f + w96*wc10;
+        const double wc11 = -state->params.integrator_limit[0];
+        const double w101 = ((state->params.integrator_limit[0]) < (((w97) > (wc11) ? (w97) : (wc11))) ? (state->params.integrator_limit[0]) : (((w97) > (wc11) ? (w97) : (wc11))));
+        const double w102 = ((state->params.integrator_limit[0]) < (((w98) > (wc11) ? (w98) : (wc11))) ? (state->params.integrator_limit[0]) : (((w98) > (wc11) ? (w98) : (wc11))));
+        const double w103 = ((state->params.integrator_limit[0]) < (((w99) > (wc11) ? (w99) : (wc11))) ? (state->params.integrator_limit[0]) : (((w99) > (wc11) ? (w99) : (wc11))));
         const double w104 = ((state->params.integrator_limit[1]) < (((w100) > (-state->params.integrator_limit[1]) ? (w100) : (-state->params.integrator_limit[1]))) ? (state->params.integrator_limit[1]) : (((w100) > (-state->params.integrator_limit[1]) ? (w100) : (-state->params.integrator_limit[1]))));
         const double w105 = state->params.K_ti[0]*w101 + state->params.K_tp[0]*w93;
         const double w107 = state->params.K_ti[2]*w103 + state->params.K_tp[2]*w95;
@@ -174,19 +186,26 @@ int adam_controller_step(adam_controller_state *state,
         const double w111 = (w75*w75) + (w84*w84);
         const double w112 = w75*w76 + w84*w85;
         const double w113 = (w73*w73) + (w76*w76) + (w85*w85);
-        const double w114 = w108*(w111*w113 - (w112*w112)) + w109*(-w109*w111 + w110*w112) - w110*(-w109*w112 + w110*w113);
-        const double w115 = (state->params.singular_jacobian*state->params.singular_jacobian)*(((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113)*((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113));
+        const double wc12 = (w112*w112);
+        const double wc13 = -w110*w112;
+        const double wc14 = w109*w112;
+        const double w114 = w108*(w111*w113 - wc12) + w109*(-w109*w111 - wc13) - w110*(w110*w113 - wc14);
+        const double wc15 = (state->params.singular_jacobian*state->params.singular_jacobian);
+        const double w115 = wc15*(((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113)*((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113));
         const double w116 = ((w115 > 0) ? (w114/w115) : (0));
-        const double w117 = (state->params.singular_jacobian*state->params.singular_jacobian)*((0) > (1 - w116) ? (0) : (1 - w116));
+        const double w117 = wc15*((0) > (1 - w116) ? (0) : (1 - w116));
         const double w118 = w108 + w117;
         const double w119 = w111 + w117;
         const double w120 = w113 + w117;
-        const double w121 = -(w112*w112) + w119*w120;
-        const double w122 = w109*w112 - w110*w120;
-        const double w123 = -w109*w119 + w110*w112;
+        const double wc16 = w119*w120 - wc12;
+        const double w121 = wc16;
+        const double wc17 = -w110*w120 + wc14;
+        const double w122 = wc17;
+        const double wc18 = -w109*w119 - wc13;
+        const double w123 = wc18;
         const double w125 = w109*w110 - w112*w118;
         const double w126 = -(w110*w110) + w118*w119;
-        const double w127 = 1.0/(w109*(-w109*w119 + w110*w112) - w110*(-w109*w112 + w110*w120) + w118*(-(w112*w112) + w119*w120));
+        const double w127 = 1.0/(w109*wc18 + w110*wc17 + w118*wc16);
         const double w128 = w121*w127;
         const double w129 = w122*w127;
         const double w130 = w123*w127;
@@ -206,8 +225,8 @@ int adam_controller_step(adam_controller_state *state,
         const double w148 = 1.0*w84;
         const double w149 = w146*w147/state->params.Lambda[1];
         const double w150 = w146*w148/state->params.Lambda[2];
-        const double w151 = 0.5*w4;
-        const double w153 = 0.5*w6;
+        const double w151 = wc0;
+        const double w153 = wc1;
         const double w157 = w30*w4 + w31*w5;
         const double w159 = w2*w31 + w3*w30;
         const double w161 = w30*w6 + w31*w7;
@@ -219,23 +238,29 @@ int adam_controller_step(adam_controller_state *state,
         const double w174 = -w1 + 4.178272980501393*w164*w7 - 4.178272980501393*w165*w2;
         const double w175 = -4.178272980501393*w163*w7 + 4.178272980501393*w165*w5;
         const double w176 = -w0 + 4.178272980501393*w163*w2 - 4.178272980501393*w164*w5;
-        const double w180 = 0.7*w0*w151 - 0.7*w1*w153 + 0.5*w166*w174 + 0.5*w167*w176;
-        const double w181 = -0.5*w0*w167 - 0.5*w1*w166;
-        const double w182 = 0.7*(w0*w0) + 0.7*(w1*w1) + 0.5*(w174*w174) + 0.5*(w175*w175) + 0.5*(w176*w176);
+        const double wc19 = 0.5*w166;
+        const double wc20 = 0.5*w167;
+        const double w180 = 0.7*w0*w151 - 0.7*w1*w153 + w174*wc19 + w176*wc20;
+        const double w181 = -w0*wc20 - w1*wc19;
+        const double wc21 = (w0*w0);
+        const double wc22 = (w1*w1);
+        const double w182 = 0.5*(w174*w174) + 0.5*(w175*w175) + 0.5*(w176*w176) + 0.7*wc21 + 0.7*wc22;
         const double w183 = -0.5*w0*w176 - 0.5*w1*w174;
-        const double w184 = 0.5*(w0*w0) + 0.5*(w1*w1);
+        const double w184 = 0.5*wc21 + 0.5*wc22;
         const double w185 = 0.0003676087838632419*w1 - 0.00026257770275945854*w174;
         const double w186 = 0.0009920781630952382*w1;
         const double w187 = inputs->e[1] - w185;
         const double w188 = inputs->e[3] - w186;
-        const double w189 = state->I_e[0] + state->params.period*w187*w92;
-        const double w190 = state->I_e[1] + state->params.period*w188*w92;
-        const double w191 = ((state->params.integrator_limit[2]) < (((w189) > (-state->params.integrator_limit[2]) ? (w189) : (-state->params.integrator_limit[2]))) ? (state->params.integrator_limit[2]) : (((w189) > (-state->params.integrator_limit[2]) ? (w189) : (-state->params.integrator_limit[2]))));
-        const double w192 = ((state->params.integrator_limit[2]) < (((w190) > (-state->params.integrator_limit[2]) ? (w190) : (-state->params.integrator_limit[2]))) ? (state->params.integrator_limit[2]) : (((w190) > (-state->params.integrator_limit[2]) ? (w190) : (-state->params.integrator_limit[2]))));
+        const double w189 = state->I_e[0] + w187*wc10;
+        const double w190 = state->I_e[1] + w188*wc10;
+        const double wc23 = -state->params.integrator_limit[2];
+        const double w191 = ((state->params.integrator_limit[2]) < (((w189) > (wc23) ? (w189) : (wc23))) ? (state->params.integrator_limit[2]) : (((w189) > (wc23) ? (w189) : (wc23))));
+        const double w192 = ((state->params.integrator_limit[2]) < (((w190) > (wc23) ? (w190) : (wc23))) ? (state->params.integrator_limit[2]) : (((w190) > (wc23) ? (w190) : (wc23))));
         const double w193 = (w180*w180) + (w181*w181);
-        const double w194 = (state->params.singular_coupling*state->params.singular_coupling);
+        const double wc24 = (state->params.singular_coupling*state->params.singular_coupling);
+        const double w194 = wc24;
         const double w195 = ((w194 > 0) ? (w193/w194) : (0));
-        const double w196 = (state->params.singular_coupling*state->params.singular_coupling)*((0) > (1 - w195) ? (0) : (1 - w195));
+        const double w196 = wc24*((0) > (1 - w195) ? (0) : (1 - w195));
         const double w197 = w193 + w196;
         const double w198 = 1.0/w197;
         const double w199 = w180*w198;
@@ -253,6 +278,9 @@ int adam_controller_step(adam_controller_state *state,
         const double w211 = ((state->params.theta_dot_limit[0]) < (((w208) > (-state->params.theta_dot_limit[0]) ? (w208) : (-state->params.theta_dot_limit[0]))) ? (state->params.theta_dot_limit[0]) : (((w208) > (-state->params.theta_dot_limit[0]) ? (w208) : (-state->params.theta_dot_limit[0]))));
         const double w212 = ((state->params.theta_dot_limit[1]) < (((w209) > (-state->params.theta_dot_limit[1]) ? (w209) : (-state->params.theta_dot_limit[1]))) ? (state->params.theta_dot_limit[1]) : (((w209) > (-state->params.theta_dot_limit[1]) ? (w209) : (-state->params.theta_dot_limit[1]))));
         const double w213 = ((state->params.theta_dot_limit[2]) < (((w210) > (-state->params.theta_dot_limit[2]) ? (w210) : (-state->params.theta_dot_limit[2]))) ? (state->params.theta_dot_limit[2]) : (((w210) > (-state->params.theta_dot_limit[2]) ? (w210) : (-state->params.theta_dot_limit[2]))));
+        const double wc25 = fabs(w208);
+        const double wc26 = fabs(w209);
+        const double wc27 = fabs(w210);
         const double theta_dot_com_0 = w211;
         const double theta_dot_com_1 = w212;
         const double theta_dot_com_2 = w213;
@@ -271,7 +299,7 @@ int adam_controller_step(adam_controller_state *state,
         const double next_I_f_0 = w104;
         const double next_I_e_0 = w191;
         const double next_I_e_1 = w192;
-        const double next_saturated_0 = ((state->params.theta_dot_limit[0] < fabs(w208) || state->params.theta_dot_limit[1] < fabs(w209) || state->params.theta_dot_limit[2] < fabs(w210)) ? (1) : (0));
+        const double next_saturated_0 = ((state->params.theta_dot_limit[0] < wc25 || state->params.theta_dot_limit[1] < wc26 || state->params.theta_dot_limit[2] < wc27) ? (1) : (0));
         if (!(
             isfinite(theta_dot_com_0) &&
             isfinite(theta_dot_com_1) &&
@@ -297,7 +325,7 @@ int adam_controller_step(adam_controller_state *state,
         }
         if (w115 == 0 || w114 < w115) status |= 1;
         if (w194 == 0 || w193 < w194) status |= 2;
-        if (fabs(w208) > state->params.theta_dot_limit[0] || fabs(w209) > state->params.theta_dot_limit[1] || fabs(w210) > state->params.theta_dot_limit[2]) status |= 4;
+        if (wc25 > state->params.theta_dot_limit[0] || wc26 > state->params.theta_dot_limit[1] || wc27 > state->params.theta_dot_limit[2]) status |= 4;
         if (fabs(w100) > state->params.integrator_limit[1] || fabs(w189) > state->params.integrator_limit[2] || fabs(w190) > state->params.integrator_limit[2] || fabs(w97) > state->params.integrator_limit[0] || fabs(w98) > state->params.integrator_limit[0] || fabs(w99) > state->params.integrator_limit[0]) status |= 8;
         outputs->theta_dot_com[0] = theta_dot_com_0;
         outputs->theta_dot_com[1] = theta_dot_com_1;
@@ -336,7 +364,7 @@ not_finite:
     return ADAM_STATUS_NOT_FINITE;
 }
 
-/* end_effector_position: p(q) in the base frame [m]; 136 operations. */
+/* end_effector_position: p(q) in the base frame [m]; 132 operations. */
 int adam_end_effector_position(const double q[7], double p[3])
 {
     (void)q;
@@ -351,16 +379,18 @@ int adam_end_effector_position(const double q[7], double p[3])
     const double w8 = q[3]*w5 - q[4]*w1 + 0.5*w4;
     const double w9 = q[3]*w2 + 0.5*w3;
     const double w10 = q[3]*w7 - q[4]*w0 + 0.5*w6;
-    const double w11 = mg_cos(4.178272980501393*q[4]);
-    const double w12 = mg_sin(4.178272980501393*q[4]);
+    const double wc0 = 4.178272980501393*q[4];
+    const double w11 = mg_cos(wc0);
+    const double w12 = mg_sin(wc0);
     const double w13 = -w1*w12 + w11*w4;
     const double w14 = -w1*w11 - w12*w4;
     const double w15 = w11*w3;
     const double w16 = -w12*w3;
     const double w17 = -w0*w12 + w11*w6;
     const double w18 = -w0*w11 - w12*w6;
-    const double w19 = mg_cos(4.178272980501393*q[3]);
-    const double w20 = mg_sin(4.178272980501393*q[3]);
+    const double wc1 = 4.178272980501393*q[3];
+    const double w19 = mg_cos(wc1);
+    const double w20 = mg_sin(wc1);
     const double w21 = w13*w19 + w20*w5;
     const double w22 = -w13*w20 + w19*w5;
     const double w23 = w15*w19 + w2*w20;
@@ -381,13 +411,15 @@ int adam_end_effector_position(const double q[7], double p[3])
     const double w38 = w35 + w8;
     const double w39 = w36 + w9;
     const double w40 = w10 + w37;
-    const double w41 = mg_cos(3.807106598984771*q[6]);
-    const double w42 = mg_sin(3.807106598984771*q[6]);
+    const double wc2 = 3.807106598984771*q[6];
+    const double w41 = mg_cos(wc2);
+    const double w42 = mg_sin(wc2);
     const double w43 = w14*w42 + w29*w41;
     const double w44 = w16*w42 + w31*w41;
     const double w45 = w18*w42 + w33*w41;
-    const double w46 = mg_cos(3.807106598984771*q[5]);
-    const double w47 = mg_sin(3.807106598984771*q[5]);
+    const double wc3 = 3.807106598984771*q[5];
+    const double w46 = mg_cos(wc3);
+    const double w47 = mg_sin(wc3);
     const double w48 = w30*w46 - w43*w47;
     const double w49 = w32*w46 - w44*w47;
     const double w50 = w34*w46 - w45*w47;
@@ -400,7 +432,7 @@ int adam_end_effector_position(const double q[7], double p[3])
     return 0;
 }
 
-/* gravity_vector: g(q) = dV_g/dq [N m, N]; 122 operations. */
+/* gravity_vector: g(q) = dV_g/dq [N m, N]; 118 operations. */
 int adam_gravity_vector(const double q[7], double g[7])
 {
     (void)q;
@@ -415,16 +447,18 @@ int adam_gravity_vector(const double q[7], double g[7])
     const double w8 = q[3]*w2 + 0.5*w3;
     const double w9 = q[3]*w7 - q[4]*w0 + 0.5*w6;
     const double w10 = w0*w8;
-    const double w11 = mg_cos(4.178272980501393*q[4]);
-    const double w12 = mg_sin(4.178272980501393*q[4]);
+    const double wc0 = 4.178272980501393*q[4];
+    const double w11 = mg_cos(wc0);
+    const double w12 = mg_sin(wc0);
     const double w13 = -w1*w12 + w11*w4;
     const double w14 = -w1*w11 - w12*w4;
     const double w15 = w11*w3;
     const double w16 = -w12*w3;
     const double w17 = -w0*w12 + w11*w6;
     const double w18 = -w0*w11 - w12*w6;
-    const double w19 = mg_cos(4.178272980501393*q[3]);
-    const double w20 = mg_sin(4.178272980501393*q[3]);
+    const double wc1 = 4.178272980501393*q[3];
+    const double w19 = mg_cos(wc1);
+    const double w20 = mg_sin(wc1);
     const double w21 = w13*w19 + w20*w5;
     const double w22 = -w13*w20 + w19*w5;
     const double w23 = w15*w19 + w2*w20;
@@ -442,9 +476,11 @@ int adam_gravity_vector(const double q[7], double g[7])
     const double w35 = q[5]*w33 + q[6]*w18 + 0.5*w32;
     const double w36 = w35 + w9;
     const double w37 = w0*w34 + w10;
-    const double w38 = 4.178272980501393*w16*w35 - 4.178272980501393*w18*w34 + w5;
+    const double wc2 = w16*w35;
+    const double wc3 = w18*w34;
+    const double w38 = w5 + 4.178272980501393*wc2 - 4.178272980501393*wc3;
     const double w39 = -w1 - 4.178272980501393*w2*w35 + 4.178272980501393*w34*w7;
-    const double w40 = w16*w35 - w18*w34;
+    const double w40 = wc2 - wc3;
     const double w41 = 4.905*w36 + 6.867*w9;
     const double w42 = 6.867*w10 + 4.905*w37;
     const double w43 = 4.905*w40;
@@ -462,7 +498,7 @@ int adam_gravity_vector(const double q[7], double g[7])
     return 0;
 }
 
-/* joint_jacobian: j_theta(q) = dp/dtheta, 3 x n_joints row-major [m/rad]; 187 operations. */
+/* joint_jacobian: j_theta(q) = dp/dtheta, 3 x n_joints row-major [m/rad]; 174 operations. */
 int adam_joint_jacobian(const double q[7], double J[9])
 {
     (void)q;
@@ -480,16 +516,18 @@ int adam_joint_jacobian(const double q[7], double J[9])
     const double w11 = w0*w9;
     const double w12 = -w0*w8 + w1*w10;
     const double w13 = -w1*w9;
-    const double w14 = mg_cos(4.178272980501393*q[4]);
-    const double w15 = mg_sin(4.178272980501393*q[4]);
+    const double wc0 = 4.178272980501393*q[4];
+    const double w14 = mg_cos(wc0);
+    const double w15 = mg_sin(wc0);
     const double w16 = -w1*w15 + w14*w4;
     const double w17 = -w1*w14 - w15*w4;
     const double w18 = w14*w3;
     const double w19 = -w15*w3;
     const double w20 = -w0*w15 + w14*w6;
     const double w21 = -w0*w14 - w15*w6;
-    const double w22 = mg_cos(4.178272980501393*q[3]);
-    const double w23 = mg_sin(4.178272980501393*q[3]);
+    const double wc1 = 4.178272980501393*q[3];
+    const double w22 = mg_cos(wc1);
+    const double w23 = mg_sin(wc1);
     const double w24 = w16*w22 + w23*w5;
     const double w25 = -w16*w23 + w22*w5;
     const double w26 = w18*w22 + w2*w23;
@@ -515,24 +553,29 @@ int adam_joint_jacobian(const double q[7], double J[9])
     const double w52 = w19*w40 - w21*w39;
     const double w53 = -w17*w40 + w21*w38;
     const double w54 = w17*w39 - w19*w38;
-    const double w55 = mg_cos(3.807106598984771*q[6]);
-    const double w56 = mg_sin(3.807106598984771*q[6]);
+    const double wc2 = 3.807106598984771*q[6];
+    const double w55 = mg_cos(wc2);
+    const double w56 = mg_sin(wc2);
     const double w57 = w17*w56 + w32*w55;
     const double w59 = w19*w56 + w34*w55;
     const double w61 = w21*w56 + w36*w55;
-    const double w63 = mg_cos(3.807106598984771*q[5]);
-    const double w64 = mg_sin(3.807106598984771*q[5]);
+    const double wc3 = 3.807106598984771*q[5];
+    const double w63 = mg_cos(wc3);
+    const double w64 = mg_sin(wc3);
     const double w65 = w33*w63 - w57*w64;
     const double w66 = w35*w63 - w59*w64;
     const double w67 = w37*w63 - w61*w64;
-    const double w68 = w41 + 0.125*w67;
-    const double w69 = w42 - 0.125*w65;
-    const double w70 = 0.125*w0*w66 + w43;
-    const double w71 = -0.125*w0*w65 + 0.125*w1*w67 + w44;
-    const double w72 = -0.125*w1*w66 + w45;
-    const double w79 = 0.125*w19*w67 - 0.125*w21*w66 + w52;
-    const double w80 = -0.125*w17*w67 + 0.125*w21*w65 + w53;
-    const double w81 = 0.125*w17*w66 - 0.125*w19*w65 + w54;
+    const double wc4 = 0.125*w67;
+    const double w68 = w41 + wc4;
+    const double wc5 = 0.125*w65;
+    const double w69 = w42 - wc5;
+    const double wc6 = 0.125*w66;
+    const double w70 = w0*wc6 + w43;
+    const double w71 = -w0*wc5 + w1*wc4 + w44;
+    const double w72 = -w1*wc6 + w45;
+    const double w79 = w19*wc4 - w21*wc6 + w52;
+    const double w80 = -w17*wc4 + w21*wc5 + w53;
+    const double w81 = w17*wc6 - w19*wc5 + w54;
     J[0] = w68;
     J[1] = w70;
     J[2] = w79;
@@ -545,7 +588,7 @@ int adam_joint_jacobian(const double q[7], double J[9])
     return 0;
 }
 
-/* mass_matrix: M(q), row-major [kg, kg m, kg m^2]; 437 operations. */
+/* mass_matrix: M(q), row-major [kg, kg m, kg m^2]; 385 operations. */
 int adam_mass_matrix(const double q[7], double M[49])
 {
     (void)q;
@@ -561,18 +604,21 @@ int adam_mass_matrix(const double q[7], double M[49])
     const double w9 = q[3]*w2 + 0.5*w3;
     const double w10 = q[3]*w7 - q[4]*w0 + 0.5*w6;
     const double w11 = w0*w9;
-    const double w12 = -w0*w8 + w1*w10;
+    const double wc0 = w0*w8;
+    const double w12 = w1*w10 - wc0;
     const double w13 = -w1*w9;
-    const double w14 = mg_cos(4.178272980501393*q[4]);
-    const double w15 = mg_sin(4.178272980501393*q[4]);
+    const double wc1 = 4.178272980501393*q[4];
+    const double w14 = mg_cos(wc1);
+    const double w15 = mg_sin(wc1);
     const double w16 = -w1*w15 + w14*w4;
     const double w17 = -w1*w14 - w15*w4;
     const double w18 = w14*w3;
     const double w19 = -w15*w3;
     const double w20 = -w0*w15 + w14*w6;
     const double w21 = -w0*w14 - w15*w6;
-    const double w22 = mg_cos(4.178272980501393*q[3]);
-    const double w23 = mg_sin(4.178272980501393*q[3]);
+    const double wc2 = 4.178272980501393*q[3];
+    const double w22 = mg_cos(wc2);
+    const double w23 = mg_sin(wc2);
     const double w24 = w16*w22 + w23*w5;
     const double w25 = -w16*w23 + w22*w5;
     const double w26 = w18*w22 + w2*w23;
@@ -595,40 +641,63 @@ int adam_mass_matrix(const double q[7], double M[49])
     const double w43 = w0*w39 + w11;
     const double w44 = -w0*w38 + w1*w40 + w12;
     const double w45 = -w1*w39 + w13;
-    const double w46 = 4.178272980501393*w19*w40 - 4.178272980501393*w21*w39 + w5;
-    const double w47 = -4.178272980501393*w17*w40 + w2 + 4.178272980501393*w21*w38;
-    const double w48 = 4.178272980501393*w17*w39 - 4.178272980501393*w19*w38 + w7;
+    const double wc3 = w19*w40;
+    const double wc4 = w21*w39;
+    const double w46 = w5 + 4.178272980501393*wc3 - 4.178272980501393*wc4;
+    const double wc5 = w17*w40;
+    const double w47 = w2 + 4.178272980501393*w21*w38 - 4.178272980501393*wc5;
+    const double wc6 = w17*w39;
+    const double wc7 = w19*w38;
+    const double w48 = w7 + 4.178272980501393*wc6 - 4.178272980501393*wc7;
     const double w49 = -w1 - 4.178272980501393*w2*w40 + 4.178272980501393*w39*w7;
     const double w50 = -4.178272980501393*w38*w7 + 4.178272980501393*w40*w5;
     const double w51 = -w0 + 4.178272980501393*w2*w38 - 4.178272980501393*w39*w5;
-    const double w52 = w19*w40 - w21*w39;
-    const double w53 = -w17*w40 + w21*w38;
-    const double w54 = w17*w39 - w19*w38;
+    const double w52 = wc3 - wc4;
+    const double w53 = w21*w38 - wc5;
+    const double w54 = wc6 - wc7;
     const double w55 = 0.7*(w10*w10) + 0.5*(w41*w41) + 0.5*(w42*w42) + 0.7*(w8*w8) + 0.1;
-    const double w56 = 0.7*w10*w11 - 0.7*w13*w8 + 0.5*w41*w43 + 0.5*w42*w45;
-    const double w57 = 0.5*w41*w52 + 0.5*w42*w54;
-    const double w58 = 0.7*w10*w5 + 0.5*w41*w46 + 0.5*w42*w48 - 0.7*w7*w8;
-    const double w59 = 0.7*w0*w8 - 0.7*w1*w10 + 0.5*w41*w49 + 0.5*w42*w51;
-    const double w60 = 0.5*w33*w41 + 0.5*w37*w42;
-    const double w61 = 0.5*w17*w41 + 0.5*w21*w42;
+    const double wc8 = 0.5*w41;
+    const double wc9 = 0.5*w42;
+    const double wc10 = 0.7*w10;
+    const double wc11 = 0.7*w8;
+    const double w56 = w11*wc10 - w13*wc11 + w43*wc8 + w45*wc9;
+    const double w57 = w52*wc8 + w54*wc9;
+    const double w58 = w46*wc8 + w48*wc9 + w5*wc10 - w7*wc11;
+    const double w59 = -0.7*w1*w10 + w49*wc8 + w51*wc9 + 0.7*wc0;
+    const double w60 = w33*wc8 + w37*wc9;
+    const double w61 = w17*wc8 + w21*wc9;
     const double w62 = 0.7*(w11*w11) + 0.7*(w12*w12) + 0.7*(w13*w13) + 0.5*(w43*w43) + 0.5*(w44*w44) + 0.5*(w45*w45) + 0.1;
-    const double w63 = 0.5*w43*w52 + 0.5*w44*w53 + 0.5*w45*w54;
-    const double w64 = 0.7*w11*w5 + 0.7*w12*w2 + 0.7*w13*w7 + 0.5*w43*w46 + 0.5*w44*w47 + 0.5*w45*w48;
-    const double w65 = -0.7*w0*w13 - 0.7*w1*w11 + 0.5*w43*w49 + 0.5*w44*w50 + 0.5*w45*w51;
-    const double w66 = 0.5*w33*w43 + 0.5*w35*w44 + 0.5*w37*w45;
-    const double w67 = 0.5*w17*w43 + 0.5*w19*w44 + 0.5*w21*w45;
+    const double wc12 = 0.5*w43;
+    const double wc13 = 0.5*w44;
+    const double wc14 = 0.5*w45;
+    const double w63 = w52*wc12 + w53*wc13 + w54*wc14;
+    const double wc15 = 0.7*w11;
+    const double wc16 = 0.7*w13;
+    const double w64 = 0.7*w12*w2 + w46*wc12 + w47*wc13 + w48*wc14 + w5*wc15 + w7*wc16;
+    const double w65 = -w0*wc16 - w1*wc15 + w49*wc12 + w50*wc13 + w51*wc14;
+    const double w66 = w33*wc12 + w35*wc13 + w37*wc14;
+    const double w67 = w17*wc12 + w19*wc13 + w21*wc14;
     const double w68 = 0.5*(w52*w52) + 0.5*(w53*w53) + 0.5*(w54*w54) + 0.05;
-    const double w69 = 0.5*w46*w52 + 0.5*w47*w53 + 0.5*w48*w54;
-    const double w70 = 0.5*w49*w52 + 0.5*w50*w53 + 0.5*w51*w54;
-    const double w71 = 0.5*w33*w52 + 0.5*w35*w53 + 0.5*w37*w54;
-    const double w72 = 0.5*w17*w52 + 0.5*w19*w53 + 0.5*w21*w54;
+    const double wc17 = 0.5*w52;
+    const double wc18 = 0.5*w53;
+    const double wc19 = 0.5*w54;
+    const double w69 = w46*wc17 + w47*wc18 + w48*wc19;
+    const double w70 = w49*wc17 + w50*wc18 + w51*wc19;
+    const double w71 = w33*wc17 + w35*wc18 + w37*wc19;
+    const double w72 = w17*wc17 + w19*wc18 + w21*wc19;
     const double w73 = 0.7*(w2*w2) + 0.5*(w46*w46) + 0.5*(w47*w47) + 0.5*(w48*w48) + 0.7*(w5*w5) + 0.7*(w7*w7);
-    const double w74 = -0.7*w0*w7 - 0.7*w1*w5 + 0.5*w46*w49 + 0.5*w47*w50 + 0.5*w48*w51;
-    const double w75 = 0.5*w33*w46 + 0.5*w35*w47 + 0.5*w37*w48;
-    const double w76 = 0.5*w17*w46 + 0.5*w19*w47 + 0.5*w21*w48;
+    const double wc20 = 0.5*w46;
+    const double wc21 = 0.5*w47;
+    const double wc22 = 0.5*w48;
+    const double w74 = -0.7*w0*w7 - 0.7*w1*w5 + w49*wc20 + w50*wc21 + w51*wc22;
+    const double w75 = w33*wc20 + w35*wc21 + w37*wc22;
+    const double w76 = w17*wc20 + w19*wc21 + w21*wc22;
     const double w77 = 0.7*(w0*w0) + 0.7*(w1*w1) + 0.5*(w49*w49) + 0.5*(w50*w50) + 0.5*(w51*w51);
-    const double w78 = 0.5*w33*w49 + 0.5*w35*w50 + 0.5*w37*w51;
-    const double w79 = 0.5*w17*w49 + 0.5*w19*w50 + 0.5*w21*w51;
+    const double wc23 = 0.5*w49;
+    const double wc24 = 0.5*w50;
+    const double wc25 = 0.5*w51;
+    const double w78 = w33*wc23 + w35*wc24 + w37*wc25;
+    const double w79 = w17*wc23 + w19*wc24 + w21*wc25;
     const double w80 = 0.5*(w33*w33) + 0.5*(w35*w35) + 0.5*(w37*w37);
     const double w81 = 0.5*w17*w33 + 0.5*w19*w35 + 0.5*w21*w37;
     const double w82 = 0.5*(w17*w17) + 0.5*(w19*w19) + 0.5*(w21*w21);
@@ -684,7 +753,7 @@ int adam_mass_matrix(const double q[7], double M[49])
     return 0;
 }
 
-/* vibration_gain: K_ep(theta) = M21f^+ M22f K_v, free joints x free deflections (Eq. 19); 110 operations. */
+/* vibration_gain: K_ep(theta) = M21f^+ M22f K_v, free joints x free deflections (Eq. 19); 105 operations. */
 int adam_vibration_gain(const double theta[3], const adam_params *params, double K_ep[2])
 {
     (void)theta;
@@ -712,15 +781,20 @@ int adam_vibration_gain(const double theta[3], const adam_params *params, double
     const double w174 = -w1 + 4.178272980501393*w164*w7 - 4.178272980501393*w165*w2;
     const double w175 = -4.178272980501393*w163*w7 + 4.178272980501393*w165*w5;
     const double w176 = -w0 + 4.178272980501393*w163*w2 - 4.178272980501393*w164*w5;
-    const double w180 = 0.7*w0*w151 - 0.7*w1*w153 + 0.5*w166*w174 + 0.5*w167*w176;
-    const double w181 = -0.5*w0*w167 - 0.5*w1*w166;
-    const double w182 = 0.7*(w0*w0) + 0.7*(w1*w1) + 0.5*(w174*w174) + 0.5*(w175*w175) + 0.5*(w176*w176);
+    const double wc0 = 0.5*w166;
+    const double wc1 = 0.5*w167;
+    const double w180 = 0.7*w0*w151 - 0.7*w1*w153 + w174*wc0 + w176*wc1;
+    const double w181 = -w0*wc1 - w1*wc0;
+    const double wc2 = (w0*w0);
+    const double wc3 = (w1*w1);
+    const double w182 = 0.5*(w174*w174) + 0.5*(w175*w175) + 0.5*(w176*w176) + 0.7*wc2 + 0.7*wc3;
     const double w183 = -0.5*w0*w176 - 0.5*w1*w174;
-    const double w184 = 0.5*(w0*w0) + 0.5*(w1*w1);
+    const double w184 = 0.5*wc2 + 0.5*wc3;
     const double w193 = (w180*w180) + (w181*w181);
-    const double w194 = (params->singular_coupling*params->singular_coupling);
+    const double wc4 = (params->singular_coupling*params->singular_coupling);
+    const double w194 = wc4;
     const double w195 = ((w194 > 0) ? (w193/w194) : (0));
-    const double w196 = (params->singular_coupling*params->singular_coupling)*((0) > (1 - w195) ? (0) : (1 - w195));
+    const double w196 = wc4*((0) > (1 - w195) ? (0) : (1 - w195));
     const double w197 = w193 + w196;
     const double w198 = 1.0/w197;
     const double w199 = w180*w198;

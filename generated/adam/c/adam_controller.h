@@ -74,15 +74,15 @@ int adam_controller_step(adam_controller_state *state,
     const adam_inputs *inputs, adam_outputs *outputs);
 
 /* Model functions (inputs, then parameters, then outputs; return 0). */
-/* end_effector_position: p(q) in the base frame [m]; 136 operations. */
+/* end_effector_position: p(q) in the base frame [m]; 132 operations. */
 int adam_end_effector_position(const double q[7], double p[3]);
-/* gravity_vector: g(q) = dV_g/dq [N m, N]; 122 operations. */
+/* gravity_vector: g(q) = dV_g/dq [N m, N]; 118 operations. */
 int adam_gravity_vector(const double q[7], double g[7]);
-/* joint_jacobian: j_theta(q) = dp/dtheta, 3 x n_joints row-major [m/rad]; 187 operations. */
+/* joint_jacobian: j_theta(q) = dp/dtheta, 3 x n_joints row-major [m/rad]; 174 operations. */
 int adam_joint_jacobian(const double q[7], double J[9]);
-/* mass_matrix: M(q), row-major [kg, kg m, kg m^2]; 437 operations. */
+/* mass_matrix: M(q), row-major [kg, kg m, kg m^2]; 385 operations. */
 int adam_mass_matrix(const double q[7], double M[49]);
-/* vibration_gain: K_ep(theta) = M21f^+ M22f K_v, free joints x free deflections (Eq. 19); 110 operations. */
+/* vibration_gain: K_ep(theta) = M21f^+ M22f K_v, free joints x free deflections (Eq. 19); 105 operations. */
 int adam_vibration_gain(const double theta[3], const adam_params *params, double K_ep[2]);
 
 #endif /* ADAM_CONTROLLER_H */

@@ -28,7 +28,7 @@ from typing import Any
 
 import yaml
 
-from .errors import ArmError
+from .errors import ArmError, read_user_file
 
 Vector3 = tuple[float, float, float]
 Matrix3 = tuple[Vector3, Vector3, Vector3]
@@ -247,12 +247,7 @@ def load_arm(path: str | Path) -> Arm:
     """Read and validate an arm description (YAML). Raises :class:`ArmError`."""
     path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ArmError("file not found", source=source) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ArmError(f"cannot read the file ({exc})", source=source) from None
+    text = read_user_file(path, ArmError)
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     except ArmError as exc:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 
 class ModelgenError(Exception):
     """Base class of every error modelgen raises for bad input."""
@@ -17,6 +19,18 @@ class FieldError(ModelgenError):
         self.problem = problem
         where = ": ".join(part for part in (source, field) if part)
         super().__init__(f"{where}: {problem}" if where else problem)
+
+
+def read_user_file(path: str | Path, error: type[FieldError]) -> str:
+    """The text of a file the user named; a missing or unreadable file raises ``error`` naming
+    it (never an OSError traceback)."""
+    source = str(path)
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error("file not found", source=source) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"cannot read the file ({exc})", source=source) from None
 
 
 class ArmError(FieldError):

@@ -27,7 +27,7 @@ import yaml
 
 from .arm import _Reader, _UniqueKeyLoader
 from .derive import Model
-from .errors import ArmError, ExperimentError
+from .errors import ArmError, ExperimentError, read_user_file
 from .simulate import (
     DEFAULT_ATOL,
     DEFAULT_RTOL,
@@ -264,12 +264,7 @@ def load_experiments(path: str | Path) -> dict[str, Experiment]:
     order. Raises :class:`ExperimentError`."""
     path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ExperimentError("file not found", source=source) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ExperimentError(f"cannot read the file ({exc})", source=source) from None
+    text = read_user_file(path, ExperimentError)
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     except ArmError as exc:

@@ -72,7 +72,7 @@ import numpy as np
 import yaml
 
 from .arm import C_KEYWORDS, PYTHON_SOFT_KEYWORDS, RESERVED_NAMES, arm_from_dict
-from .errors import ArmError, FieldError
+from .errors import ArmError, FieldError, read_user_file
 
 log = logging.getLogger(__name__)
 
@@ -195,12 +195,7 @@ def _parse_urdf(path: Path) -> Any:
         raise UrdfError("the URDF import needs the package 'urdf-parser-py' "
                         "(pip install urdf-parser-py)") from None
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UrdfError("file not found", source=source) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UrdfError(f"cannot read the file ({exc})", source=source) from None
+    text = read_user_file(path, UrdfError)
 
     def on_error(message: str) -> None:
         log.warning("%s: %s", path.name, message)
@@ -225,12 +220,7 @@ def _load_flex(flex: str | Path | Mapping[str, Any] | None) -> tuple[dict[str, A
 
     path = Path(flex)
     source = str(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise UrdfError("file not found", source=source) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise UrdfError(f"cannot read the file ({exc})", source=source) from None
+    text = read_user_file(path, UrdfError)
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     except ArmError as exc:

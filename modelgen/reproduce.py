@@ -317,10 +317,15 @@ def summary_table(figures: Mapping[str, FiguresOfMerit],
 def _notes(pipe: Pipeline, experiments: Mapping[str, Experiment], names: tuple[str, ...],
            settled: Mapping[str, SettledForce], difference: float | None,
            controller: str, convergence: Mapping[str, tuple[float, str]]) -> str:
-    lines = [f"Arm `{pipe.arm.source}`; constraint `phi = {pipe.constraint.expression}`; "
+    source = Path(pipe.arm.source or pipe.arm.name)
+    try:
+        source = source.resolve().relative_to(Path.cwd().resolve())
+    except ValueError:
+        pass
+    lines = [f"Arm `{source}`; constraint `phi = {pipe.constraint.expression}`; "
              f"controller in the loop: emitted {controller}."
              if controller != "reference" else
-             f"Arm `{pipe.arm.source}`; controller in the loop: the reference implementation.",
+             f"Arm `{source}`; controller in the loop: the reference implementation.",
              ""]
     if difference is not None:
         lines.append(f"Emitted C and Python agree on 200 random inputs to {difference:.1e} "

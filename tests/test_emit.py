@@ -328,3 +328,21 @@ def test_hostile_names_are_rejected_before_emission(name, where):
     with pytest.raises(modelgen.ArmError) as err:
         modelgen.arm_from_dict(data)
     assert err.value.field == field
+
+
+def test_full_law_eq16_is_emitted_and_differs_from_the_simplified_law(tmp_path):
+    """law: full integrates Eq. 16: K_ei = M21f^+ (M22f K_p - K22f)."""
+    full = build_pipeline(ADAM, overrides={"law": "full", "K_v": 32.0, "K_p": 2.0})
+    simple = build_pipeline(ADAM, overrides={"K_v": 32.0, "K_p": 2.0})
+    emit(full.law, Target.PYTHON, tmp_path)
+    py = load_module(tmp_path / "adam_controller.py").Controller()
+    ref_full, ref_simple = ReferenceController(full.law), ReferenceController(simple.law)
+    rng = np.random.default_rng(5)
+    for k in range(50):
+        args = _random_inputs(full.model, rng, 3 * k)  # away from singular postures
+        t = 0.01 * k
+        a, b, s = ref_full.step(t, *args), py.step(t, *args), ref_simple.step(t, *args)
+        assert np.abs(b - a).max() <= 1e-12 * np.abs(a).max()
+    # the integral of Delta e_f feeds back through -M21f^+ K22f only in the full law
+    assert np.abs(ref_full.state.I_e).max() > 0
+    assert abs(a[0] - s[0]) > 1e-6 and np.allclose(a[1:], s[1:], rtol=1e-12)

@@ -47,7 +47,7 @@ import sympy as sp
 from .constraint import Constraint, T, X, Y, Z
 from .decompose import Decomposition
 from .derive import Model
-from .errors import ArmError
+from .errors import ArmError, ModelgenError
 
 #: Status bits returned by a controller step (0: nominal).
 STATUS_JACOBIAN_DAMPED = 1
@@ -593,8 +593,10 @@ def _sym_damped_pinv(b: ProgramBuilder, A: sp.Matrix, sigma0: sp.Symbol
     G = b.let_matrix(A * A.T if r <= c else A.T * A)
     k = G.shape[0]
     if k > 3:
-        raise NotImplementedError(
-            f"a {r}x{c} pseudo-inverse needs a {k}x{k} solve; emission supports up to 3x3")
+        raise ModelgenError(
+            f"the controller needs the pseudo-inverse of a {r}x{c} matrix, a {k}x{k} solve; "
+            "code generation supports up to 3x3 (at most 3 joints, or 3 free joints or free "
+            "deflections)")
     det = b.let(_det(G))
     trace = sum(G[i, i] for i in range(k))
     ref = b.let(sigma0**2 * (trace / k) ** (k - 1))

@@ -28,7 +28,7 @@ from typing import Any
 
 import yaml
 
-from .errors import ArmError, read_user_file
+from .errors import ArmError, FieldError, read_user_file
 
 Vector3 = tuple[float, float, float]
 Matrix3 = tuple[Vector3, Vector3, Vector3]
@@ -243,18 +243,22 @@ _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG
                                  _construct_sequence)
 
 
+def load_yaml(path: str | Path, error: type[FieldError] = ArmError) -> Any:
+    """Read a YAML file the user wrote: a key given twice is an error, ``1e-3`` is a number.
+    Any problem raises ``error`` naming the file (and the field, for a repeated key)."""
+    source = str(path)
+    text = read_user_file(path, error)
+    try:
+        return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except ArmError as exc:
+        raise error(exc.problem, source=source, field=exc.field) from None
+    except yaml.YAMLError as exc:
+        raise error(f"not valid YAML: {exc}", source=source) from None
+
+
 def load_arm(path: str | Path) -> Arm:
     """Read and validate an arm description (YAML). Raises :class:`ArmError`."""
-    path = Path(path)
-    source = str(path)
-    text = read_user_file(path, ArmError)
-    try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
-    except ArmError as exc:
-        raise ArmError(exc.problem, source=source, field=exc.field) from None
-    except yaml.YAMLError as exc:
-        raise ArmError(f"not valid YAML: {exc}", source=source) from None
-    return arm_from_dict(data, source=source)
+    return arm_from_dict(load_yaml(path, ArmError), source=str(path))
 
 
 class _Reader:

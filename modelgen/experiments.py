@@ -23,11 +23,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from .arm import _Reader, _UniqueKeyLoader
+from .arm import _Reader, load_yaml
 from .derive import Model
-from .errors import ArmError, ExperimentError, read_user_file
+from .errors import ExperimentError
 from .simulate import (
     DEFAULT_ATOL,
     DEFAULT_RTOL,
@@ -263,15 +262,8 @@ def load_experiments(path: str | Path) -> dict[str, Experiment]:
     """Read and validate an experiments file (YAML); returns experiments by name, in file
     order. Raises :class:`ExperimentError`."""
     path = Path(path)
-    source = str(path)
-    text = read_user_file(path, ExperimentError)
-    try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
-    except ArmError as exc:
-        raise ExperimentError(exc.problem, source=source) from None
-    except yaml.YAMLError as exc:
-        raise ExperimentError(f"not valid YAML: {exc}", source=source) from None
-    return experiments_from_dict(data, source=source, base_dir=path.parent)
+    return experiments_from_dict(load_yaml(path, ExperimentError), source=str(path),
+                                 base_dir=path.parent)
 
 
 def experiments_from_dict(data: Any, *, source: str | None = None,

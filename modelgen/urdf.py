@@ -216,18 +216,9 @@ def _load_flex(flex: str | Path | Mapping[str, Any] | None) -> tuple[dict[str, A
         return {"elastic_links": {}}, None
     if isinstance(flex, Mapping):
         return dict(flex), None
-    from .arm import _UniqueKeyLoader  # rejects duplicate keys, reads 1e-3 as a number
+    from .arm import load_yaml
 
-    path = Path(flex)
-    source = str(path)
-    text = read_user_file(path, UrdfError)
-    try:
-        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
-    except ArmError as exc:
-        raise UrdfError(exc.problem, source=source, field=exc.field) from None
-    except yaml.YAMLError as exc:
-        raise UrdfError(f"not valid YAML: {exc}", source=source) from None
-    return data, source
+    return load_yaml(flex, UrdfError), str(flex)
 
 
 def _check_keys(data: Any, allowed: frozenset[str], required: set[str], *, source: str | None,

@@ -240,6 +240,11 @@ class ControlLaw:
     def with_gains(self, gains: Gains) -> ControlLaw:
         return ControlLaw(self.model, self.constraint, self.decomposition, gains, self.name)
 
+    def with_overrides(self, overrides: Mapping[str, Any]) -> ControlLaw:
+        """The same law with the arm file's gains and ``overrides`` on top."""
+        return build_control_law(self.model, self.constraint, self.decomposition,
+                                 overrides=overrides)
+
     def symbolic_step(self) -> SymbolicStep:
         """The step as SymPy expressions (see :class:`SymbolicStep`); memoised."""
         if "step" not in self._cache:
@@ -250,33 +255,17 @@ class ControlLaw:
 def build_control_law(model: Model, constraint: Constraint, decomposition: Decomposition,
                       gains: Gains | None = None, *, overrides: Mapping[str, Any] | None = None
                       ) -> ControlLaw:
-    """The control law for ``model`` with gains from the arm file's controller section (or
-    ``gains``), with ``overrides`` applied."""
+    """The control law for ``model``: with ``gains``, or else with the arm file's controller
+    section and ``overrides`` on top (e.g. ``{"K_v": 32}``)."""
     if gains is None:
         gains = Gains.from_section(model.arm.controller, joints=model.joint_names,
                                    free_deflections=decomposition.free_deflections,
                                    source=model.arm.source, overrides=overrides)
     elif overrides:
-        gains = Gains.from_section(_gains_as_section(gains, model, decomposition),
-                                   joints=model.joint_names,
-                                   free_deflections=decomposition.free_deflections,
-                                   overrides=overrides)
+        raise ValueError("give gains or overrides of the arm file's gains, not both")
     if len(gains.K_v) != len(decomposition.free_deflections):
         raise ValueError("K_v must have one entry per free deflection")
     return ControlLaw(model, constraint, decomposition, gains, name=model.arm.name)
-
-
-def _gains_as_section(g: Gains, model: Model, dec: Decomposition) -> dict[str, Any]:
-    out: dict[str, Any] = {
-        "period": g.period, "law": g.law, "K_tp": list(g.K_tp), "K_ti": list(g.K_ti),
-        "K_fp": g.K_fp, "K_fi": g.K_fi, "K_v": list(g.K_v), "K_p": list(g.K_p),
-        "Lambda": list(g.Lambda), "theta_dot_limit": list(g.theta_dot_limit),
-        "integrator_limit": dict(zip(("position", "force", "deflection"), g.integrator_limit,
-                                     strict=True)),
-        "singular_jacobian": g.singular_jacobian, "singular_coupling": g.singular_coupling}
-    if g.G_r is not None and g.K_sv is not None:
-        out["G_r"], out["K_sv"] = list(g.G_r), list(g.K_sv)
-    return out
 
 
 # ---- reference implementation ---------------------------------------------------------------

@@ -275,6 +275,17 @@ def _after(result: SimulationResult, start: float) -> tuple[np.ndarray, np.ndarr
     return t[keep], q[keep], f_n[keep], p[keep]
 
 
+def _save(fig: Any, axes: Any, path: Path, title: str, dpi: int) -> Path:
+    """Label the bottom row's time axes, title the figure and write it."""
+    for a in axes[-1]:
+        a.set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=dpi)
+    log.info("wrote %s", path)
+    return path
+
+
 def plot_experiment(result: SimulationResult, path: str | Path, *, title: str = "",
                     start: float = 0.0, dpi: int = 120) -> Path:
     """Plot one run in the style of the paper's Figs. 5-7: contact force, end-effector position
@@ -309,13 +320,7 @@ def plot_experiment(result: SimulationResult, path: str | Path, *, title: str = 
         a.set_visible(False)
     for a in list(ax)[:n_panels]:
         a.grid(True, lw=0.3)
-    for a in axes[-1]:
-        a.set_xlabel("time [s]")
-    if title:
-        fig.suptitle(title)
-    fig.savefig(path, dpi=dpi)
-    log.info("wrote %s", path)
-    return path
+    return _save(fig, axes, path, title, dpi)
 
 
 def plot_comparison(results: Mapping[str, SimulationResult], path: str | Path, *,
@@ -342,13 +347,7 @@ def plot_comparison(results: Mapping[str, SimulationResult], path: str | Path, *
         a.legend(loc="best", fontsize=8)
     for a in list(axes.flat)[len(names):]:
         a.set_visible(False)
-    for a in axes[-1]:
-        a.set_xlabel("time [s]")
-    if title:
-        fig.suptitle(title)
-    fig.savefig(path, dpi=dpi)
-    log.info("wrote %s", path)
-    return path
+    return _save(fig, axes, path, title, dpi)
 
 
 def _min_span(ax: Any, y: np.ndarray, span: float = 1e-3) -> None:

@@ -87,7 +87,7 @@ def static_settled_force(pipe: Pipeline, experiment: Experiment) -> tuple[float,
     """Solve the static equations of the plant (q_dot = 0) with the joint torques of the
     velocity servo driven by the control law at rest, ``tau = Lambda_servo theta_dot_com(q)``,
     for the experiment's final references. Returns (f_n [N], how it was obtained)."""
-    law = pipe.law.with_gains(_gains(pipe, experiment))
+    law = pipe.law.with_overrides(experiment.gain_overrides)
     g = law.gains
     end = experiment.duration
     state0 = initial_state(pipe.model, experiment)
@@ -110,13 +110,6 @@ def static_settled_force(pipe: Pipeline, experiment: Experiment) -> tuple[float,
 
     eq = static_equilibrium(pipe.model, wall, state0.q[:nj], state0.q[nj:], joint_torques)
     return float(eq.f_n), "static equilibrium with tau = Lambda theta_dot_com(q)"
-
-
-def _gains(pipe: Pipeline, experiment: Experiment) -> Any:
-    from .control import build_control_law
-
-    return build_control_law(pipe.model, pipe.constraint, pipe.decomposition,
-                             overrides=experiment.gain_overrides).gains
 
 
 #: Below these a figure of merit is compared absolutely: deflections [m], forces [N], times [s].
@@ -162,11 +155,7 @@ def make_controller(kind: str, pipe: Pipeline, emitted: Mapping[str, Path],
     """A controller for the simulator: the emitted Python (default), the emitted C through
     ctypes, or the reference implementation; with the experiment's gain overrides."""
     if kind == "reference":
-        return ReferenceController(pipe.law.with_gains(
-            pipe.law.gains.__class__.from_section(
-                pipe.arm.controller, joints=pipe.model.joint_names,
-                free_deflections=pipe.decomposition.free_deflections,
-                source=pipe.arm.source, overrides=overrides)))
+        return ReferenceController(pipe.law.with_overrides(overrides))
     if kind == "c":
         ctl = CController(emitted["c"])
     elif kind == "python":

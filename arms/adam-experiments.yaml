@@ -12,8 +12,11 @@
 #   period            [s] controller sample period (zero-order hold on the velocity command)
 #   settle            [s] time before t = 0 under the reference's values for t < 0 (0: none)
 #   output_substeps   state output this many times per sample (finer plots and figures of merit)
-#   wall              normal (unit 3-vector), offset [m] (plane normal . p = offset), stiffness
-#                     [N/m], friction (Coulomb mu), friction_band [m/s]
+#   wall              stiffness [N/m], friction (Coulomb mu), friction_band [m/s]. The wall's
+#                     plane is the arm file's task.constraint (ADAM: y - 0.375, the arm on the
+#                     side y < 0.375); a wall may restate it as normal (3-vector) and offset [m]
+#                     (the plane normal . p = offset, the arm on the side normal . p < offset),
+#                     which must then describe the same plane and side
 #   drive             type: velocity_servo (paper Eq. 11, gains: Lambda per joint [N m s/rad]),
 #                     ideal (theta_dot = theta_dot_com) or free (no torque)
 #   initial           joints_deg (or joints, in rad): the posture; deflections: static (under
@@ -35,9 +38,7 @@ defaults:
   period: 0.01
   settle: 0.0
   output_substeps: 5
-  wall:
-    normal: [0.0, 1.0, 0.0]
-    offset: 0.375
+  wall:                       # the plane: task.constraint of adam.yaml
     stiffness: 10000.0
     friction: 0.2
     friction_band: 0.001

@@ -1,6 +1,7 @@
 # Experiments for arms/planar2.yaml (same format as adam-experiments.yaml): force regulation
 # against the wall, and a motion along it under force control. With no free subsystem the
-# force loop alone settles every deflection.
+# force loop alone settles every deflection. The wall's plane is the arm file's
+# task.constraint; the experiments give its stiffness and friction.
 arm: planar2.yaml
 
 defaults:
@@ -8,9 +9,7 @@ defaults:
   period: 0.01
   settle: 0.0
   output_substeps: 5
-  wall:
-    normal: [1.0, 0.0, 0.0]
-    offset: 0.85
+  wall:                       # the plane: task.constraint of planar2.yaml (x - 0.85)
     stiffness: 10000.0
     friction: 0.2
     friction_band: 0.001

@@ -2,7 +2,10 @@
 
 Run from the repository root (with modelgen installed, e.g. ``pip install -e .``)::
 
-    python benchmarks/derive.py [--max-links N] [--cap SECONDS] [--repeat R]
+    python benchmarks/derive.py [--max-links N] [--cap SECONDS] [--repeat R] [--warm]
+
+With ``--warm`` it prints only warm derivation times: ``modelgen.derive(arm)`` loading from a
+cache in a temporary folder (median of R runs), next to the one cold derivation that filled it.
 
 For ADAM (``modelgen.catalogue.adam()``) and the spatial chains ``flexible_chain(n)``,
 n = 1..N, it prints a Markdown table of
@@ -447,6 +450,34 @@ def machine_info() -> str:
             f"nproc {nproc}, {platform.system()} {platform.machine()}")
 
 
+def warm_report(arms: list[Arm], repeat: int) -> None:
+    """Warm derivations: ``modelgen.derive(arm)`` loading from a cache in a temporary folder
+    (filled by one derivation first), SymPy's cache cleared before every run; median of
+    ``repeat`` runs."""
+    import tempfile
+
+    lines = ["| arm | coordinates | cold [s] | warm [s] |", "|---|---|---|---|"]
+    with tempfile.TemporaryDirectory() as folder:
+        os.environ["MODELGEN_CACHE_DIR"] = folder
+        for arm in arms:
+            clear_cache()
+            start = time.perf_counter()
+            modelgen.derive(arm)
+            cold = time.perf_counter() - start
+
+            def warm(arm: Arm = arm) -> modelgen.Model:
+                model = modelgen.derive(arm)
+                assert model.from_cache
+                return model
+
+            seconds, _ = _median_time(warm, repeat)
+            lines.append(f"| {arm.name} | {len(arm.coordinates)} | {_seconds(cold)} | "
+                         f"{_seconds(seconds)} |")
+    print("\n".join(lines))
+    print()
+    print(f"Warm derivations (from the cache; SymPy cache cleared): median of {repeat} runs.")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--max-links", type=int, default=7, metavar="N",
@@ -458,6 +489,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-skip", action="store_true",
                         help="run Kane and Lagrange on every chain, even after a smaller chain "
                              "exceeded the cap")
+    parser.add_argument("--warm", action="store_true",
+                        help="time warm derivations from the cache only (no baselines)")
     args = parser.parse_args(argv)
     if args.max_links < 1 or args.repeat < 1 or args.cap <= 0:
         parser.error("--max-links and --repeat must be at least 1, --cap positive")
@@ -466,6 +499,9 @@ def main(argv: list[str] | None = None) -> int:
     print()
     rng = np.random.default_rng(SEED)
     arms = [adam()] + [flexible_chain(n) for n in range(1, args.max_links + 1)]
+    if args.warm:
+        warm_report(arms, args.repeat)
+        return 0
     rows: list[Row] = []
     capped: set[str] = set()  # methods that exceeded the cap on a chain
     for arm in arms:

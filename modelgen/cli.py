@@ -3,14 +3,47 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
-from collections.abc import Sequence
-from pathlib import Path
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from .errors import ModelgenError
+
+#: The largest joint angle accepted in --posture [deg] (two turns either way).
+MAX_POSTURE_DEG = 720.0
+
+
+def _number(text: str | None, option: str, ok: Callable[[float], bool],
+            expected: str) -> float | None:
+    """The value of a numeric option (None when not given): a finite number for which ``ok``
+    holds, else a ModelgenError naming the option."""
+    if text is None:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise ModelgenError(f"{option}: {text!r} is not a number; expected {expected}") from None
+    if not math.isfinite(value) or not ok(value):
+        raise ModelgenError(f"{option}: expected {expected}, got {text.strip()}")
+    return value
+
+
+def _integer(text: str | None, option: str, low: int, high: int) -> int | None:
+    """The value of an integer option (None when not given), within [low, high]."""
+    if text is None:
+        return None
+    expected = f"an integer from {low} to {high}"
+    try:
+        value = int(text.strip(), 10)
+    except ValueError:
+        raise ModelgenError(f"{option}: {text!r} is not an integer; expected {expected}"
+                            ) from None
+    if not low <= value <= high:
+        raise ModelgenError(f"{option}: expected {expected}, got {text.strip()}")
+    return value
 
 
 def _model(path: str):
@@ -52,13 +85,15 @@ def cmd_derive(args: argparse.Namespace) -> int:
 
 def cmd_show(args: argparse.Namespace) -> int:
     from .latex import equations_latex
+    from .output import check_file, write_file
 
     if not args.latex:
         raise ModelgenError("show: choose an output format (only --latex for now)")
+    if args.output is not None:
+        check_file(args.output, force=args.force, what="LaTeX file")
     text = equations_latex(_model(args.arm), compact=args.compact)
-    if args.output:
-        out = Path(args.output)
-        out.write_text(text, encoding="utf-8")
+    if args.output is not None:
+        out = write_file(args.output, text, force=args.force, what="LaTeX file")
         print(f"wrote {out} ({len(text)} characters)")
     else:
         sys.stdout.write(text)
@@ -66,14 +101,22 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def cmd_decompose(args: argparse.Namespace) -> int:
-    from .decompose import decompose
+    from .decompose import MAX_RANGE_DEG, MAX_SAMPLES, decompose
+    from .output import check_file
 
+    range_deg = _number(args.range, "--range", lambda v: 0.0 < v <= MAX_RANGE_DEG,
+                        f"a positive angle in degrees, at most {MAX_RANGE_DEG:g}")
+    samples = _integer(args.samples, "--samples", 1, MAX_SAMPLES)
+    threshold = _number(args.threshold, "--threshold", lambda v: 0.0 < v < 1.0,
+                        "a number between 0 and 1 (exclusive)")
+    if args.plot is not None:
+        check_file(args.plot, force=args.force, suffix=".png", what="plot")
     model = _model(args.arm)
-    dec = decompose(model, args.constraint, range_deg=args.range, samples=args.samples,
-                    threshold=args.threshold)
+    dec = decompose(model, args.constraint, range_deg=range_deg, samples=samples,
+                    threshold=threshold)
     print(dec.report())
-    if args.plot:
-        print(f"wrote {dec.plot(args.plot)}")
+    if args.plot is not None:
+        print(f"wrote {dec.plot(args.plot, force=args.force)}")
     return 0
 
 
@@ -108,32 +151,48 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _posture(text: str, joints: tuple[str, ...]) -> dict[str, float]:
-    """``theta1=0,theta2=30`` [deg] -> {name: rad}."""
-    import math
-
+    """``theta1=0,theta2=30`` [deg] -> {name: rad}: comma-separated NAME=DEGREES items, each
+    joint at most once, no empty items, finite angles within +-:data:`MAX_POSTURE_DEG`."""
+    if not text.strip():
+        raise ModelgenError(f"--posture: empty; expected NAME=DEGREES items separated by "
+                            f"commas, NAME one of {', '.join(joints)}")
     out: dict[str, float] = {}
-    for item in filter(None, (part.strip() for part in text.split(","))):
+    for item in (part.strip() for part in text.split(",")):
+        if not item:
+            raise ModelgenError(f"--posture: empty item in {text!r}; expected NAME=DEGREES "
+                                "items separated by single commas")
         name, sep, value = item.partition("=")
-        if not sep or name.strip() not in joints:
+        name = name.strip()
+        if not sep or name not in joints:
             raise ModelgenError(f"--posture: expected NAME=DEGREES with NAME one of "
                                 f"{', '.join(joints)}, got {item!r}")
+        if name in out:
+            raise ModelgenError(f"--posture: {name} is given twice")
         try:
-            out[name.strip()] = math.radians(float(value))
+            degrees = float(value)
         except ValueError:
-            raise ModelgenError(f"--posture: {value!r} is not a number (degrees)") from None
+            raise ModelgenError(f"--posture: {name}: {value.strip()!r} is not a number "
+                                "(degrees)") from None
+        if not math.isfinite(degrees) or abs(degrees) > MAX_POSTURE_DEG:
+            raise ModelgenError(f"--posture: {name}: expected a finite angle in degrees within "
+                                f"+-{MAX_POSTURE_DEG:g}, got {value.strip()}")
+        out[name] = math.radians(degrees)
     return out
 
 
 def cmd_modes(args: argparse.Namespace) -> int:
     from .constraint import static_deflection
     from .modes import deflection_modes, modes_along, servo_gains
+    from .output import check_file
     from .pipeline import build_pipeline
 
+    if args.plot is not None:
+        check_file(args.plot, force=args.force, suffix=".png", what="plot")
     pipe = build_pipeline(args.arm)
     model = pipe.model
     nj = model.n_joints
     theta = np.array(pipe.decomposition.nominal, dtype=float)[:nj]
-    if args.posture:
+    if args.posture is not None:
         given = _posture(args.posture, model.joint_names)
         theta = np.array([given.get(n, t) for n, t in zip(model.joint_names, theta,
                                                            strict=True)])
@@ -145,10 +204,10 @@ def cmd_modes(args: argparse.Namespace) -> int:
     print(deflection_modes(model, q).table())
     print()
     print(deflection_modes(model, q, servo=servo).table())
-    if args.plot:
+    if args.plot is not None:
         along = modes_along(model, pipe.decomposition.path_q, servo=servo,
                             s=pipe.decomposition.path_s, s_label=pipe.decomposition.path_label)
-        print(f"wrote {along.plot(args.plot)}")
+        print(f"wrote {along.plot(args.plot, force=args.force)}")
     return 0
 
 
@@ -156,6 +215,10 @@ def cmd_import_urdf(args: argparse.Namespace) -> int:
     from .urdf import cmd_import_urdf as run
 
     return run(args.urdf, args.flex, args.output, args.force)
+
+
+FORCE_HELP = ("overwrite files that modelgen did not write (or that changed since), and "
+              "replace symbolic links (never their targets)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -177,7 +240,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--latex", action="store_true", help="as LaTeX")
     p.add_argument("--compact", action="store_true",
                    help="in intermediate quantities with their definitions (much shorter)")
-    p.add_argument("-o", "--output", help="file to write (default: standard output)")
+    p.add_argument("-o", "--output", metavar="FILE",
+                   help="file to write (default: standard output)")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_show)
 
     p = sub.add_parser("decompose", help="split the coordinates into constrained and free "
@@ -185,12 +250,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("arm", help="arm description (YAML)")
     p.add_argument("--constraint", help="phi(x, y, z, t) = 0 as an expression, e.g. 'y - 0.375' "
                                         "(default: the arm file's task section)")
-    p.add_argument("--threshold", type=float, help="free below this normalised |j_phi| "
-                                                   "(default 0.05)")
-    p.add_argument("--range", type=float, help="sampled joint range around the nominal "
-                                               "posture [deg] (default 20)")
-    p.add_argument("--samples", type=int, help="number of sampled configurations (default 200)")
+    p.add_argument("--threshold", metavar="T",
+                   help="free below this normalised |j_phi|, 0 < T < 1 (default 0.05)")
+    p.add_argument("--range", metavar="DEG",
+                   help="sampled joint range around the nominal posture [deg], 0 < DEG <= 180 "
+                        "(default 20)")
+    p.add_argument("--samples", metavar="N",
+                   help="number of sampled configurations, 1 to 100000 (default 200)")
     p.add_argument("--plot", metavar="FILE.png", help="draw j_phi along a path on the constraint")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_decompose)
 
     p = sub.add_parser("emit", help="emit the controller and model functions as C or Python")
@@ -198,8 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lang", required=True, choices=["c", "python"], help="target language")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--constraint", help="phi(x, y, z, t) = 0 (default: the arm file's task)")
-    p.add_argument("--force", action="store_true",
-                   help="overwrite files in DIR that modelgen did not generate")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_emit)
 
     controllers = ["python", "c", "reference"]
@@ -212,8 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", choices=controllers, default="python",
                    help="controller in the loop: the emitted Python (default), the emitted C "
                         "through ctypes, or the reference implementation")
-    p.add_argument("--force", action="store_true",
-                   help="overwrite files in DIR that modelgen did not generate")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("simulate", help="run experiments of an arm's experiments file")
@@ -224,17 +290,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="experiments file (default: <arm>-experiments.yaml beside the arm)")
     p.add_argument("--out", metavar="DIR", help="output folder (default ./modelgen-out/<arm>/)")
     p.add_argument("--controller", choices=controllers, default="python")
-    p.add_argument("--force", action="store_true")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("modes", help="deflection-mode frequencies, joints locked and with the "
                                      "servo in the loop")
     p.add_argument("arm", help="arm description (YAML)")
     p.add_argument("--posture", metavar="NAME=DEG,...",
-                   help="joint angles [deg] (default: the task's nominal posture on the "
-                        "constraint)")
+                   help="joint angles [deg], each joint at most once, |DEG| <= 720 (default: "
+                        "the task's nominal posture on the constraint)")
     p.add_argument("--plot", metavar="FILE.png",
                    help="frequencies along a path on the constraint")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP)
     p.set_defaults(func=cmd_modes)
 
     p = sub.add_parser("import-urdf", help="turn a URDF serial chain into an arm description")
@@ -247,7 +314,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _os_message(exc: OSError) -> str:
+    """``<file>: <problem>`` for an OSError (its text when it names no file)."""
+    problem = exc.strerror or str(exc) or type(exc).__name__
+    files = [str(f) for f in (exc.filename, exc.filename2) if f is not None]
+    return f"{' -> '.join(files)}: {problem}" if files else problem
+
+
+def _one_line(message: str) -> str:
+    """A message on one line (its lines joined with "; ")."""
+    lines = [line.strip() for line in message.splitlines() if line.strip()]
+    return "; ".join(lines) if lines else "unknown error"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``modelgen`` command; returns the exit code (2 on an error, after one line
+    ``modelgen: error: ...`` on standard error; argparse's own usage errors exit 2 too)."""
     import logging
 
     logging.basicConfig(level=logging.WARNING, format="modelgen: %(levelname)s: %(message)s")
@@ -255,8 +337,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except ModelgenError as exc:
-        print(f"modelgen: error: {exc}", file=sys.stderr)
-        return 2
+        message = str(exc)
+    except OSError as exc:
+        message = _os_message(exc)
+    except RecursionError:
+        message = "the input is nested too deeply to process"
+    except MemoryError:
+        message = "out of memory: the input asks for more than this machine can hold"
+    except ValueError as exc:
+        message = f"invalid value: {exc}" if str(exc) else "invalid value"
+    except KeyboardInterrupt:
+        print("modelgen: interrupted", file=sys.stderr)
+        return 130
+    print(f"modelgen: error: {_one_line(message)}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -18,9 +18,13 @@ environment pushes the end-effector along ``-n``. Write phi so that the arm live
 ``phi < 0`` (ADAM: ``y - 0.375``, the arm at ``y < 0.375`` pushing along +y, the wall pushing it
 back along -y).
 
-Expressions are parsed by SymPy's parser after an AST check that admits only numbers, the
-symbols ``x, y, z, t``, arithmetic (``+ - * / ** ^``) and calls of the elementary functions in
-:data:`FUNCTIONS`; nothing else reaches the parser (no attribute access, no other names).
+Expressions are parsed by SymPy's parser after two checks: the text is one line of the
+printable ASCII characters the grammar needs (:data:`ALLOWED_CHARACTERS`: no comments, quotes,
+newlines or control characters) nested at most :data:`MAX_NESTING` levels deep, and its syntax
+tree admits only numbers, the symbols ``x, y, z, t``, arithmetic (``+ - * / ** ^``) and calls of
+the elementary functions in :data:`FUNCTIONS`; nothing else reaches the parser (no attribute
+access, no other names). What is emitted into code is :attr:`Constraint.canonical`, printed
+from the parsed expression, never the text as written.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from __future__ import annotations
 import ast
 import logging
 import math
+import re
 import weakref
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -37,6 +42,7 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 from sympy.parsing.sympy_parser import auto_number, convert_xor, parse_expr
+from sympy.printing.str import StrPrinter
 
 from .errors import ArmError, ConstraintError, ModelgenError
 
@@ -59,6 +65,13 @@ FUNCTIONS: dict[str, Any] = {
 CONSTANTS: dict[str, Any] = {"pi": sp.pi, "E": sp.E}
 #: The longest expression accepted [characters].
 MAX_LENGTH = 2000
+#: The deepest nesting accepted: levels of parentheses (calls included) in the text, and of
+#: calls, powers, signs and operators inside operands in the syntax tree (a long flat sum or
+#: product counts as one level).
+MAX_NESTING = 32
+#: The characters a constraint may contain: what the grammar needs, one line of printable ASCII.
+ALLOWED_CHARACTERS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ"
+                               "0123456789 .,+-*/^()")
 
 _BINOPS = (ast.Add, ast.Sub, ast.Mult, ast.Div, ast.Pow, ast.BitXor)
 _UNARYOPS = (ast.UAdd, ast.USub)
@@ -82,7 +95,33 @@ class StaticDeflectionError(ModelgenError):
 
 
 def _fail(text: str, problem: str) -> ConstraintError:
-    return ConstraintError(f"constraint {text!r}: {problem}")
+    shown = text if len(text) <= 80 else text[:77] + "..."
+    return ConstraintError(f"constraint {shown!r}: {problem}")
+
+
+def _check_characters(text: str, allowed: frozenset[str] | None = None) -> None:
+    """Refuse any character outside ``allowed`` (default: printable ASCII but ``#``), naming it
+    and its column."""
+    for column, char in enumerate(text, start=1):
+        if (char in allowed) if allowed is not None else (" " <= char <= "~" and char != "#"):
+            continue
+        if char == "#":
+            what = "a comment ('#')"
+        elif char in "\n\r":
+            what = f"a line break ({char!r})"
+        else:
+            what = f"the character {char!r} (U+{ord(char):04X})"
+        raise _fail(text, f"{what} at column {column} is not allowed: a constraint is one line "
+                          "of letters, digits, spaces and . , + - * / ^ ( )")
+
+
+def _check_parentheses(text: str) -> None:
+    depth = 0
+    for column, char in enumerate(text, start=1):
+        depth += (char == "(") - (char == ")")
+        if depth > MAX_NESTING:
+            raise _fail(text, f"nested more than {MAX_NESTING} levels of parentheses deep "
+                              f"(at column {column})")
 
 
 def _literal(node: ast.AST) -> float | None:
@@ -114,11 +153,43 @@ def _literal(node: ast.AST) -> float | None:
     return None
 
 
-def _check_node(text: str, node: ast.AST) -> None:
-    """Admit only numbers, allowed names, arithmetic and calls of allowed functions."""
+_FLAT = (ast.Add, ast.Sub, ast.Mult, ast.Div)
+
+
+def _children(node: ast.AST) -> list[tuple[ast.AST, int]]:
+    """The operands of ``node`` with the nesting they add: 0 for the left operand of a flat
+    chain (``a + b + c`` is one level), else 1."""
     if isinstance(node, ast.Expression):
-        _check_node(text, node.body)
-    elif isinstance(node, ast.Constant):
+        return [(node.body, 0)]
+    if isinstance(node, ast.BinOp):
+        flat = isinstance(node.op, _FLAT) and isinstance(node.left, ast.BinOp) \
+            and isinstance(node.left.op, _FLAT)
+        return [(node.left, 0 if flat else 1), (node.right, 1)]
+    if isinstance(node, ast.UnaryOp):
+        return [(node.operand, 1)]
+    if isinstance(node, ast.Call):
+        return [(node.args[0], 1)]
+    return []
+
+
+def _check_tree(text: str, tree: ast.AST) -> None:
+    """Check every node (:func:`_check_node`) and the nesting depth, without recursion."""
+    stack: list[tuple[ast.AST, int]] = [(tree, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_NESTING:
+            raise _fail(text, f"nested more than {MAX_NESTING} levels deep (calls, powers, "
+                              "signs and operands)")
+        _check_node(text, node)
+        stack.extend(reversed([(child, depth + extra) for child, extra in _children(node)]))
+
+
+def _check_node(text: str, node: ast.AST) -> None:
+    """Admit only numbers, allowed names, arithmetic and calls of allowed functions (this node;
+    :func:`_check_tree` visits the operands)."""
+    if isinstance(node, ast.Expression):
+        return
+    if isinstance(node, ast.Constant):
         if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
             raise _fail(text, f"{node.value!r} is not a real number; {_ALLOWED_TEXT}")
     elif isinstance(node, ast.Name):
@@ -130,18 +201,15 @@ def _check_node(text: str, node: ast.AST) -> None:
         if not isinstance(node.op, _BINOPS):
             raise _fail(text, f"the operator {type(node.op).__name__} is not allowed; "
                               f"{_ALLOWED_TEXT}")
-        _check_node(text, node.left)
-        _check_node(text, node.right)
         if isinstance(node.op, (ast.Pow, ast.BitXor)):
             try:
                 _literal(node)
-            except (OverflowError, ValueError, ZeroDivisionError):
+            except (OverflowError, ValueError, ZeroDivisionError, RecursionError):
                 raise _fail(text, "a power of numbers is too large or undefined") from None
     elif isinstance(node, ast.UnaryOp):
         if not isinstance(node.op, _UNARYOPS):
             raise _fail(text, f"the operator {type(node.op).__name__} is not allowed; "
                               f"{_ALLOWED_TEXT}")
-        _check_node(text, node.operand)
     elif isinstance(node, ast.Call):
         if isinstance(node.func, ast.Attribute):
             raise _fail(text, "attribute access ('.') is not allowed; " + _ALLOWED_TEXT)
@@ -151,7 +219,6 @@ def _check_node(text: str, node: ast.AST) -> None:
             raise _fail(text, f"unknown function {node.func.id!r}; {_ALLOWED_TEXT}")
         if node.keywords or len(node.args) != 1 or isinstance(node.args[0], ast.Starred):
             raise _fail(text, f"{node.func.id}() takes exactly one argument")
-        _check_node(text, node.args[0])
     elif isinstance(node, ast.Attribute):
         raise _fail(text, "attribute access ('.') is not allowed; " + _ALLOWED_TEXT)
     elif isinstance(node, ast.Lambda):
@@ -166,15 +233,22 @@ def _check_node(text: str, node: ast.AST) -> None:
 def parse_constraint(text: Any) -> sp.Expr:
     """Parse ``text`` into a SymPy expression in x, y, z, t, or raise ConstraintError.
 
-    The text must depend on the position (x, y or z) and evaluate to a real expression."""
+    The text must be one line of :data:`ALLOWED_CHARACTERS` (no comments, quotes, newlines or
+    control characters: the message names the first other character and its column), nested
+    at most :data:`MAX_NESTING` levels deep, depend on the position (x, y or z) and evaluate
+    to a real expression."""
     if not isinstance(text, str):
         raise ConstraintError(f"a constraint must be an expression string, got {text!r}")
     if not text.strip():
         raise ConstraintError("the constraint expression is empty")
     if len(text) > MAX_LENGTH:
         raise _fail(text[:40] + "...", f"longer than {MAX_LENGTH} characters")
+    # What the syntax tree never shows (comments, line breaks, control characters) first;
+    # then the syntax; then every character must be one the grammar needs.
+    _check_characters(text)
     if "=" in text and "==" not in text and "<=" not in text and ">=" not in text:
         raise _fail(text, "write phi, not an equation: 'y - 0.375' means y - 0.375 = 0")
+    _check_parentheses(text)
     try:
         tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
@@ -182,10 +256,8 @@ def parse_constraint(text: Any) -> sp.Expr:
         raise _fail(text, f"does not parse ({exc.msg}{where})") from None
     except (ValueError, RecursionError, MemoryError) as exc:
         raise _fail(text, f"does not parse ({type(exc).__name__})") from None
-    try:
-        _check_node(text, tree)
-    except RecursionError:
-        raise _fail(text, "nested too deeply") from None
+    _check_tree(text, tree)
+    _check_characters(text, ALLOWED_CHARACTERS)
     local_dict: dict[str, Any] = {**SYMBOLS, **FUNCTIONS, **CONSTANTS}
     global_dict: dict[str, Any] = {"__builtins__": {}, "Integer": sp.Integer, "Float": sp.Float,
                                    "Rational": sp.Rational}
@@ -202,6 +274,30 @@ def parse_constraint(text: Any) -> sp.Expr:
         raise _fail(text, "is constant in the position (it does not depend on x, y or z), "
                           "so it constrains nothing")
     return expr
+
+
+class _CanonicalPrinter(StrPrinter):
+    """SymPy's string printer with floats as their shortest round-trip decimal."""
+
+    def _print_Float(self, expr: sp.Float) -> str:
+        return repr(float(expr))
+
+
+_CANONICAL_TOKEN = re.compile(r"\s*(?:(?P<name>[A-Za-z]+)|(?P<number>\d+(?:\.\d*)?"
+                              r"(?:[eE][+-]?\d+)?)|(?P<op>\*\*|[-+*/()]))")
+
+
+def _check_canonical(text: str) -> None:
+    """Refuse (ConstraintError) a printed expression with anything but the allowed names,
+    numbers, operators, parentheses and spaces (SymPy printing something unexpected)."""
+    allowed = set(SYMBOLS) | set(FUNCTIONS) | set(CONSTANTS)
+    pos = 0
+    while pos < len(text.rstrip()):
+        match = _CANONICAL_TOKEN.match(text, pos)
+        if match is None or (match.group("name") and match.group("name") not in allowed):
+            raise ConstraintError(f"constraint prints as {text!r}, which has more than the "
+                                  "allowed names, numbers and operators")
+        pos = match.end()
 
 
 def _number(value: Any, what: str) -> float:
@@ -316,6 +412,16 @@ class Constraint:
     def symbolic_gradient(self) -> sp.Matrix:
         """grad phi = d phi / d p as a SymPy row (1 x 3) in x, y, z, t."""
         return sp.Matrix([[sp.diff(self.expr, s) for s in (X, Y, Z)]])
+
+    @property
+    def canonical(self) -> str:
+        """phi printed from the parsed expression, e.g. ``"y - 0.375"``: only x, y, z, t, the
+        functions of :data:`FUNCTIONS`, the constants pi and E, numbers, operators, parentheses
+        and spaces (floats as their shortest exact decimal). It parses back to phi. This, never
+        the text as written, is what emitted code contains."""
+        text = _CanonicalPrinter().doprint(self.expr)
+        _check_canonical(text)
+        return text
 
     def __str__(self) -> str:
         return self.expression

@@ -3,6 +3,12 @@
 One sampling step, with ``theta`` (n_j,) [rad], ``e`` (m,) [m], the measured normal contact
 force ``f_n`` [N] and the references ``p_d`` (3,) [m], ``f_d`` [N]:
 
+0. Refusals (outputs zero, state unchanged), in this order: a parameter not finite or out of
+   range (:data:`STATUS_BAD_PARAMETER`: ``period``, ``Lambda`` and every limit must be
+   positive, the gains non-negative), an input not finite (:data:`STATUS_NOT_FINITE`), an input
+   beyond its plausibility bound (:data:`STATUS_IMPLAUSIBLE_INPUT`: ``|theta_i| >
+   theta_limit_i``, ``|e_i| > deflection_limit_i``, ``|f_n|`` or ``|f_d| > force_limit``,
+   ``|p_d| > reach_limit``). Every limit is finite (defaults: :func:`default_limits`).
 1. ``p = p(theta, e)`` and ``j_theta = dp/dtheta`` (3, n_j) from the model's kinematics with the
    measured deflections; ``n = grad phi / |grad phi|`` at ``p`` (Eq. 22).
 2. ``M(theta)`` and ``g(theta)`` with the deflections set to zero (the paper's assumption
@@ -44,6 +50,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from .arm import Arm, ElasticLink, Joint, Offset, PointMass
 from .constraint import Constraint, T, X, Y, Z
 from .decompose import Decomposition
 from .derive import Model
@@ -57,6 +64,30 @@ STATUS_INTEGRATOR_CLAMPED = 8
 #: Returned (negative) when an input or a computed output is not finite; outputs are zero and
 #: the state is unchanged.
 STATUS_NOT_FINITE = -1
+#: Returned (negative) when a parameter is not finite or out of its range (see
+#: :data:`POSITIVE_PARAMS`, :data:`NONNEGATIVE_PARAMS`); outputs zero, state unchanged.
+STATUS_BAD_PARAMETER = -2
+#: Returned (negative) when a finite input is implausible: ``|theta_i| > theta_limit_i``,
+#: ``|e_i| > deflection_limit_i``, ``|f_n|`` or ``|f_d| > force_limit`` or
+#: ``|p_d| > reach_limit``; outputs zero, state unchanged.
+STATUS_IMPLAUSIBLE_INPUT = -3
+
+#: Parameters that must be finite and positive.
+POSITIVE_PARAMS = ("period", "Lambda", "theta_dot_limit", "integrator_limit", "theta_limit",
+                   "deflection_limit", "force_limit", "reach_limit", "singular_jacobian",
+                   "singular_coupling", "G_r", "K_sv")
+#: Parameters that must be finite and non-negative.
+NONNEGATIVE_PARAMS = ("K_tp", "K_ti", "K_fp", "K_fi", "K_v", "K_p")
+#: The horizon of the default integrator limits [s]: the largest plausible integrand held
+#: this long (see :func:`default_limits`).
+INTEGRATOR_HORIZON = 10.0
+#: Arm-independent limits for :meth:`Gains.from_section` called without ``defaults`` (a
+#: control law is always built with :func:`default_limits` of its arm instead).
+GENERIC_LIMITS: dict[str, Any] = {
+    "theta_dot_limit": 2 * math.pi, "theta_limit": 2 * math.pi, "deflection_limit": 1.0,
+    "force_limit": 1.0e4, "reach_limit": 10.0,
+    "integrator_limit": {"position": 100.0, "force": 1.0e5, "deflection": 10.0},
+}
 
 LAWS = ("simplified", "full")
 
@@ -74,7 +105,12 @@ class Gains:
     target dynamics Eq. 14).
     ``integrator_limit`` bounds the integrator states (position [m s], force [N s],
     deflection [m s]); ``singular_jacobian`` [m/rad] and ``singular_coupling`` [kg m] are the
-    ``sigma0`` of the damped pseudo-inverses.
+    ``sigma0`` of the damped pseudo-inverses. ``theta_limit`` (per joint [rad]),
+    ``deflection_limit`` (per deflection [m, rad]), ``force_limit`` [N] (for ``f_n`` and
+    ``f_d``) and ``reach_limit`` [m] (for ``|p_d|``) bound plausible inputs: a step with an
+    input beyond them returns :data:`STATUS_IMPLAUSIBLE_INPUT`. Every limit is finite; the
+    arm file's ``controller:`` section may give them, else :func:`default_limits` derives
+    them from the arm.
     """
 
     period: float
@@ -86,7 +122,11 @@ class Gains:
     K_p: tuple[float, ...]
     Lambda: tuple[float, ...]
     theta_dot_limit: tuple[float, ...]
-    integrator_limit: tuple[float, float, float] = (math.inf, math.inf, math.inf)
+    integrator_limit: tuple[float, float, float]
+    theta_limit: tuple[float, ...]
+    deflection_limit: tuple[float, ...]
+    force_limit: float
+    reach_limit: float
     singular_jacobian: float = 0.02
     singular_coupling: float = 0.01
     G_r: tuple[float, ...] | None = None
@@ -95,14 +135,20 @@ class Gains:
 
     @classmethod
     def from_section(cls, section: Mapping[str, Any], *, joints: Sequence[str],
-                     free_deflections: Sequence[str], source: str | None = None,
-                     overrides: Mapping[str, Any] | None = None) -> Gains:
+                     free_deflections: Sequence[str], deflections: Sequence[str] = (),
+                     source: str | None = None, overrides: Mapping[str, Any] | None = None,
+                     defaults: Mapping[str, Any] | None = None) -> Gains:
         """Read the arm file's ``controller:`` section (with ``overrides`` on top, e.g. from an
-        experiment). Raises :class:`ArmError` naming ``controller.<key>``."""
+        experiment). Every number must be finite. ``defaults`` gives the limits the section
+        leaves out (:func:`default_limits` of the arm; without it :data:`GENERIC_LIMITS`).
+        ``deflections`` names every deflection (for ``deflection_limit``).
+        Raises :class:`ArmError` naming ``controller.<key>``."""
         data = {**dict(section or {}), **dict(overrides or {})}
+        defaults = dict(GENERIC_LIMITS if defaults is None else defaults)
         allowed = {"period", "law", "K_tp", "K_ti", "K_fp", "K_fi", "K_v", "K_p", "Lambda",
-                   "theta_dot_limit", "integrator_limit", "singular_jacobian",
-                   "singular_coupling", "G_r", "K_sv"}
+                   "theta_dot_limit", "integrator_limit", "theta_limit", "deflection_limit",
+                   "force_limit", "reach_limit", "singular_jacobian", "singular_coupling",
+                   "G_r", "K_sv"}
         for key in data:
             if key not in allowed:
                 raise ArmError(f"unknown key; allowed: {', '.join(sorted(allowed))}",
@@ -116,30 +162,42 @@ class Gains:
             path = f"controller.{key}"
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ArmError(f"must be a number, got {value!r}", source=source, field=path)
-            value = float(value)
-            if math.isnan(value) or (positive and value <= 0) or (nonneg and value < 0):
+            try:
+                number = float(value)
+            except OverflowError:
+                raise ArmError(f"must be a finite number, got an integer of {len(str(value))} "
+                               "digits (beyond the range of a double)", source=source,
+                               field=path) from None
+            if not math.isfinite(number):
+                raise ArmError(f"must be a finite number, got {number}", source=source,
+                               field=path)
+            if (positive and number <= 0) or (nonneg and number < 0):
                 raise ArmError(f"must be {'positive' if positive else 'non-negative'}, "
-                               f"got {value}", source=source, field=path)
-            return value
+                               f"got {number}", source=source, field=path)
+            return number
 
-        def vec(key: str, value: Any, names: Sequence[str], default: float | None = None,
+        def vec(key: str, value: Any, names: Sequence[str],
+                default: float | Mapping[str, float] | None = None,
                 positive: bool = False) -> tuple[float, ...]:
+            def fallback(n: str) -> float | None:
+                return default.get(n) if isinstance(default, Mapping) else default
+
             if value is None:
                 if default is None:
                     raise ArmError("missing required field", source=source,
                                    field=f"controller.{key}")
-                return tuple(default for _ in names)
+                return tuple(num(f"{key}.{n}", fallback(n), positive=positive) for n in names)
             if isinstance(value, Mapping):
                 unknown = set(value) - set(names)
                 if unknown:
                     raise ArmError(f"unknown names {sorted(map(str, unknown))}; expected "
                                    f"{list(names)}", source=source, field=f"controller.{key}")
-                missing = [n for n in names if n not in value]
-                if missing and default is None:
+                missing = [n for n in names if n not in value and fallback(n) is None]
+                if missing:
                     raise ArmError(f"missing entries for {missing}", source=source,
                                    field=f"controller.{key}")
-                return tuple(num(f"{key}.{n}", value.get(n, default), positive=positive)
-                             for n in names)
+                return tuple(num(f"{key}.{n}", value[n] if n in value else fallback(n),
+                                 positive=positive) for n in names)
             if isinstance(value, (list, tuple)):
                 if len(value) != len(names):
                     raise ArmError(f"must have {len(names)} entries ({list(names)})",
@@ -158,7 +216,14 @@ class Gains:
             raise ArmError("must be a mapping with position, force, deflection",
                            source=source, field="controller.integrator_limit")
         integ = vec("integrator_limit", {k: v for k, v in limits.items()},
-                    ("position", "force", "deflection"), default=math.inf, positive=True)
+                    ("position", "force", "deflection"),
+                    default=defaults.get("integrator_limit"), positive=True)
+
+        def scalar_limit(key: str) -> float:
+            if key not in data and key not in defaults:
+                raise ArmError("missing required field", source=source,
+                               field=f"controller.{key}")
+            return num(key, data[key] if key in data else defaults[key], positive=True)
         has_gr, has_ksv = "G_r" in data, "K_sv" in data
         if has_gr != has_ksv:
             raise ArmError("G_r and K_sv go together (Eq. 12)", source=source,
@@ -173,8 +238,14 @@ class Gains:
             K_p=vec("K_p", data.get("K_p"), free_deflections, default=0.0),
             Lambda=vec("Lambda", data["Lambda"], joints, positive=True),
             theta_dot_limit=vec("theta_dot_limit", data.get("theta_dot_limit"), joints,
-                                default=math.inf, positive=True),
+                                default=defaults.get("theta_dot_limit"), positive=True),
             integrator_limit=integ,  # type: ignore[arg-type]
+            theta_limit=vec("theta_limit", data.get("theta_limit"), joints,
+                            default=defaults.get("theta_limit"), positive=True),
+            deflection_limit=vec("deflection_limit", data.get("deflection_limit"), deflections,
+                                 default=defaults.get("deflection_limit"), positive=True),
+            force_limit=scalar_limit("force_limit"),
+            reach_limit=scalar_limit("reach_limit"),
             singular_jacobian=num("singular_jacobian", data.get("singular_jacobian", 0.02),
                                   positive=True),
             singular_coupling=num("singular_coupling", data.get("singular_coupling", 0.01),
@@ -186,6 +257,109 @@ class Gains:
 
     def replace(self, **changes: Any) -> Gains:
         return replace(self, **changes)
+
+    def problem(self) -> str | None:
+        """What makes these gains unusable by a step (a parameter not finite, or not positive
+        or non-negative as required), or None; the step then returns
+        :data:`STATUS_BAD_PARAMETER`."""
+        for name in POSITIVE_PARAMS + NONNEGATIVE_PARAMS:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            values = np.atleast_1d(np.asarray(value, dtype=float))
+            positive = name in POSITIVE_PARAMS
+            if not np.all(np.isfinite(values)) or not np.all(values > 0 if positive
+                                                             else values >= 0):
+                return f"{name} must be finite and {'positive' if positive else 'non-negative'}"
+        return None
+
+
+# ---- default limits -------------------------------------------------------------------------
+
+
+def _segment_lengths(arm: Arm) -> list[tuple[str | None, float]]:
+    """The chain from the base as (joint name or None, length [m]) entries: a joint, then
+    the lengths of the offsets and elastic links after it; the end-effector point last."""
+    out: list[tuple[str | None, float]] = []
+    for element in arm.chain:
+        if isinstance(element, Joint) and element.is_coordinate:
+            out.append((element.name, 0.0))
+        elif isinstance(element, Offset):
+            out.append((None, float(np.linalg.norm(element.translation))))
+        elif isinstance(element, ElasticLink):
+            out.append((None, float(element.length)))
+    out.append((None, float(np.linalg.norm(arm.end_effector))))
+    return out
+
+
+def default_limits(arm: Arm) -> dict[str, Any]:
+    """The limits an arm file's ``controller:`` section may leave out, derived from the arm.
+
+    With the reach ``R`` (the sum of the lengths of the offsets and elastic links from the base
+    to the end-effector point, an upper bound of the end-effector's distance from the base
+    frame's origin before the base translation ``b``) and ``r_j`` the same sum after joint j:
+
+    * ``theta_dot_limit_j = 2 R / max(r_j, R / 10)`` [rad/s] (the joint rate that moves the
+      farthest point beyond the joint by two reach lengths per second; 2 to 20 rad/s);
+    * ``theta_limit_j = 2 pi`` [rad] (one turn either way);
+    * ``deflection_limit``: a bending deflection's link elastic length [m], a twist pi/2 [rad];
+    * ``force_limit = min 3 EI / l_e^2`` [N] over the elastic links and bending directions
+      (the tip force that would bend the softest link by its whole elastic length ``l_e``);
+      without bending links ``100 m g`` with the arm's lumped mass ``m`` (at least 1 kg) and
+      ``g = 9.81 m/s^2``;
+    * ``reach_limit = |b| + 2 R`` [m] (``p_d`` farther than twice the reach is implausible);
+    * ``integrator_limit``: position ``reach_limit``, force ``force_limit`` and deflection the
+      largest ``deflection_limit`` (1 without deflections), each times
+      :data:`INTEGRATOR_HORIZON` = 10 s [m s, N s, m s].
+
+    Each value is rounded to three significant digits. For ADAM: theta_dot_limit 2, 2,
+    3.6 rad/s; theta_limit 6.28 rad; deflection_limit 0.359, 0.359, 0.394, 0.394 m;
+    force_limit 1950 N; reach_limit 2.25 m; integrator_limit 22.5 m s, 19500 N s, 3.94 m s.
+    """
+    segments = _segment_lengths(arm)
+    reach = sum(length for _, length in segments)
+    theta_dot: dict[str, float] = {}
+    for index, (name, _) in enumerate(segments):
+        if name is None:
+            continue
+        beyond = sum(length for _, length in segments[index + 1:])
+        theta_dot[name] = 2.0 * reach / max(beyond, reach / 10) if reach > 0 else 2.0
+    deflection: dict[str, float] = {}
+    stiff: list[float] = []
+    mass = 0.0
+    for element in arm.chain:
+        if isinstance(element, ElasticLink):
+            mass += element.tip_mass
+            for k, name in enumerate(element.deflections):
+                if k < len(element.bending):
+                    deflection[name] = float(element.elastic_length)
+                    ei = element.flexural_rigidity(element.bending[k])
+                    stiff.append(3.0 * ei / element.elastic_length**2)
+                else:
+                    deflection[name] = math.pi / 2
+        elif isinstance(element, PointMass):
+            mass += element.mass
+    force = min(stiff) if stiff else 100.0 * max(mass, 1.0) * 9.81
+    reach_limit = float(np.linalg.norm(arm.base_translation)) + 2.0 * reach
+    if reach_limit <= 0:
+        reach_limit = 1.0
+    deflection = {name: _round3(v) for name, v in deflection.items()}
+    force, reach_limit = _round3(force), _round3(reach_limit)
+    horizon = INTEGRATOR_HORIZON
+    return {
+        "theta_dot_limit": {name: _round3(v) for name, v in theta_dot.items()},
+        "theta_limit": {name: _round3(2.0 * math.pi) for name in arm.joint_names},
+        "deflection_limit": deflection,
+        "force_limit": force,
+        "reach_limit": reach_limit,
+        "integrator_limit": {
+            "position": _round3(reach_limit * horizon), "force": _round3(force * horizon),
+            "deflection": _round3(max(deflection.values(), default=1.0) * horizon)},
+    }
+
+
+def _round3(value: float) -> float:
+    return float(f"{value:.3g}")
 
 
 # ---- the law --------------------------------------------------------------------------------
@@ -260,11 +434,18 @@ def build_control_law(model: Model, constraint: Constraint, decomposition: Decom
     if gains is None:
         gains = Gains.from_section(model.arm.controller, joints=model.joint_names,
                                    free_deflections=decomposition.free_deflections,
-                                   source=model.arm.source, overrides=overrides)
+                                   deflections=model.deflection_names,
+                                   source=model.arm.source, overrides=overrides,
+                                   defaults=default_limits(model.arm))
     elif overrides:
         raise ValueError("give gains or overrides of the arm file's gains, not both")
     if len(gains.K_v) != len(decomposition.free_deflections):
         raise ValueError("K_v must have one entry per free deflection")
+    if len(gains.deflection_limit) != model.n - model.n_joints:
+        raise ValueError("deflection_limit must have one entry per deflection")
+    for name in ("Lambda", "theta_dot_limit", "theta_limit"):
+        if len(getattr(gains, name)) != model.n_joints:
+            raise ValueError(f"{name} must have one entry per joint")
     return ControlLaw(model, constraint, decomposition, gains, name=model.arm.name)
 
 
@@ -307,6 +488,23 @@ def damped_pinv(A: np.ndarray, sigma0: float) -> tuple[np.ndarray, bool]:
     return np.linalg.solve(G + mu2 * np.eye(k), A.T), damped
 
 
+def plausible_inputs(g: Gains, theta: np.ndarray, e: np.ndarray, f_n: float, p_d: np.ndarray,
+                     f_d: float) -> bool:
+    """Whether finite inputs are within the gains' plausibility bounds: ``|theta_i| <=
+    theta_limit_i``, ``|e_i| <= deflection_limit_i``, ``|f_n|, |f_d| <= force_limit`` and
+    ``|p_d| <= reach_limit`` (compared squared, as the emitted code does)."""
+    if np.any(np.abs(theta) > np.asarray(g.theta_limit)):
+        return False
+    if np.any(np.abs(e) > np.asarray(g.deflection_limit)):
+        return False
+    if abs(f_n) > g.force_limit or abs(f_d) > g.force_limit:
+        return False
+    x, y, z = (float(v) for v in p_d)
+    if max(abs(x), abs(y), abs(z)) > g.reach_limit:  # first per axis: the squares cannot overflow
+        return False
+    return x * x + y * y + z * z <= g.reach_limit * g.reach_limit
+
+
 class ReferenceController:
     """The control law on the model's numeric (CasADi) functions and NumPy linear algebra.
 
@@ -324,6 +522,7 @@ class ReferenceController:
         self._fj = law.free_joint_index
         self._fe = law.free_deflection_index
         self._K22f = law.free_stiffness
+        self._bad_gains = law.gains.problem() is not None
 
     def _fresh_state(self) -> ControllerState:
         return ControllerState(np.zeros(3), 0.0, np.zeros(len(self.law.free_deflection_index)))
@@ -350,10 +549,18 @@ class ReferenceController:
         e = np.asarray(e, dtype=float).reshape(model.n - nj)
         p_d = np.asarray(p_d, dtype=float).reshape(3)
         zero = np.zeros(nj)
+
+        def refuse(status: int) -> tuple[StepResult, ControllerState]:
+            return StepResult(zero, zero, zero, zero, None if g.G_r is None else zero,
+                              status), state
+
+        if self._bad_gains:
+            return refuse(STATUS_BAD_PARAMETER)
         inputs = np.concatenate([theta, e, p_d, [f_n, f_d, t]])
         if not np.all(np.isfinite(inputs)):
-            return StepResult(zero, zero, zero, zero, None if g.G_r is None else zero,
-                              STATUS_NOT_FINITE), state
+            return refuse(STATUS_NOT_FINITE)
+        if not plausible_inputs(g, theta, e, float(f_n), p_d, float(f_d)):
+            return refuse(STATUS_IMPLAUSIBLE_INPUT)
         q = np.concatenate([theta, e])
         q0 = np.concatenate([theta, np.zeros_like(e)])
         p = model.end_effector_position(q)
@@ -412,9 +619,10 @@ class ReferenceController:
         if g.G_r is not None and g.K_sv is not None:
             V_ref = np.asarray(g.G_r) * np.asarray(g.K_sv) * command
         outputs = [command, theta_dot_t, theta_dot_f, theta_dot_e]
+        if V_ref is not None:
+            outputs.append(V_ref)
         if not all(np.all(np.isfinite(x)) for x in outputs):  # pragma: no cover - guarded
-            return StepResult(zero, zero, zero, zero, None if V_ref is None else zero,
-                              STATUS_NOT_FINITE), state
+            return refuse(STATUS_NOT_FINITE)
         new_state = ControllerState(I_p, I_f, np.asarray(I_e, dtype=float), saturated)
         return StepResult(command, theta_dot_t, theta_dot_f, np.where(free, theta_dot_e, 0.0),
                           V_ref, status), new_state
@@ -537,7 +745,8 @@ class SymbolicStep:
     ``step`` computes the outputs ``theta_dot_com``, ``theta_dot_t``, ``theta_dot_f``,
     ``theta_dot_e`` (and ``V_ref``), the next state (``next_<group>``) and one boolean per
     status bit (``flag_<bit>``). ``functions`` are the model functions emitted beside the
-    step: name -> (input groups, program).
+    step: name -> (input groups, program). ``input_bounds`` are the conditions under which
+    finite inputs are plausible (all must hold, else :data:`STATUS_IMPLAUSIBLE_INPUT`).
     """
 
     inputs: dict[str, list[sp.Symbol]]
@@ -546,6 +755,7 @@ class SymbolicStep:
     param_values: dict[str, list[float]]
     step: Program
     functions: dict[str, tuple[tuple[str, ...], Program]]
+    input_bounds: tuple[sp.Expr, ...] = ()
 
 
 def _syms(prefix: str, n: int) -> list[sp.Symbol]:
@@ -610,17 +820,21 @@ def _parameters(law: ControlLaw) -> tuple[dict[str, list[sp.Symbol]], dict[str, 
         "period": [g.period], "K_tp": list(g.K_tp), "K_ti": list(g.K_ti), "K_fp": [g.K_fp],
         "K_fi": [g.K_fi], "K_v": list(g.K_v), "K_p": list(g.K_p), "Lambda": list(g.Lambda),
         "theta_dot_limit": list(g.theta_dot_limit), "integrator_limit": list(g.integrator_limit),
+        "theta_limit": list(g.theta_limit), "deflection_limit": list(g.deflection_limit),
+        "force_limit": [g.force_limit], "reach_limit": [g.reach_limit],
         "singular_jacobian": [g.singular_jacobian], "singular_coupling": [g.singular_coupling]}
     if g.G_r is not None and g.K_sv is not None:
         values["G_r"], values["K_sv"] = list(g.G_r), list(g.K_sv)
-    sizes = {"K_v": mf, "K_p": mf, "Lambda": nj, "theta_dot_limit": nj, "G_r": nj, "K_sv": nj}
+    sizes = {"K_v": mf, "K_p": mf, "Lambda": nj, "theta_dot_limit": nj, "G_r": nj, "K_sv": nj,
+             "theta_limit": nj, "deflection_limit": law.model.n - nj}
     symbols = {k: ([sp.Symbol(k, real=True)] if k in SCALAR_PARAMS else
                    _syms(k, sizes.get(k, len(v)))) for k, v in values.items()}
     return symbols, values
 
 
 #: Parameters that are scalars (the others are arrays).
-SCALAR_PARAMS = ("period", "K_fp", "K_fi", "singular_jacobian", "singular_coupling")
+SCALAR_PARAMS = ("period", "K_fp", "K_fi", "force_limit", "reach_limit", "singular_jacobian",
+                 "singular_coupling")
 
 
 def _symbolic_step(law: ControlLaw) -> SymbolicStep:
@@ -747,5 +961,14 @@ def _symbolic_step(law: ControlLaw) -> SymbolicStep:
     if law.constraint.is_rheonomous:
         inputs["t"] = [t]
     state = {"I_p": I_p, "I_f": [I_f], "I_e": I_e, "saturated": [sat]}
+    # the same comparisons as plausible_inputs, in the same order of operations
+    bounds = [sp.LessThan(_abs(x), lim) for x, lim in zip(theta, P["theta_limit"], strict=True)]
+    bounds += [sp.LessThan(_abs(x), lim) for x, lim in zip(e, P["deflection_limit"],
+                                                            strict=True)]
+    bounds += [sp.LessThan(_abs(f), par["force_limit"]) for f in (f_n, f_d)]
+    bounds += [sp.LessThan(_abs(x), par["reach_limit"]) for x in p_d]  # before the squares
+    squares = sp.Add(*[sp.Mul(x, x, evaluate=False) for x in p_d], evaluate=False)
+    bounds.append(sp.LessThan(squares, sp.Mul(par["reach_limit"], par["reach_limit"],
+                                              evaluate=False)))
     return SymbolicStep(inputs=inputs, state=state, params=P, param_values=values, step=step,
-                        functions=dict(sorted(functions.items())))
+                        functions=dict(sorted(functions.items())), input_bounds=tuple(bounds))

@@ -52,6 +52,7 @@ import numpy as np
 
 from .constraint import Constraint, TaskSettings, _Kernels, _kernels
 from .errors import ConstraintError
+from .wall_side import check_side
 
 if TYPE_CHECKING:  # pragma: no cover
     from .derive import Model
@@ -200,14 +201,20 @@ class Decomposition:
         """:meth:`table` followed by :meth:`summary`."""
         return f"{self.table()}\n\n{self.summary()}"
 
-    def plot(self, path: str | Path) -> Path:
+    def plot(self, path: str | Path, *, force: bool = False) -> Path:
         """Draw the components of ``j_phi`` along the sampled path on the constraint (in the
         style of the paper's Fig. 4): joints (top) and deflections (bottom), one line per
-        coordinate, free coordinates dashed. Writes a PNG (Agg backend); returns its path."""
+        coordinate, free coordinates dashed. Writes a PNG (Agg backend; the name must end in
+        .png); a file there that modelgen did not write is refused
+        (:class:`~modelgen.output.OutputError`) unless ``force``. Returns its path."""
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
+        from .output import check_file, write_file
+        from .report import png_bytes
+
         path = Path(path)
+        check_file(path, force=force, suffix=".png", what="plot")
         if len(self.path_s) == 0:
             raise ConstraintError("no path on the constraint to plot")
         fig = Figure(figsize=(7.0, 6.0), layout="constrained")
@@ -229,9 +236,7 @@ class Decomposition:
             ax.legend(fontsize=8, loc="best")
         axes[0].set_title(f"constraint Jacobian, phi = {self.constraint}")
         axes[-1].set_xlabel(self.path_label)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=120)
-        return path
+        return write_file(path, png_bytes(fig, 120), force=force, suffix=".png", what="plot")
 
 
 _UNITS = {"joint": "m/rad", "bending": "m/m", "twist": "m/rad"}
@@ -339,17 +344,25 @@ def _nominal_vector(model: Model, nominal: Any, settings: TaskSettings) -> np.nd
     return vec
 
 
+#: The most configurations :func:`decompose` samples (memory grows with samples x coordinates).
+MAX_SAMPLES = 100_000
+#: The widest sampled joint range around the nominal posture [deg].
+MAX_RANGE_DEG = 180.0
+
+
 def _check_settings(range_deg: Any, samples: Any, threshold: Any, deflections: Any) -> None:
     if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) \
             or not 0.0 < float(threshold) < 1.0:
         raise ConstraintError(f"the decomposition threshold must be a number between 0 and 1 "
                               f"(exclusive), got {threshold!r}")
     if isinstance(range_deg, bool) or not isinstance(range_deg, (int, float)) \
-            or not math.isfinite(range_deg) or range_deg <= 0:
-        raise ConstraintError(f"the sampling range must be a positive number of degrees, got "
-                              f"{range_deg!r}")
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
-        raise ConstraintError(f"the number of samples must be an integer >= 1, got {samples!r}")
+            or not math.isfinite(range_deg) or not 0 < range_deg <= MAX_RANGE_DEG:
+        raise ConstraintError(f"the sampling range must be a positive number of degrees, at "
+                              f"most {MAX_RANGE_DEG:g}, got {range_deg!r}")
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) \
+            or not 1 <= samples <= MAX_SAMPLES:
+        raise ConstraintError(f"the number of samples must be an integer >= 1 and <= "
+                              f"{MAX_SAMPLES}, got {samples!r}")
     if deflections not in ("static", "zero"):
         raise ConstraintError(f"deflections must be 'static' or 'zero', got {deflections!r}")
 
@@ -401,8 +414,11 @@ def decompose(model: Model, constraint: Constraint | str | None = None, *,
     Raises
     ------
     ConstraintError
-        Invalid settings (threshold not in (0, 1), range <= 0, samples < 1), no constraint, or
-        no sampled configuration reaches the constraint.
+        Invalid settings (threshold not in (0, 1), range <= 0, samples < 1), no constraint,
+        no sampled configuration reaches the constraint, or the arm is on the side phi > 0
+        (or its side cannot be decided) at the nominal posture
+        (:func:`modelgen.wall_side.check_side`; a task constraint's error names
+        ``task.constraint``).
     """
     settings = TaskSettings.from_arm(model.arm)
     if constraint is None:
@@ -441,6 +457,11 @@ def decompose(model: Model, constraint: Constraint | str | None = None, *,
         early_notes.append("the nominal posture could not be brought onto the constraint; "
                            "sampled around it as given")
         centre = np.concatenate([theta0, np.zeros(n - nj)])
+    from_task = settings.constraint is not None \
+        and settings.constraint.expression == constraint.expression
+    check_side(model.arm, constraint, centre[:nj], t=t,
+               task_field=("task.plane" if "plane" in model.arm.task else "task.constraint")
+               if from_task else None)
     rng = np.random.default_rng(seed)
     Q = np.tile(centre, (samples, 1))
     if samples > 1:

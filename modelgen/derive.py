@@ -21,10 +21,9 @@ with ``q = [theta; e]`` ordered as ``arm.coordinates``, ``V_e`` the strain energ
 from __future__ import annotations
 
 import hashlib
+import json
 import logging
-import os
-import pickle
-import tempfile
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,15 +35,26 @@ import sympy as sp
 
 from . import __version__
 from .arm import Arm, ElasticLink, PointMass
+from .cache import (  # noqa: F401 - part of this module's interface
+    CACHE_ENV,
+    ExprEncoder,
+    UntrustedError,
+    cache_dir,
+    decode_exprs,
+    read_trusted,
+    safe_stem,
+    trusted_dir,
+    write_atomic,
+)
 from .elastic import ELASTIC_MODELS, CantileverLumpedModel, ElasticLinkModel
 from .kinematics import ChainKinematics, Dynamics, equations_of_motion, walk_chain
 
 log = logging.getLogger(__name__)
 
 #: Bump when the cached content changes shape.
-CACHE_FORMAT = 1
-#: Environment variable that sets the cache folder.
-CACHE_ENV = "MODELGEN_CACHE_DIR"
+CACHE_FORMAT = 2
+#: Largest cache entry read [bytes].
+CACHE_ENTRY_MAX_BYTES = 64 * 2**20
 
 #: The outputs every model has; the order is the order of the CasADi functions' outputs.
 OUTPUTS = ("mass_matrix", "bias_vector", "gravity_vector", "elastic_force", "stiffness_matrix",
@@ -149,6 +159,46 @@ class SymbolicModel:
         defs = self.used_definitions(keys)
         return int(sum(sp.count_ops(e) for _, e in defs)
                    + sum(sp.count_ops(self.compact[k]) for k in keys))
+
+    def to_data(self) -> dict[str, Any]:
+        """A JSON-ready, data-only form of the program (see :class:`modelgen.cache.ExprEncoder`);
+        raises ValueError for a node type the format does not know."""
+        enc = ExprEncoder()
+        q = [enc.add(s) for s in self.q]
+        qd = [enc.add(s) for s in self.qd]
+        definitions = [[enc.add(s), enc.add(e)] for s, e in self.definitions]
+        compact = {k: [m.rows, m.cols, [enc.add(x) for x in m]] for k, m in self.compact.items()}
+        return {"nodes": enc.nodes, "q": q, "qd": qd, "definitions": definitions,
+                "compact": compact}
+
+    @classmethod
+    def from_data(cls, data: Any) -> SymbolicModel:
+        """The model of :meth:`to_data` output, structurally identical to the original; raises
+        ValueError (or another Exception) for malformed data."""
+        nodes = decode_exprs(data["nodes"])
+
+        def node(i: Any, symbol: bool = False) -> Any:
+            if type(i) is not int or not 0 <= i < len(nodes):
+                raise ValueError(f"bad node reference {str(i)[:40]!r}")
+            if symbol and not isinstance(nodes[i], sp.Symbol):
+                raise ValueError("a coordinate or definition is not a symbol")
+            return nodes[i]
+
+        q = tuple(node(i, True) for i in data["q"])
+        qd = tuple(node(i, True) for i in data["qd"])
+        definitions = tuple((node(s, True), node(e)) for s, e in data["definitions"])
+        allowed = set(q) | set(qd) | {s for s, _ in definitions}
+        if any(isinstance(x, sp.Symbol) and x not in allowed for x in nodes):
+            raise ValueError("a symbol that is neither an input nor a definition")
+        if any(not re.fullmatch(r"_v\d+", s.name) for s, _ in definitions):
+            raise ValueError("a definition symbol that is not an intermediate _v<N>")
+        compact = {}
+        for key in OUTPUTS:
+            rows, cols, flat = data["compact"][key]
+            if type(rows) is not int or type(cols) is not int or len(flat) != rows * cols:
+                raise ValueError(f"bad matrix {key}")
+            compact[key] = sp.Matrix(rows, cols, [node(i) for i in flat])
+        return cls(q=q, qd=qd, definitions=definitions, compact=compact)
 
     mass_matrix = property(lambda self: self.expanded("mass_matrix"))
     bias_vector = property(lambda self: self.expanded("bias_vector"))
@@ -376,15 +426,6 @@ class Model:
 # ---- derive with a cache --------------------------------------------------------------------
 
 
-def cache_dir() -> Path:
-    """The cache folder: $MODELGEN_CACHE_DIR, else $XDG_CACHE_HOME/modelgen, else
-    ~/.cache/modelgen."""
-    if os.environ.get(CACHE_ENV):
-        return Path(os.environ[CACHE_ENV])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "modelgen"
-
-
 def _code_fingerprint() -> str:
     """Hash of the modules a derivation runs, so that a changed construction never reuses an
     entry made by the old one (even without a version bump)."""
@@ -404,56 +445,67 @@ def cache_key(arm: Arm, elastic_model: str) -> str:
 
 def derive(arm: Arm, *, elastic_model: str = CantileverLumpedModel.name,
            use_cache: bool = True) -> Model:
-    """Derive the equations of motion of ``arm`` (SymPy and CasADi), using the disk cache."""
+    """Derive the equations of motion of ``arm`` (SymPy and CasADi), using the disk cache.
+
+    The cache keeps the SymPy program as data (JSON, see :meth:`SymbolicModel.to_data`); the
+    CasADi functions are always rebuilt from the description, never read from disk. An
+    unusable cache folder is warned about once and the derivation runs in memory."""
     if elastic_model not in ELASTIC_MODELS:
         raise ValueError(f"unknown elastic model {elastic_model!r}; "
                          f"known: {', '.join(ELASTIC_MODELS)}")
     start = time.perf_counter()
-    key = cache_key(arm, elastic_model)
-    path = cache_dir() / f"{arm.name}-{key[:20]}.pkl"
-    if use_cache:
-        cached = _load(path, key)
-        if cached is not None:
-            symbolic, functions = cached
+    model_impl = ELASTIC_MODELS[elastic_model]()
+    folder = trusted_dir() if use_cache else None
+    path = key = None
+    if folder is not None:
+        key = cache_key(arm, elastic_model)
+        path = folder / f"{safe_stem(arm.name)}-{key[:20]}.json"
+        symbolic = _load(path, key, arm)
+        if symbolic is not None:
+            functions = derive_casadi(arm, model_impl)
             return Model(arm, symbolic, functions, elastic_model,
                          time.perf_counter() - start, from_cache=True)
-    model_impl = ELASTIC_MODELS[elastic_model]()
     symbolic = derive_symbolic(arm, model_impl)
     functions = derive_casadi(arm, model_impl)
-    if use_cache:
-        _store(path, key, symbolic, functions)
+    if path is not None and key is not None:
+        _store(path, key, symbolic)
     return Model(arm, symbolic, functions, elastic_model, time.perf_counter() - start,
                  from_cache=False)
 
 
-def _load(path: Path, key: str) -> tuple[SymbolicModel, dict[str, ca.Function]] | None:
-    if not path.exists():
-        return None
+def _load(path: Path, key: str, arm: Arm) -> SymbolicModel | None:
+    """The symbolic model stored at ``path`` under ``key``, or None (missing, untrusted, stale
+    or broken: the caller rebuilds)."""
     try:
-        with path.open("rb") as fh:
-            entry = pickle.load(fh)
+        data = read_trusted(path, CACHE_ENTRY_MAX_BYTES)
+        if data is None:
+            return None
+        entry = json.loads(data)
+        if not isinstance(entry, dict) or entry.get("format") != CACHE_FORMAT:
+            raise ValueError("not a modelgen cache entry of this format")
         if entry.get("key") != key:
             raise ValueError("stale entry (key mismatch)")
-        functions = {k: ca.Function.deserialize(s) for k, s in entry["functions"].items()}
-        symbolic = entry["symbolic"]
-        if not isinstance(symbolic, SymbolicModel):
-            raise ValueError("not a symbolic model")
-        return symbolic, functions
+        symbolic = SymbolicModel.from_data(entry["symbolic"])
+        if ([s.name for s in symbolic.q] != list(arm.coordinates)
+                or [s.name for s in symbolic.qd] != [f"{c}_dot" for c in arm.coordinates]):
+            raise ValueError("the entry's coordinates are not the arm's")
+        return symbolic
+    except UntrustedError as exc:
+        log.warning("refusing cache entry %s; rebuilding", exc)
     except Exception as exc:  # noqa: BLE001 - any broken entry is rebuilt, never fatal
-        log.warning("ignoring unreadable cache entry %s (%s); rebuilding", path, exc)
-        return None
+        log.warning("ignoring unreadable cache entry %s (%s); rebuilding", path,
+                    str(exc)[:200])
+    return None
 
 
-def _store(path: Path, key: str, symbolic: SymbolicModel,
-           functions: dict[str, ca.Function]) -> None:
-    entry = {"key": key, "symbolic": SymbolicModel(symbolic.q, symbolic.qd, symbolic.definitions,
-                                                   symbolic.compact),
-             "functions": {k: f.serialize() for k, f in functions.items()}}
+def _store(path: Path, key: str, symbolic: SymbolicModel) -> None:
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile("wb", dir=path.parent, delete=False,
-                                         suffix=".tmp") as fh:
-            pickle.dump(entry, fh, protocol=pickle.HIGHEST_PROTOCOL)
-        os.replace(fh.name, path)
+        entry = {"format": CACHE_FORMAT, "key": key, "symbolic": symbolic.to_data()}
+        data = json.dumps(entry, separators=(",", ":")).encode()
+    except (ValueError, RecursionError) as exc:  # a node type the format does not know
+        log.warning("not caching %s (%s)", path.name, exc)
+        return
+    try:
+        write_atomic(path, data)
     except OSError as exc:
         log.warning("could not write the cache entry %s (%s)", path, exc)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import stat
 from pathlib import Path
 
 
@@ -21,16 +23,65 @@ class FieldError(ModelgenError):
         super().__init__(f"{where}: {problem}" if where else problem)
 
 
+#: The largest user file modelgen reads [bytes]: arm, experiments, flex and URDF files are a
+#: few kilobytes; anything larger is refused rather than parsed.
+MAX_FILE_BYTES = 1024 * 1024
+
+
 def read_user_file(path: str | Path, error: type[FieldError]) -> str:
-    """The text of a file the user named; a missing or unreadable file raises ``error`` naming
-    it (never an OSError traceback)."""
+    """The text (UTF-8) of a file the user named, at most :data:`MAX_FILE_BYTES` bytes.
+
+    Only a regular file is read: a FIFO, a device or a directory is refused without blocking
+    (opened non-blocking, checked on the open descriptor). A missing, unreadable, too large or
+    non-UTF-8 file raises ``error`` naming it (never an OSError traceback)."""
     source = str(path)
     try:
-        return Path(path).read_text(encoding="utf-8")
+        info = os.stat(path)
     except FileNotFoundError:
         raise error("file not found", source=source) from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, ValueError) as exc:
         raise error(f"cannot read the file ({exc})", source=source) from None
+    if not stat.S_ISREG(info.st_mode):
+        raise error(f"not a regular file ({_file_kind(info.st_mode)}); give the path of a "
+                    "file", source=source)
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0)
+    try:
+        fd = os.open(path, flags)
+    except FileNotFoundError:
+        raise error("file not found", source=source) from None
+    except OSError as exc:
+        raise error(f"cannot read the file ({exc})", source=source) from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):  # replaced between the stat and the open
+            raise error(f"not a regular file ({_file_kind(mode)}); give the path of a file",
+                        source=source)
+        chunks: list[bytes] = []
+        size = 0
+        while size <= MAX_FILE_BYTES:
+            chunk = os.read(fd, MAX_FILE_BYTES + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    except OSError as exc:
+        raise error(f"cannot read the file ({exc})", source=source) from None
+    finally:
+        os.close(fd)
+    if size > MAX_FILE_BYTES:
+        raise error(f"file too large (more than {MAX_FILE_BYTES // 1024} KiB); a description "
+                    "is a few kilobytes", source=source)
+    try:
+        return b"".join(chunks).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"cannot read the file (not UTF-8 text: {exc})", source=source) from None
+
+
+def _file_kind(mode: int) -> str:
+    kinds = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
+             (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+             (stat.S_ISSOCK, "a socket"))
+    return next((name for test, name in kinds if test(mode)), "a special file")
 
 
 class ArmError(FieldError):

@@ -8,6 +8,11 @@ lists replace), and an optional ``arm`` (a path relative to the file). Everythin
 when loaded: an unknown key, a missing field or a bad number raises
 :class:`~modelgen.errors.ExperimentError` naming the file, the field path and the problem.
 
+The wall's plane is the task's constraint (the ``task.constraint`` of the arm file, or the
+constraint given to :func:`load_experiments`); a wall that restates ``normal`` and ``offset``
+must describe the same plane and side. Numbers must be finite and in range (durations at most
+:data:`MAX_PERIODS` periods, stiffness at most :data:`MAX_STIFFNESS`).
+
 Time ``t = 0`` is an experiment's start event; a ``settle`` phase of that many seconds runs
 before it (samples at negative times) under the reference's values for ``t < 0``.
 """
@@ -24,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from .arm import _Reader, load_yaml
+from .arm import MAX_NAME_LENGTH, _Reader, load_arm, load_yaml
+from .constraint import Constraint
 from .derive import Model
 from .errors import ExperimentError
 from .simulate import (
@@ -49,6 +55,17 @@ GAIN_NAMES = frozenset({"K_tp", "K_ti", "K_fp", "K_fi", "K_v", "K_p"})
 #: Characters an experiment name may use (it names output files, e.g. ``z-suppressed.csv``).
 #: Times closer than this [s] count as equal when a profile changes (sample-grid rounding).
 TIME_TOLERANCE = 1e-9
+#: The most controller periods an experiment may span (settle and duration together).
+MAX_PERIODS = 1_000_000
+#: The most output points per controller period.
+MAX_OUTPUT_SUBSTEPS = 1000
+#: A wall given in an experiments file must match the task's plane to this [-, m].
+PLANE_TOLERANCE = 1e-9
+#: The stiffest wall accepted [N/m] (steel on steel is about 1e8-1e9; stiffer only makes the
+#: integration take forever).
+MAX_STIFFNESS = 1e10
+#: The largest Coulomb friction coefficient accepted [-].
+MAX_FRICTION = 10.0
 _EXPERIMENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*\Z")
 
 
@@ -258,17 +275,71 @@ _REQUIRED = {"duration", "period", "wall", "drive", "initial"}
 _WALL_KEYS = {"normal", "offset", "stiffness", "friction", "friction_band"}
 
 
-def load_experiments(path: str | Path) -> dict[str, Experiment]:
+def load_experiments(path: str | Path, *, constraint: Constraint | None = None
+                     ) -> dict[str, Experiment]:
     """Read and validate an experiments file (YAML); returns experiments by name, in file
-    order. Raises :class:`ExperimentError`."""
+    order. Raises :class:`ExperimentError`.
+
+    The wall's plane is the task's constraint: ``constraint`` (the pipeline's), else the
+    ``task.constraint`` of the arm file the experiments file names (``arm:``). A wall without
+    ``normal`` and ``offset`` takes that plane; a wall with them must describe the same plane
+    and side (see :func:`experiments_from_dict`)."""
     path = Path(path)
     return experiments_from_dict(load_yaml(path, ExperimentError), source=str(path),
-                                 base_dir=path.parent)
+                                 base_dir=path.parent, constraint=constraint)
+
+
+def wall_plane(constraint: Constraint) -> tuple[tuple[float, float, float], float]:
+    """The plane of a planar, time-independent constraint as a wall's unit ``normal`` (3,) and
+    ``offset`` [m] (``normal . p = offset``, the arm on the side ``normal . p < offset``, as
+    phi < 0). Raises :class:`~modelgen.errors.ConstraintError` for any other constraint."""
+    from .errors import ConstraintError
+
+    if constraint.is_rheonomous or not constraint.is_linear:
+        raise ConstraintError(f"the task's constraint {constraint.expression!r} is not a fixed "
+                              "plane (it is curved or moves with t); the simulated wall is a "
+                              "plane: give a constraint such as 'y - 0.375'")
+    grad = constraint.gradient(np.zeros(3))
+    norm = float(np.linalg.norm(grad))
+    normal = tuple(float(g) / norm for g in grad)
+    return normal, -constraint.value(np.zeros(3)) / norm  # type: ignore[return-value]
+
+
+class _TaskPlane:
+    """The task's wall plane for an experiments file, found when first needed: from the
+    constraint given, else from the task section of the arm file the experiments file names."""
+
+    def __init__(self, r: _ExperimentReader, constraint: Constraint | None,
+                 arm_path: Path | None):
+        self.r, self.constraint, self.arm_path = r, constraint, arm_path
+        self._looked = constraint is not None
+
+    def get(self) -> Constraint | None:
+        if not self._looked:
+            self._looked = True
+            if self.arm_path is not None:
+                from .errors import ModelgenError
+
+                try:
+                    arm = load_arm(self.arm_path)
+                    self.constraint = Constraint.from_task(arm.task, arm.source)
+                except ModelgenError as exc:
+                    raise self.r.fail("arm", f"the wall's plane comes from the arm file's "
+                                             f"task.constraint, which cannot be read: "
+                                             f"{exc}") from None
+        return self.constraint
 
 
 def experiments_from_dict(data: Any, *, source: str | None = None,
-                          base_dir: Path | None = None) -> dict[str, Experiment]:
-    """Validate experiments given as plain data (as read from YAML)."""
+                          base_dir: Path | None = None, constraint: Constraint | None = None
+                          ) -> dict[str, Experiment]:
+    """Validate experiments given as plain data (as read from YAML).
+
+    ``constraint`` is the task's constraint (default: the ``task.constraint`` of the arm file
+    named by ``arm:``, relative to ``base_dir``; none without ``arm:``). A wall without
+    ``normal`` and ``offset`` takes its plane; a wall with them is checked against it (same
+    unit normal and offset within :data:`PLANE_TOLERANCE`). Without any task constraint a wall
+    must give both."""
     r = _ExperimentReader(source)
     top = r.mapping(data, "", _TOP_KEYS, {"experiments"})
     arm_path = None
@@ -276,6 +347,7 @@ def experiments_from_dict(data: Any, *, source: str | None = None,
         if not isinstance(top["arm"], str) or not top["arm"]:
             raise r.fail("arm", "must be a path (a string) to the arm file")
         arm_path = (base_dir or Path(".")) / top["arm"]
+    task_plane = _TaskPlane(r, constraint, arm_path)
     defaults = top.get("defaults") or {}
     if not isinstance(defaults, Mapping):
         raise r.fail("defaults", "must be a mapping")
@@ -286,7 +358,10 @@ def experiments_from_dict(data: Any, *, source: str | None = None,
         raise r.fail("experiments", "must be a non-empty mapping from names to experiments")
     out: dict[str, Experiment] = {}
     for name, entry in entries.items():
-        path = f"experiments.{name}"
+        path = f"experiments.{str(name)[:MAX_NAME_LENGTH]}"
+        if isinstance(name, str) and len(name) > MAX_NAME_LENGTH:
+            raise r.fail(path + "...", f"the experiment name is {len(name)} characters long: "
+                                       f"a name may have at most {MAX_NAME_LENGTH}")
         if not isinstance(name, str) or not _EXPERIMENT_NAME.match(name):
             raise r.fail(path, f"{name!r} is not a valid experiment name: use letters, digits, "
                                "'_', '-' and '.', starting with a letter or digit (it names "
@@ -296,7 +371,7 @@ def experiments_from_dict(data: Any, *, source: str | None = None,
         r.mapping(entry, path, _EXPERIMENT_KEYS, set())
         _check_sections(r, entry, path)
         merged = _merge(defaults, entry)
-        out[name] = _experiment(r, name, merged, path, arm_path)
+        out[name] = _experiment(r, name, merged, path, arm_path, task_plane)
     return out
 
 
@@ -325,7 +400,7 @@ def _merge(base: Mapping, over: Mapping) -> dict:
 
 
 def _experiment(r: _ExperimentReader, name: str, d: dict, path: str,
-                arm_path: Path | None) -> Experiment:
+                arm_path: Path | None, task_plane: _TaskPlane) -> Experiment:
     p = lambda key: f"{path}.{key}"  # noqa: E731 - a local path builder
     for key in sorted(_REQUIRED):
         if key not in d:
@@ -338,30 +413,89 @@ def _experiment(r: _ExperimentReader, name: str, d: dict, path: str,
     settle = r.number(d.get("settle", 0.0), p("settle"), non_negative=True)
     for key, value in (("duration", duration), ("settle", settle)):
         k = value / period
+        if k > MAX_PERIODS:
+            raise r.fail(p(key), f"{value} s is more than {MAX_PERIODS} periods ({period} s)")
         if abs(k - round(k)) > 1e-6:
             raise r.fail(p(key), f"must be a whole number of periods ({period} s), got {value}")
+    if (duration + settle) / period > MAX_PERIODS:
+        raise r.fail(p("duration"), f"settle and duration together are more than "
+                                    f"{MAX_PERIODS} periods ({period} s)")
     substeps = d.get("output_substeps", 1)
-    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-        raise r.fail(p("output_substeps"), f"must be a whole number >= 1, got {substeps!r}")
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or not \
+            1 <= substeps <= MAX_OUTPUT_SUBSTEPS:
+        raise r.fail(p("output_substeps"), f"must be a whole number from 1 to "
+                                           f"{MAX_OUTPUT_SUBSTEPS}, got {substeps!r}")
     return Experiment(
         name=name, description=" ".join(description.split()), duration=duration,
         period=period, settle=settle, output_substeps=substeps,
-        wall=_wall(r, d["wall"], p("wall")), drive=_drive(r, d["drive"], p("drive")),
+        wall=_wall(r, d["wall"], p("wall"), task_plane),
+        drive=_drive(r, d["drive"], p("drive")),
         initial=_initial(r, d["initial"], p("initial")),
         reference=_reference(r, d.get("reference", {}), p("reference")),
         gains=_gains(r, d.get("controller", {}) or {}, p("controller")),
         arm_path=arm_path, source=r.source)
 
 
-def _wall(r: _ExperimentReader, value: Any, path: str) -> Wall:
-    w = r.mapping(value, path, _WALL_KEYS, {"normal", "offset", "stiffness"})
-    normal = r.unit_vector(w["normal"], f"{path}.normal")
-    return Wall(normal=normal, offset=r.number(w["offset"], f"{path}.offset"),
-                stiffness=r.number(w["stiffness"], f"{path}.stiffness", positive=True),
-                friction=r.number(w.get("friction", 0.0), f"{path}.friction",
-                                  non_negative=True),
+def _wall(r: _ExperimentReader, value: Any, path: str, task_plane: _TaskPlane) -> Wall:
+    w = r.mapping(value, path, _WALL_KEYS, {"stiffness"})
+    normal = r.unit_vector(w["normal"], f"{path}.normal") if "normal" in w else None
+    offset = r.number(w["offset"], f"{path}.offset") if "offset" in w else None
+    if (normal is None) != (offset is None):
+        raise r.fail(f"{path}.{'offset' if offset is None else 'normal'}",
+                     "missing: give 'normal' and 'offset' together, or neither (the wall is "
+                     "then the task's constraint)")
+    given = (normal, offset) if normal is not None and offset is not None else None
+    constraint = task_plane.get()
+    if constraint is None and given is None:
+        raise r.fail(f"{path}.normal", "missing: give the wall's 'normal' and 'offset', or the "
+                                       "arm file ('arm:') whose task.constraint is the wall")
+    if constraint is not None:
+        from .errors import ConstraintError
+
+        try:
+            plane = wall_plane(constraint)
+        except ConstraintError as exc:
+            raise r.fail(path, str(exc)) from None
+        if given is not None:
+            _same_plane(r, path, given, plane, constraint)
+    normal, offset = given if given is not None else plane
+    return Wall(normal=normal, offset=offset,  # type: ignore[arg-type]
+                stiffness=_at_most(r, r.number(w["stiffness"], f"{path}.stiffness",
+                                               positive=True), MAX_STIFFNESS,
+                                   f"{path}.stiffness", "N/m"),
+                friction=_at_most(r, r.number(w.get("friction", 0.0), f"{path}.friction",
+                                              non_negative=True), MAX_FRICTION,
+                                  f"{path}.friction", "(Coulomb coefficient)"),
                 friction_band=r.number(w.get("friction_band", 1e-3), f"{path}.friction_band",
                                        positive=True))
+
+
+def _at_most(r: _ExperimentReader, value: float, limit: float, path: str, unit: str) -> float:
+    if value > limit:
+        raise r.fail(path, f"{value:g} is out of range: at most {limit:g} {unit}")
+    return value
+
+
+def _same_plane(r: _ExperimentReader, path: str, given: tuple[Any, float],
+                plane: tuple[Any, float], constraint: Constraint) -> None:
+    """Refuse a wall whose plane or side differs from the task's constraint."""
+    (n, d), (m, e) = given, plane
+    same_normal = max(abs(a - b) for a, b in zip(n, m, strict=True)) <= PLANE_TOLERANCE
+    if same_normal and abs(d - e) <= PLANE_TOLERANCE:
+        return
+    flipped = max(abs(a + b) for a, b in zip(n, m, strict=True)) <= PLANE_TOLERANCE \
+        and abs(d + e) <= PLANE_TOLERANCE
+    what = ("the same plane with the other side free (the arm lives on the side "
+            "normal . p < offset)" if flipped else "a different plane")
+
+    def fmt(normal: Any, offset: float) -> str:  # (+ 0.0: no "-0")
+        return f"normal [{', '.join(f'{x + 0.0:.6g}' for x in normal)}], offset {offset:.6g}"
+
+    expected = fmt(m, e)
+    raise r.fail(f"{path}.{'offset' if same_normal else 'normal'}",
+                 f"{fmt(n, d)} does not "
+                 f"match the task's constraint {constraint.expression!r} ({expected}): it "
+                 f"is {what}; leave 'normal' and 'offset' out to use the task's wall")
 
 
 def _drive(r: _ExperimentReader, value: Any, path: str) -> Drive:

@@ -196,14 +196,19 @@ class ModesAlongPath:
         """Servo-in-loop damping ratios [-], shape (N, k_max), like the frequencies."""
         return self._column("servo", "damping_ratios")
 
-    def plot(self, path: str | Path) -> Path:
+    def plot(self, path: str | Path, *, force: bool = False) -> Path:
         """Draw the frequencies along the path (locked: solid, servo in the loop: dashed) and,
         with the servo, the damping ratios below; one colour per tracked mode. Writes a PNG
-        (Agg backend); returns its path."""
+        (Agg backend; the name must end in .png); a file there that modelgen did not write is
+        refused (:class:`~modelgen.output.OutputError`) unless ``force``. Returns its path."""
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
+        from .output import check_file, write_file
+        from .report import png_bytes
+
         path = Path(path)
+        check_file(path, force=force, suffix=".png", what="plot")
         if len(self.s) == 0:
             raise ModesError("no configurations to plot")
         rows = 1 if self.servo is None else 2
@@ -232,9 +237,7 @@ class ModesAlongPath:
             axes[1].grid(True, alpha=0.3)
             axes[1].legend(fontsize=8, loc="best", ncol=2)
         axes[-1].set_xlabel(self.s_label)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=120)
-        return path
+        return write_file(path, png_bytes(fig, 120), force=force, suffix=".png", what="plot")
 
 
 def _track(modes: Sequence[Modes]) -> tuple[np.ndarray, ...]:

@@ -23,6 +23,7 @@ and ``report.md`` tying them together.
 from __future__ import annotations
 
 import csv
+import io
 import logging
 import math
 from collections.abc import Mapping, Sequence
@@ -32,9 +33,13 @@ from typing import Any
 
 import numpy as np
 
+from .output import OutputFolder, check_file, write_file
 from .simulate import SimulationResult
 
 log = logging.getLogger(__name__)
+
+#: The report's file name in its folder.
+REPORT = "report.md"
 
 #: The RMS windows [s] after the start event.
 DEFAULT_WINDOWS: tuple[tuple[float, float], ...] = ((0.0, 0.5), (0.5, 1.0), (2.0, 3.0))
@@ -239,20 +244,28 @@ def csv_columns(result: SimulationResult) -> list[str]:
             + list(result.joint_names) + [f"{j}_com" for j in result.joint_names])
 
 
-def write_csv(result: SimulationResult, path: str | Path, *, start: float = 0.0) -> Path:
-    """Write the samples with ``t >= start`` [s] (default: from the start event) to ``path``:
-    one header row (:func:`csv_columns`), SI units (s, N, m, rad, rad/s)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+def csv_text(result: SimulationResult, *, start: float = 0.0) -> str:
+    """The CSV of the samples with ``t >= start`` [s]: one header row (:func:`csv_columns`),
+    SI units (s, N, m, rad, rad/s), ``\r\n`` line ends (the csv module's default)."""
     columns = csv_columns(result)
     data = np.column_stack([result.column(c) for c in columns])
     data = data[result.t >= start - 1e-12]
-    with path.open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(columns)
-        for row in data:
-            writer.writerow([f"{v:.10g}" for v in row])
-    log.info("wrote %s (%d rows)", path, len(data))
+    buf = io.StringIO(newline="")
+    writer = csv.writer(buf)
+    writer.writerow(columns)
+    for row in data:
+        writer.writerow([f"{v:.10g}" for v in row])
+    return buf.getvalue()
+
+
+def write_csv(result: SimulationResult, path: str | Path, *, start: float = 0.0,
+              force: bool = False) -> Path:
+    """Write the samples with ``t >= start`` [s] (default: from the start event) to ``path``:
+    one header row (:func:`csv_columns`), SI units (s, N, m, rad, rad/s). Refuses
+    (:class:`~modelgen.output.OutputError`) to overwrite a file modelgen did not write, unless
+    ``force`` (see :mod:`modelgen.output`)."""
+    path = write_file(path, csv_text(result, start=start), force=force, what="CSV file")
+    log.info("wrote %s", path)
     return path
 
 
@@ -275,23 +288,42 @@ def _after(result: SimulationResult, start: float) -> tuple[np.ndarray, np.ndarr
     return t[keep], q[keep], f_n[keep], p[keep]
 
 
-def _save(fig: Any, axes: Any, path: Path, title: str, dpi: int) -> Path:
-    """Label the bottom row's time axes, title the figure and write it."""
+def png_bytes(fig: Any, dpi: int = 120) -> bytes:
+    """A Matplotlib figure rendered as PNG."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
+
+
+def _finish(fig: Any, axes: Any, title: str, dpi: int) -> bytes:
+    """Label the bottom row's time axes, title the figure and render it as PNG."""
     for a in axes[-1]:
         a.set_xlabel("time [s]")
     if title:
         fig.suptitle(title)
-    fig.savefig(path, dpi=dpi)
+    return png_bytes(fig, dpi)
+
+
+def _save(fig: Any, axes: Any, path: Path, title: str, dpi: int, force: bool) -> Path:
+    """Finish the figure and write it to ``path`` (see :mod:`modelgen.output`)."""
+    path = write_file(path, _finish(fig, axes, title, dpi), force=force, suffix=".png",
+                      what="plot")
     log.info("wrote %s", path)
     return path
 
 
 def plot_experiment(result: SimulationResult, path: str | Path, *, title: str = "",
-                    start: float = 0.0, dpi: int = 120) -> Path:
+                    start: float = 0.0, dpi: int = 120, force: bool = False) -> Path:
     """Plot one run in the style of the paper's Figs. 5-7: contact force, end-effector position
-    (change from t = start, mm) and each deflection (mm) over time; writes a PNG."""
+    (change from t = start, mm) and each deflection (mm) over time; writes a PNG (the name
+    must end in .png; a file modelgen did not write is refused unless ``force``)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    check_file(path, force=force, suffix=".png", what="plot")
+    return _save(*_experiment_figure(result, start), path, title, dpi, force)
+
+
+def _experiment_figure(result: SimulationResult, start: float) -> tuple[Any, Any]:
+    """The figure of :func:`plot_experiment`, without the time labels and title."""
     t, q, f_n, p = _after(result, start)
     names = result.deflection_names
     n_panels = 2 + len(names)
@@ -320,16 +352,23 @@ def plot_experiment(result: SimulationResult, path: str | Path, *, title: str = 
         a.set_visible(False)
     for a in list(ax)[:n_panels]:
         a.grid(True, lw=0.3)
-    return _save(fig, axes, path, title, dpi)
+    return fig, axes
 
 
 def plot_comparison(results: Mapping[str, SimulationResult], path: str | Path, *,
                     names: Sequence[str] | None = None, title: str = "",
-                    start: float = 0.0, dpi: int = 120) -> Path:
+                    start: float = 0.0, dpi: int = 120, force: bool = False) -> Path:
     """Overlay the deflections (mm) of several runs, one panel per deflection (e.g. z against
-    z-suppressed); writes a PNG."""
+    z-suppressed); writes a PNG (the name must end in .png; a file modelgen did not write is
+    refused unless ``force``)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    check_file(path, force=force, suffix=".png", what="plot")
+    return _save(*_comparison_figure(results, names, start), path, title, dpi, force)
+
+
+def _comparison_figure(results: Mapping[str, SimulationResult], names: Sequence[str] | None,
+                       start: float) -> tuple[Any, Any]:
+    """The figure of :func:`plot_comparison`, without the time labels and title."""
     first = next(iter(results.values()))
     names = tuple(names) if names is not None else first.deflection_names
     cols = 2
@@ -347,7 +386,7 @@ def plot_comparison(results: Mapping[str, SimulationResult], path: str | Path, *
         a.legend(loc="best", fontsize=8)
     for a in list(axes.flat)[len(names):]:
         a.set_visible(False)
-    return _save(fig, axes, path, title, dpi)
+    return fig, axes
 
 
 def _min_span(ax: Any, y: np.ndarray, span: float = 1e-3) -> None:
@@ -368,12 +407,14 @@ def _label(name: str) -> str:
 def write_report(directory: str | Path, *, decomposition: str,
                  figures: str | Mapping[str, FiguresOfMerit], plots: Sequence[str | Path],
                  title: str = "Closed-loop experiments", notes: str = "",
-                 csv_files: Sequence[str | Path] = ()) -> Path:
+                 csv_files: Sequence[str | Path] = (), force: bool = False) -> Path:
     """Write ``report.md`` in ``directory``: the decomposition table (Markdown text), the
     figures of merit (a table, or FiguresOfMerit per experiment), the plots (linked relative
-    to the report) and optional notes and CSV links. Returns the report's path."""
+    to the report) and optional notes and CSV links. Returns the report's path. Refuses
+    (:class:`~modelgen.output.OutputError`) to overwrite a ``report.md`` that modelgen did not
+    write, unless ``force`` (see :mod:`modelgen.output`)."""
     directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
+    OutputFolder(directory, force=force).check([REPORT])
     table = figures if isinstance(figures, str) else figures_table(figures)
     parts = [f"# {title}", ""]
     if notes:
@@ -395,8 +436,7 @@ def write_report(directory: str | Path, *, decomposition: str,
                   "event:", ""]
         parts += [f"- [{Path(c).name}]({_relative(Path(c), directory)})" for c in csv_files]
         parts.append("")
-    path = directory / "report.md"
-    path.write_text("\n".join(parts), encoding="utf-8")
+    path = OutputFolder(directory, force=force).write({REPORT: "\n".join(parts)})[0]
     log.info("wrote %s", path)
     return path
 
@@ -408,30 +448,50 @@ def _relative(path: Path, directory: Path) -> str:
         return path.as_posix()
 
 
+DEFAULT_COMPARE = ("z", "z-suppressed")
+
+
+def output_names(names: Sequence[str], *, compare: Sequence[str] = DEFAULT_COMPARE,
+                 report: bool = True) -> list[str]:
+    """The file names :func:`write_outputs` (and, with ``report``, :func:`write_report`)
+    write for runs called ``names``: to check the targets before running anything."""
+    out = [f"{name}{ext}" for name in names for ext in (".csv", ".png")]
+    if compare and all(c in names for c in compare):
+        out.append(f"{'-vs-'.join(compare)}.png")
+    return out + ([REPORT] if report else [])
+
+
 def write_outputs(results: Mapping[str, SimulationResult], directory: str | Path, *,
-                  compare: Sequence[str] = ("z", "z-suppressed")
+                  compare: Sequence[str] = DEFAULT_COMPARE, force: bool = False,
                   ) -> tuple[dict[str, FiguresOfMerit], list[Path], list[Path]]:
     """For each run: ``<name>.csv``, ``<name>.png`` and its figures of merit; plus
     ``<a>-vs-<b>.png`` comparing the deflections of the runs named in ``compare`` when all are
-    present. Returns ``(figures, plot paths, csv paths)``."""
-    directory = Path(directory)
+    present. Returns ``(figures, plot paths, csv paths)``. The targets are checked before
+    anything is rendered: a file modelgen did not write is refused
+    (:class:`~modelgen.output.OutputError`) unless ``force`` (see :mod:`modelgen.output`)."""
+    folder = OutputFolder(directory, force=force)
+    folder.check(output_names(list(results), compare=compare, report=False))
     figures: dict[str, FiguresOfMerit] = {}
-    plots: list[Path] = []
-    csvs: list[Path] = []
+    files: dict[str, bytes | str] = {}
     for name, res in results.items():
-        csvs.append(write_csv(res, directory / f"{name}.csv"))
-        plots.append(plot_experiment(res, directory / f"{name}.png", title=name))
+        files[f"{name}.csv"] = csv_text(res)
+        files[f"{name}.png"] = _finish(*_experiment_figure(res, 0.0), name, 120)
         figures[name] = figures_of_merit(res, name=name)
     if compare and all(c in results for c in compare):
-        plots.append(plot_comparison({c: results[c] for c in compare},
-                                     directory / f"{'-vs-'.join(compare)}.png",
-                                     title=" vs ".join(compare)))
+        title = " vs ".join(compare)
+        fig, axes = _comparison_figure({c: results[c] for c in compare}, None, 0.0)
+        files[f"{'-vs-'.join(compare)}.png"] = _finish(fig, axes, title, 120)
+    written = folder.write(files)
+    for path in written:
+        log.info("wrote %s", path)
+    plots = [p for p in written if p.suffix == ".png"]
+    csvs = [p for p in written if p.suffix == ".csv"]
     return figures, plots, csvs
 
 
 __all__ = [
     "DEFAULT_SETTLED_WINDOW", "DEFAULT_WINDOWS", "DeflectionMerit", "FiguresOfMerit",
-    "csv_columns", "decay_time", "envelope", "figures_of_merit", "figures_table",
-    "plot_comparison", "plot_experiment", "settled_value", "window_rms", "write_csv",
-    "write_outputs", "write_report",
+    "csv_columns", "csv_text", "decay_time", "envelope", "figures_of_merit", "figures_table",
+    "output_names", "plot_comparison", "plot_experiment", "png_bytes", "settled_value",
+    "window_rms", "write_csv", "write_outputs", "write_report",
 ]

@@ -24,8 +24,15 @@ from .emit import Target, emit
 from .emit.cbinding import CController
 from .errors import ModelgenError
 from .experiments import Experiment, initial_state, load_experiments, run_experiment
+from .output import OutputFolder
 from .pipeline import Pipeline, build_pipeline
-from .report import FiguresOfMerit, figures_of_merit, write_outputs, write_report
+from .report import (
+    FiguresOfMerit,
+    figures_of_merit,
+    output_names,
+    write_outputs,
+    write_report,
+)
 from .simulate import DEFAULT_ATOL, DEFAULT_RTOL, DriveKind, SimulationResult, static_equilibrium
 
 log = logging.getLogger(__name__)
@@ -195,7 +202,18 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
               only: tuple[str, ...] = (), progress: Callable[[str], None] = print,
               force: bool = False) -> ReproduceResult:
     """Run the whole pipeline and the experiments; write everything into ``out``
-    (default ``./modelgen-out/<arm name>/``)."""
+    (default ``./modelgen-out/<arm name>/``).
+
+    ``controller`` is one of :data:`CONTROLLERS`; ``only`` names the experiments to run
+    (default: all, in file order; a repeated name runs once). The output targets are checked
+    before anything is emitted or simulated: a file there that modelgen did not write (or
+    that changed since) or a symbolic link is refused
+    (:class:`~modelgen.output.OutputError`, :class:`~modelgen.emit.EmissionError`) unless
+    ``force`` (see :mod:`modelgen.output`)."""
+    if controller not in CONTROLLERS:
+        raise ModelgenError(f"unknown controller {controller!r}; choose from "
+                            f"{', '.join(CONTROLLERS)}")
+    only = tuple(dict.fromkeys(only))
     timings: dict[str, float] = {}
     start = time.perf_counter()
 
@@ -212,7 +230,16 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
     progress(pipe.decomposition.report())
     progress("")
     out = Path(out) if out is not None else Path("modelgen-out") / pipe.arm.name
-    out.mkdir(parents=True, exist_ok=True)
+
+    exp_path = Path(experiments) if experiments is not None else experiments_file(arm)
+    all_experiments = load_experiments(exp_path, constraint=pipe.constraint)
+    names = only or tuple(all_experiments)
+    unknown = [n for n in names if n not in all_experiments]
+    if unknown:
+        raise ModelgenError(f"{exp_path}: no experiment named {', '.join(unknown)}; "
+                            f"known: {', '.join(all_experiments)}")
+    # Every target is checked before anything is written or simulated: a refusal costs nothing.
+    OutputFolder(out, force=force).check(output_names(names))
 
     t0 = time.perf_counter()
     emitted = {"c": out / "generated" / "c", "python": out / "generated" / "python"}
@@ -232,13 +259,6 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
         difference = None
         progress(f"  C not checked: {exc}")
 
-    exp_path = Path(experiments) if experiments is not None else experiments_file(arm)
-    all_experiments = load_experiments(exp_path)
-    names = only or tuple(all_experiments)
-    unknown = [n for n in names if n not in all_experiments]
-    if unknown:
-        raise ModelgenError(f"{exp_path}: no experiment named {', '.join(unknown)}; "
-                            f"known: {', '.join(all_experiments)}")
     results: dict[str, SimulationResult] = {}
     settled: dict[str, SettledForce] = {}
     for name in names:
@@ -249,7 +269,7 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
         results[name] = run_experiment(pipe.model, ctl, exp)
         step(f"experiment {name}", t0)
     t0 = time.perf_counter()
-    figures, plots, csvs = write_outputs(results, out)
+    figures, plots, csvs = write_outputs(results, out, force=force)
     for name in results:
         static, how = static_settled_force(pipe, all_experiments[name])
         settled[name] = SettledForce(figures[name].settled_force, static, how)
@@ -271,7 +291,8 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
     notes = _notes(pipe, all_experiments, names, settled, difference, controller, convergence)
     report = write_report(out, decomposition="```\n" + pipe.decomposition.report() + "\n```",
                           figures=figures, plots=plots, csv_files=csvs,
-                          title=f"modelgen reproduce: {pipe.arm.name}", notes=notes)
+                          title=f"modelgen reproduce: {pipe.arm.name}", notes=notes,
+                          force=force)
     timings["total"] = time.perf_counter() - start
     progress("")
     progress(summary_table(figures, settled))
@@ -311,7 +332,7 @@ def _notes(pipe: Pipeline, experiments: Mapping[str, Experiment], names: tuple[s
         source = source.resolve().relative_to(Path.cwd().resolve())
     except ValueError:
         pass
-    lines = [f"Arm `{source}`; constraint `phi = {pipe.constraint.expression}`; "
+    lines = [f"Arm `{source}`; constraint `phi = {pipe.constraint.canonical}`; "
              f"controller in the loop: emitted {controller}."
              if controller != "reference" else
              f"Arm `{source}`; controller in the loop: the reference implementation.",

@@ -71,8 +71,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .arm import C_KEYWORDS, PYTHON_SOFT_KEYWORDS, RESERVED_NAMES, arm_from_dict
+from .arm import C_KEYWORDS, MAX_NAME_LENGTH, PYTHON_SOFT_KEYWORDS, RESERVED_NAMES, arm_from_dict
 from .errors import ArmError, FieldError, read_user_file
+from .output import write_file
 
 log = logging.getLogger(__name__)
 
@@ -159,15 +160,20 @@ class _Names:
         self.used: set[str] = set()
 
     def claim(self, raw: str, what: str, suffix: str) -> str:
-        name = re.sub(r"[^A-Za-z0-9_]", "_", str(raw))
+        name = re.sub(r"[^A-Za-z0-9_]", "_", str(raw)[:4 * MAX_NAME_LENGTH])
         if not name or not name[0].isalpha():
             name = f"{suffix}_{name}".rstrip("_")
+        name = name[:MAX_NAME_LENGTH]  # C99's limit; modelgen refuses longer names
         base = name
+
+        def tagged(tail: str) -> str:
+            return f"{base[:MAX_NAME_LENGTH - len(tail)]}{tail}"
+
         if _reserved(name) or name in self.used:
-            name = f"{base}_{suffix}"
+            name = tagged(f"_{suffix}")
         k = 2
         while _reserved(name) or name in self.used:
-            name = f"{base}_{suffix}{k}"
+            name = tagged(f"_{suffix}{k}")
             k += 1
         if name != raw:
             log.warning("URDF %s %r is named %r in the arm description", what, raw, name)
@@ -196,6 +202,7 @@ def _parse_urdf(path: Path) -> Any:
                         "(pip install urdf-parser-py)") from None
     source = str(path)
     text = read_user_file(path, UrdfError)
+    _check_xml(text.encode("utf-8"), source)
 
     def on_error(message: str) -> None:
         log.warning("%s: %s", path.name, message)
@@ -209,6 +216,52 @@ def _parse_urdf(path: Path) -> Any:
         raise UrdfError(f"not a valid URDF: {message}", source=source) from None
     finally:
         xmlr_core.on_error, xmlr.on_error = saved
+
+
+#: The deepest element nesting accepted in a URDF (robots nest a few levels).
+MAX_XML_DEPTH = 64
+
+
+class _UnsafeXmlError(Exception):
+    pass
+
+
+def _check_xml(data: bytes, source: str) -> None:
+    """Refuse what could make the XML parser hang or blow memory before it builds anything: a
+    DOCTYPE or ENTITY declaration (entity expansion, the "billion laughs") and nesting deeper
+    than :data:`MAX_XML_DEPTH`. urdf_parser_py parses with ``xml.etree.ElementTree`` (expat),
+    which would expand internal entities; this pass uses expat too, stopping at the first
+    declaration."""
+    import xml.parsers.expat as expat
+
+    parser = expat.ParserCreate()
+    depth = 0
+
+    def refuse(what: str) -> None:
+        raise _UnsafeXmlError(f"{what} (line {parser.CurrentLineNumber}) is not accepted in a URDF "
+                         "(entity expansion could exhaust memory)")
+
+    def start(*_: Any) -> None:
+        nonlocal depth
+        depth += 1
+        if depth > MAX_XML_DEPTH:
+            raise _UnsafeXmlError(f"elements nested more than {MAX_XML_DEPTH} levels deep (line "
+                             f"{parser.CurrentLineNumber})")
+
+    def end(*_: Any) -> None:
+        nonlocal depth
+        depth -= 1
+
+    parser.StartDoctypeDeclHandler = lambda *_: refuse("a DOCTYPE declaration")
+    parser.EntityDeclHandler = lambda *_: refuse("an ENTITY declaration")
+    parser.StartElementHandler = start
+    parser.EndElementHandler = end
+    try:
+        parser.Parse(data, True)
+    except _UnsafeXmlError as exc:
+        raise UrdfError(str(exc), source=source) from None
+    except expat.ExpatError as exc:
+        raise UrdfError(f"not a valid URDF: {exc}", source=source) from None
 
 
 def _load_flex(flex: str | Path | Mapping[str, Any] | None) -> tuple[dict[str, Any], str | None]:
@@ -513,7 +566,7 @@ def write_arm_yaml(description: Mapping[str, Any], out_path: str | Path, *,
     out_path : str or Path
         The file to write (its folder is created).
     force : bool
-        Overwrite an existing file.
+        Overwrite a file modelgen did not write (never through a symbolic link).
 
     Returns
     -------
@@ -523,7 +576,8 @@ def write_arm_yaml(description: Mapping[str, Any], out_path: str | Path, *,
     Raises
     ------
     UrdfError
-        The file exists and ``force`` is false, or the description is invalid.
+        The file exists and modelgen did not write it (see :mod:`modelgen.output`) and
+        ``force`` is false, or the description is invalid.
     """
     out = Path(out_path)
     description = _plain(description)
@@ -541,13 +595,7 @@ def write_arm_yaml(description: Mapping[str, Any], out_path: str | Path, *,
         else:
             lines.append(_flow({key: value}).removeprefix("{").removesuffix("}"))
     text = "\n".join(lines) + "\n"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        with out.open("w" if force else "x", encoding="utf-8") as fh:
-            fh.write(text)
-    except FileExistsError:
-        raise UrdfError("the file exists; pass force=True (--force) to overwrite it",
-                        source=str(out)) from None
+    write_file(out, text, force=force, suffix=None, what="arm description", error=UrdfError)
     log.info("wrote %s", out)
     return out
 

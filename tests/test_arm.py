@@ -260,7 +260,7 @@ def test_elastic_length_equal_to_link_is_allowed(tmp_path):
     (("chain", 1, "length"), ".inf", "must be finite, got inf"),
     (("chain", 1, "tip_mass"), "-.inf", "must be finite, got -inf"),
     (("chain", 0, "drive_inertia"), ".NaN", "must be finite"),
-    (("chain", 5, "mass"), "1" + "0" * 400, "must be finite"),  # too large for a float
+    (("chain", 5, "mass"), "1" + "0" * 400, "(401 digits) is too large"),  # beyond a float
     (("chain", 0, "fixed_angle"), "abc", "must be a number"),
     (("base", "rotation", "angle_deg"), ".inf", "must be finite"),
 ])
@@ -595,7 +595,7 @@ def test_file_does_not_exist(tmp_path):
 def test_path_is_a_folder(tmp_path):
     with pytest.raises(ArmError) as info:
         load_arm(tmp_path)
-    check(info.value, tmp_path, None, "cannot read the file")
+    check(info.value, tmp_path, None, "not a regular file (a directory)")
 
 
 def test_file_is_not_utf8(tmp_path):
@@ -610,15 +610,23 @@ def test_file_is_not_utf8(tmp_path):
     "name: [unclosed\n",
     "name: a1\n  chain: x\n: y\n",
     "chain:\n\t- {type: joint}\n",
-    "name: a1\nchain: *nowhere\n",
     "? [a, b]\n: 1\n",  # an unhashable key
-    "chain: &c [1, *c]\n",  # a recursive structure
 ])
 def test_file_is_not_valid_yaml(tmp_path, text):
     err, path = load_error(tmp_path, text)
     assert type(err) is ArmError
     assert err.source == str(path) and err.field is None
     assert str(err).startswith(f"{path}: not valid YAML: ")
+
+
+@pytest.mark.parametrize(("text", "line"), [
+    ("name: a1\nchain: *nowhere\n", 2),
+    ("chain: &c [1, *c]\n", 1),  # a recursive structure
+])
+def test_anchors_and_aliases_are_refused_naming_the_line(tmp_path, text, line):
+    err, path = load_error(tmp_path, text)
+    assert type(err) is ArmError and err.field == "chain"
+    assert f"(line {line}): anchors and aliases are not accepted" in str(err)
 
 
 @pytest.mark.parametrize(("text", "kind"), [

@@ -81,7 +81,7 @@ def test_derive_adam(capsys, cache_dir):
     check_summary(out)
     assert "(derived)" in out
     assert "Traceback" not in err
-    assert list(cache_dir.glob("adam-*.pkl")), "the cache went to MODELGEN_CACHE_DIR"
+    assert list(cache_dir.glob("adam-*.json")), "the cache went to MODELGEN_CACHE_DIR"
 
     assert main(["derive", str(ADAM)]) == 0
     out, _ = capsys.readouterr()
@@ -192,7 +192,7 @@ def test_subprocess_derive_adam(tmp_path, cache_dir):
     assert result.returncode == 0, result.stderr
     assert "Traceback" not in result.stderr
     check_summary(result.stdout)
-    assert list(cache_dir.glob("adam-*.pkl")), "the subprocess cached into MODELGEN_CACHE_DIR"
+    assert list(cache_dir.glob("adam-*.json")), "the subprocess cached into MODELGEN_CACHE_DIR"
 
 
 @pytest.mark.parametrize("case", ["negative-EI", "key-twice", "missing"])

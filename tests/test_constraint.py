@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ import sympy as sp
 import yaml
 
 import modelgen
-from modelgen import catalogue
+from modelgen import catalogue, constraint
 from modelgen.constraint import (
     StaticDeflectionError,
     T,
@@ -146,6 +147,105 @@ def test_bad_expressions(text: str, problem: str) -> None:
 def test_not_a_string() -> None:
     with pytest.raises(ConstraintError, match="expression string"):
         modelgen.Constraint(0.375)  # type: ignore[arg-type]
+
+
+#: A comment that closes the C header's comment and defines a constructor run on dlopen.
+C_PAYLOAD = ('(y - 0.375 # */ __attribute__((constructor)) static void pwn(void) '
+             '{ remove("x"); } /*\n)')
+#: A comment that closes the Python module's docstring and runs code on import.
+PY_PAYLOAD = '(y - 0.375 # """\nimport os; os.remove("x")\n"""\n)'
+
+
+@pytest.mark.parametrize("text, what, column", [
+    (C_PAYLOAD, "a comment ('#')", 12),
+    (PY_PAYLOAD, "a comment ('#')", 12),
+    ("y - 0.375 # see */", "a comment ('#')", 11),
+    ("y - 0.375 # \\N", "a comment ('#')", 11),
+    ("(y - 0.375\n)", "a line break ('\\n')", 11),
+    ("y - 0.375\r", "a line break ('\\r')", 10),
+    ("y -\t0.375", "the character '\\t' (U+0009)", 4),
+    ("y - 0.375\x00", "the character '\\x00' (U+0000)", 10),
+    ("y - 0.375\u2028", "the character '\\u2028' (U+2028)", 10),
+    ("\u03b8 - y", "the character '\u03b8' (U+03B8)", 1),
+    ("x + 1_000*y", "the character '_' (U+005F)", 6),  # valid syntax, not a needed character
+])
+def test_comments_line_breaks_and_other_characters_are_refused(text: str, what: str,
+                                                               column: int) -> None:
+    """The syntax tree never shows comments: the text itself must be one plain line."""
+    with pytest.raises(ConstraintError) as info:
+        modelgen.Constraint(text)
+    message = str(info.value)
+    assert f"{what} at column {column} is not allowed" in message
+    assert "\n" not in message  # one line, whatever the text holds
+
+
+@pytest.mark.parametrize("payload", [C_PAYLOAD, PY_PAYLOAD])
+def test_payloads_are_refused_from_an_arm_files_task(payload: str) -> None:
+    with pytest.raises(TaskConstraintError) as info:
+        modelgen.Constraint.from_task({"constraint": payload}, source="arm.yaml")
+    assert info.value.field == "task.constraint"
+    assert "a comment ('#') at column 12 is not allowed" in str(info.value)
+    raw = yaml.safe_load((catalogue.ARMS_DIR / "adam.yaml").read_text())
+    raw["task"]["constraint"] = payload
+    with pytest.raises(ConstraintError, match="task.constraint"):
+        TaskSettings.from_arm(modelgen.arm_from_dict(raw, source="adam-copy.yaml"))
+
+
+def _nested(function: str, depth: int) -> str:
+    return f"{function}(" * depth + "x" + ")" * depth
+
+
+@pytest.mark.parametrize("text, problem", [
+    (_nested("sin", 150), "more than 32 levels of parentheses"),
+    (_nested("", 40) + " + y", "more than 32 levels of parentheses"),
+    ("**".join(["x"] * 40), "more than 32 levels deep"),
+    ("-" * 40 + "x", "more than 32 levels deep"),
+    ("x" + "*(x+x" * 20 + ")" * 20, "more than 32 levels deep"),
+])
+def test_deep_nesting_is_refused_up_front(text: str, problem: str) -> None:
+    """150 nested sin() ended in a RecursionError inside SymPy; now a ConstraintError."""
+    with pytest.raises(ConstraintError, match=problem):
+        modelgen.Constraint(text)
+
+
+def test_the_deepest_accepted_nesting_and_long_sums_work() -> None:
+    deep = modelgen.Constraint(_nested("sin", 32))
+    value = 0.3
+    for _ in range(32):
+        value = math.sin(value)
+    assert deep.value((0.3, 0.0, 0.0)) == pytest.approx(value, rel=1e-14)
+    assert deep.gradient((0.3, 0.0, 0.0))[0] > 0
+    long_sum = modelgen.Constraint("+".join(["x"] * 600) + "-y")  # a flat sum: one level
+    np.testing.assert_allclose(long_sum.gradient((0.0, 0.0, 0.0)), [600.0, -1.0, 0.0])
+
+
+@pytest.mark.parametrize("text, canonical", [
+    ("y - 0.375", "y - 0.375"),
+    ("  y-0.375 ", "y - 0.375"),
+    ("x^2 + y**2 + z**2 - 1", "x**2 + y**2 + z**2 - 1"),
+    ("1/2*x + E*y - log(E)", "x/2 + E*y - 1"),
+    ("1e-20*x + 1e20*y", "1e-20*x + 1e+20*y"),
+    ("x - 0.1*sin(2*pi*t)", "x - 0.1*sin(2*pi*t)"),
+    ("x**-2 + 1/sqrt(y) + Abs(z)", None),
+    ("exp(x) + E**y + atan(tanh(z))", None),
+    ("0.1*x + 0.2*y + 1.0000000000000002*z", None),
+])
+def test_canonical_text_is_printed_from_the_expression(text: str, canonical: str | None
+                                                       ) -> None:
+    c = modelgen.Constraint(text)
+    if canonical is not None:
+        assert c.canonical == canonical
+    tokens = re.findall(r"[A-Za-z]+", c.canonical)
+    assert set(tokens) <= {"x", "y", "z", "t", "pi", "E", "e", *constraint.FUNCTIONS}
+    assert set(c.canonical) <= set("xyztpiE0123456789.+-*/() e" + "".join(constraint.FUNCTIONS))
+    again = modelgen.Constraint(c.canonical)  # parses back to the same expression
+    assert sp.simplify(again.expr - c.expr) == 0
+    assert again.canonical == c.canonical
+
+
+def test_plane_canonical_text() -> None:
+    assert modelgen.Constraint.plane([0, 1, 0], 0.375).canonical == "y - 0.375"
+    assert modelgen.Constraint.plane([3, 0, -4], -1).canonical == "0.6*x - 0.8*z + 1.0"
 
 
 # ---- the constraint Jacobian (paper Eq. 4) ----------------------------------------------------

@@ -169,7 +169,7 @@ def test_tilt_toward_vertical() -> None:
 
 
 @pytest.mark.parametrize("expr, nominal", [
-    ("x - 0.6", None), ("x - 0.6", [-0.5, 1.2]), ("x + 0.5*y - 0.5", None), ("y + 0.3", None),
+    ("x - 0.6", None), ("x - 0.6", [-0.5, 1.2]), ("x + 0.5*y - 0.5", None), ("-y - 0.3", None),
 ])
 def test_planar_arm_has_no_free_subsystem(expr: str, nominal: list | None) -> None:
     model = modelgen.derive(catalogue.planar_two_link())

@@ -338,7 +338,7 @@ def test_cache_reuses_rebuilds_and_is_relocatable(tmp_path, monkeypatch, caplog)
     arm = catalogue.flexible_chain(2)
     first = modelgen.derive(arm)
     assert not first.from_cache
-    entries = list((tmp_path / "cache").glob("*.pkl"))
+    entries = list((tmp_path / "cache").glob("*.json"))
     assert len(entries) == 1
     second = modelgen.derive(arm)
     assert second.from_cache and second.derive_seconds < 1.0
@@ -346,7 +346,7 @@ def test_cache_reuses_rebuilds_and_is_relocatable(tmp_path, monkeypatch, caplog)
     np.testing.assert_array_equal(first.bias_vector(q, qd), second.bias_vector(q, qd))
     assert second.symbolic.mass_matrix == first.symbolic.mass_matrix
 
-    entries[0].write_bytes(b"not a pickle")
+    entries[0].write_bytes(b"not a cache entry")
     with caplog.at_level("WARNING"):
         third = modelgen.derive(arm)
     assert not third.from_cache and "rebuilding" in caplog.text
@@ -354,17 +354,18 @@ def test_cache_reuses_rebuilds_and_is_relocatable(tmp_path, monkeypatch, caplog)
 
     other = catalogue.flexible_chain(2, EI=201.0)
     assert not modelgen.derive(other).from_cache
-    assert len(list((tmp_path / "cache").glob("*.pkl"))) == 2
+    assert len(list((tmp_path / "cache").glob("*.json"))) == 2
 
 
 def test_stale_cache_entry_is_rebuilt(tmp_path, monkeypatch):
-    import pickle
+    import json
 
     monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path))
     arm = catalogue.flexible_chain(1)
     modelgen.derive(arm)
-    (entry,) = tmp_path.glob("*.pkl")
-    data = pickle.loads(entry.read_bytes())
+    (entry,) = tmp_path.glob("*.json")
+    data = json.loads(entry.read_bytes())
     data["key"] = "0" * 64
-    entry.write_bytes(pickle.dumps(data))
+    entry.write_text(json.dumps(data))
     assert not modelgen.derive(arm).from_cache
+    assert modelgen.derive(arm).from_cache

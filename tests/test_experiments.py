@@ -36,7 +36,10 @@ def experiments():
 
 
 def _data():
-    return yaml.safe_load(ADAM_EXPERIMENTS.read_text(encoding="utf-8"))
+    """The ADAM experiments, their ``arm:`` made absolute (the data is written elsewhere)."""
+    data = yaml.safe_load(ADAM_EXPERIMENTS.read_text(encoding="utf-8"))
+    data["arm"] = str(ARMS_DIR / data["arm"])
+    return data
 
 
 def _write(tmp_path: Path, data) -> Path:
@@ -139,8 +142,9 @@ def test_missing_fields_are_named(tmp_path):
     del data["defaults"]["period"]
     assert "experiments.y.period: missing required field" in _error(tmp_path, data)
     data = _data()
-    del data["defaults"]["wall"]["offset"]
-    assert "experiments.y.wall.offset: missing required field" in _error(tmp_path, data)
+    data["defaults"]["wall"]["normal"] = [0.0, 1.0, 0.0]
+    assert "experiments.y.wall.offset: missing: give 'normal' and 'offset' together" \
+        in _error(tmp_path, data)
     data = _data()
     del data["defaults"]["drive"]["gains"]
     assert "experiments.y.drive.gains: missing required field" in _error(tmp_path, data)

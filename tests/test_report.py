@@ -231,3 +231,22 @@ def test_plots_report_and_outputs(tmp_path):
     table_only = write_report(tmp_path / "t", decomposition="D", figures="| my | table |",
                               plots=[])
     assert "| my | table |" in table_only.read_text(encoding="utf-8")
+
+
+def test_plots_must_be_png_and_respect_a_users_file(tmp_path):
+    from modelgen.output import OutputError
+
+    t = np.round(np.arange(-0.5, 3.0 + 1e-9, 0.05), 12)
+    run = _result(t, {"dz3": np.where(t >= 0, _s(np.maximum(t, 0.0)), 0.0)})
+    with pytest.raises(OutputError, match=r"must end in \.png"):
+        plot_experiment(run, tmp_path / "y.jpg")
+    with pytest.raises(OutputError, match=r"must end in \.png"):
+        plot_comparison({"a": run, "b": run}, tmp_path / "ab.svg")
+    mine = tmp_path / "y.png"
+    mine.write_bytes(b"my figure")
+    with pytest.raises(OutputError, match="did not generate"):
+        plot_experiment(run, mine)
+    assert mine.read_bytes() == b"my figure"
+    assert _is_png(plot_experiment(run, mine, force=True))
+    assert _is_png(plot_experiment(run, mine))  # modelgen's own now
+    assert not list(tmp_path.glob("*.jpg")) and not list(tmp_path.glob("*.svg"))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -99,9 +100,17 @@ def test_force_integral_removes_the_force_error(setup):
 
 def test_modelgen_reproduce_writes_the_paper_outputs(tmp_path):
     out = tmp_path / "out"
+    out.mkdir()
+    (out / "z.png").write_text("a user's file: replaced with --force\n")
+    (out / "notes.txt").write_text("a user's file reproduce does not write\n")
     result = subprocess.run([sys.executable, "-m", "modelgen.cli", "reproduce", "--out",
-                             str(out)], capture_output=True, text=True, cwd=tmp_path)
+                             str(out), "--force"], capture_output=True, text=True, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
+    assert (out / "z.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (out / "notes.txt").read_text() == "a user's file reproduce does not write\n"
+    recorded = json.loads((out / ".modelgen-files.json").read_text())["files"]
+    assert {"report.md", "y.csv", "z.png", "z-vs-z-suppressed.png"} <= set(recorded)
+    assert "notes.txt" not in recorded
     for name in ("report.md", "y.png", "z.png", "z-suppressed.png", "z-vs-z-suppressed.png",
                  "generated/c/adam_controller.c", "generated/python/adam_controller.py"):
         assert (out / name).is_file(), name

@@ -243,15 +243,36 @@ def test_cmd_import_urdf(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     assert cmd_import_urdf(str(URDF), str(FLEX), str(out), False) == 0
     printed = capsys.readouterr().out
     assert f"wrote {out}" in printed and "dy_upper" in printed
+    # its own file (recorded with its hash) is rewritten without --force
+    assert cmd_import_urdf(str(URDF), str(FLEX), str(out), False) == 0
+    # a file the user edited since is theirs: refused without --force, replaced with it
+    out.write_text(out.read_text() + "# my notes\n")
     before = out.read_text()
-    with pytest.raises(UrdfError, match="exists.*force"):
+    with pytest.raises(UrdfError, match="did not generate.*--force"):
         cmd_import_urdf(str(URDF), str(FLEX), str(out), False)
-    with pytest.raises(UrdfError, match="exists"):
+    with pytest.raises(UrdfError, match="did not generate"):
         write_arm_yaml(import_urdf(URDF, RIGID), out)
     assert out.read_text() == before
     assert cmd_import_urdf(str(URDF), str(FLEX), str(out), True) == 0
     write_arm_yaml(import_urdf(URDF, RIGID), out, force=True)
     assert modelgen.load_arm(out).deflection_names == ()
+
+
+def test_import_urdf_never_writes_through_a_link(tmp_path: Path) -> None:
+    """Reproducer: the output path a dangling symlink (or a link to a user's dotfile)."""
+    dotfile = tmp_path / ".profile"
+    dotfile.write_text("export KEEP=1\n")
+    link = tmp_path / "arm.yaml"
+    link.symlink_to(dotfile)
+    with pytest.raises(UrdfError, match="symbolic link"):
+        cmd_import_urdf(str(URDF), str(FLEX), str(link), False)
+    assert cmd_import_urdf(str(URDF), str(FLEX), str(link), True) == 0
+    assert dotfile.read_text() == "export KEEP=1\n" and not link.is_symlink()
+    dangling = tmp_path / "other.yaml"
+    dangling.symlink_to(tmp_path / "elsewhere" / "target.yaml")
+    with pytest.raises(UrdfError, match="symbolic link"):
+        cmd_import_urdf(str(URDF), str(FLEX), str(dangling), False)
+    assert not (tmp_path / "elsewhere").exists()
 
 
 # ---- variants and errors ---------------------------------------------------------------------

@@ -80,39 +80,30 @@ def render(spec: EmissionSpec, target: Target) -> list[EmittedFile]:
 
 def emit(law: ControlLaw, target: Target | str, out_dir: str | Path, *,
          force: bool = False) -> list[Path]:
-    """Write ``target``'s files for ``law`` into ``out_dir``.
+    """Write ``target``'s files for ``law`` into ``out_dir`` (created if missing).
 
-    Refuses (``EmissionError``) to overwrite a file that modelgen did not generate, unless
-    ``force``. Returns the written paths.
+    A file there counts as modelgen's when the folder's ``manifest.json`` records its current
+    hash (see :mod:`modelgen.output`). Refuses (``EmissionError``, before writing anything) to
+    overwrite any other file, or to write through a symbolic link, unless ``force`` (which
+    replaces a link itself, never its target). Each file is written to a temporary file in the
+    folder and moved into place. Returns the written paths.
     """
+    from ..output import OutputFolder
+
     target = Target(target) if isinstance(target, str) else target
     out = Path(out_dir)
     files = render(build_spec(law), target)
-    if not force:
-        foreign = [out / f.name for f in files
-                   if (out / f.name).exists() and not _is_generated(out / f.name)]
-        if foreign:
-            raise EmissionError(
-                "refusing to overwrite files modelgen did not generate: "
-                + ", ".join(str(p) for p in foreign) + " (use --force to overwrite)")
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    for f in files:
-        path = out / f.name
-        path.write_text(f.text, encoding="utf-8")
-        written.append(path)
+    folder = OutputFolder(out, force=force, manifest=None, error=EmissionError)
+    written = folder.write({f.name: f.text for f in files})
+    for path in written:
         log.info("wrote %s", path)
     return written
 
 
 def _is_generated(path: Path) -> bool:
-    try:
-        head = path.read_text(encoding="utf-8")[:400]
-    except (OSError, UnicodeDecodeError):
-        return False
-    if path.name == MANIFEST:
-        try:
-            return "generator" in json.loads(path.read_text(encoding="utf-8"))
-        except ValueError:
-            return False
-    return MARKER in head
+    """Whether ``path`` is a file modelgen wrote and nobody changed since: a manifest by its
+    schema, any other file by the hash its folder's manifest records for it."""
+    from ..output import OutputFolder
+
+    path = Path(path)
+    return not path.is_symlink() and OutputFolder(path.parent).is_own(path.name)

@@ -1,8 +1,13 @@
 """Code printers per target. Each owns the map from a symbol to its storage (``inputs->theta[0]``
-in C, ``inputs.theta[0]`` in Python); nothing is substituted in the printed text afterwards."""
+in C, ``inputs.theta[0]`` in Python); nothing is substituted in the printed text afterwards.
+
+Each printer also owns the escape of free text for its language (:meth:`CPrinter.text`,
+:meth:`PythonPrinter.text`): every name, doc or expression placed in a comment or docstring of
+emitted code goes through it, so no text can end a comment or docstring early."""
 
 from __future__ import annotations
 
+import unicodedata
 from collections.abc import Mapping
 
 import sympy as sp
@@ -14,6 +19,40 @@ def _float_literal(value: float) -> str:
     """The shortest text that reads back as the same double."""
     text = repr(float(value))
     return text if any(c in text for c in ".eEn") else text + ".0"
+
+
+def plain_line(text: str) -> str:
+    """``text`` as one line of printable ASCII: line breaks, tabs and other control or format
+    characters become spaces, other non-ASCII characters ``<U+XXXX>``."""
+    out = []
+    for char in str(text):
+        if " " <= char <= "~":
+            out.append(char)
+        elif unicodedata.category(char)[0] in "CZ":
+            out.append(" ")
+        else:
+            out.append(f"<U+{ord(char):04X}>")
+    return "".join(out)
+
+
+def c_comment_text(text: str) -> str:
+    """``text`` safe inside a C block comment (``/* ... */``) on one line: :func:`plain_line`,
+    and no ``*/`` (which would end the comment), ``/*`` (``-Wcomment``), ``??`` (a trigraph
+    under ``-std=c99``) or trailing backslash (a line splice)."""
+    out = plain_line(text)
+    while True:
+        new = out.replace("*/", "* /").replace("/*", "/ *").replace("??", "? ?")
+        if new == out:
+            break
+        out = new
+    return out + " " if out.endswith("\\") else out
+
+
+def python_comment_text(text: str) -> str:
+    """``text`` safe inside a Python docstring (triple double quotes) and a ``#`` comment:
+    :func:`plain_line`, with backslashes doubled and double quotes escaped, so it can neither
+    close the docstring nor start an escape sequence (``\\N``, ``\\x``)."""
+    return plain_line(text).replace("\\", "\\\\").replace('"', '\\"')
 
 
 class _StoragePrinter:
@@ -34,6 +73,11 @@ class CPrinter(_StoragePrinter, C99CodePrinter):
     def __init__(self, storage: Mapping[sp.Symbol, str]):
         super().__init__()
         self.storage = dict(storage)
+
+    @staticmethod
+    def text(value: str) -> str:
+        """Free text for a comment of emitted C (:func:`c_comment_text`)."""
+        return c_comment_text(value)
 
     def _print_Infinity(self, expr: sp.Expr) -> str:
         return "HUGE_VAL"
@@ -88,6 +132,12 @@ class PythonPrinter(_StoragePrinter, PythonCodePrinter):
     def __init__(self, storage: Mapping[sp.Symbol, str]):
         super().__init__({"fully_qualified_modules": False, "standard": "python3"})
         self.storage = dict(storage)
+
+    @staticmethod
+    def text(value: str) -> str:
+        """Free text for a docstring or comment of emitted Python
+        (:func:`python_comment_text`)."""
+        return python_comment_text(value)
 
     def _print_Infinity(self, expr: sp.Expr) -> str:
         return "inf"

@@ -13,7 +13,11 @@ from dataclasses import dataclass
 import sympy as sp
 
 from ..control import (
+    NONNEGATIVE_PARAMS,
+    POSITIVE_PARAMS,
+    STATUS_BAD_PARAMETER,
     STATUS_COUPLING_DAMPED,
+    STATUS_IMPLAUSIBLE_INPUT,
     STATUS_INTEGRATOR_CLAMPED,
     STATUS_JACOBIAN_DAMPED,
     STATUS_NOT_FINITE,
@@ -56,7 +60,14 @@ class FunctionSpec:
 
 @dataclass(frozen=True)
 class EmissionSpec:
-    """What the templates of every target are rendered from."""
+    """What the templates of every target are rendered from.
+
+    ``constraint`` is the constraint's canonical text (printed from the parsed expression).
+    ``param_rules`` maps each parameter group to ``">"`` (finite and positive) or ``">="``
+    (finite and non-negative): the step refuses a record breaking them. ``input_bounds`` are
+    the SymPy conditions (in the input and parameter symbols) of plausible inputs.
+    Every text (arm, coordinates, constraint, law, docs) goes through the target's
+    ``text`` escape before it reaches a comment or docstring."""
 
     arm: str
     prefix: str
@@ -78,6 +89,8 @@ class EmissionSpec:
     step_params: dict[str, list[sp.Symbol]]
     functions: tuple[FunctionSpec, ...]
     status: tuple[tuple[str, int, str], ...]
+    param_rules: dict[str, str]
+    input_bounds: tuple[sp.Expr, ...]
 
 
 _PARAM_DOCS = {
@@ -89,8 +102,12 @@ _PARAM_DOCS = {
     "K_v": "vibration rate gain per free deflection (Eq. 14)",
     "K_p": "vibration position gain per free deflection [1/s] (Eq. 14)",
     "Lambda": "servo velocity gains [N m s/rad] (Eq. 11)",
-    "theta_dot_limit": "command limits [rad/s] (HUGE_VAL/inf: none)",
+    "theta_dot_limit": "command limits [rad/s]",
     "integrator_limit": "integrator bounds: position [m s], force [N s], deflection [m s]",
+    "theta_limit": "plausible |theta| per joint [rad]",
+    "deflection_limit": "plausible |e| per deflection [m, rad]",
+    "force_limit": "plausible |f_n| and |f_d| [N]",
+    "reach_limit": "plausible |p_d| [m]",
     "singular_jacobian": "damping threshold of the j_theta inverse [m/rad]",
     "singular_coupling": "damping threshold of the M21f pseudo-inverse [kg m]",
     "G_r": "gear reduction ratios (Eq. 12)",
@@ -152,14 +169,23 @@ def build_spec(law: ControlLaw) -> EmissionSpec:
         ("INTEGRATOR_CLAMPED", STATUS_INTEGRATOR_CLAMPED, "an integrator hit its bound"),
         ("NOT_FINITE", STATUS_NOT_FINITE, "an input or output was not finite: outputs zero, "
                                           "state unchanged"),
+        ("BAD_PARAMETER", STATUS_BAD_PARAMETER, "a parameter not finite or out of range: "
+                                                "outputs zero, state unchanged"),
+        ("IMPLAUSIBLE_INPUT", STATUS_IMPLAUSIBLE_INPUT, "an input beyond its *_limit: outputs "
+                                                        "zero, state unchanged"),
     )
+    rules = {name: ">" if name in POSITIVE_PARAMS else ">=" for name in sym.params}
+    unknown = set(rules) - set(POSITIVE_PARAMS) - set(NONNEGATIVE_PARAMS)
+    if unknown:  # pragma: no cover - a parameter added without its rule
+        raise ValueError(f"parameters without a range rule: {sorted(unknown)}")
     return EmissionSpec(
         arm=model.arm.name, prefix=model.arm.name, sizes=sizes, coordinates=model.coordinates,
         joints=model.joint_names, deflections=model.deflection_names,
         free_joints=tuple(law.decomposition.free_joints),
         free_deflections=tuple(law.decomposition.free_deflections),
-        constraint=str(law.constraint.expression), law=law.gains.law,
+        constraint=law.constraint.canonical, law=law.gains.law,
         params=_members(sym.params, _PARAM_DOCS, sym.param_values),
         state=_members(sym.state, state_docs), inputs=_members(sym.inputs, input_docs),
         outputs=outputs, step=sym.step, step_inputs=sym.inputs, step_state=sym.state,
-        step_params=sym.params, functions=tuple(functions), status=status)
+        step_params=sym.params, functions=tuple(functions), status=status,
+        param_rules=rules, input_bounds=sym.input_bounds)

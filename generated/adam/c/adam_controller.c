@@ -43,12 +43,21 @@ void adam_controller_init(adam_controller_state *state)
     state->params.Lambda[0] = 300.0;
     state->params.Lambda[1] = 300.0;
     state->params.Lambda[2] = 75.0;
-    state->params.theta_dot_limit[0] = HUGE_VAL;
-    state->params.theta_dot_limit[1] = HUGE_VAL;
-    state->params.theta_dot_limit[2] = HUGE_VAL;
-    state->params.integrator_limit[0] = HUGE_VAL;
-    state->params.integrator_limit[1] = HUGE_VAL;
-    state->params.integrator_limit[2] = HUGE_VAL;
+    state->params.theta_dot_limit[0] = 2.0;
+    state->params.theta_dot_limit[1] = 2.0;
+    state->params.theta_dot_limit[2] = 3.6;
+    state->params.integrator_limit[0] = 22.5;
+    state->params.integrator_limit[1] = 19500.0;
+    state->params.integrator_limit[2] = 3.94;
+    state->params.theta_limit[0] = 6.28;
+    state->params.theta_limit[1] = 6.28;
+    state->params.theta_limit[2] = 6.28;
+    state->params.deflection_limit[0] = 0.359;
+    state->params.deflection_limit[1] = 0.359;
+    state->params.deflection_limit[2] = 0.394;
+    state->params.deflection_limit[3] = 0.394;
+    state->params.force_limit = 1950.0;
+    state->params.reach_limit = 2.25;
     state->params.singular_jacobian = 0.02;
     state->params.singular_coupling = 0.01;
     state->I_p[0] = 0.0;
@@ -66,6 +75,44 @@ int adam_controller_step(adam_controller_state *state,
 {
     int status = 0;
     if (!(
+        state->params.period > 0.0 && state->params.period < HUGE_VAL &&
+        state->params.K_tp[0] >= 0.0 && state->params.K_tp[0] < HUGE_VAL &&
+        state->params.K_tp[1] >= 0.0 && state->params.K_tp[1] < HUGE_VAL &&
+        state->params.K_tp[2] >= 0.0 && state->params.K_tp[2] < HUGE_VAL &&
+        state->params.K_ti[0] >= 0.0 && state->params.K_ti[0] < HUGE_VAL &&
+        state->params.K_ti[1] >= 0.0 && state->params.K_ti[1] < HUGE_VAL &&
+        state->params.K_ti[2] >= 0.0 && state->params.K_ti[2] < HUGE_VAL &&
+        state->params.K_fp >= 0.0 && state->params.K_fp < HUGE_VAL &&
+        state->params.K_fi >= 0.0 && state->params.K_fi < HUGE_VAL &&
+        state->params.K_v[0] >= 0.0 && state->params.K_v[0] < HUGE_VAL &&
+        state->params.K_v[1] >= 0.0 && state->params.K_v[1] < HUGE_VAL &&
+        state->params.K_p[0] >= 0.0 && state->params.K_p[0] < HUGE_VAL &&
+        state->params.K_p[1] >= 0.0 && state->params.K_p[1] < HUGE_VAL &&
+        state->params.Lambda[0] > 0.0 && state->params.Lambda[0] < HUGE_VAL &&
+        state->params.Lambda[1] > 0.0 && state->params.Lambda[1] < HUGE_VAL &&
+        state->params.Lambda[2] > 0.0 && state->params.Lambda[2] < HUGE_VAL &&
+        state->params.theta_dot_limit[0] > 0.0 && state->params.theta_dot_limit[0] < HUGE_VAL &&
+        state->params.theta_dot_limit[1] > 0.0 && state->params.theta_dot_limit[1] < HUGE_VAL &&
+        state->params.theta_dot_limit[2] > 0.0 && state->params.theta_dot_limit[2] < HUGE_VAL &&
+        state->params.integrator_limit[0] > 0.0 && state->params.integrator_limit[0] < HUGE_VAL &&
+        state->params.integrator_limit[1] > 0.0 && state->params.integrator_limit[1] < HUGE_VAL &&
+        state->params.integrator_limit[2] > 0.0 && state->params.integrator_limit[2] < HUGE_VAL &&
+        state->params.theta_limit[0] > 0.0 && state->params.theta_limit[0] < HUGE_VAL &&
+        state->params.theta_limit[1] > 0.0 && state->params.theta_limit[1] < HUGE_VAL &&
+        state->params.theta_limit[2] > 0.0 && state->params.theta_limit[2] < HUGE_VAL &&
+        state->params.deflection_limit[0] > 0.0 && state->params.deflection_limit[0] < HUGE_VAL &&
+        state->params.deflection_limit[1] > 0.0 && state->params.deflection_limit[1] < HUGE_VAL &&
+        state->params.deflection_limit[2] > 0.0 && state->params.deflection_limit[2] < HUGE_VAL &&
+        state->params.deflection_limit[3] > 0.0 && state->params.deflection_limit[3] < HUGE_VAL &&
+        state->params.force_limit > 0.0 && state->params.force_limit < HUGE_VAL &&
+        state->params.reach_limit > 0.0 && state->params.reach_limit < HUGE_VAL &&
+        state->params.singular_jacobian > 0.0 && state->params.singular_jacobian < HUGE_VAL &&
+        state->params.singular_coupling > 0.0 && state->params.singular_coupling < HUGE_VAL
+    )) {
+        status = ADAM_STATUS_BAD_PARAMETER;
+        goto refuse;
+    }
+    if (!(
         isfinite(inputs->theta[0]) &&
         isfinite(inputs->theta[1]) &&
         isfinite(inputs->theta[2]) &&
@@ -79,7 +126,26 @@ int adam_controller_step(adam_controller_state *state,
         isfinite(inputs->f_n) &&
         isfinite(inputs->f_d)
     )) {
-        goto not_finite;
+        status = ADAM_STATUS_NOT_FINITE;
+        goto refuse;
+    }
+    if (!(
+        fabs(inputs->theta[0]) <= state->params.theta_limit[0] &&
+        fabs(inputs->theta[1]) <= state->params.theta_limit[1] &&
+        fabs(inputs->theta[2]) <= state->params.theta_limit[2] &&
+        fabs(inputs->e[0]) <= state->params.deflection_limit[0] &&
+        fabs(inputs->e[1]) <= state->params.deflection_limit[1] &&
+        fabs(inputs->e[2]) <= state->params.deflection_limit[2] &&
+        fabs(inputs->e[3]) <= state->params.deflection_limit[3] &&
+        fabs(inputs->f_n) <= state->params.force_limit &&
+        fabs(inputs->f_d) <= state->params.force_limit &&
+        fabs(inputs->p_d[0]) <= state->params.reach_limit &&
+        fabs(inputs->p_d[1]) <= state->params.reach_limit &&
+        fabs(inputs->p_d[2]) <= state->params.reach_limit &&
+        inputs->p_d[0]*inputs->p_d[0] + inputs->p_d[1]*inputs->p_d[1] + inputs->p_d[2]*inputs->p_d[2] <= state->params.reach_limit*state->params.reach_limit
+    )) {
+        status = ADAM_STATUS_IMPLAUSIBLE_INPUT;
+        goto refuse;
     }
     {
         const double w0 = mg_cos(inputs->theta[0]);
@@ -321,7 +387,8 @@ int adam_controller_step(adam_controller_state *state,
             isfinite(next_I_e_1) &&
             isfinite(next_saturated_0)
         )) {
-            goto not_finite;
+            status = ADAM_STATUS_NOT_FINITE;
+            goto refuse;
         }
         if (w115 == 0 || w114 < w115) status |= 1;
         if (w194 == 0 || w193 < w194) status |= 2;
@@ -348,7 +415,7 @@ int adam_controller_step(adam_controller_state *state,
         state->saturated = next_saturated_0;
     }
     return status;
-not_finite:
+refuse:
     outputs->theta_dot_com[0] = 0.0;
     outputs->theta_dot_com[1] = 0.0;
     outputs->theta_dot_com[2] = 0.0;
@@ -361,7 +428,7 @@ not_finite:
     outputs->theta_dot_e[0] = 0.0;
     outputs->theta_dot_e[1] = 0.0;
     outputs->theta_dot_e[2] = 0.0;
-    return ADAM_STATUS_NOT_FINITE;
+    return status;
 }
 
 /* end_effector_position: p(q) in the base frame [m]; 132 operations. */

@@ -22,6 +22,8 @@
 #define ADAM_STATUS_SATURATED (4) /* a command was limited */
 #define ADAM_STATUS_INTEGRATOR_CLAMPED (8) /* an integrator hit its bound */
 #define ADAM_STATUS_NOT_FINITE (-1) /* an input or output was not finite: outputs zero, state unchanged */
+#define ADAM_STATUS_BAD_PARAMETER (-2) /* a parameter not finite or out of range: outputs zero, state unchanged */
+#define ADAM_STATUS_IMPLAUSIBLE_INPUT (-3) /* an input beyond its *_limit: outputs zero, state unchanged */
 
 /* Controller parameters (defaults from the arm description: adam_controller_init). */
 typedef struct {
@@ -33,8 +35,12 @@ typedef struct {
     double K_v[2]; /* vibration rate gain per free deflection (Eq. 14) */
     double K_p[2]; /* vibration position gain per free deflection [1/s] (Eq. 14) */
     double Lambda[3]; /* servo velocity gains [N m s/rad] (Eq. 11) */
-    double theta_dot_limit[3]; /* command limits [rad/s] (HUGE_VAL/inf: none) */
+    double theta_dot_limit[3]; /* command limits [rad/s] */
     double integrator_limit[3]; /* integrator bounds: position [m s], force [N s], deflection [m s] */
+    double theta_limit[3]; /* plausible |theta| per joint [rad] */
+    double deflection_limit[4]; /* plausible |e| per deflection [m, rad] */
+    double force_limit; /* plausible |f_n| and |f_d| [N] */
+    double reach_limit; /* plausible |p_d| [m] */
     double singular_jacobian; /* damping threshold of the j_theta inverse [m/rad] */
     double singular_coupling; /* damping threshold of the M21f pseudo-inverse [kg m] */
 } adam_params;
@@ -69,7 +75,10 @@ typedef struct {
 void adam_controller_init(adam_controller_state *state);
 
 /* One sampling step. Returns a status: 0 nominal, a positive sum of ADAM_STATUS_* bits
- * (warnings; outputs valid), or ADAM_STATUS_NOT_FINITE (outputs zero, state unchanged). */
+ * (warnings; outputs valid), or a negative ADAM_STATUS_* (outputs zero, state unchanged):
+ * checked in this order, BAD_PARAMETER (state->params not finite or out of range),
+ * NOT_FINITE (an input, or a computed output) and IMPLAUSIBLE_INPUT (an input beyond
+ * theta_limit, deflection_limit, force_limit or reach_limit). */
 int adam_controller_step(adam_controller_state *state,
     const adam_inputs *inputs, adam_outputs *outputs);
 

@@ -23,6 +23,8 @@ STATUS_COUPLING_DAMPED = 2  # M21f near-singular: damped pseudo-inverse
 STATUS_SATURATED = 4  # a command was limited
 STATUS_INTEGRATOR_CLAMPED = 8  # an integrator hit its bound
 STATUS_NOT_FINITE = -1  # an input or output was not finite: outputs zero, state unchanged
+STATUS_BAD_PARAMETER = -2  # a parameter not finite or out of range: outputs zero, state unchanged
+STATUS_IMPLAUSIBLE_INPUT = -3  # an input beyond its *_limit: outputs zero, state unchanged
 
 
 class Params:
@@ -37,8 +39,12 @@ class Params:
         self.K_v = np.array([0.0, 0.0])  # vibration rate gain per free deflection (Eq. 14)
         self.K_p = np.array([0.0, 0.0])  # vibration position gain per free deflection [1/s] (Eq. 14)
         self.Lambda = np.array([300.0, 300.0, 75.0])  # servo velocity gains [N m s/rad] (Eq. 11)
-        self.theta_dot_limit = np.array([inf, inf, inf])  # command limits [rad/s] (HUGE_VAL/inf: none)
-        self.integrator_limit = np.array([inf, inf, inf])  # integrator bounds: position [m s], force [N s], deflection [m s]
+        self.theta_dot_limit = np.array([2.0, 2.0, 3.6])  # command limits [rad/s]
+        self.integrator_limit = np.array([22.5, 19500.0, 3.94])  # integrator bounds: position [m s], force [N s], deflection [m s]
+        self.theta_limit = np.array([6.28, 6.28, 6.28])  # plausible |theta| per joint [rad]
+        self.deflection_limit = np.array([0.359, 0.359, 0.394, 0.394])  # plausible |e| per deflection [m, rad]
+        self.force_limit = 1950.0  # plausible |f_n| and |f_d| [N]
+        self.reach_limit = 2.25  # plausible |p_d| [m]
         self.singular_jacobian = 0.02  # damping threshold of the j_theta inverse [m/rad]
         self.singular_coupling = 0.01  # damping threshold of the M21f pseudo-inverse [kg m]
 
@@ -86,9 +92,47 @@ def controller_init(state=None):
 
 def controller_step(state, inputs, outputs):
     """One sampling step (487 operations). Returns a status: 0 nominal, a positive
-    sum of STATUS_* bits (warnings; outputs valid), or STATUS_NOT_FINITE (outputs zero, state
-    unchanged)."""
+    sum of STATUS_* bits (warnings; outputs valid), or a negative STATUS_* (outputs zero, state
+    unchanged): checked in this order, STATUS_BAD_PARAMETER (state.params not finite or out of
+    range), STATUS_NOT_FINITE (an input, or a computed output) and STATUS_IMPLAUSIBLE_INPUT (an
+    input beyond theta_limit, deflection_limit, force_limit or reach_limit)."""
     status = 0
+    if not (
+        state.params.period > 0.0 and state.params.period < inf and
+        state.params.K_tp[0] >= 0.0 and state.params.K_tp[0] < inf and
+        state.params.K_tp[1] >= 0.0 and state.params.K_tp[1] < inf and
+        state.params.K_tp[2] >= 0.0 and state.params.K_tp[2] < inf and
+        state.params.K_ti[0] >= 0.0 and state.params.K_ti[0] < inf and
+        state.params.K_ti[1] >= 0.0 and state.params.K_ti[1] < inf and
+        state.params.K_ti[2] >= 0.0 and state.params.K_ti[2] < inf and
+        state.params.K_fp >= 0.0 and state.params.K_fp < inf and
+        state.params.K_fi >= 0.0 and state.params.K_fi < inf and
+        state.params.K_v[0] >= 0.0 and state.params.K_v[0] < inf and
+        state.params.K_v[1] >= 0.0 and state.params.K_v[1] < inf and
+        state.params.K_p[0] >= 0.0 and state.params.K_p[0] < inf and
+        state.params.K_p[1] >= 0.0 and state.params.K_p[1] < inf and
+        state.params.Lambda[0] > 0.0 and state.params.Lambda[0] < inf and
+        state.params.Lambda[1] > 0.0 and state.params.Lambda[1] < inf and
+        state.params.Lambda[2] > 0.0 and state.params.Lambda[2] < inf and
+        state.params.theta_dot_limit[0] > 0.0 and state.params.theta_dot_limit[0] < inf and
+        state.params.theta_dot_limit[1] > 0.0 and state.params.theta_dot_limit[1] < inf and
+        state.params.theta_dot_limit[2] > 0.0 and state.params.theta_dot_limit[2] < inf and
+        state.params.integrator_limit[0] > 0.0 and state.params.integrator_limit[0] < inf and
+        state.params.integrator_limit[1] > 0.0 and state.params.integrator_limit[1] < inf and
+        state.params.integrator_limit[2] > 0.0 and state.params.integrator_limit[2] < inf and
+        state.params.theta_limit[0] > 0.0 and state.params.theta_limit[0] < inf and
+        state.params.theta_limit[1] > 0.0 and state.params.theta_limit[1] < inf and
+        state.params.theta_limit[2] > 0.0 and state.params.theta_limit[2] < inf and
+        state.params.deflection_limit[0] > 0.0 and state.params.deflection_limit[0] < inf and
+        state.params.deflection_limit[1] > 0.0 and state.params.deflection_limit[1] < inf and
+        state.params.deflection_limit[2] > 0.0 and state.params.deflection_limit[2] < inf and
+        state.params.deflection_limit[3] > 0.0 and state.params.deflection_limit[3] < inf and
+        state.params.force_limit > 0.0 and state.params.force_limit < inf and
+        state.params.reach_limit > 0.0 and state.params.reach_limit < inf and
+        state.params.singular_jacobian > 0.0 and state.params.singular_jacobian < inf and
+        state.params.singular_coupling > 0.0 and state.params.singular_coupling < inf
+    ):
+        return _refuse(outputs, STATUS_BAD_PARAMETER)
     if not (
         isfinite(inputs.theta[0]) and
         isfinite(inputs.theta[1]) and
@@ -103,7 +147,23 @@ def controller_step(state, inputs, outputs):
         isfinite(inputs.f_n) and
         isfinite(inputs.f_d)
     ):
-        return _not_finite(outputs)
+        return _refuse(outputs, STATUS_NOT_FINITE)
+    if not (
+        (abs(inputs.theta[0]) <= state.params.theta_limit[0]) and
+        (abs(inputs.theta[1]) <= state.params.theta_limit[1]) and
+        (abs(inputs.theta[2]) <= state.params.theta_limit[2]) and
+        (abs(inputs.e[0]) <= state.params.deflection_limit[0]) and
+        (abs(inputs.e[1]) <= state.params.deflection_limit[1]) and
+        (abs(inputs.e[2]) <= state.params.deflection_limit[2]) and
+        (abs(inputs.e[3]) <= state.params.deflection_limit[3]) and
+        (abs(inputs.f_n) <= state.params.force_limit) and
+        (abs(inputs.f_d) <= state.params.force_limit) and
+        (abs(inputs.p_d[0]) <= state.params.reach_limit) and
+        (abs(inputs.p_d[1]) <= state.params.reach_limit) and
+        (abs(inputs.p_d[2]) <= state.params.reach_limit) and
+        (inputs.p_d[0]*inputs.p_d[0] + inputs.p_d[1]*inputs.p_d[1] + inputs.p_d[2]*inputs.p_d[2] <= state.params.reach_limit*state.params.reach_limit)
+    ):
+        return _refuse(outputs, STATUS_IMPLAUSIBLE_INPUT)
     w0 = cos(inputs.theta[0])
     w1 = sin(inputs.theta[0])
     w2 = cos(inputs.theta[1])
@@ -343,7 +403,7 @@ def controller_step(state, inputs, outputs):
         isfinite(next_I_e_1) and
         isfinite(next_saturated_0)
     ):
-        return _not_finite(outputs)
+        return _refuse(outputs, STATUS_NOT_FINITE)
     if (w115 == 0) or (w114 < w115):
         status |= 1
     if (w194 == 0) or (w193 < w194):
@@ -374,7 +434,7 @@ def controller_step(state, inputs, outputs):
     return status
 
 
-def _not_finite(outputs):
+def _refuse(outputs, status):
     outputs.theta_dot_com[0] = 0.0
     outputs.theta_dot_com[1] = 0.0
     outputs.theta_dot_com[2] = 0.0
@@ -387,7 +447,7 @@ def _not_finite(outputs):
     outputs.theta_dot_e[0] = 0.0
     outputs.theta_dot_e[1] = 0.0
     outputs.theta_dot_e[2] = 0.0
-    return STATUS_NOT_FINITE
+    return status
 
 
 def end_effector_position(q):

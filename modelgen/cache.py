@@ -1,0 +1,308 @@
+"""The on-disk cache folder and the trust rules for everything read from it.
+
+The cache holds data only (JSON derivations, compiled controller libraries with a recorded
+SHA-256). A folder or file is trusted only if it is not a symlink, is owned by the current
+user and is not writable by group or others; the folder is created with mode 0700. When the
+folder cannot be trusted (or is not a folder at all) modelgen warns once and works without
+the cache. Files are written to unique temporary names and moved into place with
+:func:`os.replace`, so concurrent processes never see a half-written file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import re
+import stat
+import tempfile
+from pathlib import Path
+
+log = logging.getLogger(__name__)
+
+#: Environment variable that sets the cache folder.
+CACHE_ENV = "MODELGEN_CACHE_DIR"
+#: Longest name part of a cache file built from user text (an arm name) [characters].
+STEM_MAX = 40
+
+_warned: set[str] = set()
+
+
+class UntrustedError(OSError):
+    """A cache file or folder fails the trust rules (symlink, owner, permissions, size)."""
+
+
+def cache_dir() -> Path:
+    """The configured cache folder: $MODELGEN_CACHE_DIR, else $XDG_CACHE_HOME/modelgen, else
+    ~/.cache/modelgen (not created or checked; see :func:`trusted_dir`)."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "modelgen"
+
+
+def warn_once(message: str) -> None:
+    """Log ``message`` as a warning the first time it is seen in this process."""
+    if message not in _warned:
+        _warned.add(message)
+        log.warning("%s", message)
+
+
+def safe_stem(name: str) -> str:
+    """A short file-name part from user text: letters, digits, ``_`` and ``-`` only, at most
+    :data:`STEM_MAX` characters (uniqueness comes from the hash that follows it)."""
+    return re.sub(r"[^A-Za-z0-9_-]", "_", name)[:STEM_MAX] or "_"
+
+
+def untrusted_reason(st: os.stat_result) -> str | None:
+    """Why a file or folder with status ``st`` (from lstat/fstat) is not trusted, or None."""
+    if stat.S_ISLNK(st.st_mode):
+        return "is a symlink"
+    if st.st_uid != os.getuid():
+        return f"is owned by uid {st.st_uid}, not by the current user (uid {os.getuid()})"
+    if st.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+        return f"is writable by group or others (mode {stat.S_IMODE(st.st_mode):04o})"
+    return None
+
+
+def trusted_dir(sub: str | None = None) -> Path | None:
+    """The cache folder (or its subfolder ``sub``), created with mode 0700 if missing.
+
+    Returns None, warning once, when the folder is not usable: not a folder, a symlink, not
+    owned by the current user, writable by group or others, or not creatable."""
+    folders = [cache_dir()]
+    if sub is not None:
+        folders.append(folders[0] / sub)
+    for folder in folders:
+        try:
+            folder.mkdir(mode=0o700, parents=folder is folders[0], exist_ok=True)
+        except OSError as exc:
+            warn_once(f"cache folder {folder} is not usable ({exc.strerror or exc}); "
+                      "working without the cache")
+            return None
+        try:
+            st = os.lstat(folder)
+        except OSError as exc:  # pragma: no cover - removed between mkdir and lstat
+            warn_once(f"cache folder {folder} is not usable ({exc}); working without the cache")
+            return None
+        reason = untrusted_reason(st)
+        if reason is None and not stat.S_ISDIR(st.st_mode):
+            reason = "is not a folder"
+        if reason is not None:
+            warn_once(f"cache folder {folder} {reason}; working without the cache")
+            return None
+    return folders[-1]
+
+
+def read_trusted(path: Path, max_bytes: int) -> bytes | None:
+    """The bytes of the cache file ``path``, or None if there is none.
+
+    Opened without following symlinks and checked on the open file: a regular file owned by
+    the current user, not writable by group or others, at most ``max_bytes`` long; otherwise
+    raises :class:`UntrustedError`."""
+    flags = (os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+             | getattr(os, "O_NONBLOCK", 0))  # a planted FIFO must not block the open
+    try:
+        fd = os.open(path, flags)
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        if os.path.islink(path):
+            raise UntrustedError(f"{path} is a symlink") from None
+        raise UntrustedError(f"{path} cannot be opened ({exc.strerror or exc})") from None
+    with os.fdopen(fd, "rb") as fh:
+        st = os.fstat(fh.fileno())
+        reason = untrusted_reason(st)
+        if reason is None and not stat.S_ISREG(st.st_mode):
+            reason = "is not a regular file"
+        if reason is None and st.st_size > max_bytes:
+            reason = f"is larger than {max_bytes} bytes"
+        if reason is not None:
+            raise UntrustedError(f"{path} {reason}")
+        data = fh.read(max_bytes + 1)
+    if len(data) > max_bytes:
+        raise UntrustedError(f"{path} is larger than {max_bytes} bytes")
+    return data
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a unique temporary file (mode 0600) in the same
+    folder and :func:`os.replace`; raises OSError."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def sha256_file(path: Path, max_bytes: int) -> str | None:
+    """SHA-256 (hex) of the trusted cache file ``path`` (see :func:`read_trusted`), or None if
+    there is none."""
+    data = read_trusted(path, max_bytes)
+    return None if data is None else hashlib.sha256(data).hexdigest()
+
+
+# ---- a data-only encoding of SymPy expressions ----------------------------------------------
+#
+# Expressions are stored as a node table: each node is a JSON list ``[tag, ...]`` whose
+# arguments are indices of earlier nodes, so shared subexpressions are stored once and the
+# decoder never recurses. Only the node types below are known; the decoder builds each node
+# through its own constructor without re-evaluation, so a loaded expression is structurally
+# identical (``==``, hash and printed code) to the stored one. Nothing read is ever evaluated
+# as code.
+
+#: Limits on a decoded expression table.
+MAX_NODES = 2_000_000
+MAX_DEPTH = 200
+MAX_INT_BITS = 4096
+
+#: Symbol names: identifiers only (they end up in emitted code).
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,199}")
+_FUNCTIONS = ("sin", "cos", "tan", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh",
+              "exp", "log", "Abs", "sign")
+_CONSTANTS = ("pi", "E")
+
+
+class ExprFormatError(ValueError):
+    """An expression table holds something outside the known node types or limits."""
+
+
+class ExprEncoder:
+    """Collects SymPy expressions into one node table; :meth:`add` returns a node index."""
+
+    def __init__(self) -> None:
+        import sympy as sp
+
+        self.nodes: list[list] = []
+        self._index: dict[str, int] = {}
+        self._by_id: dict[int, tuple[object, int]] = {}
+        self._sp = sp
+        self._functions = {getattr(sp, name): name for name in _FUNCTIONS}
+        self._constants = {getattr(sp.S, "Pi" if name == "pi" else "Exp1"): name
+                           for name in _CONSTANTS}
+
+    def add(self, expr: object) -> int:
+        """Index of ``expr`` (a SymPy expression) in :attr:`nodes`, adding it if new."""
+        seen = self._by_id.get(id(expr))
+        if seen is not None:
+            return seen[1]
+        sp = self._sp
+        if not isinstance(expr, sp.Basic):
+            raise ExprFormatError(f"not a SymPy expression: {type(expr).__name__}")
+        node: list
+        if isinstance(expr, sp.Symbol) and type(expr) is sp.Symbol:
+            if not _IDENTIFIER.fullmatch(expr.name):
+                raise ExprFormatError(f"cannot store the symbol name {expr.name[:40]!r}")
+            given = getattr(expr, "_assumptions_orig", None)  # as passed to Symbol()
+            node = ["S", expr.name, dict(expr.assumptions0 if given is None else given)]
+        elif isinstance(expr, sp.Integer):
+            node = ["I", int(expr)]
+        elif isinstance(expr, sp.Rational):
+            node = ["Q", int(expr.p), int(expr.q)]
+        elif isinstance(expr, sp.Float):
+            sign, man, exp, bc = expr._mpf_
+            node = ["F", int(sign), int(man), int(exp), int(bc), int(expr._prec)]
+        elif expr in self._constants:
+            node = ["C", self._constants[expr]]
+        elif type(expr) in (sp.Add, sp.Mul, sp.Pow):
+            tag = {sp.Add: "A", sp.Mul: "M", sp.Pow: "P"}[type(expr)]
+            node = [tag, *(self.add(a) for a in expr.args)]
+        elif type(expr) in self._functions:
+            node = ["f", self._functions[type(expr)], *(self.add(a) for a in expr.args)]
+        else:
+            raise ExprFormatError(f"cannot store a {type(expr).__name__} node")
+        # exact identity: the node's own data and its arguments' indices (SymPy's == would
+        # merge e.g. floats of different precision)
+        key = json.dumps(node, sort_keys=True)
+        index = self._index.get(key)
+        if index is None:
+            index = self._index[key] = len(self.nodes)
+            self.nodes.append(node)
+        self._by_id[id(expr)] = (expr, index)  # holding expr keeps its id unique
+        return index
+
+
+def _int(x: object, what: str, bits: int = MAX_INT_BITS) -> int:
+    if type(x) is not int or x.bit_length() > bits:
+        raise ExprFormatError(f"bad {what}: {str(x)[:40]!r}")
+    return x
+
+
+def decode_exprs(nodes: object) -> list:
+    """The SymPy expressions of a node table (as written by :class:`ExprEncoder`); raises
+    :class:`ExprFormatError` for anything unknown, malformed or beyond the limits."""
+    import sympy as sp
+    from sympy.core.assumptions import _assume_defined
+
+    if not isinstance(nodes, list) or len(nodes) > MAX_NODES:
+        raise ExprFormatError("the node table is not a list of at most "
+                              f"{MAX_NODES} nodes")
+    functions = {name: getattr(sp, name) for name in _FUNCTIONS}
+    constants = {"pi": sp.pi, "E": sp.E}
+    out: list = []
+    depth: list[int] = []
+
+    def args_of(node: list, start: int) -> tuple:
+        n = len(out)
+        idx = node[start:]
+        for i in idx:
+            if type(i) is not int or not 0 <= i < n:
+                raise ExprFormatError(f"bad argument reference {str(i)[:40]!r}")
+        return tuple(out[i] for i in idx)
+
+    for node in nodes:
+        if not isinstance(node, list) or not node or not isinstance(node[0], str):
+            raise ExprFormatError("a node is not a tagged list")
+        tag = node[0]
+        d = 1
+        if tag == "S":
+            if (len(node) != 3 or not isinstance(node[1], str) or not _IDENTIFIER.fullmatch(node[1])
+                    or not isinstance(node[2], dict)):
+                raise ExprFormatError("bad symbol node")
+            assumptions = node[2]
+            if any(k not in _assume_defined or type(v) is not bool
+                   for k, v in assumptions.items()):
+                raise ExprFormatError("bad symbol assumptions")
+            expr = sp.Symbol(node[1], **assumptions)
+        elif tag == "I" and len(node) == 2:
+            expr = sp.Integer(_int(node[1], "integer"))
+        elif tag == "Q" and len(node) == 3:
+            p, q = _int(node[1], "numerator"), _int(node[2], "denominator")
+            if q <= 0:
+                raise ExprFormatError("bad rational")
+            expr = sp.Rational(p, q)
+        elif tag == "F" and len(node) == 6:
+            sign, man, exp, bc, prec = (_int(node[1], "sign", 1), _int(node[2], "mantissa"),
+                                        _int(node[3], "exponent", 32), _int(node[4], "bits", 16),
+                                        _int(node[5], "precision", 16))
+            if sign < 0 or man < 0 or bc < 0 or not 1 <= prec <= MAX_INT_BITS:
+                raise ExprFormatError("bad float")
+            expr = sp.Float._new((sign, man, exp, bc), prec, zero=False)
+        elif tag == "C" and len(node) == 2 and node[1] in constants:
+            expr = constants[node[1]]
+        elif tag in ("A", "M") and len(node) >= 3:
+            args = args_of(node, 1)
+            expr = (sp.Add if tag == "A" else sp.Mul)._from_args(args)
+            d += max(depth[i] for i in node[1:])
+        elif tag == "P" and len(node) == 3:
+            base, exponent = args_of(node, 1)
+            expr = sp.Pow(base, exponent, evaluate=False)
+            d += max(depth[i] for i in node[1:])
+        elif tag == "f" and len(node) >= 3 and node[1] in functions:
+            args = args_of(node, 2)
+            expr = functions[node[1]](*args, evaluate=False)
+            d += max(depth[i] for i in node[2:])
+        else:
+            raise ExprFormatError(f"unknown node {str(node)[:60]}")
+        if d > MAX_DEPTH:
+            raise ExprFormatError(f"an expression is nested deeper than {MAX_DEPTH}")
+        out.append(expr)
+        depth.append(d)
+    return out

@@ -1,0 +1,157 @@
+"""Which side of the constraint surface the arm lives on.
+
+The sign convention of :mod:`modelgen.constraint` puts the arm on the side ``phi < 0``: the
+contact force ``-lambda grad phi`` then pushes the hand back out of the environment. A
+constraint written with the other sign (``"z"`` for a table below the hand instead of ``"-z"``)
+parses, decomposes and emits code whose force term pulls the hand into the surface, so it is
+refused here. The side is decided from the arm itself, at the nominal posture with the
+deflections zero: the base lies on the free side (the environment cannot hold the arm's
+mounting); when the base is on the surface, the point of the arm (joint or station) farthest
+from the surface decides. Points near the hand may lie slightly across a plane when the tool
+meets it at an angle, so they do not decide.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .arm import Arm, ElasticLink, Joint, Offset, PointMass
+from .constraint import Constraint, TaskConstraintError
+from .errors import ConstraintError, ModelgenError
+
+#: A point closer to the surface than this [m] (|phi| / |grad phi|) counts as on it.
+ON_SURFACE = 1e-6
+
+
+@dataclass(frozen=True)
+class ArmPoint:
+    """A point of the arm at a posture: ``label`` (e.g. ``"base"``, ``"joint theta2"``,
+    ``"station link3"``) and its base-frame ``position`` (3,) [m]."""
+
+    label: str
+    position: tuple[float, float, float]
+
+
+def _rotation(axis: Sequence[float], angle: float) -> np.ndarray:
+    u = np.asarray(axis, dtype=float)
+    u = u / np.linalg.norm(u)
+    k = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
+
+
+def arm_points(arm: Arm, theta: Sequence[float]) -> list[ArmPoint]:
+    """The base, every joint and every station (elastic-link tips, point masses) and last the
+    end-effector of ``arm`` at joint angles ``theta`` (n_joints,) [rad], deflections zero, in
+    chain order; positions in the base frame [m]."""
+    angles = dict(zip(arm.joint_names, (float(a) for a in theta), strict=True))
+    R = np.eye(3)
+    p = np.asarray(arm.base_translation, dtype=float)
+    R = R @ _rotation(arm.base_axis, arm.base_angle)
+    out = [ArmPoint("base", tuple(p))]  # type: ignore[arg-type]
+    for element in arm.chain:
+        if isinstance(element, Joint):
+            out.append(ArmPoint(f"joint {element.name}", tuple(p)))  # type: ignore[arg-type]
+            angle = angles[element.name] if element.is_coordinate else element.fixed_angle
+            R = R @ _rotation(element.axis, float(angle or 0.0))
+        elif isinstance(element, Offset):
+            p = p + R @ np.asarray(element.translation, dtype=float)
+            R = R @ _rotation(element.axis, element.angle)
+        elif isinstance(element, PointMass):
+            at = p + R @ np.asarray(element.position, dtype=float)
+            out.append(ArmPoint(f"point mass {element.name}", tuple(at)))  # type: ignore[arg-type]
+        elif isinstance(element, ElasticLink):
+            p = p + R @ np.array([element.length, 0.0, 0.0])
+            out.append(ArmPoint(f"station {element.name}", tuple(p)))  # type: ignore[arg-type]
+    ee = p + R @ np.asarray(arm.end_effector, dtype=float)
+    out.append(ArmPoint("end-effector", tuple(ee)))  # type: ignore[arg-type]
+    return out
+
+
+def _distance(constraint: Constraint, p: np.ndarray, t: float) -> float:
+    """Signed distance estimate phi / |grad phi| [m] (phi itself where grad phi vanishes)."""
+    phi = constraint.value(p, t)
+    grad = float(np.linalg.norm(constraint.gradient(p, t)))
+    return phi / grad if grad > 1e-12 else phi
+
+
+def _fmt(values: Sequence[float]) -> str:
+    return "[" + ", ".join(f"{float(v):.6g}" for v in values) + "]"
+
+
+def corrected(constraint: Constraint, task: Mapping[str, Any] | None = None) -> str:
+    """What to write instead of a constraint with the wrong sign (quoted): the negated
+    expression (``'-z - 0.3'`` for ``z + 0.3``), or for the task's ``plane:`` the negated
+    normal and offset."""
+    plane = task.get("plane") if task is not None else None
+    if isinstance(plane, Mapping) and "normal" in plane and "offset" in plane:
+        try:
+            normal = [0.0 - float(v) for v in plane["normal"]]  # 0.0 - 0.0 is +0.0
+            offset = 0.0 - float(plane["offset"])
+        except (TypeError, ValueError):  # pragma: no cover - validated before
+            pass
+        else:
+            return f"'plane: {{normal: {_fmt(normal)}, offset: {offset:.6g}}}'"
+    negated = str(-constraint.expr)
+    try:
+        same = len(negated) <= 2 * len(constraint.expression) + 10 \
+            and Constraint(negated).expr + constraint.expr == 0  # structurally: no expand
+    except ModelgenError:
+        same = False
+    return f"'{negated}'" if same else f"'-({constraint.expression})'"
+
+
+def check_side(arm: Arm, constraint: Constraint, theta: Sequence[float], *, t: float = 0.0,
+               task_field: str | None = None) -> None:
+    """Refuse a constraint that puts ``arm`` on the side ``phi > 0``.
+
+    ``theta`` (n_joints,) [rad] is the nominal posture (ideally with the end-effector on the
+    surface). Raises :class:`ConstraintError` (a
+    :class:`~modelgen.constraint.TaskConstraintError` naming ``task_field``, e.g.
+    ``task.constraint``, when the constraint comes from the arm file) when the arm is on the
+    side ``phi > 0``, with the expression to write instead, or when the side cannot be decided
+    (the base and every joint and station on the surface)."""
+    points = arm_points(arm, theta)[:-1]  # the end-effector lies on the surface itself
+    seen: set[tuple[float, ...]] = set()
+    off: list[tuple[ArmPoint, float]] = []
+    undefined: list[ArmPoint] = []
+    for point in points:
+        key = tuple(round(v, 12) for v in point.position)
+        if key in seen:
+            continue
+        seen.add(key)
+        d = _distance(constraint, np.asarray(point.position), t)
+        if not math.isfinite(d):
+            undefined.append(point)
+            continue
+        if abs(d) > ON_SURFACE:
+            off.append((point, d))
+
+    def fail(problem: str) -> ConstraintError:
+        if task_field is not None:
+            return TaskConstraintError(problem, source=arm.source, field=task_field)
+        return ConstraintError(problem)
+
+    where = f"constraint {constraint.expression!r}"
+    if not off and undefined:
+        raise fail(f"{where}: the side the arm lives on cannot be decided: phi is not finite "
+                   f"at the arm's {undefined[0].label} ({_fmt(undefined[0].position)} m) at the "
+                   "nominal posture")
+    if not off:
+        raise fail(f"{where}: the side the arm lives on cannot be decided: at the nominal "
+                   "posture the base and every joint and station of the arm lie on the "
+                   "surface phi = 0. The arm must lie on the side phi < 0 of a surface its "
+                   "end-effector reaches.")
+    base = next(((p, d) for p, d in off if p.label == "base"), None)
+    point, d = base if base is not None else max(off, key=lambda pd: abs(pd[1]))
+    if d > 0:
+        task = arm.task if task_field is not None else None
+        raise fail(f"{where} has the wrong sign: the arm must live on the side phi < 0, but "
+                   f"its {point.label} at {_fmt(point.position)} m is at phi = "
+                   f"{constraint.value(np.asarray(point.position), t):.6g} > 0 (the contact "
+                   "force would pull the hand into the surface). Write "
+                   f"{corrected(constraint, task)} instead.")

@@ -4,13 +4,13 @@ Run from the repository root (with modelgen installed, e.g. ``pip install -e .``
 
     python benchmarks/derive.py [--max-links N] [--cap SECONDS] [--repeat R] [--warm]
 
-With ``--warm`` it prints only warm derivation times: ``modelgen.derive(arm)`` loading from a
+With ``--warm`` it prints only warm derivation times: ``modelgen.model.derive(arm)`` loading from a
 cache in a temporary folder (median of R runs), next to the one cold derivation that filled it.
 
-For ADAM (``modelgen.catalogue.adam()``) and the spatial chains ``flexible_chain(n)``,
+For ADAM (``modelgen.model.catalogue.adam()``) and the spatial chains ``flexible_chain(n)``,
 n = 1..N, it prints a Markdown table of
 
-* modelgen: ``modelgen.derive(arm, use_cache=False)`` (SymPy and CasADi sides together) and
+* modelgen: ``modelgen.model.derive(arm, use_cache=False)`` (SymPy and CasADi sides together) and
   its two parts, ``derive_symbolic`` and ``derive_casadi``, each the median of R runs, with
   SymPy's internal cache cleared before every run (a cold derivation);
 * the same mechanical system built with ``sympy.physics.mechanics`` and formulated with
@@ -76,10 +76,10 @@ from sympy.physics.mechanics import (
 )
 
 import modelgen
-from modelgen.arm import Arm, ElasticLink, Joint, Offset, PointMass
-from modelgen.catalogue import adam, flexible_chain
-from modelgen.derive import derive_casadi, derive_symbolic
-from modelgen.elastic import CantileverLumpedModel
+from modelgen.model.arm import Arm, ElasticLink, Joint, Offset, PointMass
+from modelgen.model.catalogue import adam, flexible_chain
+from modelgen.model.derive import derive_casadi, derive_symbolic
+from modelgen.model.elastic import CantileverLumpedModel
 
 SEED = 20240611
 
@@ -451,7 +451,7 @@ def machine_info() -> str:
 
 
 def warm_report(arms: list[Arm], repeat: int) -> None:
-    """Warm derivations: ``modelgen.derive(arm)`` loading from a cache in a temporary folder
+    """Warm derivations: ``modelgen.model.derive(arm)`` loading from a cache in a temporary folder
     (filled by one derivation first), SymPy's cache cleared before every run; median of
     ``repeat`` runs."""
     import tempfile

@@ -480,7 +480,7 @@ def python_benches(pipe: Any, point: Point) -> tuple[dict[str, Callable[[], Any]
     """The Python callables to time and the setup times worth reporting [s]."""
     import sympy as sp
 
-    from modelgen.reproduce import load_emitted_python, make_controller
+    from modelgen.sim.reproduce import load_emitted_python, make_controller
 
     model = pipe.model
     points = [point.shifted(DELTA * 16 * k) for k in range(VARIANTS)]
@@ -527,7 +527,7 @@ def rigid_spec(arm: Any) -> dict[str, Any]:
     """ADAM's rigid equivalent at e = 0, walking ``arm.chain``: one revolute joint per joint
     coordinate (placement: everything since the previous moving joint), a point mass per link
     tip (and per PointMass), the drive inertias as armature, and the end-effector placement."""
-    from modelgen.arm import ElasticLink, Joint, Offset, PointMass
+    from modelgen.model.arm import ElasticLink, Joint, Offset, PointMass
 
     R, p = np.eye(3), np.asarray(arm.base_translation, dtype=float)
     if arm.base_angle:
@@ -726,7 +726,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--repeat must be >= 1 and --iterations >= 10")
 
     from modelgen.pipeline import build_pipeline
-    from modelgen.reproduce import make_controller
+    from modelgen.sim.reproduce import make_controller
 
     extra = {}
     if hasattr(os, "getloadavg"):  # other work on the machine shows up in the spread

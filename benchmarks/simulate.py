@@ -97,9 +97,9 @@ def run_experiments(repeat: int, work: Path) -> tuple[list[Row], int]:
     """The experiment rows (emitted Python for all, reference and C for y) and the number of
     controller samples of y."""
     from modelgen.emit import Target, emit
-    from modelgen.experiments import load_experiments, run_experiment
     from modelgen.pipeline import build_pipeline
-    from modelgen.reproduce import make_controller
+    from modelgen.sim.experiments import load_experiments, run_experiment
+    from modelgen.sim.reproduce import make_controller
 
     pipe = build_pipeline(ARM_FILE)
     experiments = load_experiments(EXPERIMENTS_FILE)

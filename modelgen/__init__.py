@@ -1,16 +1,17 @@
 """modelgen: equations of motion and controller code for flexible robot arms in contact.
 
-The pipeline, one stage per module: description (:mod:`modelgen.arm`) -> derivation
-(:mod:`modelgen.kinematics`, :mod:`modelgen.derive`).
+The pipeline, one subpackage per stage: :mod:`modelgen.model` (descriptions, derivation) ->
+:mod:`modelgen.analysis` (constraints, decomposition, modes) -> :mod:`modelgen.control` (the
+control law) -> :mod:`modelgen.emit` (C and Python code) -> :mod:`modelgen.sim` (plant,
+experiments, reports), with :mod:`modelgen.pipeline` and :mod:`modelgen.cli` on top.
 """
 
-__version__ = "0.1.0"
-
-from .arm import Arm, ElasticLink, Joint, Offset, PointMass, arm_from_dict, load_arm  # noqa: E402
-from .constraint import Constraint, static_deflection  # noqa: E402
-from .decompose import Decomposition, decompose  # noqa: E402
-from .derive import Model, SymbolicModel, derive  # noqa: E402
-from .errors import ArmError, ModelgenError  # noqa: E402
+from ._version import __version__
+from .analysis.constraint import Constraint, static_deflection
+from .analysis.decompose import Decomposition, decompose
+from .errors import ArmError, ModelgenError
+from .model.arm import Arm, ElasticLink, Joint, Offset, PointMass, arm_from_dict, load_arm
+from .model.derive import Model, SymbolicModel, derive
 
 __all__ = [
     "Arm", "ArmError", "Constraint", "Decomposition", "ElasticLink", "Joint", "Model",

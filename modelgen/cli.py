@@ -47,15 +47,15 @@ def _integer(text: str | None, option: str, low: int, high: int) -> int | None:
 
 
 def _model(path: str):
-    from .arm import load_arm
-    from .derive import derive
+    from .model.arm import load_arm
+    from .model.derive import derive
 
     return derive(load_arm(path))
 
 
 def cmd_derive(args: argparse.Namespace) -> int:
-    from .arm import load_arm
-    from .derive import derive
+    from .model.arm import load_arm
+    from .model.derive import derive
 
     start = time.perf_counter()
     arm = load_arm(args.arm)
@@ -84,7 +84,7 @@ def cmd_derive(args: argparse.Namespace) -> int:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    from .latex import equations_latex
+    from .model.latex import equations_latex
     from .output import check_file, write_file
 
     if not args.latex:
@@ -101,7 +101,7 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def cmd_decompose(args: argparse.Namespace) -> int:
-    from .decompose import MAX_RANGE_DEG, MAX_SAMPLES, decompose
+    from .analysis.decompose import MAX_RANGE_DEG, MAX_SAMPLES, decompose
     from .output import check_file
 
     range_deg = _number(args.range, "--range", lambda v: 0.0 < v <= MAX_RANGE_DEG,
@@ -131,7 +131,7 @@ def cmd_emit(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from .reproduce import DEFAULT_ARM, reproduce
+    from .sim.reproduce import DEFAULT_ARM, reproduce
 
     reproduce(args.arm or DEFAULT_ARM, out=args.out, experiments=args.experiments,
               controller=args.controller, force=args.force)
@@ -139,7 +139,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from .reproduce import reproduce
+    from .sim.reproduce import reproduce
 
     out = args.out or None
     result = reproduce(args.arm, out=out, experiments=args.experiments,
@@ -181,8 +181,8 @@ def _posture(text: str, joints: tuple[str, ...]) -> dict[str, float]:
 
 
 def cmd_modes(args: argparse.Namespace) -> int:
-    from .constraint import static_deflection
-    from .modes import deflection_modes, modes_along, servo_gains
+    from .analysis.constraint import static_deflection
+    from .analysis.modes import deflection_modes, modes_along, servo_gains
     from .output import check_file
     from .pipeline import build_pipeline
 
@@ -212,7 +212,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
 
 
 def cmd_import_urdf(args: argparse.Namespace) -> int:
-    from .urdf import cmd_import_urdf as run
+    from .model.urdf import cmd_import_urdf as run
 
     return run(args.urdf, args.flex, args.output, args.force)
 
@@ -222,7 +222,7 @@ FORCE_HELP = ("overwrite files that modelgen did not write (or that changed sinc
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from ._version import __version__
 
     parser = argparse.ArgumentParser(
         prog="modelgen",

@@ -11,11 +11,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .arm import Arm, load_arm
-from .constraint import Constraint
+from .analysis.constraint import Constraint
+from .analysis.decompose import Decomposition, decompose
 from .control import ControlLaw, build_control_law
-from .decompose import Decomposition, decompose
-from .derive import Model, derive
+from .model.arm import Arm, load_arm
+from .model.derive import Model, derive
 
 
 @dataclass(frozen=True, eq=False)

@@ -19,10 +19,11 @@ import pytest
 import sympy as sp
 
 import modelgen
-from modelgen import cache, catalogue
-from modelgen.derive import SymbolicModel, cache_key, derive_symbolic
-from modelgen.elastic import CantileverLumpedModel
+from modelgen import cache
 from modelgen.emit.cbinding import STRICT_FLAGS, CController, compile_shared, compiler
+from modelgen.model import catalogue
+from modelgen.model.derive import SymbolicModel, cache_key, derive_symbolic
+from modelgen.model.elastic import CantileverLumpedModel
 
 ROOT = Path(__file__).resolve().parent.parent
 ADAM_C = ROOT / "generated" / "adam" / "c"
@@ -245,7 +246,7 @@ def test_unwritable_cache_entry_is_a_warning(fresh, monkeypatch, caplog):
     def refuse(path, data):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(sys.modules["modelgen.derive"], "write_atomic", refuse)
+    monkeypatch.setattr(sys.modules["modelgen.model.derive"], "write_atomic", refuse)
     with caplog.at_level(logging.WARNING):
         assert not modelgen.derive(catalogue.flexible_chain(1)).from_cache
     assert "could not write the cache entry" in caplog.text

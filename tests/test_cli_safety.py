@@ -10,8 +10,8 @@ import pytest
 from cli_helpers import cli_error
 
 import modelgen.cli as cli
+from modelgen.analysis.decompose import MAX_SAMPLES, decompose
 from modelgen.cli import main
-from modelgen.decompose import MAX_SAMPLES, decompose
 from modelgen.errors import ConstraintError
 
 ROOT = Path(__file__).resolve().parent.parent

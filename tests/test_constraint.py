@@ -13,14 +13,15 @@ import sympy as sp
 import yaml
 
 import modelgen
-from modelgen import catalogue, constraint
-from modelgen.constraint import (
+from modelgen.analysis import constraint
+from modelgen.analysis.constraint import (
     StaticDeflectionError,
     T,
     TaskConstraintError,
     TaskSettings,
 )
 from modelgen.errors import ArmError, ConstraintError
+from modelgen.model import catalogue
 
 WALL = "y - 0.375"
 NOMINAL = np.radians([0.0, 30.0, -30.0])

@@ -10,9 +10,9 @@ import pytest
 import yaml
 
 import modelgen
-from modelgen import catalogue
-from modelgen.decompose import DEFAULT_THRESHOLD
+from modelgen.analysis.decompose import DEFAULT_THRESHOLD
 from modelgen.errors import ConstraintError
+from modelgen.model import catalogue
 
 FREE = ("theta1", "dz3", "dz5")
 CONSTRAINED = ("theta2", "theta4", "dy3", "dy5")

@@ -10,8 +10,8 @@ import scipy.integrate
 import scipy.optimize
 
 import modelgen
-from modelgen import catalogue
-from modelgen.arm import ElasticLink, PointMass
+from modelgen.model import catalogue
+from modelgen.model.arm import ElasticLink, PointMass
 
 RNG = np.random.default_rng(20261213)
 

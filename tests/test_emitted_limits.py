@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 import modelgen
-from modelgen import catalogue
 from modelgen.control import (
     STATUS_BAD_PARAMETER,
     STATUS_IMPLAUSIBLE_INPUT,
@@ -25,9 +24,10 @@ from modelgen.control import (
 from modelgen.emit import Target, emit
 from modelgen.emit.cbinding import CController, compiler
 from modelgen.errors import ArmError
-from modelgen.experiments import load_experiments, run_experiment
+from modelgen.model import catalogue
 from modelgen.pipeline import build_pipeline
-from modelgen.reproduce import make_controller
+from modelgen.sim.experiments import load_experiments, run_experiment
+from modelgen.sim.reproduce import make_controller
 
 ROOT = Path(__file__).resolve().parent.parent
 ADAM = ROOT / "arms" / "adam.yaml"

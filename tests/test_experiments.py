@@ -10,9 +10,9 @@ import pytest
 import yaml
 
 from modelgen import derive
-from modelgen.catalogue import ARMS_DIR, adam
 from modelgen.errors import ExperimentError, ModelgenError
-from modelgen.experiments import (
+from modelgen.model.catalogue import ARMS_DIR, adam
+from modelgen.sim.experiments import (
     Change,
     Profile,
     experiments_from_dict,
@@ -20,7 +20,7 @@ from modelgen.experiments import (
     load_experiments,
     run_experiment,
 )
-from modelgen.simulate import DriveKind
+from modelgen.sim.simulate import DriveKind
 
 ADAM_EXPERIMENTS = ARMS_DIR / "adam-experiments.yaml"
 

@@ -27,14 +27,14 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from modelgen import catalogue  # noqa: E402
-from modelgen.arm import load_arm  # noqa: E402
+from modelgen.analysis.constraint import TaskSettings  # noqa: E402
 from modelgen.cli import main  # noqa: E402
-from modelgen.constraint import TaskSettings  # noqa: E402
 from modelgen.control import Gains  # noqa: E402
 from modelgen.errors import FieldError, ModelgenError  # noqa: E402
-from modelgen.experiments import load_experiments  # noqa: E402
-from modelgen.urdf import import_urdf  # noqa: E402
+from modelgen.model import catalogue  # noqa: E402
+from modelgen.model.arm import load_arm  # noqa: E402
+from modelgen.model.urdf import import_urdf  # noqa: E402
+from modelgen.sim.experiments import load_experiments  # noqa: E402
 
 ARMS = catalogue.ARMS_DIR
 ADAM = ARMS / "adam.yaml"
@@ -179,7 +179,7 @@ def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def adam_model() -> Any:
-    from modelgen.derive import derive
+    from modelgen.model.derive import derive
 
     return derive(load_arm(ADAM))
 

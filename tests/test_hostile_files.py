@@ -13,9 +13,9 @@ import yaml
 from cli_helpers import cli_error
 
 from modelgen import ArmError, arm_from_dict, load_arm
-from modelgen.catalogue import ARMS_DIR
 from modelgen.errors import MAX_FILE_BYTES, ExperimentError, read_user_file
-from modelgen.experiments import load_experiments
+from modelgen.model.catalogue import ARMS_DIR
+from modelgen.sim.experiments import load_experiments
 
 ADAM = ARMS_DIR / "adam.yaml"
 ADAM_EXPERIMENTS = ARMS_DIR / "adam-experiments.yaml"
@@ -261,7 +261,7 @@ def test_an_experiments_fifo_is_refused(tmp_path):
 
 # ---- flex and URDF files ----------------------------------------------------------------------
 
-urdf = pytest.importorskip("modelgen.urdf")
+urdf = pytest.importorskip("modelgen.model.urdf")
 
 
 def test_hostile_flex_files(tmp_path):

@@ -9,9 +9,7 @@ import numpy as np
 import pytest
 
 import modelgen
-from modelgen import catalogue
-from modelgen.errors import ArmError
-from modelgen.modes import (
+from modelgen.analysis.modes import (
     Modes,
     ModesError,
     deflection_modes,
@@ -19,6 +17,8 @@ from modelgen.modes import (
     modes_along,
     servo_gains,
 )
+from modelgen.errors import ArmError
+from modelgen.model import catalogue
 
 ADAM_LAMBDA = (300.0, 300.0, 75.0)  # N m s/rad, arms/adam.yaml controller.Lambda
 

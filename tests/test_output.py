@@ -21,8 +21,8 @@ from modelgen.output import (
     write_files,
 )
 from modelgen.pipeline import build_pipeline
-from modelgen.report import write_csv, write_outputs, write_report
-from modelgen.simulate import SimulationResult
+from modelgen.sim.report import write_csv, write_outputs, write_report
+from modelgen.sim.simulate import SimulationResult
 
 ADAM = Path(__file__).resolve().parent.parent / "arms" / "adam.yaml"
 

@@ -15,7 +15,7 @@ from modelgen.control import ReferenceController
 from modelgen.emit import Target, emit
 from modelgen.emit.cbinding import STRICT_FLAGS, CController, compiler
 from modelgen.pipeline import build_pipeline
-from modelgen.reproduce import load_emitted_python
+from modelgen.sim.reproduce import load_emitted_python
 
 ROOT = Path(__file__).resolve().parent.parent
 ARM = ROOT / "arms" / "planar2.yaml"

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from modelgen.report import (
+from modelgen.sim.report import (
     csv_columns,
     decay_time,
     envelope,
@@ -23,7 +23,7 @@ from modelgen.report import (
     write_outputs,
     write_report,
 )
-from modelgen.simulate import SimulationResult
+from modelgen.sim.simulate import SimulationResult
 
 JOINTS = ("theta1", "theta2", "theta4")
 DEFLECTIONS = ("dy3", "dz3", "dy5", "dz5")

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from modelgen.experiments import load_experiments, run_experiment
 from modelgen.pipeline import build_pipeline
-from modelgen.report import figures_of_merit
-from modelgen.reproduce import (
+from modelgen.sim.experiments import load_experiments, run_experiment
+from modelgen.sim.report import figures_of_merit
+from modelgen.sim.reproduce import (
     load_emitted_python,
     set_parameters,
     static_settled_force,

@@ -9,9 +9,9 @@ import pytest
 from scipy import optimize
 
 from modelgen import arm_from_dict, derive
-from modelgen.catalogue import adam, flexible_chain, single_link
-from modelgen.report import figures_of_merit
-from modelgen.simulate import (
+from modelgen.model.catalogue import adam, flexible_chain, single_link
+from modelgen.sim.report import figures_of_merit
+from modelgen.sim.simulate import (
     ConstantReference,
     Drive,
     Plant,

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 import modelgen
-from modelgen import catalogue
+from modelgen.model import catalogue
 
 pytest.importorskip("urdf_parser_py", reason="the URDF import needs urdf-parser-py")
 
-from modelgen.urdf import UrdfError, cmd_import_urdf, import_urdf, write_arm_yaml  # noqa: E402
+from modelgen.model.urdf import UrdfError, cmd_import_urdf, import_urdf, write_arm_yaml  # noqa: E402
 
 URDF = catalogue.ARMS_DIR / "urdf" / "two_link_flex.urdf"
 FLEX = catalogue.ARMS_DIR / "urdf" / "two_link_flex.flex.yaml"
@@ -199,7 +199,7 @@ def test_dropped_rotary_inertia(reference: RigidUrdf, caplog: pytest.LogCaptureF
                                 record_property) -> None:
     """The import keeps point masses only; the URDF's inertia tensors are dropped and said so.
     How much they would add is recorded (``dropped_rotary_share``) and bounded here."""
-    with caplog.at_level(logging.WARNING, logger="modelgen.urdf"):
+    with caplog.at_level(logging.WARNING, logger="modelgen.model.urdf"):
         model = derive(import_urdf(URDF, RIGID))
     message = " ".join(r.getMessage() for r in caplog.records)
     assert "rotary inertia of rigid links dropped" in message

@@ -12,13 +12,14 @@ import yaml
 from cli_helpers import cli_error
 
 import modelgen
-from modelgen import arm_from_dict, catalogue, load_arm
-from modelgen.catalogue import ARMS_DIR
-from modelgen.constraint import Constraint, TaskConstraintError
+from modelgen import arm_from_dict, load_arm
+from modelgen.analysis.constraint import Constraint, TaskConstraintError
+from modelgen.analysis.wall_side import arm_points, check_side
 from modelgen.errors import ConstraintError, ExperimentError
-from modelgen.experiments import experiments_from_dict, load_experiments, wall_plane
+from modelgen.model import catalogue
+from modelgen.model.catalogue import ARMS_DIR
 from modelgen.pipeline import build_pipeline
-from modelgen.wall_side import arm_points, check_side
+from modelgen.sim.experiments import experiments_from_dict, load_experiments, wall_plane
 
 ADAM = ARMS_DIR / "adam.yaml"
 PLANAR2 = ARMS_DIR / "planar2.yaml"

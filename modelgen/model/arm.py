@@ -28,7 +28,7 @@ from typing import Any
 
 import yaml
 
-from .errors import ArmError, FieldError, read_user_file
+from ..errors import ArmError, FieldError, read_user_file
 
 Vector3 = tuple[float, float, float]
 Matrix3 = tuple[Vector3, Vector3, Vector3]

@@ -29,10 +29,10 @@ from typing import Any
 
 import numpy as np
 
-from .arm import MAX_NAME_LENGTH, _Reader, load_arm, load_yaml
-from .constraint import Constraint
-from .derive import Model
-from .errors import ExperimentError
+from ..analysis.constraint import Constraint
+from ..errors import ExperimentError
+from ..model.arm import MAX_NAME_LENGTH, _Reader, load_arm, load_yaml
+from ..model.derive import Model
 from .simulate import (
     DEFAULT_ATOL,
     DEFAULT_RTOL,
@@ -132,7 +132,8 @@ class Reference:
 
 @dataclass(frozen=True)
 class ResolvedReference:
-    """A :class:`Reference` with a fixed origin; a :class:`modelgen.simulate.ReferenceProfile`."""
+    """A :class:`Reference` with a fixed origin (a
+    :class:`modelgen.sim.simulate.ReferenceProfile`)."""
 
     reference: Reference
     origin: tuple[float, float, float]
@@ -219,7 +220,7 @@ class Experiment:
 def initial_state(model: Model, experiment: Experiment) -> State:
     """The experiment's initial state (at rest): the posture, the deflections (static under
     gravity unless given) and, with ``touch``, the joints corrected to touch the wall with zero
-    force (:func:`modelgen.simulate.touching_posture`)."""
+    force (:func:`modelgen.sim.simulate.touching_posture`)."""
     experiment.check(model)
     given = dict(experiment.initial.joints)
     theta = np.array([given[j] for j in model.joint_names])
@@ -293,7 +294,7 @@ def wall_plane(constraint: Constraint) -> tuple[tuple[float, float, float], floa
     """The plane of a planar, time-independent constraint as a wall's unit ``normal`` (3,) and
     ``offset`` [m] (``normal . p = offset``, the arm on the side ``normal . p < offset``, as
     phi < 0). Raises :class:`~modelgen.errors.ConstraintError` for any other constraint."""
-    from .errors import ConstraintError
+    from ..errors import ConstraintError
 
     if constraint.is_rheonomous or not constraint.is_linear:
         raise ConstraintError(f"the task's constraint {constraint.expression!r} is not a fixed "
@@ -318,7 +319,7 @@ class _TaskPlane:
         if not self._looked:
             self._looked = True
             if self.arm_path is not None:
-                from .errors import ModelgenError
+                from ..errors import ModelgenError
 
                 try:
                     arm = load_arm(self.arm_path)
@@ -450,7 +451,7 @@ def _wall(r: _ExperimentReader, value: Any, path: str, task_plane: _TaskPlane) -
         raise r.fail(f"{path}.normal", "missing: give the wall's 'normal' and 'offset', or the "
                                        "arm file ('arm:') whose task.constraint is the wall")
     if constraint is not None:
-        from .errors import ConstraintError
+        from ..errors import ConstraintError
 
         try:
             plane = wall_plane(constraint)

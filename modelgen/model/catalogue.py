@@ -1,6 +1,6 @@
 """Canonical arms, built in code, used by the tests, the benchmarks and the notebooks.
 
-Each builder returns a validated :class:`~modelgen.arm.Arm` (through the same validation as a
+Each builder returns a validated :class:`~modelgen.model.arm.Arm` (through the same validation as a
 YAML file), so nothing here bypasses the description layer.
 """
 

@@ -50,11 +50,11 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from .arm import Arm, ElasticLink, Joint, Offset, PointMass
-from .constraint import Constraint, T, X, Y, Z
-from .decompose import Decomposition
-from .derive import Model
-from .errors import ArmError, ModelgenError
+from ..analysis.constraint import Constraint, T, X, Y, Z
+from ..analysis.decompose import Decomposition
+from ..errors import ArmError, ModelgenError
+from ..model.arm import Arm, ElasticLink, Joint, Offset, PointMass
+from ..model.derive import Model
 
 #: Status bits returned by a controller step (0: nominal).
 STATUS_JACOBIAN_DAMPED = 1

@@ -18,14 +18,14 @@ from typing import Any
 
 import numpy as np
 
-from .catalogue import ARMS_DIR
-from .control import ControllerState, ReferenceController
-from .emit import Target, emit
-from .emit.cbinding import CController
-from .errors import ModelgenError
+from ..control import ControllerState, ReferenceController
+from ..emit import Target, emit
+from ..emit.cbinding import CController
+from ..errors import ModelgenError
+from ..model.catalogue import ARMS_DIR
+from ..output import OutputFolder
+from ..pipeline import Pipeline, build_pipeline
 from .experiments import Experiment, initial_state, load_experiments, run_experiment
-from .output import OutputFolder
-from .pipeline import Pipeline, build_pipeline
 from .report import (
     FiguresOfMerit,
     figures_of_merit,

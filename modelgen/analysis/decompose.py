@@ -50,12 +50,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from ..errors import ConstraintError
+from ..figures import check_plot, new_figure, write_plot
 from .constraint import Constraint, TaskSettings, _Kernels, _kernels
-from .errors import ConstraintError
 from .wall_side import check_side
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .derive import Model
+    from ..model.derive import Model
 
 log = logging.getLogger(__name__)
 
@@ -207,23 +208,15 @@ class Decomposition:
         coordinate, free coordinates dashed. Writes a PNG (Agg backend; the name must end in
         .png); a file there that modelgen did not write is refused
         (:class:`~modelgen.output.OutputError`) unless ``force``. Returns its path."""
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
-        from .output import check_file, write_file
-        from .report import png_bytes
-
-        path = Path(path)
-        check_file(path, force=force, suffix=".png", what="plot")
+        check_plot(path, force=force)
         if len(self.path_s) == 0:
             raise ConstraintError("no path on the constraint to plot")
-        fig = Figure(figsize=(7.0, 6.0), layout="constrained")
-        FigureCanvasAgg(fig)
         groups = [("joints", [i for i, k in enumerate(self.kinds) if k == "joint"], "m/rad"),
                   ("deflections", [i for i, k in enumerate(self.kinds) if k != "joint"],
                    "m/m")]
         groups = [g for g in groups if g[1]]
-        axes = fig.subplots(len(groups), 1, sharex=True, squeeze=False)[:, 0]
+        fig, axes = new_figure(len(groups), 1, (7.0, 6.0))
+        axes = axes[:, 0]
         for ax, (title, idx, unit) in zip(axes, groups, strict=True):
             for i in idx:
                 name = self.coordinates[i]
@@ -236,7 +229,7 @@ class Decomposition:
             ax.legend(fontsize=8, loc="best")
         axes[0].set_title(f"constraint Jacobian, phi = {self.constraint}")
         axes[-1].set_xlabel(self.path_label)
-        return write_file(path, png_bytes(fig, 120), force=force, suffix=".png", what="plot")
+        return write_plot(path, fig, force=force)
 
 
 _UNITS = {"joint": "m/rad", "bending": "m/m", "twist": "m/rad"}
@@ -417,7 +410,7 @@ def decompose(model: Model, constraint: Constraint | str | None = None, *,
         Invalid settings (threshold not in (0, 1), range <= 0, samples < 1), no constraint,
         no sampled configuration reaches the constraint, or the arm is on the side phi > 0
         (or its side cannot be decided) at the nominal posture
-        (:func:`modelgen.wall_side.check_side`; a task constraint's error names
+        (:func:`modelgen.analysis.wall_side.check_side`; a task constraint's error names
         ``task.constraint``).
     """
     settings = TaskSettings.from_arm(model.arm)

@@ -48,8 +48,9 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from .derive import Model
-from .errors import ArmError, ModelgenError
+from ..errors import ArmError, ModelgenError
+from ..figures import check_plot, new_figure, write_plot
+from ..model.derive import Model
 
 log = logging.getLogger(__name__)
 
@@ -201,20 +202,12 @@ class ModesAlongPath:
         with the servo, the damping ratios below; one colour per tracked mode. Writes a PNG
         (Agg backend; the name must end in .png); a file there that modelgen did not write is
         refused (:class:`~modelgen.output.OutputError`) unless ``force``. Returns its path."""
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
-        from .output import check_file, write_file
-        from .report import png_bytes
-
-        path = Path(path)
-        check_file(path, force=force, suffix=".png", what="plot")
+        check_plot(path, force=force)
         if len(self.s) == 0:
             raise ModesError("no configurations to plot")
         rows = 1 if self.servo is None else 2
-        fig = Figure(figsize=(7.0, 3.2 * rows + 0.6), layout="constrained")
-        FigureCanvasAgg(fig)
-        axes = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0]
+        fig, axes = new_figure(rows, 1, (7.0, 3.2 * rows + 0.6))
+        axes = axes[:, 0]
         ax = axes[0]
         locked = self.locked_frequencies_hz
         for k in range(locked.shape[1]):
@@ -237,7 +230,7 @@ class ModesAlongPath:
             axes[1].grid(True, alpha=0.3)
             axes[1].legend(fontsize=8, loc="best", ncol=2)
         axes[-1].set_xlabel(self.s_label)
-        return write_file(path, png_bytes(fig, 120), force=force, suffix=".png", what="plot")
+        return write_plot(path, fig, force=force)
 
 
 def _track(modes: Sequence[Modes]) -> tuple[np.ndarray, ...]:

@@ -1,7 +1,7 @@
 """Equations of motion of an arm by Hamilton's principle, in SymPy and CasADi.
 
-One construction (:func:`modelgen.kinematics.walk_chain` and
-:func:`modelgen.kinematics.equations_of_motion`) runs on two backends:
+One construction (:func:`modelgen.model.kinematics.walk_chain` and
+:func:`modelgen.model.kinematics.equations_of_motion`) runs on two backends:
 
 * SymPy, where every intermediate (a rotation entry, a Jacobian column, a bias acceleration)
   becomes a fresh symbol with its definition recorded. The result is a straight-line program,
@@ -33,9 +33,8 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from . import __version__
-from .arm import Arm, ElasticLink, PointMass
-from .cache import (  # noqa: F401 - part of this module's interface
+from .._version import __version__
+from ..cache import (  # noqa: F401 - part of this module's interface
     CACHE_ENV,
     ExprEncoder,
     UntrustedError,
@@ -46,6 +45,7 @@ from .cache import (  # noqa: F401 - part of this module's interface
     trusted_dir,
     write_atomic,
 )
+from .arm import Arm, ElasticLink, PointMass
 from .elastic import ELASTIC_MODELS, CantileverLumpedModel, ElasticLinkModel
 from .kinematics import ChainKinematics, Dynamics, equations_of_motion, walk_chain
 

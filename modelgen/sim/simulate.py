@@ -1,6 +1,6 @@
 """Closed-loop simulation of a flexible arm against a compliant wall.
 
-The plant is the full nonlinear model of :mod:`modelgen.derive` (paper Eqs. 2-3, nothing
+The plant is the full nonlinear model of :mod:`modelgen.model.derive` (paper Eqs. 2-3, nothing
 dropped)::
 
     M(q) qdd + h(q, qd) + g(q) + dV_e/dq = L tau + tau_gen,     tau_gen = J_ee^T (F + F_f)
@@ -63,7 +63,7 @@ import casadi as ca
 import numpy as np
 from scipy import optimize
 
-from .derive import Model
+from ..model.derive import Model
 
 log = logging.getLogger(__name__)
 

@@ -1,6 +1,6 @@
 """Which side of the constraint surface the arm lives on.
 
-The sign convention of :mod:`modelgen.constraint` puts the arm on the side ``phi < 0``: the
+The sign convention of :mod:`modelgen.analysis.constraint` puts the arm on the side ``phi < 0``: the
 contact force ``-lambda grad phi`` then pushes the hand back out of the environment. A
 constraint written with the other sign (``"z"`` for a table below the hand instead of ``"-z"``)
 parses, decomposes and emits code whose force term pulls the hand into the surface, so it is
@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from .arm import Arm, ElasticLink, Joint, Offset, PointMass
+from ..errors import ConstraintError, ModelgenError
+from ..model.arm import Arm, ElasticLink, Joint, Offset, PointMass
 from .constraint import Constraint, TaskConstraintError
-from .errors import ConstraintError, ModelgenError
 
 #: A point closer to the surface than this [m] (|phi| / |grad phi|) counts as on it.
 ON_SURFACE = 1e-6
@@ -111,7 +111,7 @@ def check_side(arm: Arm, constraint: Constraint, theta: Sequence[float], *, t: f
 
     ``theta`` (n_joints,) [rad] is the nominal posture (ideally with the end-effector on the
     surface). Raises :class:`ConstraintError` (a
-    :class:`~modelgen.constraint.TaskConstraintError` naming ``task_field``, e.g.
+    :class:`~modelgen.analysis.constraint.TaskConstraintError` naming ``task_field``, e.g.
     ``task.constraint``, when the constraint comes from the arm file) when the arm is on the
     side ``phi > 0``, with the expression to write instead, or when the side cannot be decided
     (the base and every joint and station on the surface)."""

@@ -71,9 +71,9 @@ from typing import Any
 import numpy as np
 import yaml
 
+from ..errors import ArmError, FieldError, read_user_file
+from ..output import write_file
 from .arm import C_KEYWORDS, MAX_NAME_LENGTH, PYTHON_SOFT_KEYWORDS, RESERVED_NAMES, arm_from_dict
-from .errors import ArmError, FieldError, read_user_file
-from .output import write_file
 
 log = logging.getLogger(__name__)
 

@@ -2,7 +2,7 @@
 
 A constraint is a scalar function of the end-effector position ``p = (x, y, z)`` [m] in the base
 frame and of the time ``t`` [s] (paper Eq. 1, rheonomous). From it and a derived
-:class:`~modelgen.derive.Model` this module gives (paper Eqs. 4-5):
+:class:`~modelgen.model.derive.Model` this module gives (paper Eqs. 4-5):
 
 * the constraint Jacobian ``j_phi = (d phi / d p) j_q`` over all coordinates, joints and
   deflections, numerically (:meth:`Constraint.jacobian`) and in SymPy
@@ -44,11 +44,11 @@ import sympy as sp
 from sympy.parsing.sympy_parser import auto_number, convert_xor, parse_expr
 from sympy.printing.str import StrPrinter
 
-from .errors import ArmError, ConstraintError, ModelgenError
+from ..errors import ArmError, ConstraintError, ModelgenError
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .arm import Arm
-    from .derive import Model
+    from ..model.arm import Arm
+    from ..model.derive import Model
 
 log = logging.getLogger(__name__)
 
@@ -564,7 +564,7 @@ class TaskSettings:
               decomposition: {range_deg: 20, samples: 200, threshold: 0.05,
                               deflections: static, seed: 0}
         """
-        from .arm import _Reader  # the arm file's reader, for the same messages
+        from ..model.arm import _Reader  # the arm file's reader, for the same messages
 
         def fail(path: str, problem: str) -> TaskConstraintError:
             return TaskConstraintError(problem, source=source, field=path)

@@ -33,7 +33,8 @@ from typing import Any
 
 import numpy as np
 
-from .output import OutputFolder, check_file, write_file
+from ..figures import new_figure, png_bytes
+from ..output import OutputFolder, check_file, write_file
 from .simulate import SimulationResult
 
 log = logging.getLogger(__name__)
@@ -175,7 +176,7 @@ def figures_of_merit(result: SimulationResult, *, name: str = "",
 
     Parameters
     ----------
-    result : a :class:`~modelgen.simulate.SimulationResult` whose record covers the windows.
+    result : a :class:`~modelgen.sim.simulate.SimulationResult` whose record covers the windows.
     name : a label (the experiment's name).
     windows : RMS windows [s].
     settled_window : window [s] of the settled values.
@@ -272,27 +273,11 @@ def write_csv(result: SimulationResult, path: str | Path, *, start: float = 0.0,
 # ---- plots ----------------------------------------------------------------------------------
 
 
-def _figure(rows: int, cols: int, size: tuple[float, float]) -> tuple[Any, Any]:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=size, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig, fig.subplots(rows, cols, sharex=True, squeeze=False)
-
-
 def _after(result: SimulationResult, start: float) -> tuple[np.ndarray, np.ndarray,
                                                              np.ndarray, np.ndarray]:
     t, q, f_n, p = result.signals()
     keep = t >= start - 1e-12
     return t[keep], q[keep], f_n[keep], p[keep]
-
-
-def png_bytes(fig: Any, dpi: int = 120) -> bytes:
-    """A Matplotlib figure rendered as PNG."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    return buf.getvalue()
 
 
 def _finish(fig: Any, axes: Any, title: str, dpi: int) -> bytes:
@@ -329,7 +314,7 @@ def _experiment_figure(result: SimulationResult, start: float) -> tuple[Any, Any
     n_panels = 2 + len(names)
     cols = 2
     rows = math.ceil(n_panels / cols)
-    fig, axes = _figure(rows, cols, (9.0, 2.3 * rows))
+    fig, axes = new_figure(rows, cols, (9.0, 2.3 * rows))
     ax = axes.flat
     ax[0].plot(t, f_n, color="k", lw=1.0, label="f_n")
     keep = result.t >= start - 1e-12
@@ -373,7 +358,7 @@ def _comparison_figure(results: Mapping[str, SimulationResult], names: Sequence[
     names = tuple(names) if names is not None else first.deflection_names
     cols = 2
     rows = math.ceil(len(names) / cols)
-    fig, axes = _figure(rows, cols, (9.0, 2.5 * rows))
+    fig, axes = new_figure(rows, cols, (9.0, 2.5 * rows))
     for k, dname in enumerate(names):
         a = axes.flat[k]
         for i, (label, res) in enumerate(results.items()):
@@ -492,6 +477,6 @@ def write_outputs(results: Mapping[str, SimulationResult], directory: str | Path
 __all__ = [
     "DEFAULT_SETTLED_WINDOW", "DEFAULT_WINDOWS", "DeflectionMerit", "FiguresOfMerit",
     "csv_columns", "csv_text", "decay_time", "envelope", "figures_of_merit", "figures_table",
-    "output_names", "plot_comparison", "plot_experiment", "png_bytes", "settled_value",
+    "output_names", "plot_comparison", "plot_experiment", "settled_value",
     "window_rms", "write_csv", "write_outputs", "write_report",
 ]

@@ -1,0 +1,2 @@
+"""The analysis stage: constraints phi(p, t) = 0 and their Jacobians, the side of the arm, the
+constrained/free decomposition and modal analysis."""

@@ -23,8 +23,8 @@ from ..control import (
     STATUS_NOT_FINITE,
     STATUS_SATURATED,
     ControlLaw,
-    Program,
 )
+from ..program import Program
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,319 @@
+"""Controller gains and limits: what the arm file's ``controller:`` section gives, the
+default limits derived from the arm, and the step's status codes."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from ..errors import ArmError
+from ..model.arm import Arm, ElasticLink, Joint, Offset, PointMass
+
+#: Status bits returned by a controller step (0: nominal).
+STATUS_JACOBIAN_DAMPED = 1
+STATUS_COUPLING_DAMPED = 2
+STATUS_SATURATED = 4
+STATUS_INTEGRATOR_CLAMPED = 8
+#: Returned (negative) when an input or a computed output is not finite; outputs are zero and
+#: the state is unchanged.
+STATUS_NOT_FINITE = -1
+#: Returned (negative) when a parameter is not finite or out of its range (see
+#: :data:`POSITIVE_PARAMS`, :data:`NONNEGATIVE_PARAMS`); outputs zero, state unchanged.
+STATUS_BAD_PARAMETER = -2
+#: Returned (negative) when a finite input is implausible: ``|theta_i| > theta_limit_i``,
+#: ``|e_i| > deflection_limit_i``, ``|f_n|`` or ``|f_d| > force_limit`` or
+#: ``|p_d| > reach_limit``; outputs zero, state unchanged.
+STATUS_IMPLAUSIBLE_INPUT = -3
+
+#: Parameters that must be finite and positive.
+POSITIVE_PARAMS = ("period", "Lambda", "theta_dot_limit", "integrator_limit", "theta_limit",
+                   "deflection_limit", "force_limit", "reach_limit", "singular_jacobian",
+                   "singular_coupling", "G_r", "K_sv")
+#: Parameters that must be finite and non-negative.
+NONNEGATIVE_PARAMS = ("K_tp", "K_ti", "K_fp", "K_fi", "K_v", "K_p")
+#: The horizon of the default integrator limits [s]: the largest plausible integrand held
+#: this long (see :func:`default_limits`).
+INTEGRATOR_HORIZON = 10.0
+#: Arm-independent limits for :meth:`Gains.from_section` called without ``defaults`` (a
+#: control law is always built with :func:`default_limits` of its arm instead).
+GENERIC_LIMITS: dict[str, Any] = {
+    "theta_dot_limit": 2 * math.pi, "theta_limit": 2 * math.pi, "deflection_limit": 1.0,
+    "force_limit": 1.0e4, "reach_limit": 10.0,
+    "integrator_limit": {"position": 100.0, "force": 1.0e5, "deflection": 10.0},
+}
+
+LAWS = ("simplified", "full")
+
+
+# ---- gains ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Controller gains and limits (units as in the paper, Section 6).
+
+    Vectors are per Cartesian axis (``K_tp``, ``K_ti``: (3,) [1/s], [1/s^2]), per joint
+    (``Lambda`` [N m s/rad], ``theta_dot_limit`` [rad/s], ``G_r``, ``K_sv`` [V s/rad]) or per
+    free deflection (``K_v`` [1/s], ``K_p`` [1/s^2], the rate and position gains of the
+    target dynamics Eq. 14).
+    ``integrator_limit`` bounds the integrator states (position [m s], force [N s],
+    deflection [m s]); ``singular_jacobian`` [m/rad] and ``singular_coupling`` [kg m] are the
+    ``sigma0`` of the damped pseudo-inverses. ``theta_limit`` (per joint [rad]),
+    ``deflection_limit`` (per deflection [m, rad]), ``force_limit`` [N] (for ``f_n`` and
+    ``f_d``) and ``reach_limit`` [m] (for ``|p_d|``) bound plausible inputs: a step with an
+    input beyond them returns :data:`STATUS_IMPLAUSIBLE_INPUT`. Every limit is finite; the
+    arm file's ``controller:`` section may give them, else :func:`default_limits` derives
+    them from the arm.
+    """
+
+    period: float
+    K_tp: tuple[float, float, float]
+    K_ti: tuple[float, float, float]
+    K_fp: float
+    K_fi: float
+    K_v: tuple[float, ...]
+    K_p: tuple[float, ...]
+    Lambda: tuple[float, ...]
+    theta_dot_limit: tuple[float, ...]
+    integrator_limit: tuple[float, float, float]
+    theta_limit: tuple[float, ...]
+    deflection_limit: tuple[float, ...]
+    force_limit: float
+    reach_limit: float
+    singular_jacobian: float = 0.02
+    singular_coupling: float = 0.01
+    G_r: tuple[float, ...] | None = None
+    K_sv: tuple[float, ...] | None = None
+    law: str = "simplified"
+
+    @classmethod
+    def from_section(cls, section: Mapping[str, Any], *, joints: Sequence[str],
+                     free_deflections: Sequence[str], deflections: Sequence[str] = (),
+                     source: str | None = None, overrides: Mapping[str, Any] | None = None,
+                     defaults: Mapping[str, Any] | None = None) -> Gains:
+        """Read the arm file's ``controller:`` section (with ``overrides`` on top, e.g. from an
+        experiment). Every number must be finite. ``defaults`` gives the limits the section
+        leaves out (:func:`default_limits` of the arm; without it :data:`GENERIC_LIMITS`).
+        ``deflections`` names every deflection (for ``deflection_limit``).
+        Raises :class:`ArmError` naming ``controller.<key>``."""
+        data = {**dict(section or {}), **dict(overrides or {})}
+        defaults = dict(GENERIC_LIMITS if defaults is None else defaults)
+        allowed = {"period", "law", "K_tp", "K_ti", "K_fp", "K_fi", "K_v", "K_p", "Lambda",
+                   "theta_dot_limit", "integrator_limit", "theta_limit", "deflection_limit",
+                   "force_limit", "reach_limit", "singular_jacobian", "singular_coupling",
+                   "G_r", "K_sv"}
+        for key in data:
+            if key not in allowed:
+                raise ArmError(f"unknown key; allowed: {', '.join(sorted(allowed))}",
+                               source=source, field=f"controller.{key}")
+        for key in ("period", "Lambda"):
+            if key not in data:
+                raise ArmError("missing required field", source=source,
+                               field=f"controller.{key}")
+
+        def num(key: str, value: Any, *, positive: bool = False, nonneg: bool = True) -> float:
+            path = f"controller.{key}"
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ArmError(f"must be a number, got {value!r}", source=source, field=path)
+            try:
+                number = float(value)
+            except OverflowError:
+                raise ArmError(f"must be a finite number, got an integer of {len(str(value))} "
+                               "digits (beyond the range of a double)", source=source,
+                               field=path) from None
+            if not math.isfinite(number):
+                raise ArmError(f"must be a finite number, got {number}", source=source,
+                               field=path)
+            if (positive and number <= 0) or (nonneg and number < 0):
+                raise ArmError(f"must be {'positive' if positive else 'non-negative'}, "
+                               f"got {number}", source=source, field=path)
+            return number
+
+        def vec(key: str, value: Any, names: Sequence[str],
+                default: float | Mapping[str, float] | None = None,
+                positive: bool = False) -> tuple[float, ...]:
+            def fallback(n: str) -> float | None:
+                return default.get(n) if isinstance(default, Mapping) else default
+
+            if value is None:
+                if default is None:
+                    raise ArmError("missing required field", source=source,
+                                   field=f"controller.{key}")
+                return tuple(num(f"{key}.{n}", fallback(n), positive=positive) for n in names)
+            if isinstance(value, Mapping):
+                unknown = set(value) - set(names)
+                if unknown:
+                    raise ArmError(f"unknown names {sorted(map(str, unknown))}; expected "
+                                   f"{list(names)}", source=source, field=f"controller.{key}")
+                missing = [n for n in names if n not in value and fallback(n) is None]
+                if missing:
+                    raise ArmError(f"missing entries for {missing}", source=source,
+                                   field=f"controller.{key}")
+                return tuple(num(f"{key}.{n}", value[n] if n in value else fallback(n),
+                                 positive=positive) for n in names)
+            if isinstance(value, (list, tuple)):
+                if len(value) != len(names):
+                    raise ArmError(f"must have {len(names)} entries ({list(names)})",
+                                   source=source, field=f"controller.{key}")
+                return tuple(num(f"{key}[{i}]", v, positive=positive)
+                             for i, v in enumerate(value))
+            return tuple(num(key, value, positive=positive) for _ in names)
+
+        law = data.get("law", "simplified")
+        if law not in LAWS:
+            raise ArmError(f"must be one of {', '.join(LAWS)}, got {law!r}", source=source,
+                           field="controller.law")
+        axes = ("x", "y", "z")
+        limits = data.get("integrator_limit", {})
+        if not isinstance(limits, Mapping):
+            raise ArmError("must be a mapping with position, force, deflection",
+                           source=source, field="controller.integrator_limit")
+        integ = vec("integrator_limit", {k: v for k, v in limits.items()},
+                    ("position", "force", "deflection"),
+                    default=defaults.get("integrator_limit"), positive=True)
+
+        def scalar_limit(key: str) -> float:
+            if key not in data and key not in defaults:
+                raise ArmError("missing required field", source=source,
+                               field=f"controller.{key}")
+            return num(key, data[key] if key in data else defaults[key], positive=True)
+        has_gr, has_ksv = "G_r" in data, "K_sv" in data
+        if has_gr != has_ksv:
+            raise ArmError("G_r and K_sv go together (Eq. 12)", source=source,
+                           field=f"controller.{'K_sv' if has_gr else 'G_r'}")
+        return cls(
+            period=num("period", data["period"], positive=True),
+            K_tp=vec("K_tp", data.get("K_tp"), axes, default=0.0),  # type: ignore[arg-type]
+            K_ti=vec("K_ti", data.get("K_ti"), axes, default=0.0),  # type: ignore[arg-type]
+            K_fp=num("K_fp", data.get("K_fp", 0.0)),
+            K_fi=num("K_fi", data.get("K_fi", 0.0)),
+            K_v=vec("K_v", data.get("K_v"), free_deflections, default=0.0),
+            K_p=vec("K_p", data.get("K_p"), free_deflections, default=0.0),
+            Lambda=vec("Lambda", data["Lambda"], joints, positive=True),
+            theta_dot_limit=vec("theta_dot_limit", data.get("theta_dot_limit"), joints,
+                                default=defaults.get("theta_dot_limit"), positive=True),
+            integrator_limit=integ,  # type: ignore[arg-type]
+            theta_limit=vec("theta_limit", data.get("theta_limit"), joints,
+                            default=defaults.get("theta_limit"), positive=True),
+            deflection_limit=vec("deflection_limit", data.get("deflection_limit"), deflections,
+                                 default=defaults.get("deflection_limit"), positive=True),
+            force_limit=scalar_limit("force_limit"),
+            reach_limit=scalar_limit("reach_limit"),
+            singular_jacobian=num("singular_jacobian", data.get("singular_jacobian", 0.02),
+                                  positive=True),
+            singular_coupling=num("singular_coupling", data.get("singular_coupling", 0.01),
+                                  positive=True),
+            G_r=vec("G_r", data["G_r"], joints, positive=True) if has_gr else None,
+            K_sv=vec("K_sv", data["K_sv"], joints, positive=True) if has_ksv else None,
+            law=law,
+        )
+
+    def replace(self, **changes: Any) -> Gains:
+        return replace(self, **changes)
+
+    def problem(self) -> str | None:
+        """What makes these gains unusable by a step (a parameter not finite, or not positive
+        or non-negative as required), or None; the step then returns
+        :data:`STATUS_BAD_PARAMETER`."""
+        for name in POSITIVE_PARAMS + NONNEGATIVE_PARAMS:
+            value = getattr(self, name)
+            if value is None:
+                continue
+            values = np.atleast_1d(np.asarray(value, dtype=float))
+            positive = name in POSITIVE_PARAMS
+            if not np.all(np.isfinite(values)) or not np.all(values > 0 if positive
+                                                             else values >= 0):
+                return f"{name} must be finite and {'positive' if positive else 'non-negative'}"
+        return None
+
+
+# ---- default limits -------------------------------------------------------------------------
+
+
+def _segment_lengths(arm: Arm) -> list[tuple[str | None, float]]:
+    """The chain from the base as (joint name or None, length [m]) entries: a joint, then
+    the lengths of the offsets and elastic links after it; the end-effector point last."""
+    out: list[tuple[str | None, float]] = []
+    for element in arm.chain:
+        if isinstance(element, Joint) and element.is_coordinate:
+            out.append((element.name, 0.0))
+        elif isinstance(element, Offset):
+            out.append((None, float(np.linalg.norm(element.translation))))
+        elif isinstance(element, ElasticLink):
+            out.append((None, float(element.length)))
+    out.append((None, float(np.linalg.norm(arm.end_effector))))
+    return out
+
+
+def default_limits(arm: Arm) -> dict[str, Any]:
+    """The limits an arm file's ``controller:`` section may leave out, derived from the arm.
+
+    With the reach ``R`` (the sum of the lengths of the offsets and elastic links from the base
+    to the end-effector point, an upper bound of the end-effector's distance from the base
+    frame's origin before the base translation ``b``) and ``r_j`` the same sum after joint j:
+
+    * ``theta_dot_limit_j = 2 R / max(r_j, R / 10)`` [rad/s] (the joint rate that moves the
+      farthest point beyond the joint by two reach lengths per second; 2 to 20 rad/s);
+    * ``theta_limit_j = 2 pi`` [rad] (one turn either way);
+    * ``deflection_limit``: a bending deflection's link elastic length [m], a twist pi/2 [rad];
+    * ``force_limit = min 3 EI / l_e^2`` [N] over the elastic links and bending directions
+      (the tip force that would bend the softest link by its whole elastic length ``l_e``);
+      without bending links ``100 m g`` with the arm's lumped mass ``m`` (at least 1 kg) and
+      ``g = 9.81 m/s^2``;
+    * ``reach_limit = |b| + 2 R`` [m] (``p_d`` farther than twice the reach is implausible);
+    * ``integrator_limit``: position ``reach_limit``, force ``force_limit`` and deflection the
+      largest ``deflection_limit`` (1 without deflections), each times
+      :data:`INTEGRATOR_HORIZON` = 10 s [m s, N s, m s].
+
+    Each value is rounded to three significant digits. For ADAM: theta_dot_limit 2, 2,
+    3.6 rad/s; theta_limit 6.28 rad; deflection_limit 0.359, 0.359, 0.394, 0.394 m;
+    force_limit 1950 N; reach_limit 2.25 m; integrator_limit 22.5 m s, 19500 N s, 3.94 m s.
+    """
+    segments = _segment_lengths(arm)
+    reach = sum(length for _, length in segments)
+    theta_dot: dict[str, float] = {}
+    for index, (name, _) in enumerate(segments):
+        if name is None:
+            continue
+        beyond = sum(length for _, length in segments[index + 1:])
+        theta_dot[name] = 2.0 * reach / max(beyond, reach / 10) if reach > 0 else 2.0
+    deflection: dict[str, float] = {}
+    stiff: list[float] = []
+    mass = 0.0
+    for element in arm.chain:
+        if isinstance(element, ElasticLink):
+            mass += element.tip_mass
+            for k, name in enumerate(element.deflections):
+                if k < len(element.bending):
+                    deflection[name] = float(element.elastic_length)
+                    ei = element.flexural_rigidity(element.bending[k])
+                    stiff.append(3.0 * ei / element.elastic_length**2)
+                else:
+                    deflection[name] = math.pi / 2
+        elif isinstance(element, PointMass):
+            mass += element.mass
+    force = min(stiff) if stiff else 100.0 * max(mass, 1.0) * 9.81
+    reach_limit = float(np.linalg.norm(arm.base_translation)) + 2.0 * reach
+    if reach_limit <= 0:
+        reach_limit = 1.0
+    deflection = {name: _round3(v) for name, v in deflection.items()}
+    force, reach_limit = _round3(force), _round3(reach_limit)
+    horizon = INTEGRATOR_HORIZON
+    return {
+        "theta_dot_limit": {name: _round3(v) for name, v in theta_dot.items()},
+        "theta_limit": {name: _round3(2.0 * math.pi) for name in arm.joint_names},
+        "deflection_limit": deflection,
+        "force_limit": force,
+        "reach_limit": reach_limit,
+        "integrator_limit": {
+            "position": _round3(reach_limit * horizon), "force": _round3(force * horizon),
+            "deflection": _round3(max(deflection.values(), default=1.0) * horizon)},
+    }
+
+
+def _round3(value: float) -> float:
+    return float(f"{value:.3g}")

@@ -1,0 +1,107 @@
+"""The control law of one arm, task and decomposition (what the reference implementation and
+emission are built from)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..analysis.constraint import Constraint
+from ..analysis.decompose import Decomposition
+from ..model.derive import Model
+from .gains import Gains, default_limits
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .symbolic import SymbolicStep
+
+
+# ---- the law --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class ControlLaw:
+    """The controller for one arm, task and decomposition; what emission and the reference
+    implementation are built from."""
+
+    model: Model
+    constraint: Constraint
+    decomposition: Decomposition
+    gains: Gains
+    name: str = ""
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        return self.model.joint_names
+
+    @property
+    def deflections(self) -> tuple[str, ...]:
+        return self.model.deflection_names
+
+    @property
+    def free_joint_mask(self) -> np.ndarray:
+        """Boolean (n_j,): which joints take theta_dot_e (Eq. 21) instead of theta_dot_f."""
+        return np.array([j in self.decomposition.free_joints for j in self.joints])
+
+    @property
+    def free_joint_index(self) -> np.ndarray:
+        return np.flatnonzero(self.free_joint_mask)
+
+    @property
+    def free_deflection_index(self) -> np.ndarray:
+        """Indices into e (not q) of the free deflections, in model order."""
+        return np.array([i for i, d in enumerate(self.deflections)
+                         if d in self.decomposition.free_deflections], dtype=int)
+
+    @property
+    def has_suppression(self) -> bool:
+        return self.free_joint_index.size > 0 and self.free_deflection_index.size > 0
+
+    @property
+    def free_stiffness(self) -> np.ndarray:
+        """K22f at q = 0 (m_f, m_f)."""
+        nj = self.model.n_joints
+        idx = nj + self.free_deflection_index
+        return self.model.stiffness_matrix()[np.ix_(idx, idx)]
+
+    def with_gains(self, gains: Gains) -> ControlLaw:
+        return ControlLaw(self.model, self.constraint, self.decomposition, gains, self.name)
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> ControlLaw:
+        """The same law with the arm file's gains and ``overrides`` on top."""
+        return build_control_law(self.model, self.constraint, self.decomposition,
+                                 overrides=overrides)
+
+    def symbolic_step(self) -> SymbolicStep:
+        """The step as SymPy expressions (see :class:`SymbolicStep`); memoised."""
+        if "step" not in self._cache:
+            from .symbolic import symbolic_step  # the symbolic form builds on this law
+
+            self._cache["step"] = symbolic_step(self)
+        return self._cache["step"]
+
+
+def build_control_law(model: Model, constraint: Constraint, decomposition: Decomposition,
+                      gains: Gains | None = None, *, overrides: Mapping[str, Any] | None = None
+                      ) -> ControlLaw:
+    """The control law for ``model``: with ``gains``, or else with the arm file's controller
+    section and ``overrides`` on top (e.g. ``{"K_v": 32}``)."""
+    if gains is None:
+        gains = Gains.from_section(model.arm.controller, joints=model.joint_names,
+                                   free_deflections=decomposition.free_deflections,
+                                   deflections=model.deflection_names,
+                                   source=model.arm.source, overrides=overrides,
+                                   defaults=default_limits(model.arm))
+    elif overrides:
+        raise ValueError("give gains or overrides of the arm file's gains, not both")
+    if len(gains.K_v) != len(decomposition.free_deflections):
+        raise ValueError("K_v must have one entry per free deflection")
+    if len(gains.deflection_limit) != model.n - model.n_joints:
+        raise ValueError("deflection_limit must have one entry per deflection")
+    for name in ("Lambda", "theta_dot_limit", "theta_limit"):
+        if len(getattr(gains, name)) != model.n_joints:
+            raise ValueError(f"{name} must have one entry per joint")
+    return ControlLaw(model, constraint, decomposition, gains, name=model.arm.name)

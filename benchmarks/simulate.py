@@ -44,10 +44,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from _common import ARM_FILE, EXPERIMENTS_FILE, load_average, nproc, versions
 
-REPO = Path(__file__).resolve().parent.parent
-ARM_FILE = REPO / "arms" / "adam.yaml"
-EXPERIMENTS_FILE = REPO / "arms" / "adam-experiments.yaml"
 TARGET_EXPERIMENT_S = 5.0
 TARGET_REPRODUCE_COLD_S = 60.0
 STAGE_LINE = re.compile(r"^  (\S.*?)\s+(\d+\.\d+) s$")
@@ -192,18 +190,12 @@ def table(rows: list[Row]) -> str:
 
 
 def machine_info() -> str:
-    import casadi
-    import scipy
-    import sympy
-
-    affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
     lines = [f"- python {platform.python_version()}, {platform.system()} {platform.machine()}, "
-             f"nproc {affinity or os.cpu_count()}",
-             f"- casadi {casadi.__version__}, sympy {sympy.__version__}, "
-             f"numpy {np.__version__}, scipy {scipy.__version__}"]
-    if hasattr(os, "getloadavg"):
-        lines.append("- load average at start (1, 5, 15 min): "
-                     + ", ".join(f"{x:.2f}" for x in os.getloadavg()))
+             f"nproc {nproc()}",
+             f"- {versions('casadi', 'sympy', 'numpy', 'scipy')}"]
+    load = load_average()
+    if load is not None:
+        lines.append(f"- load average at start (1, 5, 15 min): {load}")
     return "\n".join(lines)
 
 

@@ -7,8 +7,9 @@ experiments, reports), with :mod:`modelgen.pipeline` and :mod:`modelgen.cli` on 
 """
 
 from ._version import __version__
-from .analysis.constraint import Constraint, static_deflection
+from .analysis.constraint import Constraint
 from .analysis.decompose import Decomposition, decompose
+from .analysis.statics import static_deflection
 from .errors import ArmError, ModelgenError
 from .model.arm import Arm, ElasticLink, Joint, Offset, PointMass, arm_from_dict, load_arm
 from .model.derive import Model, SymbolicModel, derive

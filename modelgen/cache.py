@@ -235,74 +235,90 @@ def _int(x: object, what: str, bits: int = MAX_INT_BITS) -> int:
     return x
 
 
-def decode_exprs(nodes: object) -> list:
-    """The SymPy expressions of a node table (as written by :class:`ExprEncoder`); raises
-    :class:`ExprFormatError` for anything unknown, malformed or beyond the limits."""
+def _symbol(node: list) -> object:
+    """A symbol node ``["S", name, assumptions]``."""
     import sympy as sp
     from sympy.core.assumptions import _assume_defined
 
+    if (len(node) != 3 or not isinstance(node[1], str) or not _IDENTIFIER.fullmatch(node[1])
+            or not isinstance(node[2], dict)):
+        raise ExprFormatError("bad symbol node")
+    assumptions = node[2]
+    if any(k not in _assume_defined or type(v) is not bool for k, v in assumptions.items()):
+        raise ExprFormatError("bad symbol assumptions")
+    return sp.Symbol(node[1], **assumptions)
+
+
+def _leaf(node: list) -> object | None:
+    """The expression of a leaf node (symbol, integer, rational, float, constant); None when
+    ``node`` is not a well-formed leaf."""
+    import sympy as sp
+
+    tag = node[0]
+    if tag == "S":
+        return _symbol(node)
+    if tag == "I" and len(node) == 2:
+        return sp.Integer(_int(node[1], "integer"))
+    if tag == "Q" and len(node) == 3:
+        p, q = _int(node[1], "numerator"), _int(node[2], "denominator")
+        if q <= 0:
+            raise ExprFormatError("bad rational")
+        return sp.Rational(p, q)
+    if tag == "F" and len(node) == 6:
+        sign, man, exp, bc, prec = (_int(node[1], "sign", 1), _int(node[2], "mantissa"),
+                                    _int(node[3], "exponent", 32), _int(node[4], "bits", 16),
+                                    _int(node[5], "precision", 16))
+        if sign < 0 or man < 0 or bc < 0 or not 1 <= prec <= MAX_INT_BITS:
+            raise ExprFormatError("bad float")
+        return sp.Float._new((sign, man, exp, bc), prec, zero=False)
+    if tag == "C" and len(node) == 2 and node[1] in _CONSTANTS:
+        return sp.pi if node[1] == "pi" else sp.E
+    return None
+
+
+def _compound(node: list, out: list, depth: list[int]) -> tuple[object, int] | None:
+    """The expression of an operation node (``A``, ``M``, ``P``, ``f``) over the expressions
+    ``out`` decoded so far, and its depth (``depth``: theirs); None when ``node`` is not a
+    well-formed operation."""
+    import sympy as sp
+
+    tag = node[0]
+    if tag in ("A", "M") and len(node) >= 3:
+        start, build = 1, (sp.Add if tag == "A" else sp.Mul)._from_args
+    elif tag == "P" and len(node) == 3:
+        start, build = 1, lambda args: sp.Pow(*args, evaluate=False)
+    elif tag == "f" and len(node) >= 3 and node[1] in _FUNCTIONS:
+        function = getattr(sp, node[1])
+        start, build = 2, lambda args: function(*args, evaluate=False)
+    else:
+        return None
+    idx = node[start:]
+    for i in idx:
+        if type(i) is not int or not 0 <= i < len(out):
+            raise ExprFormatError(f"bad argument reference {str(i)[:40]!r}")
+    return build(tuple(out[i] for i in idx)), 1 + max(depth[i] for i in idx)
+
+
+def decode_exprs(nodes: object) -> list:
+    """The SymPy expressions of a node table (as written by :class:`ExprEncoder`); raises
+    :class:`ExprFormatError` for anything unknown, malformed or beyond the limits."""
     if not isinstance(nodes, list) or len(nodes) > MAX_NODES:
         raise ExprFormatError("the node table is not a list of at most "
                               f"{MAX_NODES} nodes")
-    functions = {name: getattr(sp, name) for name in _FUNCTIONS}
-    constants = {"pi": sp.pi, "E": sp.E}
     out: list = []
     depth: list[int] = []
-
-    def args_of(node: list, start: int) -> tuple:
-        n = len(out)
-        idx = node[start:]
-        for i in idx:
-            if type(i) is not int or not 0 <= i < n:
-                raise ExprFormatError(f"bad argument reference {str(i)[:40]!r}")
-        return tuple(out[i] for i in idx)
-
     for node in nodes:
         if not isinstance(node, list) or not node or not isinstance(node[0], str):
             raise ExprFormatError("a node is not a tagged list")
-        tag = node[0]
-        d = 1
-        if tag == "S":
-            if (len(node) != 3 or not isinstance(node[1], str) or not _IDENTIFIER.fullmatch(node[1])
-                    or not isinstance(node[2], dict)):
-                raise ExprFormatError("bad symbol node")
-            assumptions = node[2]
-            if any(k not in _assume_defined or type(v) is not bool
-                   for k, v in assumptions.items()):
-                raise ExprFormatError("bad symbol assumptions")
-            expr = sp.Symbol(node[1], **assumptions)
-        elif tag == "I" and len(node) == 2:
-            expr = sp.Integer(_int(node[1], "integer"))
-        elif tag == "Q" and len(node) == 3:
-            p, q = _int(node[1], "numerator"), _int(node[2], "denominator")
-            if q <= 0:
-                raise ExprFormatError("bad rational")
-            expr = sp.Rational(p, q)
-        elif tag == "F" and len(node) == 6:
-            sign, man, exp, bc, prec = (_int(node[1], "sign", 1), _int(node[2], "mantissa"),
-                                        _int(node[3], "exponent", 32), _int(node[4], "bits", 16),
-                                        _int(node[5], "precision", 16))
-            if sign < 0 or man < 0 or bc < 0 or not 1 <= prec <= MAX_INT_BITS:
-                raise ExprFormatError("bad float")
-            expr = sp.Float._new((sign, man, exp, bc), prec, zero=False)
-        elif tag == "C" and len(node) == 2 and node[1] in constants:
-            expr = constants[node[1]]
-        elif tag in ("A", "M") and len(node) >= 3:
-            args = args_of(node, 1)
-            expr = (sp.Add if tag == "A" else sp.Mul)._from_args(args)
-            d += max(depth[i] for i in node[1:])
-        elif tag == "P" and len(node) == 3:
-            base, exponent = args_of(node, 1)
-            expr = sp.Pow(base, exponent, evaluate=False)
-            d += max(depth[i] for i in node[1:])
-        elif tag == "f" and len(node) >= 3 and node[1] in functions:
-            args = args_of(node, 2)
-            expr = functions[node[1]](*args, evaluate=False)
-            d += max(depth[i] for i in node[2:])
+        expr = _leaf(node)
+        if expr is not None:
+            decoded = (expr, 1)
         else:
-            raise ExprFormatError(f"unknown node {str(node)[:60]}")
-        if d > MAX_DEPTH:
+            decoded = _compound(node, out, depth)
+            if decoded is None:
+                raise ExprFormatError(f"unknown node {str(node)[:60]}")
+        if decoded[1] > MAX_DEPTH:
             raise ExprFormatError(f"an expression is nested deeper than {MAX_DEPTH}")
-        out.append(expr)
-        depth.append(d)
+        out.append(decoded[0])
+        depth.append(decoded[1])
     return out

@@ -7,6 +7,7 @@ import math
 import sys
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -101,7 +102,8 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def cmd_decompose(args: argparse.Namespace) -> int:
-    from .analysis.decompose import MAX_RANGE_DEG, MAX_SAMPLES, decompose
+    from .analysis.decompose import decompose
+    from .model.settings import MAX_RANGE_DEG, MAX_SAMPLES
     from .output import check_file
 
     range_deg = _number(args.range, "--range", lambda v: 0.0 < v <= MAX_RANGE_DEG,
@@ -182,7 +184,8 @@ def _posture(text: str, joints: tuple[str, ...]) -> dict[str, float]:
 
 def cmd_modes(args: argparse.Namespace) -> int:
     from .analysis.constraint import static_deflection
-    from .analysis.modes import deflection_modes, modes_along, servo_gains
+    from .analysis.modes import deflection_modes, servo_gains
+    from .analysis.modes_path import modes_along
     from .output import check_file
     from .pipeline import build_pipeline
 
@@ -219,9 +222,105 @@ def cmd_import_urdf(args: argparse.Namespace) -> int:
 
 FORCE_HELP = ("overwrite files that modelgen did not write (or that changed since), and "
               "replace symbolic links (never their targets)")
+CONTROLLERS = ("python", "c", "reference")
+
+
+def _command(sub: Any, name: str, summary: str, func: Callable[[argparse.Namespace], int], *,
+             arm: bool = True, force: bool = True) -> argparse.ArgumentParser:
+    """A subcommand running ``func``, with the positional arm file and ``--force`` unless told
+    otherwise (``--force`` is added last, after what the caller adds, by :func:`_finish`)."""
+    p = sub.add_parser(name, help=summary)
+    if arm:
+        p.add_argument("arm", help="arm description (YAML)")
+    p.set_defaults(func=func, _force=force)
+    return p
+
+
+def _finish(p: argparse.ArgumentParser) -> None:
+    """Add ``--force`` to a subcommand made by :func:`_command` with ``force=True``."""
+    if p.get_default("_force"):
+        p.add_argument("--force", action="store_true", help=FORCE_HELP)
+
+
+def _run_options(p: argparse.ArgumentParser) -> None:
+    """The options ``reproduce`` and ``simulate`` share: the experiments file, the output
+    folder and the controller in the loop."""
+    p.add_argument("--experiments", metavar="FILE",
+                   help="experiments file (default: <arm>-experiments.yaml beside the arm)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default ./modelgen-out/<arm>/)")
+    p.add_argument("--controller", choices=CONTROLLERS, default="python",
+                   help="controller in the loop: the emitted Python (default), the emitted C "
+                        "through ctypes, or the reference implementation")
+
+
+def _add_model_commands(sub: Any) -> list[argparse.ArgumentParser]:
+    """``derive``, ``show`` and ``decompose``."""
+    p = _command(sub, "derive", "derive the equations of motion and print a summary", cmd_derive,
+                 force=False)
+    p.add_argument("--no-cache", action="store_true", help="derive afresh, do not use the cache")
+    show = _command(sub, "show", "write the derived equations (M, K, g, h)", cmd_show)
+    show.add_argument("--latex", action="store_true", help="as LaTeX")
+    show.add_argument("--compact", action="store_true",
+                      help="in intermediate quantities with their definitions (much shorter)")
+    show.add_argument("-o", "--output", metavar="FILE",
+                      help="file to write (default: standard output)")
+    dec = _command(sub, "decompose", "split the coordinates into constrained and free "
+                                     "subsystems (constraint-Jacobian magnitudes)", cmd_decompose)
+    dec.add_argument("--constraint", help="phi(x, y, z, t) = 0 as an expression, e.g. "
+                                          "'y - 0.375' (default: the arm file's task section)")
+    dec.add_argument("--threshold", metavar="T",
+                     help="free below this normalised |j_phi|, 0 < T < 1 (default 0.05)")
+    dec.add_argument("--range", metavar="DEG",
+                     help="sampled joint range around the nominal posture [deg], "
+                          "0 < DEG <= 180 (default 20)")
+    dec.add_argument("--samples", metavar="N",
+                     help="number of sampled configurations, 1 to 100000 (default 200)")
+    dec.add_argument("--plot", metavar="FILE.png",
+                     help="draw j_phi along a path on the constraint")
+    return [p, show, dec]
+
+
+def _add_run_commands(sub: Any) -> list[argparse.ArgumentParser]:
+    """``emit``, ``reproduce`` and ``simulate``."""
+    emit = _command(sub, "emit", "emit the controller and model functions as C or Python",
+                    cmd_emit)
+    emit.add_argument("--lang", required=True, choices=["c", "python"], help="target language")
+    emit.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    emit.add_argument("--constraint", help="phi(x, y, z, t) = 0 (default: the arm file's task)")
+    rep = _command(sub, "reproduce", "the paper end to end: derive, decompose, emit, compile, "
+                                     "check and run the three experiments", cmd_reproduce,
+                   arm=False)
+    rep.add_argument("--arm", help="arm description (default: arms/adam.yaml)")
+    _run_options(rep)
+    sim = _command(sub, "simulate", "run experiments of an arm's experiments file",
+                   cmd_simulate)
+    sim.add_argument("--experiment", action="append", required=True, metavar="NAME",
+                     help="experiment to run (repeatable)")
+    _run_options(sim)
+    return [emit, rep, sim]
+
+
+def _add_other_commands(sub: Any) -> list[argparse.ArgumentParser]:
+    """``modes`` and ``import-urdf``."""
+    modes = _command(sub, "modes", "deflection-mode frequencies, joints locked and with the "
+                                   "servo in the loop", cmd_modes)
+    modes.add_argument("--posture", metavar="NAME=DEG,...",
+                       help="joint angles [deg], each joint at most once, |DEG| <= 720 "
+                            "(default: the task's nominal posture on the constraint)")
+    modes.add_argument("--plot", metavar="FILE.png",
+                       help="frequencies along a path on the constraint")
+    urdf = _command(sub, "import-urdf", "turn a URDF serial chain into an arm description",
+                    cmd_import_urdf, arm=False, force=False)
+    urdf.add_argument("urdf", help="the robot's URDF file")
+    urdf.add_argument("--flex", required=True, metavar="FLEX.yaml",
+                      help="which links are elastic, with EI, GJ and elastic lengths")
+    urdf.add_argument("-o", "--output", required=True, metavar="ARM.yaml", help="file to write")
+    urdf.add_argument("--force", action="store_true", help="overwrite an existing file")
+    return [modes, urdf]
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``modelgen`` argument parser: one subcommand per command, each with its ``func``."""
     from ._version import __version__
 
     parser = argparse.ArgumentParser(
@@ -229,88 +328,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Equations of motion and controller code for flexible robot arms.")
     parser.add_argument("--version", action="version", version=f"modelgen {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
-    p = sub.add_parser("derive", help="derive the equations of motion and print a summary")
-    p.add_argument("arm", help="arm description (YAML)")
-    p.add_argument("--no-cache", action="store_true", help="derive afresh, do not use the cache")
-    p.set_defaults(func=cmd_derive)
-
-    p = sub.add_parser("show", help="write the derived equations (M, K, g, h)")
-    p.add_argument("arm", help="arm description (YAML)")
-    p.add_argument("--latex", action="store_true", help="as LaTeX")
-    p.add_argument("--compact", action="store_true",
-                   help="in intermediate quantities with their definitions (much shorter)")
-    p.add_argument("-o", "--output", metavar="FILE",
-                   help="file to write (default: standard output)")
-    p.add_argument("--force", action="store_true", help=FORCE_HELP)
-    p.set_defaults(func=cmd_show)
-
-    p = sub.add_parser("decompose", help="split the coordinates into constrained and free "
-                                         "subsystems (constraint-Jacobian magnitudes)")
-    p.add_argument("arm", help="arm description (YAML)")
-    p.add_argument("--constraint", help="phi(x, y, z, t) = 0 as an expression, e.g. 'y - 0.375' "
-                                        "(default: the arm file's task section)")
-    p.add_argument("--threshold", metavar="T",
-                   help="free below this normalised |j_phi|, 0 < T < 1 (default 0.05)")
-    p.add_argument("--range", metavar="DEG",
-                   help="sampled joint range around the nominal posture [deg], 0 < DEG <= 180 "
-                        "(default 20)")
-    p.add_argument("--samples", metavar="N",
-                   help="number of sampled configurations, 1 to 100000 (default 200)")
-    p.add_argument("--plot", metavar="FILE.png", help="draw j_phi along a path on the constraint")
-    p.add_argument("--force", action="store_true", help=FORCE_HELP)
-    p.set_defaults(func=cmd_decompose)
-
-    p = sub.add_parser("emit", help="emit the controller and model functions as C or Python")
-    p.add_argument("arm", help="arm description (YAML)")
-    p.add_argument("--lang", required=True, choices=["c", "python"], help="target language")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    p.add_argument("--constraint", help="phi(x, y, z, t) = 0 (default: the arm file's task)")
-    p.add_argument("--force", action="store_true", help=FORCE_HELP)
-    p.set_defaults(func=cmd_emit)
-
-    controllers = ["python", "c", "reference"]
-    p = sub.add_parser("reproduce", help="the paper end to end: derive, decompose, emit, "
-                                         "compile, check and run the three experiments")
-    p.add_argument("--arm", help="arm description (default: arms/adam.yaml)")
-    p.add_argument("--out", metavar="DIR", help="output folder (default ./modelgen-out/<arm>/)")
-    p.add_argument("--experiments", metavar="FILE",
-                   help="experiments file (default: <arm>-experiments.yaml beside the arm)")
-    p.add_argument("--controller", choices=controllers, default="python",
-                   help="controller in the loop: the emitted Python (default), the emitted C "
-                        "through ctypes, or the reference implementation")
-    p.add_argument("--force", action="store_true", help=FORCE_HELP)
-    p.set_defaults(func=cmd_reproduce)
-
-    p = sub.add_parser("simulate", help="run experiments of an arm's experiments file")
-    p.add_argument("arm", help="arm description (YAML)")
-    p.add_argument("--experiment", action="append", required=True, metavar="NAME",
-                   help="experiment to run (repeatable)")
-    p.add_argument("--experiments", metavar="FILE",
-                   help="experiments file (default: <arm>-experiments.yaml beside the arm)")
-    p.add_argument("--out", metavar="DIR", help="output folder (default ./modelgen-out/<arm>/)")
-    p.add_argument("--controller", choices=controllers, default="python")
-    p.add_argument("--force", action="store_true", help=FORCE_HELP)
-    p.set_defaults(func=cmd_simulate)
-
-    p = sub.add_parser("modes", help="deflection-mode frequencies, joints locked and with the "
-                                     "servo in the loop")
-    p.add_argument("arm", help="arm description (YAML)")
-    p.add_argument("--posture", metavar="NAME=DEG,...",
-                   help="joint angles [deg], each joint at most once, |DEG| <= 720 (default: "
-                        "the task's nominal posture on the constraint)")
-    p.add_argument("--plot", metavar="FILE.png",
-                   help="frequencies along a path on the constraint")
-    p.add_argument("--force", action="store_true", help=FORCE_HELP)
-    p.set_defaults(func=cmd_modes)
-
-    p = sub.add_parser("import-urdf", help="turn a URDF serial chain into an arm description")
-    p.add_argument("urdf", help="the robot's URDF file")
-    p.add_argument("--flex", required=True, metavar="FLEX.yaml",
-                   help="which links are elastic, with EI, GJ and elastic lengths")
-    p.add_argument("-o", "--output", required=True, metavar="ARM.yaml", help="file to write")
-    p.add_argument("--force", action="store_true", help="overwrite an existing file")
-    p.set_defaults(func=cmd_import_urdf)
+    for p in (*_add_model_commands(sub), *_add_run_commands(sub), *_add_other_commands(sub)):
+        _finish(p)
     return parser
 
 

@@ -33,15 +33,16 @@ def build_pipeline(arm: Arm | str | Path, *, constraint: Constraint | str | None
                    overrides: Mapping[str, Any] | None = None) -> Pipeline:
     """Load (if a path), derive, decompose and build the control law of ``arm``.
 
-    ``constraint`` defaults to the arm file's task section; ``overrides`` change controller
-    gains (e.g. ``{"K_v": 32}``)."""
+    ``constraint`` defaults to the arm file's task (``arm.task``); ``overrides`` change
+    controller settings (e.g. ``{"K_v": 32}``, validated like the arm file's ``controller:``).
+    The arm's task and controller settings were validated when it was loaded."""
     if not isinstance(arm, Arm):
         arm = load_arm(arm)
     model = derive(arm)
     if constraint is None:
-        constraint = Constraint.from_task(arm.task, arm.source)
+        constraint = Constraint.from_task(arm.task)
     elif isinstance(constraint, str):
         constraint = Constraint(constraint)
     dec = decompose(model, constraint)
-    law = build_control_law(model, constraint, dec, overrides=overrides)
+    law = build_control_law(model, constraint, dec, settings=arm.controller, overrides=overrides)
     return Pipeline(arm, model, constraint, dec, law)

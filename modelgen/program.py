@@ -4,20 +4,36 @@ step, the model functions), with hash-consing and common-subexpression eliminati
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import sympy as sp
 
 
+class Clamp(sp.Function):
+    """``Clamp(x, lo, hi)``: ``x`` limited to ``[lo, hi]`` (``lo <= hi``), kept unevaluated so
+    that printers can write it as one helper call; ``Min(Max(x, lo), hi)`` in value."""
+
+    nargs = 3
+
+    def _eval_is_real(self) -> bool | None:
+        return all(a.is_real for a in self.args) or None
+
+
 @dataclass(frozen=True)
 class Program:
     """Straight-line code: ``assignments`` (symbol, expression) in evaluation order, then
-    ``outputs`` (name -> flat row-major list of expressions) with their ``shapes``."""
+    ``outputs`` (name -> flat row-major list of expressions) with their ``shapes``.
+
+    ``names`` maps some assigned symbols to a readable name (a landmark such as ``p_0``);
+    ``sections`` maps each assigned symbol to the heading of the part of the computation it
+    belongs to (e.g. the paper's equation), for printers to place as comments."""
 
     assignments: tuple[tuple[sp.Symbol, sp.Expr], ...]
     outputs: dict[str, list[sp.Expr]]
     shapes: dict[str, tuple[int, ...]]
+    names: dict[sp.Symbol, str] = field(default_factory=dict)
+    sections: dict[sp.Symbol, str] = field(default_factory=dict)
 
     def operation_count(self) -> int:
         return int(sum(sp.count_ops(e) for _, e in self.assignments)
@@ -25,27 +41,84 @@ class Program:
 
 
 class ProgramBuilder:
-    """Builds a :class:`Program`; identical expressions get one symbol (hash-consing)."""
+    """Builds a :class:`Program`; identical expressions get one symbol (hash-consing).
+
+    :meth:`let` may give a value a readable ``name`` and :meth:`section` starts a new heading;
+    both are carried to the built program (:attr:`Program.names`, :attr:`Program.sections`).
+    """
 
     def __init__(self, prefix: str = "w"):
         self.prefix = prefix
         self.assignments: list[tuple[sp.Symbol, sp.Expr]] = []
         self._known: dict[sp.Expr, sp.Symbol] = {}
+        self._names: dict[sp.Symbol, str] = {}
+        self._taken: set[str] = set()
+        self._sections: dict[sp.Symbol, str] = {}
+        self._section = ""
 
-    def let(self, expr: Any) -> Any:
+    def section(self, heading: str) -> None:
+        """Start a new part of the computation: later new assignments carry ``heading``."""
+        self._section = heading
+
+    def let(self, expr: Any, name: str | None = None) -> Any:
+        """``expr`` as a symbol of the program (atoms stay themselves unless ``name``d)."""
         expr = sp.sympify(expr)
         if expr.is_Atom or (expr.is_Mul and len(expr.args) == 2 and expr.args[0] == -1
                             and expr.args[1].is_Atom):
-            return expr
+            if name is None or not isinstance(expr, sp.Symbol):
+                return expr
+            if expr in self._sections and expr not in self._names:
+                self._name(expr, name)
+                return expr
+            return self._alias(expr, name)  # an input, a parameter or a second name
         if expr in self._known:
-            return self._known[expr]
-        symbol = sp.Symbol(f"{self.prefix}{len(self.assignments)}", real=True)
-        self.assignments.append((symbol, expr))
+            symbol = self._known[expr]
+            if name is not None and symbol not in self._names:
+                self._name(symbol, name)
+            elif name is not None and self._names[symbol] != name:
+                return self._alias(symbol, name)
+            return symbol
+        symbol = sp.Symbol(f"{self.prefix}{len(self._known)}", real=True)
+        self._append(symbol, expr, name)
         self._known[expr] = symbol
         return symbol
 
-    def let_matrix(self, mat: sp.Matrix) -> sp.Matrix:
-        return mat.applyfunc(self.let)
+    def _alias(self, original: sp.Symbol, name: str) -> sp.Symbol:
+        """A new symbol ``name`` for ``original``. Its internal name is the original's with
+        primes, so that it sorts where the original does: SymPy orders the terms of a sum by
+        their symbols' names, and the printed order of evaluation stays as without names."""
+        internal = original.name + "'"
+        while sp.Symbol(internal, real=True) in self._sections:
+            internal += "'"
+        symbol = sp.Symbol(internal, real=True)
+        self._append(symbol, original, name)
+        return symbol
+
+    def _append(self, symbol: sp.Symbol, expr: sp.Expr, name: str | None) -> None:
+        self.assignments.append((symbol, expr))
+        self._sections[symbol] = self._section
+        if name is not None:
+            self._name(symbol, name)
+
+    def _name(self, symbol: sp.Symbol, name: str) -> None:
+        if not name.isidentifier() or not name.isascii():
+            raise ValueError(f"a value's name must be an ASCII identifier, not {name!r}")
+        if name in self._taken:
+            raise ValueError(f"the program already has a value named {name!r}")
+        self._taken.add(name)
+        self._names[symbol] = name
+
+    def let_matrix(self, mat: sp.Matrix, names: Sequence[Sequence[str | None]] | None = None
+                   ) -> sp.Matrix:
+        """Every entry of ``mat`` as a symbol (in SymPy's order of its entries), then
+        ``names[i][j]`` given to entry (i, j) where not None."""
+        out = mat.applyfunc(self.let)
+        if names is not None:
+            for i in range(out.rows):
+                for j in range(out.cols):
+                    if names[i][j] is not None:
+                        out[i, j] = self.let(out[i, j], names[i][j])
+        return out
 
     def import_model(self, definitions: Sequence[tuple[sp.Symbol, sp.Expr]],
                      substitution: Mapping[sp.Symbol, Any]) -> dict[sp.Symbol, Any]:
@@ -73,7 +146,8 @@ class ProgramBuilder:
             if symbol in used:
                 keep.append((symbol, expr))
                 used |= expr.free_symbols
-        return _eliminate_common(keep[::-1], flat, shapes, self.prefix)
+        program = _eliminate_common(keep[::-1], flat, shapes, self.prefix)
+        return _labelled(program, self._names, self._sections)
 
 
 def _eliminate_common(assignments: list[tuple[sp.Symbol, sp.Expr]],
@@ -114,3 +188,23 @@ def _eliminate_common(assignments: list[tuple[sp.Symbol, sp.Expr]],
     out_exprs = iter(reduced[n:])
     new_outputs = {k: [next(out_exprs) for _ in v] for k, v in outputs.items()}
     return Program(tuple(order), new_outputs, shapes)
+
+
+def _labelled(program: Program, names: Mapping[sp.Symbol, str],
+              sections: Mapping[sp.Symbol, str]) -> Program:
+    """``program`` with the names and sections of its assignments; a common subexpression
+    belongs to the section of the next assignment (its first user), or of the last one."""
+    symbols = [s for s, _ in program.assignments]
+    labels: dict[sp.Symbol, str] = {}
+    following = None
+    for symbol in reversed(symbols):
+        following = sections.get(symbol, following)
+        labels[symbol] = following
+    previous = ""
+    for symbol in symbols:
+        if labels[symbol] is None:
+            labels[symbol] = previous
+        previous = labels[symbol]
+    return Program(program.assignments, program.outputs, program.shapes,
+                   {s: names[s] for s in symbols if s in names},
+                   {s: labels[s] or "" for s in symbols})

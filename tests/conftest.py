@@ -10,3 +10,33 @@ def _private_cache(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("MODELGEN_CACHE_DIR", str(tmp_path_factory.mktemp("modelgen-cache")))
         yield
+
+
+@pytest.fixture(scope="session")
+def adam_model(_private_cache):
+    """ADAM (``arms/adam.yaml``) derived once per session, without the cache: the construction
+    itself, shared by every test that only reads the model."""
+    import modelgen
+    from modelgen.model import catalogue
+
+    return modelgen.derive(catalogue.adam(), use_cache=False)
+
+
+@pytest.fixture(scope="session")
+def planar_model(_private_cache):
+    """The planar two-link arm of the catalogue (default parameters) derived once per session,
+    without the cache."""
+    import modelgen
+    from modelgen.model import catalogue
+
+    return modelgen.derive(catalogue.planar_two_link(), use_cache=False)
+
+
+@pytest.fixture(scope="session")
+def adam_pipeline(_private_cache):
+    """ADAM's pipeline (``build_pipeline("arms/adam.yaml")``: model, constraint, decomposition,
+    control law) built once per session, for tests that only read it."""
+    from modelgen.model.catalogue import ARMS_DIR
+    from modelgen.pipeline import build_pipeline
+
+    return build_pipeline(ARMS_DIR / "adam.yaml")

@@ -558,27 +558,54 @@ def test_EI_entry_of_unused_direction_is_still_checked(tmp_path):
     expect(tmp_path, data, "chain[1].EI.z", "must be a number, got str 'abc'")
 
 
-# ---- free-form sections ---------------------------------------------------------------------
+# ---- the task and controller sections ------------------------------------------------------
 
 
 @pytest.mark.parametrize(("raw", "field", "problem"), [
     ("[1, 2]", "task", "must be a mapping, got list"),
-    ("{when: 2024-01-01}", "task.when", "got date"),
-    ("{contact: {1: stiff}}", "task.contact.1", "keys must be strings, got int 1"),
-    ("{gains: [1, !!binary aGk=]}", "task.gains[1]", "got bytes"),
+    ("{when: 2024-01-01}", "task.when", "unknown key; allowed: constraint, decomposition"),
+    ("{1: stiff}", "task.1", "unknown key"),
+    ("{constraint: [1, !!binary aGk=]}", "task.constraint", "must be an expression string"),
+    ("{constraint: 'x', nominal_posture: {theta3: 1}}", "task.nominal_posture.theta3",
+     "unknown joint (did you mean 'theta2'?); the joints are theta1, theta2"),
 ])
 def test_bad_task(tmp_path, raw, field, problem):
     text = yaml.safe_dump(base_arm(), sort_keys=False) + f"task: {raw}\n"
-    expect(tmp_path, text, field, problem)
+    err, path = load_error(tmp_path, text)
+    assert (err.source, err.field) == (str(path), field)
+    assert problem in err.problem and str(err) == f"{path}: {field}: {err.problem}"
 
 
-def test_plain_task_and_controller_are_kept(tmp_path):
-    data = {**base_arm(), "task": {"contact": {"normal": [0, 1, 0], "stiffness": 1e4}},
-            "controller": {"gains": [1, 2.5], "enabled": True, "note": None}}
+@pytest.mark.parametrize(("controller", "field", "problem"), [
+    ({"period": 0.01}, "controller.Lambda", "missing required field"),
+    ({"period": 0.01, "Lambda": 1, "gains": [1, 2.5]}, "controller.gains", "unknown key"),
+    ({"period": 0.01, "Lambda": [1, 2, 3]}, "controller.Lambda", "must have 2 entries"),
+    ({"period": 0.01, "Lambda": 1, "K_v": {"dy_link1": 1, "dz_link": 2}},
+     "controller.K_v.dz_link", "did you mean 'dz_link1'?"),
+    ({"period": 0.01, "Lambda": 1, "K_p": [1, 2, 3, 4, 5]}, "controller.K_p",
+     "has 5 entries but the arm has 4 deflections"),
+    ({"period": 0.01, "Lambda": 1, "G_r": 2}, "controller.K_sv", "go together"),
+    ({"period": 0.01, "Lambda": 1, "integrator_limit": 3}, "controller.integrator_limit",
+     "must be a mapping"),
+    ({"period": 0.01, "Lambda": 1, "force_limit": 0}, "controller.force_limit",
+     "must be positive"),
+    ({"period": 0.01, "Lambda": 1, "K_fi": -1}, "controller.K_fi", "must not be negative"),
+    ({"period": 0.01, "Lambda": True}, "controller.Lambda", "must be a number, got the boolean"),
+])
+def test_bad_controller(tmp_path, controller, field, problem):
+    expect(tmp_path, {**base_arm(), "controller": controller}, field, problem)
+
+
+def test_task_and_controller_are_typed_and_out_of_the_fingerprint(tmp_path):
+    data = {**base_arm(), "task": {"plane": {"normal": [0, 1, 0], "offset": 0.3}},
+            "controller": {"period": 0.01, "Lambda": {"theta1": 2, "theta2": 3}, "K_v": 1}}
     arm = load_arm(write(tmp_path, data))
-    assert arm.task["contact"]["stiffness"] == 1e4
-    assert arm.controller["gains"] == [1, 2.5]
-    assert len(arm.fingerprint()) == 64
+    assert arm.task.expression == "y - 0.3" and arm.task.plane.offset == 0.3
+    assert arm.controller.Lambda == (2.0, 3.0) and arm.controller.K_v == 1.0
+    assert arm.controller.deflections == ("dy_link1", "dz_link1", "dy2", "dz2")
+    bare = load_arm(write(tmp_path, base_arm(), "bare.yaml"))
+    assert bare.controller is None and bare.task.expression is None
+    assert arm.fingerprint() == bare.fingerprint()
 
 
 # ---- the file -------------------------------------------------------------------------------

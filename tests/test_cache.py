@@ -90,6 +90,8 @@ def test_unusual_numbers_and_symbols_round_trip():
     [["I", 10 ** 2000]],                                # an unbounded integer
     [["S", "x", {}]] + [["f", "sin", i] for i in range(cache.MAX_DEPTH + 1)],  # too deep
     {"nodes": []},                                      # not a table
+    [["C", ["pi"]]],                                    # a constant's name not a string
+    [["S", "x", {}], ["f", ["sin"], 0]],                # a function's name not a string
 ])
 def test_decoder_rejects_anything_outside_the_format(nodes):
     with pytest.raises(cache.ExprFormatError):
@@ -246,7 +248,7 @@ def test_unwritable_cache_entry_is_a_warning(fresh, monkeypatch, caplog):
     def refuse(path, data):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(sys.modules["modelgen.model.derive"], "write_atomic", refuse)
+    monkeypatch.setattr(sys.modules["modelgen.model.cached"], "write_atomic", refuse)
     with caplog.at_level(logging.WARNING):
         assert not modelgen.derive(catalogue.flexible_chain(1)).from_cache
     assert "could not write the cache entry" in caplog.text

@@ -7,12 +7,13 @@ import time
 from pathlib import Path
 
 import pytest
-from cli_helpers import cli_error
+from helpers import cli_error
 
 import modelgen.cli as cli
-from modelgen.analysis.decompose import MAX_SAMPLES, decompose
+from modelgen.analysis.decompose import decompose
 from modelgen.cli import main
 from modelgen.errors import ConstraintError
+from modelgen.model.settings import MAX_SAMPLES
 
 ROOT = Path(__file__).resolve().parent.parent
 ADAM = ROOT / "arms" / "adam.yaml"

@@ -15,11 +15,11 @@ import yaml
 import modelgen
 from modelgen.analysis import constraint
 from modelgen.analysis.constraint import (
-    StaticDeflectionError,
     T,
     TaskConstraintError,
     TaskSettings,
 )
+from modelgen.analysis.statics import StaticDeflectionError
 from modelgen.errors import ArmError, ConstraintError
 from modelgen.model import catalogue
 
@@ -382,9 +382,8 @@ def test_task_without_constraint() -> None:
 def test_arm_file_task_is_checked() -> None:
     raw = yaml.safe_load((catalogue.ARMS_DIR / "adam.yaml").read_text())
     raw["task"] = {"constraint": WALL, "colour": "red"}
-    arm = modelgen.arm_from_dict(raw, source="adam-copy.yaml")
     with pytest.raises(ArmError, match="adam-copy.yaml: task.colour: unknown key"):
-        TaskSettings.from_arm(arm)
+        modelgen.arm_from_dict(raw, source="adam-copy.yaml")  # checked when the arm is read
 
 
 # ---- static deflections (paper Eqs. 9-10) ----------------------------------------------------

@@ -129,6 +129,26 @@ def test_explicit_constraint_and_nominal(adam: modelgen.Model) -> None:
     assert set(d.free) == set(FREE)
 
 
+def test_settings_argument_replaces_the_arm_files(adam: modelgen.Model,
+                                                  adam_split: modelgen.Decomposition) -> None:
+    """``settings`` is what the arguments left out fall back on; default: the arm file's."""
+    from modelgen.analysis.constraint import TaskSettings
+
+    same = modelgen.decompose(adam, settings=TaskSettings.from_arm(adam.arm))
+    np.testing.assert_array_equal(same.samples_q, adam_split.samples_q)
+    mine = TaskSettings.from_task(
+        {"constraint": "y - 0.37", "nominal_posture_deg": {"theta2": 25, "theta4": -25},
+         "decomposition": {"samples": 12, "range_deg": 10, "threshold": 0.1, "seed": 4}},
+        joint_names=adam.joint_names)
+    d = modelgen.decompose(adam, settings=mine)
+    assert (d.constraint, d.n_requested, d.range_deg, d.threshold, d.seed) == \
+        ("y - 0.37", 12, 10.0, 0.1, 4)
+    assert set(d.free) == set(FREE)
+    assert modelgen.decompose(adam, samples=5, threshold=0.2, settings=mine).n_requested == 5
+    with pytest.raises(ConstraintError, match="no constraint given"):
+        modelgen.decompose(adam, settings=TaskSettings())
+
+
 # ---- tilted joint axis: "close to zero" ------------------------------------------------------
 
 
@@ -223,13 +243,14 @@ def test_plot(adam_split: modelgen.Decomposition, tmp_path) -> None:
 
 
 @pytest.mark.parametrize("kwargs, problem", [
-    ({"threshold": 0}, "threshold must be a number between 0 and 1"),
-    ({"threshold": 1.5}, "threshold must be a number between 0 and 1"),
+    ({"threshold": 0}, "threshold: must be between 0 and 1"),
+    ({"threshold": 1.5}, "threshold: must be between 0 and 1"),
     ({"threshold": 1.0}, "threshold"),
-    ({"range_deg": 0}, "range must be a positive"),
-    ({"range_deg": -5}, "range must be a positive"),
-    ({"samples": 0}, "samples must be an integer >= 1"),
-    ({"deflections": "rigid"}, "'static' or 'zero'"),
+    ({"range_deg": 0}, "range_deg: must be positive and at most 180"),
+    ({"range_deg": -5}, "range_deg: must be positive"),
+    ({"range_deg": float("inf")}, "range_deg: must be finite"),
+    ({"samples": 0}, "samples: must be an integer >= 1 and <= 100000"),
+    ({"deflections": "rigid"}, "'zero' or 'static'"),
     ({"nominal": [0.0, 0.1]}, "3 finite joint angles"),
     ({"nominal": {"theta9": 0.1}}, "unknown joints"),
 ])
@@ -259,3 +280,12 @@ def test_no_constraint_anywhere() -> None:
     model = modelgen.derive(catalogue.planar_two_link())
     with pytest.raises(ConstraintError, match="no constraint given"):
         modelgen.decompose(model)
+
+
+def test_path_falls_back_to_joint_space_when_the_line_is_out_of_reach(
+        adam: modelgen.Model) -> None:
+    d = modelgen.decompose(adam, samples=5, direction=(0, 0, 1), path_length=50.0)
+    assert d.path_label.startswith("joint-space path parameter s [rad]")
+    assert len(d.path_s) >= 5
+    p = np.array([adam.end_effector_position(q) for q in d.path_q])
+    np.testing.assert_allclose(p[:, 1], 0.375, atol=1e-9)

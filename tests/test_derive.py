@@ -20,11 +20,6 @@ def derive(arm):
     return modelgen.derive(arm, use_cache=False)
 
 
-@pytest.fixture(scope="module")
-def adam():
-    return derive(catalogue.adam())
-
-
 def twisty_arm() -> modelgen.Arm:
     """A spatial arm with a twist coordinate, a tip rotary inertia and a point mass."""
     return modelgen.arm_from_dict({
@@ -55,8 +50,13 @@ MODELS = {
 }
 
 
+SHARED = {"adam": "adam_model", "planar2": "planar_model"}  # derived once, in conftest.py
+
+
 @pytest.fixture(scope="module", params=sorted(MODELS))
 def model(request):
+    if request.param in SHARED:
+        return request.getfixturevalue(SHARED[request.param])
     return derive(MODELS[request.param]())
 
 
@@ -142,7 +142,8 @@ def test_stiff_planar_arm_joint_block_is_rigid_textbook():
         np.testing.assert_allclose(mdl.gravity_vector(q)[th], g_rigid, rtol=1e-6, atol=1e-9)
 
 
-def test_adam_end_effector_at_nominal_posture(adam):
+def test_adam_end_effector_at_nominal_posture(adam_model):
+    adam = adam_model
     q = np.zeros(7)
     q[1], q[2] = math.radians(30), math.radians(-30)
     np.testing.assert_allclose(adam.end_effector_position(q), [-0.933, 0.375, 0.0], atol=5e-4)
@@ -151,7 +152,8 @@ def test_adam_end_effector_at_nominal_posture(adam):
     assert adam.coordinates == ("theta1", "theta2", "theta4", "dy3", "dz3", "dy5", "dz5")
 
 
-def test_adam_stiffness_is_3EI_over_l3(adam):
+def test_adam_stiffness_is_3EI_over_l3(adam_model):
+    adam = adam_model
     k3, k5 = 3 * 288.1 / 0.359**3, 3 * 100.8 / 0.394**3
     np.testing.assert_allclose(adam.stiffness_matrix(), np.diag([0, 0, 0, k3, k3, k5, k5]),
                                rtol=1e-14)
@@ -261,11 +263,11 @@ def test_slope_coupling_turns_the_distal_frame():
 
 
 @pytest.mark.parametrize("name, duration", [("adam", 2.0), ("planar2_file", 2.0), ("twisty", 0.5)])
-def test_unforced_motion_conserves_energy(name, duration):
+def test_unforced_motion_conserves_energy(name, duration, request):
     """Relative energy drift below 1e-6 with an explicit 8th-order integrator (the twist
     arm, whose fast tumbling needs many small steps, over a shorter time to keep the suite
     quick)."""
-    mdl = derive(MODELS[name]())
+    mdl = (request.getfixturevalue(SHARED[name]) if name in SHARED else derive(MODELS[name]()))
     q0, qd0 = random_state(mdl, deflection=0.01)
     n = mdl.n
 
@@ -310,7 +312,8 @@ def test_sympy_and_casadi_paths_agree(model):
                                        err_msg=key)
 
 
-def test_expanded_sympy_matrices_agree_with_casadi(adam):
+def test_expanded_sympy_matrices_agree_with_casadi(adam_model):
+    adam = adam_model
     import sympy as sp
 
     sym = adam.symbolic

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import ADAM, GOLDEN, NEEDS_CC
 
 import modelgen
 from modelgen.control import (
@@ -26,10 +27,6 @@ from modelgen.emit import EmissionError, Target, emit
 from modelgen.emit.cbinding import STRICT_FLAGS, CController, compiler
 from modelgen.pipeline import build_pipeline
 
-ROOT = Path(__file__).resolve().parent.parent
-ADAM = ROOT / "arms" / "adam.yaml"
-GOLDEN = ROOT / "generated" / "adam"
-NEEDS_CC = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc/gcc) on PATH")
 #: Gains with every term active, so agreement covers all of Eqs. 16-22.
 BUSY = {"K_v": 32.0, "K_p": 2.0, "K_ti": 1.0, "K_fi": 0.1}
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import ADAM, ROOT
 
 import modelgen
 from modelgen.control import (
@@ -29,8 +30,6 @@ from modelgen.pipeline import build_pipeline
 from modelgen.sim.experiments import load_experiments, run_experiment
 from modelgen.sim.reproduce import make_controller
 
-ROOT = Path(__file__).resolve().parent.parent
-ADAM = ROOT / "arms" / "adam.yaml"
 HAS_CC = compiler() is not None
 OUTPUTS = ("theta_dot_com", "theta_dot_t", "theta_dot_f", "theta_dot_e")
 GOOD = (np.radians([0.0, 30.0, -30.0]), np.full(4, 1e-3), 5.0, np.array([-0.9, 0.37, 0.05]),
@@ -124,10 +123,10 @@ def test_an_inf_gain_in_the_arm_file_is_refused(tmp_path: Path) -> None:
     assert ".inf" in text
     path = tmp_path / "adam.yaml"
     path.write_text(text)
-    with pytest.raises(ArmError, match="controller.K_fp: must be a finite number, got inf"):
+    with pytest.raises(ArmError, match="controller.K_fp: must be finite, got inf"):
         build_pipeline(path)
-    with pytest.raises(ArmError, match="controller.K_fi: must be a finite number, got an "
-                                       "integer of 401 digits"):
+    with pytest.raises(ArmError, match=r"controller.K_fi: the integer is too large \(401 "
+                                       r"digits\): numbers must be finite"):
         build_pipeline(ADAM, overrides={"K_fi": 10**400})
 
 

@@ -15,6 +15,7 @@ import warnings
 from pathlib import Path
 
 import pytest
+from helpers import ADAM, NEEDS_CC
 
 from modelgen.emit import Target, build_spec, render
 from modelgen.emit.cbinding import STRICT_FLAGS, CController, compiler
@@ -27,10 +28,6 @@ from modelgen.emit.printers import (
 )
 from modelgen.emit.spec import EmissionSpec
 from modelgen.pipeline import build_pipeline
-
-ROOT = Path(__file__).resolve().parent.parent
-ADAM = ROOT / "arms" / "adam.yaml"
-NEEDS_CC = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc/gcc) on PATH")
 
 
 def c_payload(marker: Path) -> str:

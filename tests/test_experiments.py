@@ -242,3 +242,24 @@ def test_run_experiment_settles_first_and_feeds_the_reference(model):
     assert [f for _, _, f in steps] == [3.0] * 3 + [5.0] * 6
     for t, p_d, _ in steps:
         np.testing.assert_allclose(p_d, start + ([0, 0, 0.01] if t >= 0.02 - 1e-12 else 0.0))
+
+
+@pytest.mark.parametrize(("gains", "expected"), [
+    ({"K_fii": 0.1}, "experiments.z.controller.K_fii: unknown key (did you mean 'K_fi'?)"),
+    ({"K_tp": [4.0, 4.0]}, "experiments.z.controller.K_tp: must have 3 entries, one per axis"),
+    ({"K_tp": {"x": 1.0, "w": 2.0}}, "experiments.z.controller.K_tp.w: unknown axis"),
+    ({"K_v": []}, "experiments.z.controller.K_v: must be a non-empty list of numbers"),
+    ({"K_p": [1.0, -2.0]}, "experiments.z.controller.K_p[1]: must not be negative"),
+])
+def test_gain_overrides_are_read_like_the_arm_files_controller(tmp_path, gains, expected):
+    data = _data()
+    data["experiments"]["z"]["controller"] = gains
+    assert expected in _error(tmp_path, data)
+
+
+def test_gain_overrides_per_axis_become_three_numbers():
+    data = _data()
+    data["experiments"]["z"]["controller"] = {"K_tp": {"x": 1.0, "y": 2.0, "z": 3.0},
+                                              "K_v": [1, 2]}
+    exp = experiments_from_dict(data)["z"]
+    assert exp.gain_overrides == {"K_tp": (1.0, 2.0, 3.0), "K_v": (1.0, 2.0)}

@@ -177,13 +177,6 @@ def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
-@pytest.fixture(scope="module")
-def adam_model() -> Any:
-    from modelgen.model.derive import derive
-
-    return derive(load_arm(ADAM))
-
-
 # ---- files --------------------------------------------------------------------------------------
 
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from cli_helpers import cli_error
+from helpers import cli_error
 
 from modelgen import ArmError, arm_from_dict, load_arm
 from modelgen.errors import MAX_FILE_BYTES, ExperimentError, read_user_file
@@ -86,11 +86,8 @@ def test_32_levels_are_read_33_are_not(tmp_path):
         return _adam_text(**{"controller:": "controller:\n  note: " + "[" * lists + "1"
                              + "]" * lists + "\n"})
 
-    arm = load_arm(_write(tmp_path, "ok.yaml", nested(30)))
-    value = arm.controller["note"]
-    for _ in range(30):
-        value = value[0]
-    assert value == 1
+    with pytest.raises(ArmError, match=r"controller.note: unknown key"):  # read, then checked
+        load_arm(_write(tmp_path, "ok.yaml", nested(30)))
     with pytest.raises(ArmError, match=r"controller.note(\[0\]){30}: nested more than 32"):
         load_arm(_write(tmp_path, "deep.yaml", nested(31)))
 

@@ -28,15 +28,10 @@ def derive(arm: modelgen.Arm) -> modelgen.Model:
 
 
 @pytest.fixture(scope="module")
-def adam() -> modelgen.Model:
-    return derive(catalogue.adam())
-
-
-@pytest.fixture(scope="module")
-def adam_nominal(adam: modelgen.Model) -> np.ndarray:
+def adam_nominal(adam_model: modelgen.Model) -> np.ndarray:
     """ADAM at (theta1, theta2, theta4) = (0, 30, -30) deg with the static sag under gravity."""
     theta = np.radians([0.0, 30.0, -30.0])
-    return np.concatenate([theta, modelgen.static_deflection(adam, theta)])
+    return np.concatenate([theta, modelgen.static_deflection(adam_model, theta)])
 
 
 # ---- closed forms ---------------------------------------------------------------------------
@@ -95,17 +90,17 @@ def test_planar_two_link_locked_closed_form() -> None:
 # ---- ADAM -------------------------------------------------------------------------------------
 
 
-def test_adam_locked(adam: modelgen.Model, adam_nominal: np.ndarray) -> None:
-    modes = deflection_modes(adam, adam_nominal)
+def test_adam_locked(adam_model: modelgen.Model, adam_nominal: np.ndarray) -> None:
+    modes = deflection_modes(adam_model, adam_nominal)
     assert isinstance(modes, Modes)
     assert modes.n_modes == 4
     f = modes.frequencies_hz
     assert np.all(f > 0) and np.all(np.diff(f) > 0)
     np.testing.assert_array_equal(modes.damping_ratios, np.zeros(4))
-    assert all(np.all(modes.shapes[j] == 0.0) for j in adam.joint_names)
+    assert all(np.all(modes.shapes[j] == 0.0) for j in adam_model.joint_names)
 
 
-def test_adam_locked_closed_form(adam: modelgen.Model) -> None:
+def test_adam_locked_closed_form(adam_model: modelgen.Model) -> None:
     """ADAM's deflection block from its geometry (arms/adam.yaml), at zero deflection.
 
     In the link-3 frame: dy3, dz3 move the elbow station (0.7 kg) along y, z. Link 5 (0.5 m,
@@ -126,14 +121,14 @@ def test_adam_locked_closed_form(adam: modelgen.Model) -> None:
     K22 = np.diag([k3, k3, k5, k5])
     omega2 = np.sort(np.linalg.eigvals(np.linalg.solve(M22, K22)).real)
     q = np.concatenate([np.radians([0.0, 30.0, -30.0]), np.zeros(4)])
-    modes = deflection_modes(adam, q)
+    modes = deflection_modes(adam_model, q)
     np.testing.assert_allclose(modes.frequencies_hz, np.sqrt(omega2) / (2.0 * math.pi),
                                rtol=1e-10)
 
 
-def test_adam_servo_in_loop(adam: modelgen.Model, adam_nominal: np.ndarray) -> None:
-    np.testing.assert_array_equal(servo_gains(adam), ADAM_LAMBDA)
-    modes = deflection_modes(adam, adam_nominal, servo=ADAM_LAMBDA)
+def test_adam_servo_in_loop(adam_model: modelgen.Model, adam_nominal: np.ndarray) -> None:
+    np.testing.assert_array_equal(servo_gains(adam_model), ADAM_LAMBDA)
+    modes = deflection_modes(adam_model, adam_nominal, servo=ADAM_LAMBDA)
     assert not modes.locked and modes.gravity_stiffness
     assert modes.n_modes >= 4
     assert np.all(np.diff(modes.frequencies_hz) >= 0)
@@ -141,93 +136,94 @@ def test_adam_servo_in_loop(adam: modelgen.Model, adam_nominal: np.ndarray) -> N
     # the rule: what is kept is complex, what is dropped is real (n = 7: 14 eigenvalues)
     assert np.all(modes.eigenvalues.imag > 0)
     assert np.all(modes.non_oscillatory.imag == 0)
-    assert 2 * modes.n_modes + len(modes.non_oscillatory) == 2 * adam.n
+    assert 2 * modes.n_modes + len(modes.non_oscillatory) == 2 * adam_model.n
     s = modes.eigenvalues
     np.testing.assert_allclose(np.abs(s) / (2 * math.pi), modes.frequencies_hz, rtol=1e-12)
     np.testing.assert_allclose(-s.real / np.abs(s), modes.damping_ratios, rtol=1e-12)
     # each kept eigenpair solves the second-order problem (s^2 M + s D + K_lin) phi = 0
-    M = adam.mass_matrix(adam_nominal)
-    K = linear_stiffness(adam, adam_nominal)
+    M = adam_model.mass_matrix(adam_nominal)
+    K = linear_stiffness(adam_model, adam_nominal)
     D = np.diag([*ADAM_LAMBDA, 0.0, 0.0, 0.0, 0.0])
     for k in range(modes.n_modes):
-        phi = np.array([modes.shapes[c][k] for c in adam.coordinates])
+        phi = np.array([modes.shapes[c][k] for c in adam_model.coordinates])
         residual = (s[k] ** 2 * M + s[k] * D + K) @ phi
         assert np.linalg.norm(residual) < 1e-8 * np.abs(s[k]) ** 2 * np.linalg.norm(M)
     # the same gains by name, and by the arm file
-    by_name = deflection_modes(adam, adam_nominal, servo=dict(zip(adam.joint_names,
+    by_name = deflection_modes(adam_model, adam_nominal, servo=dict(zip(adam_model.joint_names,
                                                                   ADAM_LAMBDA, strict=True)))
     np.testing.assert_allclose(by_name.frequencies_hz, modes.frequencies_hz, rtol=1e-12)
 
 
-def test_stiff_servo_tends_to_locked(adam: modelgen.Model, adam_nominal: np.ndarray) -> None:
-    locked = deflection_modes(adam, adam_nominal)
-    stiff = deflection_modes(adam, adam_nominal, servo=1e6)
+def test_stiff_servo_tends_to_locked(adam_model: modelgen.Model, adam_nominal: np.ndarray) -> None:
+    locked = deflection_modes(adam_model, adam_nominal)
+    stiff = deflection_modes(adam_model, adam_nominal, servo=1e6)
     assert stiff.n_modes == locked.n_modes == 4
     np.testing.assert_allclose(stiff.frequencies_hz, locked.frequencies_hz, rtol=0.01)
     assert np.all(stiff.damping_ratios < 1e-3)
     # like with like (gravity stiffness in both): far closer
-    locked_g = deflection_modes(adam, adam_nominal, gravity_stiffness=True)
+    locked_g = deflection_modes(adam_model, adam_nominal, gravity_stiffness=True)
     np.testing.assert_allclose(stiff.frequencies_hz, locked_g.frequencies_hz, rtol=1e-6)
 
 
-def test_gravity_stiffness_is_the_hessian_of_gravity(adam: modelgen.Model,
+def test_gravity_stiffness_is_the_hessian_of_gravity(adam_model: modelgen.Model,
                                                      adam_nominal: np.ndarray) -> None:
-    K_lin = linear_stiffness(adam, adam_nominal)
+    K_lin = linear_stiffness(adam_model, adam_nominal)
     h = 1e-6
     fd = np.empty_like(K_lin)
-    for j in range(adam.n):
-        dq = np.zeros(adam.n)
+    for j in range(adam_model.n):
+        dq = np.zeros(adam_model.n)
         dq[j] = h
-        force = lambda q: adam.gravity_vector(q) + adam.elastic_force(q)  # noqa: E731
+        force = lambda q: adam_model.gravity_vector(q) + adam_model.elastic_force(q)  # noqa: E731
         fd[:, j] = (force(adam_nominal + dq) - force(adam_nominal - dq)) / (2 * h)
     np.testing.assert_allclose(K_lin, fd, atol=1e-5 * np.abs(K_lin).max())
-    np.testing.assert_array_equal(linear_stiffness(adam, adam_nominal, gravity=False),
-                                  adam.stiffness_matrix(adam_nominal))
+    np.testing.assert_array_equal(linear_stiffness(adam_model, adam_nominal, gravity=False),
+                                  adam_model.stiffness_matrix(adam_nominal))
 
 
-def test_modes_along_and_plot(adam: modelgen.Model, tmp_path) -> None:
+def test_modes_along_and_plot(adam_model: modelgen.Model, tmp_path) -> None:
     theta2 = np.radians(np.linspace(10.0, 50.0, 5))
-    path = np.zeros((5, adam.n))
+    path = np.zeros((5, adam_model.n))
     path[:, 1], path[:, 2] = theta2, -theta2
-    along = modes_along(adam, path, servo=ADAM_LAMBDA, s=np.degrees(theta2),
+    along = modes_along(adam_model, path, servo=ADAM_LAMBDA, s=np.degrees(theta2),
                         s_label="theta2 = -theta4 [deg]")
     assert along.locked_frequencies_hz.shape == (5, 4)
     assert along.servo_frequencies_hz is not None and along.servo_frequencies_hz.shape[0] == 5
     for k, q in enumerate(path):
         np.testing.assert_allclose(along.locked_frequencies_hz[k],
-                                   deflection_modes(adam, q).frequencies_hz, rtol=1e-12)
+                                   deflection_modes(adam_model, q).frequencies_hz, rtol=1e-12)
     png = along.plot(tmp_path / "modes.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    locked_only = modes_along(adam, path[:2])
+    locked_only = modes_along(adam_model, path[:2])
     assert locked_only.servo is None and locked_only.servo_frequencies_hz is None
     locked_only.plot(tmp_path / "locked.png")
 
 
-def test_bad_input(adam: modelgen.Model, adam_nominal: np.ndarray) -> None:
+def test_bad_input(adam_model: modelgen.Model, adam_nominal: np.ndarray,
+                   planar_model: modelgen.Model) -> None:
     with pytest.raises(ModesError, match="expected 3 servo gains"):
-        deflection_modes(adam, adam_nominal, servo=[1.0, 2.0])
+        deflection_modes(adam_model, adam_nominal, servo=[1.0, 2.0])
     with pytest.raises(ModesError, match="non-negative"):
-        deflection_modes(adam, adam_nominal, servo=[1.0, -2.0, 3.0])
+        deflection_modes(adam_model, adam_nominal, servo=[1.0, -2.0, 3.0])
     with pytest.raises(ModesError, match="missing"):
-        deflection_modes(adam, adam_nominal, servo={"theta1": 1.0})
+        deflection_modes(adam_model, adam_nominal, servo={"theta1": 1.0})
     with pytest.raises(ValueError, match="expected 7 coordinates"):
-        deflection_modes(adam, np.zeros(3))
+        deflection_modes(adam_model, np.zeros(3))
     twist_no_inertia = derive(catalogue.single_link(twist=True))
     with pytest.raises(ModesError, match="moves no mass"):
         deflection_modes(twist_no_inertia, np.zeros(twist_no_inertia.n))
-    bare = derive(catalogue.planar_two_link())
+    bare = planar_model
     with pytest.raises(ArmError, match="controller.Lambda"):
         servo_gains(bare)
 
 
-def test_modes_tracked_through_a_crossing(adam: modelgen.Model) -> None:
+def test_modes_tracked_through_a_crossing(adam_model: modelgen.Model) -> None:
     """Near theta2 = -theta4 = 8 deg ADAM's two upper servo-in-loop modes cross in frequency:
     sorted by frequency their damping ratios jump; tracked by shape they run on smoothly."""
     theta2 = np.radians(np.linspace(4.0, 14.0, 11))
-    path = np.zeros((len(theta2), adam.n))
+    path = np.zeros((len(theta2), adam_model.n))
     path[:, 1], path[:, 2] = theta2, -theta2
-    tracked = modes_along(adam, path, servo=ADAM_LAMBDA)
-    sorted_ = modes_along(adam, path, servo=ADAM_LAMBDA, track=False)
+    tracked = modes_along(adam_model, path, servo=ADAM_LAMBDA)
+    sorted_ = modes_along(adam_model, path, servo=ADAM_LAMBDA, track=False)
     jump = lambda a: np.max(np.abs(np.diff(a, axis=0)))  # noqa: E731
     assert jump(sorted_.servo_damping_ratios) > 0.01
     assert jump(tracked.servo_damping_ratios) < 0.002

@@ -20,16 +20,13 @@ from modelgen.output import (
     write_file,
     write_files,
 )
-from modelgen.pipeline import build_pipeline
 from modelgen.sim.report import write_csv, write_outputs, write_report
 from modelgen.sim.simulate import SimulationResult
 
-ADAM = Path(__file__).resolve().parent.parent / "arms" / "adam.yaml"
-
 
 @pytest.fixture(scope="module")
-def law():
-    return build_pipeline(ADAM).law
+def law(adam_pipeline):
+    return adam_pipeline.law
 
 
 def _manifest(folder: Path) -> dict:

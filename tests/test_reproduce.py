@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from modelgen.pipeline import build_pipeline
 from modelgen.sim.experiments import load_experiments, run_experiment
 from modelgen.sim.report import figures_of_merit
 from modelgen.sim.reproduce import (
@@ -24,13 +23,12 @@ from modelgen.sim.reproduce import (
 )
 
 ROOT = Path(__file__).resolve().parent.parent
-ADAM = ROOT / "arms" / "adam.yaml"
 EMITTED = ROOT / "generated" / "adam" / "python" / "adam_controller.py"
 
 
 @pytest.fixture(scope="module")
-def setup():
-    return build_pipeline(ADAM), load_experiments(ROOT / "arms" / "adam-experiments.yaml")
+def setup(adam_pipeline):
+    return adam_pipeline, load_experiments(ROOT / "arms" / "adam-experiments.yaml")
 
 
 SHORT = {"windows": ((0.0, 0.5), (0.5, 1.0)), "settled_window": (1.0, 1.5)}

@@ -353,6 +353,16 @@ def test_flex_file_errors(tmp_path: Path) -> None:
         import_urdf(URDF, {"elastic_links": {"forearm": {"elastic_length": 0.5, "EI": 1.0}}})
     with pytest.raises(UrdfError, match=r"drive_inertia\.joint9: not a revolute"):
         import_urdf(URDF, {"elastic_links": {}, "drive_inertia": {"joint9": 0.1}})
+    with pytest.raises(UrdfError, match=r"drive_inertia\.joint_1: not a revolute or continuous "
+                                        r"joint of the URDF \(did you mean 'joint1'\?\)"):
+        import_urdf(URDF, {"elastic_links": {}, "drive_inertia": {"joint_1": 0.1}})
+    with pytest.raises(UrdfError, match=r"elastic_links\.fore_arm: the URDF has no link "
+                                        r"'fore_arm' \(did you mean 'forearm'\?\)"):
+        import_urdf(URDF, {"elastic_links": {"fore_arm": {"elastic_length": 0.3, "EI": 1.0}}})
+    with pytest.raises(UrdfError, match=r"bad\.flex\.yaml: elastic_links\.upper_arm: must be a "
+                                        r"mapping, got list"):
+        flex.write_text("elastic_links:\n  upper_arm: [1]\n")
+        import_urdf(URDF, flex)
     with pytest.raises(UrdfError, match=r"drive_inertia\.joint1: must not be negative"):
         import_urdf(URDF, {"elastic_links": {}, "drive_inertia": {"joint1": -0.1}})
     dup = tmp_path / "dup.flex.yaml"

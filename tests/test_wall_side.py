@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from cli_helpers import cli_error
+from helpers import cli_error
 
 import modelgen
 from modelgen import arm_from_dict, load_arm
@@ -86,8 +86,8 @@ def test_a_wrong_side_plane_gives_the_normal_and_offset_to_write(tmp_path):
     assert "Write 'plane: {normal: [0, 1, 0], offset: 0.375}' instead" in str(info.value)
 
 
-def test_a_wrong_side_constraint_argument_is_a_constraint_error(capsys):
-    model = modelgen.derive(catalogue.adam())
+def test_a_wrong_side_constraint_argument_is_a_constraint_error(capsys, adam_model):
+    model = adam_model
     with pytest.raises(ConstraintError) as info:
         modelgen.decompose(model, "0.375 - y")
     assert not isinstance(info.value, TaskConstraintError)
@@ -113,9 +113,9 @@ def test_with_the_base_on_the_surface_the_farthest_point_decides():
         check_side(arm, Constraint("x"), theta)
 
 
-def test_a_hand_slightly_across_the_plane_does_not_decide():
-    arm = catalogue.planar_two_link()
-    model = modelgen.derive(arm)
+def test_a_hand_slightly_across_the_plane_does_not_decide(planar_model):
+    model = planar_model
+    arm = model.arm
     d = modelgen.decompose(model, "x - 0.6")  # a station lies just past x = 0.6 here
     points = arm_points(arm, d.nominal)
     assert max(p.position[0] for p in points[:-1]) > 0.6

@@ -14,14 +14,14 @@ meets it at an angle, so they do not decide.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from ..errors import ConstraintError, ModelgenError
 from ..model.arm import Arm, ElasticLink, Joint, Offset, PointMass
+from ..model.settings import Plane
 from .constraint import Constraint, TaskConstraintError
 
 #: A point closer to the surface than this [m] (|phi| / |grad phi|) counts as on it.
@@ -83,19 +83,13 @@ def _fmt(values: Sequence[float]) -> str:
     return "[" + ", ".join(f"{float(v):.6g}" for v in values) + "]"
 
 
-def corrected(constraint: Constraint, task: Mapping[str, Any] | None = None) -> str:
+def corrected(constraint: Constraint, plane: Plane | None = None) -> str:
     """What to write instead of a constraint with the wrong sign (quoted): the negated
-    expression (``'-z - 0.3'`` for ``z + 0.3``), or for the task's ``plane:`` the negated
-    normal and offset."""
-    plane = task.get("plane") if task is not None else None
-    if isinstance(plane, Mapping) and "normal" in plane and "offset" in plane:
-        try:
-            normal = [0.0 - float(v) for v in plane["normal"]]  # 0.0 - 0.0 is +0.0
-            offset = 0.0 - float(plane["offset"])
-        except (TypeError, ValueError):  # pragma: no cover - validated before
-            pass
-        else:
-            return f"'plane: {{normal: {_fmt(normal)}, offset: {offset:.6g}}}'"
+    expression (``'-z - 0.3'`` for ``z + 0.3``), or for a task given as a ``plane:`` the
+    negated normal and offset."""
+    if plane is not None:
+        normal = [0.0 - float(v) for v in plane.normal]  # 0.0 - 0.0 is +0.0
+        return f"'plane: {{normal: {_fmt(normal)}, offset: {0.0 - plane.offset:.6g}}}'"
     negated = str(-constraint.expr)
     try:
         same = len(negated) <= 2 * len(constraint.expression) + 10 \
@@ -149,9 +143,9 @@ def check_side(arm: Arm, constraint: Constraint, theta: Sequence[float], *, t: f
     base = next(((p, d) for p, d in off if p.label == "base"), None)
     point, d = base if base is not None else max(off, key=lambda pd: abs(pd[1]))
     if d > 0:
-        task = arm.task if task_field is not None else None
+        plane = arm.task.plane if task_field is not None else None
         raise fail(f"{where} has the wrong sign: the arm must live on the side phi < 0, but "
                    f"its {point.label} at {_fmt(point.position)} m is at phi = "
                    f"{constraint.value(np.asarray(point.position), t):.6g} > 0 (the contact "
                    "force would pull the hand into the surface). Write "
-                   f"{corrected(constraint, task)} instead.")
+                   f"{corrected(constraint, plane)} instead.")

@@ -35,9 +35,12 @@ below ``sigma0``), ``mu^2 = sigma0^2 max(0, 1 - det(G) / ref)`` and
 (``det G >= ref``) this is the exact inverse or Moore-Penrose pseudo-inverse; the status
 reports when damping was active.
 
-This module holds the control law's description (:class:`Gains`, :class:`ControlLaw`), its
-symbolic form for code emission (:meth:`ControlLaw.symbolic_step`) and a reference
-implementation on the model's numeric functions (:class:`ReferenceController`).
+The subpackage: :mod:`~modelgen.control.gains` (gains, limits, statuses),
+:mod:`~modelgen.control.law` (:class:`ControlLaw`, :func:`build_control_law`), and the law
+itself, written once in :mod:`~modelgen.control.step` over a small backend, run by
+:mod:`~modelgen.control.reference` (NumPy and the model's CasADi functions:
+:class:`ReferenceController`) and by :mod:`~modelgen.control.symbolic` (the program builder:
+:meth:`ControlLaw.symbolic_step`, for code emission).
 """
 
 from .gains import (

@@ -12,6 +12,12 @@ import numpy as np
 
 from ..errors import ArmError
 from ..model.arm import Arm, ElasticLink, Joint, Offset, PointMass
+from ..model.settings import (  # noqa: F401 - LAWS re-exported
+    INTEGRATOR_KEYS,
+    LAWS,
+    ControllerSettings,
+    read_controller,
+)
 
 #: Status bits returned by a controller step (0: nominal).
 STATUS_JACOBIAN_DAMPED = 1
@@ -46,7 +52,6 @@ GENERIC_LIMITS: dict[str, Any] = {
     "integrator_limit": {"position": 100.0, "force": 1.0e5, "deflection": 10.0},
 }
 
-LAWS = ("simplified", "full")
 
 
 # ---- gains ----------------------------------------------------------------------------------
@@ -91,126 +96,52 @@ class Gains:
     law: str = "simplified"
 
     @classmethod
-    def from_section(cls, section: Mapping[str, Any], *, joints: Sequence[str],
+    def from_settings(cls, settings: ControllerSettings | None, *,
+                      free_deflections: Sequence[str],
+                      defaults: Mapping[str, Any] | None = None) -> Gains:
+        """The gains of an arm's typed ``controller:`` settings (``arm.controller``), with
+        ``K_v``/``K_p`` assigned to the decomposition's ``free_deflections`` and the limits the
+        settings leave out taken from ``defaults`` (:func:`default_limits` of the arm; without
+        it :data:`GENERIC_LIMITS`). Raises :class:`ArmError` naming ``controller.<key>``."""
+        if settings is None:
+            raise ArmError("missing: the arm file has no controller section (give at least "
+                           "'period' and 'Lambda')", field="controller")
+        defaults = dict(GENERIC_LIMITS if defaults is None else defaults)
+        return cls(
+            period=settings.period, K_tp=settings.K_tp, K_ti=settings.K_ti,
+            K_fp=settings.K_fp, K_fi=settings.K_fi,
+            K_v=settings.deflection_gains("K_v", free_deflections),
+            K_p=settings.deflection_gains("K_p", free_deflections),
+            Lambda=settings.Lambda,
+            theta_dot_limit=_limits(settings, "theta_dot_limit", settings.joints, defaults),
+            integrator_limit=_limits(settings, "integrator_limit", INTEGRATOR_KEYS,
+                                     defaults),  # type: ignore[arg-type]
+            theta_limit=_limits(settings, "theta_limit", settings.joints, defaults),
+            deflection_limit=_limits(settings, "deflection_limit", settings.deflections,
+                                     defaults),
+            force_limit=_scalar_limit(settings, "force_limit", defaults),
+            reach_limit=_scalar_limit(settings, "reach_limit", defaults),
+            singular_jacobian=settings.singular_jacobian,
+            singular_coupling=settings.singular_coupling,
+            G_r=settings.G_r, K_sv=settings.K_sv, law=settings.law)
+
+    @classmethod
+    def from_section(cls, section: Mapping[str, Any] | ControllerSettings | None, *,
+                     joints: Sequence[str],
                      free_deflections: Sequence[str], deflections: Sequence[str] = (),
                      source: str | None = None, overrides: Mapping[str, Any] | None = None,
                      defaults: Mapping[str, Any] | None = None) -> Gains:
-        """Read the arm file's ``controller:`` section (with ``overrides`` on top, e.g. from an
-        experiment). Every number must be finite. ``defaults`` gives the limits the section
-        leaves out (:func:`default_limits` of the arm; without it :data:`GENERIC_LIMITS`).
-        ``deflections`` names every deflection (for ``deflection_limit``).
-        Raises :class:`ArmError` naming ``controller.<key>``."""
+        """Read a ``controller:`` mapping (with ``overrides`` on top) for the ``joints`` and
+        ``deflections`` (names) and build the gains (:meth:`from_settings`): a shortcut for
+        Python callers; typed settings are read again from what their file gave. Raises
+        :class:`ArmError` naming ``controller.<key>``."""
+        if isinstance(section, ControllerSettings):
+            section = section.given
         data = {**dict(section or {}), **dict(overrides or {})}
-        defaults = dict(GENERIC_LIMITS if defaults is None else defaults)
-        allowed = {"period", "law", "K_tp", "K_ti", "K_fp", "K_fi", "K_v", "K_p", "Lambda",
-                   "theta_dot_limit", "integrator_limit", "theta_limit", "deflection_limit",
-                   "force_limit", "reach_limit", "singular_jacobian", "singular_coupling",
-                   "G_r", "K_sv"}
-        for key in data:
-            if key not in allowed:
-                raise ArmError(f"unknown key; allowed: {', '.join(sorted(allowed))}",
-                               source=source, field=f"controller.{key}")
-        for key in ("period", "Lambda"):
-            if key not in data:
-                raise ArmError("missing required field", source=source,
-                               field=f"controller.{key}")
-
-        def num(key: str, value: Any, *, positive: bool = False, nonneg: bool = True) -> float:
-            path = f"controller.{key}"
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ArmError(f"must be a number, got {value!r}", source=source, field=path)
-            try:
-                number = float(value)
-            except OverflowError:
-                raise ArmError(f"must be a finite number, got an integer of {len(str(value))} "
-                               "digits (beyond the range of a double)", source=source,
-                               field=path) from None
-            if not math.isfinite(number):
-                raise ArmError(f"must be a finite number, got {number}", source=source,
-                               field=path)
-            if (positive and number <= 0) or (nonneg and number < 0):
-                raise ArmError(f"must be {'positive' if positive else 'non-negative'}, "
-                               f"got {number}", source=source, field=path)
-            return number
-
-        def vec(key: str, value: Any, names: Sequence[str],
-                default: float | Mapping[str, float] | None = None,
-                positive: bool = False) -> tuple[float, ...]:
-            def fallback(n: str) -> float | None:
-                return default.get(n) if isinstance(default, Mapping) else default
-
-            if value is None:
-                if default is None:
-                    raise ArmError("missing required field", source=source,
-                                   field=f"controller.{key}")
-                return tuple(num(f"{key}.{n}", fallback(n), positive=positive) for n in names)
-            if isinstance(value, Mapping):
-                unknown = set(value) - set(names)
-                if unknown:
-                    raise ArmError(f"unknown names {sorted(map(str, unknown))}; expected "
-                                   f"{list(names)}", source=source, field=f"controller.{key}")
-                missing = [n for n in names if n not in value and fallback(n) is None]
-                if missing:
-                    raise ArmError(f"missing entries for {missing}", source=source,
-                                   field=f"controller.{key}")
-                return tuple(num(f"{key}.{n}", value[n] if n in value else fallback(n),
-                                 positive=positive) for n in names)
-            if isinstance(value, (list, tuple)):
-                if len(value) != len(names):
-                    raise ArmError(f"must have {len(names)} entries ({list(names)})",
-                                   source=source, field=f"controller.{key}")
-                return tuple(num(f"{key}[{i}]", v, positive=positive)
-                             for i, v in enumerate(value))
-            return tuple(num(key, value, positive=positive) for _ in names)
-
-        law = data.get("law", "simplified")
-        if law not in LAWS:
-            raise ArmError(f"must be one of {', '.join(LAWS)}, got {law!r}", source=source,
-                           field="controller.law")
-        axes = ("x", "y", "z")
-        limits = data.get("integrator_limit", {})
-        if not isinstance(limits, Mapping):
-            raise ArmError("must be a mapping with position, force, deflection",
-                           source=source, field="controller.integrator_limit")
-        integ = vec("integrator_limit", {k: v for k, v in limits.items()},
-                    ("position", "force", "deflection"),
-                    default=defaults.get("integrator_limit"), positive=True)
-
-        def scalar_limit(key: str) -> float:
-            if key not in data and key not in defaults:
-                raise ArmError("missing required field", source=source,
-                               field=f"controller.{key}")
-            return num(key, data[key] if key in data else defaults[key], positive=True)
-        has_gr, has_ksv = "G_r" in data, "K_sv" in data
-        if has_gr != has_ksv:
-            raise ArmError("G_r and K_sv go together (Eq. 12)", source=source,
-                           field=f"controller.{'K_sv' if has_gr else 'G_r'}")
-        return cls(
-            period=num("period", data["period"], positive=True),
-            K_tp=vec("K_tp", data.get("K_tp"), axes, default=0.0),  # type: ignore[arg-type]
-            K_ti=vec("K_ti", data.get("K_ti"), axes, default=0.0),  # type: ignore[arg-type]
-            K_fp=num("K_fp", data.get("K_fp", 0.0)),
-            K_fi=num("K_fi", data.get("K_fi", 0.0)),
-            K_v=vec("K_v", data.get("K_v"), free_deflections, default=0.0),
-            K_p=vec("K_p", data.get("K_p"), free_deflections, default=0.0),
-            Lambda=vec("Lambda", data["Lambda"], joints, positive=True),
-            theta_dot_limit=vec("theta_dot_limit", data.get("theta_dot_limit"), joints,
-                                default=defaults.get("theta_dot_limit"), positive=True),
-            integrator_limit=integ,  # type: ignore[arg-type]
-            theta_limit=vec("theta_limit", data.get("theta_limit"), joints,
-                            default=defaults.get("theta_limit"), positive=True),
-            deflection_limit=vec("deflection_limit", data.get("deflection_limit"), deflections,
-                                 default=defaults.get("deflection_limit"), positive=True),
-            force_limit=scalar_limit("force_limit"),
-            reach_limit=scalar_limit("reach_limit"),
-            singular_jacobian=num("singular_jacobian", data.get("singular_jacobian", 0.02),
-                                  positive=True),
-            singular_coupling=num("singular_coupling", data.get("singular_coupling", 0.01),
-                                  positive=True),
-            G_r=vec("G_r", data["G_r"], joints, positive=True) if has_gr else None,
-            K_sv=vec("K_sv", data["K_sv"], joints, positive=True) if has_ksv else None,
-            law=law,
-        )
+        settings = read_controller(data, joints=joints, deflections=deflections,
+                                   source=source)
+        return cls.from_settings(settings, free_deflections=free_deflections,
+                                 defaults=defaults)
 
     def replace(self, **changes: Any) -> Gains:
         return replace(self, **changes)
@@ -229,6 +160,34 @@ class Gains:
                                                              else values >= 0):
                 return f"{name} must be finite and {'positive' if positive else 'non-negative'}"
         return None
+
+
+def _limits(settings: ControllerSettings, key: str, names: Sequence[str],
+            defaults: Mapping[str, Any]) -> tuple[float, ...]:
+    """A per-name limit: what the settings give, else the default (a number or by name)."""
+    given = getattr(settings, key)
+    default = defaults.get(key)
+    out = []
+    for name in names:
+        value = given.get(name)
+        if value is None:
+            value = default.get(name) if isinstance(default, Mapping) else default
+        if value is None:
+            raise ArmError(f"missing entry for {name!r} (no default)", source=settings.source,
+                           field=f"controller.{key}")
+        out.append(float(value))
+    return tuple(out)
+
+
+def _scalar_limit(settings: ControllerSettings, key: str, defaults: Mapping[str, Any]
+                  ) -> float:
+    value = getattr(settings, key)
+    if value is None:
+        value = defaults.get(key)
+    if value is None:
+        raise ArmError("missing required field", source=settings.source,
+                       field=f"controller.{key}")
+    return float(value)
 
 
 # ---- default limits -------------------------------------------------------------------------

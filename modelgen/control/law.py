@@ -11,7 +11,9 @@ import numpy as np
 
 from ..analysis.constraint import Constraint
 from ..analysis.decompose import Decomposition
+from ..errors import ArmError
 from ..model.derive import Model
+from ..model.settings import ControllerSettings
 from .gains import Gains, default_limits
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -85,18 +87,28 @@ class ControlLaw:
 
 
 def build_control_law(model: Model, constraint: Constraint, decomposition: Decomposition,
-                      gains: Gains | None = None, *, overrides: Mapping[str, Any] | None = None
-                      ) -> ControlLaw:
-    """The control law for ``model``: with ``gains``, or else with the arm file's controller
-    section and ``overrides`` on top (e.g. ``{"K_v": 32}``)."""
+                      gains: Gains | None = None, *, settings: ControllerSettings | None = None,
+                      overrides: Mapping[str, Any] | None = None) -> ControlLaw:
+    """The control law for ``model``: with ``gains``, or else from the typed controller
+    ``settings`` (default: the arm file's, ``model.arm.controller``) with ``overrides`` on top
+    (e.g. ``{"K_v": 32}``, validated like the file), ``K_v``/``K_p`` assigned to the
+    decomposition's free deflections and the limits left out derived from the arm
+    (:func:`default_limits`). Raises :class:`~modelgen.errors.ArmError` naming
+    ``controller.<key>``."""
     if gains is None:
-        gains = Gains.from_section(model.arm.controller, joints=model.joint_names,
-                                   free_deflections=decomposition.free_deflections,
-                                   deflections=model.deflection_names,
-                                   source=model.arm.source, overrides=overrides,
-                                   defaults=default_limits(model.arm))
-    elif overrides:
-        raise ValueError("give gains or overrides of the arm file's gains, not both")
+        settings = model.arm.controller if settings is None else settings
+        if settings is None:
+            raise ArmError("missing: the arm file has no controller section (give at least "
+                           "'period' and 'Lambda')", source=model.arm.source, field="controller")
+        if settings.joints != model.joint_names or settings.deflections != \
+                model.deflection_names:
+            raise ValueError("the controller settings were read for another arm's joints or "
+                             "deflections")
+        gains = Gains.from_settings(settings.with_overrides(overrides),
+                                    free_deflections=decomposition.free_deflections,
+                                    defaults=default_limits(model.arm))
+    elif overrides or settings is not None:
+        raise ValueError("give gains, or settings and overrides, not both")
     if len(gains.K_v) != len(decomposition.free_deflections):
         raise ValueError("K_v must have one entry per free deflection")
     if len(gains.deflection_limit) != model.n - model.n_joints:

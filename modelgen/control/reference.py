@@ -1,23 +1,16 @@
-"""The reference implementation of the control step: the model's numeric (CasADi) functions
-and NumPy linear algebra."""
+"""The reference implementation of the control step: the law of :mod:`modelgen.control.step`
+on floats, with the model's numeric (CasADi) functions and NumPy's small solves."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .gains import (
-    STATUS_BAD_PARAMETER,
-    STATUS_COUPLING_DAMPED,
-    STATUS_IMPLAUSIBLE_INPUT,
-    STATUS_INTEGRATOR_CLAMPED,
-    STATUS_JACOBIAN_DAMPED,
-    STATUS_NOT_FINITE,
-    STATUS_SATURATED,
-    Gains,
-)
+from . import step
+from .gains import STATUS_BAD_PARAMETER, STATUS_IMPLAUSIBLE_INPUT, STATUS_NOT_FINITE, Gains
 from .law import ControlLaw
 
 # ---- reference implementation ---------------------------------------------------------------
@@ -45,35 +38,122 @@ class StepResult:
     status: int
 
 
+class NumericBackend:
+    """The law's backend (:class:`~modelgen.control.step.StepBackend`) on floats: the model's
+    numeric (CasADi) functions and NumPy's small determinant and inverse."""
+
+    def __init__(self, law: ControlLaw | None = None):
+        self.law = law
+
+    def kinematics(self, theta: list, e: list) -> tuple[list, list]:
+        model = self.law.model
+        q = np.array(theta + e, dtype=float)
+        J = model.end_effector_jacobian(q)[:, :model.n_joints]
+        return model.end_effector_position(q).reshape(3, 1), J
+
+    def rigid_dynamics(self, theta: list) -> tuple[list, list]:
+        model = self.law.model
+        q0 = np.r_[np.asarray(theta, dtype=float), np.zeros(model.n - model.n_joints)]
+        return model.mass_matrix(q0), list(model.gravity_vector(q0))
+
+    @staticmethod
+    def matrix(rows: list) -> np.ndarray:
+        return np.array(rows, dtype=float)
+
+    @staticmethod
+    def eye(k: int) -> np.ndarray:
+        return np.eye(k)
+
+    def gradient(self, p: list, t: float) -> list:
+        return [np.float64(x) for x in self.law.constraint.gradient(np.asarray(p), t)]
+
+    sqrt = staticmethod(math.sqrt)
+    abs = staticmethod(abs)
+    max = staticmethod(max)
+    any = staticmethod(any)
+
+    @staticmethod
+    def clip(x: float, lo: float, hi: float) -> float:
+        return min(max(x, lo), hi)
+
+    @staticmethod
+    def select(cond: bool, x: float, y: float) -> float:
+        return x if cond else y
+
+    @staticmethod
+    def greater(x: float, y: float) -> bool:
+        return x > y
+
+    @staticmethod
+    def less(x: float, y: float) -> bool:
+        return x < y
+
+    @staticmethod
+    def less_equal(x: float, y: float) -> bool:
+        return x <= y
+
+    @staticmethod
+    def equal(x: float, y: float) -> bool:
+        return x == y
+
+    @staticmethod
+    def square_sum(v: list) -> float:
+        return sum(x * x for x in v)
+
+    @staticmethod
+    def product(x: float, y: float) -> float:
+        return x * y
+
+    @staticmethod
+    def det(G: np.ndarray) -> float:
+        return np.linalg.det(G)
+
+    @staticmethod
+    def inverse(G: np.ndarray) -> np.ndarray:
+        return np.linalg.inv(G)
+
+    @staticmethod
+    def name(x: float, hint: str | None = None) -> float:
+        return x
+
+    @staticmethod
+    def name_matrix(A: np.ndarray, names: Any) -> np.ndarray:
+        return A
+
+    @staticmethod
+    def section(heading: str) -> None:
+        return None
+
+
 def damped_pinv(A: np.ndarray, sigma0: float) -> tuple[np.ndarray, bool]:
-    """Damped pseudo-inverse (see the module docstring) and whether damping was active."""
-    r, c = A.shape
-    G = A @ A.T if r <= c else A.T @ A
-    k = G.shape[0]
-    det = float(np.linalg.det(G))
-    ref = sigma0**2 * (np.trace(G) / k) ** (k - 1)
-    mu2 = sigma0**2 * max(0.0, 1.0 - det / ref) if ref > 0 else sigma0**2
-    damped = bool(ref <= 0 or det < ref)
-    if r <= c:
-        return A.T @ np.linalg.solve(G + mu2 * np.eye(k), np.eye(k)), damped
-    return np.linalg.solve(G + mu2 * np.eye(k), A.T), damped
+    """Damped pseudo-inverse (see :mod:`modelgen.control`) of ``A`` (r, c) as (c, r), and
+    whether damping was active: the law's own (:func:`modelgen.control.step.damped_pinv`)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pinv, damped = step.damped_pinv(NumericBackend(), np.asarray(A, dtype=float),
+                                        np.float64(sigma0), "A")
+    return np.array(pinv, dtype=float), bool(damped)
+
+
+def _values(g: Gains, theta: Any, e: Any, f_n: float, p_d: Any, f_d: float, t: float = 0.0,
+            state: ControllerState | None = None) -> step.StepValues:
+    # NumPy floats: the law's select() evaluates both branches, and a division by zero in
+    # the branch not taken must give inf, not raise
+    params = {k: [np.float64(x) for x in v] for k, v in step.parameter_values(g).items()}
+    I_p, I_f, I_e, sat = ((state.I_p, state.I_f, state.I_e, float(state.saturated))
+                          if state is not None else ([0.0] * 3, 0.0, [], 0.0))
+    return step.StepValues(
+        [float(x) for x in theta], [float(x) for x in e], [float(x) for x in p_d],
+        np.float64(f_n), np.float64(f_d), float(t), [float(x) for x in I_p], float(I_f),
+        [float(x) for x in I_e], sat, params)
 
 
 def plausible_inputs(g: Gains, theta: np.ndarray, e: np.ndarray, f_n: float, p_d: np.ndarray,
                      f_d: float) -> bool:
-    """Whether finite inputs are within the gains' plausibility bounds: ``|theta_i| <=
-    theta_limit_i``, ``|e_i| <= deflection_limit_i``, ``|f_n|, |f_d| <= force_limit`` and
-    ``|p_d| <= reach_limit`` (compared squared, as the emitted code does)."""
-    if np.any(np.abs(theta) > np.asarray(g.theta_limit)):
-        return False
-    if np.any(np.abs(e) > np.asarray(g.deflection_limit)):
-        return False
-    if abs(f_n) > g.force_limit or abs(f_d) > g.force_limit:
-        return False
-    x, y, z = (float(v) for v in p_d)
-    if max(abs(x), abs(y), abs(z)) > g.reach_limit:  # first per axis: the squares cannot overflow
-        return False
-    return x * x + y * y + z * z <= g.reach_limit * g.reach_limit
+    """Whether finite inputs are within the gains' plausibility bounds
+    (:func:`modelgen.control.step.input_bounds`: ``|theta_i| <= theta_limit_i``, ``|e_i| <=
+    deflection_limit_i``, ``|f_n|, |f_d| <= force_limit``, ``|p_d| <= reach_limit``)."""
+    values = _values(g, theta, e, f_n, p_d, f_d)
+    return all(step.input_bounds(NumericBackend(), values))
 
 
 class ReferenceController:
@@ -90,9 +170,6 @@ class ReferenceController:
         self.last: StepResult | None = None
         model = law.model
         self._nj = model.n_joints
-        self._fj = law.free_joint_index
-        self._fe = law.free_deflection_index
-        self._K22f = law.free_stiffness
         self._bad_gains = law.gains.problem() is not None
 
     def _fresh_state(self) -> ControllerState:
@@ -127,73 +204,21 @@ class ReferenceController:
 
         if self._bad_gains:
             return refuse(STATUS_BAD_PARAMETER)
-        inputs = np.concatenate([theta, e, p_d, [f_n, f_d, t]])
-        if not np.all(np.isfinite(inputs)):
+        if not np.all(np.isfinite(np.concatenate([theta, e, p_d, [f_n, f_d, t]]))):
             return refuse(STATUS_NOT_FINITE)
-        if not plausible_inputs(g, theta, e, float(f_n), p_d, float(f_d)):
+        values = _values(g, theta, e, f_n, p_d, f_d, t, state)
+        backend = NumericBackend(law)
+        if not all(step.input_bounds(backend, values)):
             return refuse(STATUS_IMPLAUSIBLE_INPUT)
-        q = np.concatenate([theta, e])
-        q0 = np.concatenate([theta, np.zeros_like(e)])
-        p = model.end_effector_position(q)
-        J = model.end_effector_jacobian(q)[:, :nj]
-        grad = law.constraint.gradient(p, t)
-        n = grad / np.linalg.norm(grad)
-        status = 0
-
-        err_p = p_d - p
-        err_f = f_d - f_n
-        gate = 0.0 if state.saturated else 1.0
-        lim_p, lim_f, lim_e = g.integrator_limit
-        raw_p = state.I_p + g.period * gate * err_p
-        raw_f = state.I_f + g.period * gate * err_f
-        I_p = np.clip(raw_p, -lim_p, lim_p)
-        I_f = float(np.clip(raw_f, -lim_f, lim_f))
-        clamped = bool(np.any(I_p != raw_p) or I_f != raw_f)
-
-        v_t = (np.eye(3) - np.outer(n, n)) @ (np.asarray(g.K_tp) * err_p
-                                              + np.asarray(g.K_ti) * I_p)
-        J_pinv, damped = damped_pinv(J, g.singular_jacobian)
-        status |= STATUS_JACOBIAN_DAMPED if damped else 0
-        theta_dot_t = J_pinv @ v_t
-        theta_dot_f = (J.T @ n) * (g.K_fp * err_f + g.K_fi * I_f) / np.asarray(g.Lambda)
-
-        theta_dot_e = np.zeros(nj)
-        I_e = state.I_e
-        if law.has_suppression:
-            M = model.mass_matrix(q0)
-            gv = model.gravity_vector(q0)
-            fe = nj + self._fe
-            M21f = M[np.ix_(fe, self._fj)]
-            M22f = M[np.ix_(fe, fe)]
-            e0f = -np.linalg.solve(self._K22f, gv[fe])
-            de = e[self._fe] - e0f
-            raw_e = state.I_e + g.period * gate * de
-            I_e = np.clip(raw_e, -lim_e, lim_e)
-            clamped = clamped or bool(np.any(I_e != raw_e))
-            M21_pinv, damped_m = damped_pinv(M21f, g.singular_coupling)
-            status |= STATUS_COUPLING_DAMPED if damped_m else 0
-            K_ep = M21_pinv @ M22f @ np.diag(g.K_v)
-            if g.law == "full":
-                K_ei = M21_pinv @ (M22f @ np.diag(g.K_p) - self._K22f)
-            else:
-                K_ei = M21_pinv @ M22f @ np.diag(g.K_p)
-            theta_dot_e[self._fj] = K_ep @ de + K_ei @ I_e
-
-        free = law.free_joint_mask
-        u = theta_dot_t + np.where(free, theta_dot_e, theta_dot_f)
-        limit = np.asarray(g.theta_dot_limit)
-        command = np.clip(u, -limit, limit)
-        saturated = bool(np.any(np.abs(u) > limit))
-        status |= STATUS_SATURATED if saturated else 0
-        status |= STATUS_INTEGRATOR_CLAMPED if clamped else 0
-        V_ref = None
-        if g.G_r is not None and g.K_sv is not None:
-            V_ref = np.asarray(g.G_r) * np.asarray(g.K_sv) * command
-        outputs = [command, theta_dot_t, theta_dot_f, theta_dot_e]
-        if V_ref is not None:
-            outputs.append(V_ref)
-        if not all(np.all(np.isfinite(x)) for x in outputs):  # pragma: no cover - guarded
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = step.control_step(law, backend, values)
+        result = {k: np.array(v, dtype=float) for k, v in out.outputs.items()}
+        if not all(np.all(np.isfinite(x)) for x in result.values()):  # pragma: no cover
             return refuse(STATUS_NOT_FINITE)
-        new_state = ControllerState(I_p, I_f, np.asarray(I_e, dtype=float), saturated)
-        return StepResult(command, theta_dot_t, theta_dot_f, np.where(free, theta_dot_e, 0.0),
-                          V_ref, status), new_state
+        status = sum(bit for bit, cond in out.flags.items() if cond)
+        nxt = out.next_state
+        new_state = ControllerState(np.array(nxt["I_p"], dtype=float), float(nxt["I_f"][0]),
+                                    np.array(nxt["I_e"], dtype=float),
+                                    bool(nxt["saturated"][0]))
+        return StepResult(result["theta_dot_com"], result["theta_dot_t"], result["theta_dot_f"],
+                          result["theta_dot_e"], result.get("V_ref"), status), new_state

@@ -118,6 +118,10 @@ class CPrinter(_StoragePrinter, C99CodePrinter):
             text = f"(({text}) {op} ({other}) ? ({text}) : ({other}))"
         return text
 
+    def _print_Clamp(self, expr: sp.Expr) -> str:
+        """The source's helper ``mg_clamp(x, lo, hi)``."""
+        return "mg_clamp({})".format(", ".join(self._print(a) for a in expr.args))
+
     def _print_Piecewise(self, expr: sp.Piecewise) -> str:
         *pairs, (last, _) = expr.args
         text = self._print(last)
@@ -144,3 +148,7 @@ class PythonPrinter(_StoragePrinter, PythonCodePrinter):
 
     def _print_NegativeInfinity(self, expr: sp.Expr) -> str:
         return "(-inf)"
+
+    def _print_Clamp(self, expr: sp.Expr) -> str:
+        x, lo, hi = (self._print(a) for a in expr.args)
+        return f"min(max({x}, {lo}), {hi})"

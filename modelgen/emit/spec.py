@@ -8,7 +8,7 @@ records (with defaults), the step as a straight-line program and the model funct
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import sympy as sp
 
@@ -24,17 +24,26 @@ from ..control import (
     STATUS_SATURATED,
     ControlLaw,
 )
+from ..errors import ModelgenError
 from ..program import Program
+
+
+class SpecError(ModelgenError):
+    """The emission spec is inconsistent (e.g. a value the step uses has no storage)."""
 
 
 @dataclass(frozen=True)
 class Member:
-    """A record member: ``size`` None for a scalar; ``defaults`` for parameters."""
+    """A record member: ``size`` None for a scalar; ``defaults`` for parameters; the step's
+    ``symbols`` for it (one for a scalar, else row-major) and its ``shape`` (``()`` for a
+    scalar)."""
 
     name: str
     size: int | None
     doc: str
     defaults: tuple[float, ...] = ()
+    symbols: tuple[sp.Symbol, ...] = ()
+    shape: tuple[int, ...] = ()
 
     @property
     def length(self) -> int:
@@ -44,7 +53,8 @@ class Member:
 @dataclass(frozen=True)
 class FunctionSpec:
     """A model function: arguments (``"q"``, ``"theta"`` arrays, or ``"params"``), one output
-    array ``output`` of ``shape``, computed by ``program``."""
+    array ``output`` of ``shape``, computed by ``program``; ``arg_members`` are the members
+    each argument holds (an array argument is one member, ``params`` every parameter)."""
 
     name: str
     doc: str
@@ -52,6 +62,7 @@ class FunctionSpec:
     output: str
     shape: tuple[int, ...]
     program: Program
+    arg_members: dict[str, tuple[Member, ...]] = field(default_factory=dict)
 
     @property
     def size(self) -> int:
@@ -124,16 +135,54 @@ _FUNCTION_DOCS = {
 }
 
 
-def _members(groups: dict[str, list[sp.Symbol]], docs: dict[str, str],
+#: The status codes: (macro suffix, value, meaning).
+_STATUS = (
+    ("OK", 0, "nominal"),
+    ("JACOBIAN_DAMPED", STATUS_JACOBIAN_DAMPED, "j_theta near-singular: damped inverse"),
+    ("COUPLING_DAMPED", STATUS_COUPLING_DAMPED, "M21f near-singular: damped pseudo-inverse"),
+    ("SATURATED", STATUS_SATURATED, "a command was limited"),
+    ("INTEGRATOR_CLAMPED", STATUS_INTEGRATOR_CLAMPED, "an integrator hit its bound"),
+    ("NOT_FINITE", STATUS_NOT_FINITE, "an input or output was not finite: outputs zero, "
+                                      "state unchanged"),
+    ("BAD_PARAMETER", STATUS_BAD_PARAMETER, "a parameter not finite or out of range: "
+                                            "outputs zero, state unchanged"),
+    ("IMPLAUSIBLE_INPUT", STATUS_IMPLAUSIBLE_INPUT, "an input beyond its *_limit: outputs "
+                                                    "zero, state unchanged"),
+)
+
+
+def _members(groups: dict[str, list[sp.Symbol]], docs: dict[str, str], scalars: frozenset[str],
              defaults: dict[str, list[float]] | None = None) -> tuple[Member, ...]:
     out = []
     for name, symbols in groups.items():
         if not symbols:
             continue
-        scalar = "[" not in symbols[0].name
+        scalar = name in scalars
+        if scalar and len(symbols) != 1:
+            raise SpecError(f"the scalar {name!r} has {len(symbols)} symbols")
         out.append(Member(name, None if scalar else len(symbols), docs.get(name, ""),
-                          tuple(defaults[name]) if defaults else ()))
+                          tuple(defaults[name]) if defaults else (), tuple(symbols),
+                          () if scalar else (len(symbols),)))
     return tuple(out)
+
+
+def check_program(program: Program, known: set[sp.Symbol], what: str) -> None:
+    """Raise :class:`SpecError` naming the first symbol that ``program`` uses before it is an
+    input, a parameter or assigned (``known`` holds the inputs and parameters)."""
+    defined = set(known)
+    for symbol, expr in program.assignments:
+        _check_symbols(expr, defined, f"{what}: the assignment of {symbol}")
+        defined.add(symbol)
+    for name, exprs in program.outputs.items():
+        for i, expr in enumerate(exprs):
+            _check_symbols(expr, defined, f"{what}: output {name}[{i}]")
+
+
+def _check_symbols(expr: sp.Expr, defined: set[sp.Symbol], where: str) -> None:
+    unknown = sorted(expr.free_symbols - defined, key=str)
+    if unknown:
+        raise SpecError(f"{where} uses {unknown[0]}, which is neither an input, a parameter "
+                        "nor assigned before it")
 
 
 def build_spec(law: ControlLaw) -> EmissionSpec:
@@ -156,24 +205,26 @@ def build_spec(law: ControlLaw) -> EmissionSpec:
                    "V_ref": "servo voltage commands [V] (Eq. 12)"}
     outputs = tuple(Member(k, nj, output_docs[k]) for k in sym.step.outputs
                     if not k.startswith(("next_", "flag_")))
+    params = _members(sym.params, _PARAM_DOCS, sym.scalars, sym.param_values)
+    state = _members(sym.state, state_docs, sym.scalars)
+    inputs = _members(sym.inputs, input_docs, sym.scalars)
+    check_program(sym.step, {s for m in params + state + inputs for s in m.symbols},
+                  "the control step")
+    for i, bound in enumerate(sym.input_bounds):
+        _check_symbols(bound, {s for m in params + inputs for s in m.symbols},
+                       f"input bound {i}")
+    arrays = {"q": Member("q", nq, "coordinates", symbols=tuple(sym.coordinates),
+                          shape=(nq,)),
+              "theta": next(m for m in inputs if m.name == "theta")}
     functions = []
     for name, (args, program) in sym.functions.items():
         doc, out = _FUNCTION_DOCS[name]
         arg_sizes = tuple((a, {"q": nq, "theta": nj}.get(a)) for a in args)
-        functions.append(FunctionSpec(name, doc, arg_sizes, out, program.shapes[out], program))
-    status = (
-        ("OK", 0, "nominal"),
-        ("JACOBIAN_DAMPED", STATUS_JACOBIAN_DAMPED, "j_theta near-singular: damped inverse"),
-        ("COUPLING_DAMPED", STATUS_COUPLING_DAMPED, "M21f near-singular: damped pseudo-inverse"),
-        ("SATURATED", STATUS_SATURATED, "a command was limited"),
-        ("INTEGRATOR_CLAMPED", STATUS_INTEGRATOR_CLAMPED, "an integrator hit its bound"),
-        ("NOT_FINITE", STATUS_NOT_FINITE, "an input or output was not finite: outputs zero, "
-                                          "state unchanged"),
-        ("BAD_PARAMETER", STATUS_BAD_PARAMETER, "a parameter not finite or out of range: "
-                                                "outputs zero, state unchanged"),
-        ("IMPLAUSIBLE_INPUT", STATUS_IMPLAUSIBLE_INPUT, "an input beyond its *_limit: outputs "
-                                                        "zero, state unchanged"),
-    )
+        held = {a: params if a == "params" else (arrays[a],) for a in args}
+        check_program(program, {s for ms in held.values() for m in ms for s in m.symbols},
+                      f"function {name}")
+        functions.append(FunctionSpec(name, doc, arg_sizes, out, program.shapes[out], program,
+                                      held))
     rules = {name: ">" if name in POSITIVE_PARAMS else ">=" for name in sym.params}
     unknown = set(rules) - set(POSITIVE_PARAMS) - set(NONNEGATIVE_PARAMS)
     if unknown:  # pragma: no cover - a parameter added without its rule
@@ -184,8 +235,7 @@ def build_spec(law: ControlLaw) -> EmissionSpec:
         free_joints=tuple(law.decomposition.free_joints),
         free_deflections=tuple(law.decomposition.free_deflections),
         constraint=law.constraint.canonical, law=law.gains.law,
-        params=_members(sym.params, _PARAM_DOCS, sym.param_values),
-        state=_members(sym.state, state_docs), inputs=_members(sym.inputs, input_docs),
+        params=params, state=state, inputs=inputs,
         outputs=outputs, step=sym.step, step_inputs=sym.inputs, step_state=sym.state,
-        step_params=sym.params, functions=tuple(functions), status=status,
+        step_params=sym.params, functions=tuple(functions), status=_STATUS,
         param_rules=rules, input_bounds=sym.input_bounds)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import enum
 import re
+import textwrap
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
@@ -15,8 +16,9 @@ from typing import Any
 import sympy as sp
 
 from ..errors import ModelgenError
+from ..program import Program
 from .printers import CPrinter, PythonPrinter, _float_literal
-from .spec import EmissionSpec, FunctionSpec
+from .spec import EmissionSpec, FunctionSpec, Member, SpecError
 
 
 @dataclass(frozen=True)
@@ -34,6 +36,16 @@ class TargetConfig:
     comment: str                                # line comment prefix
     inf: str
     param_check: str                            # a parameter {op} 0 and below +inf (so finite)
+    status_macro: str                           # a status bit by name: {P}, {name}
+    heading: tuple[str, str, str]               # section comment: first, further lines, end
+
+    def section(self, text: str, width: int = 88) -> list[str]:
+        """The comment lines of a section heading ``text`` (wrapped, then escaped)."""
+        first, more, end = self.heading
+        lines = textwrap.wrap(text, width) or [""]
+        out = [(first if i == 0 else more) + self.text(line) for i, line in enumerate(lines)]
+        out[-1] += end
+        return out
 
     def member(self, record: str, member: str) -> str:
         return self.access.format(record=record, member=member)
@@ -51,14 +63,16 @@ C = TargetConfig(
            ("Makefile.jinja", "Makefile")),
     access="{record}->{member}", params_in_state="state->params.{member}",
     let="const double {name} = {code};", store="{target} = {code};", comment="/*", inf="HUGE_VAL",
-    param_check="{x} {op} 0.0 && {x} < HUGE_VAL")
+    param_check="{x} {op} 0.0 && {x} < HUGE_VAL", status_macro="{P}_STATUS_{name}",
+    heading=("/* ---- ", " *      ", " */"))
 
 PYTHON = TargetConfig(
     name="python", printer=PythonPrinter, template_dir="python",
     files=(("module.py.jinja", "{prefix}_controller.py"),),
     access="{record}.{member}", params_in_state="state.params.{member}",
     let="{name} = {code}", store="{target} = {code}", comment="#", inf="inf",
-    param_check="{x} {op} 0.0 and {x} < inf")
+    param_check="{x} {op} 0.0 and {x} < inf", status_macro="STATUS_{name}",
+    heading=("# ---- ", "#      ", ""))
 
 
 class Target(enum.Enum):
@@ -72,15 +86,34 @@ class Target(enum.Enum):
         return {Target.C: C, Target.PYTHON: PYTHON}[self]
 
 
-def _storage(groups: dict[str, list[sp.Symbol]], record: Callable[[str], str]
+def _storage(members: tuple[Member, ...], record: Callable[[str], str]
              ) -> dict[sp.Symbol, str]:
-    """Map each symbol (``theta[0]`` or ``f_n``) to ``<record access>`` + its index."""
+    """Map each member's symbols to ``<record access>`` (a scalar) or with its index."""
     out = {}
-    for group, symbols in groups.items():
-        for s in symbols:
-            index = s.name[len(group):]  # "[0]" or ""
-            out[s] = record(group) + index
+    for m in members:
+        base = record(m.name)
+        if m.size is None:
+            out[m.symbols[0]] = base
+        else:
+            out.update({s: f"{base}[{i}]" for i, s in enumerate(m.symbols)})
     return out
+
+
+def _program_lines(program: Program, storage: dict[sp.Symbol, str], cfg: TargetConfig,
+                   headings: bool = True) -> tuple[list[str], Any]:
+    """The assignments of ``program`` as lines (with their section headings) and the printer
+    (which prints an assigned symbol by its name, a landmark's readable one if it has it)."""
+    storage = {**storage, **{s: program.names.get(s, s.name) for s, _ in program.assignments}}
+    printer = cfg.printer(storage)
+    lines: list[str] = []
+    current = ""
+    for symbol, expr in program.assignments:
+        section = program.sections.get(symbol, "")
+        if headings and section and section != current:
+            lines.extend(cfg.section(section))
+        current = section
+        lines.append(cfg.let.format(name=storage[symbol], code=printer.doprint(expr)))
+    return lines, printer
 
 
 def _literal(value: float, cfg: TargetConfig) -> str:
@@ -120,35 +153,19 @@ def render_context(spec: EmissionSpec, target: Target) -> dict[str, Any]:
     if not _IDENTIFIER.match(spec.prefix):
         raise ModelgenError(f"the emitted names' prefix {spec.prefix!r} is not an identifier")
     storage: dict[sp.Symbol, str] = {}
-    storage.update(_storage(spec.step_inputs, lambda g: cfg.member("inputs", g)))
-    storage.update(_storage(spec.step_state, lambda g: cfg.member("state", g)))
-    storage.update(_storage(spec.step_params, lambda g: cfg.params_in_state.format(member=g)))
-    printer = cfg.printer(storage)
-    step_lines = [cfg.let.format(name=s.name, code=printer.doprint(e))
-                  for s, e in spec.step.assignments]
-    locals_: list[str] = []
-    output_writes: list[tuple[str, str]] = []
-    state_writes: list[tuple[str, str]] = []
-    flags: list[tuple[int, str]] = []
-    for name, exprs in spec.step.outputs.items():
-        if name.startswith("flag_"):
-            flags.append((int(name[5:]), printer.doprint(exprs[0])))
-            continue
-        for i, e in enumerate(exprs):
-            local = f"{name}_{i}"
-            step_lines.append(cfg.let.format(name=local, code=printer.doprint(e)))
-            locals_.append(local)
-            if name.startswith("next_"):
-                group = name[5:]
-                scalar = len(spec.step_state[group]) == 1 and "[" not in \
-                    spec.step_state[group][0].name
-                target_name = cfg.member("state", group) + ("" if scalar else f"[{i}]")
-                state_writes.append((target_name, local))
-            else:
-                output_writes.append((cfg.member("outputs", name) + f"[{i}]", local))
-    input_checks = [storage[s] for group in spec.step_inputs.values() for s in group]
-    param_checks = [cfg.param_check.format(x=storage[s], op=spec.param_rules[group])
-                    for group, symbols in spec.step_params.items() for s in symbols]
+    storage.update(_storage(spec.inputs, lambda g: cfg.member("inputs", g)))
+    storage.update(_storage(spec.state, lambda g: cfg.member("state", g)))
+    storage.update(_storage(spec.params, lambda g: cfg.params_in_state.format(member=g)))
+    step_lines, printer = _program_lines(spec.step, storage, cfg)
+    step_lines.extend(cfg.section("outputs and the next state"))
+    locals_, output_writes, state_writes = _output_lines(spec, cfg, printer, step_lines)
+    macros = {value: cfg.status_macro.format(P=spec.prefix.upper(), name=name)
+              for name, value, _ in spec.status}
+    flags = [(macros[int(name[5:])], printer.doprint(exprs[0]))
+             for name, exprs in spec.step.outputs.items() if name.startswith("flag_")]
+    input_checks = [storage[s] for m in spec.inputs for s in m.symbols]
+    param_checks = [cfg.param_check.format(x=storage[s], op=spec.param_rules[m.name])
+                    for m in spec.params for s in m.symbols]
     bound_checks = [printer.doprint(b) for b in spec.input_bounds]
     functions = [_function_context(f, cfg) for f in spec.functions]
     texts = escaped_texts(spec, cfg)
@@ -164,18 +181,43 @@ def render_context(spec: EmissionSpec, target: Target) -> dict[str, Any]:
     }
 
 
+def _output_lines(spec: EmissionSpec, cfg: TargetConfig, printer: Any, lines: list[str]
+                  ) -> tuple[list[str], list[tuple[str, str]], list[tuple[str, str]]]:
+    """Append a local per output and next-state value to ``lines`` (none where the step
+    already computes it under that name); the locals and their writes to outputs and state."""
+    named = set(spec.step.names.values())
+    scalar_state = {m.name for m in spec.state if m.size is None}
+    locals_: list[str] = []
+    output_writes: list[tuple[str, str]] = []
+    state_writes: list[tuple[str, str]] = []
+    for name, exprs in spec.step.outputs.items():
+        if name.startswith("flag_"):
+            continue
+        for i, e in enumerate(exprs):
+            local = f"{name}_{i}"
+            code = printer.doprint(e)
+            if code != local:
+                if local in named:
+                    raise SpecError(f"the step names another value {local!r}")
+                lines.append(cfg.let.format(name=local, code=code))
+            locals_.append(local)
+            if name.startswith("next_"):
+                group = name[5:]
+                index = "" if group in scalar_state else f"[{i}]"
+                state_writes.append((cfg.member("state", group) + index, local))
+            else:
+                output_writes.append((cfg.member("outputs", name) + f"[{i}]", local))
+    return locals_, output_writes, state_writes
+
+
 def _function_context(f: FunctionSpec, cfg: TargetConfig) -> dict[str, Any]:
-    defined = {s for s, _ in f.program.assignments}
-    used = set().union(*(e.free_symbols for _, e in f.program.assignments),
-                       *(x.free_symbols for v in f.program.outputs.values() for x in v))
     storage: dict[sp.Symbol, str] = {}
-    for symbol in used - defined:
-        group = symbol.name.split("[")[0]
-        storage[symbol] = symbol.name if group in ("q", "theta") else \
-            cfg.member("params", symbol.name)
-    printer = cfg.printer(storage)
-    lines = [cfg.let.format(name=s.name, code=printer.doprint(e))
-             for s, e in f.program.assignments]
+    for arg, members in f.arg_members.items():
+        if arg == "params":
+            storage.update(_storage(members, lambda g: cfg.member("params", g)))
+        else:
+            storage.update(_storage(members, lambda g, arg=arg: arg))
+    lines, printer = _program_lines(f.program, storage, cfg, headings=False)
     writes = [(f"{f.output}[{i}]", printer.doprint(e))
               for i, e in enumerate(f.program.outputs[f.output])]
     return {"name": f.name, "doc": cfg.text(f.doc), "args": f.args, "output": f.output,

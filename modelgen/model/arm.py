@@ -18,36 +18,27 @@ from __future__ import annotations
 
 import hashlib
 import json
-import keyword
-import math
-import re
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import yaml
+from ..errors import ArmError
+from .reader import (  # noqa: F401 - re-exported: the names' rules
+    C_KEYWORDS,
+    MAX_INTEGER,
+    MAX_NAME_LENGTH,
+    PYTHON_SOFT_KEYWORDS,
+    RESERVED_NAMES,
+    FieldReader,
+    Vector3,
+    join,
+)
+from .reader import kind as _kind
+from .settings import ControllerSettings, TaskSettings, read_controller, read_task
+from .yamlfile import MAX_YAML_DEPTH, load_yaml  # noqa: F401 - re-exported
 
-from ..errors import ArmError, FieldError, read_user_file
-
-Vector3 = tuple[float, float, float]
 Matrix3 = tuple[Vector3, Vector3, Vector3]
-
-#: Keywords of C99 (and the common C11 ones) that a name in emitted C code must avoid.
-C_KEYWORDS = frozenset(
-    """auto break case char const continue default do double else enum extern float for goto
-    if inline int long register restrict return short signed sizeof static struct switch
-    typedef union unsigned void volatile while _Bool _Complex _Imaginary _Alignas _Alignof
-    _Atomic _Generic _Noreturn _Static_assert _Thread_local bool true false NULL main""".split()
-)
-#: Python's soft keywords, fixed here so that validation does not depend on the interpreter
-#: (``type`` is one from Python 3.12 on).
-PYTHON_SOFT_KEYWORDS = frozenset(keyword.softkwlist) | {"_", "case", "match", "type"}
-#: Names the emitted code and the math namespace use themselves.
-RESERVED_NAMES = frozenset(
-    "t x y z q qd np math sin cos tan sqrt exp log pi e I inputs outputs state params".split()
-)
-_IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 
 
 @dataclass(frozen=True)
@@ -121,7 +112,11 @@ Element = Joint | Offset | ElasticLink | PointMass
 
 @dataclass(frozen=True)
 class Arm:
-    """A validated arm description. Build one with :func:`load_arm` or :func:`arm_from_dict`."""
+    """A validated arm description. Build one with :func:`load_arm` or :func:`arm_from_dict`.
+
+    ``task`` and ``controller`` are the typed, validated ``task:`` and ``controller:``
+    sections (:mod:`modelgen.model.settings`; ``controller`` None when the file gives none).
+    """
 
     name: str
     gravity: Vector3
@@ -130,8 +125,8 @@ class Arm:
     base_angle: float
     chain: tuple[Element, ...]
     end_effector: Vector3
-    task: Mapping[str, Any] = field(default_factory=dict)
-    controller: Mapping[str, Any] = field(default_factory=dict)
+    task: TaskSettings = field(default_factory=TaskSettings)
+    controller: ControllerSettings | None = None
     description: str = ""
     source: str | None = None
 
@@ -158,10 +153,14 @@ class Arm:
         return self.joint_names + self.deflection_names
 
     def to_dict(self) -> dict[str, Any]:
-        """A plain, JSON-serialisable form (the source path left out)."""
-        data = asdict(self)
-        data.pop("source")
+        """A plain, JSON-serialisable form (the source path left out; the task and controller
+        settings typed, see :meth:`TaskSettings.to_dict`)."""
+        data = {f: getattr(self, f) for f in ("name", "gravity", "base_translation",
+                                              "base_axis", "base_angle", "end_effector",
+                                              "description")}
         data["chain"] = [{"type": _TYPE_OF[type(e)], **asdict(e)} for e in self.chain]
+        data["task"] = self.task.to_dict()
+        data["controller"] = self.controller.to_dict() if self.controller else None
         return data
 
     def fingerprint(self) -> str:
@@ -183,275 +182,9 @@ _TYPE_OF = {Joint: "joint", Offset: "offset", ElasticLink: "elastic_link", Point
 # --------------------------------------------------------------------------------------------
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """A YAML loader that rejects a key given twice in one mapping.
-
-    It tracks the field path of the node being built (``arm_path``) so that the error names it.
-    """
-
-    arm_path = ""
-
-    def __init__(self, stream: Any):
-        super().__init__(stream)
-        self._open_paths: list[str] = []  # field paths of the collections being composed
-
-    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node:
-        """Compose one node, refusing anchors and aliases (before anything is expanded) and
-        nesting deeper than :data:`MAX_YAML_DEPTH` (before the recursive composer recurses)."""
-        path = self._child_path(parent, index)
-        event = self.peek_event()
-        if event.anchor is not None:
-            alias = isinstance(event, yaml.AliasEvent)
-            raise ArmError(
-                f"YAML {'alias' if alias else 'anchor'} {'*' if alias else '&'}{event.anchor} "
-                f"(line {event.start_mark.line + 1}): anchors and aliases are not accepted; "
-                "write the value out", field=path or None)
-        if not isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
-            return super().compose_node(parent, index)
-        if len(self._open_paths) >= MAX_YAML_DEPTH:
-            raise ArmError(f"nested more than {MAX_YAML_DEPTH} levels deep (line "
-                           f"{event.start_mark.line + 1})", field=path or None)
-        self._open_paths.append(path)
-        try:
-            return super().compose_node(parent, index)
-        finally:
-            self._open_paths.pop()
-
-    def _child_path(self, parent: yaml.Node | None, index: Any) -> str:
-        if parent is None or not self._open_paths:
-            return ""
-        here = self._open_paths[-1]
-        if isinstance(parent, yaml.SequenceNode):
-            return f"{here}[{index}]"
-        if isinstance(index, yaml.ScalarNode):  # the value of a mapping entry
-            return _join(here, str(index.value)[:MAX_NAME_LENGTH])
-        return here  # a mapping key (or a complex key)
-
-
-def _construct_int(loader: _UniqueKeyLoader, node: yaml.ScalarNode) -> int:
-    """An integer, refused (naming the field) when its magnitude is beyond
-    :data:`MAX_INTEGER`: no field means such a number and ``float()`` or C would overflow."""
-    digits = str(node.value).replace("_", "").lstrip("+-")
-    value = None
-    if len(digits) <= 40:
-        value = yaml.constructor.SafeConstructor.construct_yaml_int(loader, node)
-    if value is None or abs(value) > MAX_INTEGER:
-        raise ArmError(f"the integer {str(node.value)[:24]}{'...' if len(digits) > 24 else ''} "
-                       f"({len(digits)} digits) is too large: numbers must be below "
-                       f"{float(MAX_INTEGER):.3g} in magnitude (line {node.start_mark.line + 1})",
-                       field=loader.arm_path or None)
-    return value
-
-
-#: The deepest nesting of mappings and lists accepted in a YAML file the user wrote.
-MAX_YAML_DEPTH = 32
-#: The largest magnitude of an integer accepted in a file the user wrote (a C int64).
-MAX_INTEGER = 2**63 - 1
-#: The longest name accepted (C99 guarantees 63 significant characters in an identifier).
-MAX_NAME_LENGTH = 63
-
-_UniqueKeyLoader.add_constructor("tag:yaml.org,2002:int", _construct_int)
-
-# YAML 1.1 (PyYAML) reads ``2.1e11`` or ``1e-3`` as strings; an engineer means numbers.
-_UniqueKeyLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
-    list("-+0123456789."),
-)
-
-
-def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode) -> dict[Any, Any]:
-    path = loader.arm_path
-    mapping: dict[Any, Any] = {}
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=True)
-        try:
-            duplicate = key in mapping
-        except TypeError:
-            raise yaml.constructor.ConstructorError(
-                "while constructing a mapping", node.start_mark,
-                f"found an unhashable key ({type(key).__name__})", key_node.start_mark,
-            ) from None
-        key_path = _join(path, str(key))
-        if duplicate:
-            raise ArmError(
-                f"key {key!r} given twice (line {key_node.start_mark.line + 1})",
-                field=key_path,
-            )
-        loader.arm_path = key_path
-        try:
-            mapping[key] = loader.construct_object(value_node, deep=True)
-        finally:
-            loader.arm_path = path
-    return mapping
-
-
-def _construct_sequence(loader: _UniqueKeyLoader, node: yaml.SequenceNode) -> list[Any]:
-    path = loader.arm_path
-    items: list[Any] = []
-    for i, item_node in enumerate(node.value):
-        loader.arm_path = f"{path}[{i}]"
-        try:
-            items.append(loader.construct_object(item_node, deep=True))
-        finally:
-            loader.arm_path = path
-    return items
-
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG,
-                                 _construct_sequence)
-
-
-def load_yaml(path: str | Path, error: type[FieldError] = ArmError) -> Any:
-    """Read a YAML file the user wrote: a key given twice is an error, ``1e-3`` is a number.
-
-    Hostile input is refused before it can hang or exhaust anything: a file that is not a
-    regular file or is larger than 1 MiB (:func:`~modelgen.errors.read_user_file`), anchors
-    and aliases (``&a``/``*a``, the "billion laughs"), nesting deeper than
-    :data:`MAX_YAML_DEPTH` and integers beyond :data:`MAX_INTEGER` in magnitude. Any problem
-    raises ``error`` naming the file (and the field and line where known)."""
-    source = str(path)
-    text = read_user_file(path, error)
-    try:
-        return yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
-    except ArmError as exc:
-        raise error(exc.problem, source=source, field=exc.field) from None
-    except yaml.YAMLError as exc:
-        raise error(f"not valid YAML: {_yaml_problem(exc)}", source=source) from None
-
-
-def _yaml_problem(exc: yaml.YAMLError) -> str:
-    """PyYAML's multi-line message as one line: where, what, and the context it was in."""
-    def at(mark: Any) -> str:
-        return f"line {mark.line + 1}, column {mark.column + 1}"
-
-    if not isinstance(exc, yaml.MarkedYAMLError):
-        return " ".join(str(exc).split())
-    parts = []
-    if exc.problem_mark is not None:
-        parts.append(f"at {at(exc.problem_mark)}:")
-    parts.append(exc.problem or "invalid syntax")
-    if exc.context:
-        where = f" at {at(exc.context_mark)}" if exc.context_mark is not None else ""
-        parts.append(f"({exc.context}{where})")
-    return " ".join(" ".join(parts).split())
-
-
 def load_arm(path: str | Path) -> Arm:
     """Read and validate an arm description (YAML). Raises :class:`ArmError`."""
     return arm_from_dict(load_yaml(path, ArmError), source=str(path))
-
-
-class _Reader:
-    """Reads fields of a mapping, collecting the path for error messages."""
-
-    def __init__(self, source: str | None):
-        self.source = source
-
-    def fail(self, path: str, problem: str) -> ArmError:
-        return ArmError(problem, source=self.source, field=path or None)
-
-    def mapping(self, value: Any, path: str, allowed: set[str], required: set[str]) -> dict:
-        if not isinstance(value, Mapping):
-            raise self.fail(path, f"must be a mapping, got {_kind(value)}")
-        for key in value:
-            if key not in allowed:
-                hint = _closest(str(key), allowed)
-                raise self.fail(
-                    _join(path, str(key)),
-                    f"unknown key{f' (did you mean {hint!r}?)' if hint else ''}; "
-                    f"allowed: {', '.join(sorted(allowed))}",
-                )
-        for key in sorted(required):
-            if key not in value:
-                raise self.fail(_join(path, key), "missing required field")
-        return dict(value)
-
-    def number(self, value: Any, path: str, *, positive: bool = False,
-               non_negative: bool = False) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(path, f"must be a number, got {_kind(value)}")
-        try:
-            number = float(value)
-        except OverflowError:
-            raise self.fail(path, "must be finite, got a number too large") from None
-        if not math.isfinite(number):
-            raise self.fail(path, f"must be finite, got {value}")
-        if positive and number <= 0:
-            raise self.fail(path, f"must be positive, got {value}")
-        if non_negative and number < 0:
-            raise self.fail(path, f"must not be negative, got {value}")
-        return number
-
-    def vector(self, value: Any, path: str, *, nonzero: bool = False) -> Vector3:
-        if not isinstance(value, (list, tuple)) or len(value) != 3:
-            raise self.fail(path, f"must be a list of 3 numbers, got {_kind(value)}")
-        vec = tuple(self.number(v, f"{path}[{i}]") for i, v in enumerate(value))
-        if nonzero and math.sqrt(sum(v * v for v in vec)) < 1e-12:
-            raise self.fail(path, "must not be the zero vector")
-        return vec  # type: ignore[return-value]
-
-    def unit_vector(self, value: Any, path: str) -> Vector3:
-        vec = self.vector(value, path, nonzero=True)
-        norm = math.sqrt(sum(v * v for v in vec))
-        return tuple(v / norm for v in vec)  # type: ignore[return-value]
-
-    def boolean(self, value: Any, path: str) -> bool:
-        if not isinstance(value, bool):
-            raise self.fail(path, f"must be true or false, got {_kind(value)}")
-        return value
-
-    def name(self, value: Any, path: str) -> str:
-        if not isinstance(value, str):
-            raise self.fail(path, f"must be a name (a string), got {_kind(value)}")
-        if len(value) > MAX_NAME_LENGTH:
-            raise self.fail(path, f"{value[:24]!r}... is {len(value)} characters long: a name "
-                                  f"may have at most {MAX_NAME_LENGTH} (C99's limit for "
-                                  "identifiers)")
-        if not _IDENTIFIER.match(value):
-            raise self.fail(
-                path,
-                f"{value!r} is not a valid name: use ASCII letters, digits and '_', "
-                "starting with a letter (it becomes an identifier in emitted C and Python)",
-            )
-        if keyword.iskeyword(value) or value in PYTHON_SOFT_KEYWORDS or value in C_KEYWORDS:
-            raise self.fail(path, f"{value!r} is a keyword of C or Python; choose another name")
-        if value in RESERVED_NAMES:
-            raise self.fail(path, f"{value!r} is reserved by modelgen; choose another name")
-        return value
-
-    def angle(self, data: Mapping, path: str, key: str, default: float | None) -> float | None:
-        """An angle given as ``key`` [rad] or ``key_deg`` [deg], not both."""
-        deg_key = f"{key}_deg"
-        if key in data and deg_key in data:
-            raise self.fail(_join(path, deg_key), f"give {key!r} or {deg_key!r}, not both")
-        if key in data:
-            return self.number(data[key], _join(path, key))
-        if deg_key in data:
-            return math.radians(self.number(data[deg_key], _join(path, deg_key)))
-        return default
-
-
-def _join(path: str, key: str) -> str:
-    return f"{path}.{key}" if path else key
-
-
-def _kind(value: Any) -> str:
-    if value is None:
-        return "nothing"
-    if isinstance(value, bool):
-        return f"the boolean {value}"
-    if isinstance(value, (int, float, str)):
-        return f"{type(value).__name__} {value!r}"
-    return type(value).__name__
-
-
-def _closest(key: str, allowed: set[str]) -> str | None:
-    import difflib
-
-    match = difflib.get_close_matches(key, sorted(allowed), n=1, cutoff=0.6)
-    return match[0] if match else None
 
 
 _TOP_KEYS = {"name", "description", "gravity", "base", "chain", "end_effector", "task",
@@ -471,7 +204,7 @@ _ELEMENT_KEYS = {
 
 def arm_from_dict(data: Any, *, source: str | None = None) -> Arm:
     """Validate a description given as plain data (as read from YAML). Raises ArmError."""
-    r = _Reader(source)
+    r = FieldReader(source)
     top = r.mapping(data, "", _TOP_KEYS, {"name", "chain", "end_effector"})
     name = r.name(top["name"], "name")
     gravity = r.vector(top.get("gravity", [0.0, 0.0, -9.81]), "gravity")
@@ -494,63 +227,45 @@ def arm_from_dict(data: Any, *, source: str | None = None) -> Arm:
     ee = r.mapping(top["end_effector"], "end_effector", {"point"}, set())
     end_effector = r.vector(ee.get("point", [0.0, 0.0, 0.0]), "end_effector.point")
 
-    task = top.get("task", {}) or {}
-    controller = top.get("controller", {}) or {}
-    if not isinstance(task, Mapping):
-        raise r.fail("task", f"must be a mapping, got {_kind(task)}")
-    if not isinstance(controller, Mapping):
-        raise r.fail("controller", f"must be a mapping, got {_kind(controller)}")
-    _plain_data(r, task, "task")
-    _plain_data(r, controller, "controller")
-
     description = top.get("description", "")
     if not isinstance(description, str):
         raise r.fail("description", f"must be text, got {_kind(description)}")
     arm = Arm(name=name, gravity=gravity, base_translation=base_translation,
               base_axis=base_axis, base_angle=base_angle, chain=chain,
-              end_effector=end_effector, task=task, controller=controller,
-              description=description, source=source)
+              end_effector=end_effector, description=description, source=source)
     _check_chain(r, arm)
-    return arm
+    return replace(arm, task=read_task(top.get("task"), source=source,
+                                       joint_names=arm.joint_names),
+                   controller=_controller(top.get("controller"), arm))
 
 
-def _plain_data(r: _Reader, value: Any, path: str) -> None:
-    """Free-form settings must be plain data (what :meth:`Arm.fingerprint` can serialise)."""
-    if isinstance(value, Mapping):
-        for key, item in value.items():
-            if not isinstance(key, str):
-                raise r.fail(_join(path, str(key)), f"keys must be strings, got {_kind(key)}")
-            _plain_data(r, item, _join(path, key))
-    elif isinstance(value, (list, tuple)):
-        for i, item in enumerate(value):
-            _plain_data(r, item, f"{path}[{i}]")
-    elif isinstance(value, int) and not isinstance(value, bool) and abs(value) > MAX_INTEGER:
-        raise r.fail(path, f"the integer is too large ({len(str(abs(value)))} digits): numbers "
-                           f"must be below {float(MAX_INTEGER):.3g} in magnitude")
-    elif value is not None and not isinstance(value, (str, int, float, bool)):
-        raise r.fail(path, f"must be a string, number, boolean, list or mapping, "
-                           f"got {_kind(value)}")
+def _controller(value: Any, arm: Arm) -> ControllerSettings | None:
+    """The typed ``controller:`` section (None when the file gives none or an empty one)."""
+    if value is None or (isinstance(value, Mapping) and not value):
+        return None
+    return read_controller(value, joints=arm.joint_names, deflections=arm.deflection_names,
+                           source=arm.source)
 
 
-def _rotation(r: _Reader, value: Any, path: str) -> tuple[Vector3, float]:
+def _rotation(r: FieldReader, value: Any, path: str) -> tuple[Vector3, float]:
     rot = r.mapping(value, path, {"axis", "angle", "angle_deg"}, {"axis"})
-    axis = r.unit_vector(rot["axis"], _join(path, "axis"))
+    axis = r.unit_vector(rot["axis"], join(path, "axis"))
     angle = r.angle(rot, path, "angle", None)
     if angle is None:
-        raise r.fail(_join(path, "angle"), "missing required field (or give 'angle_deg')")
+        raise r.fail(join(path, "angle"), "missing required field (or give 'angle_deg')")
     return axis, angle
 
 
-def _element(r: _Reader, item: Any, path: str) -> Element:
+def _element(r: FieldReader, item: Any, path: str) -> Element:
     if not isinstance(item, Mapping):
         raise r.fail(path, f"must be a mapping with a 'type', got {_kind(item)}")
     kind = item.get("type")
     if not isinstance(kind, str) or kind not in _ELEMENT_KEYS:
-        raise r.fail(_join(path, "type"),
+        raise r.fail(join(path, "type"),
                      f"must be one of {', '.join(sorted(_ELEMENT_KEYS))}, got {_kind(kind)}")
     allowed, required = _ELEMENT_KEYS[kind]
     d = r.mapping(item, path, allowed, required)
-    p = lambda key: _join(path, key)  # noqa: E731 - a local path builder
+    p = lambda key: join(path, key)  # noqa: E731 - a local path builder
 
     if kind == "joint":
         return Joint(
@@ -575,8 +290,8 @@ def _element(r: _Reader, item: Any, path: str) -> Element:
     return _elastic_link(r, d, path)
 
 
-def _elastic_link(r: _Reader, d: dict, path: str) -> ElasticLink:
-    p = lambda key: _join(path, key)  # noqa: E731
+def _elastic_link(r: FieldReader, d: dict, path: str) -> ElasticLink:
+    p = lambda key: join(path, key)  # noqa: E731
     name = r.name(d["name"], p("name"))
     length = r.number(d["length"], p("length"), positive=True)
     elastic_length = r.number(d["elastic_length"], p("elastic_length"), positive=True)
@@ -632,7 +347,7 @@ def _elastic_link(r: _Reader, d: dict, path: str) -> ElasticLink:
     )
 
 
-def _inertia(r: _Reader, value: Any, path: str) -> Matrix3:
+def _inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
     """A rotary inertia: 3 principal moments or a 3x3 symmetric positive semidefinite matrix."""
     if isinstance(value, list) and len(value) == 3 and not any(isinstance(v, list) for v in value):
         diag = r.vector(value, path)
@@ -652,7 +367,7 @@ def _inertia(r: _Reader, value: Any, path: str) -> Matrix3:
     return rows  # type: ignore[return-value]
 
 
-def _check_chain(r: _Reader, arm: Arm) -> None:
+def _check_chain(r: FieldReader, arm: Arm) -> None:
     if not arm.joints:
         raise r.fail("chain", "has no moving joint (every arm needs at least one joint "
                               "without 'fixed_angle')")

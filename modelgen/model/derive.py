@@ -20,47 +20,35 @@ with ``q = [theta; e]`` ordered as ``arm.coordinates``, ``V_e`` the strain energ
 
 from __future__ import annotations
 
-import hashlib
-import json
 import logging
-import re
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 import sympy as sp
 
-from .._version import __version__
 from ..cache import (  # noqa: F401 - part of this module's interface
     CACHE_ENV,
     ExprEncoder,
-    UntrustedError,
     cache_dir,
     decode_exprs,
-    read_trusted,
-    safe_stem,
     trusted_dir,
-    write_atomic,
 )
 from .arm import Arm, ElasticLink, PointMass
+from .cached import (  # noqa: F401 - part of this module's interface
+    CACHE_ENTRY_MAX_BYTES,
+    CACHE_FORMAT,
+    cache_key,
+    entry_path,
+    load_entry,
+    store_entry,
+)
 from .elastic import ELASTIC_MODELS, CantileverLumpedModel, ElasticLinkModel
 from .kinematics import ChainKinematics, Dynamics, equations_of_motion, walk_chain
+from .symbolic import OUTPUTS, SymbolicModel  # noqa: F401 - part of this module's interface
 
 log = logging.getLogger(__name__)
-
-#: Bump when the cached content changes shape.
-CACHE_FORMAT = 2
-#: Largest cache entry read [bytes].
-CACHE_ENTRY_MAX_BYTES = 64 * 2**20
-
-#: The outputs every model has; the order is the order of the CasADi functions' outputs.
-OUTPUTS = ("mass_matrix", "bias_vector", "gravity_vector", "elastic_force", "stiffness_matrix",
-           "end_effector_position", "end_effector_jacobian", "station_positions",
-           "gravity_potential", "strain_energy")
-
 
 # ---- backends -------------------------------------------------------------------------------
 
@@ -103,111 +91,6 @@ class CasadiBackend:
     @staticmethod
     def name(x: Any, hint: str) -> Any:
         return x
-
-
-# ---- the symbolic model ---------------------------------------------------------------------
-
-
-@dataclass
-class SymbolicModel:
-    """The equations of motion in SymPy.
-
-    ``definitions`` is a straight-line program: ``(symbol, expression)`` pairs in evaluation
-    order, each expression in ``q``, ``qd`` and earlier symbols. ``compact`` holds every output
-    (see :data:`OUTPUTS`) as a SymPy Matrix in those symbols. The properties
-    (``mass_matrix`` ...) give the outputs fully substituted, in ``q`` and ``qd`` only.
-    """
-
-    q: tuple[sp.Symbol, ...]
-    qd: tuple[sp.Symbol, ...]
-    definitions: tuple[tuple[sp.Symbol, sp.Expr], ...]
-    compact: dict[str, sp.Matrix]
-    _expanded: dict[str, sp.Matrix] = field(default_factory=dict, repr=False)
-
-    def used_definitions(
-            self, names: tuple[str, ...] | None = None) -> list[tuple[sp.Symbol, sp.Expr]]:
-        """The definitions the named outputs (default: all) depend on, in order."""
-        needed: set[sp.Symbol] = set()
-        for key in names or tuple(self.compact):
-            needed |= self.compact[key].free_symbols
-        keep = []
-        for symbol, expr in reversed(self.definitions):
-            if symbol in needed:
-                keep.append((symbol, expr))
-                needed |= expr.free_symbols
-        return keep[::-1]
-
-    def expanded(self, key: str) -> sp.Matrix:
-        """Output ``key`` with every intermediate substituted (memoised)."""
-        if key not in self._expanded:
-            sub: dict[sp.Symbol, sp.Expr] = {}
-            for symbol, expr in self.used_definitions((key,)):
-                sub[symbol] = expr.xreplace(sub)
-            self._expanded[key] = self.compact[key].xreplace(sub)
-        return self._expanded[key]
-
-    def lambdify(self, key: str) -> Any:
-        """A NumPy function ``f(q, qd)`` of output ``key``, evaluated from the compact program
-        (SymPy's code printer, independent of CasADi)."""
-        defs = self.used_definitions((key,))
-        return sp.lambdify([list(self.q), list(self.qd)], self.compact[key], modules="numpy",
-                           cse=lambda exprs: (defs, exprs))
-
-    def operation_count(self, keys: tuple[str, ...] | None = None) -> int:
-        """Operations in the compact program for ``keys`` (default: all outputs)."""
-        keys = keys or tuple(self.compact)
-        defs = self.used_definitions(keys)
-        return int(sum(sp.count_ops(e) for _, e in defs)
-                   + sum(sp.count_ops(self.compact[k]) for k in keys))
-
-    def to_data(self) -> dict[str, Any]:
-        """A JSON-ready, data-only form of the program (see :class:`modelgen.cache.ExprEncoder`);
-        raises ValueError for a node type the format does not know."""
-        enc = ExprEncoder()
-        q = [enc.add(s) for s in self.q]
-        qd = [enc.add(s) for s in self.qd]
-        definitions = [[enc.add(s), enc.add(e)] for s, e in self.definitions]
-        compact = {k: [m.rows, m.cols, [enc.add(x) for x in m]] for k, m in self.compact.items()}
-        return {"nodes": enc.nodes, "q": q, "qd": qd, "definitions": definitions,
-                "compact": compact}
-
-    @classmethod
-    def from_data(cls, data: Any) -> SymbolicModel:
-        """The model of :meth:`to_data` output, structurally identical to the original; raises
-        ValueError (or another Exception) for malformed data."""
-        nodes = decode_exprs(data["nodes"])
-
-        def node(i: Any, symbol: bool = False) -> Any:
-            if type(i) is not int or not 0 <= i < len(nodes):
-                raise ValueError(f"bad node reference {str(i)[:40]!r}")
-            if symbol and not isinstance(nodes[i], sp.Symbol):
-                raise ValueError("a coordinate or definition is not a symbol")
-            return nodes[i]
-
-        q = tuple(node(i, True) for i in data["q"])
-        qd = tuple(node(i, True) for i in data["qd"])
-        definitions = tuple((node(s, True), node(e)) for s, e in data["definitions"])
-        allowed = set(q) | set(qd) | {s for s, _ in definitions}
-        if any(isinstance(x, sp.Symbol) and x not in allowed for x in nodes):
-            raise ValueError("a symbol that is neither an input nor a definition")
-        if any(not re.fullmatch(r"_v\d+", s.name) for s, _ in definitions):
-            raise ValueError("a definition symbol that is not an intermediate _v<N>")
-        compact = {}
-        for key in OUTPUTS:
-            rows, cols, flat = data["compact"][key]
-            if type(rows) is not int or type(cols) is not int or len(flat) != rows * cols:
-                raise ValueError(f"bad matrix {key}")
-            compact[key] = sp.Matrix(rows, cols, [node(i) for i in flat])
-        return cls(q=q, qd=qd, definitions=definitions, compact=compact)
-
-    mass_matrix = property(lambda self: self.expanded("mass_matrix"))
-    bias_vector = property(lambda self: self.expanded("bias_vector"))
-    gravity_vector = property(lambda self: self.expanded("gravity_vector"))
-    stiffness_matrix = property(lambda self: self.expanded("stiffness_matrix"))
-    elastic_force = property(lambda self: self.expanded("elastic_force"))
-    end_effector_position = property(lambda self: self.expanded("end_effector_position"))
-    end_effector_jacobian = property(lambda self: self.expanded("end_effector_jacobian"))
-    station_positions = property(lambda self: self.expanded("station_positions"))
 
 
 def _outputs(arm: Arm, kin: ChainKinematics, dyn: Dynamics, q: list, zero: Any,
@@ -426,23 +309,6 @@ class Model:
 # ---- derive with a cache --------------------------------------------------------------------
 
 
-def _code_fingerprint() -> str:
-    """Hash of the modules a derivation runs, so that a changed construction never reuses an
-    entry made by the old one (even without a version bump)."""
-    here = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    for name in ("arm.py", "elastic.py", "kinematics.py", "derive.py"):
-        digest.update((here / name).read_bytes())
-    return digest.hexdigest()
-
-
-def cache_key(arm: Arm, elastic_model: str) -> str:
-    """Hash of the description, the elastic model, modelgen's version and derivation code."""
-    text = (f"{arm.fingerprint()}|{elastic_model}|{__version__}|{CACHE_FORMAT}|"
-            f"{sp.__version__}|{ca.__version__}|{_code_fingerprint()}")
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
 def derive(arm: Arm, *, elastic_model: str = CantileverLumpedModel.name,
            use_cache: bool = True) -> Model:
     """Derive the equations of motion of ``arm`` (SymPy and CasADi), using the disk cache.
@@ -459,8 +325,8 @@ def derive(arm: Arm, *, elastic_model: str = CantileverLumpedModel.name,
     path = key = None
     if folder is not None:
         key = cache_key(arm, elastic_model)
-        path = folder / f"{safe_stem(arm.name)}-{key[:20]}.json"
-        symbolic = _load(path, key, arm)
+        path = entry_path(folder, arm, key)
+        symbolic = load_entry(path, key, lambda data: _decode(data, arm))
         if symbolic is not None:
             functions = derive_casadi(arm, model_impl)
             return Model(arm, symbolic, functions, elastic_model,
@@ -468,44 +334,15 @@ def derive(arm: Arm, *, elastic_model: str = CantileverLumpedModel.name,
     symbolic = derive_symbolic(arm, model_impl)
     functions = derive_casadi(arm, model_impl)
     if path is not None and key is not None:
-        _store(path, key, symbolic)
+        store_entry(path, key, symbolic.to_data)
     return Model(arm, symbolic, functions, elastic_model, time.perf_counter() - start,
                  from_cache=False)
 
 
-def _load(path: Path, key: str, arm: Arm) -> SymbolicModel | None:
-    """The symbolic model stored at ``path`` under ``key``, or None (missing, untrusted, stale
-    or broken: the caller rebuilds)."""
-    try:
-        data = read_trusted(path, CACHE_ENTRY_MAX_BYTES)
-        if data is None:
-            return None
-        entry = json.loads(data)
-        if not isinstance(entry, dict) or entry.get("format") != CACHE_FORMAT:
-            raise ValueError("not a modelgen cache entry of this format")
-        if entry.get("key") != key:
-            raise ValueError("stale entry (key mismatch)")
-        symbolic = SymbolicModel.from_data(entry["symbolic"])
-        if ([s.name for s in symbolic.q] != list(arm.coordinates)
-                or [s.name for s in symbolic.qd] != [f"{c}_dot" for c in arm.coordinates]):
-            raise ValueError("the entry's coordinates are not the arm's")
-        return symbolic
-    except UntrustedError as exc:
-        log.warning("refusing cache entry %s; rebuilding", exc)
-    except Exception as exc:  # noqa: BLE001 - any broken entry is rebuilt, never fatal
-        log.warning("ignoring unreadable cache entry %s (%s); rebuilding", path,
-                    str(exc)[:200])
-    return None
-
-
-def _store(path: Path, key: str, symbolic: SymbolicModel) -> None:
-    try:
-        entry = {"format": CACHE_FORMAT, "key": key, "symbolic": symbolic.to_data()}
-        data = json.dumps(entry, separators=(",", ":")).encode()
-    except (ValueError, RecursionError) as exc:  # a node type the format does not know
-        log.warning("not caching %s (%s)", path.name, exc)
-        return
-    try:
-        write_atomic(path, data)
-    except OSError as exc:
-        log.warning("could not write the cache entry %s (%s)", path, exc)
+def _decode(data: Any, arm: Arm) -> SymbolicModel:
+    """The symbolic model of a cache entry's data, checked to be in ``arm``'s coordinates."""
+    symbolic = SymbolicModel.from_data(data)
+    if ([s.name for s in symbolic.q] != list(arm.coordinates)
+            or [s.name for s in symbolic.qd] != [f"{c}_dot" for c in arm.coordinates]):
+        raise ValueError("the entry's coordinates are not the arm's")
+    return symbolic

@@ -73,7 +73,16 @@ import yaml
 
 from ..errors import ArmError, FieldError, read_user_file
 from ..output import write_file
-from .arm import C_KEYWORDS, MAX_NAME_LENGTH, PYTHON_SOFT_KEYWORDS, RESERVED_NAMES, arm_from_dict
+from .arm import arm_from_dict
+from .reader import (
+    C_KEYWORDS,
+    MAX_NAME_LENGTH,
+    PYTHON_SOFT_KEYWORDS,
+    RESERVED_NAMES,
+    FieldReader,
+    did_you_mean,
+)
+from .yamlfile import load_yaml
 
 log = logging.getLogger(__name__)
 
@@ -269,30 +278,14 @@ def _load_flex(flex: str | Path | Mapping[str, Any] | None) -> tuple[dict[str, A
         return {"elastic_links": {}}, None
     if isinstance(flex, Mapping):
         return dict(flex), None
-    from .arm import load_yaml
-
     return load_yaml(flex, UrdfError), str(flex)
 
 
 def _check_keys(data: Any, allowed: frozenset[str], required: set[str], *, source: str | None,
                 field: str) -> dict[str, Any]:
-    import difflib
-
-    if not isinstance(data, Mapping):
-        raise UrdfError(f"must be a mapping, got {type(data).__name__}", source=source,
-                        field=field or None)
-    for key in data:
-        if key not in allowed:
-            hint = difflib.get_close_matches(str(key), sorted(allowed), n=1, cutoff=0.6)
-            raise UrdfError(
-                f"unknown key{f' (did you mean {hint[0]!r}?)' if hint else ''}; allowed: "
-                f"{', '.join(sorted(allowed))}", source=source,
-                field=f"{field}.{key}" if field else str(key))
-    for key in sorted(required):
-        if key not in data:
-            raise UrdfError("missing required field", source=source,
-                            field=f"{field}.{key}" if field else key)
-    return dict(data)
+    """The flex file's mapping at ``field``: only ``allowed`` keys ("did you mean" for a typo),
+    every ``required`` one; raises :class:`UrdfError`."""
+    return FieldReader(source, UrdfError).mapping(data, field, allowed, required)
 
 
 def _chain(robot: Any, source: str) -> tuple[str, list[Any]]:
@@ -408,7 +401,8 @@ def import_urdf(urdf_path: str | Path, flex_path_or_mapping: str | Path | Mappin
     link_by_name = {link.name: link for link in robot.links}
     for link_name in elastic:
         if link_name not in link_by_name:
-            raise UrdfError(f"the URDF has no link {link_name!r} (links: "
+            raise UrdfError(f"the URDF has no link {link_name!r}"
+                            f"{did_you_mean(str(link_name), link_by_name)} (links: "
                             f"{', '.join(sorted(link_by_name))})", source=flex_source,
                             field=f"elastic_links.{link_name}")
     params = {link_name: _check_keys(value, FLEX_LINK_KEYS, {"elastic_length", "EI"},
@@ -421,7 +415,8 @@ def import_urdf(urdf_path: str | Path, flex_path_or_mapping: str | Path | Mappin
     moving = [j.name for j in joints if j.type in _MOVING]
     for joint_name in drive:
         if joint_name not in moving:
-            raise UrdfError(f"not a revolute or continuous joint of the URDF (those are: "
+            raise UrdfError(f"not a revolute or continuous joint of the URDF"
+                            f"{did_you_mean(str(joint_name), moving)} (those are: "
                             f"{', '.join(moving)})", source=flex_source,
                             field=f"drive_inertia.{joint_name}")
 

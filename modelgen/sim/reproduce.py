@@ -197,6 +197,83 @@ def check_c_against_python(emitted: Mapping[str, Path], pipe: Pipeline, *, sampl
     return worst
 
 
+class _Steps:
+    """The timings of :func:`reproduce`'s steps, each reported through ``progress``."""
+
+    def __init__(self, progress: Callable[[str], None]) -> None:
+        self.progress = progress
+        self.timings: dict[str, float] = {}
+        self.t0 = self.start = time.perf_counter()
+
+    def begin(self) -> None:
+        self.t0 = time.perf_counter()
+
+    def done(self, label: str) -> None:
+        self.timings[label] = time.perf_counter() - self.t0
+        self.progress(f"  {label:<32} {self.timings[label]:7.2f} s")
+
+
+def _select(exp_path: Path, pipe: Pipeline,
+            only: tuple[str, ...]) -> tuple[dict[str, Experiment], tuple[str, ...]]:
+    """The experiments of ``exp_path`` and the names to run (``only``, else all, in order)."""
+    experiments = load_experiments(exp_path, constraint=pipe.constraint)
+    names = only or tuple(experiments)
+    unknown = [n for n in names if n not in experiments]
+    if unknown:
+        raise ModelgenError(f"{exp_path}: no experiment named {', '.join(unknown)}; "
+                            f"known: {', '.join(experiments)}")
+    return experiments, names
+
+
+def _emit_and_check(pipe: Pipeline, out: Path, controller: str, force: bool,
+                    steps: _Steps) -> tuple[dict[str, Path], float | None]:
+    """Emit C and Python into ``out/generated``; compile the C and compare it with the Python
+    (a failure is only reported, unless the C is the controller in the loop)."""
+    steps.begin()
+    emitted = {"c": out / "generated" / "c", "python": out / "generated" / "python"}
+    emit(pipe.law, Target.C, emitted["c"], force=force)
+    emit(pipe.law, Target.PYTHON, emitted["python"], force=force)
+    steps.done("emit C and Python")
+    steps.begin()
+    try:
+        difference = check_c_against_python(emitted, pipe)
+    except ModelgenError as exc:
+        if controller == "c":
+            raise
+        steps.progress(f"  C not checked: {exc}")
+        return emitted, None
+    steps.done("compile C, check against Python")
+    steps.progress(f"  emitted C vs Python on 200 inputs: max relative difference "
+                   f"{difference:.1e}")
+    return emitted, difference
+
+
+def _convergence(experiments: Mapping[str, Experiment], names: tuple[str, ...],
+                 run: Callable[..., SimulationResult],
+                 figures: Mapping[str, FiguresOfMerit]) -> dict[str, tuple[float, str]]:
+    """For each experiment, the largest change of its figures of merit when the integrator
+    tolerances are halved (see :func:`merit_change`)."""
+    convergence: dict[str, tuple[float, str]] = {}
+    for name in names:
+        finer = run(experiments[name], rtol=DEFAULT_RTOL / 2, atol=DEFAULT_ATOL / 2)
+        convergence[name] = merit_change(figures[name], figures_of_merit(finer, name=name))
+    return convergence
+
+
+def _run_all(experiments: Mapping[str, Experiment], names: tuple[str, ...],
+             run: Callable[..., SimulationResult], steps: _Steps) -> dict[str, SimulationResult]:
+    """Run the experiments ``names``, timing each."""
+    results: dict[str, SimulationResult] = {}
+    for name in names:
+        exp = experiments[name]
+        steps.begin()
+        steps.progress(f"  experiment {name}: {exp.settle:g} s settling + {exp.duration:g} s "
+                       "...")
+        results[name] = run(exp)
+        steps.done(f"experiment {name}")
+    return results
+
+
 def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
               experiments: str | Path | None = None, controller: str = "python",
               only: tuple[str, ...] = (), progress: Callable[[str], None] = print,
@@ -213,77 +290,35 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
     if controller not in CONTROLLERS:
         raise ModelgenError(f"unknown controller {controller!r}; choose from "
                             f"{', '.join(CONTROLLERS)}")
-    only = tuple(dict.fromkeys(only))
-    timings: dict[str, float] = {}
-    start = time.perf_counter()
-
-    def step(label: str, t0: float) -> None:
-        timings[label] = time.perf_counter() - t0
-        progress(f"  {label:<32} {timings[label]:7.2f} s")
-
+    steps = _Steps(progress)
     arm = Path(arm)
-    t0 = time.perf_counter()
     progress(f"modelgen reproduce: {arm}")
     pipe = build_pipeline(arm)
-    step("derive and decompose", t0)
+    steps.done("derive and decompose")
     progress("")
     progress(pipe.decomposition.report())
     progress("")
     out = Path(out) if out is not None else Path("modelgen-out") / pipe.arm.name
-
     exp_path = Path(experiments) if experiments is not None else experiments_file(arm)
-    all_experiments = load_experiments(exp_path, constraint=pipe.constraint)
-    names = only or tuple(all_experiments)
-    unknown = [n for n in names if n not in all_experiments]
-    if unknown:
-        raise ModelgenError(f"{exp_path}: no experiment named {', '.join(unknown)}; "
-                            f"known: {', '.join(all_experiments)}")
+    all_experiments, names = _select(exp_path, pipe, tuple(dict.fromkeys(only)))
     # Every target is checked before anything is written or simulated: a refusal costs nothing.
     OutputFolder(out, force=force).check(output_names(names))
+    emitted, difference = _emit_and_check(pipe, out, controller, force, steps)
 
-    t0 = time.perf_counter()
-    emitted = {"c": out / "generated" / "c", "python": out / "generated" / "python"}
-    emit(pipe.law, Target.C, emitted["c"], force=force)
-    emit(pipe.law, Target.PYTHON, emitted["python"], force=force)
-    step("emit C and Python", t0)
-
-    t0 = time.perf_counter()
-    difference: float | None
-    try:
-        difference = check_c_against_python(emitted, pipe)
-        step("compile C, check against Python", t0)
-        progress(f"  emitted C vs Python on 200 inputs: max relative difference {difference:.1e}")
-    except ModelgenError as exc:
-        if controller == "c":
-            raise
-        difference = None
-        progress(f"  C not checked: {exc}")
-
-    results: dict[str, SimulationResult] = {}
-    settled: dict[str, SettledForce] = {}
-    for name in names:
-        exp = all_experiments[name]
-        t0 = time.perf_counter()
-        progress(f"  experiment {name}: {exp.settle:g} s settling + {exp.duration:g} s ...")
+    def run(exp: Experiment, **tolerances: float) -> SimulationResult:
         ctl = make_controller(controller, pipe, emitted, exp.gain_overrides)
-        results[name] = run_experiment(pipe.model, ctl, exp)
-        step(f"experiment {name}", t0)
-    t0 = time.perf_counter()
+        return run_experiment(pipe.model, ctl, exp, **tolerances)
+
+    results = _run_all(all_experiments, names, run, steps)
+    steps.begin()
     figures, plots, csvs = write_outputs(results, out, force=force)
-    for name in results:
-        static, how = static_settled_force(pipe, all_experiments[name])
-        settled[name] = SettledForce(figures[name].settled_force, static, how)
-    step("figures of merit, plots, CSV", t0)
-
-    t0 = time.perf_counter()
-    convergence: dict[str, tuple[float, str]] = {}
-    for name in names:
-        exp = all_experiments[name]
-        ctl = make_controller(controller, pipe, emitted, exp.gain_overrides)
-        finer = run_experiment(pipe.model, ctl, exp, rtol=DEFAULT_RTOL / 2,
-                               atol=DEFAULT_ATOL / 2)
-        convergence[name] = merit_change(figures[name], figures_of_merit(finer, name=name))
-    step("convergence (tolerances halved)", t0)
+    settled = {name: SettledForce(figures[name].settled_force,
+                                  *static_settled_force(pipe, all_experiments[name]))
+               for name in results}
+    steps.done("figures of merit, plots, CSV")
+    steps.begin()
+    convergence = _convergence(all_experiments, names, run, figures)
+    steps.done("convergence (tolerances halved)")
     worst = max(convergence.items(), key=lambda kv: kv[1][0])
     progress(f"  halving the integrator tolerances changes every figure of merit by at most "
              f"{100 * worst[1][0]:.2g} % ({worst[0]}: {worst[1][1]})")
@@ -293,13 +328,13 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
                           figures=figures, plots=plots, csv_files=csvs,
                           title=f"modelgen reproduce: {pipe.arm.name}", notes=notes,
                           force=force)
-    timings["total"] = time.perf_counter() - start
+    steps.timings["total"] = time.perf_counter() - steps.start
     progress("")
     progress(summary_table(figures, settled))
     progress(f"wrote {report} and {len(plots)} plots, {len(csvs)} CSV files in {out} "
-             f"({timings['total']:.1f} s)")
+             f"({steps.timings['total']:.1f} s)")
     return ReproduceResult(out, pipe, results, figures, settled, convergence, difference, report,
-                           timings)
+                           steps.timings)
 
 
 def summary_table(figures: Mapping[str, FiguresOfMerit],

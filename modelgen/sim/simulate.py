@@ -47,154 +47,36 @@ Integration
     called once per sample with the held command as its parameter. The plant is stiff (wall
     mode ~27 Hz, bending modes to ~45 Hz, servo poles Lambda/M, a friction band of
     ``mu f_n / band`` ~ 2000 N s/m), which BDF handles without step-size limits.
+
+Modules
+    The wall is :mod:`modelgen.sim.wall`, the drives and the integrator
+    :mod:`modelgen.sim.plant`, the plant at rest (static equilibrium, static deflections, the
+    touching posture) :mod:`modelgen.sim.equilibrium`; this module holds the sampled loop and
+    re-exports their names.
 """
 
 from __future__ import annotations
 
-import enum
 import logging
-import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
-import casadi as ca
 import numpy as np
-from scipy import optimize
 
 from ..model.derive import Model
+from .equilibrium import (
+    StaticEquilibrium,
+    static_deflections,
+    static_equilibrium,
+    static_residual,
+    touching_posture,
+)
+from .plant import DEFAULT_ATOL, DEFAULT_RTOL, Drive, DriveKind, Plant, joint_torques
+from .wall import Wall, generalised_wall_force
 
 log = logging.getLogger(__name__)
-
-#: Default relative and absolute tolerances of the integrator (halving them changes the
-#: figures of merit of the ADAM experiments by far less than 1 %; see the tests).
-DEFAULT_RTOL = 1e-7
-DEFAULT_ATOL = 1e-10
-
-
-# ---- the wall ---------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Wall:
-    """A compliant plane wall with Coulomb friction (paper Sec. 5.3, Eq. 25).
-
-    Parameters
-    ----------
-    normal : (3,) unit vector; the wall is the plane ``normal . p = offset`` and the arm lives
-        on the side ``normal . p < offset``. Normalised on construction.
-    offset : [m]
-    stiffness : k_e [N/m], the penalty spring.
-    friction : Coulomb coefficient mu [-].
-    friction_band : [m/s], the tangential speed below which friction is linear in the speed.
-    """
-
-    normal: tuple[float, float, float] = (0.0, 1.0, 0.0)
-    offset: float = 0.0
-    stiffness: float = 1.0e4
-    friction: float = 0.0
-    friction_band: float = 1.0e-3
-
-    def __post_init__(self) -> None:
-        n = np.asarray(self.normal, dtype=float).reshape(-1)
-        if n.shape != (3,) or not np.all(np.isfinite(n)) or np.linalg.norm(n) < 1e-12:
-            raise ValueError(f"wall normal must be a nonzero 3-vector, got {self.normal!r}")
-        object.__setattr__(self, "normal", tuple(float(x) for x in n / np.linalg.norm(n)))
-        for name in ("offset", "stiffness", "friction", "friction_band"):
-            value = float(getattr(self, name))
-            if not math.isfinite(value):
-                raise ValueError(f"wall {name} must be finite, got {value}")
-            object.__setattr__(self, name, value)
-        if self.stiffness < 0 or self.friction < 0:
-            raise ValueError("wall stiffness and friction must not be negative")
-        if self.friction_band <= 0:
-            raise ValueError(f"wall friction_band must be positive, got {self.friction_band}")
-
-    @property
-    def n(self) -> np.ndarray:
-        """The unit normal, shape (3,)."""
-        return np.asarray(self.normal)
-
-    def penetration(self, p: Any) -> float:
-        """delta = n . p - offset [m] (positive inside the wall); ``p`` shape (3,) [m]."""
-        return float(self.n @ np.asarray(p, dtype=float) - self.offset)
-
-    def normal_force(self, p: Any) -> float:
-        """f_n = k_e max(delta, 0) [N], the magnitude of the contact force (>= 0)."""
-        return self.stiffness * max(self.penetration(p), 0.0)
-
-    def contact_force(self, p: Any) -> np.ndarray:
-        """F = -f_n n [N], the normal force the wall exerts on the end-effector, shape (3,)."""
-        return -self.normal_force(p) * self.n
-
-    def friction_force(self, p: Any, v: Any) -> np.ndarray:
-        """F_f = -mu f_n v_t / max(|v_t|, band) [N], shape (3,); ``v`` the end-effector
-        velocity (3,) [m/s], ``v_t = (I - n n^T) v``."""
-        v = np.asarray(v, dtype=float)
-        vt = v - self.n * (self.n @ v)
-        return -self.friction * self.normal_force(p) * vt / max(np.linalg.norm(vt),
-                                                                 self.friction_band)
-
-    def energy(self, p: Any) -> float:
-        """Energy stored in the penalty spring, 0.5 k_e max(delta, 0)^2 [J]."""
-        return 0.5 * self.stiffness * max(self.penetration(p), 0.0) ** 2
-
-
-# ---- the drives -------------------------------------------------------------------------------
-
-
-class DriveKind(enum.Enum):
-    """How the joint torques arise from the velocity command."""
-
-    VELOCITY_SERVO = "velocity_servo"
-    IDEAL = "ideal"
-    FREE = "free"
-
-
-@dataclass(frozen=True)
-class Drive:
-    """The joint drives.
-
-    ``gains`` are the velocity-feedback gains Lambda [N m s/rad] of paper Eq. 11, one per joint,
-    as ``(joint name, gain)`` pairs; used by :attr:`DriveKind.VELOCITY_SERVO` only. Build one
-    with :meth:`velocity_servo`, :meth:`ideal` or :meth:`free`.
-    """
-
-    kind: DriveKind = DriveKind.VELOCITY_SERVO
-    gains: tuple[tuple[str, float], ...] = ()
-
-    @classmethod
-    def velocity_servo(cls, gains: Mapping[str, float]) -> Drive:
-        """tau = Lambda (theta_dot_com - theta_dot), Lambda = diag(gains) [N m s/rad]."""
-        pairs = tuple((str(k), float(v)) for k, v in gains.items())
-        for name, value in pairs:
-            if not math.isfinite(value) or value < 0:
-                raise ValueError(f"servo gain of {name} must be a non-negative number, "
-                                 f"got {value}")
-        return cls(DriveKind.VELOCITY_SERVO, pairs)
-
-    @classmethod
-    def ideal(cls) -> Drive:
-        """theta_dot = theta_dot_com exactly."""
-        return cls(DriveKind.IDEAL)
-
-    @classmethod
-    def free(cls) -> Drive:
-        """No joint torque at all (for energy checks)."""
-        return cls(DriveKind.FREE)
-
-    def gain_vector(self, model: Model) -> np.ndarray:
-        """Lambda as a vector over ``model.joint_names``, shape (n_joints,) [N m s/rad]."""
-        if self.kind is not DriveKind.VELOCITY_SERVO:
-            return np.zeros(model.n_joints)
-        given = dict(self.gains)
-        missing = [j for j in model.joint_names if j not in given]
-        extra = [j for j in given if j not in model.joint_names]
-        if missing or extra:
-            raise ValueError(f"servo gains must name exactly the joints {model.joint_names}; "
-                             f"missing {missing}, unknown {extra}")
-        return np.array([given[j] for j in model.joint_names])
 
 
 # ---- the controller and the reference ---------------------------------------------------------
@@ -352,161 +234,6 @@ class FineOutput:
     p: np.ndarray
 
 
-# ---- the plant --------------------------------------------------------------------------------
-
-
-def _wall_terms(wall: Wall | None, p: Any, v: Any) -> tuple[Any, Any]:
-    """SX contact force (normal + friction) on the end-effector and f_n."""
-    if wall is None or wall.stiffness == 0.0:
-        return ca.SX.zeros(3), ca.SX(0)
-    n = ca.DM(list(wall.normal))
-    delta = ca.dot(n, p) - wall.offset
-    fn = wall.stiffness * ca.fmax(delta, 0)
-    force = -fn * n
-    if wall.friction > 0:
-        vt = v - n * ca.dot(n, v)
-        # max(|v_t|, band) written as sqrt(max(v_t.v_t, band^2)): differentiable at v_t = 0
-        speed = ca.sqrt(ca.fmax(ca.dot(vt, vt), wall.friction_band ** 2))
-        force = force - wall.friction * fn * vt / speed
-    return force, fn
-
-
-class Plant:
-    """The integrator of one (model, wall, drive, period, tolerances): build once, step often.
-
-    Parameters
-    ----------
-    model : the derived arm.
-    wall : the wall, or ``None`` for no contact.
-    drive : the joint drives.
-    period : the sample period [s] (the integrator advances one sample per call).
-    rtol, atol : CVODES relative and absolute tolerances.
-    output_substeps : number of equal sub-intervals per sample at which the state is returned.
-    max_step : an upper bound on the integrator's internal step [s] (None: no bound; for
-        step-halving checks).
-    """
-
-    def __init__(self, model: Model, wall: Wall | None, drive: Drive, *, period: float,
-                 rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
-                 output_substeps: int = 1, max_step: float | None = None,
-                 max_num_steps: int = 100000):
-        if period <= 0:
-            raise ValueError(f"period must be positive, got {period}")
-        if output_substeps < 1:
-            raise ValueError(f"output_substeps must be >= 1, got {output_substeps}")
-        nj = model.n_joints
-        if tuple(model.coordinates[:nj]) != tuple(model.joint_names):
-            raise ValueError("the model's coordinates must list the joints first")
-        start = time.perf_counter()
-        self.model, self.wall, self.drive = model, wall, drive
-        self.period, self.rtol, self.atol = float(period), float(rtol), float(atol)
-        self.output_substeps = int(output_substeps)
-        self.gains = drive.gain_vector(model)
-        n = model.n
-        self.n, self.nj, self.ne = n, nj, n - nj
-        f = model.functions
-        u = ca.SX.sym("theta_dot_com", nj)
-        if drive.kind is DriveKind.IDEAL:
-            theta = ca.SX.sym("theta", nj)
-            e = ca.SX.sym("e", self.ne)
-            ed = ca.SX.sym("ed", self.ne)
-            q = ca.vertcat(theta, e)
-            qd = ca.vertcat(u, ed)
-            x = ca.vertcat(theta, e, ed)
-        else:
-            q = ca.SX.sym("q", n)
-            qd = ca.SX.sym("qd", n)
-            x = ca.vertcat(q, qd)
-        M = f["mass_matrix"](q)
-        h = f["bias_vector"](q, qd)
-        g = f["gravity_vector"](q)
-        dV = f["elastic_force"](q)
-        p = f["end_effector_position"](q)
-        J = f["end_effector_jacobian"](q)
-        force, _ = _wall_terms(wall, p, ca.mtimes(J, qd))
-        tau_gen = ca.mtimes(J.T, force)
-        if drive.kind is DriveKind.IDEAL:
-            e_rows = slice(nj, n)
-            rhs_e = tau_gen[e_rows] - h[e_rows] - g[e_rows] - dV[e_rows]
-            edd = ca.solve(M[e_rows, e_rows], rhs_e)
-            ode = ca.vertcat(u, ed, edd)
-        else:
-            if drive.kind is DriveKind.VELOCITY_SERVO:
-                tau = ca.vertcat(ca.DM(self.gains) * (u - qd[:nj]), ca.SX.zeros(self.ne))
-            else:
-                tau = ca.SX.zeros(n)
-            qdd = ca.solve(M, tau + tau_gen - h - g - dV)
-            ode = ca.vertcat(qd, qdd)
-        grid = [self.period * (k + 1) / self.output_substeps
-                for k in range(self.output_substeps)]
-        opts: dict[str, Any] = {"abstol": self.atol, "reltol": self.rtol,
-                                "max_num_steps": int(max_num_steps)}
-        self.max_step = max_step
-        if max_step is not None:
-            opts["max_step_size"] = float(max_step)
-        self._integrator = ca.integrator("plant", "cvodes", {"x": x, "p": u, "ode": ode},
-                                         0.0, grid, opts)
-        self._rhs = ca.Function("rhs", [x, u], [ode])
-        self._sense = ca.Function("sense", [q], [p, _wall_terms(wall, p, ca.SX.zeros(3))[1]])
-        self.build_seconds = time.perf_counter() - start
-        log.info("built the %s plant of %s (%d states) in %.3f s", drive.kind.value,
-                 model.arm.name, x.numel(), self.build_seconds)
-
-    def sense(self, q: np.ndarray) -> tuple[np.ndarray, float]:
-        """End-effector position p (3,) [m] and normal contact force f_n [N] at ``q``."""
-        p, fn = self._sense(q)
-        return np.asarray(p, dtype=float).reshape(-1), float(fn)
-
-    def acceleration(self, q: Any, qd: Any, u: Any) -> np.ndarray:
-        """The plant's qdd (n,) at ``q``, ``qd`` with the command ``u`` (n_joints,): the full
-        forward dynamics, or for the ideal drive ``[0; e_dd]`` (joint accelerations zero)."""
-        q = np.asarray(q, dtype=float).reshape(-1)
-        qd = np.asarray(qd, dtype=float).reshape(-1)
-        u = np.asarray(u, dtype=float).reshape(-1)
-        if self.drive.kind is DriveKind.IDEAL:
-            qd = np.concatenate([u, qd[self.nj:]])
-        xdot = np.asarray(self._rhs(self._pack(q, qd), u), dtype=float).reshape(-1)
-        if self.drive.kind is DriveKind.IDEAL:
-            return np.concatenate([np.zeros(self.nj), xdot[self.n:]])
-        return xdot[self.n:]
-
-    def _pack(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        if self.drive.kind is DriveKind.IDEAL:
-            return np.concatenate([q, qd[self.nj:]])
-        return np.concatenate([q, qd])
-
-    def _unpack(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        n = self.n
-        if self.drive.kind is DriveKind.IDEAL:
-            return x[:n], np.concatenate([u, x[n:]])
-        return x[:n], x[n:]
-
-    def advance(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """Integrate one period with the command ``u`` (n_joints,) held.
-
-        Returns the states at the output grid points, ``q`` and ``qd`` of shape
-        (output_substeps, n); the last row is the state at the end of the period.
-        """
-        try:
-            out = self._integrator(x0=self._pack(q, qd), p=u)
-        except RuntimeError as exc:
-            raise RuntimeError(f"the integrator failed ({exc})") from None
-        xs = np.asarray(out["xf"], dtype=float).T
-        pairs = [self._unpack(x, u) for x in xs]
-        return np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])
-
-    def command_jump(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """The ideal servo's velocity jump at a sample instant: joints to ``u``, deflection
-        rates by ``-M_ee^{-1} M_etheta (u - theta_dot)``; returns the new ``qd`` (n,)."""
-        nj = self.nj
-        M = self.model.mass_matrix(q)
-        dtheta = u - qd[:nj]
-        out = qd.copy()
-        out[:nj] = u
-        out[nj:] = qd[nj:] - np.linalg.solve(M[nj:, nj:], M[nj:, :nj] @ dtheta)
-        return out
-
 
 def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: Drive,
              duration: float, period: float = 0.01,
@@ -547,27 +274,14 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
     elif plant.model is not model or plant.wall != wall or plant.drive != drive \
             or abs(plant.period - period) > 1e-15:
         raise ValueError("the plant was built for another model, wall, drive or period")
-    state = initial_state if isinstance(initial_state, State) else State.at_rest(initial_state)
-    q = np.asarray(state.q, dtype=float).reshape(-1).copy()
-    qd = np.asarray(state.qd, dtype=float).reshape(-1).copy()
-    if q.shape != (model.n,) or qd.shape != (model.n,):
-        raise ValueError(f"initial state must have {model.n} coordinates {model.coordinates}")
-    n_steps = int(round((duration - start_time) / period))
-    if n_steps < 1 or abs(start_time + n_steps * period - duration) > 1e-9 * max(1.0, duration):
-        raise ValueError(f"duration - start_time = {duration - start_time} s must be a positive "
-                         f"multiple of the period {period} s")
+    q, qd = _start(model, initial_state)
+    ts = _sample_times(start_time, duration, period)
+    rows, n_steps = len(ts), len(ts) - 1
     nj = model.n_joints
     p0, _ = plant.sense(q)
     if reference is None:
         reference = ConstantReference(tuple(p0), 0.0)
     controller.reset(q[:nj].copy(), q[nj:].copy())
-
-    rows = n_steps + 1
-    k0 = start_time / period
-    if abs(k0 - round(k0)) < 1e-9:  # on the grid k * period: t = 0 is exactly a sample
-        ts = (round(k0) + np.arange(rows)) * period
-    else:
-        ts = start_time + period * np.arange(rows)
     Q, QD = np.empty((rows, model.n)), np.empty((rows, model.n))
     FN, P = np.empty(rows), np.empty((rows, 3))
     U, PD, FD = np.empty((rows, nj)), np.empty((rows, 3)), np.empty(rows)
@@ -599,14 +313,7 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
             for i in range(substeps - 1):
                 fine.append((t + period * (i + 1) / substeps, qs[i], qds[i]))
         q, qd = qs[-1].copy(), qds[-1].copy()
-    fine_out = None
-    if fine is not None:
-        ft = np.array([row[0] for row in fine])
-        fq = np.array([row[1] for row in fine])
-        fqd = np.array([row[2] for row in fine])
-        sensed = [plant.sense(x) for x in fq]
-        fine_out = FineOutput(ft, fq, fqd, np.array([s[1] for s in sensed]),
-                              np.array([s[0] for s in sensed]))
+    fine_out = _fine_output(plant, fine) if fine is not None else None
     seconds = time.perf_counter() - wall_start
     log.info("simulated %s for %.3f s in %.3f s (%d samples)", model.arm.name,
              duration - start_time, seconds, n_steps)
@@ -620,7 +327,37 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
                                   "atol": plant.atol})
 
 
-# ---- energy and statics -----------------------------------------------------------------------
+def _start(model: Model, initial_state: State | Any) -> tuple[np.ndarray, np.ndarray]:
+    """The initial ``q`` and ``qd`` (n,) from a :class:`State` or a coordinate vector."""
+    state = initial_state if isinstance(initial_state, State) else State.at_rest(initial_state)
+    q = np.asarray(state.q, dtype=float).reshape(-1).copy()
+    qd = np.asarray(state.qd, dtype=float).reshape(-1).copy()
+    if q.shape != (model.n,) or qd.shape != (model.n,):
+        raise ValueError(f"initial state must have {model.n} coordinates {model.coordinates}")
+    return q, qd
+
+
+def _sample_times(start_time: float, duration: float, period: float) -> np.ndarray:
+    """The sample instants ``start_time + k period`` up to ``duration`` [s], inclusive."""
+    n_steps = int(round((duration - start_time) / period))
+    if n_steps < 1 or abs(start_time + n_steps * period - duration) > 1e-9 * max(1.0, duration):
+        raise ValueError(f"duration - start_time = {duration - start_time} s must be a positive "
+                         f"multiple of the period {period} s")
+    rows = n_steps + 1
+    k0 = start_time / period
+    if abs(k0 - round(k0)) < 1e-9:  # on the grid k * period: t = 0 is exactly a sample
+        return (round(k0) + np.arange(rows)) * period
+    return start_time + period * np.arange(rows)
+
+
+def _fine_output(plant: Plant, fine: list[tuple[float, np.ndarray, np.ndarray]]) -> FineOutput:
+    """The fine grid's ``(t, q, qd)`` rows with the sensed ``f_n`` and ``p``."""
+    ft = np.array([row[0] for row in fine])
+    fq = np.array([row[1] for row in fine])
+    fqd = np.array([row[2] for row in fine])
+    sensed = [plant.sense(x) for x in fq]
+    return FineOutput(ft, fq, fqd, np.array([s[1] for s in sensed]),
+                      np.array([s[0] for s in sensed]))
 
 
 def energy(model: Model, q: Any, qd: Any, wall: Wall | None = None) -> float:
@@ -631,137 +368,6 @@ def energy(model: Model, q: Any, qd: Any, wall: Wall | None = None) -> float:
     if wall is not None:
         total += wall.energy(model.end_effector_position(q))
     return float(total)
-
-
-def generalised_wall_force(model: Model, wall: Wall | None, q: Any, qd: Any = None
-                           ) -> np.ndarray:
-    """tau_gen = J_ee^T (F + F_f), shape (n,) [N m, N]; friction only when ``qd`` is given."""
-    q = np.asarray(q, dtype=float).reshape(-1)
-    if wall is None:
-        return np.zeros(model.n)
-    p = model.end_effector_position(q)
-    J = model.end_effector_jacobian(q)
-    force = wall.contact_force(p)
-    if qd is not None:
-        force = force + wall.friction_force(p, J @ np.asarray(qd, dtype=float))
-    return J.T @ force
-
-
-@dataclass(frozen=True)
-class StaticEquilibrium:
-    """A solution of the static equations: ``q`` (n,), the end-effector position ``p`` (3,) [m],
-    the normal contact force ``f_n`` [N], the joint torques ``tau`` (n_joints,) [N m] and the
-    residual norm of the equations."""
-
-    q: np.ndarray
-    p: np.ndarray
-    f_n: float
-    tau: np.ndarray
-    residual: float
-
-
-def static_residual(model: Model, wall: Wall | None, q: Any,
-                    joint_torque_fn: Callable[[np.ndarray], Any] | None = None) -> np.ndarray:
-    """g(q) + dV_e/dq - J_ee^T F_wall(q) - L tau(q), shape (n,) (the equations of motion at
-    rest; friction is zero at rest)."""
-    q = np.asarray(q, dtype=float).reshape(-1)
-    res = model.gravity_vector(q) + model.elastic_force(q) - generalised_wall_force(model, wall, q)
-    if joint_torque_fn is not None:
-        res[:model.n_joints] -= np.asarray(joint_torque_fn(q), dtype=float).reshape(-1)
-    return res
-
-
-def static_equilibrium(model: Model, wall: Wall | None, theta_guess: Any, e_guess: Any = None,
-                       joint_torque_fn: Callable[[np.ndarray], Any] | None = None, *,
-                       tol: float = 1e-10) -> StaticEquilibrium:
-    """Solve the full static equations (qd = 0) for q::
-
-        g(q) + dV_e/dq - J_ee^T F_wall(q) = L tau_joint(q)
-
-    Parameters
-    ----------
-    model, wall : the arm and the wall (``None``: no contact).
-    theta_guess : (n_joints,) [rad]; e_guess : (m,) [m] (default zeros).
-    joint_torque_fn : tau_joint(q) (n,) -> (n_joints,) [N m], the drives' torques at rest (for
-        the paper's law with a velocity servo: ``Lambda theta_dot_com(q)``); None for zero.
-    tol : tolerance on the solution (scipy.optimize.root, 'hybr').
-
-    Raises
-    ------
-    RuntimeError if the solver does not converge.
-    """
-    nj = model.n_joints
-    theta_guess = np.asarray(theta_guess, dtype=float).reshape(-1)
-    e_guess = np.zeros(model.n - nj) if e_guess is None else np.asarray(e_guess, dtype=float)
-    x0 = np.concatenate([theta_guess, e_guess.reshape(-1)])
-    scale = np.ones(model.n)
-    K = np.diag(model.stiffness_matrix(x0))
-    scale[nj:] = np.where(K[nj:] > 0, 1.0 / np.maximum(K[nj:], 1e-300), 1.0)
-
-    def fun(x: np.ndarray) -> np.ndarray:
-        return static_residual(model, wall, x, joint_torque_fn) * scale
-
-    sol = optimize.root(fun, x0, method="hybr", tol=tol)
-    q = sol.x
-    residual = float(np.linalg.norm(static_residual(model, wall, q, joint_torque_fn)))
-    if not sol.success and residual > 1e-6:
-        raise RuntimeError(f"static equilibrium not found: {sol.message} "
-                           f"(residual {residual:.3g})")
-    p = model.end_effector_position(q)
-    f_n = wall.normal_force(p) if wall is not None else 0.0
-    tau = (np.asarray(joint_torque_fn(q), dtype=float).reshape(-1) if joint_torque_fn
-           else np.zeros(nj))
-    return StaticEquilibrium(q=q, p=p, f_n=f_n, tau=tau, residual=residual)
-
-
-def static_deflections(model: Model, theta: Any, e_guess: Any = None) -> np.ndarray:
-    """Deflections at rest under gravity alone for fixed joint angles ``theta`` (n_joints,):
-    the elastic rows ``g_e(q) + dV_e/de = 0`` (paper Eq. 10 for every deflection), shape (m,)."""
-    nj = model.n_joints
-    theta = np.asarray(theta, dtype=float).reshape(-1)
-    e = np.zeros(model.n - nj) if e_guess is None else np.asarray(e_guess, dtype=float)
-
-    def fun(e: np.ndarray) -> np.ndarray:
-        q = np.concatenate([theta, e])
-        return (model.gravity_vector(q) + model.elastic_force(q))[nj:]
-
-    sol = optimize.root(fun, e, method="hybr", tol=1e-14)
-    if not sol.success and np.linalg.norm(fun(sol.x)) > 1e-8:
-        raise RuntimeError(f"static deflections not found: {sol.message}")
-    return sol.x
-
-
-def touching_posture(model: Model, wall: Wall, theta: Any, *,
-                     iterations: int = 20) -> np.ndarray:
-    """A rest posture touching ``wall`` with zero force, close to the joint angles ``theta``.
-
-    The deflections are at their static values under gravity (:func:`static_deflections`);
-    the joints get the smallest (least-norm) correction that puts the end-effector on the
-    wall plane, ``n . p(q) = offset``. Returns q (n,).
-    """
-    nj = model.n_joints
-    theta = np.asarray(theta, dtype=float).reshape(-1).copy()
-    e = static_deflections(model, theta)
-    for _ in range(iterations):
-        q = np.concatenate([theta, e])
-        gap = wall.penetration(model.end_effector_position(q))
-        if abs(gap) < 1e-13:
-            break
-        row = wall.n @ model.end_effector_jacobian(q)[:, :nj]
-        if np.linalg.norm(row) < 1e-12:
-            raise RuntimeError("the joints cannot move the end-effector along the wall normal")
-        theta = theta - row * gap / (row @ row)
-        e = static_deflections(model, theta, e)
-    else:
-        raise RuntimeError("no touching posture found")
-    return np.concatenate([theta, e])
-
-
-def joint_torques(model: Model, drive: Drive, qd: Any, theta_dot_com: Any) -> np.ndarray:
-    """Drive torques, shape (n_joints,) [N m]: Lambda (theta_dot_com - theta_dot) (Eq. 11)."""
-    qd = np.asarray(qd, dtype=float).reshape(-1)
-    return drive.gain_vector(model) * (np.asarray(theta_dot_com, dtype=float)
-                                       - qd[:model.n_joints])
 
 
 __all__ = [

@@ -25,6 +25,13 @@ static inline double mg_cos(double x)
     return cos(x);
 }
 
+/* x limited to [lo, hi] (lo <= hi): max(x, lo), then min with hi. */
+static inline double mg_clamp(double x, double lo, double hi)
+{
+    const double y = x > lo ? x : lo;
+    return hi < y ? hi : y;
+}
+
 void adam_controller_init(adam_controller_state *state)
 {
     state->params.period = 0.01;
@@ -69,7 +76,7 @@ void adam_controller_init(adam_controller_state *state)
     state->saturated = 0.0;
 }
 
-/* The control step: 487 operations. */
+/* The control step: 476 operations. */
 int adam_controller_step(adam_controller_state *state,
     const adam_inputs *inputs, adam_outputs *outputs)
 {
@@ -148,6 +155,8 @@ int adam_controller_step(adam_controller_state *state,
         goto refuse;
     }
     {
+        /* ---- Eq. 22: the end-effector position p(theta, e) and j_theta = dp/dtheta, with the measured
+         *      deflections */
         const double w0 = mg_cos(inputs->theta[0]);
         const double w1 = mg_sin(inputs->theta[0]);
         const double w2 = mg_cos(inputs->theta[1]);
@@ -217,52 +226,60 @@ int adam_controller_step(adam_controller_state *state,
         const double w68 = w35*w65 - w61*w66;
         const double w69 = w37*w65 - w63*w66;
         const double wc7 = 0.125*w67;
-        const double w70 = w41 + wc7;
+        const double p_0 = w41 + wc7;
         const double wc8 = 0.125*w68;
-        const double w71 = w42 + wc8;
+        const double p_1 = w42 + wc8;
         const double wc9 = 0.125*w69;
-        const double w72 = w43 + wc9;
-        const double w73 = w44 - wc7;
-        const double w74 = w0*wc8 + w45;
-        const double w75 = -w0*wc7 + w1*wc9 + w46;
-        const double w76 = -w1*wc8 + w47;
-        const double w83 = w19*wc9 - w21*wc8 + w54;
-        const double w84 = -w17*wc9 + w21*wc7 + w55;
-        const double w85 = w17*wc8 - w19*wc7 + w56;
-        const double w92 = 1 - state->saturated;
-        const double w93 = inputs->p_d[0] - w70;
-        const double w94 = inputs->p_d[1] - w71;
-        const double w95 = inputs->p_d[2] - w72;
-        const double w96 = inputs->f_d - inputs->f_n;
-        const double wc10 = state->params.period*w92;
-        const double w97 = state->I_p[0] + w93*wc10;
-        const double w98 = state->I_p[1] + w94*wc10;
-        const double w99 = state->I_p[2] + w95*wc10;
-        const double w100 = state->I_f + w96*wc10;
-        const double wc11 = -state->params.integrator_limit[0];
-        const double w101 = ((state->params.integrator_limit[0]) < (((w97) > (wc11) ? (w97) : (wc11))) ? (state->params.integrator_limit[0]) : (((w97) > (wc11) ? (w97) : (wc11))));
-        const double w102 = ((state->params.integrator_limit[0]) < (((w98) > (wc11) ? (w98) : (wc11))) ? (state->params.integrator_limit[0]) : (((w98) > (wc11) ? (w98) : (wc11))));
-        const double w103 = ((state->params.integrator_limit[0]) < (((w99) > (wc11) ? (w99) : (wc11))) ? (state->params.integrator_limit[0]) : (((w99) > (wc11) ? (w99) : (wc11))));
-        const double w104 = ((state->params.integrator_limit[1]) < (((w100) > (-state->params.integrator_limit[1]) ? (w100) : (-state->params.integrator_limit[1]))) ? (state->params.integrator_limit[1]) : (((w100) > (-state->params.integrator_limit[1]) ? (w100) : (-state->params.integrator_limit[1]))));
-        const double w105 = state->params.K_ti[0]*w101 + state->params.K_tp[0]*w93;
-        const double w107 = state->params.K_ti[2]*w103 + state->params.K_tp[2]*w95;
-        const double w108 = (w72*w72) + (w74*w74) + (w83*w83);
-        const double w109 = w72*w73 + w74*w76 + w83*w85;
-        const double w110 = w74*w75 + w83*w84;
-        const double w111 = (w75*w75) + (w84*w84);
-        const double w112 = w75*w76 + w84*w85;
-        const double w113 = (w73*w73) + (w76*w76) + (w85*w85);
+        const double p_2 = w43 + wc9;
+        const double J_theta_2_0 = w44 - wc7;
+        const double J_theta_0_1 = w0*wc8 + w45;
+        const double J_theta_1_1 = -w0*wc7 + w1*wc9 + w46;
+        const double J_theta_2_1 = -w1*wc8 + w47;
+        const double J_theta_0_2 = w19*wc9 - w21*wc8 + w54;
+        const double J_theta_1_2 = -w17*wc9 + w21*wc7 + w55;
+        const double J_theta_2_2 = w17*wc8 - w19*wc7 + w56;
+        const double J_theta_0_0 = p_2;
+        /* ---- Eq. 22: errors and integrators (forward Euler over the period; frozen while the previous
+         *      command was saturated, clamped to integrator_limit) */
+        const double gate = 1 - state->saturated;
+        const double I_p_limit = state->params.integrator_limit[0];
+        const double I_f_limit = state->params.integrator_limit[1];
+        const double I_e_limit = state->params.integrator_limit[2];
+        const double err_p_0 = inputs->p_d[0] - p_0;
+        const double err_p_1 = inputs->p_d[1] - p_1;
+        const double err_p_2 = inputs->p_d[2] - p_2;
+        const double err_f = inputs->f_d - inputs->f_n;
+        const double wc10 = state->params.period*gate;
+        const double raw_I_p_0 = state->I_p[0] + err_p_0*wc10;
+        const double raw_I_p_1 = state->I_p[1] + err_p_1*wc10;
+        const double raw_I_p_2 = state->I_p[2] + err_p_2*wc10;
+        const double raw_I_f = state->I_f + err_f*wc10;
+        const double wc11 = -I_p_limit;
+        const double next_I_p_0 = mg_clamp(raw_I_p_0, wc11, I_p_limit);
+        const double next_I_p_1 = mg_clamp(raw_I_p_1, wc11, I_p_limit);
+        const double next_I_p_2 = mg_clamp(raw_I_p_2, wc11, I_p_limit);
+        const double next_I_f_0 = mg_clamp(raw_I_f, -I_f_limit, I_f_limit);
+        /* ---- Eq. 22: theta_dot_t = j_theta^+ (I - n n^T) (K_tp (p_d - p) + K_ti I_p), with the damped
+         *      pseudo-inverse of j_theta */
+        const double v_t_0 = state->params.K_ti[0]*next_I_p_0 + state->params.K_tp[0]*err_p_0;
+        const double v_t_2 = state->params.K_ti[2]*next_I_p_2 + state->params.K_tp[2]*err_p_2;
+        const double w108 = (J_theta_0_0*J_theta_0_0) + (J_theta_0_1*J_theta_0_1) + (J_theta_0_2*J_theta_0_2);
+        const double w109 = J_theta_0_0*J_theta_2_0 + J_theta_0_1*J_theta_2_1 + J_theta_0_2*J_theta_2_2;
+        const double w110 = J_theta_0_1*J_theta_1_1 + J_theta_0_2*J_theta_1_2;
+        const double w111 = (J_theta_1_1*J_theta_1_1) + (J_theta_1_2*J_theta_1_2);
+        const double w112 = J_theta_1_1*J_theta_2_1 + J_theta_1_2*J_theta_2_2;
+        const double w113 = (J_theta_2_0*J_theta_2_0) + (J_theta_2_1*J_theta_2_1) + (J_theta_2_2*J_theta_2_2);
         const double wc12 = (w112*w112);
         const double wc13 = -w110*w112;
         const double wc14 = w109*w112;
-        const double w114 = w108*(w111*w113 - wc12) + w109*(-w109*w111 - wc13) - w110*(w110*w113 - wc14);
+        const double J_theta_gram_det = w108*(w111*w113 - wc12) + w109*(-w109*w111 - wc13) - w110*(w110*w113 - wc14);
         const double wc15 = (state->params.singular_jacobian*state->params.singular_jacobian);
-        const double w115 = wc15*(((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113)*((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113));
-        const double w116 = ((w115 > 0) ? (w114/w115) : (0));
-        const double w117 = wc15*((0) > (1 - w116) ? (0) : (1 - w116));
-        const double w118 = w108 + w117;
-        const double w119 = w111 + w117;
-        const double w120 = w113 + w117;
+        const double J_theta_gram_ref = wc15*(((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113)*((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113));
+        const double w116 = ((J_theta_gram_ref > 0) ? (J_theta_gram_det/J_theta_gram_ref) : (0));
+        const double J_theta_mu2 = wc15*((0) > (1 - w116) ? (0) : (1 - w116));
+        const double w118 = w108 + J_theta_mu2;
+        const double w119 = w111 + J_theta_mu2;
+        const double w120 = w113 + J_theta_mu2;
         const double wc16 = w119*w120 - wc12;
         const double w121 = wc16;
         const double wc17 = -w110*w120 + wc14;
@@ -277,94 +294,89 @@ int adam_controller_step(adam_controller_state *state,
         const double w130 = w123*w127;
         const double w132 = w125*w127;
         const double w133 = w126*w127;
-        const double w134 = w128*w72 + w130*w73;
-        const double w136 = w130*w72 + w133*w73;
-        const double w137 = w128*w74 + w129*w75 + w130*w76;
-        const double w139 = w130*w74 + w132*w75 + w133*w76;
-        const double w140 = w128*w83 + w129*w84 + w130*w85;
-        const double w142 = w130*w83 + w132*w84 + w133*w85;
-        const double w143 = w105*w134 + w107*w136;
-        const double w144 = w105*w137 + w107*w139;
-        const double w145 = w105*w140 + w107*w142;
-        const double w146 = state->params.K_fi*w104 + state->params.K_fp*w96;
-        const double w147 = 1.0*w75;
-        const double w148 = 1.0*w84;
-        const double w149 = w146*w147/state->params.Lambda[1];
-        const double w150 = w146*w148/state->params.Lambda[2];
-        const double w151 = wc0;
-        const double w153 = wc1;
-        const double w157 = w30*w4 + w31*w5;
-        const double w159 = w2*w31 + w3*w30;
-        const double w161 = w30*w6 + w31*w7;
-        const double w163 = 0.5*w157;
-        const double w164 = 0.5*w159;
-        const double w165 = 0.5*w161;
-        const double w166 = w153 + w165;
-        const double w167 = -w151 - w163;
-        const double w174 = -w1 + 4.178272980501393*w164*w7 - 4.178272980501393*w165*w2;
-        const double w175 = -4.178272980501393*w163*w7 + 4.178272980501393*w165*w5;
-        const double w176 = -w0 + 4.178272980501393*w163*w2 - 4.178272980501393*w164*w5;
-        const double wc19 = 0.5*w166;
-        const double wc20 = 0.5*w167;
-        const double w180 = 0.7*w0*w151 - 0.7*w1*w153 + w174*wc19 + w176*wc20;
-        const double w181 = -w0*wc20 - w1*wc19;
+        const double J_theta_pinv_0_0 = w128*J_theta_0_0 + w130*J_theta_2_0;
+        const double J_theta_pinv_0_2 = w130*J_theta_0_0 + w133*J_theta_2_0;
+        const double J_theta_pinv_1_0 = w128*J_theta_0_1 + w129*J_theta_1_1 + w130*J_theta_2_1;
+        const double J_theta_pinv_1_2 = w130*J_theta_0_1 + w132*J_theta_1_1 + w133*J_theta_2_1;
+        const double J_theta_pinv_2_0 = w128*J_theta_0_2 + w129*J_theta_1_2 + w130*J_theta_2_2;
+        const double J_theta_pinv_2_2 = w130*J_theta_0_2 + w132*J_theta_1_2 + w133*J_theta_2_2;
+        const double theta_dot_t_0 = v_t_0*J_theta_pinv_0_0 + v_t_2*J_theta_pinv_0_2;
+        const double theta_dot_t_1 = v_t_0*J_theta_pinv_1_0 + v_t_2*J_theta_pinv_1_2;
+        const double theta_dot_t_2 = v_t_0*J_theta_pinv_2_0 + v_t_2*J_theta_pinv_2_2;
+        /* ---- Eq. 22: theta_dot_f = Lambda^-1 j_theta^T n (K_fp (f_d - f_n) + K_fi I_f) */
+        const double force = state->params.K_fi*next_I_f_0 + state->params.K_fp*err_f;
+        const double Jt_n_1 = J_theta_1_1;
+        const double Jt_n_2 = J_theta_1_2;
+        const double theta_dot_f_1 = force*Jt_n_1/state->params.Lambda[1];
+        const double theta_dot_f_2 = force*Jt_n_2/state->params.Lambda[2];
+        /* ---- Eqs. 10, 13: M(theta) and g(theta) at zero deflection; e_0f = -K22f^-1 g2f and Delta e_f
+         *      = e_f - e_0f */
+        const double w149 = wc0;
+        const double w151 = wc1;
+        const double w155 = w30*w4 + w31*w5;
+        const double w157 = w2*w31 + w3*w30;
+        const double w159 = w30*w6 + w31*w7;
+        const double w161 = 0.5*w155;
+        const double w162 = 0.5*w157;
+        const double w163 = 0.5*w159;
+        const double w164 = w151 + w163;
+        const double w165 = -w149 - w161;
+        const double w172 = -w1 + 4.178272980501393*w162*w7 - 4.178272980501393*w163*w2;
+        const double w173 = -4.178272980501393*w161*w7 + 4.178272980501393*w163*w5;
+        const double w174 = -w0 + 4.178272980501393*w161*w2 - 4.178272980501393*w162*w5;
+        const double wc19 = 0.5*w164;
+        const double wc20 = 0.5*w165;
+        const double M21f_0_0 = 0.7*w0*w149 - 0.7*w1*w151 + w172*wc19 + w174*wc20;
+        const double M21f_1_0 = -w0*wc20 - w1*wc19;
         const double wc21 = (w0*w0);
         const double wc22 = (w1*w1);
-        const double w182 = 0.5*(w174*w174) + 0.5*(w175*w175) + 0.5*(w176*w176) + 0.7*wc21 + 0.7*wc22;
-        const double w183 = -0.5*w0*w176 - 0.5*w1*w174;
-        const double w184 = 0.5*wc21 + 0.5*wc22;
-        const double w185 = 0.0003676087838632419*w1 - 0.00026257770275945854*w174;
-        const double w186 = 0.0009920781630952382*w1;
-        const double w187 = inputs->e[1] - w185;
-        const double w188 = inputs->e[3] - w186;
-        const double w189 = state->I_e[0] + w187*wc10;
-        const double w190 = state->I_e[1] + w188*wc10;
-        const double wc23 = -state->params.integrator_limit[2];
-        const double w191 = ((state->params.integrator_limit[2]) < (((w189) > (wc23) ? (w189) : (wc23))) ? (state->params.integrator_limit[2]) : (((w189) > (wc23) ? (w189) : (wc23))));
-        const double w192 = ((state->params.integrator_limit[2]) < (((w190) > (wc23) ? (w190) : (wc23))) ? (state->params.integrator_limit[2]) : (((w190) > (wc23) ? (w190) : (wc23))));
-        const double w193 = (w180*w180) + (w181*w181);
+        const double M22f_0_0 = 0.5*(w172*w172) + 0.5*(w173*w173) + 0.5*(w174*w174) + 0.7*wc21 + 0.7*wc22;
+        const double M22f_0_1 = -0.5*w0*w174 - 0.5*w1*w172;
+        const double M22f_1_1 = 0.5*wc21 + 0.5*wc22;
+        const double M22f_1_0 = M22f_0_1;
+        const double e_0f_0 = 0.0003676087838632419*w1 - 0.00026257770275945854*w172;
+        const double e_0f_1 = 0.0009920781630952382*w1;
+        const double Delta_e_f_0 = inputs->e[1] - e_0f_0;
+        const double Delta_e_f_1 = inputs->e[3] - e_0f_1;
+        const double raw_I_e_0 = state->I_e[0] + Delta_e_f_0*wc10;
+        const double raw_I_e_1 = state->I_e[1] + Delta_e_f_1*wc10;
+        const double wc23 = -I_e_limit;
+        const double next_I_e_0 = mg_clamp(raw_I_e_0, wc23, I_e_limit);
+        const double next_I_e_1 = mg_clamp(raw_I_e_1, wc23, I_e_limit);
+        /* ---- Eqs. 16-19: K_ep = M21f^+ M22f K_v and K_ei = M21f^+ M22f K_p (or, law: full, M21f^+
+         *      (M22f K_p - K22f)), with the damped pseudo-inverse of M21f */
+        const double M21f_gram_det = (M21f_0_0*M21f_0_0) + (M21f_1_0*M21f_1_0);
         const double wc24 = (state->params.singular_coupling*state->params.singular_coupling);
-        const double w194 = wc24;
-        const double w195 = ((w194 > 0) ? (w193/w194) : (0));
-        const double w196 = wc24*((0) > (1 - w195) ? (0) : (1 - w195));
-        const double w197 = w193 + w196;
-        const double w198 = 1.0/w197;
-        const double w199 = w180*w198;
-        const double w200 = w181*w198;
-        const double w201 = w182*w199 + w183*w200;
-        const double w202 = w183*w199 + w184*w200;
-        const double w203 = state->params.K_v[0]*w201;
-        const double w204 = state->params.K_v[1]*w202;
-        const double w205 = state->params.K_p[0]*w201;
-        const double w206 = state->params.K_p[1]*w202;
-        const double w207 = w187*w203 + w188*w204 + w191*w205 + w192*w206;
-        const double w208 = w143 + w207;
-        const double w209 = w144 + w149;
-        const double w210 = w145 + w150;
-        const double w211 = ((state->params.theta_dot_limit[0]) < (((w208) > (-state->params.theta_dot_limit[0]) ? (w208) : (-state->params.theta_dot_limit[0]))) ? (state->params.theta_dot_limit[0]) : (((w208) > (-state->params.theta_dot_limit[0]) ? (w208) : (-state->params.theta_dot_limit[0]))));
-        const double w212 = ((state->params.theta_dot_limit[1]) < (((w209) > (-state->params.theta_dot_limit[1]) ? (w209) : (-state->params.theta_dot_limit[1]))) ? (state->params.theta_dot_limit[1]) : (((w209) > (-state->params.theta_dot_limit[1]) ? (w209) : (-state->params.theta_dot_limit[1]))));
-        const double w213 = ((state->params.theta_dot_limit[2]) < (((w210) > (-state->params.theta_dot_limit[2]) ? (w210) : (-state->params.theta_dot_limit[2]))) ? (state->params.theta_dot_limit[2]) : (((w210) > (-state->params.theta_dot_limit[2]) ? (w210) : (-state->params.theta_dot_limit[2]))));
-        const double wc25 = fabs(w208);
-        const double wc26 = fabs(w209);
-        const double wc27 = fabs(w210);
-        const double theta_dot_com_0 = w211;
-        const double theta_dot_com_1 = w212;
-        const double theta_dot_com_2 = w213;
-        const double theta_dot_t_0 = w143;
-        const double theta_dot_t_1 = w144;
-        const double theta_dot_t_2 = w145;
+        const double M21f_gram_ref = wc24;
+        const double w193 = ((M21f_gram_ref > 0) ? (M21f_gram_det/M21f_gram_ref) : (0));
+        const double M21f_mu2 = wc24*((0) > (1 - w193) ? (0) : (1 - w193));
+        const double w195 = M21f_gram_det + M21f_mu2;
+        const double w196 = 1.0/w195;
+        const double M21f_pinv_0_0 = M21f_0_0*w196;
+        const double M21f_pinv_0_1 = M21f_1_0*w196;
+        const double w199 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1;
+        const double w200 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1;
+        const double K_ep_0_0 = state->params.K_v[0]*w199;
+        const double K_ep_0_1 = state->params.K_v[1]*w200;
+        const double K_ei_0_0 = state->params.K_p[0]*w199;
+        const double K_ei_0_1 = state->params.K_p[1]*w200;
+        /* ---- Eq. 18: theta_dot_e = K_ep Delta e_f + K_ei I_e on the free joints */
+        const double theta_dot_e_0 = Delta_e_f_0*K_ep_0_0 + Delta_e_f_1*K_ep_0_1 + next_I_e_0*K_ei_0_0 + next_I_e_1*K_ei_0_1;
+        /* ---- Eqs. 20-21: theta_dot_com = theta_dot_t + theta_dot_f (constrained joints) or +
+         *      theta_dot_e (free joints), clamped to +-theta_dot_limit */
+        const double u_0 = theta_dot_t_0 + theta_dot_e_0;
+        const double u_1 = theta_dot_t_1 + theta_dot_f_1;
+        const double u_2 = theta_dot_t_2 + theta_dot_f_2;
+        const double theta_dot_com_0 = mg_clamp(u_0, -state->params.theta_dot_limit[0], state->params.theta_dot_limit[0]);
+        const double theta_dot_com_1 = mg_clamp(u_1, -state->params.theta_dot_limit[1], state->params.theta_dot_limit[1]);
+        const double theta_dot_com_2 = mg_clamp(u_2, -state->params.theta_dot_limit[2], state->params.theta_dot_limit[2]);
+        const double wc25 = fabs(u_0);
+        const double wc26 = fabs(u_1);
+        const double wc27 = fabs(u_2);
+        /* ---- outputs and the next state */
         const double theta_dot_f_0 = 0;
-        const double theta_dot_f_1 = w149;
-        const double theta_dot_f_2 = w150;
-        const double theta_dot_e_0 = w207;
         const double theta_dot_e_1 = 0;
         const double theta_dot_e_2 = 0;
-        const double next_I_p_0 = w101;
-        const double next_I_p_1 = w102;
-        const double next_I_p_2 = w103;
-        const double next_I_f_0 = w104;
-        const double next_I_e_0 = w191;
-        const double next_I_e_1 = w192;
         const double next_saturated_0 = ((state->params.theta_dot_limit[0] < wc25 || state->params.theta_dot_limit[1] < wc26 || state->params.theta_dot_limit[2] < wc27) ? (1) : (0));
         if (!(
             isfinite(theta_dot_com_0) &&
@@ -390,10 +402,10 @@ int adam_controller_step(adam_controller_state *state,
             status = ADAM_STATUS_NOT_FINITE;
             goto refuse;
         }
-        if (w115 == 0 || w114 < w115) status |= 1;
-        if (w194 == 0 || w193 < w194) status |= 2;
-        if (wc25 > state->params.theta_dot_limit[0] || wc26 > state->params.theta_dot_limit[1] || wc27 > state->params.theta_dot_limit[2]) status |= 4;
-        if (fabs(w100) > state->params.integrator_limit[1] || fabs(w189) > state->params.integrator_limit[2] || fabs(w190) > state->params.integrator_limit[2] || fabs(w97) > state->params.integrator_limit[0] || fabs(w98) > state->params.integrator_limit[0] || fabs(w99) > state->params.integrator_limit[0]) status |= 8;
+        if (J_theta_gram_ref == 0 || J_theta_gram_det < J_theta_gram_ref) status |= ADAM_STATUS_JACOBIAN_DAMPED;
+        if (M21f_gram_ref == 0 || M21f_gram_det < M21f_gram_ref) status |= ADAM_STATUS_COUPLING_DAMPED;
+        if (wc25 > state->params.theta_dot_limit[0] || wc26 > state->params.theta_dot_limit[1] || wc27 > state->params.theta_dot_limit[2]) status |= ADAM_STATUS_SATURATED;
+        if (fabs(raw_I_f) > I_f_limit || fabs(raw_I_e_0) > I_e_limit || fabs(raw_I_e_1) > I_e_limit || fabs(raw_I_p_0) > I_p_limit || fabs(raw_I_p_1) > I_p_limit || fabs(raw_I_p_2) > I_p_limit) status |= ADAM_STATUS_INTEGRATOR_CLAMPED;
         outputs->theta_dot_com[0] = theta_dot_com_0;
         outputs->theta_dot_com[1] = theta_dot_com_1;
         outputs->theta_dot_com[2] = theta_dot_com_2;
@@ -835,42 +847,43 @@ int adam_vibration_gain(const double theta[3], const adam_params *params, double
     const double w7 = -w1*w3;
     const double w30 = mg_cos(theta[2]);
     const double w31 = mg_sin(theta[2]);
-    const double w151 = 0.5*w4;
-    const double w153 = 0.5*w6;
-    const double w157 = w30*w4 + w31*w5;
-    const double w159 = w2*w31 + w3*w30;
-    const double w161 = w30*w6 + w31*w7;
-    const double w163 = 0.5*w157;
-    const double w164 = 0.5*w159;
-    const double w165 = 0.5*w161;
-    const double w166 = w153 + w165;
-    const double w167 = -w151 - w163;
-    const double w174 = -w1 + 4.178272980501393*w164*w7 - 4.178272980501393*w165*w2;
-    const double w175 = -4.178272980501393*w163*w7 + 4.178272980501393*w165*w5;
-    const double w176 = -w0 + 4.178272980501393*w163*w2 - 4.178272980501393*w164*w5;
-    const double wc0 = 0.5*w166;
-    const double wc1 = 0.5*w167;
-    const double w180 = 0.7*w0*w151 - 0.7*w1*w153 + w174*wc0 + w176*wc1;
-    const double w181 = -w0*wc1 - w1*wc0;
+    const double w149 = 0.5*w4;
+    const double w151 = 0.5*w6;
+    const double w155 = w30*w4 + w31*w5;
+    const double w157 = w2*w31 + w3*w30;
+    const double w159 = w30*w6 + w31*w7;
+    const double w161 = 0.5*w155;
+    const double w162 = 0.5*w157;
+    const double w163 = 0.5*w159;
+    const double w164 = w151 + w163;
+    const double w165 = -w149 - w161;
+    const double w172 = -w1 + 4.178272980501393*w162*w7 - 4.178272980501393*w163*w2;
+    const double w173 = -4.178272980501393*w161*w7 + 4.178272980501393*w163*w5;
+    const double w174 = -w0 + 4.178272980501393*w161*w2 - 4.178272980501393*w162*w5;
+    const double wc0 = 0.5*w164;
+    const double wc1 = 0.5*w165;
+    const double M21f_0_0 = 0.7*w0*w149 - 0.7*w1*w151 + w172*wc0 + w174*wc1;
+    const double M21f_1_0 = -w0*wc1 - w1*wc0;
     const double wc2 = (w0*w0);
     const double wc3 = (w1*w1);
-    const double w182 = 0.5*(w174*w174) + 0.5*(w175*w175) + 0.5*(w176*w176) + 0.7*wc2 + 0.7*wc3;
-    const double w183 = -0.5*w0*w176 - 0.5*w1*w174;
-    const double w184 = 0.5*wc2 + 0.5*wc3;
-    const double w193 = (w180*w180) + (w181*w181);
+    const double M22f_0_0 = 0.5*(w172*w172) + 0.5*(w173*w173) + 0.5*(w174*w174) + 0.7*wc2 + 0.7*wc3;
+    const double M22f_0_1 = -0.5*w0*w174 - 0.5*w1*w172;
+    const double M22f_1_1 = 0.5*wc2 + 0.5*wc3;
+    const double M22f_1_0 = M22f_0_1;
+    const double M21f_gram_det = (M21f_0_0*M21f_0_0) + (M21f_1_0*M21f_1_0);
     const double wc4 = (params->singular_coupling*params->singular_coupling);
-    const double w194 = wc4;
-    const double w195 = ((w194 > 0) ? (w193/w194) : (0));
-    const double w196 = wc4*((0) > (1 - w195) ? (0) : (1 - w195));
-    const double w197 = w193 + w196;
-    const double w198 = 1.0/w197;
-    const double w199 = w180*w198;
-    const double w200 = w181*w198;
-    const double w201 = w182*w199 + w183*w200;
-    const double w202 = w183*w199 + w184*w200;
-    const double w203 = params->K_v[0]*w201;
-    const double w204 = params->K_v[1]*w202;
-    K_ep[0] = w203;
-    K_ep[1] = w204;
+    const double M21f_gram_ref = wc4;
+    const double w193 = ((M21f_gram_ref > 0) ? (M21f_gram_det/M21f_gram_ref) : (0));
+    const double M21f_mu2 = wc4*((0) > (1 - w193) ? (0) : (1 - w193));
+    const double w195 = M21f_gram_det + M21f_mu2;
+    const double w196 = 1.0/w195;
+    const double M21f_pinv_0_0 = M21f_0_0*w196;
+    const double M21f_pinv_0_1 = M21f_1_0*w196;
+    const double w199 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1;
+    const double w200 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1;
+    const double K_ep_0_0 = params->K_v[0]*w199;
+    const double K_ep_0_1 = params->K_v[1]*w200;
+    K_ep[0] = K_ep_0_0;
+    K_ep[1] = K_ep_0_1;
     return 0;
 }

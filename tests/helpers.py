@@ -1,10 +1,21 @@
-"""Helpers shared by the CLI tests."""
+"""Paths and helpers shared by the tests."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
+import pytest
+
 from modelgen.cli import main
+from modelgen.emit.cbinding import compiler
+
+#: The repository, ADAM's arm file and the golden emitted code.
+ROOT = Path(__file__).resolve().parent.parent
+ADAM = ROOT / "arms" / "adam.yaml"
+GOLDEN = ROOT / "generated" / "adam"
+#: Skip a test that compiles C where no compiler is installed.
+NEEDS_CC = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc/gcc) on PATH")
 
 
 def cli_error(capsys: Any, *argv: Any) -> str:

@@ -1,0 +1,96 @@
+"""Derivations in the disk cache: the key of an entry, and reading and writing one entry.
+
+An entry is one JSON file in the trusted cache folder (:func:`modelgen.cache.trusted_dir`),
+``{"format": CACHE_FORMAT, "key": <key>, "symbolic": <data>}``, named after the arm and the
+key. The key hashes the description, the elastic-link model, modelgen's, SymPy's and CasADi's
+versions and the code of the construction, so that a changed derivation never reuses an entry
+made by the old one. What the data means is the caller's (:mod:`modelgen.model.derive`):
+it passes the encoding and decoding in.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import casadi as ca
+import sympy as sp
+
+from .._version import __version__
+from ..cache import UntrustedError, read_trusted, safe_stem, write_atomic
+from .arm import Arm
+
+log = logging.getLogger(__name__)
+
+T = TypeVar("T")
+
+#: Bump when the cached content changes shape.
+CACHE_FORMAT = 2
+#: Largest cache entry read [bytes].
+CACHE_ENTRY_MAX_BYTES = 64 * 2**20
+#: The modules a derivation runs (beside this package's version), hashed into the key.
+CONSTRUCTION = ("arm.py", "elastic.py", "kinematics.py", "symbolic.py", "derive.py")
+
+
+def code_fingerprint() -> str:
+    """Hash of the modules a derivation runs (:data:`CONSTRUCTION`), so that a changed
+    construction never reuses an entry made by the old one (even without a version bump)."""
+    here = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for name in CONSTRUCTION:
+        digest.update((here / name).read_bytes())
+    return digest.hexdigest()
+
+
+def cache_key(arm: Arm, elastic_model: str) -> str:
+    """Hash of the description, the elastic model, modelgen's version and derivation code."""
+    text = (f"{arm.fingerprint()}|{elastic_model}|{__version__}|{CACHE_FORMAT}|"
+            f"{sp.__version__}|{ca.__version__}|{code_fingerprint()}")
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def entry_path(folder: Path, arm: Arm, key: str) -> Path:
+    """Where the entry of ``arm`` under ``key`` lives in the cache folder ``folder``."""
+    return folder / f"{safe_stem(arm.name)}-{key[:20]}.json"
+
+
+def load_entry(path: Path, key: str, decode: Callable[[Any], T]) -> T | None:
+    """``decode`` of the data stored at ``path`` under ``key``, or None when the entry is
+    missing, untrusted, stale or broken (warned about; the caller rebuilds). ``decode`` raises
+    any exception for data it cannot use."""
+    try:
+        data = read_trusted(path, CACHE_ENTRY_MAX_BYTES)
+        if data is None:
+            return None
+        entry = json.loads(data)
+        if not isinstance(entry, dict) or entry.get("format") != CACHE_FORMAT:
+            raise ValueError("not a modelgen cache entry of this format")
+        if entry.get("key") != key:
+            raise ValueError("stale entry (key mismatch)")
+        return decode(entry["symbolic"])
+    except UntrustedError as exc:
+        log.warning("refusing cache entry %s; rebuilding", exc)
+    except Exception as exc:  # noqa: BLE001 - any broken entry is rebuilt, never fatal
+        log.warning("ignoring unreadable cache entry %s (%s); rebuilding", path,
+                    str(exc)[:200])
+    return None
+
+
+def store_entry(path: Path, key: str, encode: Callable[[], Any]) -> None:
+    """Store ``encode()`` (JSON data) at ``path`` under ``key``; a value the format cannot
+    hold (``ValueError``, ``RecursionError`` from ``encode``) or a write that fails is warned
+    about and skipped: the cache is an optimisation, never fatal."""
+    try:
+        entry = {"format": CACHE_FORMAT, "key": key, "symbolic": encode()}
+        data = json.dumps(entry, separators=(",", ":")).encode()
+    except (ValueError, RecursionError) as exc:  # a node type the format does not know
+        log.warning("not caching %s (%s)", path.name, exc)
+        return
+    try:
+        write_atomic(path, data)
+    except OSError as exc:
+        log.warning("could not write the cache entry %s (%s)", path, exc)

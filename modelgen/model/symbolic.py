@@ -1,0 +1,123 @@
+"""The equations of motion in SymPy as a straight-line program (:class:`SymbolicModel`):
+its definitions, its outputs in them, the outputs fully substituted on request, and a
+data-only form for the cache (:mod:`modelgen.cache`'s expression format).
+
+Built by :func:`modelgen.model.derive.derive_symbolic`.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+import sympy as sp
+
+from ..cache import ExprEncoder, decode_exprs
+
+#: The outputs every model has; the order is the order of the CasADi functions' outputs.
+OUTPUTS = ("mass_matrix", "bias_vector", "gravity_vector", "elastic_force", "stiffness_matrix",
+           "end_effector_position", "end_effector_jacobian", "station_positions",
+           "gravity_potential", "strain_energy")
+
+
+@dataclass
+class SymbolicModel:
+    """The equations of motion in SymPy.
+
+    ``definitions`` is a straight-line program: ``(symbol, expression)`` pairs in evaluation
+    order, each expression in ``q``, ``qd`` and earlier symbols. ``compact`` holds every output
+    (see :data:`OUTPUTS`) as a SymPy Matrix in those symbols. The properties
+    (``mass_matrix`` ...) give the outputs fully substituted, in ``q`` and ``qd`` only.
+    """
+
+    q: tuple[sp.Symbol, ...]
+    qd: tuple[sp.Symbol, ...]
+    definitions: tuple[tuple[sp.Symbol, sp.Expr], ...]
+    compact: dict[str, sp.Matrix]
+    _expanded: dict[str, sp.Matrix] = field(default_factory=dict, repr=False)
+
+    def used_definitions(
+            self, names: tuple[str, ...] | None = None) -> list[tuple[sp.Symbol, sp.Expr]]:
+        """The definitions the named outputs (default: all) depend on, in order."""
+        needed: set[sp.Symbol] = set()
+        for key in names or tuple(self.compact):
+            needed |= self.compact[key].free_symbols
+        keep = []
+        for symbol, expr in reversed(self.definitions):
+            if symbol in needed:
+                keep.append((symbol, expr))
+                needed |= expr.free_symbols
+        return keep[::-1]
+
+    def expanded(self, key: str) -> sp.Matrix:
+        """Output ``key`` with every intermediate substituted (memoised)."""
+        if key not in self._expanded:
+            sub: dict[sp.Symbol, sp.Expr] = {}
+            for symbol, expr in self.used_definitions((key,)):
+                sub[symbol] = expr.xreplace(sub)
+            self._expanded[key] = self.compact[key].xreplace(sub)
+        return self._expanded[key]
+
+    def lambdify(self, key: str) -> Any:
+        """A NumPy function ``f(q, qd)`` of output ``key``, evaluated from the compact program
+        (SymPy's code printer, independent of CasADi)."""
+        defs = self.used_definitions((key,))
+        return sp.lambdify([list(self.q), list(self.qd)], self.compact[key], modules="numpy",
+                           cse=lambda exprs: (defs, exprs))
+
+    def operation_count(self, keys: tuple[str, ...] | None = None) -> int:
+        """Operations in the compact program for ``keys`` (default: all outputs)."""
+        keys = keys or tuple(self.compact)
+        defs = self.used_definitions(keys)
+        return int(sum(sp.count_ops(e) for _, e in defs)
+                   + sum(sp.count_ops(self.compact[k]) for k in keys))
+
+    def to_data(self) -> dict[str, Any]:
+        """A JSON-ready, data-only form of the program (see :class:`modelgen.cache.ExprEncoder`);
+        raises ValueError for a node type the format does not know."""
+        enc = ExprEncoder()
+        q = [enc.add(s) for s in self.q]
+        qd = [enc.add(s) for s in self.qd]
+        definitions = [[enc.add(s), enc.add(e)] for s, e in self.definitions]
+        compact = {k: [m.rows, m.cols, [enc.add(x) for x in m]] for k, m in self.compact.items()}
+        return {"nodes": enc.nodes, "q": q, "qd": qd, "definitions": definitions,
+                "compact": compact}
+
+    @classmethod
+    def from_data(cls, data: Any) -> SymbolicModel:
+        """The model of :meth:`to_data` output, structurally identical to the original; raises
+        ValueError (or another Exception) for malformed data."""
+        nodes = decode_exprs(data["nodes"])
+
+        def node(i: Any, symbol: bool = False) -> Any:
+            if type(i) is not int or not 0 <= i < len(nodes):
+                raise ValueError(f"bad node reference {str(i)[:40]!r}")
+            if symbol and not isinstance(nodes[i], sp.Symbol):
+                raise ValueError("a coordinate or definition is not a symbol")
+            return nodes[i]
+
+        q = tuple(node(i, True) for i in data["q"])
+        qd = tuple(node(i, True) for i in data["qd"])
+        definitions = tuple((node(s, True), node(e)) for s, e in data["definitions"])
+        allowed = set(q) | set(qd) | {s for s, _ in definitions}
+        if any(isinstance(x, sp.Symbol) and x not in allowed for x in nodes):
+            raise ValueError("a symbol that is neither an input nor a definition")
+        if any(not re.fullmatch(r"_v\d+", s.name) for s, _ in definitions):
+            raise ValueError("a definition symbol that is not an intermediate _v<N>")
+        compact = {}
+        for key in OUTPUTS:
+            rows, cols, flat = data["compact"][key]
+            if type(rows) is not int or type(cols) is not int or len(flat) != rows * cols:
+                raise ValueError(f"bad matrix {key}")
+            compact[key] = sp.Matrix(rows, cols, [node(i) for i in flat])
+        return cls(q=q, qd=qd, definitions=definitions, compact=compact)
+
+    mass_matrix = property(lambda self: self.expanded("mass_matrix"))
+    bias_vector = property(lambda self: self.expanded("bias_vector"))
+    gravity_vector = property(lambda self: self.expanded("gravity_vector"))
+    stiffness_matrix = property(lambda self: self.expanded("stiffness_matrix"))
+    elastic_force = property(lambda self: self.expanded("elastic_force"))
+    end_effector_position = property(lambda self: self.expanded("end_effector_position"))
+    end_effector_jacobian = property(lambda self: self.expanded("end_effector_jacobian"))
+    station_positions = property(lambda self: self.expanded("station_positions"))

@@ -1,0 +1,187 @@
+"""The data of an experiment: the reference profiles, the initial posture and the experiment
+itself (what :mod:`modelgen.sim.experiment_file` reads from an experiments file)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ExperimentError
+from ..model.derive import Model
+from .simulate import Drive, DriveKind, Wall
+
+#: Gain names an experiment may override (the paper's Eq. 22 and Eq. 19 names).
+GAIN_NAMES = frozenset({"K_tp", "K_ti", "K_fp", "K_fi", "K_v", "K_p"})
+#: Characters an experiment name may use (it names output files, e.g. ``z-suppressed.csv``).
+#: Times closer than this [s] count as equal when a profile changes (sample-grid rounding).
+TIME_TOLERANCE = 1e-9
+#: The most controller periods an experiment may span (settle and duration together).
+MAX_PERIODS = 1_000_000
+#: The most output points per controller period.
+MAX_OUTPUT_SUBSTEPS = 1000
+#: A wall given in an experiments file must match the task's plane to this [-, m].
+PLANE_TOLERANCE = 1e-9
+#: The stiffest wall accepted [N/m] (steel on steel is about 1e8-1e9; stiffer only makes the
+#: integration take forever).
+MAX_STIFFNESS = 1e10
+#: The largest Coulomb friction coefficient accepted [-].
+MAX_FRICTION = 10.0
+
+
+# ---- reference profiles -----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Change:
+    """From ``time`` [s] the value moves linearly to ``value`` over ``ramp`` [s] (0: a step)."""
+
+    time: float
+    value: tuple[float, ...]
+    ramp: float = 0.0
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A piecewise-linear signal: ``initial`` until the first change, then the ``changes`` in
+    order (steps or ramps). Values are tuples (length 1 for a scalar)."""
+
+    initial: tuple[float, ...]
+    changes: tuple[Change, ...] = ()
+
+    def __post_init__(self) -> None:
+        end = -math.inf
+        for c in self.changes:
+            if len(c.value) != len(self.initial):
+                raise ValueError("every change must have the size of the initial value")
+            if c.ramp < 0 or c.time < end - 1e-12:
+                raise ValueError("changes must be in time order, ramps must not overlap")
+            end = c.time + c.ramp
+
+    def value(self, t: float) -> np.ndarray:
+        """The signal at time ``t`` [s], shape (len(initial),). A change applies from
+        ``t >= time - 1e-9`` (robust to rounding of the sample grid)."""
+        current = np.asarray(self.initial, dtype=float)
+        for c in self.changes:
+            if t < c.time - TIME_TOLERANCE:
+                break
+            target = np.asarray(c.value, dtype=float)
+            if c.ramp > 0 and t < c.time + c.ramp:
+                return current + (target - current) * max(t - c.time, 0.0) / c.ramp
+            current = target
+        return current
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Desired contact force f_d(t) [N] and end-effector position p_d(t) = origin + offset(t)
+    [m]. ``origin`` None means the end-effector position at the beginning of the simulation:
+    bind it with :meth:`resolve`."""
+
+    force: Profile = field(default_factory=lambda: Profile((0.0,)))
+    position: Profile = field(default_factory=lambda: Profile((0.0, 0.0, 0.0)))
+    origin: tuple[float, float, float] | None = None
+
+    def resolve(self, p_start: Any) -> ResolvedReference:
+        """The reference with its origin fixed; ``p_start`` (3,) [m] is used when ``origin`` is
+        the start position."""
+        origin = self.origin if self.origin is not None else tuple(
+            float(x) for x in np.asarray(p_start, dtype=float).reshape(3))
+        return ResolvedReference(self, origin)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class ResolvedReference:
+    """A :class:`Reference` with a fixed origin (a
+    :class:`modelgen.sim.simulate.ReferenceProfile`)."""
+
+    reference: Reference
+    origin: tuple[float, float, float]
+
+    def p_d(self, t: float) -> np.ndarray:
+        """p_d(t), shape (3,) [m]."""
+        return np.asarray(self.origin) + self.reference.position.value(t)
+
+    def f_d(self, t: float) -> float:
+        """f_d(t) [N]."""
+        return float(self.reference.force.value(t)[0])
+
+
+# ---- experiments ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class InitialPosture:
+    """The posture at the start of a run (at rest).
+
+    ``joints``: (name, angle [rad]) pairs; ``deflections``: ``None`` for the static values under
+    gravity, else (name, value) pairs; ``touch``: correct the joints by the least-norm change
+    that puts the end-effector on the wall with zero force.
+    """
+
+    joints: tuple[tuple[str, float], ...]
+    deflections: tuple[tuple[str, float], ...] | None = None
+    touch: bool = True
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One closed-loop experiment (adam-reference.md §6).
+
+    ``duration`` [s] after the start event t = 0, ``settle`` [s] before it, ``period`` [s] the
+    controller's sample period, ``output_substeps`` the finer output per sample, ``gains`` the
+    controller gain overrides (name, number or tuple of numbers), ``arm_path`` the arm file
+    named in the experiments file (resolved), ``source`` that file.
+    """
+
+    name: str
+    description: str
+    duration: float
+    period: float
+    settle: float
+    output_substeps: int
+    wall: Wall
+    drive: Drive
+    initial: InitialPosture
+    reference: Reference
+    gains: tuple[tuple[str, float | tuple[float, ...]], ...] = ()
+    arm_path: Path | None = None
+    source: str | None = None
+
+    @property
+    def gain_overrides(self) -> dict[str, float | tuple[float, ...]]:
+        """The controller gain overrides as a dict."""
+        return dict(self.gains)
+
+    def check(self, model: Model) -> None:
+        """Check the names against ``model`` (joints, deflections, drive gains); raises
+        :class:`ExperimentError`."""
+        where = f"experiments.{self.name}"
+        joints = [name for name, _ in self.initial.joints]
+        if sorted(joints) != sorted(model.joint_names):
+            raise ExperimentError(f"must give every joint of {model.arm.name} once: "
+                                  f"{', '.join(model.joint_names)} (got {', '.join(joints)})",
+                                  source=self.source, field=f"{where}.initial.joints")
+        if self.initial.deflections is not None:
+            names = [name for name, _ in self.initial.deflections]
+            if sorted(names) != sorted(model.deflection_names):
+                raise ExperimentError(
+                    f"must give every deflection of {model.arm.name} once: "
+                    f"{', '.join(model.deflection_names)} (got {', '.join(names)})",
+                    source=self.source, field=f"{where}.initial.deflections")
+        if self.drive.kind is DriveKind.VELOCITY_SERVO:
+            names = [name for name, _ in self.drive.gains]
+            if sorted(names) != sorted(model.joint_names):
+                raise ExperimentError(f"must give a gain for every joint of {model.arm.name}: "
+                                      f"{', '.join(model.joint_names)} (got {', '.join(names)})",
+                                      source=self.source, field=f"{where}.drive.gains")
+
+
+__all__ = [
+    "GAIN_NAMES", "MAX_FRICTION", "MAX_OUTPUT_SUBSTEPS", "MAX_PERIODS", "MAX_STIFFNESS",
+    "PLANE_TOLERANCE", "TIME_TOLERANCE", "Change", "Experiment", "InitialPosture", "Profile",
+    "Reference", "ResolvedReference",
+]

@@ -1,0 +1,386 @@
+"""Reading experiments files (YAML): every key, number and name checked with the one field
+reader (:class:`~modelgen.model.reader.FieldReader`), raising
+:class:`~modelgen.errors.ExperimentError` naming the file, the field path and the problem.
+The format is described in :mod:`modelgen.sim.experiments`."""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..analysis.constraint import Constraint
+from ..errors import ExperimentError
+from ..model.arm import load_arm
+from ..model.reader import MAX_NAME_LENGTH, FieldReader
+from ..model.settings import AXES
+from ..model.yamlfile import load_yaml
+from .experiment_data import (
+    GAIN_NAMES,
+    MAX_FRICTION,
+    MAX_OUTPUT_SUBSTEPS,
+    MAX_PERIODS,
+    MAX_STIFFNESS,
+    PLANE_TOLERANCE,
+    Change,
+    Experiment,
+    InitialPosture,
+    Profile,
+    Reference,
+)
+from .simulate import Drive, DriveKind, Wall
+
+_EXPERIMENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*\Z")
+
+
+# ---- loading ----------------------------------------------------------------------------------
+
+
+_TOP_KEYS = {"arm", "defaults", "experiments", "description"}
+_EXPERIMENT_KEYS = {"description", "duration", "period", "settle", "output_substeps", "wall",
+                    "drive", "initial", "reference", "controller"}
+_REQUIRED = {"duration", "period", "wall", "drive", "initial"}
+_WALL_KEYS = {"normal", "offset", "stiffness", "friction", "friction_band"}
+
+
+def load_experiments(path: str | Path, *, constraint: Constraint | None = None
+                     ) -> dict[str, Experiment]:
+    """Read and validate an experiments file (YAML); returns experiments by name, in file
+    order. Raises :class:`ExperimentError`.
+
+    The wall's plane is the task's constraint: ``constraint`` (the pipeline's), else the
+    ``task.constraint`` of the arm file the experiments file names (``arm:``). A wall without
+    ``normal`` and ``offset`` takes that plane; a wall with them must describe the same plane
+    and side (see :func:`experiments_from_dict`)."""
+    path = Path(path)
+    return experiments_from_dict(load_yaml(path, ExperimentError), source=str(path),
+                                 base_dir=path.parent, constraint=constraint)
+
+
+def wall_plane(constraint: Constraint) -> tuple[tuple[float, float, float], float]:
+    """The plane of a planar, time-independent constraint as a wall's unit ``normal`` (3,) and
+    ``offset`` [m] (``normal . p = offset``, the arm on the side ``normal . p < offset``, as
+    phi < 0). Raises :class:`~modelgen.errors.ConstraintError` for any other constraint."""
+    from ..errors import ConstraintError
+
+    if constraint.is_rheonomous or not constraint.is_linear:
+        raise ConstraintError(f"the task's constraint {constraint.expression!r} is not a fixed "
+                              "plane (it is curved or moves with t); the simulated wall is a "
+                              "plane: give a constraint such as 'y - 0.375'")
+    grad = constraint.gradient(np.zeros(3))
+    norm = float(np.linalg.norm(grad))
+    normal = tuple(float(g) / norm for g in grad)
+    return normal, -constraint.value(np.zeros(3)) / norm  # type: ignore[return-value]
+
+
+class _TaskPlane:
+    """The task's wall plane for an experiments file, found when first needed: from the
+    constraint given, else from the task section of the arm file the experiments file names."""
+
+    def __init__(self, r: FieldReader, constraint: Constraint | None,
+                 arm_path: Path | None):
+        self.r, self.constraint, self.arm_path = r, constraint, arm_path
+        self._looked = constraint is not None
+
+    def get(self) -> Constraint | None:
+        if not self._looked:
+            self._looked = True
+            if self.arm_path is not None:
+                from ..errors import ModelgenError
+
+                try:
+                    arm = load_arm(self.arm_path)
+                    self.constraint = Constraint.from_task(arm.task, arm.source)
+                except ModelgenError as exc:
+                    raise self.r.fail("arm", f"the wall's plane comes from the arm file's "
+                                             f"task.constraint, which cannot be read: "
+                                             f"{exc}") from None
+        return self.constraint
+
+
+def experiments_from_dict(data: Any, *, source: str | None = None,
+                          base_dir: Path | None = None, constraint: Constraint | None = None
+                          ) -> dict[str, Experiment]:
+    """Validate experiments given as plain data (as read from YAML).
+
+    ``constraint`` is the task's constraint (default: the ``task.constraint`` of the arm file
+    named by ``arm:``, relative to ``base_dir``; none without ``arm:``). A wall without
+    ``normal`` and ``offset`` takes its plane; a wall with them is checked against it (same
+    unit normal and offset within :data:`PLANE_TOLERANCE`). Without any task constraint a wall
+    must give both."""
+    r = FieldReader(source, ExperimentError)
+    top = r.mapping(data, "", _TOP_KEYS, {"experiments"})
+    arm_path = None
+    if "arm" in top:
+        if not isinstance(top["arm"], str) or not top["arm"]:
+            raise r.fail("arm", "must be a path (a string) to the arm file")
+        arm_path = (base_dir or Path(".")) / top["arm"]
+    task_plane = _TaskPlane(r, constraint, arm_path)
+    defaults = top.get("defaults") or {}
+    if not isinstance(defaults, Mapping):
+        raise r.fail("defaults", "must be a mapping")
+    r.mapping(defaults, "defaults", _EXPERIMENT_KEYS, set())
+    _check_sections(r, defaults, "defaults")
+    entries = top["experiments"]
+    if not isinstance(entries, Mapping) or not entries:
+        raise r.fail("experiments", "must be a non-empty mapping from names to experiments")
+    out: dict[str, Experiment] = {}
+    for name, entry in entries.items():
+        path = f"experiments.{str(name)[:MAX_NAME_LENGTH]}"
+        if isinstance(name, str) and len(name) > MAX_NAME_LENGTH:
+            raise r.fail(path + "...", f"the experiment name is {len(name)} characters long: "
+                                       f"a name may have at most {MAX_NAME_LENGTH}")
+        if not isinstance(name, str) or not _EXPERIMENT_NAME.match(name):
+            raise r.fail(path, f"{name!r} is not a valid experiment name: use letters, digits, "
+                               "'_', '-' and '.', starting with a letter or digit (it names "
+                               "output files)")
+        if entry is None:
+            entry = {}
+        r.mapping(entry, path, _EXPERIMENT_KEYS, set())
+        _check_sections(r, entry, path)
+        merged = _merge(defaults, entry)
+        out[name] = _experiment(r, name, merged, path, arm_path, task_plane)
+    return out
+
+
+#: Keys of the sections, checked before merging so that an error names where the key was written.
+_SECTION_KEYS = {
+    "wall": _WALL_KEYS, "drive": {"type", "gains"},
+    "initial": {"joints", "joints_deg", "deflections", "contact"},
+    "reference": {"force", "position"}, "controller": set(GAIN_NAMES),
+}
+
+
+def _check_sections(r: FieldReader, d: Mapping, path: str) -> None:
+    for key, allowed in _SECTION_KEYS.items():
+        if isinstance(d.get(key), Mapping):
+            r.mapping(d[key], f"{path}.{key}", allowed, set())
+
+
+def _merge(base: Mapping, over: Mapping) -> dict:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _experiment(r: FieldReader, name: str, d: dict, path: str,
+                arm_path: Path | None, task_plane: _TaskPlane) -> Experiment:
+    p = lambda key: f"{path}.{key}"  # noqa: E731 - a local path builder
+    for key in sorted(_REQUIRED):
+        if key not in d:
+            raise r.fail(p(key), "missing required field (give it here or under 'defaults')")
+    description = d.get("description", "") or ""
+    if not isinstance(description, str):
+        raise r.fail(p("description"), "must be text")
+    duration = r.number(d["duration"], p("duration"), positive=True)
+    period = r.number(d["period"], p("period"), positive=True)
+    settle = r.number(d.get("settle", 0.0), p("settle"), non_negative=True)
+    for key, value in (("duration", duration), ("settle", settle)):
+        k = value / period
+        if k > MAX_PERIODS:
+            raise r.fail(p(key), f"{value} s is more than {MAX_PERIODS} periods ({period} s)")
+        if abs(k - round(k)) > 1e-6:
+            raise r.fail(p(key), f"must be a whole number of periods ({period} s), got {value}")
+    if (duration + settle) / period > MAX_PERIODS:
+        raise r.fail(p("duration"), f"settle and duration together are more than "
+                                    f"{MAX_PERIODS} periods ({period} s)")
+    substeps = d.get("output_substeps", 1)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or not \
+            1 <= substeps <= MAX_OUTPUT_SUBSTEPS:
+        raise r.fail(p("output_substeps"), f"must be a whole number from 1 to "
+                                           f"{MAX_OUTPUT_SUBSTEPS}, got {substeps!r}")
+    return Experiment(
+        name=name, description=" ".join(description.split()), duration=duration,
+        period=period, settle=settle, output_substeps=substeps,
+        wall=_wall(r, d["wall"], p("wall"), task_plane),
+        drive=_drive(r, d["drive"], p("drive")),
+        initial=_initial(r, d["initial"], p("initial")),
+        reference=_reference(r, d.get("reference", {}), p("reference")),
+        gains=_gains(r, d.get("controller", {}) or {}, p("controller")),
+        arm_path=arm_path, source=r.source)
+
+
+def _wall(r: FieldReader, value: Any, path: str, task_plane: _TaskPlane) -> Wall:
+    w = r.mapping(value, path, _WALL_KEYS, {"stiffness"})
+    normal = r.unit_vector(w["normal"], f"{path}.normal") if "normal" in w else None
+    offset = r.number(w["offset"], f"{path}.offset") if "offset" in w else None
+    if (normal is None) != (offset is None):
+        raise r.fail(f"{path}.{'offset' if offset is None else 'normal'}",
+                     "missing: give 'normal' and 'offset' together, or neither (the wall is "
+                     "then the task's constraint)")
+    given = (normal, offset) if normal is not None and offset is not None else None
+    constraint = task_plane.get()
+    if constraint is None and given is None:
+        raise r.fail(f"{path}.normal", "missing: give the wall's 'normal' and 'offset', or the "
+                                       "arm file ('arm:') whose task.constraint is the wall")
+    if constraint is not None:
+        from ..errors import ConstraintError
+
+        try:
+            plane = wall_plane(constraint)
+        except ConstraintError as exc:
+            raise r.fail(path, str(exc)) from None
+        if given is not None:
+            _same_plane(r, path, given, plane, constraint)
+    normal, offset = given if given is not None else plane
+    return Wall(normal=normal, offset=offset,  # type: ignore[arg-type]
+                stiffness=_at_most(r, r.number(w["stiffness"], f"{path}.stiffness",
+                                               positive=True), MAX_STIFFNESS,
+                                   f"{path}.stiffness", "N/m"),
+                friction=_at_most(r, r.number(w.get("friction", 0.0), f"{path}.friction",
+                                              non_negative=True), MAX_FRICTION,
+                                  f"{path}.friction", "(Coulomb coefficient)"),
+                friction_band=r.number(w.get("friction_band", 1e-3), f"{path}.friction_band",
+                                       positive=True))
+
+
+def _at_most(r: FieldReader, value: float, limit: float, path: str, unit: str) -> float:
+    if value > limit:
+        raise r.fail(path, f"{value:g} is out of range: at most {limit:g} {unit}")
+    return value
+
+
+def _same_plane(r: FieldReader, path: str, given: tuple[Any, float],
+                plane: tuple[Any, float], constraint: Constraint) -> None:
+    """Refuse a wall whose plane or side differs from the task's constraint."""
+    (n, d), (m, e) = given, plane
+    same_normal = max(abs(a - b) for a, b in zip(n, m, strict=True)) <= PLANE_TOLERANCE
+    if same_normal and abs(d - e) <= PLANE_TOLERANCE:
+        return
+    flipped = max(abs(a + b) for a, b in zip(n, m, strict=True)) <= PLANE_TOLERANCE \
+        and abs(d + e) <= PLANE_TOLERANCE
+    what = ("the same plane with the other side free (the arm lives on the side "
+            "normal . p < offset)" if flipped else "a different plane")
+
+    def fmt(normal: Any, offset: float) -> str:  # (+ 0.0: no "-0")
+        return f"normal [{', '.join(f'{x + 0.0:.6g}' for x in normal)}], offset {offset:.6g}"
+
+    expected = fmt(m, e)
+    raise r.fail(f"{path}.{'offset' if same_normal else 'normal'}",
+                 f"{fmt(n, d)} does not "
+                 f"match the task's constraint {constraint.expression!r} ({expected}): it "
+                 f"is {what}; leave 'normal' and 'offset' out to use the task's wall")
+
+
+def _drive(r: FieldReader, value: Any, path: str) -> Drive:
+    d = r.mapping(value, path, {"type", "gains"}, {"type"})
+    kinds = {k.value: k for k in DriveKind}
+    kind = kinds.get(d["type"]) if isinstance(d["type"], str) else None
+    if kind is None:
+        raise r.fail(f"{path}.type", f"must be one of {', '.join(kinds)}, got {d['type']!r}")
+    if kind is DriveKind.VELOCITY_SERVO:
+        if "gains" not in d:
+            raise r.fail(f"{path}.gains", "missing required field (Lambda per joint, "
+                                          "N m s/rad)")
+        gains = _named_numbers(r, d["gains"], f"{path}.gains", positive=True)
+        return Drive.velocity_servo(dict(gains))
+    if "gains" in d:
+        raise r.fail(f"{path}.gains", f"a drive of type {kind.value!r} takes no gains")
+    return Drive.ideal() if kind is DriveKind.IDEAL else Drive.free()
+
+
+def _named_numbers(r: FieldReader, value: Any, path: str, *, positive: bool = False
+                   ) -> tuple[tuple[str, float], ...]:
+    if not isinstance(value, Mapping) or not value:
+        raise r.fail(path, "must be a non-empty mapping from names to numbers")
+    out = []
+    for key, number in value.items():
+        if not isinstance(key, str):
+            raise r.fail(path, f"key {key!r} must be a name")
+        out.append((key, r.number(number, f"{path}.{key}", positive=positive)))
+    return tuple(out)
+
+
+def _initial(r: FieldReader, value: Any, path: str) -> InitialPosture:
+    d = r.mapping(value, path, {"joints", "joints_deg", "deflections", "contact"}, set())
+    if ("joints" in d) == ("joints_deg" in d):
+        raise r.fail(f"{path}.joints", "give 'joints' [rad] or 'joints_deg' [deg], one of them")
+    if "joints" in d:
+        joints = _named_numbers(r, d["joints"], f"{path}.joints")
+    else:
+        joints = tuple((k, math.radians(v)) for k, v in
+                       _named_numbers(r, d["joints_deg"], f"{path}.joints_deg"))
+    deflections = d.get("deflections", "static")
+    if deflections == "static":
+        defl = None
+    elif isinstance(deflections, Mapping):
+        defl = _named_numbers(r, deflections, f"{path}.deflections")
+    else:
+        raise r.fail(f"{path}.deflections", "must be 'static' or a mapping from deflection "
+                                            f"names to values [m], got {deflections!r}")
+    contact = d.get("contact", "touch")
+    if contact not in ("touch", "none"):
+        raise r.fail(f"{path}.contact", f"must be 'touch' or 'none', got {contact!r}")
+    return InitialPosture(joints=joints, deflections=defl, touch=contact == "touch")
+
+
+def _reference(r: FieldReader, value: Any, path: str) -> Reference:
+    d = r.mapping(value or {}, path, {"force", "position"}, set())
+    force = _profile(r, d.get("force", {"initial": 0.0}), f"{path}.force", 1, "value")
+    pos = r.mapping(d.get("position", {}) or {}, f"{path}.position",
+                    {"origin", "initial", "changes"}, set())
+    origin_value = pos.get("origin", "start")
+    if origin_value == "start":
+        origin = None
+    else:
+        origin = r.vector(origin_value, f"{path}.position.origin")
+    position = _profile(r, {k: v for k, v in pos.items() if k != "origin"},
+                        f"{path}.position", 3, "offset")
+    return Reference(force=force, position=position, origin=origin)
+
+
+def _profile(r: FieldReader, value: Any, path: str, size: int, key: str) -> Profile:
+    d = r.mapping(value, path, {"initial", "changes"}, set())
+    initial = _sized(r, d.get("initial", [0.0] * size if size > 1 else 0.0), f"{path}.initial",
+                     size)
+    changes_data = d.get("changes", []) or []
+    if not isinstance(changes_data, list):
+        raise r.fail(f"{path}.changes", "must be a list of {time, " + key + ", ramp}")
+    changes = []
+    end = -math.inf
+    for i, item in enumerate(changes_data):
+        cpath = f"{path}.changes[{i}]"
+        c = r.mapping(item, cpath, {"time", key, "ramp"}, {"time", key})
+        time = r.number(c["time"], f"{cpath}.time")
+        ramp = r.number(c.get("ramp", 0.0), f"{cpath}.ramp", non_negative=True)
+        if time < end:
+            raise r.fail(f"{cpath}.time", f"must not be before the end of the previous change "
+                                          f"({end} s)")
+        end = time + ramp
+        changes.append(Change(time, _sized(r, c[key], f"{cpath}.{key}", size), ramp))
+    return Profile(initial, tuple(changes))
+
+
+def _sized(r: FieldReader, value: Any, path: str, size: int) -> tuple[float, ...]:
+    if size == 3:
+        return r.vector(value, path)
+    return (r.number(value, path),)
+
+
+def _gains(r: FieldReader, value: Any, path: str
+           ) -> tuple[tuple[str, float | tuple[float, ...]], ...]:
+    """Gain overrides: ``K_tp``/``K_ti`` a number or 3 (per axis), ``K_fp``/``K_fi`` a number,
+    ``K_v``/``K_p`` a number or a list (one per free deflection); every gain >= 0."""
+    g = r.mapping(value, path, GAIN_NAMES)
+    out: list[tuple[str, float | tuple[float, ...]]] = []
+    for key, given in g.items():
+        where = f"{path}.{key}"
+        if key in ("K_tp", "K_ti") and not isinstance(given, (int, float)):
+            values = r.per_name(given, where, AXES, what="axis", non_negative=True)
+            out.append((key, tuple(values[a] for a in AXES)))
+        elif key in ("K_v", "K_p") and isinstance(given, list):
+            out.append((key, r.numbers(given, where, non_negative=True)))
+        else:
+            out.append((key, r.number(given, where, non_negative=True)))
+    return tuple(out)
+
+
+__all__ = ["experiments_from_dict", "load_experiments", "wall_plane"]

@@ -60,27 +60,37 @@ The meaning of the per-link keys is that of ``docs/arm-format.md``. Unknown keys
 
 from __future__ import annotations
 
-import keyword
 import logging
 import math
 import re
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
-from ..errors import ArmError, FieldError, read_user_file
+from ..errors import ArmError
 from ..output import write_file
 from .arm import arm_from_dict
 from .reader import (
-    C_KEYWORDS,
-    MAX_NAME_LENGTH,
-    PYTHON_SOFT_KEYWORDS,
-    RESERVED_NAMES,
     FieldReader,
     did_you_mean,
+)
+from .urdf_read import (
+    _MOVING,
+    UrdfError,
+    _chain,
+    _clean,
+    _mass_and_inertia,
+    _Names,
+    _origin,
+    _parse_urdf,
+    _plain,
+    _vec,
+    axis_angle,
+    rpy_matrix,
 )
 from .yamlfile import load_yaml
 
@@ -95,184 +105,6 @@ FLEX_LINK_KEYS = frozenset({"elastic_length", "EI", "GJ", "twist", "slope_coupli
 #: Top-level keys of the flex file.
 FLEX_TOP_KEYS = frozenset({"elastic_links", "gravity", "drive_inertia"})
 
-_MOVING = ("revolute", "continuous")
-_REJECTED = ("prismatic", "floating", "planar")
-_IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
-
-
-class UrdfError(FieldError):
-    """A URDF or flex file cannot be imported.
-
-    The message names the file, the field or element (e.g. ``elastic_links.forearm.EI``,
-    ``joint 'slider'``) and the problem.
-    """
-
-
-# ---- small helpers ------------------------------------------------------------------------------
-
-
-def rpy_matrix(rpy: Any) -> np.ndarray:
-    """The URDF rotation ``R = Rz(yaw) Ry(pitch) Rx(roll)``, shape (3, 3), from
-    ``rpy = (roll, pitch, yaw)`` [rad]."""
-    r, p, y = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), \
-        math.cos(y), math.sin(y)
-    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
-    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    return Rz @ Ry @ Rx
-
-
-def axis_angle(R: np.ndarray) -> tuple[list[float], float]:
-    """A unit axis and an angle in [0, pi] [rad] with ``R = Rot(axis, angle)``; the axis is
-    ``[0, 0, 1]`` for the identity."""
-    from scipy.spatial.transform import Rotation
-
-    rotvec = Rotation.from_matrix(np.asarray(R, dtype=float)).as_rotvec()
-    angle = float(np.linalg.norm(rotvec))
-    if angle < 1e-15:
-        return [0.0, 0.0, 1.0], 0.0
-    return [float(v) for v in rotvec / angle], angle
-
-
-def _vec(values: Any, default: tuple[float, float, float]) -> np.ndarray:
-    return np.array(default if values is None else [float(v) for v in values], dtype=float)
-
-
-def _clean(x: float) -> float:
-    """Exact zeros for values at rounding level (keeps the written file readable)."""
-    return 0.0 if abs(x) < 1e-15 else float(x)
-
-
-def _plain(value: Any) -> Any:
-    """Plain YAML data: tuples to lists, NumPy scalars and arrays to floats and lists."""
-    if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
-def _origin(joint_or_inertial: Any) -> tuple[np.ndarray, np.ndarray]:
-    origin = getattr(joint_or_inertial, "origin", None)
-    if origin is None:
-        return np.zeros(3), np.zeros(3)
-    return _vec(origin.xyz, (0.0, 0.0, 0.0)), _vec(origin.rpy, (0.0, 0.0, 0.0))
-
-
-class _Names:
-    """Turns URDF names into unique modelgen identifiers, logging each change."""
-
-    def __init__(self) -> None:
-        self.used: set[str] = set()
-
-    def claim(self, raw: str, what: str, suffix: str) -> str:
-        name = re.sub(r"[^A-Za-z0-9_]", "_", str(raw)[:4 * MAX_NAME_LENGTH])
-        if not name or not name[0].isalpha():
-            name = f"{suffix}_{name}".rstrip("_")
-        name = name[:MAX_NAME_LENGTH]  # C99's limit; modelgen refuses longer names
-        base = name
-
-        def tagged(tail: str) -> str:
-            return f"{base[:MAX_NAME_LENGTH - len(tail)]}{tail}"
-
-        if _reserved(name) or name in self.used:
-            name = tagged(f"_{suffix}")
-        k = 2
-        while _reserved(name) or name in self.used:
-            name = tagged(f"_{suffix}{k}")
-            k += 1
-        if name != raw:
-            log.warning("URDF %s %r is named %r in the arm description", what, raw, name)
-        assert _IDENTIFIER.match(name)
-        self.used.add(name)
-        return name
-
-
-def _reserved(name: str) -> bool:
-    return (keyword.iskeyword(name) or name in PYTHON_SOFT_KEYWORDS or name in C_KEYWORDS
-            or name in RESERVED_NAMES)
-
-
-# ---- reading ------------------------------------------------------------------------------------
-
-
-def _parse_urdf(path: Path) -> Any:
-    """Parse with urdf_parser_py, routing its messages to the log and its errors to
-    :class:`UrdfError`."""
-    try:
-        import urdf_parser_py.xml_reflection as xmlr
-        import urdf_parser_py.xml_reflection.core as xmlr_core
-        from urdf_parser_py.urdf import URDF
-    except ImportError:  # pragma: no cover - a declared dependency
-        raise UrdfError("the URDF import needs the package 'urdf-parser-py' "
-                        "(pip install urdf-parser-py)") from None
-    source = str(path)
-    text = read_user_file(path, UrdfError)
-    _check_xml(text.encode("utf-8"), source)
-
-    def on_error(message: str) -> None:
-        log.warning("%s: %s", path.name, message)
-
-    saved = (xmlr_core.on_error, xmlr.on_error)
-    xmlr_core.on_error = xmlr.on_error = on_error
-    try:
-        return URDF.from_xml_string(text.encode("utf-8"))
-    except Exception as exc:  # noqa: BLE001 - the parser raises anything from asserts to XML
-        message = " ".join(str(exc).split()) or type(exc).__name__
-        raise UrdfError(f"not a valid URDF: {message}", source=source) from None
-    finally:
-        xmlr_core.on_error, xmlr.on_error = saved
-
-
-#: The deepest element nesting accepted in a URDF (robots nest a few levels).
-MAX_XML_DEPTH = 64
-
-
-class _UnsafeXmlError(Exception):
-    pass
-
-
-def _check_xml(data: bytes, source: str) -> None:
-    """Refuse what could make the XML parser hang or blow memory before it builds anything: a
-    DOCTYPE or ENTITY declaration (entity expansion, the "billion laughs") and nesting deeper
-    than :data:`MAX_XML_DEPTH`. urdf_parser_py parses with ``xml.etree.ElementTree`` (expat),
-    which would expand internal entities; this pass uses expat too, stopping at the first
-    declaration."""
-    import xml.parsers.expat as expat
-
-    parser = expat.ParserCreate()
-    depth = 0
-
-    def refuse(what: str) -> None:
-        raise _UnsafeXmlError(f"{what} (line {parser.CurrentLineNumber}) is not accepted in a URDF "
-                         "(entity expansion could exhaust memory)")
-
-    def start(*_: Any) -> None:
-        nonlocal depth
-        depth += 1
-        if depth > MAX_XML_DEPTH:
-            raise _UnsafeXmlError(f"elements nested more than {MAX_XML_DEPTH} levels deep (line "
-                             f"{parser.CurrentLineNumber})")
-
-    def end(*_: Any) -> None:
-        nonlocal depth
-        depth -= 1
-
-    parser.StartDoctypeDeclHandler = lambda *_: refuse("a DOCTYPE declaration")
-    parser.EntityDeclHandler = lambda *_: refuse("an ENTITY declaration")
-    parser.StartElementHandler = start
-    parser.EndElementHandler = end
-    try:
-        parser.Parse(data, True)
-    except _UnsafeXmlError as exc:
-        raise UrdfError(str(exc), source=source) from None
-    except expat.ExpatError as exc:
-        raise UrdfError(f"not a valid URDF: {exc}", source=source) from None
-
-
 def _load_flex(flex: str | Path | Mapping[str, Any] | None) -> tuple[dict[str, Any], str | None]:
     if flex is None:
         return {"elastic_links": {}}, None
@@ -286,77 +118,6 @@ def _check_keys(data: Any, allowed: frozenset[str], required: set[str], *, sourc
     """The flex file's mapping at ``field``: only ``allowed`` keys ("did you mean" for a typo),
     every ``required`` one; raises :class:`UrdfError`."""
     return FieldReader(source, UrdfError).mapping(data, field, allowed, required)
-
-
-def _chain(robot: Any, source: str) -> tuple[str, list[Any]]:
-    """The root link and the joints from the root outwards; rejects trees and bad types."""
-    links = {link.name for link in robot.links}
-    parent_of: dict[str, Any] = {}
-    children: dict[str, list[Any]] = {name: [] for name in links}
-    for joint in robot.joints:
-        for role, link in (("parent", joint.parent), ("child", joint.child)):
-            if link not in links:
-                raise UrdfError(f"joint {joint.name!r}: its {role} link {link!r} is not "
-                                "defined", source=source)
-        if joint.child in parent_of:
-            raise UrdfError(f"link {joint.child!r} is the child of two joints "
-                            f"({parent_of[joint.child].name!r}, {joint.name!r})",
-                            source=source)
-        parent_of[joint.child] = joint
-        children[joint.parent].append(joint)
-    roots = sorted(links - set(parent_of))
-    if len(roots) != 1:
-        raise UrdfError(f"expected one root link (a link that is no joint's child), found "
-                        f"{len(roots)}: {roots}", source=source)
-    root = roots[0]
-    chain: list[Any] = []
-    link, seen = root, {root}
-    while children[link]:
-        if len(children[link]) > 1:
-            names = ", ".join(repr(j.name) for j in children[link])
-            raise UrdfError(f"link {link!r} has {len(children[link])} child joints ({names}): "
-                            "the import takes a serial chain, not a branched tree",
-                            source=source)
-        joint = children[link][0]
-        chain.append(joint)
-        link = joint.child
-        seen.add(link)
-    if seen != links:
-        raise UrdfError(f"links not connected to the root {root!r}: {sorted(links - seen)}",
-                        source=source)
-    for joint in chain:
-        if joint.type in _REJECTED:
-            raise UrdfError(f"joint {joint.name!r} is {joint.type}: only revolute, continuous "
-                            "and fixed joints can be imported", source=source)
-        if joint.type not in (*_MOVING, "fixed"):
-            raise UrdfError(f"joint {joint.name!r} has type {joint.type!r}: only revolute, "
-                            "continuous and fixed joints can be imported", source=source)
-        if getattr(joint, "mimic", None) is not None:
-            raise UrdfError(f"joint {joint.name!r} is a mimic joint: not supported",
-                            source=source)
-    if not any(j.type in _MOVING for j in chain):
-        raise UrdfError("the chain has no revolute or continuous joint (an arm needs one "
-                        "moving joint)", source=source)
-    return root, chain
-
-
-def _mass_and_inertia(link: Any) -> tuple[float, np.ndarray, np.ndarray]:
-    """Mass [kg], centre of mass in the link frame [m] and the inertia about it in the link
-    frame [kg m^2] (3x3)."""
-    inertial = getattr(link, "inertial", None)
-    if inertial is None:
-        return 0.0, np.zeros(3), np.zeros((3, 3))
-    xyz, rpy = _origin(inertial)
-    mass = float(inertial.mass or 0.0)
-    inertia = np.zeros((3, 3))
-    if inertial.inertia is not None:
-        inertia = np.array(inertial.inertia.to_matrix(), dtype=float)
-    R = rpy_matrix(rpy)
-    inertia = R @ inertia @ R.T
-    return mass, xyz, 0.5 * (inertia + inertia.T)
-
-
-# ---- the import ---------------------------------------------------------------------------------
 
 
 def import_urdf(urdf_path: str | Path, flex_path_or_mapping: str | Path | Mapping[str, Any] | None,
@@ -389,101 +150,107 @@ def import_urdf(urdf_path: str | Path, flex_path_or_mapping: str | Path | Mappin
         path, e.g. ``elastic_links.forearm.elastic_length``).
     """
     urdf_path = Path(urdf_path)
-    urdf_source = str(urdf_path)
     robot = _parse_urdf(urdf_path)
-    flex, flex_source = _load_flex(flex_path_or_mapping)
-    flex = _check_keys(flex, FLEX_TOP_KEYS, {"elastic_links"}, source=flex_source, field="")
-    elastic = flex["elastic_links"] or {}
-    if not isinstance(elastic, Mapping):
-        raise UrdfError(f"must be a mapping from URDF link names to parameters, got "
-                        f"{type(elastic).__name__}", source=flex_source, field="elastic_links")
-    root, joints = _chain(robot, urdf_source)
-    link_by_name = {link.name: link for link in robot.links}
-    for link_name in elastic:
-        if link_name not in link_by_name:
-            raise UrdfError(f"the URDF has no link {link_name!r}"
-                            f"{did_you_mean(str(link_name), link_by_name)} (links: "
-                            f"{', '.join(sorted(link_by_name))})", source=flex_source,
-                            field=f"elastic_links.{link_name}")
-    params = {link_name: _check_keys(value, FLEX_LINK_KEYS, {"elastic_length", "EI"},
-                                     source=flex_source, field=f"elastic_links.{link_name}")
-              for link_name, value in elastic.items()}
-    drive = flex.get("drive_inertia") or {}
-    if not isinstance(drive, Mapping):
-        raise UrdfError("must be a mapping from joint names to inertias [kg m^2]",
-                        source=flex_source, field="drive_inertia")
-    moving = [j.name for j in joints if j.type in _MOVING]
-    for joint_name in drive:
-        if joint_name not in moving:
-            raise UrdfError(f"not a revolute or continuous joint of the URDF"
-                            f"{did_you_mean(str(joint_name), moving)} (those are: "
-                            f"{', '.join(moving)})", source=flex_source,
-                            field=f"drive_inertia.{joint_name}")
+    root, joints = _chain(robot, str(urdf_path))
+    flex = _Flex.read(flex_path_or_mapping, robot, joints)
+    builder = _ChainBuilder(robot, joints, flex, str(urdf_path))
+    arm_name = builder.names.claim(name or robot.name or urdf_path.stem, "robot", "arm")
+    builder.build(root)
+    if builder.dropped:
+        log.warning("rotary inertia of rigid links dropped (modelgen point masses have none; "
+                    "mark a link elastic to keep it as the tip inertia): %s",
+                    "; ".join(builder.dropped))
+    description: dict[str, Any] = {
+        "name": arm_name,
+        "description": f"imported from the URDF {urdf_path.name} (robot {robot.name!r})"
+                       + (f" with the flex file {Path(flex.source).name}" if flex.source else ""),
+        "gravity": flex.gravity,
+        "chain": builder.chain,
+        "end_effector": {"point": [0.0, 0.0, 0.0]},
+    }
+    description = _plain(description)
+    _validate(description, builder.origin_of, flex.source, str(urdf_path))
+    return description
 
-    names = _Names()
-    arm_name = names.claim(name or robot.name or urdf_path.stem, "robot", "arm")
-    chain: list[dict[str, Any]] = []
-    origin_of: dict[int, str] = {}   # chain index -> flex field path (elastic links, drives)
-    dropped: list[str] = []
-    child_joint = {j.parent: j for j in joints}
 
-    def add_link(link_name: str, moves: bool) -> bool:
-        """Append the link's elements; True when it is elastic (the next origin's translation
-        is then the link itself)."""
-        link = link_by_name[link_name]
-        mass, com, inertia = _mass_and_inertia(link)
-        if link_name in params:
-            p = params[link_name]
-            nxt = child_joint.get(link_name)
-            if nxt is None:
-                raise UrdfError("an elastic link needs a child joint: its length is the "
-                                "distance to the child joint's origin", source=flex_source,
+@dataclass(frozen=True)
+class _Flex:
+    """A checked flex file: elastic-link parameters by URDF link name, drive inertias by joint
+    name [kg m^2], gravity [m/s^2] and the file it came from (None: given as data)."""
+
+    params: dict[str, dict[str, Any]]
+    drive: Mapping[str, Any]
+    gravity: Any
+    source: str | None
+
+    @classmethod
+    def read(cls, flex_path_or_mapping: str | Path | Mapping[str, Any] | None, robot: Any,
+             joints: list[Any]) -> _Flex:
+        """Read and check the flex file against the URDF's links and moving joints."""
+        data, source = _load_flex(flex_path_or_mapping)
+        data = _check_keys(data, FLEX_TOP_KEYS, {"elastic_links"}, source=source, field="")
+        elastic = data["elastic_links"] or {}
+        if not isinstance(elastic, Mapping):
+            raise UrdfError(f"must be a mapping from URDF link names to parameters, got "
+                            f"{type(elastic).__name__}", source=source, field="elastic_links")
+        links = {link.name for link in robot.links}
+        for link_name in elastic:
+            if link_name not in links:
+                raise UrdfError(f"the URDF has no link {link_name!r}"
+                                f"{did_you_mean(str(link_name), links)} (links: "
+                                f"{', '.join(sorted(links))})", source=source,
                                 field=f"elastic_links.{link_name}")
-            xyz, _ = _origin(nxt)
-            if xyz[0] <= 0 or math.hypot(xyz[1], xyz[2]) > X_AXIS_TOL:
-                raise UrdfError(
-                    f"link {link_name!r} is not along its x axis: its child joint "
-                    f"{nxt.name!r} is at {xyz.tolist()} m in the link frame; an elastic link "
-                    f"must run along +x to its child joint (within {X_AXIS_TOL} m)",
-                    source=urdf_source)
-            element: dict[str, Any] = {"type": "elastic_link",
-                                       "name": names.claim(link_name, "link", "link"),
-                                       "length": float(xyz[0])}
-            for key in ("elastic_length", "EI", "GJ", "twist", "slope_coupling", "bending"):
-                if key in p:
-                    element[key] = p[key]
-            if "tip_mass" in p:
-                element["tip_mass"] = p["tip_mass"]
-            elif mass > 0:
-                element["tip_mass"] = mass
-            else:
-                raise UrdfError("missing required field (the URDF link has no mass)",
-                                source=flex_source, field=f"elastic_links.{link_name}.tip_mass")
-            if "tip_inertia" in p:
-                element["tip_inertia"] = p["tip_inertia"]
-            elif np.any(inertia != 0.0):
-                element["tip_inertia"] = [[_clean(v) for v in row] for row in inertia]
-            if "deflections" in p:
-                element["deflections"] = p["deflections"]
-            origin_of[len(chain)] = f"elastic_links.{link_name}"
-            chain.append(element)
-            return True
-        if mass > 0:
-            chain.append({"type": "point_mass", "name": names.claim(link_name, "link", "link"),
-                          "mass": mass, "position": [_clean(v) for v in com]})
-            if moves and np.any(inertia != 0.0):
-                dropped.append(f"{link_name} (principal moments "
-                               f"{np.round(np.linalg.eigvalsh(inertia), 6).tolist()} kg m^2)")
-        elif mass < 0:
-            raise UrdfError(f"link {link_name!r} has a negative mass {mass} kg",
-                            source=urdf_source)
-        return False
+        params = {link_name: _check_keys(value, FLEX_LINK_KEYS, {"elastic_length", "EI"},
+                                         source=source, field=f"elastic_links.{link_name}")
+                  for link_name, value in elastic.items()}
+        drive = data.get("drive_inertia") or {}
+        if not isinstance(drive, Mapping):
+            raise UrdfError("must be a mapping from joint names to inertias [kg m^2]",
+                            source=source, field="drive_inertia")
+        moving = [j.name for j in joints if j.type in _MOVING]
+        for joint_name in drive:
+            if joint_name not in moving:
+                raise UrdfError(f"not a revolute or continuous joint of the URDF"
+                                f"{did_you_mean(str(joint_name), moving)} (those are: "
+                                f"{', '.join(moving)})", source=source,
+                                field=f"drive_inertia.{joint_name}")
+        return cls(params, drive, data.get("gravity", [0.0, 0.0, -9.81]), source)
 
-    moves = False   # links before the first moving joint are fixed to the base
-    elastic_before = add_link(root, moves)
-    for joint in joints:
+
+class _ChainBuilder:
+    """Turns the URDF's serial chain into arm chain elements: an offset per joint origin, a
+    joint per moving joint, an elastic link or a point mass per link. ``origin_of`` maps a
+    chain index to the flex field it came from (for error messages); ``dropped`` lists the
+    rigid links whose rotary inertia a point mass cannot carry."""
+
+    def __init__(self, robot: Any, joints: list[Any], flex: _Flex, urdf_source: str):
+        self.links = {link.name: link for link in robot.links}
+        self.joints = joints
+        self.child_joint = {j.parent: j for j in joints}
+        self.flex = flex
+        self.urdf_source = urdf_source
+        self.names = _Names()
+        self.chain: list[dict[str, Any]] = []
+        self.origin_of: dict[int, str] = {}
+        self.dropped: list[str] = []
+
+    def build(self, root: str) -> None:
+        """Walk from ``root`` along the chain (links before the first moving joint are fixed
+        to the base)."""
+        moves = False
+        elastic_before = self.add_link(root, moves)
+        for joint in self.joints:
+            self.add_offset(joint, skip_translation=elastic_before)
+            if joint.type in _MOVING:
+                self.add_joint(joint)
+            moves = moves or joint.type in _MOVING
+            elastic_before = self.add_link(joint.child, moves)
+
+    def add_offset(self, joint: Any, *, skip_translation: bool) -> None:
+        """The joint's origin as an offset (its translation is the elastic link before it,
+        when there is one)."""
         xyz, rpy = _origin(joint)
-        translation = np.zeros(3) if elastic_before else xyz
+        translation = np.zeros(3) if skip_translation else xyz
         axis, angle = axis_angle(rpy_matrix(rpy))
         offset: dict[str, Any] = {"type": "offset"}
         if np.any(translation != 0.0):
@@ -491,34 +258,76 @@ def import_urdf(urdf_path: str | Path, flex_path_or_mapping: str | Path | Mappin
         if angle != 0.0:
             offset["rotation"] = {"axis": [_clean(v) for v in axis], "angle": angle}
         if len(offset) > 1:
-            chain.append(offset)
-        if joint.type in _MOVING:
-            joint_axis = _vec(joint.axis, (1.0, 0.0, 0.0))
-            if np.linalg.norm(joint_axis) < 1e-12:
-                raise UrdfError(f"joint {joint.name!r} has a zero axis", source=urdf_source)
-            element = {"type": "joint", "name": names.claim(joint.name, "joint", "joint"),
-                       "axis": [float(v) for v in joint_axis]}
-            if joint.name in drive:
-                element["drive_inertia"] = drive[joint.name]
-                origin_of[len(chain)] = f"drive_inertia.{joint.name}"
-            chain.append(element)
-        moves = moves or joint.type in _MOVING
-        elastic_before = add_link(joint.child, moves)
+            self.chain.append(offset)
 
-    if dropped:
-        log.warning("rotary inertia of rigid links dropped (modelgen point masses have none; "
-                    "mark a link elastic to keep it as the tip inertia): %s", "; ".join(dropped))
-    description: dict[str, Any] = {
-        "name": arm_name,
-        "description": f"imported from the URDF {urdf_path.name} (robot {robot.name!r})"
-                       + (f" with the flex file {Path(flex_source).name}" if flex_source else ""),
-        "gravity": flex.get("gravity", [0.0, 0.0, -9.81]),
-        "chain": chain,
-        "end_effector": {"point": [0.0, 0.0, 0.0]},
-    }
-    description = _plain(description)
-    _validate(description, origin_of, flex_source, urdf_source)
-    return description
+    def add_joint(self, joint: Any) -> None:
+        joint_axis = _vec(joint.axis, (1.0, 0.0, 0.0))
+        if np.linalg.norm(joint_axis) < 1e-12:
+            raise UrdfError(f"joint {joint.name!r} has a zero axis", source=self.urdf_source)
+        element = {"type": "joint", "name": self.names.claim(joint.name, "joint", "joint"),
+                   "axis": [float(v) for v in joint_axis]}
+        if joint.name in self.flex.drive:
+            element["drive_inertia"] = self.flex.drive[joint.name]
+            self.origin_of[len(self.chain)] = f"drive_inertia.{joint.name}"
+        self.chain.append(element)
+
+    def add_link(self, link_name: str, moves: bool) -> bool:
+        """Append the link's elements; True when it is elastic (the next origin's translation
+        is then the link itself)."""
+        mass, com, inertia = _mass_and_inertia(self.links[link_name])
+        if link_name in self.flex.params:
+            self.origin_of[len(self.chain)] = f"elastic_links.{link_name}"
+            self.chain.append(self.elastic_link(link_name, mass, inertia))
+            return True
+        if mass > 0:
+            self.chain.append({"type": "point_mass",
+                               "name": self.names.claim(link_name, "link", "link"),
+                               "mass": mass, "position": [_clean(v) for v in com]})
+            if moves and np.any(inertia != 0.0):
+                self.dropped.append(f"{link_name} (principal moments "
+                                    f"{np.round(np.linalg.eigvalsh(inertia), 6).tolist()} "
+                                    "kg m^2)")
+        elif mass < 0:
+            raise UrdfError(f"link {link_name!r} has a negative mass {mass} kg",
+                            source=self.urdf_source)
+        return False
+
+    def elastic_link(self, link_name: str, mass: float, inertia: np.ndarray) -> dict[str, Any]:
+        """The elastic-link element of ``link_name``: its length the distance to its child
+        joint along +x; the URDF mass and inertia as tip mass and inertia unless the flex file
+        gives them."""
+        p, source = self.flex.params[link_name], self.flex.source
+        nxt = self.child_joint.get(link_name)
+        if nxt is None:
+            raise UrdfError("an elastic link needs a child joint: its length is the distance "
+                            "to the child joint's origin", source=source,
+                            field=f"elastic_links.{link_name}")
+        xyz, _ = _origin(nxt)
+        if xyz[0] <= 0 or math.hypot(xyz[1], xyz[2]) > X_AXIS_TOL:
+            raise UrdfError(
+                f"link {link_name!r} is not along its x axis: its child joint {nxt.name!r} is "
+                f"at {xyz.tolist()} m in the link frame; an elastic link must run along +x to "
+                f"its child joint (within {X_AXIS_TOL} m)", source=self.urdf_source)
+        element: dict[str, Any] = {"type": "elastic_link",
+                                   "name": self.names.claim(link_name, "link", "link"),
+                                   "length": float(xyz[0])}
+        for key in ("elastic_length", "EI", "GJ", "twist", "slope_coupling", "bending"):
+            if key in p:
+                element[key] = p[key]
+        if "tip_mass" in p:
+            element["tip_mass"] = p["tip_mass"]
+        elif mass > 0:
+            element["tip_mass"] = mass
+        else:
+            raise UrdfError("missing required field (the URDF link has no mass)",
+                            source=source, field=f"elastic_links.{link_name}.tip_mass")
+        if "tip_inertia" in p:
+            element["tip_inertia"] = p["tip_inertia"]
+        elif np.any(inertia != 0.0):
+            element["tip_inertia"] = [[_clean(v) for v in row] for row in inertia]
+        if "deflections" in p:
+            element["deflections"] = p["deflections"]
+        return element
 
 
 def _validate(description: dict[str, Any], origin_of: dict[int, str], flex_source: str | None,

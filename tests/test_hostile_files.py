@@ -332,3 +332,15 @@ def test_long_urdf_names_are_shortened_to_63_characters(tmp_path):
     assert description["name"] == "r" * 63
     names = [e["name"] for e in description["chain"] if "name" in e]
     assert "j" * 63 in names and all(len(n) <= 63 for n in names)
+
+
+@pytest.mark.parametrize("tag", ["!!python/object/apply:os.system", "!!python/name:os.system",
+                                 "!!python/object/new:os.system"])
+def test_python_tags_in_yaml_never_run(tmp_path, tag):
+    """The YAML loader is a SafeLoader subclass: a Python tag is an error, never a call."""
+    marker = tmp_path / "ran"
+    path = tmp_path / "arm.yaml"
+    path.write_text(f'name: {tag} ["touch {marker}"]\n', encoding="utf-8")
+    with pytest.raises(ArmError, match="not valid YAML"):
+        load_arm(path)
+    assert not marker.exists()

@@ -37,24 +37,11 @@ def _arm_with_task(path: Path, tmp_path: Path, task_line: str) -> Path:
 # ---- the side of the arm ----------------------------------------------------------------------
 
 
-def test_arm_points_follow_the_derived_kinematics():
-    arm = load_arm(PLANAR2)
-    model = modelgen.derive(arm)
-    theta = np.radians([30.0, -60.0])
-    q = np.concatenate([theta, np.zeros(model.n - model.n_joints)])
-    points = {p.label: np.array(p.position) for p in arm_points(arm, theta)}
-    np.testing.assert_allclose(points["end-effector"], model.end_effector_position(q),
-                               atol=1e-12)
-    for name, position in model.station_positions(q).items():
-        np.testing.assert_allclose(points[f"station {name}"], position, atol=1e-12)
-    np.testing.assert_allclose(points["base"], 0.0)
-
-
 @pytest.mark.parametrize(("path", "theta"), [(ADAM, ADAM_NOMINAL),
                                              (PLANAR2, np.radians([30.0, -60.0]))])
 def test_the_shipped_arms_are_on_the_free_side(path, theta):
     arm = load_arm(path)
-    check_side(arm, Constraint.from_task(arm.task, arm.source), theta,
+    check_side(modelgen.derive(arm), Constraint.from_task(arm.task, arm.source), theta,
                task_field="task.constraint")
 
 
@@ -97,35 +84,34 @@ def test_a_wrong_side_constraint_argument_is_a_constraint_error(capsys, adam_mod
 
 
 def test_a_side_that_cannot_be_decided_is_refused():
-    arm = catalogue.adam()  # every joint and station of ADAM lies in z = 0 at this posture
+    model = modelgen.derive(catalogue.adam())  # ADAM's stations lie in z = 0 at this posture
     with pytest.raises(ConstraintError, match="cannot be decided: at the nominal posture the "
-                                              "base and every joint and station"):
-        check_side(arm, Constraint("z"), ADAM_NOMINAL)
+                                              "base and every station"):
+        check_side(model, Constraint("z"), ADAM_NOMINAL)
     with pytest.raises(ConstraintError, match="phi is not finite at the arm's base"):
-        check_side(arm, Constraint("log(z) + x"), ADAM_NOMINAL)  # z = 0 throughout
+        check_side(model, Constraint("log(z) + x"), ADAM_NOMINAL)  # z = 0 throughout
 
 
 def test_with_the_base_on_the_surface_the_farthest_point_decides():
-    arm = catalogue.planar_two_link()
+    model = modelgen.derive(catalogue.planar_two_link())
     theta = [0.0, 0.0]  # stretched along +x, the base on the plane x = 0
-    check_side(arm, Constraint("-x"), theta)
+    check_side(model, Constraint("-x"), theta)
     with pytest.raises(ConstraintError, match="Write '-x' instead"):
-        check_side(arm, Constraint("x"), theta)
+        check_side(model, Constraint("x"), theta)
 
 
 def test_a_hand_slightly_across_the_plane_does_not_decide(planar_model):
     model = planar_model
-    arm = model.arm
     d = modelgen.decompose(model, "x - 0.6")  # a station lies just past x = 0.6 here
-    points = arm_points(arm, d.nominal)
-    assert max(p.position[0] for p in points[:-1]) > 0.6
+    points = arm_points(model, d.nominal[:model.n_joints])
+    assert max(p.position[0] for p in points) > 0.6
 
 
 def test_curved_surfaces_use_the_same_rule():
-    arm = catalogue.adam()
-    check_side(arm, Constraint("x**2 + y**2 + z**2 - 4"), ADAM_NOMINAL)  # inside a sphere
+    model = modelgen.derive(catalogue.adam())
+    check_side(model, Constraint("x**2 + y**2 + z**2 - 4"), ADAM_NOMINAL)  # inside a sphere
     with pytest.raises(ConstraintError, match=r"Write 'x\*\*2 \+ y\*\*2 \+ z\*\*2 - 4'"):
-        check_side(arm, Constraint("4 - x**2 - y**2 - z**2"), ADAM_NOMINAL)
+        check_side(model, Constraint("4 - x**2 - y**2 - z**2"), ADAM_NOMINAL)
 
 
 # ---- the experiments' wall is the task's plane ------------------------------------------------

@@ -170,7 +170,7 @@ def _sample(model: Model, opts: _Options, t: float) -> tuple[np.ndarray, np.ndar
         notes.append("the nominal posture could not be brought onto the constraint; "
                      "sampled around it as given")
         centre = start
-    check_side(model.arm, opts.constraint, centre[:nj], t=t, task_field=opts.task_field)
+    check_side(model, opts.constraint, centre[:nj], t=t, task_field=opts.task_field)
     rng = np.random.default_rng(opts.seed)
     Q = np.tile(centre, (opts.samples, 1))
     if opts.samples > 1:

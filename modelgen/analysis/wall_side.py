@@ -6,7 +6,7 @@ constraint written with the other sign (``"z"`` for a table below the hand inste
 parses, decomposes and emits code whose force term pulls the hand into the surface, so it is
 refused here. The side is decided from the arm itself, at the nominal posture with the
 deflections zero: the base lies on the free side (the environment cannot hold the arm's
-mounting); when the base is on the surface, the point of the arm (joint or station) farthest
+mounting); when the base is on the surface, the station of the arm farthest
 from the surface decides. Points near the hand may lie slightly across a plane when the tool
 meets it at an angle, so they do not decide.
 """
@@ -16,13 +16,16 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import ConstraintError, ModelgenError
-from ..model.arm import Arm, ElasticLink, Joint, Offset, PointMass
 from ..model.settings import Plane
 from .constraint import Constraint, TaskConstraintError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..model.derive import Model
 
 #: A point closer to the surface than this [m] (|phi| / |grad phi|) counts as on it.
 ON_SURFACE = 1e-6
@@ -37,39 +40,16 @@ class ArmPoint:
     position: tuple[float, float, float]
 
 
-def _rotation(axis: Sequence[float], angle: float) -> np.ndarray:
-    u = np.asarray(axis, dtype=float)
-    u = u / np.linalg.norm(u)
-    k = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
-    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
-
-
-def arm_points(arm: Arm, theta: Sequence[float]) -> list[ArmPoint]:
-    """The base, every joint and every station (elastic-link tips, point masses) and last the
-    end-effector of ``arm`` at joint angles ``theta`` (n_joints,) [rad], deflections zero, in
-    chain order; positions in the base frame [m]."""
-    angles = dict(zip(arm.joint_names, (float(a) for a in theta), strict=True))
-    R = np.eye(3)
-    p = np.asarray(arm.base_translation, dtype=float)
-    R = R @ _rotation(arm.base_axis, arm.base_angle)
-    out = [ArmPoint("base", tuple(p))]  # type: ignore[arg-type]
-    for element in arm.chain:
-        if isinstance(element, Joint):
-            out.append(ArmPoint(f"joint {element.name}", tuple(p)))  # type: ignore[arg-type]
-            angle = angles[element.name] if element.is_coordinate else element.fixed_angle
-            R = R @ _rotation(element.axis, float(angle or 0.0))
-        elif isinstance(element, Offset):
-            p = p + R @ np.asarray(element.translation, dtype=float)
-            R = R @ _rotation(element.axis, element.angle)
-        elif isinstance(element, PointMass):
-            at = p + R @ np.asarray(element.position, dtype=float)
-            out.append(ArmPoint(f"point mass {element.name}", tuple(at)))  # type: ignore[arg-type]
-        elif isinstance(element, ElasticLink):
-            p = p + R @ np.array([element.length, 0.0, 0.0])
-            out.append(ArmPoint(f"station {element.name}", tuple(p)))  # type: ignore[arg-type]
-    ee = p + R @ np.asarray(arm.end_effector, dtype=float)
-    out.append(ArmPoint("end-effector", tuple(ee)))  # type: ignore[arg-type]
-    return out
+def arm_points(model: Model, theta: Sequence[float]) -> list[ArmPoint]:
+    """The base and every station (elastic-link tips, point masses) of ``model`` at joint
+    angles ``theta`` (n_joints,) [rad] with the deflections zero, in chain order; positions
+    in the base frame [m] (the model's own kinematics)."""
+    q = np.concatenate([np.asarray(theta, dtype=float),
+                        np.zeros(model.n - model.n_joints)])
+    out = [ArmPoint("base", tuple(float(v) for v in model.arm.base_translation))]
+    for name, position in model.station_positions(q).items():
+        out.append(ArmPoint(f"station {name}", tuple(float(v) for v in position)))
+    return out  # type: ignore[arg-type]
 
 
 def _distance(constraint: Constraint, p: np.ndarray, t: float) -> float:
@@ -99,17 +79,18 @@ def corrected(constraint: Constraint, plane: Plane | None = None) -> str:
     return f"'{negated}'" if same else f"'-({constraint.expression})'"
 
 
-def check_side(arm: Arm, constraint: Constraint, theta: Sequence[float], *, t: float = 0.0,
+def check_side(model: Model, constraint: Constraint, theta: Sequence[float], *, t: float = 0.0,
                task_field: str | None = None) -> None:
-    """Refuse a constraint that puts ``arm`` on the side ``phi > 0``.
+    """Refuse a constraint that puts the arm of ``model`` on the side ``phi > 0``.
 
     ``theta`` (n_joints,) [rad] is the nominal posture (ideally with the end-effector on the
     surface). Raises :class:`ConstraintError` (a
     :class:`~modelgen.analysis.constraint.TaskConstraintError` naming ``task_field``, e.g.
     ``task.constraint``, when the constraint comes from the arm file) when the arm is on the
     side ``phi > 0``, with the expression to write instead, or when the side cannot be decided
-    (the base and every joint and station on the surface)."""
-    points = arm_points(arm, theta)[:-1]  # the end-effector lies on the surface itself
+    (the base and every station on the surface)."""
+    arm = model.arm
+    points = arm_points(model, theta)  # the end-effector lies on the surface itself
     seen: set[tuple[float, ...]] = set()
     off: list[tuple[ArmPoint, float]] = []
     undefined: list[ArmPoint] = []
@@ -137,7 +118,7 @@ def check_side(arm: Arm, constraint: Constraint, theta: Sequence[float], *, t: f
                    "nominal posture")
     if not off:
         raise fail(f"{where}: the side the arm lives on cannot be decided: at the nominal "
-                   "posture the base and every joint and station of the arm lie on the "
+                   "posture the base and every station of the arm lie on the "
                    "surface phi = 0. The arm must lie on the side phi < 0 of a surface its "
                    "end-effector reaches.")
     base = next(((p, d) for p, d in off if p.label == "base"), None)

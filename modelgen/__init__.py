@@ -10,12 +10,22 @@ from ._version import __version__
 from .analysis.constraint import Constraint
 from .analysis.decompose import Decomposition, decompose
 from .analysis.statics import static_deflection
-from .errors import ArmError, ModelgenError
-from .model.arm import Arm, ElasticLink, Joint, Offset, PointMass, arm_from_dict, load_arm
+from .errors import ArmError, ModelgenError, SingularMassMatrixError
+from .model.arm import (
+    Arm,
+    ElasticLink,
+    Joint,
+    Offset,
+    PointMass,
+    RigidBody,
+    arm_from_dict,
+    load_arm,
+)
 from .model.derive import Model, SymbolicModel, derive
 
 __all__ = [
     "Arm", "ArmError", "Constraint", "Decomposition", "ElasticLink", "Joint", "Model",
-    "ModelgenError", "Offset", "PointMass", "SymbolicModel", "__version__", "arm_from_dict",
+    "ModelgenError", "Offset", "PointMass", "RigidBody", "SingularMassMatrixError",
+    "SymbolicModel", "__version__", "arm_from_dict",
     "decompose", "derive", "load_arm", "static_deflection",
 ]

@@ -101,3 +101,13 @@ class ExperimentError(FieldError):
     The message names the file, the field path (e.g. ``experiments.y.wall.stiffness``) and the
     problem.
     """
+
+
+class SingularMassMatrixError(ModelgenError):
+    """The mass matrix is singular: some coordinate moves no inertia (no mass, no rotary
+    inertia, no drive inertia), so its acceleration is undetermined. ``coordinates`` names
+    them."""
+
+    def __init__(self, message: str, coordinates: tuple[str, ...] = ()):
+        self.coordinates = tuple(coordinates)
+        super().__init__(message)

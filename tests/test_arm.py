@@ -209,8 +209,6 @@ def test_key_given_twice(tmp_path, text, field, line):
     (("chain", 1, "length"), -0.5),
     (("chain", 1, "elastic_length"), 0.0),
     (("chain", 1, "elastic_length"), -0.1),
-    (("chain", 1, "tip_mass"), 0),
-    (("chain", 3, "tip_mass"), -0.5),
     (("chain", 1, "EI"), 0.0),
     (("chain", 1, "EI"), -288.1),
     (("chain", 3, "GJ"), 0),
@@ -221,6 +219,12 @@ def test_key_given_twice(tmp_path, text, field, line):
 def test_non_positive_value(tmp_path, path, value):
     field = f"chain[{path[1]}].{path[2]}"
     expect(tmp_path, edited((path, value)), field, "must be positive", f"got {value}")
+
+
+def test_negative_tip_mass(tmp_path):
+    # 0 is allowed (a massless tip), a negative mass is not
+    expect(tmp_path, edited((("chain", 3, "tip_mass"), -0.5)), "chain[3].tip_mass",
+           "must not be negative", "got -0.5")
 
 
 def test_non_positive_EI_entry(tmp_path):
@@ -473,7 +477,7 @@ def test_chain_element_not_a_mapping(tmp_path, value, problem):
 ])
 def test_unknown_element_type(tmp_path, value, kind):
     expect(tmp_path, edited((("chain", 2, "type"), value)), "chain[2].type",
-           "must be one of elastic_link, joint, offset, point_mass", kind)
+           "must be one of body, elastic_link, joint, offset, point_mass", kind)
 
 
 # ---- elastic links --------------------------------------------------------------------------

@@ -2,13 +2,16 @@
 
 An arm is a serial chain of elements, walked from the base frame outwards:
 
-* ``joint``: a revolute joint about ``axis`` (in the current frame); a coordinate unless it
-  has a ``fixed_angle`` (then it is locked at that angle);
+* ``joint``: a revolute joint about ``axis`` (in the current frame), or with
+  ``kind: prismatic`` a translation along it; a coordinate unless it has a ``fixed_angle``
+  (``fixed_position`` for a prismatic joint), then it is locked there;
 * ``offset``: a rigid transform (``translation`` [m], optional ``rotation``);
-* ``elastic_link``: a rigid proximal part and a massless elastic distal part of length
-  ``elastic_length`` ending at a lumped tip mass (a *station*), with bending deflections along
-  the link frame's y and/or z axes and an optional twist about its x axis;
-* ``point_mass``: a point mass [kg] at a point of the current frame.
+* ``elastic_link``: a rigid proximal part and an elastic distal part of length
+  ``elastic_length`` (massless unless given a density or a mass per length) ending at a lumped
+  tip mass (a *station*), with bending deflections along the link frame's y and/or z axes and
+  an optional twist about its x axis, optionally with structural damping;
+* ``point_mass``: a point mass [kg] at a point of the current frame;
+* ``body``: a rigid body (mass, centre of mass, 3x3 inertia about it) fixed in the current frame.
 
 The end-effector is a point of the frame reached at the end of the chain. All units are SI
 (m, kg, rad, N m^2, kg m^2). The format is documented in ``docs/arm-format.md``.
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -35,28 +39,62 @@ from .reader import (  # noqa: F401 - re-exported: the names' rules
     join,
 )
 from .reader import kind as _kind
-from .settings import ControllerSettings, TaskSettings, read_controller, read_task
+from .settings import (
+    ControllerSettings,
+    TaskConstraintError,
+    TaskSettings,
+    read_controller,
+    read_task,
+)
 from .yamlfile import MAX_YAML_DEPTH, load_yaml  # noqa: F401 - re-exported
 
 Matrix3 = tuple[Vector3, Vector3, Vector3]
 
 
+JOINT_KINDS = ("revolute", "prismatic")
+
+
 @dataclass(frozen=True)
 class Joint:
-    """A revolute joint: rotation about the unit ``axis`` of the current frame.
+    """A joint along the unit ``axis`` of the current frame: a rotation about it
+    (``kind="revolute"``, coordinate in rad) or a translation along it (``kind="prismatic"``,
+    coordinate in m).
 
-    ``fixed_angle`` [rad] locks the joint (no coordinate); ``drive_inertia`` [kg m^2] is the
-    reflected rotor inertia, kinetic energy ``0.5 * drive_inertia * qd**2``.
+    ``fixed_angle`` [rad] locks a revolute joint, ``fixed_position`` [m] a prismatic one (no
+    coordinate); ``drive_inertia`` is the reflected drive inertia [kg m^2, or kg for a
+    prismatic joint], kinetic energy ``0.5 * drive_inertia * qd**2``.
+
+    The limits are kept for the tools that use them (controller defaults, decomposition,
+    simulation), not for the equations of motion: ``lower`` < ``upper`` [rad or m],
+    ``velocity_limit`` [rad/s or m/s] and ``effort_limit`` [N m or N] (> 0), each None when not
+    given; ``damping`` [N m s/rad or N s/m] and ``friction`` [N m or N] (>= 0, default 0).
     """
 
     name: str
     axis: Vector3
     fixed_angle: float | None = None
     drive_inertia: float = 0.0
+    kind: str = "revolute"
+    fixed_position: float | None = None
+    lower: float | None = None
+    upper: float | None = None
+    velocity_limit: float | None = None
+    effort_limit: float | None = None
+    damping: float = 0.0
+    friction: float = 0.0
 
     @property
     def is_coordinate(self) -> bool:
-        return self.fixed_angle is None
+        return self.fixed_angle is None and self.fixed_position is None
+
+    @property
+    def is_prismatic(self) -> bool:
+        return self.kind == "prismatic"
+
+    @property
+    def unit(self) -> str:
+        """The coordinate's unit: ``rad`` or ``m``."""
+        return "m" if self.is_prismatic else "rad"
 
 
 @dataclass(frozen=True)
@@ -80,6 +118,14 @@ class ElasticLink:
     [N m^2]; ``GJ`` [N m^2] is the torsional rigidity, used when ``twist`` is on.
     ``deflections`` names the coordinates: one per bending direction (in the order of
     ``bending``), then the twist.
+
+    The elastic rod may carry its own mass: ``mass_per_length`` [kg/m] and ``rod_inertia``
+    [kg m], the section's mass moments per length about the link's x (polar), y and z axes
+    (``density`` times the section's polar and second moments of area). Structural damping is
+    stiffness-proportional: ``rayleigh_beta`` [s], or ``damping_ratio`` [-] of the link's own
+    fixed-base first mode (at most one of the two is set; neither means no damping).
+    ``field`` is ``"cantilever"`` (the paper's lumped link) or ``"beam"`` (an exact beam
+    element per link, :func:`modelgen.model.elastic.beam_strain_energy`).
     """
 
     name: str
@@ -93,6 +139,16 @@ class ElasticLink:
     twist: bool = False
     slope_coupling: bool = True
     tip_inertia: Matrix3 | None = None
+    mass_per_length: float = 0.0
+    rod_inertia: Vector3 = (0.0, 0.0, 0.0)
+    damping_ratio: float | None = None
+    rayleigh_beta: float | None = None
+    field: str = "cantilever"
+
+    @property
+    def rod_mass(self) -> float:
+        """Mass of the elastic part [kg]."""
+        return self.mass_per_length * self.elastic_length
 
     def flexural_rigidity(self, direction: str) -> float:
         return dict(self.EI)[direction]
@@ -107,7 +163,30 @@ class PointMass:
     position: Vector3 = (0.0, 0.0, 0.0)
 
 
-Element = Joint | Offset | ElasticLink | PointMass
+ZERO_INERTIA: Matrix3 = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+@dataclass(frozen=True)
+class RigidBody:
+    """A rigid body fixed in the current frame: ``mass`` [kg] at the centre of mass ``com``
+    [m] and the 3x3 ``inertia`` [kg m^2] about the centre of mass, in the current frame's
+    axes (symmetric, positive semidefinite, satisfying the triangle inequalities).
+    A point mass is the special case of zero inertia."""
+
+    name: str
+    mass: float
+    com: Vector3 = (0.0, 0.0, 0.0)
+    inertia: Matrix3 = ZERO_INERTIA
+
+    @property
+    def has_rotary_inertia(self) -> bool:
+        return any(v != 0.0 for row in self.inertia for v in row)
+
+
+#: Elements that carry mass at a point of the current frame (a station of the walk).
+MASS_ELEMENTS = (PointMass, RigidBody)
+
+Element = Joint | Offset | ElasticLink | PointMass | RigidBody
 
 
 @dataclass(frozen=True)
@@ -149,8 +228,22 @@ class Arm:
 
     @property
     def coordinates(self) -> tuple[str, ...]:
-        """All generalised coordinates: joint angles in chain order, then deflections."""
+        """All generalised coordinates: joint coordinates (angles [rad], prismatic
+        displacements [m]) in chain order, then deflections."""
         return self.joint_names + self.deflection_names
+
+    @property
+    def prismatic_joint_names(self) -> tuple[str, ...]:
+        """The moving prismatic joints (coordinates in m), in chain order."""
+        return tuple(j.name for j in self.joints if j.is_prismatic)
+
+    def refuse_prismatic(self, what: str) -> None:
+        """Raise :class:`ArmError` when the arm has a moving prismatic joint, for ``what`` (a
+        tool that treats every joint coordinate as an angle)."""
+        if self.prismatic_joint_names:
+            raise ArmError(f"{what} supports revolute joints only; prismatic joint(s) "
+                           f"{', '.join(self.prismatic_joint_names)} (coordinates in m)",
+                           source=self.source, field="chain")
 
     def to_dict(self) -> dict[str, Any]:
         """A plain, JSON-serialisable form (the source path left out; the task and controller
@@ -174,7 +267,8 @@ class Arm:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
-_TYPE_OF = {Joint: "joint", Offset: "offset", ElasticLink: "elastic_link", PointMass: "point_mass"}
+_TYPE_OF = {Joint: "joint", Offset: "offset", ElasticLink: "elastic_link", PointMass: "point_mass",
+            RigidBody: "body"}
 
 
 # --------------------------------------------------------------------------------------------
@@ -190,16 +284,20 @@ def load_arm(path: str | Path) -> Arm:
 _TOP_KEYS = {"name", "description", "gravity", "base", "chain", "end_effector", "task",
              "controller"}
 _ELEMENT_KEYS = {
-    "joint": ({"type", "name", "axis", "fixed_angle", "fixed_angle_deg", "drive_inertia"},
+    "joint": ({"type", "name", "axis", "kind", "fixed_angle", "fixed_angle_deg",
+               "fixed_position", "drive_inertia", "limits", "damping", "friction"},
               {"type", "name", "axis"}),
     "offset": ({"type", "translation", "rotation"}, {"type"}),
     "elastic_link": (
         {"type", "name", "length", "elastic_length", "EI", "GJ", "tip_mass", "tip_inertia",
-         "bending", "twist", "slope_coupling", "deflections"},
+         "bending", "twist", "slope_coupling", "deflections", "density", "diameter", "area",
+         "second_moments", "mass_per_length", "damping_ratio", "rayleigh_beta", "field"},
         {"type", "name", "length", "elastic_length", "EI", "tip_mass"},
     ),
     "point_mass": ({"type", "name", "mass", "position"}, {"type", "name", "mass"}),
+    "body": ({"type", "name", "mass", "com", "inertia"}, {"type", "name", "mass"}),
 }
+_LIMIT_KEYS = {"lower", "upper", "velocity", "effort"}
 
 
 def arm_from_dict(data: Any, *, source: str | None = None) -> Arm:
@@ -234,9 +332,15 @@ def arm_from_dict(data: Any, *, source: str | None = None) -> Arm:
               base_axis=base_axis, base_angle=base_angle, chain=chain,
               end_effector=end_effector, description=description, source=source)
     _check_chain(r, arm)
-    return replace(arm, task=read_task(top.get("task"), source=source,
-                                       joint_names=arm.joint_names),
-                   controller=_controller(top.get("controller"), arm))
+    task = read_task(top.get("task"), source=source, joint_names=arm.joint_names)
+    posture_deg = task.given.get("nominal_posture_deg")
+    if isinstance(posture_deg, Mapping):
+        for joint in arm.prismatic_joint_names:
+            if joint in posture_deg:
+                raise TaskConstraintError(
+                    f"{joint} is a prismatic joint (a position in m, not an angle): give it in "
+                    "'nominal_posture'", source=source, field=f"task.nominal_posture_deg.{joint}")
+    return replace(arm, task=task, controller=_controller(top.get("controller"), arm))
 
 
 def _controller(value: Any, arm: Arm) -> ControllerSettings | None:
@@ -268,13 +372,7 @@ def _element(r: FieldReader, item: Any, path: str) -> Element:
     p = lambda key: join(path, key)  # noqa: E731 - a local path builder
 
     if kind == "joint":
-        return Joint(
-            name=r.name(d["name"], p("name")),
-            axis=r.unit_vector(d["axis"], p("axis")),
-            fixed_angle=r.angle(d, path, "fixed_angle", None),
-            drive_inertia=r.number(d.get("drive_inertia", 0.0), p("drive_inertia"),
-                                   non_negative=True),
-        )
+        return _joint(r, d, path)
     if kind == "offset":
         axis, angle = (0.0, 0.0, 1.0), 0.0
         if "rotation" in d:
@@ -287,7 +385,89 @@ def _element(r: FieldReader, item: Any, path: str) -> Element:
             mass=r.number(d["mass"], p("mass"), positive=True),
             position=r.vector(d.get("position", [0.0, 0.0, 0.0]), p("position")),
         )
+    if kind == "body":
+        return RigidBody(
+            name=r.name(d["name"], p("name")),
+            mass=r.number(d["mass"], p("mass"), non_negative=True),
+            com=r.vector(d.get("com", [0.0, 0.0, 0.0]), p("com")),
+            inertia=(_body_inertia(r, d["inertia"], p("inertia")) if "inertia" in d
+                     else ZERO_INERTIA),
+        )
     return _elastic_link(r, d, path)
+
+
+def _joint(r: FieldReader, d: dict, path: str) -> Joint:
+    """A ``joint`` element: revolute (default) or prismatic, with optional limits."""
+    p = lambda key: join(path, key)  # noqa: E731
+    kind = r.choice(d.get("kind", "revolute"), p("kind"), JOINT_KINDS)
+    prismatic = kind == "prismatic"
+    if prismatic:
+        for key in ("fixed_angle", "fixed_angle_deg"):
+            if key in d:
+                raise r.fail(p(key), "a prismatic joint is locked with 'fixed_position' [m], "
+                                     "not an angle")
+        fixed_angle = None
+        fixed_position = (r.number(d["fixed_position"], p("fixed_position"))
+                          if "fixed_position" in d else None)
+    else:
+        if "fixed_position" in d:
+            raise r.fail(p("fixed_position"), "only a prismatic joint has a fixed position "
+                                              "(give 'kind: prismatic', or 'fixed_angle' for a "
+                                              "revolute joint)")
+        fixed_angle = r.angle(d, path, "fixed_angle", None)
+        fixed_position = None
+    lower = upper = velocity = effort = None
+    if "limits" in d:
+        lim = r.mapping(d["limits"], p("limits"), _LIMIT_KEYS, set())
+        lp = lambda key: join(p("limits"), key)  # noqa: E731
+        lower = r.number(lim["lower"], lp("lower")) if "lower" in lim else None
+        upper = r.number(lim["upper"], lp("upper")) if "upper" in lim else None
+        if lower is not None and upper is not None and not lower < upper:
+            raise r.fail(lp("upper"), f"must be above the lower limit {lower:g}, got {upper:g}")
+        velocity = (r.number(lim["velocity"], lp("velocity"), positive=True)
+                    if "velocity" in lim else None)
+        effort = (r.number(lim["effort"], lp("effort"), positive=True)
+                  if "effort" in lim else None)
+    return Joint(
+        name=r.name(d["name"], p("name")),
+        axis=r.unit_vector(d["axis"], p("axis")),
+        fixed_angle=fixed_angle,
+        drive_inertia=r.number(d.get("drive_inertia", 0.0), p("drive_inertia"),
+                               non_negative=True),
+        kind=kind,
+        fixed_position=fixed_position,
+        lower=lower, upper=upper, velocity_limit=velocity, effort_limit=effort,
+        damping=r.number(d.get("damping", 0.0), p("damping"), non_negative=True),
+        friction=r.number(d.get("friction", 0.0), p("friction"), non_negative=True),
+    )
+
+
+def _body_inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
+    """A body's inertia about its centre of mass [kg m^2]: six numbers
+    ``[ixx, iyy, izz, ixy, ixz, iyz]`` or a symmetric 3x3 matrix; positive semidefinite and
+    physically realisable (each principal moment at most the sum of the other two)."""
+    import numpy as np
+
+    if isinstance(value, list) and len(value) == 6 \
+            and not any(isinstance(v, list) for v in value):
+        ixx, iyy, izz, ixy, ixz, iyz = (r.number(v, f"{path}[{i}]") for i, v in enumerate(value))
+        rows: Matrix3 = ((ixx, ixy, ixz), (ixy, iyy, iyz), (ixz, iyz, izz))
+    elif isinstance(value, list) and len(value) == 3 \
+            and all(isinstance(v, list) for v in value):
+        rows = _inertia(r, value, path)
+    else:
+        raise r.fail(path, "must be 6 numbers [ixx, iyy, izz, ixy, ixz, iyz] or a 3x3 matrix "
+                           f"[kg m^2], got {_kind(value)}")
+    eig = np.linalg.eigvalsh(np.array(rows))
+    scale = max(1.0, float(np.abs(eig).max()))
+    if eig.min() < -1e-12 * scale:
+        raise r.fail(path, f"must be positive semidefinite (smallest principal moment "
+                           f"{eig.min():.3g} kg m^2)")
+    if 2.0 * eig.max() > eig.sum() + 1e-12 * scale:
+        raise r.fail(path, "violates the triangle inequality: a principal moment "
+                           f"({eig.max():.6g} kg m^2) exceeds the sum of the other two, which "
+                           "no body has")
+    return rows
 
 
 def _elastic_link(r: FieldReader, d: dict, path: str) -> ElasticLink:
@@ -338,13 +518,73 @@ def _elastic_link(r: FieldReader, d: dict, path: str) -> ElasticLink:
     else:
         deflections = tuple(f"d{b}_{name}" for b in bending) + ((f"tw_{name}",) if twist else ())
 
+    mass_per_length, rod_inertia = _rod_mass(r, d, path)
+    damping_ratio = rayleigh_beta = None
+    if "damping_ratio" in d and "rayleigh_beta" in d:
+        raise r.fail(p("rayleigh_beta"), "give either 'damping_ratio' or 'rayleigh_beta', not "
+                                         "both")
+    if "damping_ratio" in d:
+        damping_ratio = r.number(d["damping_ratio"], p("damping_ratio"), non_negative=True)
+        if damping_ratio > 1.0:
+            raise r.fail(p("damping_ratio"), f"must be at most 1 (a fraction of critical "
+                                             f"damping, 0.01 for 1 %), got {damping_ratio:g}")
+    if "rayleigh_beta" in d:
+        rayleigh_beta = r.number(d["rayleigh_beta"], p("rayleigh_beta"), non_negative=True)
+
     return ElasticLink(
         name=name, length=length, elastic_length=elastic_length, EI=EI,
-        tip_mass=r.number(d["tip_mass"], p("tip_mass"), positive=True),
+        tip_mass=r.number(d["tip_mass"], p("tip_mass"), non_negative=True),
         deflections=deflections, bending=bending, GJ=GJ, twist=twist,
         slope_coupling=r.boolean(d.get("slope_coupling", True), p("slope_coupling")),
-        tip_inertia=tip_inertia,
+        tip_inertia=tip_inertia, mass_per_length=mass_per_length, rod_inertia=rod_inertia,
+        damping_ratio=damping_ratio, rayleigh_beta=rayleigh_beta,
+        field=r.choice(d.get("field", "cantilever"), p("field"), ("cantilever", "beam")),
     )
+
+
+def _rod_mass(r: FieldReader, d: dict, path: str) -> tuple[float, Vector3]:
+    """The elastic rod's mass per length [kg/m] and section mass moments per length about x
+    (polar), y, z [kg m]: from ``mass_per_length`` alone (no rotary inertia), or ``density``
+    with a ``diameter`` (solid round section) or an ``area`` and ``second_moments`` (keyed like
+    ``EI`` by the deflection direction: ``y`` is the moment for bending along y, about z)."""
+    p = lambda key: join(path, key)  # noqa: E731
+    section_keys = [k for k in ("diameter", "area", "second_moments") if k in d]
+    if "mass_per_length" in d:
+        for key in [k for k in ("density", *section_keys) if k in d]:
+            raise r.fail(p(key), "give either 'mass_per_length' or 'density' with a section, "
+                                 "not both")
+        return r.number(d["mass_per_length"], p("mass_per_length"), non_negative=True), \
+            (0.0, 0.0, 0.0)
+    if "density" not in d:
+        for key in section_keys:
+            raise r.fail(p(key), "a section gives the rod a mass only with 'density' [kg/m^3]")
+        return 0.0, (0.0, 0.0, 0.0)
+    density = r.number(d["density"], p("density"), non_negative=True)
+    if "diameter" in d:
+        for key in ("area", "second_moments"):
+            if key in d:
+                raise r.fail(p(key), "give either 'diameter' or 'area' with 'second_moments', "
+                                     "not both")
+        diameter = r.number(d["diameter"], p("diameter"), positive=True)
+        if diameter > 1e3:
+            raise r.fail(p("diameter"), f"must be at most 1000 m, got {diameter:g}")
+        area = math.pi * diameter**2 / 4.0
+        moment_y = moment_z = math.pi * diameter**4 / 64.0
+    elif "area" in d and "second_moments" in d:
+        area = r.number(d["area"], p("area"), positive=True)
+        moments = r.mapping(d["second_moments"], p("second_moments"), {"y", "z"}, {"y", "z"})
+        moment_y = r.number(moments["y"], join(p("second_moments"), "y"), positive=True)
+        moment_z = r.number(moments["z"], join(p("second_moments"), "z"), positive=True)
+    else:
+        raise r.fail(p("density"), "needs a section: 'diameter' [m], or 'area' [m^2] with "
+                                   "'second_moments' {y, z} [m^4]")
+    # the section turns about z under a y deflection's slope, about y under a z deflection's
+    values = (density * area, density * (moment_y + moment_z), density * moment_z,
+              density * moment_y)
+    if not all(math.isfinite(v) for v in values):
+        raise r.fail(p("density"), "the rod's mass or rotary inertia per length is not a "
+                                   "finite number (check the density and section)")
+    return values[0], (values[1], values[2], values[3])
 
 
 def _inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
@@ -370,7 +610,7 @@ def _inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
 def _check_chain(r: FieldReader, arm: Arm) -> None:
     if not arm.joints:
         raise r.fail("chain", "has no moving joint (every arm needs at least one joint "
-                              "without 'fixed_angle')")
+                              "without 'fixed_angle' or 'fixed_position')")
     seen: dict[str, str] = {}
 
     def claim(name: str, path: str) -> None:
@@ -381,7 +621,7 @@ def _check_chain(r: FieldReader, arm: Arm) -> None:
     claim(arm.name, "name")
     for i, element in enumerate(arm.chain):
         path = f"chain[{i}]"
-        if isinstance(element, (Joint, PointMass)):
+        if isinstance(element, (Joint, PointMass, RigidBody)):
             claim(element.name, f"{path}.name")
         elif isinstance(element, ElasticLink):
             claim(element.name, f"{path}.name")

@@ -28,12 +28,13 @@ log = logging.getLogger(__name__)
 
 T = TypeVar("T")
 
-#: Bump when the cached content changes shape.
-CACHE_FORMAT = 2
+#: Bump when the cached content changes shape (3: the damping matrix among the outputs).
+CACHE_FORMAT = 3
 #: Largest cache entry read [bytes].
 CACHE_ENTRY_MAX_BYTES = 64 * 2**20
 #: The modules a derivation runs (beside this package's version), hashed into the key.
-CONSTRUCTION = ("arm.py", "elastic.py", "kinematics.py", "symbolic.py", "derive.py")
+CONSTRUCTION = ("arm.py", "elastic.py", "kinematics.py", "symbolic.py", "derive.py",
+                "parameters.py")
 
 
 def code_fingerprint() -> str:
@@ -46,10 +47,13 @@ def code_fingerprint() -> str:
     return digest.hexdigest()
 
 
-def cache_key(arm: Arm, elastic_model: str) -> str:
-    """Hash of the description, the elastic model, modelgen's version and derivation code."""
+def cache_key(arm: Arm, elastic_model: str, *, symbolic_parameters: bool = False) -> str:
+    """Hash of the description, the elastic model, whether the physical parameters are kept
+    as symbols, modelgen's version and derivation code."""
     text = (f"{arm.fingerprint()}|{elastic_model}|{__version__}|{CACHE_FORMAT}|"
             f"{sp.__version__}|{ca.__version__}|{code_fingerprint()}")
+    if symbolic_parameters:
+        text += "|symbolic-parameters"
     return hashlib.sha256(text.encode()).hexdigest()
 
 

@@ -21,6 +21,7 @@ with ``q = [theta; e]`` ordered as ``arm.coordinates``, ``V_e`` the strain energ
 from __future__ import annotations
 
 import logging
+import math
 import time
 from typing import Any
 
@@ -35,7 +36,8 @@ from ..cache import (  # noqa: F401 - part of this module's interface
     decode_exprs,
     trusted_dir,
 )
-from .arm import Arm, ElasticLink, PointMass
+from ..errors import SingularMassMatrixError
+from .arm import MASS_ELEMENTS, Arm, ElasticLink
 from .cached import (  # noqa: F401 - part of this module's interface
     CACHE_ENTRY_MAX_BYTES,
     CACHE_FORMAT,
@@ -46,6 +48,14 @@ from .cached import (  # noqa: F401 - part of this module's interface
 )
 from .elastic import ELASTIC_MODELS, CantileverLumpedModel, ElasticLinkModel
 from .kinematics import ChainKinematics, Dynamics, equations_of_motion, walk_chain
+from .parameters import exact_numbers, parameterise
+from .singular import (
+    PIVOT_TOLERANCE,
+    check_mass_matrix,
+    checked_solve,
+    refuse_without_inertia,
+    singular_coordinates,
+)
 from .symbolic import OUTPUTS, SymbolicModel  # noqa: F401 - part of this module's interface
 
 log = logging.getLogger(__name__)
@@ -93,21 +103,42 @@ class CasadiBackend:
         return x
 
 
+def rayleigh_betas(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, float]:
+    """Each elastic link's stiffness-proportional damping coefficient [s], by link name."""
+    return {link.name: float(elastic_model.rayleigh_beta(link)) for link in arm.elastic_links}
+
+
+def _damping_potential(arm: Arm, elastic_model: ElasticLinkModel, betas: dict[str, float],
+                       q: list) -> Any:
+    """``sum beta_l V_l(e_l)`` over the damped links: its Hessian is the damping matrix
+    ``D = sum beta_l K_l`` (0 when no link is damped)."""
+    index = {name: i for i, name in enumerate(arm.coordinates)}
+    total: Any = 0
+    for link in arm.elastic_links:
+        if betas[link.name]:
+            e = [q[index[name]] for name in link.deflections]
+            total = total + betas[link.name] * elastic_model.strain_energy(link, e)
+    return total
+
+
 def _outputs(arm: Arm, kin: ChainKinematics, dyn: Dynamics, q: list, zero: Any,
-             hessian: Any) -> dict[str, Any]:
+             hessian: Any, damping_potential: Any) -> dict[str, Any]:
     """Collect the walk's results as nested lists (rows) per output name."""
     n = len(arm.coordinates)
     ee = kin.end_effector
     assert ee is not None
     jac = [[ee.Jv.get(k, [zero] * 3)[i] for k in range(n)] for i in range(3)]
-    stations = [[st.frame.p[i] for st in kin.stations] for i in range(3)]
+    named = [st for st in kin.stations if not st.distributed]
+    stations = [[st.frame.p[i] for st in named] for i in range(3)]
     grad, hess = hessian(dyn.strain_energy, q)
+    _, damping = hessian(damping_potential, q)
     return {
         "mass_matrix": dyn.mass_matrix,
         "bias_vector": [[x] for x in dyn.bias],
         "gravity_vector": [[x] for x in dyn.gravity],
         "elastic_force": grad,
         "stiffness_matrix": hess,
+        "damping_matrix": damping,
         "end_effector_position": [[x] for x in ee.p],
         "end_effector_jacobian": jac,
         "station_positions": stations,
@@ -116,27 +147,48 @@ def _outputs(arm: Arm, kin: ChainKinematics, dyn: Dynamics, q: list, zero: Any,
     }
 
 
-def derive_symbolic(arm: Arm, elastic_model: ElasticLinkModel) -> SymbolicModel:
-    """Run the construction on the SymPy backend."""
+def derive_symbolic(arm: Arm, elastic_model: ElasticLinkModel, *,
+                    symbolic_parameters: bool = False) -> SymbolicModel:
+    """Run the construction on the SymPy backend.
+
+    With ``symbolic_parameters`` the walk runs on :func:`~modelgen.model.parameters.parameterise`'s
+    copy of ``arm`` (physical numbers as named symbols, their values kept in
+    :attr:`SymbolicModel.parameters`) and every float of the data's precision is made exact."""
+    parameters: tuple[tuple[sp.Symbol, float], ...] = ()
+    walked = arm
+    if symbolic_parameters:
+        table = parameterise(arm)
+        walked = table.arm
+        parameters = tuple((p.symbol, p.value) for p in table.parameters)
     q = tuple(sp.Symbol(name) for name in arm.coordinates)
     qd = tuple(sp.Symbol(f"{name}_dot") for name in arm.coordinates)
     b = SympyBackend()
-    kin = walk_chain(arm, b, q, qd, elastic_model)
-    dyn = equations_of_motion(arm, b, kin)
+    kin = walk_chain(walked, b, q, qd, elastic_model)
+    dyn = equations_of_motion(walked, b, kin)
 
     def hessian(energy: Any, qs: list) -> tuple[list, list]:
         energy = sp.sympify(energy)
         grad = [sp.diff(energy, s) for s in qs]
         return [[x] for x in grad], [[sp.diff(gi, s) for s in qs] for gi in grad]
 
-    raw = _outputs(arm, kin, dyn, list(q), sp.S.Zero, hessian)
+    damping = _damping_potential(walked, elastic_model, rayleigh_betas(arm, elastic_model),
+                                 list(q))
+    raw = _outputs(walked, kin, dyn, list(q), sp.S.Zero, hessian, damping)
     compact = {k: sp.Matrix(v).applyfunc(sp.sympify) for k, v in raw.items()}
-    allowed = set(q) | set(qd) | {s for s, _ in b.definitions}
+    definitions = tuple(b.definitions)
+    if symbolic_parameters:
+        definitions = tuple((s, exact_numbers(e)) for s, e in definitions)
+        compact = {k: m.applyfunc(exact_numbers) for k, m in compact.items()}
+        used = set().union(*(e.free_symbols for _, e in definitions),
+                           *(m.free_symbols for m in compact.values()))
+        parameters = tuple((s, v) for s, v in parameters if s in used)
+    allowed = set(q) | set(qd) | {s for s, _ in definitions} | {s for s, _ in parameters}
     for key, mat in compact.items():
         stray = mat.free_symbols - allowed
         if stray:  # pragma: no cover - a construction bug, not a user error
             raise RuntimeError(f"{key} uses symbols that are not inputs: {sorted(map(str, stray))}")
-    return SymbolicModel(q=q, qd=qd, definitions=tuple(b.definitions), compact=compact)
+    return SymbolicModel(q=q, qd=qd, definitions=definitions, compact=compact,
+                         parameters=parameters)
 
 
 def derive_casadi(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, ca.Function]:
@@ -147,6 +199,7 @@ def derive_casadi(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, ca.Fun
     qs = [q[i] for i in range(n)]
     qds = [qd[i] for i in range(n)]
     kin = walk_chain(arm, CasadiBackend(), qs, qds, elastic_model)
+    refuse_without_inertia(arm, kin, CasadiBackend())
     dyn = equations_of_motion(arm, CasadiBackend(), kin)
 
     def hessian(energy: Any, _: list) -> tuple[Any, Any]:
@@ -154,7 +207,8 @@ def derive_casadi(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, ca.Fun
         hess, grad = ca.hessian(energy, q)
         return grad, hess
 
-    raw = _outputs(arm, kin, dyn, qs, ca.SX(0), hessian)
+    damping = _damping_potential(arm, elastic_model, rayleigh_betas(arm, elastic_model), qs)
+    raw = _outputs(arm, kin, dyn, qs, ca.SX(0), hessian, damping)
     exprs = {k: (v if isinstance(v, ca.SX) else _sx_matrix(v)) for k, v in raw.items()}
     needs_qd = {"bias_vector"}
     functions = {}
@@ -163,9 +217,12 @@ def derive_casadi(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, ca.Fun
         functions[key] = ca.Function(key, inputs, [expr], names, [key])
     tau = ca.SX.sym("tau", n)
     rhs = tau - exprs["bias_vector"] - exprs["gravity_vector"] - exprs["elastic_force"]
+    if not exprs["damping_matrix"].is_zero():  # structural damping: - D(q) qd
+        rhs = rhs - ca.mtimes(exprs["damping_matrix"], qd)
     functions["forward_dynamics"] = ca.Function(
-        "forward_dynamics", [q, qd, tau], [ca.solve(exprs["mass_matrix"], rhs)],
+        "forward_dynamics", [q, qd, tau], [checked_solve(exprs["mass_matrix"], rhs)],
         ["q", "qd", "tau"], ["qdd"])
+    check_mass_matrix(arm, functions["mass_matrix"])
     # Coriolis matrix from Christoffel symbols of M (automatic differentiation; used to check
     # the bias vector, which the walk builds without differentiating).
     M = exprs["mass_matrix"]
@@ -200,8 +257,12 @@ class Model:
     """The derived equations of motion of one arm, evaluated numerically.
 
     All methods take and return NumPy arrays. Coordinates are ``q = [theta; e]`` with shape
-    ``(n,)`` [rad for joints and twists, m for bending deflections], in the order of
-    :attr:`coordinates`.
+    ``(n,)`` [rad for revolute joints and twists, m for prismatic joints and bending
+    deflections], in the order of :attr:`coordinates`. M, h, g, dV_e/dq, K, p, J and the
+    forward dynamics also take a batch: arguments of shape ``(N, n)`` give results with a
+    leading axis N (``mass_matrix(Q)`` is ``(N, n, n)``). After :meth:`compile` these run as
+    compiled C; non-finite coordinates are not refused (on either path they give non-finite
+    results).
     """
 
     def __init__(self, arm: Arm, symbolic: SymbolicModel, functions: dict[str, ca.Function],
@@ -216,7 +277,8 @@ class Model:
         self.joint_names: tuple[str, ...] = arm.joint_names
         self.deflection_names: tuple[str, ...] = arm.deflection_names
         self.station_names: tuple[str, ...] = tuple(
-            e.name for e in arm.chain if isinstance(e, (ElasticLink, PointMass)))
+            e.name for e in arm.chain if isinstance(e, (ElasticLink, *MASS_ELEMENTS)))
+        self._compiled: Any = None  # a modelgen.model.compiled.CompiledModel after compile()
 
     @property
     def n(self) -> int:
@@ -226,6 +288,12 @@ class Model:
     @property
     def n_joints(self) -> int:
         return len(self.joint_names)
+
+    @property
+    def parameters(self) -> dict[str, float]:
+        """Name -> value [SI] of each physical parameter the SymPy equations keep as a symbol
+        (empty unless derived with ``symbolic_parameters=True``)."""
+        return {s.name: v for s, v in self.symbolic.parameters}
 
     def _q(self, q: Any) -> np.ndarray:
         q = np.asarray(q, dtype=float).reshape(-1)
@@ -237,42 +305,142 @@ class Model:
     def _call(self, key: str, *args: Any) -> np.ndarray:
         return np.asarray(self.functions[key](*args), dtype=float)
 
+    def compile(self) -> bool:
+        """Use compiled C for M, h, g, dV_e/dq, K, p, J and the forward dynamics from now on
+        (:mod:`modelgen.model.compiled`); True when the compiled path is in use.
+
+        The library is built once per model and kept in the cache folder (a later process only
+        loads it, in tens of milliseconds). Compiling is asked for, not done on first use: a
+        build needs a C compiler and takes a second or two for a 7-joint arm, which a model
+        evaluated a few times (a decomposition, an emission, a test) should not pay; call this
+        before evaluating many times. Without a compiler, or when the build fails, it warns
+        once, returns False and the methods keep the CasADi path (results equal to rounding
+        either way)."""
+        if self._compiled is None:
+            from .compiled import compile_functions
+
+            self._compiled = compile_functions(self.arm.name, self.functions, self.n)
+        return self._compiled is not None
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the methods run as compiled C (see :meth:`compile`)."""
+        return self._compiled is not None
+
+    def _points(self, key: str, names: tuple[str, ...], args: tuple[Any, ...]
+                ) -> tuple[list[np.ndarray], bool]:
+        """``args`` as float arrays, all of shape (n,) (one configuration) or all (N, n) (a
+        batch, C-contiguous), and whether they are a batch; a clear ValueError otherwise."""
+        n = len(self.coordinates)
+        one = (n,)
+        arrays = []
+        for value in args:  # the common case first, checked quickly: one configuration
+            a = np.asarray(value, dtype=float)
+            if a.shape != one:
+                break
+            arrays.append(a)
+        else:
+            return arrays, False
+        arrays = []
+        batch = False
+        for i, (name, value) in enumerate(zip(names, args, strict=True)):
+            a = np.asarray(value, dtype=float)
+            if a.shape != (n,):
+                if a.ndim == 2 and a.shape[1] == n:
+                    a = np.ascontiguousarray(a)
+                elif a.size == n and a.ndim != 2 or a.shape == (n, 1):  # a column: one point
+                    a = a.reshape(n)
+                else:
+                    raise ValueError(
+                        f"{key}: {name} must have shape ({n},) or (N, {n}) over the coordinates "
+                        f"{self.coordinates}, got shape {a.shape}")
+            if i == 0:
+                batch = a.ndim == 2
+            elif a.shape != arrays[0].shape:
+                raise ValueError(
+                    f"{key}: {name} has shape {a.shape} but {names[0]} has shape "
+                    f"{arrays[0].shape}: give every argument for one configuration, or every "
+                    "one for the same N configurations")
+            arrays.append(a)
+        return arrays, batch
+
+    def _evaluate(self, key: str, names: tuple[str, ...], *args: Any) -> np.ndarray:
+        """The function ``key`` at one configuration (arguments (n,)) or at N (arguments
+        (N, n): a leading axis N on the result); vectors come out flat."""
+        compiled = self._compiled
+        call = None if compiled is None else compiled.single_calls.get(key)
+        if call is not None:  # compiled, one configuration: the hot path, checked inline
+            one = compiled.point_shape
+            if len(args) == 1:
+                a = np.asarray(args[0], dtype=float)
+                if a.shape == one:
+                    return call(a)
+            else:
+                arrays = []
+                for value in args:
+                    a = np.asarray(value, dtype=float)
+                    if a.shape != one:
+                        break
+                    arrays.append(a)
+                else:
+                    return call(*arrays)
+        arrays, batch = self._points(key, names, args)
+        if call is not None:
+            return compiled.batch(key, *arrays) if batch else call(*arrays)
+        rows, cols = self.functions[key].size_out(0)
+        shape = (rows,) if cols == 1 else (rows, cols)
+        if not batch:
+            return self._call(key, *arrays).reshape(shape)
+        out = np.empty((arrays[0].shape[0], *shape))
+        for i in range(out.shape[0]):
+            out[i] = self._call(key, *(a[i] for a in arrays)).reshape(shape)
+        return out
+
     def mass_matrix(self, q: Any) -> np.ndarray:
-        """M(q), shape (n, n) [kg, kg m, kg m^2]."""
-        return self._call("mass_matrix", self._q(q))
+        """M(q), shape (n, n) [kg, kg m, kg m^2]; (N, n, n) for q of shape (N, n)."""
+        return self._evaluate("mass_matrix", ("q",), q)
 
     def bias_vector(self, q: Any, qd: Any) -> np.ndarray:
-        """h(q, qd): Coriolis and centrifugal terms, shape (n,) [N m, N]."""
-        return self._call("bias_vector", self._q(q), self._q(qd)).reshape(-1)
+        """h(q, qd): Coriolis and centrifugal terms, shape (n,) [N m, N]; (N, n) for q and qd
+        of shape (N, n)."""
+        return self._evaluate("bias_vector", ("q", "qd"), q, qd)
 
     def coriolis_matrix(self, q: Any, qd: Any) -> np.ndarray:
         """C(q, qd) from the Christoffel symbols of M, with C qd = h; shape (n, n)."""
         return self._call("coriolis_matrix", self._q(q), self._q(qd))
 
     def gravity_vector(self, q: Any) -> np.ndarray:
-        """g(q) = dV_g/dq, shape (n,) [N m, N]."""
-        return self._call("gravity_vector", self._q(q)).reshape(-1)
+        """g(q) = dV_g/dq, shape (n,) [N m, N]; (N, n) for q of shape (N, n)."""
+        return self._evaluate("gravity_vector", ("q",), q)
 
     def elastic_force(self, q: Any) -> np.ndarray:
-        """dV_e/dq, shape (n,); equals K q for the lumped cantilever model."""
-        return self._call("elastic_force", self._q(q)).reshape(-1)
+        """dV_e/dq, shape (n,); equals K q for the lumped cantilever model; (N, n) for q of
+        shape (N, n)."""
+        return self._evaluate("elastic_force", ("q",), q)
 
     def stiffness_matrix(self, q: Any = None) -> np.ndarray:
-        """K = d^2 V_e / dq^2, shape (n, n) [N/m, N m/rad]; zero rows and columns for joints.
-        ``q`` matters only for elastic models whose stiffness depends on the configuration."""
-        q = np.zeros(self.n) if q is None else self._q(q)
-        return self._call("stiffness_matrix", q)
+        """K = d^2 V_e / dq^2, shape (n, n) [N/m, N m/rad]; zero rows and columns for joints;
+        (N, n, n) for q of shape (N, n). ``q`` matters only for elastic models whose stiffness
+        depends on the configuration."""
+        return self._evaluate("stiffness_matrix", ("q",), np.zeros(self.n) if q is None else q)
+
+    def damping_matrix(self, q: Any = None) -> np.ndarray:
+        """D = sum over elastic links of beta_l K_l (structural, stiffness-proportional
+        damping; the generalised force is -D qd), shape (n, n) [N s/m, N m s/rad]; zero
+        without damping; (N, n, n) for q of shape (N, n)."""
+        return self._evaluate("damping_matrix", ("q",), np.zeros(self.n) if q is None else q)
 
     def end_effector_position(self, q: Any) -> np.ndarray:
-        """p(q) in the base frame, shape (3,) [m]."""
-        return self._call("end_effector_position", self._q(q)).reshape(-1)
+        """p(q) in the base frame, shape (3,) [m]; (N, 3) for q of shape (N, n)."""
+        return self._evaluate("end_effector_position", ("q",), q)
 
     def end_effector_jacobian(self, q: Any) -> np.ndarray:
-        """dp/dq, shape (3, n) [m/rad, m/m]."""
-        return self._call("end_effector_jacobian", self._q(q))
+        """dp/dq, shape (3, n) [m/rad, m/m]; (N, 3, n) for q of shape (N, n)."""
+        return self._evaluate("end_effector_jacobian", ("q",), q)
 
     def station_positions(self, q: Any) -> dict[str, np.ndarray]:
-        """World positions [m] of the lumped masses (elastic-link tips and point masses)."""
+        """World positions [m] of the lumped masses (elastic-link tips, point masses, body
+        centres of mass)."""
         pos = self._call("station_positions", self._q(q))
         return {name: pos[:, i] for i, name in enumerate(self.station_names)}
 
@@ -294,9 +462,26 @@ class Model:
         return float(0.5 * qd @ self.mass_matrix(q) @ qd)
 
     def forward_dynamics(self, q: Any, qd: Any, tau: Any = None) -> np.ndarray:
-        """qdd from M qdd = tau - h - g - dV_e/dq; ``tau`` are generalised forces (n,)."""
-        tau = np.zeros(self.n) if tau is None else self._q(tau)
-        return self._call("forward_dynamics", self._q(q), self._q(qd), tau).reshape(-1)
+        """qdd from M qdd = tau - h - g - dV_e/dq; ``tau`` are generalised forces (n,) (zero
+        when None); (N, n) for q, qd and tau of shape (N, n)."""
+        tau = np.zeros(np.shape(q)) if tau is None else tau
+        qdd = self._evaluate("forward_dynamics", ("q", "qd", "tau"), q, qd, tau)
+        if not math.isfinite(qdd.sum()):  # NaN from a failed pivot (or a non-finite input)
+            self._refuse_singular(q)
+        return qdd
+
+    def _refuse_singular(self, q: Any) -> None:
+        """Raise :class:`SingularMassMatrixError` naming the coordinate with the failed
+        pivot when M is singular at ``q`` (n,) or at one row of ``q`` (N, n)."""
+        rows = np.asarray(q, dtype=float).reshape(-1, self.n)
+        for row in rows[np.isfinite(rows).all(axis=1)]:
+            names = singular_coordinates(np.asarray(self.functions["mass_matrix"](row)),
+                                         self.coordinates)
+            if names:
+                raise SingularMassMatrixError(
+                    f"forward dynamics of {self.arm.name!r}: the mass matrix is singular "
+                    f"(cond(M) > {1 / PIVOT_TOLERANCE:.0e}) at q = {np.round(row, 6).tolist()}: "
+                    f"no acceleration for {', '.join(map(repr, names))}", names)
 
     def operation_counts(self) -> dict[str, int]:
         """CasADi instruction count per function."""
@@ -310,8 +495,13 @@ class Model:
 
 
 def derive(arm: Arm, *, elastic_model: str = CantileverLumpedModel.name,
-           use_cache: bool = True) -> Model:
+           use_cache: bool = True, symbolic_parameters: bool = False) -> Model:
     """Derive the equations of motion of ``arm`` (SymPy and CasADi), using the disk cache.
+
+    ``symbolic_parameters`` keeps every physical parameter of the SymPy equations as a named
+    symbol (``m_link3``, ``l_e_link3``, ``EI_y_link3``, ``J_theta1``, ``g`` ...; see
+    :mod:`modelgen.model.parameters`), with the values in :attr:`Model.parameters`; the CasADi
+    functions are numeric either way.
 
     The cache keeps the SymPy program as data (JSON, see :meth:`SymbolicModel.to_data`); the
     CasADi functions are always rebuilt from the description, never read from disk. An
@@ -324,14 +514,15 @@ def derive(arm: Arm, *, elastic_model: str = CantileverLumpedModel.name,
     folder = trusted_dir() if use_cache else None
     path = key = None
     if folder is not None:
-        key = cache_key(arm, elastic_model)
+        key = cache_key(arm, elastic_model, symbolic_parameters=symbolic_parameters)
         path = entry_path(folder, arm, key)
-        symbolic = load_entry(path, key, lambda data: _decode(data, arm))
+        symbolic = load_entry(path, key,
+                              lambda data: _decode(data, arm, symbolic_parameters))
         if symbolic is not None:
             functions = derive_casadi(arm, model_impl)
             return Model(arm, symbolic, functions, elastic_model,
                          time.perf_counter() - start, from_cache=True)
-    symbolic = derive_symbolic(arm, model_impl)
+    symbolic = derive_symbolic(arm, model_impl, symbolic_parameters=symbolic_parameters)
     functions = derive_casadi(arm, model_impl)
     if path is not None and key is not None:
         store_entry(path, key, symbolic.to_data)
@@ -339,9 +530,14 @@ def derive(arm: Arm, *, elastic_model: str = CantileverLumpedModel.name,
                  from_cache=False)
 
 
-def _decode(data: Any, arm: Arm) -> SymbolicModel:
-    """The symbolic model of a cache entry's data, checked to be in ``arm``'s coordinates."""
+def _decode(data: Any, arm: Arm, symbolic_parameters: bool = False) -> SymbolicModel:
+    """The symbolic model of a cache entry's data, checked to be in ``arm``'s coordinates
+    (and to carry parameters exactly when asked for them)."""
     symbolic = SymbolicModel.from_data(data)
+    expected = ({p.name for p in parameterise(arm).parameters} if symbolic_parameters
+                else set())
+    if not {s.name for s, _ in symbolic.parameters} <= expected:
+        raise ValueError("the entry's parameters are not the arm's")
     if ([s.name for s in symbolic.q] != list(arm.coordinates)
             or [s.name for s in symbolic.qd] != [f"{c}_dot" for c in arm.coordinates]):
         raise ValueError("the entry's coordinates are not the arm's")

@@ -10,6 +10,12 @@ the *bias accelerations* ``a_bias = Jv' qd``, ``alpha_bias = Jw' qd`` (the accel
 * ``h = sum m Jv^T a_bias + Jw^T (I alpha_bias + w x I w)`` (Kane's form of Hamilton's principle),
 * ``g = -sum m Jv^T g_vec``.
 
+A revolute joint turns the frame about its axis (a ``Jw`` column, and ``Jv`` columns for the
+points beyond it); a prismatic joint moves the origin along its axis (a ``Jv`` column, the world
+axis, and no ``Jw`` column: the ``2 w x rdot`` term of :func:`_translate` is its Coriolis
+acceleration). Point masses, bodies (at the centre of mass, with their inertia) and elastic-link
+tips are the stations.
+
 A backend supplies ``sin``, ``cos``, ``is_zero`` and ``name`` (which may replace an expression
 by a fresh symbol, as the SymPy backend does to keep expressions small, or return it unchanged,
 as the CasADi backend does). Scalars are anything that supports ``+ - *`` with floats.
@@ -22,8 +28,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
-from .arm import Arm, ElasticLink, Joint, Matrix3, Offset, PointMass, Vector3
-from .elastic import ElasticLinkModel
+from .arm import Arm, ElasticLink, Joint, Matrix3, Offset, PointMass, RigidBody, Vector3
+from .elastic import ElasticLinkModel, TipMotion, beam_strain_energy
 
 Scalar = Any
 Vec = list
@@ -148,6 +154,7 @@ class Station:
     mass: float
     frame: Frame
     inertia: Matrix3 | None = None
+    distributed: bool = False  # a quadrature station of a rod's mass (not a named station)
 
 
 @dataclass
@@ -174,40 +181,72 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
 
     for element in arm.chain:
         if isinstance(element, Joint):
-            if element.is_coordinate:
-                k = index[element.name]
-                out.drive_inertia[k] = element.drive_inertia
-                frame = _rotate(b, frame, element.axis, q[k], {k: 1.0}, qd, element.name)
-            else:
-                frame = _rotate(b, frame, element.axis, element.fixed_angle, {}, qd,
-                                element.name)
+            frame = _joint(b, frame, element, index, q, qd, out)
         elif isinstance(element, Offset):
             frame = _translate(b, frame, list(element.translation), {}, qd, "offset")
             frame = _rotate(b, frame, element.axis, element.angle, {}, qd, "offset")
         elif isinstance(element, PointMass):
             at = _translate(b, frame, list(element.position), {}, qd, element.name)
             out.stations.append(Station(element.name, element.mass, at))
+        elif isinstance(element, RigidBody):
+            at = _translate(b, frame, list(element.com), {}, qd, element.name)
+            inertia = element.inertia if element.has_rotary_inertia else None
+            out.stations.append(Station(element.name, element.mass, at, inertia))
         elif isinstance(element, ElasticLink):
             ids = [index[n] for n in element.deflections]
             e = [q[i] for i in ids]
-            motion = elastic_model.tip_motion(element)
-            r0 = list(motion.translation)
-            rates = {ids[k]: list(v) for k, v in motion.translation_rates.items()}
-            r = vadd(b, r0, *(vscale(b, e[k], v) for k, v in motion.translation_rates.items()))
-            frame = _translate(b, frame, r, rates, qd, element.name)
+            for i, rod in enumerate(elastic_model.rod_stations(element)):
+                at = _elastic_motion(b, frame, rod.motion, ids, e, qd, f"{element.name}_rod{i}")
+                out.stations.append(Station(f"{element.name}_rod{i}", rod.mass, at, rod.inertia,
+                                            distributed=True))
+            # the tip body turns with the tip (slope, twist): its inertia sees the rotations
+            frame = _elastic_motion(b, frame, elastic_model.tip_motion(element), ids, e, qd,
+                                    element.name)
             out.stations.append(Station(element.name, element.tip_mass, frame,
                                         element.tip_inertia))
-            for axis, coeffs in motion.rotations:
-                angle = _add(b, *(_mul(b, c, e[k]) for k, c in coeffs.items()))
-                frame = _rotate(b, frame, axis, angle, {ids[k]: c for k, c in coeffs.items()},
-                                qd, element.name)
-            out.strain_energy = _add(b, out.strain_energy,
-                                     elastic_model.strain_energy(element, e))
+            if not any(link.field == "beam" for link in arm.elastic_links):
+                out.strain_energy = _add(b, out.strain_energy,
+                                         elastic_model.strain_energy(element, e))
+            elif element is arm.elastic_links[-1]:  # the beam field: one energy for the chain
+                out.strain_energy = _add(b, out.strain_energy, beam_strain_energy(arm, b, q))
         else:  # pragma: no cover - the description layer admits no other element
             raise TypeError(f"unknown chain element {element!r}")
 
     out.end_effector = _translate(b, frame, list(arm.end_effector), {}, qd, "ee")
     return out
+
+
+def _joint(b: Backend, frame: Frame, joint: Joint, index: dict[str, int],
+           q: Sequence[Scalar], qd: Sequence[Scalar], out: ChainKinematics) -> Frame:
+    """The frame past ``joint``: turned about its axis (revolute) or moved along it
+    (prismatic), by the coordinate or the fixed value."""
+    if not joint.is_coordinate:
+        if joint.is_prismatic:
+            assert joint.fixed_position is not None
+            r = vscale(b, joint.fixed_position, list(joint.axis))
+            return _translate(b, frame, r, {}, qd, joint.name)
+        return _rotate(b, frame, joint.axis, joint.fixed_angle, {}, qd, joint.name)
+    k = index[joint.name]
+    out.drive_inertia[k] = joint.drive_inertia
+    if joint.is_prismatic:
+        axis = list(joint.axis)
+        return _translate(b, frame, vscale(b, q[k], axis), {k: axis}, qd, joint.name)
+    return _rotate(b, frame, joint.axis, q[k], {k: 1.0}, qd, joint.name)
+
+
+def _elastic_motion(b: Backend, frame: Frame, motion: TipMotion, ids: list[int],
+                    e: list[Scalar], qd: Sequence[Scalar], hint: str) -> Frame:
+    """The frame of an elastic link's station: ``frame`` (at the link root) moved by the
+    station's translation (affine in the link's deflections ``e``, coordinate indices ``ids``),
+    then turned by its rotations, in order."""
+    r0 = list(motion.translation)
+    rates = {ids[k]: list(v) for k, v in motion.translation_rates.items()}
+    r = vadd(b, r0, *(vscale(b, e[k], v) for k, v in motion.translation_rates.items()))
+    frame = _translate(b, frame, r, rates, qd, hint)
+    for axis, coeffs in motion.rotations:
+        angle = _add(b, *(_mul(b, c, e[k]) for k, c in coeffs.items()))
+        frame = _rotate(b, frame, axis, angle, {ids[k]: c for k, c in coeffs.items()}, qd, hint)
+    return frame
 
 
 def _name_vec(b: Backend, v: Sequence[Scalar], hint: str) -> Vec:

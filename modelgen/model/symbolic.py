@@ -7,6 +7,7 @@ Built by :func:`modelgen.model.derive.derive_symbolic`.
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from typing import Any
@@ -17,8 +18,8 @@ from ..cache import ExprEncoder, decode_exprs
 
 #: The outputs every model has; the order is the order of the CasADi functions' outputs.
 OUTPUTS = ("mass_matrix", "bias_vector", "gravity_vector", "elastic_force", "stiffness_matrix",
-           "end_effector_position", "end_effector_jacobian", "station_positions",
-           "gravity_potential", "strain_energy")
+           "damping_matrix", "end_effector_position", "end_effector_jacobian",
+           "station_positions", "gravity_potential", "strain_energy")
 
 
 @dataclass
@@ -29,12 +30,17 @@ class SymbolicModel:
     order, each expression in ``q``, ``qd`` and earlier symbols. ``compact`` holds every output
     (see :data:`OUTPUTS`) as a SymPy Matrix in those symbols. The properties
     (``mass_matrix`` ...) give the outputs fully substituted, in ``q`` and ``qd`` only.
+
+    ``parameters`` (empty unless derived with symbolic parameters) pairs each physical
+    parameter symbol (``m_link3`` ...) that the expressions use with its value [SI]; the
+    expressions are then in ``q``, ``qd`` and those symbols, with exact numbers only.
     """
 
     q: tuple[sp.Symbol, ...]
     qd: tuple[sp.Symbol, ...]
     definitions: tuple[tuple[sp.Symbol, sp.Expr], ...]
     compact: dict[str, sp.Matrix]
+    parameters: tuple[tuple[sp.Symbol, float], ...] = ()
     _expanded: dict[str, sp.Matrix] = field(default_factory=dict, repr=False)
 
     def used_definitions(
@@ -50,21 +56,43 @@ class SymbolicModel:
                 needed |= expr.free_symbols
         return keep[::-1]
 
-    def expanded(self, key: str) -> sp.Matrix:
-        """Output ``key`` with every intermediate substituted (memoised)."""
-        if key not in self._expanded:
-            sub: dict[sp.Symbol, sp.Expr] = {}
-            for symbol, expr in self.used_definitions((key,)):
-                sub[symbol] = expr.xreplace(sub)
-            self._expanded[key] = self.compact[key].xreplace(sub)
-        return self._expanded[key]
+    def expanded(self, key: str, at: dict[sp.Symbol, Any] | None = None) -> sp.Matrix:
+        """Output ``key`` with every intermediate substituted (memoised); ``at`` gives values
+        of inputs (coordinates, parameters) substituted on the way, e.g. zero deflections
+        (not memoised)."""
+        if at is None and key in self._expanded:
+            return self._expanded[key]
+        sub: dict[sp.Symbol, Any] = dict(at or {})
+        for symbol, expr in self.used_definitions((key,)):
+            sub[symbol] = expr.xreplace(sub)
+        out = self.compact[key].xreplace(sub)
+        if at is None:
+            self._expanded[key] = out
+        return out
+
+    @property
+    def parameter_values(self) -> dict[sp.Symbol, sp.Float]:
+        """Each parameter symbol -> its value as a SymPy float (to substitute)."""
+        return {s: sp.Float(v) for s, v in self.parameters}
+
+    def with_values(self) -> SymbolicModel:
+        """This program with the parameter values substituted (itself when it has no
+        parameters): what code emission and numeric use need."""
+        if not self.parameters:
+            return self
+        values = self.parameter_values
+        return SymbolicModel(q=self.q, qd=self.qd,
+                             definitions=tuple((s, e.xreplace(values))
+                                               for s, e in self.definitions),
+                             compact={k: m.xreplace(values) for k, m in self.compact.items()})
 
     def lambdify(self, key: str) -> Any:
         """A NumPy function ``f(q, qd)`` of output ``key``, evaluated from the compact program
         (SymPy's code printer, independent of CasADi)."""
-        defs = self.used_definitions((key,))
-        return sp.lambdify([list(self.q), list(self.qd)], self.compact[key], modules="numpy",
-                           cse=lambda exprs: (defs, exprs))
+        values = self.parameter_values
+        defs = [(s, e.xreplace(values)) for s, e in self.used_definitions((key,))]
+        return sp.lambdify([list(self.q), list(self.qd)], self.compact[key].xreplace(values),
+                           modules="numpy", cse=lambda exprs: (defs, exprs))
 
     def operation_count(self, keys: tuple[str, ...] | None = None) -> int:
         """Operations in the compact program for ``keys`` (default: all outputs)."""
@@ -81,8 +109,9 @@ class SymbolicModel:
         qd = [enc.add(s) for s in self.qd]
         definitions = [[enc.add(s), enc.add(e)] for s, e in self.definitions]
         compact = {k: [m.rows, m.cols, [enc.add(x) for x in m]] for k, m in self.compact.items()}
+        parameters = [[enc.add(s), float(v)] for s, v in self.parameters]
         return {"nodes": enc.nodes, "q": q, "qd": qd, "definitions": definitions,
-                "compact": compact}
+                "compact": compact, "parameters": parameters}
 
     @classmethod
     def from_data(cls, data: Any) -> SymbolicModel:
@@ -100,24 +129,39 @@ class SymbolicModel:
         q = tuple(node(i, True) for i in data["q"])
         qd = tuple(node(i, True) for i in data["qd"])
         definitions = tuple((node(s, True), node(e)) for s, e in data["definitions"])
-        allowed = set(q) | set(qd) | {s for s, _ in definitions}
+        parameters = tuple((node(s, True), _finite(v)) for s, v in data.get("parameters", []))
+        allowed = set(q) | set(qd) | {s for s, _ in definitions} | {s for s, _ in parameters}
         if any(isinstance(x, sp.Symbol) and x not in allowed for x in nodes):
             raise ValueError("a symbol that is neither an input nor a definition")
         if any(not re.fullmatch(r"_v\d+", s.name) for s, _ in definitions):
             raise ValueError("a definition symbol that is not an intermediate _v<N>")
+        inputs = {s.name for s in q + qd}
+        names = [s.name for s, _ in parameters]
+        if (len(set(names)) != len(names)
+                or any(n in inputs or re.fullmatch(r"_v\d+", n) for n in names)):
+            raise ValueError("a parameter named like a coordinate, an intermediate or another "
+                             "parameter")
         compact = {}
         for key in OUTPUTS:
             rows, cols, flat = data["compact"][key]
             if type(rows) is not int or type(cols) is not int or len(flat) != rows * cols:
                 raise ValueError(f"bad matrix {key}")
             compact[key] = sp.Matrix(rows, cols, [node(i) for i in flat])
-        return cls(q=q, qd=qd, definitions=definitions, compact=compact)
+        return cls(q=q, qd=qd, definitions=definitions, compact=compact, parameters=parameters)
 
     mass_matrix = property(lambda self: self.expanded("mass_matrix"))
     bias_vector = property(lambda self: self.expanded("bias_vector"))
     gravity_vector = property(lambda self: self.expanded("gravity_vector"))
     stiffness_matrix = property(lambda self: self.expanded("stiffness_matrix"))
+    damping_matrix = property(lambda self: self.expanded("damping_matrix"))
     elastic_force = property(lambda self: self.expanded("elastic_force"))
     end_effector_position = property(lambda self: self.expanded("end_effector_position"))
     end_effector_jacobian = property(lambda self: self.expanded("end_effector_jacobian"))
     station_positions = property(lambda self: self.expanded("station_positions"))
+
+
+def _finite(value: Any) -> float:
+    """A parameter value read from the cache: a finite number, else ValueError."""
+    if type(value) not in (int, float) or not math.isfinite(value):
+        raise ValueError(f"bad parameter value {str(value)[:40]!r}")
+    return float(value)

@@ -31,6 +31,7 @@ from sympy.physics.mechanics import (
 )
 
 from modelgen.model.arm import Arm, ElasticLink, Joint, Offset, PointMass
+from modelgen.model.arm import RigidBody as BodyElement
 
 
 @dataclass
@@ -103,7 +104,9 @@ def build_mechanics(arm: Arm) -> MechanicsSystem:
         frame = frame_turned(N, _vector(arm.base_axis, N), _angle(arm.base_angle), "base")
 
     for element in arm.chain:
-        if isinstance(element, Joint):
+        if isinstance(element, Joint) and element.is_prismatic:
+            point = _prismatic(system, element, index, point, frame)
+        elif isinstance(element, Joint):
             if element.is_coordinate:
                 qk = q[index[element.name]]
                 frame = frame_turned(frame, _vector(element.axis, frame), qk, element.name)
@@ -127,6 +130,12 @@ def build_mechanics(arm: Arm) -> MechanicsSystem:
             at = point.locatenew(element.name, _vector(element.position, frame))
             at.v2pt_theory(point, N, frame)
             add_mass(element.name, at, frame, element.mass)
+        elif isinstance(element, BodyElement):
+            # the centre of mass is fixed in the current frame; the inertia is about it
+            at = point.locatenew(element.name, _vector(element.com, frame))
+            at.v2pt_theory(point, N, frame)
+            add_mass(element.name, at, frame, element.mass,
+                     element.inertia if element.has_rotary_inertia else None)
         elif isinstance(element, ElasticLink):
             point, frame = _elastic_link(system, element, index, point, frame, frame_turned,
                                          add_mass)
@@ -136,10 +145,39 @@ def build_mechanics(arm: Arm) -> MechanicsSystem:
     return system
 
 
+def _prismatic(system: MechanicsSystem, joint: Joint, index: dict[str, int], point: Point,
+               frame: ReferenceFrame) -> Point:
+    """The point past a prismatic joint: moved along ``axis`` (current frame) by the coordinate
+    (or by ``fixed_position``); the frame does not turn. The drive inertia J [kg] is a particle
+    moving with the coordinate's rate along a fixed axis, outside gravity, so it adds exactly
+    ``0.5 * J * qd**2``."""
+    N = system.N
+    axis = _vector(joint.axis, frame)
+    if not joint.is_coordinate:
+        if not joint.fixed_position:
+            return point
+        moved = point.locatenew(f"{joint.name}_fixed", _number(joint.fixed_position) * axis)
+        moved.v2pt_theory(point, N, frame)
+        return moved
+    s = system.q[index[joint.name]]
+    moved = point.locatenew(joint.name, s * axis)
+    moved.set_vel(frame, s.diff() * axis)
+    moved.v1pt_theory(point, N, frame)
+    if joint.drive_inertia:
+        slider = Point(f"drive_{joint.name}")
+        slider.set_vel(N, s.diff() * N.x)
+        system.bodies.append(Particle(f"drive_{joint.name}", slider,
+                                      _number(joint.drive_inertia)))
+    return moved
+
+
 def _elastic_link(system: MechanicsSystem, link: ElasticLink, index: dict[str, int],
                   root: Point, L: ReferenceFrame, frame_turned: Callable,
                   add_mass: Callable) -> tuple[Point, ReferenceFrame]:
     N = system.N
+    if link.mass_per_length or link.field != "cantilever":
+        raise ValueError(f"{link.name}: rod mass and beam fields are not modelled by this "
+                         "baseline")
     le = _number(link.elastic_length)
     bending_names = link.deflections[:len(link.bending)]
     e = {d: system.q[index[name]] for d, name in zip(link.bending, bending_names, strict=True)}

@@ -1,5 +1,6 @@
-"""The Pinocchio row of ``emitted.py``: ADAM's rigid equivalent (e = 0) in Pinocchio, its
-mass matrix and end-effector position checked against the model and ``crba`` timed.
+"""The Pinocchio rows of ``emitted.py``: an arm's rigid equivalent (e = 0: ADAM's three moving
+joints and point masses, the Panda's seven joints and bodies) in Pinocchio, its mass matrix and
+end-effector position checked against the model and ``crba`` timed.
 
 Pinocchio runs in this interpreter when ``import pinocchio`` works, else in a given one, else
 in a throwaway virtual environment; the other interpreters run this file as a script
@@ -31,10 +32,14 @@ def _rotation(axis: Sequence[float], angle: float) -> np.ndarray:
 
 
 def rigid_spec(arm: Any) -> dict[str, Any]:
-    """ADAM's rigid equivalent at e = 0, walking ``arm.chain``: one revolute joint per joint
-    coordinate (placement: everything since the previous moving joint), a point mass per link
-    tip (and per PointMass), the drive inertias as armature, and the end-effector placement."""
-    from modelgen.model.arm import ElasticLink, Joint, Offset, PointMass
+    """An arm's rigid equivalent at e = 0, walking ``arm.chain``: one revolute or prismatic
+    joint per joint coordinate (placement: everything since the previous moving joint), a
+    locked joint folded into the placement (turned by its angle, moved by its position), a
+    point mass per link tip and per PointMass, a rigid body (mass, centre of mass and inertia
+    turned into the joint's frame) per RigidBody, the drive inertias as armature, and the
+    end-effector placement. Masses before the first moving joint hang on the fixed base
+    (Pinocchio's joint 0): they add nothing to M."""
+    from modelgen.model.arm import ElasticLink, Joint, Offset, PointMass, RigidBody
 
     R, p = np.eye(3), np.asarray(arm.base_translation, dtype=float)
     if arm.base_angle:
@@ -42,17 +47,21 @@ def rigid_spec(arm: Any) -> dict[str, Any]:
     joints: list[dict[str, Any]] = []
     bodies: list[dict[str, Any]] = []
 
-    def body(mass: float, at: np.ndarray) -> None:
-        if not joints:
-            raise ValueError("a mass before the first joint does not move: not supported")
-        bodies.append({"joint": len(joints), "mass": float(mass), "lever": at.tolist()})
+    def body(mass: float, at: np.ndarray, inertia: np.ndarray | None = None) -> None:
+        turned = np.zeros((3, 3)) if inertia is None else R @ inertia @ R.T
+        bodies.append({"joint": len(joints), "mass": float(mass), "lever": at.tolist(),
+                       "inertia": turned.tolist()})
 
     for el in arm.chain:
         if isinstance(el, Joint):
+            axis = np.asarray(el.axis, dtype=float)
             if el.is_coordinate:
                 joints.append({"name": el.name, "axis": list(el.axis), "R": R.tolist(),
-                               "p": p.tolist(), "armature": float(el.drive_inertia)})
+                               "p": p.tolist(), "armature": float(el.drive_inertia),
+                               "kind": el.kind})
                 R, p = np.eye(3), np.zeros(3)
+            elif el.is_prismatic:
+                p = p + R @ (axis * float(el.fixed_position or 0.0))
             elif el.fixed_angle:
                 R = R @ _rotation(el.axis, el.fixed_angle)
         elif isinstance(el, Offset):
@@ -61,11 +70,17 @@ def rigid_spec(arm: Any) -> dict[str, Any]:
                 R = R @ _rotation(el.axis, el.angle)
         elif isinstance(el, ElasticLink):
             p = p + R @ np.array([el.length, 0.0, 0.0])
-            if el.tip_inertia is not None:
-                raise ValueError("tip inertia: not supported by this rigid equivalent")
+            if el.tip_inertia is not None or el.mass_per_length:
+                raise ValueError(f"{el.name}: tip inertia and rod mass are not supported by "
+                                 "this rigid equivalent")
             body(el.tip_mass, p)
         elif isinstance(el, PointMass):
             body(el.mass, p + R @ np.asarray(el.position, dtype=float))
+        elif isinstance(el, RigidBody):
+            body(el.mass, p + R @ np.asarray(el.com, dtype=float),
+                 np.asarray(el.inertia, dtype=float))
+        else:
+            raise ValueError(f"unknown chain element {el!r}")
     ee = p + R @ np.asarray(arm.end_effector, dtype=float)
     return {"joints": joints, "bodies": bodies, "ee_joint": len(joints), "ee": ee.tolist()}
 
@@ -77,17 +92,23 @@ def pinocchio_measure(spec: dict[str, Any]) -> dict[str, Any]:
 
     model = pin.Model()
     parent = 0
+    aligned = {"revolute": {(1.0, 0.0, 0.0): pin.JointModelRX, (0.0, 1.0, 0.0): pin.JointModelRY,
+                            (0.0, 0.0, 1.0): pin.JointModelRZ},
+               "prismatic": {(1.0, 0.0, 0.0): pin.JointModelPX, (0.0, 1.0, 0.0): pin.JointModelPY,
+                             (0.0, 0.0, 1.0): pin.JointModelPZ}}
+    unaligned = {"revolute": pin.JointModelRevoluteUnaligned,
+                 "prismatic": pin.JointModelPrismaticUnaligned}
     for j in spec["joints"]:
         axis = np.asarray(j["axis"], dtype=float)
-        kinds = {(1.0, 0.0, 0.0): pin.JointModelRX, (0.0, 1.0, 0.0): pin.JointModelRY,
-                 (0.0, 0.0, 1.0): pin.JointModelRZ}
-        kind = kinds.get(tuple(axis.tolist()))
-        jm = kind() if kind is not None else pin.JointModelRevoluteUnaligned(*axis)
+        kind_name = j.get("kind", "revolute")
+        kind = aligned[kind_name].get(tuple(axis.tolist()))
+        jm = kind() if kind is not None else unaligned[kind_name](*axis)
         parent = model.addJoint(parent, jm, pin.SE3(np.asarray(j["R"]), np.asarray(j["p"])),
                                 j["name"])
     for b in spec["bodies"]:
+        inertia = np.asarray(b.get("inertia", np.zeros((3, 3))), dtype=float)
         model.appendBodyToJoint(b["joint"], pin.Inertia(b["mass"], np.asarray(b["lever"]),
-                                                        np.zeros((3, 3))), pin.SE3.Identity())
+                                                        inertia), pin.SE3.Identity())
     model.armature = np.array([j["armature"] for j in spec["joints"]])
     data = model.createData()
     checks = []

@@ -7,8 +7,12 @@ Run from the repository root (with modelgen installed, e.g. ``pip install -e .``
 With ``--warm`` it prints only warm derivation times: ``modelgen.model.derive(arm)`` loading from a
 cache in a temporary folder (median of R runs), next to the one cold derivation that filled it.
 
-For ADAM (``modelgen.model.catalogue.adam()``) and the spatial chains ``flexible_chain(n)``,
-n = 1..N, it prints a Markdown table of
+For ADAM (``modelgen.model.catalogue.adam()``), the spatial chains ``flexible_chain(n)``,
+n = 1..N, and the Franka Panda imported from its URDF (``arms/urdf/panda.urdf``, chain
+``panda_link0`` to ``panda_link8``, the hand locked on it: :func:`panda_arms`), rigid
+(``panda``: 7 joints, 8 bodies with full inertia) and with the two long links elastic
+(``panda_flex``: the flex file ``arms/urdf/panda.flex.yaml``, 11 coordinates), it prints a
+Markdown table of
 
 * modelgen: ``modelgen.model.derive(arm, use_cache=False)`` (SymPy and CasADi sides together) and
   its two parts, ``derive_symbolic`` and ``derive_casadi``, each the median of R runs, with
@@ -41,12 +45,20 @@ describe one system. The baseline model:
   that makes the pair derive from the potential), and for Lagrange the potential energy
   ``0.5 k e**2``;
 * ``PointMass``: a particle at a point fixed in the current frame;
+* ``RigidBody``: a rigid body at its centre of mass, fixed in the current frame, with its
+  inertia dyadic about it;
+* a prismatic ``Joint``: a point moved along ``axis`` by the coordinate (its drive inertia a
+  particle moving at the coordinate's rate, outside gravity);
 * gravity ``arm.gravity``: loads ``m g`` for Kane, particle potential energies for Lagrange.
+
+``--arms`` picks rows by name (e.g. ``--arms panda,panda_flex``). Targets: ADAM <= 0.2 s,
+six links <= 2 s, the Panda <= 2 s rigid and <= 4 s flexible (cold, modelgen total).
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import os
 import platform
@@ -58,16 +70,34 @@ from typing import Any
 
 import numpy as np
 from _baselines import BaselineResult, run_baseline
-from _common import median_time, nproc, versions
+from _common import load_average, median_time, nproc, versions
 from sympy.core.cache import clear_cache
 
 import modelgen
 from modelgen.model.arm import Arm
-from modelgen.model.catalogue import adam, flexible_chain
+from modelgen.model.catalogue import ARMS_DIR, adam, flexible_chain
 from modelgen.model.derive import derive_casadi, derive_symbolic
 from modelgen.model.elastic import CantileverLumpedModel
+from modelgen.model.urdf import import_urdf
 
 SEED = 20240611
+#: Cold-derivation targets [s] by arm name (modelgen total).
+TARGETS = {"adam": 0.2, "chain6": 2.0, "panda": 2.0, "panda_flex": 4.0}
+
+
+def panda_arms() -> list[Arm]:
+    """The Panda of ``arms/urdf/panda.urdf`` cut at ``panda_link8``: rigid, and with the two
+    elastic links of ``arms/urdf/panda.flex.yaml`` (what ``modelgen import-urdf`` writes)."""
+    urdf = ARMS_DIR / "urdf" / "panda.urdf"
+    quiet = logging.getLogger("modelgen")
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)  # the URDF's non-standard <dynamics> attributes: reported
+    try:
+        return [modelgen.arm_from_dict(import_urdf(urdf, tip="panda_link8", name="panda")),
+                modelgen.arm_from_dict(import_urdf(urdf, ARMS_DIR / "urdf" / "panda.flex.yaml",
+                                                   tip="panda_link8", name="panda_flex"))]
+    finally:
+        quiet.setLevel(level)
 
 
 # ---- modelgen -------------------------------------------------------------------------------
@@ -161,6 +191,12 @@ def print_report(rows: list[Row], args: argparse.Namespace) -> None:
         lines.append("| " + " | ".join(cells) + " |")
     print("\n".join(lines))
     print()
+    verdicts = [f"{row.arm.name} <= {TARGETS[row.arm.name]:g} s "
+                f"{'met' if row.total <= TARGETS[row.arm.name] else 'NOT met'} "
+                f"({_seconds(row.total)} s)" for row in rows if row.arm.name in TARGETS]
+    if verdicts:
+        print("Targets (cold, modelgen total): " + "; ".join(verdicts) + ".")
+        print()
     print(f"Cold derivations (use_cache=False, SymPy cache cleared); modelgen columns: median of "
           f"{args.repeat} runs; Kane and Lagrange: one run each in a fresh process, formulation "
           f"only (equations, mass_matrix, forcing), killed at {args.cap:g} s. "
@@ -188,9 +224,11 @@ def print_report(rows: list[Row], args: argparse.Namespace) -> None:
 
 
 def machine_info() -> str:
+    load = load_average()
     return (f"python {platform.python_version()}, {versions('sympy', 'casadi', 'numpy')}, "
             f"modelgen {modelgen.__version__}, nproc {nproc()}, "
-            f"{platform.system()} {platform.machine()}")
+            f"{platform.system()} {platform.machine()}"
+            + (f", load average {load} (1, 5, 15 min)" if load is not None else ""))
 
 
 def warm_report(arms: list[Arm], repeat: int) -> None:
@@ -234,14 +272,24 @@ def main(argv: list[str] | None = None) -> int:
                              "exceeded the cap")
     parser.add_argument("--warm", action="store_true",
                         help="time warm derivations from the cache only (no baselines)")
+    parser.add_argument("--arms", metavar="NAMES",
+                        help="comma-separated arm names to run (default: all), e.g. "
+                             "adam,panda,panda_flex")
     args = parser.parse_args(argv)
     if args.max_links < 1 or args.repeat < 1 or args.cap <= 0:
         parser.error("--max-links and --repeat must be at least 1, --cap positive")
 
+    arms = [adam()] + [flexible_chain(n) for n in range(1, args.max_links + 1)] + panda_arms()
+    if args.arms:
+        wanted = [name.strip() for name in args.arms.split(",") if name.strip()]
+        unknown = sorted(set(wanted) - {arm.name for arm in arms})
+        if unknown:
+            parser.error(f"--arms: unknown {', '.join(unknown)}; known: "
+                         f"{', '.join(arm.name for arm in arms)}")
+        arms = [arm for arm in arms if arm.name in wanted]
     print(machine_info())
     print()
     rng = np.random.default_rng(SEED)
-    arms = [adam()] + [flexible_chain(n) for n in range(1, args.max_links + 1)]
     if args.warm:
         warm_report(arms, args.repeat)
         return 0

@@ -39,6 +39,15 @@ the ratio to the emitted C controller step. Measured:
   (deleted afterwards); when that fails the row is skipped with "pinocchio: not installable
   here". Pinocchio is not a modelgen dependency.
 
+A second table times the Franka Panda imported from its URDF (``arms/urdf/panda.urdf`` cut at
+``panda_link8``, rigid: 7 joints, 8 bodies with full inertia; :func:`panda_arm`): its emitted C
+``panda_mass_matrix`` (``modelgen.emit.emit_model``, the model functions ``modelgen emit``
+writes for an arm without a task) in a C loop like the one above, beside Pinocchio's ``crba``
+on the same rigid chain called from Python (Pinocchio's C++ is not timed from C here: that
+needs its headers and a C++ build) and modelgen's ``model.mass_matrix(q)`` from Python. The
+emitted C M(q) is checked against the model, and Pinocchio's M and end-effector position
+against the model at three configurations. ``--no-panda`` skips it.
+
 Checks below the table: the C step against the emitted Python step, the emitted C and the
 CasADi-generated M(q) against CasADi, and Pinocchio's M and end-effector position against the
 model's joint block and forward kinematics at e = 0.
@@ -186,6 +195,160 @@ def run_c(model: Any, point: Point, work: Path, iterations: int, repeat: int
     shown = " ".join(Path(c).name if i == 0 else c for i, c in enumerate(cmd))
     shown = shown.replace(str(work), "TMP").replace(str(REPO) + os.sep, "")
     return times, checks, shown
+
+
+# ---- the Panda -------------------------------------------------------------------------------
+
+#: The C timing loop of the Panda's emitted M(q): @Q@ the posture, @DELTA@ the input step.
+PANDA_DRIVER = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+
+#include "panda_model.h"
+
+static volatile double sink;
+static const double Q0[7] = @Q@;
+#define DELTA @DELTA@
+
+static double now_ns(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec * 1e9 + (double)ts.tv_nsec;
+}
+
+int main(int argc, char **argv)
+{
+    long n, i;
+    int repeat, r, k;
+    double q[7], M[49], t0;
+    if (argc != 3) return 2;
+    n = atol(argv[1]);
+    repeat = atoi(argv[2]);
+    for (r = 0; r < repeat; ++r) {
+        t0 = now_ns();
+        for (i = 0; i < n; ++i) {
+            const double d = DELTA * (double)(i & 1023);
+            for (k = 0; k < 7; ++k) q[k] = Q0[k] + d;
+            panda_mass_matrix(q, M);
+            sink += M[0] + M[48];
+        }
+        printf("panda_mass_matrix %.6f\n", (now_ns() - t0) / (double)n);
+        t0 = now_ns();
+        for (i = 0; i < n; ++i) {
+            const double d = DELTA * (double)(i & 1023);
+            for (k = 0; k < 7; ++k) q[k] = Q0[k] + d;
+            sink += q[0] + q[6];
+        }
+        printf("panda_overhead %.6f\n", (now_ns() - t0) / (double)n);
+    }
+    for (k = 0; k < 7; ++k) q[k] = Q0[k];
+    panda_mass_matrix(q, M);
+    printf("check_panda_M");
+    for (k = 0; k < 49; ++k) printf(" %.17g", M[k]);
+    printf("\n");
+    return 0;
+}
+"""
+#: The Panda's operating point [rad]: the posture of arms/panda-flex.yaml's wall task.
+PANDA_Q = np.radians([0.0, -20.0, 0.0, -120.0, 0.0, 100.0, 45.0])
+
+
+def panda_arm() -> Any:
+    """The rigid Panda of ``arms/urdf/panda.urdf``, chain ``panda_link0`` to ``panda_link8``
+    (what ``modelgen import-urdf panda.urdf --tip panda_link8`` writes)."""
+    import logging
+
+    import modelgen
+    from modelgen.model.catalogue import ARMS_DIR
+    from modelgen.model.urdf import import_urdf
+
+    quiet = logging.getLogger("modelgen")
+    level = quiet.level
+    quiet.setLevel(logging.ERROR)  # the URDF's non-standard <dynamics> attributes: reported
+    try:
+        description = import_urdf(ARMS_DIR / "urdf" / "panda.urdf", tip="panda_link8")
+    finally:
+        quiet.setLevel(level)
+    return modelgen.arm_from_dict(description)
+
+
+def run_panda(args: argparse.Namespace, work: Path) -> tuple[list[Row], list[str], str]:
+    """The Panda table's rows (emitted C M(q) in a C loop, Pinocchio's crba and modelgen's
+    ``mass_matrix`` from Python), the check lines and the compile command shown."""
+    import modelgen
+    from modelgen.emit import Target, emit_model
+
+    arm = panda_arm()
+    model = modelgen.derive(arm)
+    out = work / "panda_c"
+    emit_model(model, Target.C, out)
+    source = PANDA_DRIVER.replace("@Q@", _c_array(PANDA_Q)).replace("@DELTA@", f"{DELTA:.17g}")
+    (work / "panda_driver.c").write_text(source)
+    exe = work / "panda_bench"
+    cmd = [c_compiler(), "-O2", "-std=c99", "-I", str(out), "-o", str(exe),
+           str(work / "panda_driver.c"), str(out / "panda_model.c"), "-lm"]
+    result = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if result.returncode != 0:
+        raise SystemExit(f"compiling the Panda driver failed:\n{' '.join(cmd)}\n{result.stderr}")
+    run = subprocess.run([str(exe), str(args.iterations), str(args.repeat)],
+                         capture_output=True, text=True, check=True)
+    times: dict[str, list[float]] = {}
+    M_c = np.zeros(49)
+    for line in run.stdout.splitlines():
+        name, *values = line.split()
+        if name == "check_panda_M":
+            M_c = np.array([float(v) for v in values])
+        else:
+            times.setdefault(name, []).append(float(values[0]))
+    header = (out / "panda_model.h").read_text()
+    ops = re.search(r"mass_matrix: .*?; (\d+) operations", header)
+    rows = [Row(f"emitted C `panda_mass_matrix` M(q) ({ops.group(1) if ops else '?'} ops)",
+                "C loop", times["panda_mass_matrix"]),
+            Row("C loop overhead (input changes + sink, no call)", "C loop",
+                times["panda_overhead"])]
+    M_ref = model.mass_matrix(PANDA_Q)
+    scale = float(np.abs(M_ref).max())
+    checks = [f"- Panda: emitted C M(q) vs the model at the operating point: max |diff| "
+              f"{np.abs(M_c.reshape(7, 7) - M_ref).max() / scale:.1e} (relative)"]
+    qs = [(PANDA_Q + DELTA * 16 * k,) for k in range(VARIANTS)]
+    py = time_python({"mass_matrix": cycling(model.mass_matrix, qs)}, args.repeat, args.target)
+    rows.append(Row("modelgen `model.mass_matrix(q)`", "Python", py["mass_matrix"]))
+    if not args.no_pinocchio:
+        rng = np.random.default_rng(11)
+        check_q = [PANDA_Q] + [rng.uniform(-2.5, 2.5, 7) for _ in range(2)]
+        spec = rigid_spec(arm)
+        spec.update(check_q=[q.tolist() for q in check_q], time_q=[q.tolist() for (q,) in qs],
+                    repeat=args.repeat, target=args.target)
+        pin_result, pin_note = run_pinocchio(args.pinocchio_python, spec, work)
+        if pin_result is None:
+            checks.append(f"- Panda: {pin_note}")
+        else:
+            rows.append(Row(f"Pinocchio {pin_result['version']} `crba` (same rigid chain)",
+                            "Python", pin_result["ns"]))
+            dm = max(float(np.abs(np.asarray(got["M"]) - model.mass_matrix(q)).max())
+                     for q, got in zip(check_q, pin_result["checks"], strict=True)) / scale
+            dp = max(float(np.abs(np.asarray(got["ee"]) - model.end_effector_position(q)).max())
+                     for q, got in zip(check_q, pin_result["checks"], strict=True))
+            checks.append(f"- Panda: Pinocchio M vs the model ({len(check_q)} postures): max "
+                          f"|diff| {dm:.1e} (relative); end-effector position {dp:.1e} m")
+    shown = " ".join(Path(c).name if i == 0 else c for i, c in enumerate(cmd))
+    return rows, checks, shown.replace(str(work), "TMP")
+
+
+def panda_table(rows: list[Row]) -> str:
+    """The Panda's rows with their ratio to the emitted C M(q)."""
+    base = rows[0].median
+    out = ["| what | caller | ns/call (median) | min - max | x emitted C M(q) |",
+           "|---|---|--:|--:|--:|"]
+    for r in rows:
+        ratio = r.median / base
+        shown = f"{ratio:.2f}" if ratio < 10 else f"{ratio:,.0f}"
+        out.append(f"| {r.what} | {r.caller} | {_fmt(r.median)} | "
+                   f"{_fmt(min(r.samples))} - {_fmt(max(r.samples))} | {shown} |")
+    return "\n".join(out)
 
 
 # ---- Python -----------------------------------------------------------------------------------
@@ -343,7 +506,8 @@ def _parser() -> argparse.ArgumentParser:
                         help="seconds per repeat of a Python loop, default 0.2")
     parser.add_argument("--pinocchio-python", metavar="PY",
                         help="a Python interpreter with Pinocchio (pip install pin)")
-    parser.add_argument("--no-pinocchio", action="store_true", help="skip the Pinocchio row")
+    parser.add_argument("--no-pinocchio", action="store_true", help="skip the Pinocchio rows")
+    parser.add_argument("--no-panda", action="store_true", help="skip the Panda table")
     parser.add_argument("--pinocchio-worker", metavar="SPEC", help=argparse.SUPPRESS)
     return parser
 
@@ -385,6 +549,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 (point.shifted(DELTA * 16 * k) for k in range(VARIANTS))],
                         repeat=args.repeat, target=args.target)
             pin_result, pin_note = run_pinocchio(args.pinocchio_python, spec, work)
+        panda = None if args.no_panda else run_panda(args, work)
 
     if pin_result is not None:
         extra["pinocchio"] = f"{pin_result['version']} (run in {pin_note})"
@@ -407,6 +572,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     print_checks(pipe, point, c_checks, pin_result, check_theta)
     for name, seconds in setup.items():
         print(f"- setup, not timed above: {name} {seconds:.2f} s")
+    if panda is not None:
+        panda_rows, panda_checks, panda_cmd = panda
+        print("\n## The Franka Panda (rigid, from its URDF): M(q), ns per call\n")
+        print(f"- {args.repeat} repeats; C: {args.iterations:,} calls per repeat, `{panda_cmd}`; "
+              f"Python: about {args.target:g} s per repeat\n")
+        print(panda_table(panda_rows))
+        print()
+        print("Checks:")
+        print("\n".join(panda_checks))
     return 0
 
 

@@ -285,7 +285,10 @@ def command_lines(draw: st.DrawFn, root: Path) -> list[str]:
 def test_hostile_command_lines_end_in_one_clear_line(workdir: Path, data: st.DataObject) -> None:
     (workdir / "bad.yaml").write_text("name: [unclosed\n", encoding="utf-8")
     link = workdir / "link"
-    if not link.is_symlink():
+    if not link.is_symlink():   # an earlier example may have written a file there (--force)
+        if link.is_dir():
+            shutil.rmtree(link)
+        link.unlink(missing_ok=True)
         link.symlink_to(workdir / "nowhere" / "target")
     argv = data.draw(command_lines(workdir))
     out, err = io.StringIO(), io.StringIO()

@@ -1,5 +1,6 @@
-"""URDF import: the shipped test arm against rigid-body dynamics computed here directly from the
-URDF's numbers (homogeneous transforms from xyz/rpy, not modelgen), and the error cases."""
+"""URDF import: the shipped test arm and a hand-written robot tree (tests/data) against rigid-body
+dynamics computed here directly from the URDF's numbers (a recursive Newton-Euler pass over the
+whole tree in 4x4 transforms, read with ElementTree, not modelgen), and the error cases."""
 
 from __future__ import annotations
 
@@ -12,14 +13,24 @@ import numpy as np
 import pytest
 
 import modelgen
+from modelgen.cli import main
 from modelgen.model import catalogue
 
 pytest.importorskip("urdf_parser_py", reason="the URDF import needs urdf-parser-py")
 
-from modelgen.model.urdf import UrdfError, cmd_import_urdf, import_urdf, write_arm_yaml  # noqa: E402
+from modelgen.model.urdf import (  # noqa: E402
+    UrdfError,
+    cmd_import_urdf,
+    import_urdf,
+    read_urdf,
+    write_arm_yaml,
+    x_onto,
+)
 
 URDF = catalogue.ARMS_DIR / "urdf" / "two_link_flex.urdf"
 FLEX = catalogue.ARMS_DIR / "urdf" / "two_link_flex.flex.yaml"
+TREE = Path(__file__).parent / "data" / "branched_prismatic.urdf"
+TREE_TIP = "tool"
 RIGID = {"elastic_links": {}}
 RNG = np.random.default_rng(20261214)
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -29,7 +40,7 @@ def derive(description: dict) -> modelgen.Model:
     return modelgen.derive(modelgen.arm_from_dict(description), use_cache=False)
 
 
-# ---- an independent rigid-body model, straight from the XML -------------------------------------
+# ---- an independent rigid-body model of a URDF tree, straight from the XML ----------------------
 
 
 def _floats(text: str | None, default: str) -> np.ndarray:
@@ -57,111 +68,351 @@ def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
 
 
-class RigidUrdf:
-    """Forward kinematics and rigid-body mass matrix of a serial URDF (read with ElementTree)."""
+def _origin(element: ET.Element) -> np.ndarray:
+    origin = element.find("origin")
+    get = (lambda key: None) if origin is None else origin.get
+    return _homogeneous(_rot(_floats(get("rpy"), "0 0 0")), _floats(get("xyz"), "0 0 0"))
 
-    def __init__(self, path: Path):
+
+class TreeReference:
+    """Rigid-body dynamics of a URDF tree with the joints from the root to ``tip`` as
+    coordinates and every other joint held at 0: recursive Newton-Euler in world coordinates
+    over every link (M by unit accelerations, g by a base accelerated against gravity)."""
+
+    def __init__(self, path: Path, tip: str):
         root = ET.parse(path).getroot()
-        self.links = {}
+        self.inertial: dict[str, tuple[float, np.ndarray, np.ndarray]] = {}
         for link in root.findall("link"):
             inertial = link.find("inertial")
             if inertial is None:
                 continue
-            origin = inertial.find("origin")
             I = inertial.find("inertia").attrib  # noqa: E741
             tensor = np.array([[I["ixx"], I["ixy"], I["ixz"]], [I["ixy"], I["iyy"], I["iyz"]],
                                [I["ixz"], I["iyz"], I["izz"]]], dtype=float)
-            self.links[link.get("name")] = (
-                float(inertial.find("mass").get("value")),
-                _floats(origin.get("xyz") if origin is not None else None, "0 0 0"),
-                _rot(_floats(origin.get("rpy") if origin is not None else None, "0 0 0")),
-                tensor)
-        joints = {j.find("parent").get("link"): j for j in root.findall("joint")}
-        children = {j.find("child").get("link") for j in joints.values()}
-        link = next(name for name in self.links if name not in children)
-        self.order = [(None, link)]
-        while link in joints:
-            j = joints[link]
-            origin = j.find("origin")
+            T = _origin(inertial)
+            self.inertial[link.get("name")] = (float(inertial.find("mass").get("value")),
+                                               T[:3, 3], T[:3, :3] @ tensor @ T[:3, :3].T)
+        self.joint_of: dict[str, dict] = {}
+        for j in root.findall("joint"):
             axis = j.find("axis")
-            spec = (j.get("type"), _floats(origin.get("xyz"), "0 0 0"),
-                    _rot(_floats(origin.get("rpy"), "0 0 0")),
-                    _floats(axis.get("xyz") if axis is not None else None, "1 0 0"))
-            link = j.find("child").get("link")
-            self.order.append((spec, link))
-        self.n = sum(1 for spec, _ in self.order if spec and spec[0] != "fixed")
+            self.joint_of[j.find("child").get("link")] = {
+                "name": j.get("name"), "type": j.get("type"),
+                "parent": j.find("parent").get("link"), "origin": _origin(j),
+                "axis": _floats(axis.get("xyz") if axis is not None else None, "1 0 0")}
+        names = [link.get("name") for link in root.findall("link")]
+        self.root = next(n for n in names if n not in self.joint_of)
+        self.order = [self.root]           # parents before children
+        for name in self.order:
+            self.order.extend(c for c, j in self.joint_of.items() if j["parent"] == name)
+        path_joints, link = [], tip
+        while link != self.root:
+            path_joints.append(self.joint_of[link]["name"])
+            link = self.joint_of[link]["parent"]
+        moving = [j for j in (self.joint_of[c] for c in self.order[1:])
+                  if j["name"] in path_joints and j["type"] != "fixed"]
+        self.coordinates = [j["name"] for j in moving]
+        self.prismatic = [j["type"] == "prismatic" for j in moving]
+        self.n = len(moving)
+        self.tip = tip
 
-    def frames(self, theta: np.ndarray) -> tuple[dict, list, np.ndarray]:
-        """Link frames (4x4, world), the moving joints' (world axis, world origin), and the
-        last frame."""
-        T = np.eye(4)
-        frames, axes, k = {}, [], 0
-        for spec, link in self.order:
-            if spec is not None:
-                kind, xyz, R, axis = spec
-                T = T @ _homogeneous(R, xyz)
-                if kind != "fixed":
-                    axes.append((T[:3, :3] @ axis / np.linalg.norm(axis), T[:3, 3].copy()))
-                    T = T @ _homogeneous(_axis_rotation(axis, theta[k]), np.zeros(3))
-                    k += 1
-            frames[link] = T.copy()
-        return frames, axes, T
-
-    def mass_matrix(self, theta: np.ndarray, *, rotary: bool = False) -> np.ndarray:
-        """sum m J_c^T J_c (point masses at the centres of mass); with ``rotary``, only the
-        rotary-inertia terms sum J_w^T R I R^T J_w instead."""
-        frames, axes, _ = self.frames(theta)
-        M = np.zeros((self.n, self.n))
-        upstream = 0
-        for spec, link in self.order:
-            if spec is not None and spec[0] != "fixed":
-                upstream += 1
-            if link not in self.links:
-                continue
-            m, com, R_in, tensor = self.links[link]
-            T = frames[link]
-            c = T[:3, :3] @ com + T[:3, 3]
-            Jv = np.zeros((3, self.n))
-            Jw = np.zeros((3, self.n))
-            for i in range(upstream):
-                a, o = axes[i]
-                Jv[:, i] = np.cross(a, c - o)
-                Jw[:, i] = a
-            if rotary:
-                R = T[:3, :3] @ R_in
-                M += Jw.T @ (R @ tensor @ R.T) @ Jw
+    def _pass(self, q, qd, qdd, base_acceleration):
+        """Forward pass (frames, velocities, accelerations) and backward pass (forces); the
+        generalised forces and the world frames of every link."""
+        index = {name: k for k, name in enumerate(self.coordinates)}
+        zero = np.zeros(3)
+        T = {self.root: np.eye(4)}
+        w, alpha, a = {self.root: zero}, {self.root: zero}, {self.root: base_acceleration}
+        axes = {}
+        for link in self.order[1:]:
+            j = self.joint_of[link]
+            p = j["parent"]
+            Tj = T[p] @ j["origin"]
+            u = j["axis"] / np.linalg.norm(j["axis"])
+            z = Tj[:3, :3] @ u
+            k = index.get(j["name"])
+            value, rate, acc = (0.0, 0.0, 0.0) if k is None else (q[k], qd[k], qdd[k])
+            if j["type"] == "prismatic":
+                T[link] = Tj @ _homogeneous(np.eye(3), u * value)
+            elif j["type"] in ("revolute", "continuous"):
+                T[link] = Tj @ _homogeneous(_axis_rotation(u, value), np.zeros(3))
             else:
-                M += m * Jv.T @ Jv
-        return M
+                T[link] = Tj
+            r = T[link][:3, 3] - T[p][:3, 3]
+            a[link] = a[p] + np.cross(alpha[p], r) + np.cross(w[p], np.cross(w[p], r))
+            if j["type"] == "prismatic":
+                w[link], alpha[link] = w[p], alpha[p]
+                a[link] = a[link] + 2 * np.cross(w[p], z * rate) + z * acc
+            else:
+                w[link] = w[p] + z * rate
+                alpha[link] = alpha[p] + z * acc + np.cross(w[p], z * rate)
+            axes[link] = (z, T[link][:3, 3], j["type"] == "prismatic", k)
+        f = {name: zero for name in self.order}
+        n = {name: zero for name in self.order}
+        tau = np.zeros(self.n)
+        for link in reversed(self.order[1:]):
+            o = T[link][:3, 3]
+            if link in self.inertial:
+                m, com, I_link = self.inertial[link]
+                R = T[link][:3, :3]
+                c = o + R @ com
+                I_world = R @ I_link @ R.T
+                a_c = a[link] + np.cross(alpha[link], c - o) \
+                    + np.cross(w[link], np.cross(w[link], c - o))
+                F = m * a_c
+                f[link] = f[link] + F
+                n[link] = n[link] + I_world @ alpha[link] \
+                    + np.cross(w[link], I_world @ w[link]) + np.cross(c - o, F)
+            z, _, prismatic, k = axes[link]
+            if k is not None:
+                tau[k] = z @ (f[link] if prismatic else n[link])
+            p = self.joint_of[link]["parent"]
+            f[p] = f[p] + f[link]
+            n[p] = n[p] + n[link] + np.cross(o - T[p][:3, 3], f[link])
+        return tau, T, axes
 
-    def gravity_vector(self, theta: np.ndarray) -> np.ndarray:
-        frames, axes, _ = self.frames(theta)
-        g = np.zeros(self.n)
-        upstream = 0
-        for spec, link in self.order:
-            if spec is not None and spec[0] != "fixed":
-                upstream += 1
-            if link not in self.links:
-                continue
-            m, com, _, _ = self.links[link]
-            c = frames[link][:3, :3] @ com + frames[link][:3, 3]
-            for i in range(upstream):
-                a, o = axes[i]
-                g[i] -= m * np.cross(a, c - o) @ GRAVITY
-        return g
+    def mass_matrix(self, q) -> np.ndarray:
+        zero = np.zeros(self.n)
+        return np.column_stack([self._pass(q, zero, np.eye(self.n)[k], np.zeros(3))[0]
+                                for k in range(self.n)])
+
+    def bias(self, q, qd) -> np.ndarray:
+        return self._pass(q, qd, np.zeros(self.n), np.zeros(3))[0]
+
+    def gravity(self, q) -> np.ndarray:
+        zero = np.zeros(self.n)
+        return self._pass(q, zero, zero, -GRAVITY)[0]
+
+    def frames(self, q) -> dict[str, np.ndarray]:
+        zero = np.zeros(self.n)
+        return self._pass(q, zero, zero, np.zeros(3))[1]
+
+    def tip_position(self, q) -> np.ndarray:
+        return self.frames(q)[self.tip][:3, 3]
+
+    def tip_jacobian(self, q) -> np.ndarray:
+        zero = np.zeros(self.n)
+        _, T, axes = self._pass(q, zero, zero, np.zeros(3))
+        p = T[self.tip][:3, 3]
+        J = np.zeros((3, self.n))
+        for z, o, prismatic, k in axes.values():
+            if k is not None:
+                J[:, k] = z if prismatic else np.cross(z, p - o)
+        return J
+
+    def sample(self, rng: np.random.Generator) -> np.ndarray:
+        """A random configuration: angles in [-pi, pi], prismatic positions in [-0.1, 0.15] m."""
+        return np.array([rng.uniform(-0.1, 0.15) if pr else rng.uniform(-math.pi, math.pi)
+                         for pr in self.prismatic])
+
+
+def assert_matches(model: modelgen.Model, ref: TreeReference, q_joints: np.ndarray,
+                   deflections: int = 0) -> None:
+    """M, h, g, p, J of the joint block (deflections at 0) against the reference."""
+    nj = ref.n
+    q = np.concatenate([q_joints, np.zeros(deflections)])
+    qd = np.concatenate([RNG.normal(size=nj), np.zeros(deflections)])
+    M = model.mass_matrix(q)
+    np.testing.assert_allclose(M[:nj, :nj], ref.mass_matrix(q_joints), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(model.bias_vector(q, qd)[:nj], ref.bias(q_joints, qd[:nj]),
+                               rtol=0, atol=1e-11)
+    np.testing.assert_allclose(model.gravity_vector(q)[:nj], ref.gravity(q_joints),
+                               rtol=0, atol=1e-11)
+    np.testing.assert_allclose(model.end_effector_position(q), ref.tip_position(q_joints),
+                               rtol=0, atol=1e-13)
+    np.testing.assert_allclose(model.end_effector_jacobian(q)[:, :nj],
+                               ref.tip_jacobian(q_joints), rtol=0, atol=1e-13)
+    assert np.linalg.eigvalsh(M).min() > 0
 
 
 @pytest.fixture(scope="module")
-def reference() -> RigidUrdf:
-    return RigidUrdf(URDF)
+def tree_reference() -> TreeReference:
+    return TreeReference(TREE, TREE_TIP)
+
+
+@pytest.fixture(scope="module")
+def tree_model() -> modelgen.Model:
+    return derive(import_urdf(TREE, tip=TREE_TIP))
+
+
+# ---- the reference itself -----------------------------------------------------------------------
+
+
+def test_reference_is_consistent(tree_reference: TreeReference) -> None:
+    """The reference's M is the Hessian of its kinetic energy: h from M's Christoffel symbols
+    (central differences) equals its Newton-Euler h, and g is the gradient of the potential."""
+    ref = tree_reference
+    q, qd = ref.sample(RNG), RNG.normal(size=ref.n)
+    eps = 1e-6
+    dM = [(ref.mass_matrix(q + eps * e) - ref.mass_matrix(q - eps * e)) / (2 * eps)
+          for e in np.eye(ref.n)]
+    h = np.array([qd @ sum(dM[k][i] * qd[k] for k in range(ref.n))
+                  - 0.5 * qd @ dM[i] @ qd for i in range(ref.n)])
+    np.testing.assert_allclose(ref.bias(q, qd), h, atol=1e-7)
+
+    def potential(x: np.ndarray) -> float:
+        frames = ref.frames(x)
+        return sum(-m * GRAVITY @ (frames[name][:3, :3] @ com + frames[name][:3, 3])
+                   for name, (m, com, _) in ref.inertial.items())
+
+    grad = [(potential(q + eps * e) - potential(q - eps * e)) / (2 * eps) for e in np.eye(ref.n)]
+    np.testing.assert_allclose(ref.gravity(q), grad, atol=1e-7)
+
+
+# ---- the hand-written tree ----------------------------------------------------------------------
+
+
+def test_tree_matches_the_reference(tree_model: modelgen.Model,
+                                    tree_reference: TreeReference) -> None:
+    """Full inertias, a prismatic joint, fixed joints, a camera branch with its own joint and
+    fingers past the tip: the imported chain is the whole tree with the branches locked."""
+    assert tree_model.coordinates == ("yaw", "lift", "shoulder", "elbow")
+    assert tree_model.arm.prismatic_joint_names == ("lift",)
+    for _ in range(8):
+        assert_matches(tree_model, tree_reference, tree_reference.sample(RNG))
+
+
+def test_tree_description(caplog: pytest.LogCaptureFixture, capfd: pytest.CaptureFixture) -> None:
+    """What the import writes beside the dynamics: limits, damping and friction; one body per
+    rigid piece; notes on the branches; warnings on what it does not model; nothing from the
+    parser on the terminal (the file has a tag URDF does not know and a package:// mesh)."""
+    with caplog.at_level(logging.INFO, logger="modelgen.model.urdf"):
+        result = read_urdf(TREE, tip=TREE_TIP)
+    assert capfd.readouterr().err == ""
+    chain = result.description["chain"]
+    joints = {e["name"]: e for e in chain if e["type"] == "joint"}
+    assert joints["yaw"]["limits"] == {"lower": -2.9, "upper": 2.9, "velocity": 2.5,
+                                       "effort": 40.0}
+    assert (joints["yaw"]["damping"], joints["yaw"]["friction"]) == (0.2, 0.05)
+    assert joints["lift"]["kind"] == "prismatic"
+    assert joints["lift"]["limits"]["lower"] == -0.1
+    assert (joints["elbow"]["damping"], joints["elbow"]["friction"]) == (0.5, 0.1)
+    bodies = [e["name"] for e in chain if e["type"] == "body"]
+    assert bodies == ["base", "column", "carriage", "upper", "forearm"]   # fixed joints folded
+    upper = next(e for e in chain if e.get("name") == "upper")
+    masses = {"upper": 1.3, "camera": 0.25, "lens": 0.05, "elbow_housing": 0.4}
+    assert upper["mass"] == pytest.approx(sum(masses.values()), abs=1e-15)
+    notes = " | ".join(result.notes)
+    assert "upper carries the links off the chain (camera, lens) at their neutral position, " \
+        "joints camera_tilt locked at 0" in notes
+    assert "tool carries the links past the tip (finger_left, finger_right) at their neutral " \
+        "position, joints finger_left_joint, finger_right_joint locked at 0" in notes
+    warnings = " ".join(r.getMessage() for r in caplog.records if r.levelno == logging.WARNING)
+    assert "elbow (K=1000)" in warnings
+    assert "shoulder (50)" in warnings
+    assert "not_a_urdf_tag" not in caplog.text and "rotary inertia" not in caplog.text
+
+
+def test_tree_from_another_base(tree_reference: TreeReference) -> None:
+    """--base: the links above the base are the world; the base's placement keeps the model
+    in the root frame (gravity there too)."""
+    result = read_urdf(TREE, tip=TREE_TIP, base="base")
+    assert "base" in result.description
+    assert any("the world and left out: world" in note for note in result.notes)
+    model = derive(result.description)
+    assert_matches(model, tree_reference, tree_reference.sample(RNG))
+    upper = derive(import_urdf(TREE, tip="upper", base="carriage"))
+    assert upper.coordinates == ("shoulder",)
+    ref = TreeReference(TREE, "upper")
+    q = np.array([0.0, 0.0, 0.7])          # yaw and lift at 0: the carriage is the base
+    np.testing.assert_allclose(upper.mass_matrix(q[2:]).reshape(1, 1), ref.mass_matrix(q)[2:, 2:],
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(upper.gravity_vector(q[2:]), ref.gravity(q)[2:], rtol=0,
+                               atol=1e-12)
+    np.testing.assert_allclose(upper.end_effector_position(q[2:]), ref.tip_position(q),
+                               rtol=0, atol=1e-13)
+
+
+def test_elastic_link_in_any_direction(tree_reference: TreeReference) -> None:
+    """The upper link runs to (0.05, 0.02, 0.3), not along x. Made elastic: at zero deflection
+    the model is the rigid one (its mass stays where the URDF puts it, no tip mass); the tip
+    station is at the elbow housing's origin and moves, per unit deflection, by unit vectors
+    square to the link and to each other; the stiffness is 3 EI / l_e^3."""
+    flex = {"elastic_links": {"upper": {"elastic_length": 0.25, "EI": {"y": 300.0, "z": 400.0}}}}
+    model = derive(import_urdf(TREE, flex, tip=TREE_TIP))
+    assert model.deflection_names == ("dy_upper", "dz_upper")
+    link = next(e for e in model.arm.elastic_links)
+    assert link.length == pytest.approx(math.sqrt(0.05**2 + 0.02**2 + 0.3**2), abs=1e-15)
+    assert link.tip_mass == 0.0
+    ref = tree_reference
+    for _ in range(4):
+        q = ref.sample(RNG)
+        assert_matches(model, ref, q, deflections=2)
+        frames = ref.frames(q)
+
+        def station(e: np.ndarray, q: np.ndarray = q) -> np.ndarray:
+            return model.station_positions(np.concatenate([q, e]))["upper"]
+
+        np.testing.assert_allclose(station(np.zeros(2)), frames["elbow_housing"][:3, 3],
+                                   atol=1e-13)
+        along = frames["elbow_housing"][:3, 3] - frames["upper"][:3, 3]
+        moves = np.column_stack([(station(1e-3 * e) - station(-1e-3 * e)) / 2e-3
+                                 for e in np.eye(2)])
+        np.testing.assert_allclose(moves.T @ moves, np.eye(2), atol=1e-9)
+        np.testing.assert_allclose(moves.T @ along, 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.diag(model.stiffness_matrix())[4:],
+                               [3 * 300.0 / 0.25**3, 3 * 400.0 / 0.25**3])
+
+
+def test_x_onto() -> None:
+    for direction in ([1, 0, 0], [-1, 0, 0], [0, 0, 1], [0.3, -0.4, 0.5], [-1, 1e-13, 0]):
+        u = np.array(direction, dtype=float) / np.linalg.norm(direction)
+        R = x_onto(u)
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-15)
+        assert np.linalg.det(R) == pytest.approx(1.0)
+        np.testing.assert_allclose(R[:, 0], u, atol=1e-12)
+
+
+def test_tree_errors(tmp_path: Path) -> None:
+    with pytest.raises(UrdfError, match=r"the tree below 'world' has 3 end links: give the end "
+                                        r"of the chain with --tip \(candidates: lens, "
+                                        r"finger_left, finger_right"):
+        import_urdf(TREE)
+    with pytest.raises(UrdfError, match=r"tip: the URDF has no link 'toll' \(did you mean "
+                                        r"'tool'\?\)"):
+        import_urdf(TREE, tip="toll")
+    with pytest.raises(UrdfError, match="the tip 'camera' is not below the base 'forearm'"):
+        import_urdf(TREE, tip="camera", base="forearm")
+    with pytest.raises(UrdfError, match="joint 'finger_right_joint' on the chain .* is a mimic "
+                                        "joint"):
+        import_urdf(TREE, tip="finger_right")
+    with pytest.raises(UrdfError, match=r"elastic_links\.camera: link 'camera' is not on the "
+                                        r"chain from 'world' to 'tool'"):
+        import_urdf(TREE, {"elastic_links": {"camera": {"elastic_length": 0.1, "EI": 1.0}}},
+                    tip=TREE_TIP)
+    with pytest.raises(UrdfError, match=r"elastic_links\.tool: link 'tool' is the tip"):
+        import_urdf(TREE, {"elastic_links": {"tool": {"elastic_length": 0.1, "EI": 1.0}}},
+                    tip=TREE_TIP)
+    with pytest.raises(UrdfError, match=r"drive_inertia\.camera_tilt: not a moving joint of the "
+                                        r"chain"):
+        import_urdf(TREE, {"elastic_links": {}, "drive_inertia": {"camera_tilt": 0.1}},
+                    tip=TREE_TIP)
+    with pytest.raises(UrdfError, match="has no revolute, continuous or prismatic joint"):
+        import_urdf(TREE, tip="base")
+
+
+def test_cli_import_urdf_tree(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "tree.yaml"
+    assert main(["import-urdf", str(TREE), "-o", str(out)]) == 2
+    assert "candidates: lens, finger_left, finger_right" in capsys.readouterr().err
+    assert main(["import-urdf", str(TREE), "--tip", TREE_TIP, "-o", str(out)]) == 0
+    printed = capsys.readouterr()
+    assert "note: upper carries the links off the chain (camera, lens)" in printed.out
+    assert "not_a_urdf_tag" not in printed.err
+    assert "# note: upper carries the links off the chain" in out.read_text()
+    assert modelgen.load_arm(out).joint_names == ("yaw", "lift", "shoulder", "elbow")
+
+
+# ---- the shipped arm -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def reference() -> TreeReference:
+    return TreeReference(URDF, "tool")
 
 
 @pytest.fixture(scope="module")
 def rigid() -> modelgen.Model:
     return derive(import_urdf(URDF, RIGID))
-
-
-# ---- the shipped arm -------------------------------------------------------------------------
 
 
 def test_shipped_import_loads(tmp_path: Path) -> None:
@@ -171,71 +422,62 @@ def test_shipped_import_loads(tmp_path: Path) -> None:
     assert arm.joint_names == ("joint1", "joint2", "joint3")
     assert arm.deflection_names == ("dy_upper", "dz_upper", "dy_fore", "dz_fore")
     upper, fore = arm.elastic_links
+    # the links' masses stay rigid bodies where the URDF puts them: no tip mass
     assert (upper.name, upper.length, upper.elastic_length, upper.tip_mass) == \
-        ("upper_arm", 0.4, 0.32, 1.2)
+        ("upper_arm", 0.4, 0.32, 0.0)
     assert (fore.name, fore.length, dict(fore.EI), fore.tip_mass) == \
-        ("forearm", 0.35, {"y": 90.0, "z": 110.0}, 0.6)
+        ("forearm", 0.35, {"y": 90.0, "z": 110.0}, 0.0)
     assert [j.drive_inertia for j in arm.joints] == [0.05, 0.05, 0.02]
     out = write_arm_yaml(description, tmp_path / "arm.yaml")
     assert modelgen.load_arm(out).fingerprint() == arm.fingerprint()
     assert str(tmp_path) not in out.read_text()  # no machine paths in the file
 
 
-def test_rigid_mass_matrix_matches_independent_dynamics(rigid: modelgen.Model,
-                                                        reference: RigidUrdf) -> None:
+def test_rigid_matches_independent_dynamics(rigid: modelgen.Model,
+                                            reference: TreeReference) -> None:
     assert rigid.coordinates == ("joint1", "joint2", "joint3")
     for _ in range(6):
-        theta = RNG.uniform(-math.pi, math.pi, 3)
-        np.testing.assert_allclose(rigid.mass_matrix(theta), reference.mass_matrix(theta),
-                                   rtol=0, atol=1e-10)
-        np.testing.assert_allclose(rigid.gravity_vector(theta), reference.gravity_vector(theta),
-                                   rtol=0, atol=1e-10)
-        _, _, T_tool = reference.frames(theta)
-        np.testing.assert_allclose(rigid.end_effector_position(theta), T_tool[:3, 3],
-                                   rtol=0, atol=1e-12)
+        assert_matches(rigid, reference, RNG.uniform(-math.pi, math.pi, 3))
 
 
-def test_dropped_rotary_inertia(reference: RigidUrdf, caplog: pytest.LogCaptureFixture,
-                                record_property) -> None:
-    """The import keeps point masses only; the URDF's inertia tensors are dropped and said so.
-    How much they would add is recorded (``dropped_rotary_share``) and bounded here."""
-    with caplog.at_level(logging.WARNING, logger="modelgen.model.urdf"):
-        model = derive(import_urdf(URDF, RIGID))
-    message = " ".join(r.getMessage() for r in caplog.records)
-    assert "rotary inertia of rigid links dropped" in message
-    for link in ("shoulder", "upper_arm", "forearm", "tool"):
-        assert f"{link} (" in message
-    assert "base_link (" not in message   # fixed to the root: nothing is lost
-    theta = RNG.uniform(-math.pi, math.pi, 3)
-    rotary = reference.mass_matrix(theta, rotary=True)
-    kept = model.mass_matrix(theta)
-    share = np.linalg.norm(rotary) / np.linalg.norm(kept + rotary)
-    record_property("dropped_rotary_share", share)
-    assert 1e-3 < share < 0.2
-    np.testing.assert_allclose(kept, reference.mass_matrix(theta), atol=1e-10)
-
-
-def test_elastic_links_at_zero_deflection(reference: RigidUrdf) -> None:
-    """With the flex file: at e = 0 the joint block is the rigid dynamics of the lumped masses
-    (each elastic link's mass at its tip, its inertia tensor as the tip inertia) plus the drive
-    inertias; K22 is 3 EI / l_e^3 per bending direction."""
+def test_elastic_links_at_zero_deflection(reference: TreeReference) -> None:
+    """With the flex file: at e = 0 the joint block is the rigid dynamics of the URDF's bodies
+    plus the drive inertias; K22 is 3 EI / l_e^3 per bending direction; a tip mass from the
+    flex file adds m Jv^T Jv of the link tip."""
     model = derive(import_urdf(URDF, FLEX))
-    lumped = RigidUrdf(URDF)
-    for link, tip in (("upper_arm", 0.4), ("forearm", 0.35)):
-        m, _, R_in, tensor = lumped.links[link]
-        lumped.links[link] = (m, np.array([tip, 0.0, 0.0]), R_in, tensor)
-    elastic_only = RigidUrdf(URDF)
-    elastic_only.links = {k: lumped.links[k] for k in ("upper_arm", "forearm")}
     drive = np.diag([0.05, 0.05, 0.02])
     for _ in range(3):
         theta = RNG.uniform(-math.pi, math.pi, 3)
         M11 = model.mass_matrix(np.concatenate([theta, np.zeros(4)]))[:3, :3]
-        expected = (lumped.mass_matrix(theta) + elastic_only.mass_matrix(theta, rotary=True)
-                    + drive)
-        np.testing.assert_allclose(M11, expected, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(M11, reference.mass_matrix(theta) + drive, rtol=0, atol=1e-12)
     K22 = model.stiffness_matrix()[3:, 3:]
     np.testing.assert_allclose(np.diag(K22), [3 * 250.0 / 0.32**3, 3 * 250.0 / 0.32**3,
                                               3 * 90.0 / 0.3**3, 3 * 110.0 / 0.3**3])
+    flex = {"elastic_links": {"forearm": {"elastic_length": 0.3, "EI": 100.0, "tip_mass": 0.5}}}
+    loaded = derive(import_urdf(URDF, flex))
+    theta = RNG.uniform(-math.pi, math.pi, 3)
+    Jv = reference.tip_jacobian(theta)          # the tool's origin is the forearm's tip
+    M11 = loaded.mass_matrix(np.concatenate([theta, np.zeros(2)]))[:3, :3]
+    np.testing.assert_allclose(M11, reference.mass_matrix(theta) + 0.5 * Jv.T @ Jv, atol=1e-12)
+
+
+def test_shipped_panda_flex() -> None:
+    """arms/panda-flex.yaml is what import-urdf makes of the shipped Panda URDF and flex file
+    (its task added by hand); at zero deflection it is the rigid Panda of the whole URDF (hand
+    and fingers locked on panda_link8), with 3 EI / l_e^3 per bending direction."""
+    panda = catalogue.ARMS_DIR / "urdf" / "panda.urdf"
+    shipped = modelgen.load_arm(catalogue.ARMS_DIR / "panda-flex.yaml")
+    imported = modelgen.arm_from_dict(
+        import_urdf(panda, catalogue.ARMS_DIR / "urdf" / "panda.flex.yaml", tip="panda_link8"))
+    assert shipped.fingerprint() == imported.fingerprint()
+    assert shipped.task.expression == "x - 0.45"
+    model = modelgen.derive(shipped)
+    ref = TreeReference(panda, "panda_link8")
+    assert model.joint_names == tuple(ref.coordinates)
+    for _ in range(3):
+        assert_matches(model, ref, RNG.uniform(-math.pi, math.pi, 7), deflections=4)
+    np.testing.assert_allclose(np.diag(model.stiffness_matrix())[7:],
+                               [3 * 2357.0 / 0.25**3] * 2 + [3 * 2357.0 / 0.3**3] * 2)
 
 
 def test_cmd_import_urdf(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
@@ -255,6 +497,8 @@ def test_cmd_import_urdf(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     assert out.read_text() == before
     assert cmd_import_urdf(str(URDF), str(FLEX), str(out), True) == 0
     write_arm_yaml(import_urdf(URDF, RIGID), out, force=True)
+    assert modelgen.load_arm(out).deflection_names == ()
+    assert cmd_import_urdf(str(URDF), None, str(out), True) == 0   # no flex file: rigid
     assert modelgen.load_arm(out).deflection_names == ()
 
 
@@ -278,7 +522,7 @@ def test_import_urdf_never_writes_through_a_link(tmp_path: Path) -> None:
 # ---- variants and errors ---------------------------------------------------------------------
 
 
-def _link(name: str, mass: float = 0.5, com: str = "0.1 0 0") -> str:
+def _link(name: str, mass: float | str = 0.5, com: str = "0.1 0 0") -> str:
     return (f'<link name="{name}"><inertial><origin xyz="{com}" rpy="0 0 0"/>'
             f'<mass value="{mass}"/><inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" '
             f'izz="0.001"/></inertial></link>')
@@ -308,32 +552,47 @@ def test_continuous_joint_and_names(tmp_path: Path) -> None:
     assert arm.joint_names == ("spin", "x_joint")
     assert arm.elastic_links[0].name == "fore_arm"
     assert arm.deflection_names == ("dy_fore_arm", "dz_fore_arm")
-    assert [e["name"] for e in description["chain"] if e["type"] == "point_mass"] == \
-        ["base", "x_link"]
+    assert [e["name"] for e in description["chain"] if e["type"] == "body"] == \
+        ["base", "fore_arm_rigid", "x_link"]
+    spin = arm.joints[0]
+    assert (spin.lower, spin.upper, spin.velocity_limit, spin.effort_limit) == \
+        (None, None, 1.0, 1.0)                      # continuous: no position limits
     assert arm.name == "test_bot"
     assert import_urdf(path, RIGID, name="other")["name"] == "other"
 
 
-def test_branched_tree(tmp_path: Path) -> None:
-    path = _urdf(tmp_path, _link("base"), _link("left"), _link("right"),
-                 _joint("j_left", "base", "left"), _joint("j_right", "base", "right"))
-    with pytest.raises(UrdfError, match=r"link 'base' has 2 child joints \('j_left', "
-                                        r"'j_right'\).*serial chain"):
-        import_urdf(path, RIGID)
-
-
-@pytest.mark.parametrize("kind", ["prismatic", "floating", "planar"])
+@pytest.mark.parametrize("kind", ["floating", "planar"])
 def test_rejected_joint_types(tmp_path: Path, kind: str) -> None:
-    path = _urdf(tmp_path, _link("base"), _link("a"), _link("b"),
-                 _joint("j1", "base", "a"), _joint("slider", "a", "b", kind))
-    with pytest.raises(UrdfError, match=f"joint 'slider' is {kind}"):
-        import_urdf(path, RIGID)
+    """On the chain a floating or planar joint is an error; off it, it is locked."""
+    path = _urdf(tmp_path, _link("base"), _link("a"), _link("b"), _link("c"),
+                 _joint("j1", "base", "a"), _joint("slider", "a", "b", kind),
+                 _joint("j3", "a", "c"))
+    with pytest.raises(UrdfError, match=f"joint 'slider' on the chain from 'base' to 'b' is "
+                                        f"{kind}"):
+        import_urdf(path, tip="b")
+    result = read_urdf(path, tip="c")
+    assert "a carries the links off the chain (b) at their neutral position, joints slider " \
+        "locked at 0" in result.notes
+    assert [e["name"] for e in result.description["chain"] if e["type"] == "joint"] == \
+        ["j1", "j3"]
 
 
 def test_no_moving_joint(tmp_path: Path) -> None:
     path = _urdf(tmp_path, _link("base"), _link("a"), _joint("weld", "base", "a", "fixed"))
-    with pytest.raises(UrdfError, match="no revolute or continuous joint"):
+    with pytest.raises(UrdfError, match="no revolute, continuous or prismatic joint"):
         import_urdf(path, RIGID)
+
+
+def test_tree_structure_errors(tmp_path: Path) -> None:
+    two_roots = _urdf(tmp_path, _link("base"), _link("a"), _link("b"),
+                      _joint("j1", "base", "a"), name="roots.urdf")
+    with pytest.raises(UrdfError, match=r"expected one root link .* found 2: \['b', 'base'\]"):
+        import_urdf(two_roots)
+    two_parents = _urdf(tmp_path, _link("base"), _link("a"), _link("b"),
+                        _joint("j1", "base", "a"), _joint("j2", "base", "b"),
+                        _joint("j3", "a", "b"), name="parents.urdf")
+    with pytest.raises(UrdfError, match=r"link 'b' is the child of two joints"):
+        import_urdf(two_parents)
 
 
 def test_flex_file_errors(tmp_path: Path) -> None:
@@ -351,10 +610,10 @@ def test_flex_file_errors(tmp_path: Path) -> None:
     with pytest.raises(UrdfError, match=r"elastic_links\.forearm\.elastic_length: elastic "
                                         r"length 0\.5 m is longer than the link \(0\.35 m\)"):
         import_urdf(URDF, {"elastic_links": {"forearm": {"elastic_length": 0.5, "EI": 1.0}}})
-    with pytest.raises(UrdfError, match=r"drive_inertia\.joint9: not a revolute"):
+    with pytest.raises(UrdfError, match=r"drive_inertia\.joint9: not a moving joint"):
         import_urdf(URDF, {"elastic_links": {}, "drive_inertia": {"joint9": 0.1}})
-    with pytest.raises(UrdfError, match=r"drive_inertia\.joint_1: not a revolute or continuous "
-                                        r"joint of the URDF \(did you mean 'joint1'\?\)"):
+    with pytest.raises(UrdfError, match=r"drive_inertia\.joint_1: not a moving joint of the "
+                                        r"chain \(did you mean .joint1.\?\)"):
         import_urdf(URDF, {"elastic_links": {}, "drive_inertia": {"joint_1": 0.1}})
     with pytest.raises(UrdfError, match=r"elastic_links\.fore_arm: the URDF has no link "
                                         r"'fore_arm' \(did you mean 'forearm'\?\)"):
@@ -370,14 +629,37 @@ def test_flex_file_errors(tmp_path: Path) -> None:
     with pytest.raises(UrdfError, match="given twice"):
         import_urdf(URDF, dup)
 
-
-def test_elastic_link_geometry_errors(tmp_path: Path) -> None:
+def test_elastic_link_without_length(tmp_path: Path) -> None:
     path = _urdf(tmp_path, _link("base"), _link("a"), _link("b"),
-                 _joint("j1", "base", "a", xyz="0 0 0.1"), _joint("j2", "a", "b", xyz="0.3 0.05 0"))
-    with pytest.raises(UrdfError, match="link 'a' is not along its x axis"):
+                 _joint("j1", "base", "a", xyz="0 0 0.1"), _joint("j2", "a", "b", xyz="0 0 0"))
+    with pytest.raises(UrdfError, match=r"elastic_links\.a: link 'a' has no length"):
         import_urdf(path, {"elastic_links": {"a": {"elastic_length": 0.2, "EI": 1.0}}})
-    with pytest.raises(UrdfError, match=r"elastic_links\.b: an elastic link needs a child joint"):
+    with pytest.raises(UrdfError, match=r"elastic_links\.b: link 'b' is the tip"):
         import_urdf(path, {"elastic_links": {"b": {"elastic_length": 0.2, "EI": 1.0}}})
+
+
+def test_bad_inertia_names_the_link(tmp_path: Path) -> None:
+    bad = ('<link name="a"><inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" '
+           'iyy="0.1" iyz="0" izz="0.1"/></inertial></link>')
+    path = _urdf(tmp_path, _link("base"), bad, _joint("j1", "base", "a"))
+    with pytest.raises(UrdfError, match=r"robot\.urdf: the body of link 'a' \(inertia\): "
+                                        r"violates the triangle inequality"):
+        import_urdf(path)
+
+
+def test_non_finite_numbers_name_the_part(tmp_path: Path) -> None:
+    nan_mass = _urdf(tmp_path, _link("base"), _link("a", mass="nan"), _joint("j1", "base", "a"))
+    with pytest.raises(UrdfError, match="link 'a': the inertial's mass, origin and inertia must "
+                                        "be finite"):
+        import_urdf(nan_mass)
+    huge = _urdf(tmp_path, _link("base"), _link("a", mass="1e308", com="1e308 0 0"),
+                 _joint("j1", "base", "a"), name="huge.urdf")
+    with pytest.raises(UrdfError, match=r"the body of link 'a' \(com\[0\]\): must be finite"):
+        import_urdf(huge)
+    far = _urdf(tmp_path, _link("base"), _link("a"), _joint("j1", "base", "a", xyz="inf 0 0"),
+                name="far.urdf")
+    with pytest.raises(UrdfError, match="joint 'j1': the origin's xyz and rpy must be finite"):
+        import_urdf(far)
 
 
 def test_unreadable_urdf(tmp_path: Path) -> None:

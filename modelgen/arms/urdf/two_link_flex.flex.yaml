@@ -1,7 +1,8 @@
-# Elastic links of arms/urdf/two_link_flex.urdf for `modelgen.urdf.import_urdf` (format: the
-# docstring of modelgen/urdf.py). Each elastic link runs along its frame's x axis to its child
-# joint (upper_arm: 0.4 m, forearm: 0.35 m); its URDF mass becomes the tip mass and its URDF
-# inertia the tip inertia unless given here. Stiffnesses are illustrative (aluminium tubes).
+# Elastic links of arms/urdf/two_link_flex.urdf for `modelgen import-urdf` (format: the
+# docstring of modelgen/model/urdf.py). Each elastic link runs from its frame's origin to its
+# child joint (upper_arm: 0.4 m, forearm: 0.35 m, both along x here); its URDF mass and inertia
+# stay a rigid body where the URDF puts them, and its tip carries only a `tip_mass` given here
+# (none: 0). Stiffnesses are illustrative (aluminium tubes).
 elastic_links:
   upper_arm:
     elastic_length: 0.32          # m, the distal part of the 0.4 m link

@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <!--
-  A small spatial test arm for modelgen's URDF import (modelgen/urdf.py): three revolute joints
-  (base yaw about z, shoulder pitch, elbow about a tilted axis), two slender links along their
+  A small spatial test arm for modelgen's URDF import (modelgen/model/urdf.py): three revolute
+  joints (base yaw about z, shoulder pitch, elbow about a tilted axis), two slender links along their
   frames' x axes (upper_arm, forearm), and a tool frame on a fixed joint. Every link has a mass
   and an inertia tensor; the centres of mass and the inertial frames are deliberately offset and
   turned so that the import's handling of origins (xyz, rpy) is exercised.

@@ -109,6 +109,14 @@ def test_makefile_builds_a_static_library(tmp_path):
     assert (work / "libadam_controller.a").stat().st_size > 0
 
 
+def step_scale(result) -> float:
+    """The size of a step's terms: the command is the sum of theta_dot_t and theta_dot_f or
+    theta_dot_e, which may nearly cancel, so agreement is relative to the largest of them
+    (rounding in a term near a singularity is relative to that term, not to the sum)."""
+    return max(np.abs(getattr(result, name)).max() for name in (
+        "theta_dot_com", "theta_dot_t", "theta_dot_f", "theta_dot_e"))
+
+
 def _random_inputs(model, rng, k):
     """Inputs around the workspace, a third of them near singular postures."""
     if k % 3 == 0:
@@ -137,7 +145,7 @@ def test_c_python_and_reference_steps_agree(busy):
         args = _random_inputs(pipe.model, rng, k)
         t = 0.01 * k
         a, b, d = ref.step(t, *args), py.step(t, *args), c.step(t, *args)
-        scale = np.abs(a).max()
+        scale = step_scale(ref.last)
         assert np.abs(b - a).max() <= 1e-12 * scale, (k, a, b)
         assert np.abs(d - a).max() <= 1e-12 * scale, (k, a, d)
         assert ref.last.status == py.status == c.status

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ArmError
-from ..model.arm import Arm, ElasticLink, Joint, Offset, PointMass
+from ..model.arm import MASS_ELEMENTS, Arm, ElasticLink, Joint, Offset
 from ..model.settings import (  # noqa: F401 - LAWS re-exported
     INTEGRATOR_KEYS,
     LAWS,
@@ -195,10 +195,16 @@ def _scalar_limit(settings: ControllerSettings, key: str, defaults: Mapping[str,
 
 def _segment_lengths(arm: Arm) -> list[tuple[str | None, float]]:
     """The chain from the base as (joint name or None, length [m]) entries: a joint, then
-    the lengths of the offsets and elastic links after it; the end-effector point last."""
+    the lengths of the offsets and elastic links after it; the end-effector point last. A
+    prismatic joint is as long as its range ``max(|lower|, |upper|)`` (0 without limits), a
+    locked one as ``|fixed_position|``."""
     out: list[tuple[str | None, float]] = []
     for element in arm.chain:
-        if isinstance(element, Joint) and element.is_coordinate:
+        if isinstance(element, Joint) and element.is_prismatic:
+            span = [abs(v) for v in (element.lower, element.upper, element.fixed_position)
+                    if v is not None]
+            out.append((element.name if element.is_coordinate else None, max(span, default=0.0)))
+        elif isinstance(element, Joint) and element.is_coordinate:
             out.append((element.name, 0.0))
         elif isinstance(element, Offset):
             out.append((None, float(np.linalg.norm(element.translation))))
@@ -211,13 +217,18 @@ def _segment_lengths(arm: Arm) -> list[tuple[str | None, float]]:
 def default_limits(arm: Arm) -> dict[str, Any]:
     """The limits an arm file's ``controller:`` section may leave out, derived from the arm.
 
-    With the reach ``R`` (the sum of the lengths of the offsets and elastic links from the base
-    to the end-effector point, an upper bound of the end-effector's distance from the base
-    frame's origin before the base translation ``b``) and ``r_j`` the same sum after joint j:
+    With the reach ``R`` (the sum of the lengths of the offsets, elastic links and prismatic
+    joint ranges from the base to the end-effector point, an upper bound of the end-effector's
+    distance from the base frame's origin before the base translation ``b``) and ``r_j`` the
+    same sum after joint j:
 
     * ``theta_dot_limit_j = 2 R / max(r_j, R / 10)`` [rad/s] (the joint rate that moves the
-      farthest point beyond the joint by two reach lengths per second; 2 to 20 rad/s);
-    * ``theta_limit_j = 2 pi`` [rad] (one turn either way);
+      farthest point beyond the joint by two reach lengths per second; 2 to 20 rad/s); for a
+      prismatic joint ``2 R`` [m/s] (2 m/s when ``R`` is 0); a joint's own velocity limit
+      (``limits.velocity``) when the description gives one;
+    * ``theta_limit_j = 2 pi`` [rad] (one turn either way), for a prismatic joint ``2 R`` [m]
+      (1 m when ``R`` is 0); the joint's range ``max(|lower|, |upper|)`` instead when that is
+      wider;
     * ``deflection_limit``: a bending deflection's link elastic length [m], a twist pi/2 [rad];
     * ``force_limit = min 3 EI / l_e^2`` [N] over the elastic links and bending directions
       (the tip force that would bend the softest link by its whole elastic length ``l_e``);
@@ -228,7 +239,8 @@ def default_limits(arm: Arm) -> dict[str, Any]:
       largest ``deflection_limit`` (1 without deflections), each times
       :data:`INTEGRATOR_HORIZON` = 10 s [m s, N s, m s].
 
-    Each value is rounded to three significant digits. For ADAM: theta_dot_limit 2, 2,
+    Each derived value is rounded to three significant digits (a value the description
+    gives is kept as given). For ADAM: theta_dot_limit 2, 2,
     3.6 rad/s; theta_limit 6.28 rad; deflection_limit 0.359, 0.359, 0.394, 0.394 m;
     force_limit 1950 N; reach_limit 2.25 m; integrator_limit 22.5 m s, 19500 N s, 3.94 m s.
     """
@@ -240,6 +252,18 @@ def default_limits(arm: Arm) -> dict[str, Any]:
             continue
         beyond = sum(length for _, length in segments[index + 1:])
         theta_dot[name] = 2.0 * reach / max(beyond, reach / 10) if reach > 0 else 2.0
+    theta_dot = {name: _round3(v) for name, v in theta_dot.items()}
+    theta: dict[str, float] = {}
+    for joint in arm.joints:
+        if joint.is_prismatic:
+            theta_dot[joint.name] = _round3(2.0 * reach if reach > 0 else 2.0)
+            theta[joint.name] = _round3(2.0 * reach if reach > 0 else 1.0)
+        else:
+            theta[joint.name] = _round3(2.0 * math.pi)
+        if joint.velocity_limit is not None:  # the description's own value, not rounded
+            theta_dot[joint.name] = joint.velocity_limit
+        span = [abs(v) for v in (joint.lower, joint.upper) if v is not None]
+        theta[joint.name] = max([theta[joint.name], *span])
     deflection: dict[str, float] = {}
     stiff: list[float] = []
     mass = 0.0
@@ -253,7 +277,7 @@ def default_limits(arm: Arm) -> dict[str, Any]:
                     stiff.append(3.0 * ei / element.elastic_length**2)
                 else:
                     deflection[name] = math.pi / 2
-        elif isinstance(element, PointMass):
+        elif isinstance(element, MASS_ELEMENTS):
             mass += element.mass
     force = min(stiff) if stiff else 100.0 * max(mass, 1.0) * 9.81
     reach_limit = float(np.linalg.norm(arm.base_translation)) + 2.0 * reach
@@ -263,8 +287,8 @@ def default_limits(arm: Arm) -> dict[str, Any]:
     force, reach_limit = _round3(force), _round3(reach_limit)
     horizon = INTEGRATOR_HORIZON
     return {
-        "theta_dot_limit": {name: _round3(v) for name, v in theta_dot.items()},
-        "theta_limit": {name: _round3(2.0 * math.pi) for name in arm.joint_names},
+        "theta_dot_limit": theta_dot,
+        "theta_limit": theta,
         "deflection_limit": deflection,
         "force_limit": force,
         "reach_limit": reach_limit,

@@ -64,10 +64,13 @@ class ControlLaw:
 
     @property
     def free_stiffness(self) -> np.ndarray:
-        """K22f at q = 0 (m_f, m_f)."""
+        """K22f (m_f, m_f) at the nominal posture with zero deflections (the stiffness of the
+        beam field depends on the joint angles; the cantilever's does not)."""
         nj = self.model.n_joints
         idx = nj + self.free_deflection_index
-        return self.model.stiffness_matrix()[np.ix_(idx, idx)]
+        q = np.zeros(self.model.n)
+        q[:nj] = np.asarray(self.decomposition.nominal, dtype=float)[:nj]
+        return self.model.stiffness_matrix(q)[np.ix_(idx, idx)]
 
     def with_gains(self, gains: Gains) -> ControlLaw:
         return ControlLaw(self.model, self.constraint, self.decomposition, gains, self.name)

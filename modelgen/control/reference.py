@@ -40,7 +40,7 @@ class StepResult:
 
 class NumericBackend:
     """The law's backend (:class:`~modelgen.control.step.StepBackend`) on floats: the model's
-    numeric (CasADi) functions and NumPy's small determinant and inverse."""
+    numeric (CasADi) functions and NumPy's determinant and solve."""
 
     def __init__(self, law: ControlLaw | None = None):
         self.law = law
@@ -109,8 +109,8 @@ class NumericBackend:
         return np.linalg.det(G)
 
     @staticmethod
-    def inverse(G: np.ndarray) -> np.ndarray:
-        return np.linalg.inv(G)
+    def solve(G: np.ndarray, B: np.ndarray) -> np.ndarray:
+        return np.linalg.solve(G, B)
 
     @staticmethod
     def name(x: float, hint: str | None = None) -> float:

@@ -64,10 +64,11 @@ class StepBackend(Protocol):
 
     def product(self, x: Scalar, y: Scalar) -> Scalar: ...
     def det(self, G: Mat) -> Scalar:
-        """Determinant of a small square matrix."""
+        """Determinant of a symmetric positive semi-definite matrix (a Gram matrix)."""
 
-    def inverse(self, G: Mat) -> Mat:
-        """Inverse of a small non-singular square matrix (the small solve)."""
+    def solve(self, G: Mat, B: Mat) -> Mat:
+        """``G^-1 B`` for a symmetric positive definite ``G`` (k, k) and ``B`` (k, c): the
+        damped Gram matrix's solve (emitted code: a fixed-size LDL^T)."""
 
     def name(self, x: Scalar, hint: str | None = None) -> Scalar: ...
     def name_matrix(self, A: Mat, names: Sequence[Sequence[str | None]]) -> Mat:
@@ -159,8 +160,8 @@ def damped_pinv(b: StepBackend, A: Mat, sigma0: Scalar, hint: str) -> tuple[Mat,
     ratio = b.name(b.select(b.greater(ref, 0), det / ref, 0))
     mu2 = b.name(sigma0**2 * b.max(0, 1 - ratio), f"{hint}_mu2")
     Gd = _name_rows(b, G + mu2 * b.eye(k))
-    inv = b.inverse(Gd)
-    pinv = _name_rows(b, A.T @ inv if r <= c else inv @ A.T, f"{hint}_pinv")
+    # A^T Gd^-1 = (Gd^-1 A)^T, Gd being symmetric
+    pinv = _name_rows(b, b.solve(Gd, A).T if r <= c else b.solve(Gd, A.T), f"{hint}_pinv")
     return pinv, b.any([b.less(det, ref), b.equal(ref, 0)])
 
 

@@ -43,15 +43,96 @@ def _syms(prefix: str, n: int) -> list[sp.Symbol]:
     return [sp.Symbol(f"{prefix}[{i}]", real=True) for i in range(n)]
 
 
-def _det(G: sp.Matrix) -> sp.Expr:
+#: The largest matrix emitted code factorises (k x k): Gram matrices of the damped
+#: pseudo-inverses, the mass matrix of the forward dynamics.
+MAX_SOLVE = 64
+
+
+def check_solve_size(k: int, what: str) -> None:
+    """Refuse (:class:`~modelgen.errors.ModelgenError`) a ``k`` x ``k`` solve beyond
+    :data:`MAX_SOLVE` in emitted code; ``what`` names the matrix."""
+    if not 1 <= k <= MAX_SOLVE:
+        raise ModelgenError(
+            f"{what} is {k}x{k}; emitted code factorises matrices of 1x1 up to "
+            f"{MAX_SOLVE}x{MAX_SOLVE}")
+
+
+@dataclass(frozen=True)
+class LDLT:
+    """``G = L D L^T`` as program values: ``L[(i, j)]`` (i > j, unit diagonal implied),
+    ``D[j]`` the pivots and ``inv_D[j]`` their reciprocals (or 0 where a guarded pivot was
+    not positive)."""
+
+    L: dict[tuple[int, int], Any]
+    D: list[Any]
+    inv_D: list[Any]
+
+    @property
+    def k(self) -> int:
+        return len(self.D)
+
+
+def ldlt(b: ProgramBuilder, G: sp.Matrix, *, guarded: bool = False) -> LDLT:
+    """The LDL^T factorisation of the symmetric ``G`` (k, k), unrolled into ``b`` (only the
+    lower triangle is read). Without pivoting: meant for positive (semi-)definite matrices.
+
+    ``guarded``: a pivot that is not positive (a singular positive semi-definite matrix, or
+    rounding) gets ``inv_D = 0`` and zeros below it in ``L`` -- exact for a singular PSD
+    matrix, whose Schur complement column is zero there -- and nothing is divided by it, so
+    the program never divides by zero. Unguarded (for matrices positive definite by
+    construction, such as a damped Gram matrix), a zero pivot would give inf in C, which the
+    emitted step reports as outputs that are not finite."""
     k = G.shape[0]
-    if k == 1:
+    L: dict[tuple[int, int], Any] = {}
+    W: dict[tuple[int, int], Any] = {}  # L[i, j] D[j], before the division
+    D: list[Any] = []
+    inv_D: list[Any] = []
+    for j in range(k):
+        d = b.let(G[j, j] - sp.Add(*[W[j, m] * L[j, m] for m in range(j)]))
+        if guarded:
+            positive = sp.StrictGreaterThan(d, 0)
+            safe = b.let(sp.Piecewise((d, positive), (1, True)))  # never divide by d <= 0
+            inv = b.let(sp.Piecewise((1 / safe, positive), (0, True)))
+        else:
+            inv = b.let(1 / d)
+        D.append(d)
+        inv_D.append(inv)
+        for i in range(j + 1, k):
+            W[i, j] = b.let(G[i, j] - sp.Add(*[W[i, m] * L[j, m] for m in range(j)]))
+            L[i, j] = b.let(W[i, j] * inv)
+    return LDLT(L, D, inv_D)
+
+
+def ldlt_solve(b: ProgramBuilder, f: LDLT, B: sp.Matrix) -> sp.Matrix:
+    """``G^-1 B`` (k, c) from the factorisation ``f`` of G: forward substitution with L, the
+    pivots, back substitution with L^T, one column of ``B`` at a time, unrolled into ``b``."""
+    k, c = B.shape
+    if k != f.k:
+        raise ValueError(f"a {f.k}x{f.k} factorisation cannot solve {k} rows")
+    X = sp.zeros(k, c)
+    for col in range(c):
+        y: list[Any] = []
+        for i in range(k):
+            y.append(b.let(B[i, col] - sp.Add(*[f.L[i, m] * y[m] for m in range(i)])))
+        x: list[Any] = [0] * k
+        for i in reversed(range(k)):
+            x[i] = b.let(y[i] * f.inv_D[i]
+                         - sp.Add(*[f.L[m, i] * x[m] for m in range(i + 1, k)]))
+        for i in range(k):
+            X[i, col] = x[i]
+    return X
+
+
+def _det(b: ProgramBuilder, G: sp.Matrix) -> sp.Expr:
+    """det G of a symmetric positive semi-definite ``G``: the product of its guarded LDL^T
+    pivots (a pivot that is not positive counts as 0). Backward stable, like the LU
+    determinant of the reference: near a singularity, where det G is a tiny difference of
+    large products, the closed-form (cofactor) expansion loses digits the damping rule
+    needs (its error is eps |G|^k, against eps cond(G) det G here)."""
+    if G.shape[0] == 1:
         return G[0, 0]
-    if k == 2:
-        return G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]
-    return (G[0, 0] * (G[1, 1] * G[2, 2] - G[1, 2] * G[2, 1])
-            - G[0, 1] * (G[1, 0] * G[2, 2] - G[1, 2] * G[2, 0])
-            + G[0, 2] * (G[1, 0] * G[2, 1] - G[1, 1] * G[2, 0]))
+    f = ldlt(b, G, guarded=True)
+    return sp.Mul(*[sp.Max(d, 0, evaluate=False) for d in f.D], evaluate=False)
 
 
 class SymbolicBackend:
@@ -59,10 +140,13 @@ class SymbolicBackend:
     value becomes an assignment of the program ``builder`` records; the model's quantities
     come from its compact symbolic program."""
 
-    def __init__(self, law: ControlLaw, builder: ProgramBuilder):
+    def __init__(self, law: ControlLaw | None, builder: ProgramBuilder):
+        """``law`` may be None for the linear algebra alone (no kinematics, dynamics or
+        gradient)."""
         self.law, self.b = law, builder
-        self.S = law.model.symbolic
-        self.nj = law.model.n_joints
+        # named parameters (derive(..., symbolic_parameters=True)) are numbers in emitted code
+        self.S = law.model.symbolic.with_values() if law is not None else None
+        self.nj = law.model.n_joints if law is not None else 0
 
     def kinematics(self, theta: list, e: list) -> tuple[list, list]:
         S, b = self.S, self.b
@@ -127,20 +211,13 @@ class SymbolicBackend:
         return sp.Mul(x, y, evaluate=False)
 
     def det(self, G: sp.Matrix) -> Any:
-        return _det(G)
+        check_solve_size(G.shape[0], "the Gram matrix of a damped pseudo-inverse")
+        return _det(self.b, G)
 
-    def inverse(self, G: sp.Matrix) -> sp.Matrix:
-        """By the adjugate, up to 3x3 (emitted code has no general solver)."""
-        k = G.shape[0]
-        if k > 3:
-            raise ModelgenError(
-                f"the controller needs a {k}x{k} solve (the damped pseudo-inverse of a matrix "
-                "with more than 3 rows and columns); code generation supports up to 3x3 (at "
-                "most 3 joints, or 3 free joints or free deflections)")
-        b = self.b
-        adj = sp.Matrix([[1]]) if k == 1 else b.let_matrix(G.adjugate(method="berkowitz"))
-        inv_det = b.let(1 / _det(G))
-        return b.let_matrix(adj * inv_det)
+    def solve(self, G: sp.Matrix, B: sp.Matrix) -> sp.Matrix:
+        """``G^-1 B`` for the symmetric positive definite ``G`` by an unrolled LDL^T."""
+        check_solve_size(G.shape[0], "the Gram matrix of a damped pseudo-inverse")
+        return self.b.let_matrix(ldlt_solve(self.b, ldlt(self.b, G), B))
 
     def name(self, x: Any, hint: str | None = None) -> Any:
         return self.b.let(x, hint)
@@ -206,7 +283,7 @@ def symbolic_step(law: ControlLaw) -> SymbolicStep:
 def _model_functions(law: ControlLaw, q: list[sp.Symbol]
                      ) -> dict[str, tuple[tuple[str, ...], Program]]:
     """M(q), g(q), p(q) and j_theta(q) as programs in the coordinates ``q``."""
-    S = law.model.symbolic
+    S = law.model.symbolic.with_values()
     qmap = dict(zip(S.q, q, strict=True))
     functions = {}
     for name, key, out, cols in (("mass_matrix", "mass_matrix", "M", None),

@@ -25,6 +25,7 @@ from ..control import (
     ControlLaw,
 )
 from ..errors import ModelgenError
+from ..model.derive import Model
 from ..program import Program
 
 
@@ -63,6 +64,11 @@ class FunctionSpec:
     shape: tuple[int, ...]
     program: Program
     arg_members: dict[str, tuple[Member, ...]] = field(default_factory=dict)
+    #: the program output holding one condition under which the result is valid (else the
+    #: function reports failure: C returns -1 with the output zero, Python raises
+    #: ValueError), and what a failure means
+    check: str | None = None
+    check_doc: str = ""
 
     @property
     def size(self) -> int:
@@ -102,6 +108,14 @@ class EmissionSpec:
     status: tuple[tuple[str, int, str], ...]
     param_rules: dict[str, str]
     input_bounds: tuple[sp.Expr, ...]
+    #: False for a model-only emission (an arm without a task): the model functions alone,
+    #: no controller records or step
+    controller: bool = True
+
+    @property
+    def unit(self) -> str:
+        """The emitted files' stem after the prefix: ``controller`` or ``model``."""
+        return "controller" if self.controller else "model"
 
 
 _PARAM_DOCS = {
@@ -132,6 +146,10 @@ _FUNCTION_DOCS = {
     "joint_jacobian": ("j_theta(q) = dp/dtheta, 3 x n_joints row-major [m/rad]", "J"),
     "vibration_gain": ("K_ep(theta) = M21f^+ M22f K_v, free joints x free deflections "
                        "(Eq. 19)", "K_ep"),
+    "bias_vector": ("h(q, qd): Coriolis and centrifugal terms [N m, N]", "h"),
+    "end_effector_jacobian": ("J(q) = dp/dq, 3 x n row-major [m/rad, m/m]", "J"),
+    "forward_dynamics": ("qdd from M qdd = tau - h - g - dV_e/dq - D qd [rad/s^2, m/s^2], "
+                         "by a fixed-size LDL^T of M", "qdd"),
 }
 
 
@@ -239,3 +257,35 @@ def build_spec(law: ControlLaw) -> EmissionSpec:
         outputs=outputs, step=sym.step, step_inputs=sym.inputs, step_state=sym.state,
         step_params=sym.params, functions=tuple(functions), status=_STATUS,
         param_rules=rules, input_bounds=sym.input_bounds)
+
+
+def build_model_spec(model: Model) -> EmissionSpec:
+    """The emission spec of ``model``'s functions alone (an arm without a task or
+    controller): M(q), h(q, qd), g(q), p(q), J(q) and the forward dynamics (see
+    :mod:`modelgen.emit.model_programs`); no records, no step."""
+    from .model_programs import model_functions
+
+    n, nj = model.n, model.n_joints
+    programs, arrays = model_functions(model)
+    docs = {"q": "coordinates", "qd": "coordinate rates", "tau": "generalised forces"}
+    members = {a: Member(a, n, docs[a], symbols=tuple(s), shape=(n,))
+               for a, s in arrays.items()}
+    functions = []
+    for name, f in programs.items():
+        doc, out = _FUNCTION_DOCS[name]
+        held = {a: (members[a],) for a in f.args}
+        check_program(f.program, {s for ms in held.values() for m in ms for s in m.symbols},
+                      f"function {name}")
+        functions.append(FunctionSpec(
+            name, doc, tuple((a, n) for a in f.args), out, f.program.shapes[out], f.program,
+            held, check=f.check,
+            check_doc="" if f.check is None else "M(q) is singular (a pivot of its "
+                                                 "LDL^T fails the model's test)"))
+    empty = Program((), {}, {})
+    return EmissionSpec(
+        arm=model.arm.name, prefix=model.arm.name, sizes={"NQ": n, "NJ": nj, "NE": n - nj},
+        coordinates=model.coordinates, joints=model.joint_names,
+        deflections=model.deflection_names, free_joints=(), free_deflections=(),
+        constraint="", law="", params=(), state=(), inputs=(), outputs=(), step=empty,
+        step_inputs={}, step_state={}, step_params={}, functions=tuple(functions), status=(),
+        param_rules={}, input_bounds=(), controller=False)

@@ -28,7 +28,7 @@ class TargetConfig:
     name: str
     printer: type[CPrinter] | type[PythonPrinter]
     template_dir: str
-    files: tuple[tuple[str, str], ...]          # (template, output name with {prefix})
+    files: tuple[tuple[str, str], ...]          # (template, name with {prefix}, {unit})
     access: str                                 # "{record}->{member}" or "{record}.{member}"
     params_in_state: str                        # how the step reaches parameters
     let: str                                    # a local assignment
@@ -58,8 +58,8 @@ class TargetConfig:
 
 C = TargetConfig(
     name="c", printer=CPrinter, template_dir="c",
-    files=(("header.h.jinja", "{prefix}_controller.h"),
-           ("source.c.jinja", "{prefix}_controller.c"),
+    files=(("header.h.jinja", "{prefix}_{unit}.h"),
+           ("source.c.jinja", "{prefix}_{unit}.c"),
            ("Makefile.jinja", "Makefile")),
     access="{record}->{member}", params_in_state="state->params.{member}",
     let="const double {name} = {code};", store="{target} = {code};", comment="/*", inf="HUGE_VAL",
@@ -68,7 +68,7 @@ C = TargetConfig(
 
 PYTHON = TargetConfig(
     name="python", printer=PythonPrinter, template_dir="python",
-    files=(("module.py.jinja", "{prefix}_controller.py"),),
+    files=(("module.py.jinja", "{prefix}_{unit}.py"),),
     access="{record}.{member}", params_in_state="state.params.{member}",
     let="{name} = {code}", store="{target} = {code}", comment="#", inf="inf",
     param_check="{x} {op} 0.0 and {x} < inf", status_macro="STATUS_{name}",
@@ -177,7 +177,7 @@ def render_context(spec: EmissionSpec, target: Target) -> dict[str, Any]:
         "state_writes": state_writes, "input_checks": input_checks,
         "param_checks": param_checks, "bound_checks": bound_checks,
         "functions": functions, "param_defaults": defaults,
-        "comment": cfg.comment,
+        "comment": cfg.comment, "controller": spec.controller, "unit": spec.unit,
     }
 
 
@@ -220,6 +220,8 @@ def _function_context(f: FunctionSpec, cfg: TargetConfig) -> dict[str, Any]:
     lines, printer = _program_lines(f.program, storage, cfg, headings=False)
     writes = [(f"{f.output}[{i}]", printer.doprint(e))
               for i, e in enumerate(f.program.outputs[f.output])]
+    check = None if f.check is None else printer.doprint(f.program.outputs[f.check][0])
     return {"name": f.name, "doc": cfg.text(f.doc), "args": f.args, "output": f.output,
             "shape": f.shape, "size": f.size, "lines": lines, "writes": writes,
-            "ops": f.program.operation_count()}
+            "ops": f.program.operation_count(), "check": check,
+            "check_doc": cfg.text(f.check_doc)}

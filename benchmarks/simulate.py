@@ -1,28 +1,41 @@
-"""Wall time of ADAM's closed-loop experiments and of ``modelgen reproduce``, cold and warm.
+"""Wall time of ADAM's closed-loop experiments with the plant before the compiled plant, the
+interpreted plant and the compiled plant, and of ``modelgen reproduce``, cold and warm.
 
 Run from anywhere (with modelgen installed, e.g. ``pip install -e .``)::
 
     python benchmarks/simulate.py [--repeat N] [--reproduce-repeat R] [--no-reproduce]
+                                  [--profile]
 
-It prints a Markdown table of medians over repeats, with the targets (each experiment <= 5 s,
-``modelgen reproduce`` cold <= 60 s). Measured:
+It prints, from one run, Markdown tables of medians over N repeats (default 3), the runs
+interleaved:
 
-* each experiment of ``arms/adam-experiments.yaml`` (y, z, z-suppressed), as ``reproduce``
-  runs it: ``run_experiment(model, controller, experiment)`` with the emitted Python controller
-  (``make_controller("python", ...)``, the experiment's gain overrides), emitted afresh into a
-  temporary folder like ``reproduce`` does; median of N runs (default 3), the experiments
-  interleaved. The wall time covers everything ``run_experiment`` does: the initial posture
-  (the touch correction and static deflections), building the plant integrator, the settle
-  phase (z and z-suppressed settle 3 s before their 3 s) and the run. Besides the wall time
-  the table shows the part spent in the controller's ``step`` calls (timed by a wrapper) and
-  the plant build time the simulator reports;
-* experiment y with the reference controller (``ReferenceController``) and with the emitted C
-  through ctypes (``CController``, compiled and cached before timing) in the loop;
+* **plants**: each experiment of ``arms/adam-experiments.yaml`` (y, z, z-suppressed), as
+  ``reproduce`` runs it (``run_experiment(model, controller, experiment, plant=...)``, the
+  controller with the experiment's gain overrides), with three plants:
+
+  - *before*: the plant as it was before the compiled plant (kept below as
+    :class:`PlantBefore`: the wall's and drive's numbers baked into the SX expressions, the
+    mass matrix inverted by CasADi's symbolic QR, the Jacobian by CasADi's automatic
+    differentiation, everything evaluated by CasADi's virtual machine and called through the
+    ordinary Function call);
+  - *interpreted*: today's fallback (``Plant(..., compiled=False)``);
+  - *compiled*: ``Plant(..., compiled=True)``, the right-hand side and its Jacobian as C,
+    compiled before timing;
+
+  each with the emitted Python controller (what ``reproduce`` uses) and the emitted C
+  controller through ctypes. The wall time covers all of ``run_experiment``: the initial
+  posture, the settle phase (z and z-suppressed settle 3 s before their 3 s) and the run;
+  building the plant is not in it (it is built once before the repeats and shown separately).
+  CPU time (``time.process_time``) is shown beside it: on a loaded machine it is the steadier
+  of the two. The ratio is the *before* plant's median over the row's, same controller;
+* **figures of merit** of every experiment with each plant (emitted Python controller) side by
+  side and the largest relative difference against *before* (values below 1e-12 in magnitude
+  in both runs compared absolutely);
+* with ``--profile``: where the time of experiment z with the compiled plant goes (cProfile);
 * ``python -m modelgen.cli reproduce --out TMP`` in a subprocess (interpreter start-up and
   imports included), cold with a fresh empty ``MODELGEN_CACHE_DIR`` (derivation, C compilation
-  and everything else from scratch), then warm with the same cache again into a fresh output
-  folder; median of R cold/warm pairs (default 2). The stage times ``reproduce`` prints are
-  shown below the table (medians).
+  and everything else from scratch), then warm with the same cache into a fresh output
+  folder; median of R cold/warm pairs (default 2), and the stage times ``reproduce`` prints.
 
 The derivation for the experiments uses the normal modelgen cache (built if missing; not timed).
 """
@@ -30,8 +43,12 @@ The derivation for the experiments uses the normal modelgen cache (built if miss
 from __future__ import annotations
 
 import argparse
+import cProfile
+import io
+import math
 import os
 import platform
+import pstats
 import re
 import statistics
 import subprocess
@@ -43,25 +60,123 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 from _common import ARM_FILE, EXPERIMENTS_FILE, load_average, nproc, versions
 
-TARGET_EXPERIMENT_S = 5.0
+from modelgen.sim.plant import DEFAULT_ATOL, DEFAULT_RTOL, Drive, DriveKind, Plant
+from modelgen.sim.wall import Wall
+
+TARGET_RATIO = 10.0
+TARGET_Z_S = 0.3
 TARGET_REPRODUCE_COLD_S = 60.0
 STAGE_LINE = re.compile(r"^  (\S.*?)\s+(\d+\.\d+) s$")
+PLANTS = ("before", "interpreted", "compiled")
+CONTROLLERS = {"python": "emitted Python", "c": "emitted C (ctypes)"}
+
+
+# ---- the plant before the compiled plant (the baseline) ----------------------------------------
+
+
+def _wall_terms_before(wall: Wall | None, p: Any, v: Any) -> tuple[Any, Any]:
+    """The contact force and f_n with the wall's numbers as constants (the baseline's law)."""
+    if wall is None or wall.stiffness == 0.0:
+        return ca.SX.zeros(3), ca.SX(0)
+    n = ca.DM(list(wall.normal))
+    fn = wall.stiffness * ca.fmax(ca.dot(n, p) - wall.offset, 0)
+    force = -fn * n
+    if wall.friction > 0:
+        vt = v - n * ca.dot(n, v)
+        speed = ca.sqrt(ca.fmax(ca.dot(vt, vt), wall.friction_band ** 2))
+        force = force - wall.friction * fn * vt / speed
+    return force, fn
+
+
+class PlantBefore:
+    """The plant as it was before the compiled plant, for the baseline rows: the same
+    interface as :class:`modelgen.sim.plant.Plant` as far as ``simulate`` uses it."""
+
+    compiled = False
+
+    def __init__(self, model: Any, wall: Wall | None, drive: Drive, *, period: float,
+                 output_substeps: int = 1, rtol: float = DEFAULT_RTOL,
+                 atol: float = DEFAULT_ATOL):
+        start = time.perf_counter()
+        self.model, self.wall, self.drive = model, wall, drive
+        self.period, self.rtol, self.atol = float(period), rtol, atol
+        self.output_substeps = output_substeps
+        n, nj = model.n, model.n_joints
+        self.n, self.nj = n, nj
+        f = model.functions
+        u = ca.SX.sym("theta_dot_com", nj)
+        ideal = drive.kind is DriveKind.IDEAL
+        if ideal:
+            theta, e, ed = ca.SX.sym("theta", nj), ca.SX.sym("e", n - nj), ca.SX.sym("ed", n - nj)
+            q, qd, x = ca.vertcat(theta, e), ca.vertcat(u, ed), ca.vertcat(theta, e, ed)
+        else:
+            q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
+            x = ca.vertcat(q, qd)
+        M, p, J = (f["mass_matrix"](q), f["end_effector_position"](q),
+                   f["end_effector_jacobian"](q))
+        force, _ = _wall_terms_before(wall, p, ca.mtimes(J, qd))
+        r = ca.mtimes(J.T, force) - f["bias_vector"](q, qd) - f["gravity_vector"](q) \
+            - f["elastic_force"](q)
+        if ideal:
+            ode = ca.vertcat(u, ed, ca.solve(M[nj:, nj:], r[nj:]))
+        else:
+            gains = drive.gain_vector(model)
+            tau = ca.vertcat(ca.DM(gains) * (u - qd[:nj]), ca.SX.zeros(n - nj))
+            ode = ca.vertcat(qd, ca.solve(M, tau + r))
+        grid = [self.period * (k + 1) / output_substeps for k in range(output_substeps)]
+        self._integrator = ca.integrator("plant", "cvodes", {"x": x, "p": u, "ode": ode}, 0.0,
+                                         grid, {"abstol": atol, "reltol": rtol,
+                                                "max_num_steps": 100000})
+        self._sense = ca.Function("sense", [q], [p, _wall_terms_before(wall, p,
+                                                                       ca.SX.zeros(3))[1]])
+        self.build_seconds = time.perf_counter() - start
+
+    def sense(self, q: np.ndarray) -> tuple[np.ndarray, float]:
+        p, fn = self._sense(q)
+        return np.asarray(p, dtype=float).reshape(-1), float(fn)
+
+    def sense_many(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        sensed = [self.sense(row) for row in q]
+        return np.array([s[0] for s in sensed]), np.array([s[1] for s in sensed])
+
+    def advance(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        n, nj = self.n, self.nj
+        ideal = self.drive.kind is DriveKind.IDEAL
+        x0 = np.concatenate([q, qd[nj:]]) if ideal else np.concatenate([q, qd])
+        xs = np.asarray(self._integrator(x0=x0, p=u)["xf"], dtype=float).T
+        pairs = [(x[:n], np.concatenate([u, x[n:]]) if ideal else x[n:]) for x in xs]
+        return np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])
+
+    def command_jump(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+        M = self.model.mass_matrix(q)
+        nj = self.nj
+        out = qd.copy()
+        out[:nj] = u
+        out[nj:] = qd[nj:] - np.linalg.solve(M[nj:, nj:], M[nj:, :nj] @ (u - qd[:nj]))
+        return out
+
+
+# ---- the plant rows ---------------------------------------------------------------------------
 
 
 @dataclass
 class Row:
-    """One line of the table: wall times [s] per repeat and the details worth showing."""
+    """One line of the plant table: wall and CPU times [s] per repeat."""
 
-    what: str
+    experiment: str
+    plant: str
     controller: str
-    simulated: float | None
-    target: float | None
+    simulated: float
+    build: float = math.nan
     wall: list[float] = field(default_factory=list)
+    cpu: list[float] = field(default_factory=list)
     in_controller: list[float] = field(default_factory=list)
-    plant_build: list[float] = field(default_factory=list)
+    merits: dict[str, float] = field(default_factory=dict)
 
     @property
     def median(self) -> float:
@@ -74,7 +189,6 @@ class TimedController:
     def __init__(self, inner: Any):
         self.inner = inner
         self.seconds = 0.0
-        self.calls = 0
 
     def reset(self, theta: Any = None, e: Any = None) -> None:
         self.inner.reset(theta, e)
@@ -85,18 +199,22 @@ class TimedController:
             return self.inner.step(t, theta, e, f_n, p_d, f_d)
         finally:
             self.seconds += time.perf_counter() - start
-            self.calls += 1
 
 
-# ---- experiments ------------------------------------------------------------------------------
+def _plant(kind: str, model: Any, exp: Any) -> Any:
+    args = (model, exp.wall, exp.drive)
+    kw = {"period": exp.period, "output_substeps": exp.output_substeps}
+    if kind == "before":
+        return PlantBefore(*args, **kw)
+    return Plant(*args, **kw, compiled=kind == "compiled")
 
 
-def run_experiments(repeat: int, work: Path) -> tuple[list[Row], int]:
-    """The experiment rows (emitted Python for all, reference and C for y) and the number of
-    controller samples of y."""
+def run_plants(repeat: int, work: Path) -> tuple[list[Row], Any]:
+    """The plant rows (every experiment x plant x controller) and the pipeline."""
     from modelgen.emit import Target, emit
     from modelgen.pipeline import build_pipeline
     from modelgen.sim.experiments import load_experiments, run_experiment
+    from modelgen.sim.report import figures_of_merit
     from modelgen.sim.reproduce import make_controller
 
     pipe = build_pipeline(ARM_FILE)
@@ -104,29 +222,108 @@ def run_experiments(repeat: int, work: Path) -> tuple[list[Row], int]:
     emitted = {"c": work / "generated" / "c", "python": work / "generated" / "python"}
     emit(pipe.law, Target.C, emitted["c"])
     emit(pipe.law, Target.PYTHON, emitted["python"])
-    make_controller("c", pipe, emitted, {})  # compile (and cache) the shared library now
-
-    runs: list[tuple[Row, str, str]] = []
+    make_controller("c", pipe, emitted, {})  # compile (and cache) the controller now
+    runs = []
     for name, exp in experiments.items():
-        runs.append((Row(f"experiment {name}", "emitted Python", exp.settle + exp.duration,
-                         TARGET_EXPERIMENT_S), name, "python"))
-    y = experiments["y"]
-    for kind, label in (("reference", "ReferenceController"), ("c", "emitted C (ctypes)")):
-        runs.append((Row("experiment y", label, y.settle + y.duration, TARGET_EXPERIMENT_S),
-                     "y", kind))
-    samples = 0
+        for kind in PLANTS:
+            plant = _plant(kind, pipe.model, exp)  # compiled plants are built (cached) here
+            for ctl in CONTROLLERS:
+                row = Row(name, kind, ctl, exp.settle + exp.duration, plant.build_seconds)
+                runs.append((row, exp, plant))
     for _ in range(repeat):
-        for row, name, kind in runs:
-            exp = experiments[name]
-            ctl = TimedController(make_controller(kind, pipe, emitted, exp.gain_overrides))
-            start = time.perf_counter()
-            result = run_experiment(pipe.model, ctl, exp)
+        for row, exp, plant in runs:
+            ctl = TimedController(make_controller(row.controller, pipe, emitted,
+                                                  exp.gain_overrides))
+            start, cpu = time.perf_counter(), time.process_time()
+            result = run_experiment(pipe.model, ctl, exp, plant=plant)
             row.wall.append(time.perf_counter() - start)
+            row.cpu.append(time.process_time() - cpu)
             row.in_controller.append(ctl.seconds)
-            row.plant_build.append(float(result.info.get("plant_build_seconds", float("nan"))))
-            if name == "y":
-                samples = ctl.calls
-    return [row for row, _, _ in runs], samples
+            row.merits = figures_of_merit(result, name=row.experiment).as_dict()
+    return [row for row, _, _ in runs], pipe
+
+
+def relative_difference(a: float, b: float, floor: float = 1e-12) -> float:
+    """|a - b| / max(|a|, |b|), or |a - b| when both are below ``floor``; 0 for equal
+    infinities."""
+    if a == b:
+        return 0.0
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return math.inf
+    scale = max(abs(a), abs(b))
+    return abs(a - b) / scale if scale >= floor else abs(a - b)
+
+
+def _med(values: Sequence[float], digits: int = 3) -> str:
+    return f"{statistics.median(values):.{digits}f}" if values else "-"
+
+
+def plant_table(rows: list[Row]) -> str:
+    base = {(r.experiment, r.controller): r for r in rows if r.plant == "before"}
+    out = ["| experiment | simulated [s] | plant | controller | wall [s] (median) | min - max | "
+           "CPU [s] | in controller [s] | plant build [s] | wall ratio | CPU ratio |",
+           "|---|--:|---|---|--:|--:|--:|--:|--:|--:|--:|"]
+    for r in rows:
+        b = base[(r.experiment, r.controller)]
+        ratio = b.median / r.median
+        cpu_ratio = statistics.median(b.cpu) / statistics.median(r.cpu)
+        out.append(f"| {r.experiment} | {r.simulated:g} | {r.plant} | "
+                   f"{CONTROLLERS[r.controller]} | {r.median:.3f} | {min(r.wall):.3f} - "
+                   f"{max(r.wall):.3f} | {_med(r.cpu)} | {_med(r.in_controller)} | "
+                   f"{r.build:.3f} | {ratio:.1f}x | {cpu_ratio:.1f}x |")
+    return "\n".join(out)
+
+
+def targets(rows: list[Row]) -> str:
+    """The issue's targets against the measured rows."""
+    lines = []
+    for ctl, label in CONTROLLERS.items():
+        by = {(r.experiment, r.plant): r for r in rows if r.controller == ctl}
+        ratios = [by[(e, "before")].median / by[(e, "compiled")].median
+                  for e in dict.fromkeys(r.experiment for r in rows)]
+        z = by[("z", "compiled")].median
+        lines.append(f"- {label}: compiled against before {min(ratios):.1f}x - "
+                     f"{max(ratios):.1f}x (target >= {TARGET_RATIO:g}x: "
+                     f"{'met' if min(ratios) >= TARGET_RATIO else '**not met**'}); experiment "
+                     f"z {z:.3f} s (target < {TARGET_Z_S:g} s: "
+                     f"{'met' if z < TARGET_Z_S else '**not met**'})")
+    return "\n".join(lines)
+
+
+def merit_table(rows: list[Row]) -> tuple[str, float]:
+    """Figures of merit side by side (emitted Python controller) and the largest relative
+    difference of the compiled plant against the one before."""
+    by = {(r.experiment, r.plant): r.merits for r in rows if r.controller == "python"}
+    out = ["| experiment | figure of merit | before | interpreted | compiled | "
+           "rel. diff. interpreted | rel. diff. compiled |", "|---|---|--:|--:|--:|--:|--:|"]
+    worst = 0.0
+    for experiment in dict.fromkeys(r.experiment for r in rows):
+        before = by[(experiment, "before")]
+        for key, value in before.items():
+            a, b = by[(experiment, "interpreted")][key], by[(experiment, "compiled")][key]
+            da, db = relative_difference(a, value), relative_difference(b, value)
+            worst = max(worst, db)
+            out.append(f"| {experiment} | {key} | {value:.6g} | {a:.6g} | {b:.6g} | "
+                       f"{da:.1e} | {db:.1e} |")
+    return "\n".join(out), worst
+
+
+def profile_z(pipe: Any, work: Path) -> str:
+    """cProfile of experiment z with the compiled plant and the emitted Python controller."""
+    from modelgen.sim.experiments import load_experiments, run_experiment
+    from modelgen.sim.reproduce import make_controller
+
+    exp = load_experiments(EXPERIMENTS_FILE)["z"]
+    emitted = {"python": work / "generated" / "python"}
+    plant = _plant("compiled", pipe.model, exp)
+    ctl = make_controller("python", pipe, emitted, exp.gain_overrides)
+    profiler = cProfile.Profile()
+    profiler.runcall(run_experiment, pipe.model, ctl, exp, plant=plant)
+    text = io.StringIO()
+    pstats.Stats(profiler, stream=text).sort_stats("tottime").print_stats(12)
+    lines = [line for line in text.getvalue().splitlines() if line.strip()]
+    start = next(i for i, line in enumerate(lines) if "ncalls" in line)
+    return "\n".join(["```", *lines[start - 1:start + 13], "```"])
 
 
 # ---- reproduce --------------------------------------------------------------------------------
@@ -152,40 +349,41 @@ def run_reproduce(out: Path, cache: Path) -> tuple[float, dict[str, float]]:
     return seconds, stages
 
 
-def reproduce_rows(repeat: int, work: Path) -> tuple[list[Row], dict[str, dict[str, list]]]:
-    cold = Row("`modelgen reproduce` cold (empty cache)", "emitted Python", None,
-               TARGET_REPRODUCE_COLD_S)
-    warm = Row("`modelgen reproduce` warm (same cache)", "emitted Python", None, None)
+def reproduce_rows(repeat: int, work: Path) -> tuple[dict[str, list[float]],
+                                                     dict[str, dict[str, list]]]:
+    walls: dict[str, list[float]] = {"cold": [], "warm": []}
     stages: dict[str, dict[str, list]] = {"cold": {}, "warm": {}}
     for r in range(repeat):
         cache = work / f"cache-{r}"
         cache.mkdir()
-        for row, kind in ((cold, "cold"), (warm, "warm")):
+        for kind in ("cold", "warm"):
             seconds, parts = run_reproduce(work / f"out-{kind}-{r}", cache)
-            row.wall.append(seconds)
+            walls[kind].append(seconds)
             for label, value in parts.items():
                 stages[kind].setdefault(label, []).append(value)
-    return [cold, warm], stages
+    return walls, stages
 
 
 # ---- report -----------------------------------------------------------------------------------
 
 
-def _med(values: Sequence[float]) -> str:
-    return f"{statistics.median(values):.2f}" if values else "-"
-
-
-def table(rows: list[Row]) -> str:
-    out = ["| run | controller in the loop | simulated [s] | wall [s] (median) | min - max | "
-           "in controller [s] | plant build [s] | target | met |",
-           "|---|---|--:|--:|--:|--:|--:|--:|:-:|"]
-    for r in rows:
-        target = f"<= {r.target:g} s" if r.target is not None else "-"
-        met = "-" if r.target is None else ("yes" if r.median <= r.target else "**no**")
-        simulated = f"{r.simulated:g}" if r.simulated is not None else "-"
-        out.append(f"| {r.what} | {r.controller} | {simulated} | {r.median:.2f} | "
-                   f"{min(r.wall):.2f} - {max(r.wall):.2f} | {_med(r.in_controller)} | "
-                   f"{_med(r.plant_build)} | {target} | {met} |")
+def reproduce_table(walls: dict[str, list[float]], stages: dict[str, dict[str, list]]) -> str:
+    """The cold and warm ``reproduce`` rows and the stage times it printed (medians)."""
+    out = ["| run | wall [s] (median) | min - max | target | met |", "|---|--:|--:|--:|:-:|"]
+    for kind, label in (("cold", "cold (empty cache)"), ("warm", "warm (same cache)")):
+        values = walls[kind]
+        median = statistics.median(values)
+        if kind == "cold":
+            target = f"<= {TARGET_REPRODUCE_COLD_S:g} s"
+            met = "yes" if median <= TARGET_REPRODUCE_COLD_S else "**no**"
+        else:
+            target, met = "-", "-"
+        out.append(f"| `modelgen reproduce` {label} | {median:.2f} | {min(values):.2f} - "
+                   f"{max(values):.2f} | {target} | {met} |")
+    for kind, parts in stages.items():
+        if parts:
+            out.append(f"\n`reproduce` {kind}, stage times it prints (median, s): "
+                       + "; ".join(f"{label} {_med(v, 2)}" for label, v in parts.items()))
     return "\n".join(out)
 
 
@@ -202,11 +400,13 @@ def machine_info() -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--repeat", type=int, default=3,
-                        help="runs per experiment row (median), default 3")
+                        help="runs per plant row (median), default 3")
     parser.add_argument("--reproduce-repeat", type=int, default=2,
                         help="cold/warm pairs of `modelgen reproduce` (median), default 2")
     parser.add_argument("--no-reproduce", action="store_true",
                         help="skip the `modelgen reproduce` rows")
+    parser.add_argument("--profile", action="store_true",
+                        help="profile experiment z with the compiled plant (cProfile)")
     args = parser.parse_args(argv)
     if args.repeat < 1 or args.reproduce_repeat < 1:
         parser.error("--repeat and --reproduce-repeat must be >= 1")
@@ -214,25 +414,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     info = machine_info()
     with tempfile.TemporaryDirectory(prefix="modelgen-simbench-") as tmp:
         work = Path(tmp)
-        rows, samples = run_experiments(args.repeat, work / "experiments")
+        rows, pipe = run_plants(args.repeat, work / "experiments")
+        profile = profile_z(pipe, work / "experiments") if args.profile else ""
+        walls: dict[str, list[float]] = {}
         stages: dict[str, dict[str, list]] = {}
         if not args.no_reproduce:
-            more, stages = reproduce_rows(args.reproduce_repeat, work)
-            rows += more
+            walls, stages = reproduce_rows(args.reproduce_repeat, work)
 
-    print("## ADAM experiments and `modelgen reproduce`: wall time\n")
+    print("## ADAM experiments: the plant before, interpreted and compiled\n")
     print(info)
-    how = f"- experiments: median of {args.repeat}"
-    if not args.no_reproduce:
-        how += (f"; reproduce: median of {args.reproduce_repeat} cold/warm pairs (`python -m "
-                "modelgen.cli reproduce --out TMP`, `MODELGEN_CACHE_DIR` a fresh folder per pair)")
-    print(how + "\n")
-    print(table(rows))
-    print(f"\nExperiment y: {samples} controller samples per run (period 0.01 s).")
-    for kind, parts in stages.items():
-        if parts:
-            print(f"\n`reproduce` {kind}, stage times it prints (median, s): "
-                  + "; ".join(f"{label} {_med(v)}" for label, v in parts.items()))
+    print(f"- median of {args.repeat} runs per row, the rows interleaved; ratios against the "
+          "plant before, same controller\n")
+    print(plant_table(rows))
+    print("\nTargets (issue 14):\n")
+    print(targets(rows))
+    merits, worst = merit_table(rows)
+    print("\n## Figures of merit (emitted Python controller)\n")
+    print(merits)
+    print(f"\nLargest relative difference, compiled against before: {worst:.1e} "
+          f"(target <= 1e-4: {'met' if worst <= 1e-4 else '**not met**'})")
+    if profile:
+        print("\n## Experiment z, compiled plant, emitted Python controller: cProfile "
+              "(by own time)\n")
+        print(profile)
+    if walls:
+        print(f"\n## `modelgen reproduce` (median of {args.reproduce_repeat} cold/warm pairs, "
+              "`MODELGEN_CACHE_DIR` a fresh folder per pair)\n")
+        print(reproduce_table(walls, stages))
     return 0
 
 

@@ -42,9 +42,11 @@ Sampled loop
 
 Integration
     A CasADi ``cvodes`` integrator (variable-order BDF with Newton iterations and an exact
-    Jacobian by automatic differentiation), built once per (model, wall, drive, period,
-    tolerances) as a :class:`Plant` from SX expressions of the model's CasADi functions, and
-    called once per sample with the held command as its parameter. The plant is stiff (wall
+    Jacobian), built once per (model, wall, drive, period, tolerances) as a :class:`Plant` from
+    SX expressions of the model's CasADi functions, and called once per sample with the held
+    command as its parameter. The right-hand side and its Jacobian run as C compiled once per
+    (model, drive structure) where a C compiler exists, else interpreted by CasADi (see
+    :mod:`modelgen.sim.plant`); both integrate the same equations. The plant is stiff (wall
     mode ~27 Hz, bending modes to ~45 Hz, servo poles Lambda/M, a friction band of
     ``mu f_n / band`` ~ 2000 N s/m), which BDF handles without step-size limits.
 
@@ -241,7 +243,7 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
              initial_state: State | Any, start_time: float = 0.0,
              rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
              output_substeps: int = 1, max_step: float | None = None,
-             plant: Plant | None = None) -> SimulationResult:
+             plant: Plant | None = None, compiled: bool | None = None) -> SimulationResult:
     """Run the sampled closed loop from ``start_time`` to ``duration`` [s].
 
     Parameters
@@ -261,7 +263,10 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
     output_substeps : if > 1, also return the state on a grid ``period / output_substeps``.
     max_step : bound on the integrator's internal step [s] (None: none).
     plant : a prebuilt :class:`Plant` (must match model, wall, drive, period); built if None,
-        in which case ``rtol``, ``atol``, ``output_substeps`` and ``max_step`` are used for it.
+        in which case ``rtol``, ``atol``, ``output_substeps``, ``max_step`` and ``compiled``
+        are used for it.
+    compiled : the plant's evaluation when it is built here (see :class:`Plant`; None: compiled
+        where possible).
 
     Returns
     -------
@@ -270,7 +275,7 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
     wall_start = time.perf_counter()
     if plant is None:
         plant = Plant(model, wall, drive, period=period, rtol=rtol, atol=atol,
-                      output_substeps=output_substeps, max_step=max_step)
+                      output_substeps=output_substeps, max_step=max_step, compiled=compiled)
     elif plant.model is not model or plant.wall != wall or plant.drive != drive \
             or abs(plant.period - period) > 1e-15:
         raise ValueError("the plant was built for another model, wall, drive or period")
@@ -323,6 +328,7 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
                             deflection_names=tuple(model.deflection_names),
                             period=float(period), fine=fine_out, wall_seconds=seconds,
                             info={"plant_build_seconds": plant.build_seconds,
+                                  "plant_compiled": plant.compiled,
                                   "drive": drive.kind.value, "rtol": plant.rtol,
                                   "atol": plant.atol})
 
@@ -355,9 +361,8 @@ def _fine_output(plant: Plant, fine: list[tuple[float, np.ndarray, np.ndarray]])
     ft = np.array([row[0] for row in fine])
     fq = np.array([row[1] for row in fine])
     fqd = np.array([row[2] for row in fine])
-    sensed = [plant.sense(x) for x in fq]
-    return FineOutput(ft, fq, fqd, np.array([s[1] for s in sensed]),
-                      np.array([s[0] for s in sensed]))
+    positions, forces = plant.sense_many(fq)
+    return FineOutput(ft, fq, fqd, forces, positions)
 
 
 def energy(model: Model, q: Any, qd: Any, wall: Wall | None = None) -> float:

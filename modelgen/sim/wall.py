@@ -86,20 +86,32 @@ class Wall:
         return Constraint.plane(self.normal, self.offset)
 
 
-def wall_terms(wall: Wall | None, p: Any, v: Any) -> tuple[Any, Any]:
-    """SX contact force (normal + friction) on the end-effector and f_n."""
-    if wall is None or wall.stiffness == 0.0:
-        return ca.SX.zeros(3), ca.SX(0)
-    n = ca.DM(list(wall.normal))
-    delta = ca.dot(n, p) - wall.offset
-    fn = wall.stiffness * ca.fmax(delta, 0)
-    force = -fn * n
-    if wall.friction > 0:
-        vt = v - n * ca.dot(n, v)
-        # max(|v_t|, band) written as sqrt(max(v_t.v_t, band^2)): differentiable at v_t = 0
-        speed = ca.sqrt(ca.fmax(ca.dot(vt, vt), wall.friction_band ** 2))
-        force = force - wall.friction * fn * vt / speed
-    return force, fn
+#: The wall's numbers as the plant's parameters, in this order (see :func:`wall_parameters`).
+WALL_PARAMETERS = ("stiffness", "friction", "friction_band", "normal_x", "normal_y", "normal_z",
+                   "offset")
+
+
+def wall_parameters(wall: Wall | None) -> np.ndarray:
+    """The wall's numbers in the order of :data:`WALL_PARAMETERS`, shape (7,): k_e [N/m], mu,
+    band [m/s], the unit normal, offset [m]. No wall is a wall of zero stiffness."""
+    if wall is None:
+        return np.array([0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0])
+    return np.array([wall.stiffness, wall.friction, wall.friction_band, *wall.normal,
+                     wall.offset])
+
+
+def contact_terms(p: Any, v: Any, parameters: Any) -> tuple[Any, Any]:
+    """SX contact force (normal + friction, 3,) [N] on the end-effector at position ``p`` (3,)
+    [m] moving at ``v`` (3,) [m/s], and f_n [N]; ``parameters`` the wall's numbers in the
+    order of :data:`WALL_PARAMETERS` (symbols or numbers), so that one expression serves
+    every wall."""
+    stiffness, friction, band = parameters[0], parameters[1], parameters[2]
+    normal, offset = parameters[3:6], parameters[6]
+    fn = stiffness * ca.fmax(ca.dot(normal, p) - offset, 0)
+    vt = v - normal * ca.dot(normal, v)
+    # max(|v_t|, band) written as sqrt(max(v_t.v_t, band^2)): differentiable at v_t = 0
+    speed = ca.sqrt(ca.fmax(ca.dot(vt, vt), band ** 2))
+    return -fn * normal - friction * fn * vt / speed, fn
 
 
 def generalised_wall_force(model: Model, wall: Wall | None, q: Any, qd: Any = None
@@ -116,4 +128,5 @@ def generalised_wall_force(model: Model, wall: Wall | None, q: Any, qd: Any = No
     return J.T @ force
 
 
-__all__ = ["Wall", "generalised_wall_force", "wall_terms"]
+__all__ = ["WALL_PARAMETERS", "Wall", "contact_terms", "generalised_wall_force",
+           "wall_parameters"]

@@ -85,16 +85,26 @@ def cmd_derive(args: argparse.Namespace) -> int:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
+    from .model.arm import load_arm
+    from .model.derive import derive
     from .model.latex import equations_latex
+    from .model.readable import build_view, text_summary
     from .output import check_file, write_file
 
-    if not args.latex:
-        raise ModelgenError("show: choose an output format (only --latex for now)")
+    if args.standalone and not args.latex:
+        raise ModelgenError("show: --standalone needs --latex")
+    if args.compact and args.full:
+        raise ModelgenError("show: give --compact or --full, not both")
+    what = "LaTeX file" if args.latex else "text file"
     if args.output is not None:
-        check_file(args.output, force=args.force, what="LaTeX file")
-    text = equations_latex(_model(args.arm), compact=args.compact)
+        check_file(args.output, force=args.force, what=what)
+    model = derive(load_arm(args.arm), symbolic_parameters=args.parameters)
+    compact = True if args.compact else (False if args.full else None)
+    view = build_view(model, compact=compact, simplify=args.parameters)
+    text = (equations_latex(model, standalone=args.standalone, view=view) if args.latex
+            else text_summary(model, view))
     if args.output is not None:
-        out = write_file(args.output, text, force=args.force, what="LaTeX file")
+        out = write_file(args.output, text, force=args.force, what=what)
         print(f"wrote {out} ({len(text)} characters)")
     else:
         sys.stdout.write(text)
@@ -123,11 +133,20 @@ def cmd_decompose(args: argparse.Namespace) -> int:
 
 
 def cmd_emit(args: argparse.Namespace) -> int:
-    from .emit import emit
+    from .emit import emit, emit_model
+    from .model.arm import load_arm
+    from .model.derive import derive
     from .pipeline import build_pipeline
 
-    pipe = build_pipeline(args.arm, constraint=args.constraint)
-    for path in emit(pipe.law, args.lang, args.out, force=args.force):
+    arm = load_arm(args.arm)
+    if arm.task.expression is None and args.constraint is None:  # no task: the model alone
+        print(f"{arm.name} has no task: emitting the model functions only (M, h, g, p, J, "
+              "forward dynamics)")
+        written = emit_model(derive(arm), args.lang, args.out, force=args.force)
+    else:
+        pipe = build_pipeline(arm, constraint=args.constraint)
+        written = emit(pipe.law, args.lang, args.out, force=args.force)
+    for path in written:
         print(f"wrote {path}")
     return 0
 
@@ -136,18 +155,18 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from .sim.reproduce import DEFAULT_ARM, reproduce
 
     reproduce(args.arm or DEFAULT_ARM, out=args.out, experiments=args.experiments,
-              controller=args.controller, force=args.force)
+              controller=args.controller, force=args.force,
+              convergence=not args.no_convergence)
     return 0
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from .sim.reproduce import reproduce
+    from .sim.reproduce import simulate_experiments
 
-    out = args.out or None
-    result = reproduce(args.arm, out=out, experiments=args.experiments,
-                       controller=args.controller, only=tuple(args.experiment),
-                       force=args.force)
-    for name in args.experiment:
+    result = simulate_experiments(args.arm, tuple(args.experiment), out=args.out or None,
+                                  experiments=args.experiments, controller=args.controller,
+                                  force=args.force)
+    for name in dict.fromkeys(args.experiment):
         print(f"{name}: {result.out / (name + '.csv')}")
     return 0
 
@@ -185,39 +204,74 @@ def _posture(text: str, joints: tuple[str, ...]) -> dict[str, float]:
 def cmd_modes(args: argparse.Namespace) -> int:
     from .analysis.constraint import static_deflection
     from .analysis.modes import deflection_modes, servo_gains
-    from .analysis.modes_path import modes_along
+    from .model.arm import load_arm
+    from .model.derive import derive
+    from .model.elastic import arm_with_field
     from .output import check_file
     from .pipeline import build_pipeline
 
+    wall_k = _number(args.contact, "--contact", lambda v: 0.0 < v <= 1e9,
+                     "a wall stiffness in N/m, above 0 and at most 1e9")
+    arm = load_arm(args.arm)
+    if args.field is not None:
+        arm = arm_with_field(arm, args.field)
+    has_task = arm.task.expression is not None
+    for option, given in (("--plot", args.plot), ("--contact", wall_k)):
+        if given is not None and not has_task:
+            raise ModelgenError(f"{option}: needs the task's constraint (the wall); "
+                                f"{args.arm} has no task constraint")
     if args.plot is not None:
         check_file(args.plot, force=args.force, suffix=".png", what="plot")
-    pipe = build_pipeline(args.arm)
-    model = pipe.model
+    pipe = build_pipeline(arm) if has_task else None
+    model = pipe.model if pipe is not None else derive(arm)
     nj = model.n_joints
-    theta = np.array(pipe.decomposition.nominal, dtype=float)[:nj]
+    # without a task: the task section's nominal posture if any, else every joint at 0
+    theta = (np.array(pipe.decomposition.nominal, dtype=float)[:nj] if pipe is not None
+             else np.array([arm.task.nominal.get(n, 0.0) for n in model.joint_names]))
     if args.posture is not None:
         given = _posture(args.posture, model.joint_names)
         theta = np.array([given.get(n, t) for n, t in zip(model.joint_names, theta,
                                                            strict=True)])
     q = np.concatenate([theta, static_deflection(model, theta)])
-    servo = servo_gains(model)
+    servo = servo_gains(model) if arm.controller is not None else None
     angles = ", ".join(f"{n} {np.degrees(v):.2f}" for n, v in zip(model.joint_names, q[:nj],
                                                                   strict=True))
-    print(f"posture ({angles} deg), deflections static under gravity")
-    print(deflection_modes(model, q).table())
+    field = args.field or "as in the file"
+    print(f"posture ({angles} deg), deflections static under gravity; elastic field {field}")
+    contact = None if wall_k is None else (pipe.constraint, wall_k)
+    where = ("of the free arm (touching nothing)" if contact is None else
+             f"against the wall phi = {pipe.constraint.canonical} (k_w = {wall_k:g} N/m, "
+             "contact kept, no friction)")
+    print(deflection_modes(model, q, contact=contact).table(where))
     print()
-    print(deflection_modes(model, q, servo=servo).table())
-    if args.plot is not None:
-        along = modes_along(model, pipe.decomposition.path_q, servo=servo,
-                            s=pipe.decomposition.path_s, s_label=pipe.decomposition.path_label)
-        print(f"wrote {along.plot(args.plot, force=args.force)}")
+    if servo is None:
+        print("no controller: section, so no servo gains: the modes with the servo in the "
+              "loop are not computed")
+    else:
+        print(deflection_modes(model, q, servo=servo, contact=contact).table(where))
+    if args.plot is not None and pipe is not None:
+        print(f"wrote {_modes_plot(model, pipe, q, servo, args.plot, args.force)}")
     return 0
+
+
+def _modes_plot(model: Any, pipe: Any, q: np.ndarray, servo: Any, path: str,
+                force: bool) -> Any:
+    """The free arm's modes along the decomposition's path on the constraint, numbered as
+    the table numbers them at the path's configuration nearest ``q``."""
+    from .analysis.modes_path import modes_along
+
+    path_q = np.asarray(pipe.decomposition.path_q, dtype=float)
+    nj = model.n_joints
+    start = int(np.argmin(np.linalg.norm(path_q[:, :nj] - q[:nj], axis=1)))
+    along = modes_along(model, path_q, servo=servo, s=pipe.decomposition.path_s,
+                        s_label=pipe.decomposition.path_label, start=start)
+    return along.plot(path, force=force)
 
 
 def cmd_import_urdf(args: argparse.Namespace) -> int:
     from .model.urdf import cmd_import_urdf as run
 
-    return run(args.urdf, args.flex, args.output, args.force)
+    return run(args.urdf, args.flex, args.output, args.force, tip=args.tip, base=args.base)
 
 
 FORCE_HELP = ("overwrite files that modelgen did not write (or that changed since), and "
@@ -258,10 +312,21 @@ def _add_model_commands(sub: Any) -> list[argparse.ArgumentParser]:
     p = _command(sub, "derive", "derive the equations of motion and print a summary", cmd_derive,
                  force=False)
     p.add_argument("--no-cache", action="store_true", help="derive afresh, do not use the cache")
-    show = _command(sub, "show", "write the derived equations (M, K, g, h)", cmd_show)
-    show.add_argument("--latex", action="store_true", help="as LaTeX")
+    show = _command(sub, "show", "print the derived equations (M, h, g, K) entry by entry, "
+                                 "as plain text or LaTeX", cmd_show)
+    show.add_argument("--latex", action="store_true",
+                      help="as LaTeX (default: a plain-text summary)")
+    show.add_argument("--standalone", action="store_true",
+                      help="with --latex: a whole document that compiles with pdflatex")
+    show.add_argument("--parameters", action="store_true",
+                      help="in named physical parameters (m_link3, l_e_link3, EI_y_link3, "
+                           "g ...), with their table; small entries and the joint block at "
+                           "zero deflection simplified (a few seconds)")
     show.add_argument("--compact", action="store_true",
-                      help="in intermediate quantities with their definitions (much shorter)")
+                      help="every entry in intermediates with their definitions (default: "
+                           "only the entries that would be large)")
+    show.add_argument("--full", action="store_true",
+                      help="every entry fully in the coordinates, however large")
     show.add_argument("-o", "--output", metavar="FILE",
                       help="file to write (default: standard output)")
     dec = _command(sub, "decompose", "split the coordinates into constrained and free "
@@ -291,32 +356,167 @@ def _add_run_commands(sub: Any) -> list[argparse.ArgumentParser]:
                                      "check and run the three experiments", cmd_reproduce,
                    arm=False)
     rep.add_argument("--arm", help="arm description (default: arms/adam.yaml)")
+    rep.add_argument("--no-convergence", action="store_true",
+                     help="skip the convergence study (each experiment re-run with halved "
+                          "integrator tolerances)")
     _run_options(rep)
-    sim = _command(sub, "simulate", "run experiments of an arm's experiments file",
-                   cmd_simulate)
+    sim = _command(sub, "simulate", "run named experiments of an arm's experiments file: "
+                                    "derive, decompose, emit the controller in the loop, "
+                                    "simulate, write CSV, plots and report.md", cmd_simulate)
     sim.add_argument("--experiment", action="append", required=True, metavar="NAME",
-                     help="experiment to run (repeatable)")
+                     help="experiment to run (repeatable; checked before any work)")
     _run_options(sim)
     return [emit, rep, sim]
 
 
 def _add_other_commands(sub: Any) -> list[argparse.ArgumentParser]:
     """``modes`` and ``import-urdf``."""
-    modes = _command(sub, "modes", "deflection-mode frequencies, joints locked and with the "
-                                   "servo in the loop", cmd_modes)
+    modes = _command(sub, "modes", "deflection-mode frequencies of the free arm (or against "
+                                   "the wall), joints locked and with the servo in the loop",
+                     cmd_modes)
     modes.add_argument("--posture", metavar="NAME=DEG,...",
                        help="joint angles [deg], each joint at most once, |DEG| <= 720 "
                             "(default: the task's nominal posture on the constraint)")
     modes.add_argument("--plot", metavar="FILE.png",
-                       help="frequencies along a path on the constraint")
-    urdf = _command(sub, "import-urdf", "turn a URDF serial chain into an arm description",
+                       help="frequencies along a path on the constraint (modes numbered as "
+                            "in the tables)")
+    modes.add_argument("--contact", metavar="N_PER_M",
+                       help="the modes against the task's wall of this normal stiffness "
+                            "[N/m] (contact kept, no friction) instead of the free arm's")
+    modes.add_argument("--field", choices=("cantilever", "beam"),
+                       help="the elastic field of every link (default: the file's; "
+                            "cantilever: the paper's lumped link, beam: the exact "
+                            "Euler-Bernoulli tip block with torsion)")
+    urdf = _command(sub, "import-urdf", "turn the serial chain from a URDF link (base) to "
+                                        "another (tip) into an arm description",
                     cmd_import_urdf, arm=False, force=False)
-    urdf.add_argument("urdf", help="the robot's URDF file")
-    urdf.add_argument("--flex", required=True, metavar="FLEX.yaml",
-                      help="which links are elastic, with EI, GJ and elastic lengths")
+    urdf.add_argument("urdf", help="the robot's URDF file (meshes are never read)")
+    urdf.add_argument("--tip", metavar="LINK",
+                      help="the URDF link that ends the chain, its origin the end-effector "
+                           "(needed when the tree has several end links; branches off the "
+                           "chain are locked and their mass added to the link they hang on)")
+    urdf.add_argument("--base", metavar="LINK",
+                      help="the URDF link the chain starts from (default: the root link)")
+    urdf.add_argument("--flex", metavar="FLEX.yaml",
+                      help="which links are elastic, with EI, GJ and elastic lengths "
+                           "(default: every link rigid)")
     urdf.add_argument("-o", "--output", required=True, metavar="ARM.yaml", help="file to write")
     urdf.add_argument("--force", action="store_true", help="overwrite an existing file")
     return [modes, urdf]
+
+
+# ---- design studies: sweep, sweep-plot, map (modelgen.study; Dask imported only there) ----
+
+
+def _key_value(text: str, option: str) -> tuple[str, float]:
+    """``KEY=NUMBER`` for --where and --ratio."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip():
+        raise ModelgenError(f"{option}: expected KEY=NUMBER, got {text[:80]!r}")
+    number = _number(value, f"{option} {key.strip()}", lambda v: True, "a number")
+    assert number is not None
+    return key.strip(), number
+
+
+def _plot_spec(text: str | None) -> tuple[str, str, str] | None:
+    if text is None:
+        return None
+    parts = [p.strip() for p in text.split(",")]
+    if len(parts) != 3 or not all(parts):
+        raise ModelgenError(f"--plot: expected XKEY,YKEY,MERIT, got {text[:80]!r}")
+    return parts[0], parts[1], parts[2]
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .study.keys import parse_grid, parse_random
+    from .study.sweep import sweep
+
+    grid = [parse_grid(g) for g in args.grid or ()]
+    random = [parse_random(r) for r in args.random or ()]
+    samples = _integer(args.samples, "--samples", 1, 100_000)
+    seed = _integer(args.seed, "--seed", 0, 2**63 - 1)
+    workers = _integer(args.workers, "--workers", 1, 256)
+    sweep(args.arm, args.experiment, grid=grid, random=random, samples=samples,
+          seed=seed or 0, out=args.out, experiments=args.experiments,
+          scheduler=args.scheduler, workers=workers, plot=_plot_spec(args.plot),
+          force=args.force)
+    return 0
+
+
+def cmd_sweep_plot(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .study.plot import heat_map, plot_file_name
+    from .study.table import read_table
+
+    where = dict(_key_value(w, "--where") for w in args.where or ())
+    ratio = _key_value(args.ratio, "--ratio") if args.ratio is not None else None
+    path = args.output or str(Path(args.folder) / plot_file_name(args.x, args.y, args.merit))
+    rows = read_table(args.folder)
+    written = heat_map(rows, args.x, args.y, args.merit, path, where=where, ratio=ratio,
+                       force=args.force)
+    print(f"wrote {written}")
+    return 0
+
+
+def cmd_map(args: argparse.Namespace) -> int:
+    from .study.posture_map import posture_map
+
+    posture_map(args.arm, args.posture_grid, out=args.out, scheduler=args.scheduler,
+                workers=_integer(args.workers, "--workers", 1, 256), force=args.force)
+    return 0
+
+
+def _cluster_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run on an existing Dask cluster (default: a local cluster)")
+    p.add_argument("--workers", metavar="N",
+                   help="worker processes of the local cluster (default: one per core)")
+
+
+def _add_study_commands(sub: Any) -> list[argparse.ArgumentParser]:
+    """``sweep``, ``sweep-plot`` and ``map``."""
+    from .study.keys import KEY_HELP
+
+    sw = _command(sub, "sweep", "run an experiment over a grid of parameters on Dask: a "
+                                "table of every case, resumable", cmd_sweep)
+    sw.add_argument("--experiment", required=True, metavar="NAME",
+                    help="the experiment of the experiments file to vary")
+    sw.add_argument("--experiments", metavar="FILE",
+                    help="experiments file (default: <arm>-experiments.yaml beside the arm)")
+    sw.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
+                    help=f"a swept key: values, or LO:HI:N (repeatable). Keys: {KEY_HELP}")
+    sw.add_argument("--random", action="append", metavar="KEY=LO..HI",
+                    help="a key drawn uniformly, --samples draws per grid point (repeatable)")
+    sw.add_argument("--samples", metavar="N", help="random draws per grid point")
+    sw.add_argument("--seed", metavar="S", help="seed of the random draws (default 0)")
+    _cluster_options(sw)
+    sw.add_argument("--out", required=True, metavar="DIR",
+                    help="output folder: results.parquet, results.csv, cases/")
+    sw.add_argument("--plot", metavar="XKEY,YKEY,MERIT",
+                    help="also draw a heat map of MERIT (a column of the table)")
+    plot = _command(sub, "sweep-plot", "heat map of a figure of merit over two keys of a "
+                                       "sweep, the cases that are not stable marked",
+                    cmd_sweep_plot, arm=False)
+    plot.add_argument("folder", metavar="DIR", help="the sweep's output folder")
+    plot.add_argument("--x", required=True, metavar="KEY", help="key along x")
+    plot.add_argument("--y", required=True, metavar="KEY", help="key along y")
+    plot.add_argument("--merit", required=True, metavar="NAME",
+                      help="figure of merit (a column of results.csv, e.g. dz5_rms_0.5_1)")
+    plot.add_argument("--where", action="append", metavar="KEY=VALUE",
+                      help="fix another swept key (repeatable)")
+    plot.add_argument("--ratio", metavar="KEY=BASE",
+                      help="draw MERIT at KEY=BASE over MERIT at the other value of KEY "
+                           "(e.g. K_v=0: the suppression ratio)")
+    plot.add_argument("-o", "--output", metavar="FILE.png",
+                      help="plot file (default DIR/<merit>-<x>-<y>.png)")
+    mp = _command(sub, "map", "locked-joint frequencies and normalised |j_phi| over a plane "
+                              "of postures, on Dask", cmd_map)
+    mp.add_argument("--posture-grid", required=True, metavar="J1=LO:HI:N,J2=LO:HI:N",
+                    help="two joints and their angles [deg], N values from LO to HI")
+    mp.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    _cluster_options(mp)
+    return [sw, plot, mp]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -328,7 +528,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Equations of motion and controller code for flexible robot arms.")
     parser.add_argument("--version", action="version", version=f"modelgen {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for p in (*_add_model_commands(sub), *_add_run_commands(sub), *_add_other_commands(sub)):
+    for p in (*_add_model_commands(sub), *_add_run_commands(sub), *_add_other_commands(sub),
+              *_add_study_commands(sub)):
         _finish(p)
     return parser
 
@@ -352,7 +553,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     import logging
 
     logging.basicConfig(level=logging.WARNING, format="modelgen: %(levelname)s: %(message)s")
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:
+        parser.print_help()
+        return 0
+    args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except ModelgenError as exc:

@@ -147,13 +147,6 @@ def test_show_latex_compact_to_file(capsys, tmp_path):
     assert text.startswith("% adam: q = (theta1, theta2, theta4, dy3, dz3, dy5, dz5)\n")
 
 
-def test_show_needs_a_format(capsys):
-    assert main(["show", str(ADAM)]) == 2
-    out, err = capsys.readouterr()
-    assert out == ""
-    assert err == "modelgen: error: show: choose an output format (only --latex for now)\n"
-
-
 # ---- argument errors ------------------------------------------------------------------------
 
 

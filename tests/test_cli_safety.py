@@ -188,9 +188,7 @@ def test_unexpected_errors_become_one_line(capsys, monkeypatch, error, expected)
     fails(capsys, ["derive", ADAM], expected)
 
 
-def test_no_arguments_is_a_usage_error(capsys):
-    with pytest.raises(SystemExit) as info:
-        main([])
-    assert info.value.code == 2
-    _, err = capsys.readouterr()
-    assert "usage: modelgen" in err and "Traceback" not in err
+def test_no_arguments_prints_the_help(capsys):
+    assert main([]) == 0
+    out, err = capsys.readouterr()
+    assert out.startswith("usage: modelgen") and not err

@@ -39,6 +39,7 @@ def _data():
     """The ADAM experiments, their ``arm:`` made absolute (the data is written elsewhere)."""
     data = yaml.safe_load(ADAM_EXPERIMENTS.read_text(encoding="utf-8"))
     data["arm"] = str(ARMS_DIR / data["arm"])
+    data.pop("compare")   # it names the file's experiments, which tests replace
     return data
 
 

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 
 import modelgen
 from modelgen.analysis.modes import (
@@ -17,7 +18,7 @@ from modelgen.analysis.modes import (
     modes_along,
     servo_gains,
 )
-from modelgen.errors import ArmError
+from modelgen.errors import ArmError, SingularMassMatrixError
 from modelgen.model import catalogue
 
 ADAM_LAMBDA = (300.0, 300.0, 75.0)  # N m s/rad, arms/adam.yaml controller.Lambda
@@ -208,12 +209,34 @@ def test_bad_input(adam_model: modelgen.Model, adam_nominal: np.ndarray,
         deflection_modes(adam_model, adam_nominal, servo={"theta1": 1.0})
     with pytest.raises(ValueError, match="expected 7 coordinates"):
         deflection_modes(adam_model, np.zeros(3))
-    twist_no_inertia = derive(catalogue.single_link(twist=True))
-    with pytest.raises(ModesError, match="moves no mass"):
-        deflection_modes(twist_no_inertia, np.zeros(twist_no_inertia.n))
     bare = planar_model
     with pytest.raises(ArmError, match="controller.Lambda"):
         servo_gains(bare)
+
+
+def test_no_modes_from_a_singular_mass_matrix() -> None:
+    """A twist of link 3 without rotary inertia anywhere: out of the arm's plane three
+    deflections (dz3, tw3, dz5) move two point masses, so a combination of them moves no
+    inertia at every posture. The modes name a coordinate of it instead of returning
+    frequencies; a polar tip inertia at the elbow gives the twist its inertia."""
+    text = (catalogue.ARMS_DIR / "adam.yaml").read_text()
+    assert text.count("deflections: [dy3, dz3]") == 1
+    text = text.replace("deflections: [dy3, dz3]", "twist: true\n    deflections: [dy3, dz3, tw3]")
+    model = derive(modelgen.arm_from_dict(yaml.safe_load(text)))
+    for posture in ((30.0, -30.0), (10.0, 0.0)):
+        q = np.zeros(model.n)
+        q[1:3] = np.radians(posture)
+        for servo in (None, ADAM_LAMBDA):
+            with pytest.raises(SingularMassMatrixError, match="moves no inertia") as info:
+                deflection_modes(model, q, servo=servo)
+            assert len(info.value.coordinates) == 1
+            assert info.value.coordinates[0] in ("dz3", "tw3", "dz5")
+    text = text.replace("twist: true", "twist: true\n    tip_inertia: [1.0e-3, 0.0, 0.0]")
+    model = derive(modelgen.arm_from_dict(yaml.safe_load(text)))
+    q = np.zeros(model.n)
+    q[1:3] = np.radians([30.0, -30.0])
+    modes = deflection_modes(model, q)
+    assert modes.n_modes == 5 and np.all(np.isfinite(modes.frequencies_hz))
 
 
 def test_modes_tracked_through_a_crossing(adam_model: modelgen.Model) -> None:

@@ -19,7 +19,8 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 NOTEBOOK_DIR = ROOT / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
-EXPECTED = ("01_adam_model.ipynb", "02_experiments.ipynb", "03_new_arm.ipynb")
+EXPECTED = ("01_adam_model.ipynb", "02_experiments.ipynb", "03_new_arm.ipynb",
+            "04_symbolic_parameters.ipynb", "05_panda_from_urdf.ipynb")
 #: Seconds any one cell may take (the slowest takes a few seconds).
 CELL_TIMEOUT = 180
 KERNEL_NAME = "modelgen-test-python"

@@ -257,7 +257,7 @@ def test_report_csv_and_plots_refuse_a_users_files(tmp_path):
 
     figures, plots, csvs = write_outputs(runs, tmp_path, force=True)
     assert [p.name for p in plots] == ["y.png"] and [p.name for p in csvs] == ["y.csv"]
-    assert (tmp_path / "y.csv").read_text().startswith("t,f_n,x,y,z,")
+    assert (tmp_path / "y.csv").read_text().startswith("t [s],f_n [N],x [m],y [m],z [m],")
     assert (tmp_path / "y.png").read_bytes()[:4] == b"\x89PNG"
     write_report(tmp_path, decomposition="D", figures=figures, plots=plots, force=True)
     assert (tmp_path / "report.md").read_text().startswith("# ")

@@ -79,7 +79,15 @@ def test_simulate_command_runs_the_force_experiment(tmp_path):
                              "--experiment", "force", "--out", str(tmp_path)],
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
-    rows = np.genfromtxt(tmp_path / "force.csv", delimiter=",", names=True)
+    assert "modelgen simulate:" in result.stdout and "experiment force" in result.stdout
+    # only the controller in the loop is emitted, only the named experiment runs, no C check
+    assert (tmp_path / "generated" / "python").is_dir()
+    assert not (tmp_path / "generated" / "c").exists()
+    assert not (tmp_path / "along-wall.csv").exists() and "convergence" not in result.stdout
+    table = np.genfromtxt(tmp_path / "force.csv", delimiter=",", skip_header=1)
+    with (tmp_path / "force.csv").open() as fh:
+        header = [name.split(" [")[0] for name in fh.readline().strip().split(",")]
+    rows = {name: table[:, k] for k, name in enumerate(header)}
     settled = rows["f_n"][rows["t"] >= 2.0].mean()
     assert settled == pytest.approx(10.0, rel=0.02)  # K_fi > 0 removes the force error
     assert np.all(np.isfinite(rows["dy1"])) and np.abs(rows["dy1"]).max() < 0.01

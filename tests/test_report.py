@@ -11,6 +11,7 @@ from scipy import optimize
 
 from modelgen.sim.report import (
     csv_columns,
+    csv_header,
     decay_time,
     envelope,
     figures_of_merit,
@@ -18,6 +19,7 @@ from modelgen.sim.report import (
     plot_comparison,
     plot_experiment,
     settled_value,
+    suppression_statement,
     window_rms,
     write_csv,
     write_outputs,
@@ -181,7 +183,13 @@ def test_csv_header_and_columns(tmp_path):
         rows = list(csv.reader(fh))
     header = ["t", "f_n", "x", "y", "z", "dy3", "dz3", "dy5", "dz5", "theta1", "theta2",
               "theta4", "theta1_com", "theta2_com", "theta4_com"]
-    assert rows[0] == header == csv_columns(res)
+    assert csv_columns(res) == header
+    assert rows[0] == ["t [s]", "f_n [N]", "x [m]", "y [m]", "z [m]", "dy3 [m]", "dz3 [m]",
+                       "dy5 [m]", "dz5 [m]", "theta1 [rad]", "theta2 [rad]", "theta4 [rad]",
+                       "theta1_com [rad/s]", "theta2_com [rad/s]", "theta4_com [rad/s]"]
+    twisted = csv_header(res, {"dz5": "rad", "theta4": "m"})
+    assert twisted[8] == "dz5 [rad]" and twisted[11] == "theta4 [m]"
+    assert twisted[14] == "theta4_com [m/s]"
     data = np.array(rows[1:], dtype=float)
     keep = t >= 0
     assert data.shape == (keep.sum(), len(header))
@@ -212,7 +220,8 @@ def test_plots_report_and_outputs(tmp_path):
                            tmp_path / "cmp.png")
     assert _is_png(one) and _is_png(both)
     out = tmp_path / "out"
-    figures, plots, csvs = write_outputs(runs, out)
+    figures, plots, csvs = write_outputs(runs, out, comparisons=[("z", "z-suppressed"),
+                                                                 ("y", "absent")])
     assert sorted(p.name for p in csvs) == ["y.csv", "z-suppressed.csv", "z.csv"]
     assert [p.name for p in plots] == ["y.png", "z.png", "z-suppressed.png",
                                        "z-vs-z-suppressed.png"]
@@ -228,6 +237,12 @@ def test_plots_report_and_outputs(tmp_path):
     assert "| z-suppressed | dz3 |" in text
     assert "![z-vs-z-suppressed](z-vs-z-suppressed.png)" in text
     assert "[y.csv](y.csv)" in text
+    # dz3 falls 5x (1 -> 0.2), dy5 stays, dz5 is never excited
+    said = suppression_statement(figures, ("z", "z-suppressed"))
+    assert said.startswith("From z to z-suppressed the RMS of the deflections over 0.5-1 s ")
+    assert "falls 5x (dz3)" in said and "is unchanged (dy5)" in said
+    assert "stays below" in said and "(dz5)" in said
+    assert write_outputs(runs, tmp_path / "none", force=True)[1][-1].name == "z-suppressed.png"
     table_only = write_report(tmp_path / "t", decomposition="D", figures="| my | table |",
                               plots=[])
     assert "| my | table |" in table_only.read_text(encoding="utf-8")

@@ -115,11 +115,15 @@ def test_modelgen_reproduce_writes_the_paper_outputs(tmp_path):
     for name in ("y", "z", "z-suppressed"):
         with (out / f"{name}.csv").open() as fh:
             rows = list(csv.reader(fh))
-        assert rows[0][:9] == ["t", "f_n", "x", "y", "z", "dy3", "dz3", "dy5", "dz5"]
-        assert rows[0][9:] == ["theta1", "theta2", "theta4", "theta1_com", "theta2_com",
-                               "theta4_com"]
+        assert rows[0][:9] == ["t [s]", "f_n [N]", "x [m]", "y [m]", "z [m]", "dy3 [m]",
+                               "dz3 [m]", "dy5 [m]", "dz5 [m]"]
+        assert rows[0][9:] == ["theta1 [rad]", "theta2 [rad]", "theta4 [rad]",
+                               "theta1_com [rad/s]", "theta2_com [rad/s]", "theta4_com [rad/s]"]
         t = np.array([float(r[0]) for r in rows[1:]])
         assert t[0] == 0.0 and t[-1] == pytest.approx(3.0)
     report = (out / "report.md").read_text()
     assert "theta1, dz3, dz5" in report and "static equilibrium" in report
+    assert "From z to z-suppressed the RMS of the deflections over 0.5-1 s falls" in report
+    assert "convergence: experiment z again with the integrator tolerances halved" in \
+        result.stdout
     assert "emitted C vs Python" in result.stdout and "experiment z-suppressed" in result.stdout

@@ -133,6 +133,7 @@ def _options(model: Model, constraint: Constraint | str | None, settings: TaskSe
              nominal: Any, range_deg: Any, samples: Any, threshold: Any, deflections: Any,
              seed: Any) -> _Options:
     """Resolve and check the settings; the one place the task's settings are read."""
+    model.arm.refuse_prismatic("the decomposition (joints sampled within +-range_deg)")
     if settings is None:
         settings = TaskSettings.from_arm(model.arm)
     if constraint is None:

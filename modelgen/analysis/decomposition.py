@@ -145,6 +145,14 @@ class Decomposition:
         """:meth:`table` followed by :meth:`summary`."""
         return f"{self.table()}\n\n{self.summary()}"
 
+    def __str__(self) -> str:
+        """The :meth:`report`: what ``print(decomposition)`` shows."""
+        return self.report()
+
+    def __repr__(self) -> str:
+        return (f"Decomposition(phi={self.constraint!r}, constrained={self.constrained}, "
+                f"free={self.free})")
+
     def plot(self, path: str | Path, *, force: bool = False) -> Path:
         """Draw the components of ``j_phi`` along the sampled path on the constraint (in the
         style of the paper's Fig. 4): joints (top) and deflections (bottom), one line per

@@ -4,13 +4,20 @@ Two problems at a configuration ``q`` (shape ``(n,)``, ordered as ``model.coordi
 
 * **Joints locked** (``servo=None``): the deflection block of the linearised equations of
   motion, ``K22 phi = omega^2 M22 phi`` with ``M22`` the deflection block of ``M(q)`` and
-  ``K22`` that of the stiffness matrix. Every mode is undamped; the frequencies are real.
+  ``K22`` that of the stiffness matrix. Without structural damping every mode is undamped and
+  the frequencies are real; with it (``model.damping_matrix``, the elastic links'
+  ``damping_ratio`` or ``rayleigh_beta``) the deflection block ``M22 edd + D22 ed + K22 e = 0``
+  is solved in first-order form like the servo problem below, and each mode reports its
+  undamped natural frequency, damping ratio and (``Modes.damped_frequencies_hz``) damped
+  frequency.
 * **Servo in the loop** (``servo`` = per-joint velocity gains ``Lambda`` [N m s/rad]): each
   joint is driven by the velocity servo ``tau = Lambda (theta_dot_com - theta_dot)`` with
   ``theta_dot_com = 0``, so the whole linearised system is::
 
-      M(q) qdd + D qd + K_lin(q) q = 0,   D = diag(Lambda, 0),
+      M(q) qdd + D qd + K_lin(q) q = 0,   D = diag(Lambda, 0) + D_s(q),
       K_lin = d/dq [g(q) + dV_e/dq(q)] = K + dg/dq          (gravity stiffness included)
+
+  with ``D_s`` the structural damping matrix (zero by default).
 
   (the Coriolis terms are quadratic in ``qd`` and drop out of the linearisation). Its
   first-order form ``B xd = A x`` with ``x = [q; qd]``, ``A = [[0, I], [-K_lin, -D]]``,
@@ -20,15 +27,18 @@ Two problems at a configuration ``q`` (shape ``(n,)``, ordered as ``model.coordi
   ``zeta = -Re s / |s|``. Eigenvalues within ``RIGID_TOL`` times the largest finite ``|s|`` of
   zero count as rigid (a zero double root splits numerically into a tiny spurious pair). Real
   eigenvalues (the rigid-body motion of a joint with no position
-  stiffness, overdamped joint motion, or a statically unstable direction) and infinite ones
-  (coordinates that move no mass) are not modes; they are kept in
-  :attr:`Modes.non_oscillatory` for inspection.
+  stiffness, overdamped joint motion, or a statically unstable direction) are not modes; they
+  are kept in :attr:`Modes.non_oscillatory` for inspection.
 
 ``gravity_stiffness`` chooses whether ``dg/dq`` enters the stiffness: by default it does with
 the servo and does not with locked joints (the plain ``K22``/``M22`` problem). With very stiff
 servos (``Lambda -> infinity``) the servo-in-loop frequencies tend to the locked ones computed
 *with the same* stiffness, so compare like with like when it matters (for ADAM the gravity
 stiffness moves the deflection frequencies by well under 1 %).
+
+A mass matrix that is singular (a coordinate that moves no inertia, such as a twist under a
+massless hand) has no modes: :class:`~modelgen.errors.SingularMassMatrixError` names the
+coordinate instead of returning frequencies from it.
 
 ``q`` should normally be a static equilibrium (the deflections from
 :func:`modelgen.static_deflection`); the linearisation is about ``q`` whatever it is.
@@ -49,8 +59,9 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from ..errors import ArmError, ModelgenError
+from ..errors import ArmError, ModelgenError, SingularMassMatrixError
 from ..model.derive import Model
+from ..model.singular import PIVOT_TOLERANCE, singular_coordinates
 
 log = logging.getLogger(__name__)
 
@@ -76,12 +87,13 @@ class Modes:
     frequencies_hz : numpy.ndarray, shape (k,)
         Undamped natural frequencies [Hz] (``|s| / 2 pi`` with the servo).
     damping_ratios : numpy.ndarray, shape (k,)
-        Damping ratios ``zeta = -Re s / |s|`` [-]; zeros with the joints locked.
+        Damping ratios ``zeta = -Re s / |s|`` [-]; zeros with the joints locked and no
+        structural damping.
     shapes : Mapping[str, numpy.ndarray]
         Coordinate name -> its component in each mode, shape (k,) [rad or m per unit mode],
         over all of ``model.coordinates`` (joint components zero when locked). Each mode is
-        scaled so that its largest-magnitude component is exactly 1. Real when locked; complex
-        with the servo (the phase of each component relative to that largest one).
+        scaled so that its largest-magnitude component is exactly 1. Real when locked without
+        damping; complex otherwise (the phase of each component relative to that largest one).
     q : numpy.ndarray, shape (n,)
         The configuration [rad, m].
     servo : numpy.ndarray or None, shape (n_joints,)
@@ -89,7 +101,8 @@ class Modes:
     eigenvalues : numpy.ndarray, shape (k,), complex
         ``s`` of each mode [rad/s] (``i omega`` when locked).
     non_oscillatory : numpy.ndarray, shape (r,), complex
-        The eigenvalues the rule dropped (real or infinite) [rad/s]; empty when locked.
+        The eigenvalues the rule dropped (real or infinite) [rad/s]; empty when locked without
+        damping.
     gravity_stiffness : bool
         Whether ``dg/dq`` was part of the stiffness.
     """
@@ -122,11 +135,12 @@ class Modes:
         names = list(self.shapes) if coordinates is None else list(coordinates)
         return np.array([self.shapes[name] for name in names])
 
-    def table(self) -> str:
-        """A plain-text table: one line per mode with frequency, damping and dominant
-        coordinate."""
-        kind = "joints locked" if self.locked else "servo in the loop"
-        lines = [f"modes ({kind}): {self.n_modes}",
+    def table(self, where: str = "of the free arm (touching nothing)") -> str:
+        """A plain-text table: one line per mode (numbered by frequency from 1) with
+        frequency, damping and dominant coordinate, under a title saying whose modes they are
+        (``where``) and whether the joints are locked or servoed."""
+        kind = "joints locked" if self.locked else "velocity servo in the loop"
+        lines = [f"{self.n_modes} modes {where}, {kind}:",
                  f"{'mode':>4}  {'f [Hz]':>10}  {'zeta':>8}  dominant"]
         names = list(self.shapes)
         for k in range(self.n_modes):
@@ -199,7 +213,8 @@ def linear_stiffness(model: Model, q: Any, *, gravity: bool = True) -> np.ndarra
 
 
 def deflection_modes(model: Model, q: Any, *, servo: Any = None,
-                     gravity_stiffness: bool | None = None) -> Modes:
+                     gravity_stiffness: bool | None = None,
+                     contact: tuple[Any, float] | None = None) -> Modes:
     """Natural frequencies, damping ratios and mode shapes at the configuration ``q``.
 
     Parameters
@@ -213,36 +228,88 @@ def deflection_modes(model: Model, q: Any, *, servo: Any = None,
         the joints.
     gravity_stiffness : bool, optional
         Include ``dg/dq`` in the stiffness. Default: True with the servo, False when locked.
+    contact : (Constraint, float), optional
+        A wall in the loop: the constraint ``phi(p) = 0`` the end-effector touches at ``q`` and
+        the wall's normal stiffness ``k_w`` [N/m]. It adds ``k_w j_n^T j_n`` to the stiffness,
+        ``j_n = (grad phi / |grad phi|) J`` the normal row of the end-effector Jacobian (a
+        bilateral spring: the contact is assumed kept; friction is left out). None: the free
+        arm.
 
     Returns
     -------
     Modes
-        Locked: one mode per deflection coordinate (``m`` modes). With the servo: the
-        oscillatory modes by the rule of the module docstring (at most ``n``).
+        Locked: one mode per deflection coordinate (``m`` modes; fewer with structural
+        damping when a mode is overdamped). With the servo: the oscillatory modes by the rule
+        of the module docstring (at most ``n``).
 
     Raises
     ------
     ModesError
-        Bad gains, or (locked) a deflection block of the mass matrix that is not positive
-        definite (a deflection coordinate that moves no mass, e.g. a twist without inertia).
+        Bad gains.
+    SingularMassMatrixError
+        The mass matrix (its deflection block when locked) is singular at ``q``: the named
+        coordinate moves no inertia (e.g. a twist without tip or rod inertia).
     """
     q = model._q(q)
     if gravity_stiffness is None:
         gravity_stiffness = servo is not None
     M = model.mass_matrix(q)
     K = linear_stiffness(model, q, gravity=gravity_stiffness)
+    if contact is not None:
+        K = K + contact_stiffness(model, q, *contact)
+    D = model.damping_matrix(q)
     if servo is None:
-        return _locked(model, q, M, K, gravity_stiffness)
-    return _with_servo(model, q, M, K, _servo_vector(model, servo), gravity_stiffness)
+        nj = model.n_joints
+        _refuse_singular(model, q, M[nj:, nj:], model.deflection_names)
+        if not D[nj:, nj:].any():
+            return _locked(model, q, M, K, gravity_stiffness)
+        return _first_order(model, q, M[nj:, nj:], D[nj:, nj:], K[nj:, nj:], None,
+                            gravity_stiffness)
+    gains = _servo_vector(model, servo)
+    _refuse_singular(model, q, M, model.coordinates)
+    D = D.copy()
+    D[np.arange(model.n_joints), np.arange(model.n_joints)] += gains
+    return _first_order(model, q, M, D, K, gains, gravity_stiffness)
 
 
-def _with_servo(model: Model, q: np.ndarray, M: np.ndarray, K: np.ndarray, gains: np.ndarray,
-                gravity_stiffness: bool) -> Modes:
-    """The oscillatory modes of the servo-in-loop system (the rule of the module docstring);
-    ``M``, ``K`` the mass and linear stiffness matrices at ``q``, ``gains`` per joint."""
-    nj, n = model.n_joints, model.n
-    D = np.zeros((n, n))
-    D[np.arange(nj), np.arange(nj)] = gains
+def contact_stiffness(model: Model, q: Any, constraint: Any, stiffness: float) -> np.ndarray:
+    """The stiffness a wall of normal stiffness ``stiffness`` [N/m] adds at ``q``,
+    ``k_w j_n^T j_n`` with ``j_n`` the unit-normal row of the end-effector Jacobian of the
+    constraint ``phi(p) = 0`` (a :class:`~modelgen.analysis.constraint.Constraint`); shape
+    (n, n) [N/m, N, N m/rad]."""
+    if not (math.isfinite(stiffness) and stiffness > 0):
+        raise ModesError(f"the wall stiffness must be a positive number of N/m, got {stiffness}")
+    q = model._q(q)
+    grad = np.asarray(constraint.gradient(model.end_effector_position(q)), dtype=float)
+    norm = float(np.linalg.norm(grad))
+    if not norm > 0:
+        raise ModesError("the constraint's gradient vanishes at the end-effector: no normal")
+    j_n = (grad / norm) @ model.end_effector_jacobian(q)
+    return stiffness * np.outer(j_n, j_n)
+
+
+def _refuse_singular(model: Model, q: np.ndarray, M: np.ndarray,
+                     names: Sequence[str]) -> None:
+    """Raise :class:`SingularMassMatrixError` when ``M`` (over the coordinates ``names``) is
+    numerically singular (:func:`modelgen.model.singular.singular_coordinates`)."""
+    if not len(names):
+        return
+    bad = singular_coordinates(M, names)
+    if bad:
+        raise SingularMassMatrixError(
+            f"no modes of {model.arm.name!r} at q = {np.round(q, 6).tolist()}: the mass "
+            f"matrix{' (deflection block)' if len(names) < model.n else ''} is singular "
+            f"(cond > {1 / PIVOT_TOLERANCE:.0e}); {', '.join(map(repr, bad))} "
+            f"move{'s' if len(bad) == 1 else ''} no inertia (e.g. a twist without tip "
+            "inertia, rod inertia or mass carried past the tip)", bad)
+
+
+def _first_order(model: Model, q: np.ndarray, M: np.ndarray, D: np.ndarray, K: np.ndarray,
+                 gains: np.ndarray | None, gravity_stiffness: bool) -> Modes:
+    """The oscillatory modes of ``M xdd + D xd + K x = 0`` (the rule of the module
+    docstring): over all coordinates with the servo (``gains`` per joint, already in ``D``),
+    over the deflections when locked (``gains`` None)."""
+    nj, n = model.n_joints, M.shape[0]
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -D]])
     B = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]])
     s, vectors = scipy.linalg.eig(A, B)
@@ -264,6 +331,8 @@ def _with_servo(model: Model, q: np.ndarray, M: np.ndarray, K: np.ndarray, gains
         log.warning("an oscillatory mode is unstable (negative damping) at q = %s",
                     np.array2string(q, precision=4))
     shapes = _normalise(vectors[:n, keep])
+    if gains is None:  # locked: joint components zero
+        shapes = np.vstack([np.zeros((nj, shapes.shape[1]), complex), shapes])
     return Modes(frequencies_hz=omega / (2.0 * math.pi), damping_ratios=zeta,
                  shapes={name: shapes[i] for i, name in enumerate(model.coordinates)}, q=q,
                  servo=gains, eigenvalues=s_keep, non_oscillatory=np.sort_complex(dropped),
@@ -278,13 +347,7 @@ def _locked(model: Model, q: np.ndarray, M: np.ndarray, K: np.ndarray,
     if m == 0:
         values, vectors = np.zeros(0), np.zeros((0, 0))
     else:
-        try:
-            values, vectors = scipy.linalg.eigh(K22, M22)
-        except np.linalg.LinAlgError:
-            raise ModesError(
-                "the deflection block of the mass matrix is not positive definite: a "
-                f"deflection of {list(model.deflection_names)} moves no mass (e.g. a twist "
-                "without tip inertia or mass carried past the tip)") from None
+        values, vectors = scipy.linalg.eigh(K22, M22)  # M22 checked positive definite
     if np.any(values <= 0):
         log.warning("dropping %d locked mode(s) with non-positive stiffness at q = %s "
                     "(buckling under gravity?)", int(np.sum(values <= 0)),

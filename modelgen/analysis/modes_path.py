@@ -2,7 +2,8 @@
 
 :func:`modes_along` runs :func:`modelgen.analysis.modes.deflection_modes` (joints locked, and
 with the servo when gains are given) at each configuration; :class:`ModesAlongPath` holds the
-results as path arrays and draws them.
+results as path arrays and draws them. :func:`compare_fields` sets the elastic fields
+(cantilever, beam) side by side over a sweep of one joint (:class:`FieldComparison`).
 """
 
 from __future__ import annotations
@@ -39,9 +40,13 @@ class ModesAlongPath:
         Mode tracking: column ``k`` of the path arrays (``locked_frequencies_hz`` ...) is mode
         ``order[i][k]`` of ``locked[i]`` (or ``servo[i]``). With tracking (the default of
         :func:`modes_along`) a column follows one mode through crossings by the similarity of
-        its shape to the previous configuration's (the modal assurance criterion); column
-        ``k`` is the ``k``-th lowest mode at the first configuration. Without tracking the
-        orders are the identity (columns sorted by frequency at every configuration).
+        its shape to the neighbouring configuration's (the modal assurance criterion), both
+        ways from configuration ``start``; column ``k`` is the ``k``-th lowest mode there
+        (mode ``k + 1`` in the plot, numbered as a table of that configuration numbers it).
+        Without tracking the orders are the identity (columns sorted by frequency at every
+        configuration).
+    start : int
+        The configuration whose frequency order numbers the tracked modes.
     """
 
     s: np.ndarray
@@ -51,6 +56,7 @@ class ModesAlongPath:
     s_label: str = "path parameter"
     locked_order: tuple[np.ndarray, ...] | None = None
     servo_order: tuple[np.ndarray, ...] | None = None
+    start: int = 0
 
     def _column(self, which: str, attr: str) -> np.ndarray | None:
         modes = self.locked if which == "locked" else self.servo
@@ -103,7 +109,9 @@ class ModesAlongPath:
         ax.set_ylabel("natural frequency [Hz]")
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8, loc="best", ncol=2)
-        ax.set_title("deflection modes along the path")
+        ax.set_title("deflection modes of the free arm along the path\n(numbered by frequency "
+                     f"at {self.s_label.split(' [')[0]} = {self.s[self.start]:.3g})",
+                     fontsize=10)
         if servo_f is not None:
             zeta = self.servo_damping_ratios
             assert zeta is not None
@@ -116,23 +124,26 @@ class ModesAlongPath:
         return write_plot(path, fig, force=force)
 
 
-def _track(modes: Sequence[Modes]) -> tuple[np.ndarray, ...]:
-    """Follow each mode along a path by its shape (see :class:`ModesAlongPath`)."""
+def _track(modes: Sequence[Modes], start: int = 0) -> tuple[np.ndarray, ...]:
+    """Follow each mode along a path by its shape, both ways from configuration ``start``
+    (see :class:`ModesAlongPath`)."""
     from scipy.optimize import linear_sum_assignment
 
-    orders: list[np.ndarray] = []
-    previous: np.ndarray | None = None
-    for m in modes:
-        phi = m.shape_matrix().astype(complex)
-        if previous is None or previous.shape[1] != phi.shape[1]:
-            order = np.arange(m.n_modes)  # start, or a change in the number of modes: restart
-        else:
-            norms = np.outer(np.linalg.norm(previous, axis=0), np.linalg.norm(phi, axis=0))
-            mac = np.abs(previous.conj().T @ phi) ** 2 / np.maximum(norms, 1e-300) ** 2
-            rows, cols = linear_sum_assignment(-mac)
-            order = cols[np.argsort(rows)]
-        orders.append(order)
-        previous = phi[:, order]
+    orders: list[np.ndarray] = [np.arange(m.n_modes) for m in modes]
+    for steps in (range(start + 1, len(modes)), range(start - 1, -1, -1)):
+        previous = modes[start].shape_matrix().astype(complex)
+        for i in steps:
+            phi = modes[i].shape_matrix().astype(complex)
+            if previous.shape[1] != phi.shape[1]:
+                order = np.arange(modes[i].n_modes)  # the number of modes changed: restart
+            else:
+                norms = np.outer(np.linalg.norm(previous, axis=0),
+                                 np.linalg.norm(phi, axis=0))
+                mac = np.abs(previous.conj().T @ phi) ** 2 / np.maximum(norms, 1e-300) ** 2
+                rows, cols = linear_sum_assignment(-mac)
+                order = cols[np.argsort(rows)]
+            orders[i] = order
+            previous = phi[:, order]
     return tuple(orders)
 
 
@@ -146,7 +157,7 @@ def _stack(rows: Sequence[np.ndarray]) -> np.ndarray:
 
 def modes_along(model: Model, path_q: Any, *, servo: Any = None, s: Any = None,
                 s_label: str = "path parameter", gravity_stiffness: bool | None = None,
-                track: bool = True) -> ModesAlongPath:
+                track: bool = True, start: int = 0) -> ModesAlongPath:
     """Modes (locked, and with the servo when ``servo`` is given) at each configuration of a
     path.
 
@@ -164,6 +175,9 @@ def modes_along(model: Model, path_q: Any, *, servo: Any = None, s: Any = None,
     track : bool
         Follow modes through crossings by their shapes (see :class:`ModesAlongPath`); False
         keeps every configuration's modes sorted by frequency.
+    start : int
+        The configuration whose frequency order numbers the tracked modes (e.g. the one a
+        table was printed for), 0 <= start < N.
 
     Returns
     -------
@@ -177,6 +191,8 @@ def modes_along(model: Model, path_q: Any, *, servo: Any = None, s: Any = None,
     s_arr = np.linspace(0.0, 1.0, N) if s is None else np.asarray(s, dtype=float).reshape(-1)
     if s_arr.shape != (N,):
         raise ValueError(f"s must have shape ({N},), got {s_arr.shape}")
+    if not 0 <= start < N:
+        raise ValueError(f"start must index the path (0 to {N - 1}), got {start}")
     gains = None if servo is None else _servo_vector(model, servo)
     locked = tuple(deflection_modes(model, q, gravity_stiffness=gravity_stiffness)
                    for q in path)
@@ -185,5 +201,103 @@ def modes_along(model: Model, path_q: Any, *, servo: Any = None, s: Any = None,
         for q in path)
     return ModesAlongPath(
         s=s_arr, q=path, locked=locked, servo=with_servo, s_label=s_label,
-        locked_order=_track(locked) if track else None,
-        servo_order=_track(with_servo) if track and with_servo is not None else None)
+        locked_order=_track(locked, start) if track else None,
+        servo_order=_track(with_servo, start) if track and with_servo is not None else None,
+        start=start)
+
+
+# ---- the elastic fields side by side ------------------------------------------------------------
+
+#: Most postures a field comparison sweeps (each derives nothing, solves one small eigenproblem).
+MAX_SWEEP = 2000
+
+
+@dataclass(frozen=True, eq=False)
+class FieldComparison:
+    """Locked-joint frequencies of one arm in each elastic field over a sweep of one joint.
+
+    Attributes
+    ----------
+    joint : str
+        The swept joint.
+    angles : numpy.ndarray, shape (N,)
+        Its angles [rad]; the other joints at ``posture``.
+    posture : numpy.ndarray, shape (n_joints,)
+        The joint angles of the sweep's other joints [rad].
+    frequencies_hz : Mapping[str, numpy.ndarray]
+        Field name -> locked frequencies [Hz], shape (N, m), sorted at each angle.
+    """
+
+    joint: str
+    angles: np.ndarray
+    posture: np.ndarray
+    frequencies_hz: dict[str, np.ndarray]
+
+    def table(self) -> str:
+        """One line per angle: each field's frequencies, and the first field's excess over the
+        last [%] (cantilever over beam by default)."""
+        names = list(self.frequencies_hz)
+        first, last = self.frequencies_hz[names[0]], self.frequencies_hz[names[-1]]
+        lines = [f"locked-joint frequencies [Hz] over {self.joint} ({' | '.join(names)} | "
+                 f"{names[0]} / {names[-1]} - 1 [%])"]
+        for i, angle in enumerate(self.angles):
+            parts = [" ".join(f"{f:7.3f}" for f in self.frequencies_hz[n][i]) for n in names]
+            excess = " ".join(f"{100.0 * (a / b - 1.0):+6.1f}" for a, b in
+                              zip(first[i], last[i], strict=True))
+            lines.append(f"{np.degrees(angle):8.2f} deg  " + "  |  ".join(parts)
+                         + f"  |  {excess}")
+        return "\n".join(lines)
+
+    def plot(self, path: str | Path, *, force: bool = False) -> Path:
+        """Frequency against the swept angle, one line style per field (paper Fig. 4 style).
+        Writes a PNG (see :meth:`ModesAlongPath.plot` for the file rules); returns its path."""
+        check_plot(path, force=force)
+        fig, axes = new_figure(1, 1, (7.0, 4.2))
+        ax = axes[0, 0]
+        styles = ("-", "--", ":", "-.")
+        for f_index, (name, freqs) in enumerate(self.frequencies_hz.items()):
+            for k in range(freqs.shape[1]):
+                ax.plot(np.degrees(self.angles), freqs[:, k], styles[f_index % len(styles)],
+                        color=f"C{k % 10}", label=f"{name}, mode {k + 1}")
+        ax.set_xlabel(f"{self.joint} [deg]")
+        ax.set_ylabel("natural frequency, joints locked [Hz]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, loc="best", ncol=2)
+        ax.set_title("deflection modes: elastic fields compared")
+        return write_plot(path, fig, force=force)
+
+
+def compare_fields(arm: Any, joint: str, angles: Any, *, posture: Any = None,
+                   fields: Sequence[str] = ("cantilever", "beam")) -> FieldComparison:
+    """Locked-joint frequencies of ``arm`` with every elastic link in each of ``fields``
+    (:func:`modelgen.model.elastic.arm_with_field`), sweeping ``joint`` over ``angles`` [rad]
+    with the other joints at ``posture`` [rad] (shape (n_joints,); default: the task's
+    nominal posture, else 0), about the undeformed arm (deflections 0, gravity stiffness
+    left out). Raises :class:`ModesError` for an unknown joint or a bad sweep, and what
+    deriving the arm in a field raises (a chain the beam field does not cover)."""
+    from ..model.derive import derive
+    from ..model.elastic import arm_with_field
+
+    names = list(arm.joint_names)
+    if joint not in names:
+        raise ModesError(f"unknown joint {joint!r}; the arm's joints: {names}")
+    sweep = np.asarray(angles, dtype=float).reshape(-1)
+    if not 0 < sweep.size <= MAX_SWEEP or not np.all(np.isfinite(sweep)):
+        raise ModesError(f"the sweep needs 1 to {MAX_SWEEP} finite angles, got {sweep.size}")
+    if posture is None:
+        theta = np.array([arm.task.nominal.get(n, 0.0) for n in names], dtype=float)
+    else:
+        theta = np.asarray(posture, dtype=float).reshape(-1)
+        if theta.shape != (len(names),) or not np.all(np.isfinite(theta)):
+            raise ModesError(f"posture: expected {len(names)} finite joint angles {names}")
+    out: dict[str, np.ndarray] = {}
+    for field in fields:
+        model = derive(arm_with_field(arm, field))
+        rows = []
+        for angle in sweep:
+            q = np.zeros(model.n)
+            q[:len(names)] = theta
+            q[names.index(joint)] = angle
+            rows.append(deflection_modes(model, q).frequencies_hz)
+        out[field] = _stack(rows)
+    return FieldComparison(joint=joint, angles=sweep, posture=theta, frequencies_hz=out)

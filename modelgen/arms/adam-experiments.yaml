@@ -30,8 +30,13 @@
 #                     {time [s], value (force) or offset (position), ramp [s] (0: a step)}.
 #   controller        gain overrides over the arm file's `controller:` section
 #                     (K_tp, K_ti, K_fp, K_fi, K_v, K_p: a number or a list per direction)
+#
+# `compare:` (top level) declares comparison plots of the deflections: a list of experiment
+# names (one plot, `<a>-vs-<b>.png`), or a list of such lists; the report states how the RMS
+# of each deflection changes from the first to the others.
 
 arm: adam.yaml
+compare: [z, z-suppressed]        # paper Figs. 6 and 7
 
 defaults:
   duration: 3.0

@@ -40,7 +40,16 @@ _EXPERIMENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*\Z")
 # ---- loading ----------------------------------------------------------------------------------
 
 
-_TOP_KEYS = {"arm", "defaults", "experiments", "description"}
+_TOP_KEYS = {"arm", "defaults", "experiments", "description", "compare"}
+#: At most this many comparison plots per file, each of at most this many experiments.
+MAX_COMPARISONS, MAX_COMPARED = 8, 6
+
+
+class ExperimentSet(dict):
+    """Experiments by name, in file order (a ``dict``), with the comparison plots the file
+    declares (``compare:``): each a tuple of two or more experiment names."""
+
+    comparisons: tuple[tuple[str, ...], ...] = ()
 _EXPERIMENT_KEYS = {"description", "duration", "period", "settle", "output_substeps", "wall",
                     "drive", "initial", "reference", "controller"}
 _REQUIRED = {"duration", "period", "wall", "drive", "initial"}
@@ -48,7 +57,7 @@ _WALL_KEYS = {"normal", "offset", "stiffness", "friction", "friction_band"}
 
 
 def load_experiments(path: str | Path, *, constraint: Constraint | None = None
-                     ) -> dict[str, Experiment]:
+                     ) -> ExperimentSet:
     """Read and validate an experiments file (YAML); returns experiments by name, in file
     order. Raises :class:`ExperimentError`.
 
@@ -104,14 +113,15 @@ class _TaskPlane:
 
 def experiments_from_dict(data: Any, *, source: str | None = None,
                           base_dir: Path | None = None, constraint: Constraint | None = None
-                          ) -> dict[str, Experiment]:
+                          ) -> ExperimentSet:
     """Validate experiments given as plain data (as read from YAML).
 
     ``constraint`` is the task's constraint (default: the ``task.constraint`` of the arm file
     named by ``arm:``, relative to ``base_dir``; none without ``arm:``). A wall without
     ``normal`` and ``offset`` takes its plane; a wall with them is checked against it (same
     unit normal and offset within :data:`PLANE_TOLERANCE`). Without any task constraint a wall
-    must give both."""
+    must give both. ``compare:`` (optional) declares comparison plots: a list of experiment
+    names (one plot), or a list of such lists."""
     r = FieldReader(source, ExperimentError)
     top = r.mapping(data, "", _TOP_KEYS, {"experiments"})
     arm_path = None
@@ -128,7 +138,7 @@ def experiments_from_dict(data: Any, *, source: str | None = None,
     entries = top["experiments"]
     if not isinstance(entries, Mapping) or not entries:
         raise r.fail("experiments", "must be a non-empty mapping from names to experiments")
-    out: dict[str, Experiment] = {}
+    out = ExperimentSet()
     for name, entry in entries.items():
         path = f"experiments.{str(name)[:MAX_NAME_LENGTH]}"
         if isinstance(name, str) and len(name) > MAX_NAME_LENGTH:
@@ -144,7 +154,36 @@ def experiments_from_dict(data: Any, *, source: str | None = None,
         _check_sections(r, entry, path)
         merged = _merge(defaults, entry)
         out[name] = _experiment(r, name, merged, path, arm_path, task_plane)
+    out.comparisons = _comparisons(r, top.get("compare"), tuple(out))
     return out
+
+
+def _comparisons(r: FieldReader, value: Any, names: tuple[str, ...]
+                 ) -> tuple[tuple[str, ...], ...]:
+    """The ``compare:`` section: a list of names, or a list of lists of names, each naming
+    two to :data:`MAX_COMPARED` distinct experiments of the file."""
+    if value is None:
+        return ()
+    if not isinstance(value, list) or not value:
+        raise r.fail("compare", "must be a list of experiment names (one plot) or a list of "
+                                "such lists")
+    groups = value if all(isinstance(v, list) for v in value) else [value]
+    if len(groups) > MAX_COMPARISONS:
+        raise r.fail("compare", f"at most {MAX_COMPARISONS} comparison plots, got {len(groups)}")
+    out = []
+    for i, group in enumerate(groups):
+        path = "compare" if group is value else f"compare[{i}]"
+        if not 2 <= len(group) <= MAX_COMPARED:
+            raise r.fail(path, f"a comparison needs 2 to {MAX_COMPARED} experiments, got "
+                               f"{len(group)}")
+        for k, name in enumerate(group):
+            if not isinstance(name, str) or name not in names:
+                raise r.fail(f"{path}[{k}]", f"{str(name)[:MAX_NAME_LENGTH]!r} is not an "
+                                             f"experiment of this file ({', '.join(names)})")
+        if len(set(group)) != len(group):
+            raise r.fail(path, "names an experiment twice")
+        out.append(tuple(group))
+    return tuple(out)
 
 
 #: Keys of the sections, checked before merging so that an error names where the key was written.

@@ -40,6 +40,7 @@ from .experiment_data import (  # noqa: F401 - the experiment's data, re-exporte
     ResolvedReference,
 )
 from .experiment_file import (  # noqa: F401 - the file reader, re-exported
+    ExperimentSet,
     experiments_from_dict,
     load_experiments,
     wall_plane,
@@ -97,7 +98,7 @@ def run_experiment(model: Model, controller: Controller, experiment: Experiment,
 
 
 __all__ = [
-    "GAIN_NAMES", "Change", "Experiment", "InitialPosture", "Profile", "Reference",
-    "ResolvedReference", "experiments_from_dict", "initial_state", "load_experiments",
-    "run_experiment",
+    "GAIN_NAMES", "Change", "Experiment", "ExperimentSet", "InitialPosture", "Profile",
+    "Reference", "ResolvedReference", "experiments_from_dict", "initial_state",
+    "load_experiments", "run_experiment",
 ]

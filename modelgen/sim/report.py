@@ -43,33 +43,68 @@ REPORT = "report.md"
 
 
 def csv_columns(result: SimulationResult) -> list[str]:
-    """The CSV header: ``t, f_n, x, y, z``, the deflections, the joint angles, then the joint
-    velocity commands ``<joint>_com``."""
+    """The CSV columns: ``t, f_n, x, y, z``, the deflections, the joint coordinates, then the
+    joint velocity commands ``<joint>_com`` (the names of :meth:`SimulationResult.column`)."""
     return (["t", "f_n", "x", "y", "z"] + list(result.deflection_names)
             + list(result.joint_names) + [f"{j}_com" for j in result.joint_names])
 
 
-def csv_text(result: SimulationResult, *, start: float = 0.0) -> str:
-    """The CSV of the samples with ``t >= start`` [s]: one header row (:func:`csv_columns`),
-    SI units (s, N, m, rad, rad/s), ``\r\n`` line ends (the csv module's default)."""
+def coordinate_units(arm: Any) -> dict[str, str]:
+    """The unit of each coordinate of ``arm`` (a :class:`~modelgen.model.arm.Arm`): ``rad``
+    for revolute joints and twists, ``m`` for prismatic joints and bending deflections."""
+    units = {j.name: "m" if getattr(j, "kind", "revolute") == "prismatic" else "rad"
+             for j in arm.joints}
+    for link in arm.elastic_links:
+        for k, name in enumerate(link.deflections):
+            units[name] = "m" if k < len(link.bending) else "rad"
+    return units
+
+
+def csv_header(result: SimulationResult, units: Mapping[str, str] | None = None) -> list[str]:
+    """The CSV header row: each column of :func:`csv_columns` with its unit, ``t [s]``,
+    ``f_n [N]``, ``x [m]`` ..., each coordinate with ``units[name]`` (see
+    :func:`coordinate_units`; default rad for joints, m for deflections), the commands in that
+    unit per second."""
+    units = units or {}
+    out = []
+    for name in csv_columns(result):
+        if name == "t":
+            unit = "s"
+        elif name == "f_n":
+            unit = "N"
+        elif name in ("x", "y", "z"):
+            unit = "m"
+        elif name.endswith("_com") and name[:-4] in result.joint_names:
+            unit = units.get(name[:-4], "rad") + "/s"
+        else:
+            unit = units.get(name, "m" if name in result.deflection_names else "rad")
+        out.append(f"{name} [{unit}]")
+    return out
+
+
+def csv_text(result: SimulationResult, *, start: float = 0.0,
+             units: Mapping[str, str] | None = None) -> str:
+    """The CSV of the samples with ``t >= start`` [s]: one header row (:func:`csv_header`:
+    names with units), SI units, ``\r\n`` line ends (the csv module's default)."""
     columns = csv_columns(result)
     data = np.column_stack([result.column(c) for c in columns])
     data = data[result.t >= start - 1e-12]
     buf = io.StringIO(newline="")
     writer = csv.writer(buf)
-    writer.writerow(columns)
+    writer.writerow(csv_header(result, units))
     for row in data:
         writer.writerow([f"{v:.10g}" for v in row])
     return buf.getvalue()
 
 
 def write_csv(result: SimulationResult, path: str | Path, *, start: float = 0.0,
-              force: bool = False) -> Path:
+              units: Mapping[str, str] | None = None, force: bool = False) -> Path:
     """Write the samples with ``t >= start`` [s] (default: from the start event) to ``path``:
-    one header row (:func:`csv_columns`), SI units (s, N, m, rad, rad/s). Refuses
+    one header row (:func:`csv_header`), SI units (s, N, m, rad, rad/s). Refuses
     (:class:`~modelgen.output.OutputError`) to overwrite a file modelgen did not write, unless
     ``force`` (see :mod:`modelgen.output`)."""
-    path = write_file(path, csv_text(result, start=start), force=force, what="CSV file")
+    path = write_file(path, csv_text(result, start=start, units=units), force=force,
+                      what="CSV file")
     log.info("wrote %s", path)
     return path
 
@@ -102,16 +137,19 @@ def _save(fig: Any, axes: Any, path: Path, title: str, dpi: int, force: bool) ->
 
 
 def plot_experiment(result: SimulationResult, path: str | Path, *, title: str = "",
-                    start: float = 0.0, dpi: int = 120, force: bool = False) -> Path:
-    """Plot one run in the style of the paper's Figs. 5-7: contact force, end-effector position
-    (change from t = start, mm) and each deflection (mm) over time; writes a PNG (the name
-    must end in .png; a file modelgen did not write is refused unless ``force``)."""
+                    start: float = 0.0, predicted_force: float | None = None, dpi: int = 120,
+                    force: bool = False) -> Path:
+    """Plot one run in the style of the paper's Figs. 5-7: contact force (with f_d and, when
+    given, the predicted settled force [N]), end-effector position (change from t = start, mm)
+    and each deflection (mm) over time; writes a PNG (the name must end in .png; a file
+    modelgen did not write is refused unless ``force``)."""
     path = Path(path)
     check_file(path, force=force, suffix=".png", what="plot")
-    return _save(*_experiment_figure(result, start), path, title, dpi, force)
+    return _save(*_experiment_figure(result, start, predicted_force), path, title, dpi, force)
 
 
-def _experiment_figure(result: SimulationResult, start: float) -> tuple[Any, Any]:
+def _experiment_figure(result: SimulationResult, start: float,
+                       predicted_force: float | None = None) -> tuple[Any, Any]:
     """The figure of :func:`plot_experiment`, without the time labels and title."""
     t, q, f_n, p = _after(result, start)
     names = result.deflection_names
@@ -124,7 +162,11 @@ def _experiment_figure(result: SimulationResult, start: float) -> tuple[Any, Any
     keep = result.t >= start - 1e-12
     if np.any(result.f_d[keep] != 0):
         ax[0].step(result.t[keep], result.f_d[keep], where="post", color="0.5", lw=0.8,
-                   ls="--", label="f_d")
+                   ls="--", label="f_d (desired)")
+    if predicted_force is not None and math.isfinite(predicted_force):
+        ax[0].axhline(predicted_force, color="C3", lw=0.8, ls=":",
+                      label=f"predicted settled f_n = {predicted_force:.3g} N (statics)")
+    if ax[0].get_legend_handles_labels()[0][1:]:
         ax[0].legend(loc="best", fontsize=8)
     ax[0].set_ylabel("contact force [N]")
     for i, (axis, color) in enumerate(zip("xyz", ("C0", "C1", "C2"), strict=True)):
@@ -237,39 +279,62 @@ def _relative(path: Path, directory: Path) -> str:
         return path.as_posix()
 
 
-DEFAULT_COMPARE = ("z", "z-suppressed")
+def comparison_name(group: Sequence[str]) -> str:
+    """The file stem of the comparison plot of experiments ``group``: ``a-vs-b``."""
+    return "-vs-".join(group)
 
 
-def output_names(names: Sequence[str], *, compare: Sequence[str] = DEFAULT_COMPARE,
+def _present(comparisons: Sequence[Sequence[str]], names: Sequence[str]) -> list[tuple[str, ...]]:
+    """The comparisons all of whose experiments are among ``names``."""
+    return [tuple(g) for g in comparisons if all(c in names for c in g)]
+
+
+def output_names(names: Sequence[str], *, comparisons: Sequence[Sequence[str]] = (),
                  report: bool = True) -> list[str]:
     """The file names :func:`write_outputs` (and, with ``report``, :func:`write_report`)
     write for runs called ``names``: to check the targets before running anything."""
     out = [f"{name}{ext}" for name in names for ext in (".csv", ".png")]
-    if compare and all(c in names for c in compare):
-        out.append(f"{'-vs-'.join(compare)}.png")
+    out += [f"{comparison_name(g)}.png" for g in _present(comparisons, names)]
     return out + ([REPORT] if report else [])
 
 
+def plot_title(name: str, description: str = "", width: int = 100) -> str:
+    """A plot title: the experiment's name and its description, wrapped to ``width``."""
+    import textwrap
+
+    text = f"{name}: {description}" if description else name
+    return "\n".join(textwrap.wrap(text, width)[:3])
+
+
 def write_outputs(results: Mapping[str, SimulationResult], directory: str | Path, *,
-                  compare: Sequence[str] = DEFAULT_COMPARE, force: bool = False,
+                  comparisons: Sequence[Sequence[str]] = (),
+                  descriptions: Mapping[str, str] | None = None,
+                  predicted_forces: Mapping[str, float] | None = None,
+                  units: Mapping[str, str] | None = None, force: bool = False,
                   ) -> tuple[dict[str, FiguresOfMerit], list[Path], list[Path]]:
-    """For each run: ``<name>.csv``, ``<name>.png`` and its figures of merit; plus
-    ``<a>-vs-<b>.png`` comparing the deflections of the runs named in ``compare`` when all are
-    present. Returns ``(figures, plot paths, csv paths)``. The targets are checked before
-    anything is rendered: a file modelgen did not write is refused
-    (:class:`~modelgen.output.OutputError`) unless ``force`` (see :mod:`modelgen.output`)."""
+    """For each run: ``<name>.csv``, ``<name>.png`` (titled with its description, the force
+    panel showing f_d and the predicted settled force when given [N]) and its figures of
+    merit; plus ``<a>-vs-<b>.png`` comparing the deflections of each group in
+    ``comparisons`` whose runs are all present. Returns ``(figures, plot paths, csv paths)``.
+    The targets are checked before anything is rendered: a file modelgen did not write is
+    refused (:class:`~modelgen.output.OutputError`) unless ``force`` (see
+    :mod:`modelgen.output`)."""
     folder = OutputFolder(directory, force=force)
-    folder.check(output_names(list(results), compare=compare, report=False))
+    folder.check(output_names(list(results), comparisons=comparisons, report=False))
+    descriptions = descriptions or {}
+    predicted_forces = predicted_forces or {}
     figures: dict[str, FiguresOfMerit] = {}
     files: dict[str, bytes | str] = {}
     for name, res in results.items():
-        files[f"{name}.csv"] = csv_text(res)
-        files[f"{name}.png"] = _finish(*_experiment_figure(res, 0.0), name, 120)
+        files[f"{name}.csv"] = csv_text(res, units=units)
+        figure = _experiment_figure(res, 0.0, predicted_forces.get(name))
+        files[f"{name}.png"] = _finish(*figure, plot_title(name, descriptions.get(name, "")),
+                                       120)
         figures[name] = figures_of_merit(res, name=name)
-    if compare and all(c in results for c in compare):
-        title = " vs ".join(compare)
-        fig, axes = _comparison_figure({c: results[c] for c in compare}, None, 0.0)
-        files[f"{'-vs-'.join(compare)}.png"] = _finish(fig, axes, title, 120)
+    for group in _present(comparisons, list(results)):
+        fig, axes = _comparison_figure({c: results[c] for c in group}, None, 0.0)
+        files[f"{comparison_name(group)}.png"] = _finish(
+            fig, axes, "Deflections: " + " against ".join(group), 120)
     written = folder.write(files)
     for path in written:
         log.info("wrote %s", path)
@@ -278,9 +343,39 @@ def write_outputs(results: Mapping[str, SimulationResult], directory: str | Path
     return figures, plots, csvs
 
 
+def suppression_statement(figures: Mapping[str, FiguresOfMerit], group: Sequence[str],
+                          window: int = 1) -> str:
+    """One sentence on how the RMS of each deflection over RMS window ``window`` (default
+    0.5-1 s) changes from the first run of ``group`` to each other, e.g. "From z to
+    z-suppressed the RMS of the deflections over 0.5-1 s falls 18.4x (dz3) and 8.5x (dz5).";
+    a rise is said as such."""
+    base = figures[group[0]]
+    a, b = base.windows[window]
+    parts = []
+    for other in group[1:]:
+        changes = []
+        for d0, d1 in zip(base.deflections, figures[other].deflections, strict=True):
+            r0, r1 = d0.rms[window], d1.rms[window]
+            if r0 <= base.floor and r1 <= base.floor:
+                changes.append(f"stays below {1e3 * base.floor:.2g} mm ({d0.name})")
+            elif r1 <= 0.0:
+                changes.append(f"falls to zero ({d0.name})")
+            elif abs(r0 / r1 - 1.0) < 0.01:
+                changes.append(f"is unchanged ({d0.name})")
+            elif r0 >= r1:
+                changes.append(f"falls {r0 / r1:.3g}x ({d0.name})")
+            else:
+                changes.append(f"rises {r1 / r0:.3g}x ({d0.name})")
+        joined = ", ".join(changes[:-1]) + (" and " if len(changes) > 1 else "") + changes[-1]
+        parts.append(f"From {group[0]} to {other} the RMS of the deflections over "
+                     f"{a:g}-{b:g} s {joined}.")
+    return " ".join(parts)
+
+
 __all__ = [
     "DEFAULT_SETTLED_WINDOW", "DEFAULT_WINDOWS", "DeflectionMerit", "FiguresOfMerit",
-    "csv_columns", "csv_text", "decay_time", "envelope", "figures_of_merit", "figures_table",
-    "output_names", "plot_comparison", "plot_experiment", "settled_value",
-    "window_rms", "write_csv", "write_outputs", "write_report",
+    "comparison_name", "coordinate_units", "csv_columns", "csv_header", "csv_text",
+    "decay_time", "envelope", "figures_of_merit", "figures_table",
+    "output_names", "plot_comparison", "plot_experiment", "plot_title", "settled_value",
+    "suppression_statement", "window_rms", "write_csv", "write_outputs", "write_report",
 ]

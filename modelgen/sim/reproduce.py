@@ -18,18 +18,28 @@ from typing import Any
 
 import numpy as np
 
+from ..analysis.constraint import Constraint
 from ..control import ControllerState, ReferenceController
 from ..emit import Target, emit
 from ..emit.cbinding import CController
 from ..errors import ModelgenError
+from ..model.arm import Arm, load_arm
 from ..model.catalogue import ARMS_DIR
 from ..output import OutputFolder
 from ..pipeline import Pipeline, build_pipeline
-from .experiments import Experiment, initial_state, load_experiments, run_experiment
+from .experiments import (
+    Experiment,
+    ExperimentSet,
+    initial_state,
+    load_experiments,
+    run_experiment,
+)
 from .report import (
     FiguresOfMerit,
+    coordinate_units,
     figures_of_merit,
     output_names,
+    suppression_statement,
     write_outputs,
     write_report,
 )
@@ -115,7 +125,13 @@ def static_settled_force(pipe: Pipeline, experiment: Experiment) -> tuple[float,
         step, _ = controller.compute(zero, end, q[:nj], q[nj:], f_n, p_d, f_d)
         return servo * step.theta_dot_com
 
-    eq = static_equilibrium(pipe.model, wall, state0.q[:nj], state0.q[nj:], joint_torques)
+    try:
+        eq = static_equilibrium(pipe.model, wall, state0.q[:nj], state0.q[nj:], joint_torques)
+    except RuntimeError:
+        # e.g. a redundant arm whose servo does not hold its self-motion against gravity:
+        # the law then has no rest state near the start posture.
+        return math.nan, ("none: no static equilibrium with tau = Lambda theta_dot_com(q) near "
+                          "the initial posture")
     return float(eq.f_n), "static equilibrium with tau = Lambda theta_dot_com(q)"
 
 
@@ -213,10 +229,13 @@ class _Steps:
         self.progress(f"  {label:<32} {self.timings[label]:7.2f} s")
 
 
-def _select(exp_path: Path, pipe: Pipeline,
-            only: tuple[str, ...]) -> tuple[dict[str, Experiment], tuple[str, ...]]:
-    """The experiments of ``exp_path`` and the names to run (``only``, else all, in order)."""
-    experiments = load_experiments(exp_path, constraint=pipe.constraint)
+def _select(exp_path: Path, arm: Arm,
+            only: tuple[str, ...]) -> tuple[ExperimentSet, tuple[str, ...]]:
+    """The experiments of ``exp_path`` (the wall's plane from ``arm``'s task) and the names to
+    run (``only``, else all, in order): read before anything is derived, so that an unknown
+    name costs nothing."""
+    experiments = load_experiments(exp_path, constraint=Constraint.from_task(arm.task,
+                                                                             arm.source))
     names = only or tuple(experiments)
     unknown = [n for n in names if n not in experiments]
     if unknown:
@@ -226,15 +245,25 @@ def _select(exp_path: Path, pipe: Pipeline,
 
 
 def _emit_and_check(pipe: Pipeline, out: Path, controller: str, force: bool,
-                    steps: _Steps) -> tuple[dict[str, Path], float | None]:
-    """Emit C and Python into ``out/generated``; compile the C and compare it with the Python
-    (a failure is only reported, unless the C is the controller in the loop)."""
-    steps.begin()
+                    steps: _Steps, *, check: bool = True) -> tuple[dict[str, Path], float | None]:
+    """Emit the controller into ``out/generated``: with ``check``, both C and Python, the C
+    compiled and compared with the Python (a failure is only reported, unless the C is the
+    controller in the loop); without, only the language of ``controller`` (nothing for the
+    reference implementation)."""
     emitted = {"c": out / "generated" / "c", "python": out / "generated" / "python"}
-    emit(pipe.law, Target.C, emitted["c"], force=force)
-    emit(pipe.law, Target.PYTHON, emitted["python"], force=force)
-    steps.done("emit C and Python")
+    languages = ("c", "python") if check else (() if controller == "reference"
+                                                else (controller,))
+    if not languages:
+        return emitted, None
     steps.begin()
+    steps.progress(f"  emitting the controller ({' and '.join(languages)}) ...")
+    for lang in languages:
+        emit(pipe.law, Target.C if lang == "c" else Target.PYTHON, emitted[lang], force=force)
+    steps.done(f"emit {' and '.join(languages)}")
+    if not check:
+        return emitted, None
+    steps.begin()
+    steps.progress("  compiling the C and checking it against the Python on 200 inputs ...")
     try:
         difference = check_c_against_python(emitted, pipe)
     except ModelgenError as exc:
@@ -250,11 +279,14 @@ def _emit_and_check(pipe: Pipeline, out: Path, controller: str, force: bool,
 
 def _convergence(experiments: Mapping[str, Experiment], names: tuple[str, ...],
                  run: Callable[..., SimulationResult],
-                 figures: Mapping[str, FiguresOfMerit]) -> dict[str, tuple[float, str]]:
+                 figures: Mapping[str, FiguresOfMerit],
+                 progress: Callable[[str], None]) -> dict[str, tuple[float, str]]:
     """For each experiment, the largest change of its figures of merit when the integrator
     tolerances are halved (see :func:`merit_change`)."""
     convergence: dict[str, tuple[float, str]] = {}
     for name in names:
+        progress(f"  convergence: experiment {name} again with the integrator tolerances "
+                 "halved ...")
         finer = run(experiments[name], rtol=DEFAULT_RTOL / 2, atol=DEFAULT_ATOL / 2)
         convergence[name] = merit_change(figures[name], figures_of_merit(finer, name=name))
     return convergence
@@ -277,33 +309,66 @@ def _run_all(experiments: Mapping[str, Experiment], names: tuple[str, ...],
 def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
               experiments: str | Path | None = None, controller: str = "python",
               only: tuple[str, ...] = (), progress: Callable[[str], None] = print,
-              force: bool = False) -> ReproduceResult:
+              force: bool = False, convergence: bool = True) -> ReproduceResult:
     """Run the whole pipeline and the experiments; write everything into ``out``
-    (default ``./modelgen-out/<arm name>/``).
+    (default ``./modelgen-out/<arm name>/``): the emitted C and Python (the C compiled and
+    checked against the Python), one CSV and plot per experiment, the comparison plots the
+    experiments file declares, and ``report.md``.
 
     ``controller`` is one of :data:`CONTROLLERS`; ``only`` names the experiments to run
-    (default: all, in file order; a repeated name runs once). The output targets are checked
-    before anything is emitted or simulated: a file there that modelgen did not write (or
-    that changed since) or a symbolic link is refused
+    (default: all, in file order; a repeated name runs once); ``convergence`` re-runs each
+    experiment with halved integrator tolerances and reports the change. The output targets
+    are checked before anything is emitted or simulated: a file there that modelgen did not
+    write (or that changed since) or a symbolic link is refused
     (:class:`~modelgen.output.OutputError`, :class:`~modelgen.emit.EmissionError`) unless
     ``force`` (see :mod:`modelgen.output`)."""
+    return _run(arm, out=out, experiments=experiments, controller=controller, only=only,
+                progress=progress, force=force, check=True, convergence=convergence,
+                command="reproduce")
+
+
+def simulate_experiments(arm: str | Path, names: tuple[str, ...], *,
+                         out: str | Path | None = None, experiments: str | Path | None = None,
+                         controller: str = "python", progress: Callable[[str], None] = print,
+                         force: bool = False) -> ReproduceResult:
+    """Run the experiments ``names`` of ``arm`` (what ``modelgen simulate`` runs): the names
+    are checked before any work; the arm is derived and decomposed, only the controller in
+    the loop is emitted (none for the reference implementation), and each experiment's CSV
+    and plot, the comparison plots among them and ``report.md`` are written into ``out``. No
+    C-against-Python check and no convergence study (see :func:`reproduce`)."""
+    if not names:
+        raise ModelgenError("simulate: name at least one experiment")
+    return _run(arm, out=out, experiments=experiments, controller=controller, only=names,
+                progress=progress, force=force, check=False, convergence=False,
+                command="simulate")
+
+
+def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | None,
+         controller: str, only: tuple[str, ...], progress: Callable[[str], None], force: bool,
+         check: bool, convergence: bool, command: str) -> ReproduceResult:
+    """The steps of :func:`reproduce` and :func:`simulate_experiments`."""
     if controller not in CONTROLLERS:
         raise ModelgenError(f"unknown controller {controller!r}; choose from "
                             f"{', '.join(CONTROLLERS)}")
     steps = _Steps(progress)
     arm = Path(arm)
-    progress(f"modelgen reproduce: {arm}")
-    pipe = build_pipeline(arm)
+    arm_data = load_arm(arm)
+    exp_path = Path(experiments) if experiments is not None else experiments_file(arm)
+    all_experiments, names = _select(exp_path, arm_data, tuple(dict.fromkeys(only)))
+    out = Path(out) if out is not None else Path("modelgen-out") / arm_data.name
+    comparisons = all_experiments.comparisons
+    # Every target is checked before anything is written or simulated: a refusal costs nothing.
+    OutputFolder(out, force=force).check(output_names(names, comparisons=comparisons))
+    header = f"modelgen {command}: {arm}"
+    progress(header + (f", experiment{'s' if len(names) > 1 else ''} {', '.join(names)}"
+                       if command != "reproduce" else ""))
+    progress("  deriving the equations of motion and decomposing ...")
+    pipe = build_pipeline(arm_data)
     steps.done("derive and decompose")
     progress("")
     progress(pipe.decomposition.report())
     progress("")
-    out = Path(out) if out is not None else Path("modelgen-out") / pipe.arm.name
-    exp_path = Path(experiments) if experiments is not None else experiments_file(arm)
-    all_experiments, names = _select(exp_path, pipe, tuple(dict.fromkeys(only)))
-    # Every target is checked before anything is written or simulated: a refusal costs nothing.
-    OutputFolder(out, force=force).check(output_names(names))
-    emitted, difference = _emit_and_check(pipe, out, controller, force, steps)
+    emitted, difference = _emit_and_check(pipe, out, controller, force, steps, check=check)
 
     def run(exp: Experiment, **tolerances: float) -> SimulationResult:
         ctl = make_controller(controller, pipe, emitted, exp.gain_overrides)
@@ -311,29 +376,41 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
 
     results = _run_all(all_experiments, names, run, steps)
     steps.begin()
-    figures, plots, csvs = write_outputs(results, out, force=force)
-    settled = {name: SettledForce(figures[name].settled_force,
-                                  *static_settled_force(pipe, all_experiments[name]))
+    progress("  settled forces from the static equilibrium ...")
+    settled_static = {name: static_settled_force(pipe, all_experiments[name]) for name in names}
+    progress("  figures of merit, plots and CSV ...")
+    figures, plots, csvs = write_outputs(
+        results, out, comparisons=comparisons, force=force,
+        descriptions={n: all_experiments[n].description for n in names},
+        predicted_forces={n: f for n, (f, _) in settled_static.items()},
+        units=coordinate_units(pipe.arm))
+    settled = {name: SettledForce(figures[name].settled_force, *settled_static[name])
                for name in results}
-    steps.done("figures of merit, plots, CSV")
-    steps.begin()
-    convergence = _convergence(all_experiments, names, run, figures)
-    steps.done("convergence (tolerances halved)")
-    worst = max(convergence.items(), key=lambda kv: kv[1][0])
-    progress(f"  halving the integrator tolerances changes every figure of merit by at most "
-             f"{100 * worst[1][0]:.2g} % ({worst[0]}: {worst[1][1]})")
+    steps.done("settled forces, plots, CSV")
+    changes: dict[str, tuple[float, str]] = {}
+    if convergence:
+        steps.begin()
+        changes = _convergence(all_experiments, names, run, figures, progress)
+        steps.done("convergence (tolerances halved)")
+        worst = max(changes.items(), key=lambda kv: kv[1][0])
+        progress(f"  halving the integrator tolerances changes every figure of merit by at "
+                 f"most {100 * worst[1][0]:.2g} % ({worst[0]}: {worst[1][1]})")
 
-    notes = _notes(pipe, all_experiments, names, settled, difference, controller, convergence)
+    present = [g for g in comparisons if all(c in figures for c in g)]
+    notes = _notes(pipe, names, settled, difference, controller, changes,
+                   [suppression_statement(figures, g) for g in present])
     report = write_report(out, decomposition="```\n" + pipe.decomposition.report() + "\n```",
                           figures=figures, plots=plots, csv_files=csvs,
-                          title=f"modelgen reproduce: {pipe.arm.name}", notes=notes,
+                          title=f"modelgen {command}: {pipe.arm.name}", notes=notes,
                           force=force)
     steps.timings["total"] = time.perf_counter() - steps.start
     progress("")
     progress(summary_table(figures, settled))
+    for sentence in (suppression_statement(figures, g) for g in present):
+        progress(sentence)
     progress(f"wrote {report} and {len(plots)} plots, {len(csvs)} CSV files in {out} "
              f"({steps.timings['total']:.1f} s)")
-    return ReproduceResult(out, pipe, results, figures, settled, convergence, difference, report,
+    return ReproduceResult(out, pipe, results, figures, settled, changes, difference, report,
                            steps.timings)
 
 
@@ -359,9 +436,9 @@ def summary_table(figures: Mapping[str, FiguresOfMerit],
     return "\n".join(lines)
 
 
-def _notes(pipe: Pipeline, experiments: Mapping[str, Experiment], names: tuple[str, ...],
-           settled: Mapping[str, SettledForce], difference: float | None,
-           controller: str, convergence: Mapping[str, tuple[float, str]]) -> str:
+def _notes(pipe: Pipeline, names: tuple[str, ...], settled: Mapping[str, SettledForce],
+           difference: float | None, controller: str,
+           convergence: Mapping[str, tuple[float, str]], suppression: list[str]) -> str:
     source = Path(pipe.arm.source or pipe.arm.name)
     try:
         source = source.resolve().relative_to(Path.cwd().resolve())
@@ -385,12 +462,15 @@ def _notes(pipe: Pipeline, experiments: Mapping[str, Experiment], names: tuple[s
         lines.append(f"| {name} | {s.simulated:.4f} | {s.static:.4f} | "
                      f"{100 * s.relative_error:.2f} % | {s.how} |")
     lines.append("")
-    lines.append("Integration (CVODES, relative tolerance "
-                 f"{DEFAULT_RTOL:g}, absolute {DEFAULT_ATOL:g}): halving both tolerances "
-                 "changes the figures of merit by at most "
-                 + ", ".join(f"{100 * c:.2g} % ({n}, {k})" for n, (c, k) in convergence.items())
-                 + ".")
-    lines.append("")
+    if suppression:
+        lines += ["Vibration suppression: " + " ".join(suppression), ""]
+    if convergence:
+        lines.append("Integration (CVODES, relative tolerance "
+                     f"{DEFAULT_RTOL:g}, absolute {DEFAULT_ATOL:g}): halving both tolerances "
+                     "changes the figures of merit by at most "
+                     + ", ".join(f"{100 * c:.2g} % ({n}, {k})"
+                                 for n, (c, k) in convergence.items()) + ".")
+        lines.append("")
     lines.append(
         "With a velocity servo of finite gain and no force integral (K_fi = 0) the law settles "
         "below f_d: at rest the servo torque Lambda theta_dot_com must balance gravity and the "

@@ -54,16 +54,45 @@ def sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _file_sha256(path: Path) -> str | None:
-    """The hex SHA-256 of a regular file's content (not following a link), or None."""
+def _open_regular(path: Path, limit: int | None = None) -> int | None:
+    """A descriptor of a regular file opened without following a link and without blocking
+    on a FIFO, or None when it is missing, not a regular file or larger than ``limit``."""
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0)
                      | getattr(os, "O_NONBLOCK", 0))
     except OSError:
         return None
     try:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            return None
+        info = os.fstat(fd)
+        if stat.S_ISREG(info.st_mode) and (limit is None or info.st_size <= limit):
+            return fd
+    except OSError:
+        pass
+    os.close(fd)
+    return None
+
+
+def read_regular_file(path: Path, limit: int) -> bytes | None:
+    """The bytes of a regular file of at most ``limit`` bytes (not following a link), or
+    None when it is missing, not a regular file, unreadable or larger."""
+    fd = _open_regular(path, limit)
+    if fd is None:
+        return None
+    try:
+        data = os.read(fd, limit + 1)
+        return data if len(data) <= limit else None
+    except OSError:
+        return None
+    finally:
+        os.close(fd)
+
+
+def _file_sha256(path: Path) -> str | None:
+    """The hex SHA-256 of a regular file's content (not following a link), or None."""
+    fd = _open_regular(path)
+    if fd is None:
+        return None
+    try:
         digest = hashlib.sha256()
         while chunk := os.read(fd, 1 << 20):
             digest.update(chunk)

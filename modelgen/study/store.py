@@ -19,15 +19,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
-import stat
 import time
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from ..output import OutputFolder
+from ..output import OutputFolder, read_regular_file
 
 FORMAT = "modelgen-sweep-case"
 VERSION = 1
@@ -178,23 +176,11 @@ class CaseStore:
 
 def _read_bounded(path: Path) -> str | None:
     """The text of a regular file (not a link) of at most :data:`MAX_CASE_BYTES`, or None."""
+    data = read_regular_file(path, MAX_CASE_BYTES)
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0)
-                     | getattr(os, "O_NONBLOCK", 0))
-    except OSError:
+        return None if data is None else data.decode("utf-8")
+    except UnicodeDecodeError:
         return None
-    try:
-        info = os.fstat(fd)
-        if not stat.S_ISREG(info.st_mode) or info.st_size > MAX_CASE_BYTES:
-            return None
-        data = os.read(fd, MAX_CASE_BYTES + 1)
-        if len(data) > MAX_CASE_BYTES:
-            return None
-        return data.decode("utf-8")
-    except (OSError, UnicodeDecodeError):
-        return None
-    finally:
-        os.close(fd)
 
 
 __all__ = ["FORMAT", "MAX_CASE_BYTES", "CaseStore", "decode", "encode"]

@@ -336,3 +336,12 @@ def test_rigid_arm_on_both_drives(fresh):
                     initial_state=np.array([1e-3]), compiled=True)
     expected = 1e-3 * np.cos(2 * np.pi * free.t / period)
     np.testing.assert_allclose(free.q[:, 0], expected, rtol=0, atol=1e-7)
+
+
+def test_a_large_plant_is_built_without_optimisation():
+    """gcc's optimiser takes minutes on megabytes of generated C: above the bound the plant is
+    built at -O0 (ADAM's plant, about 0.3 MB, keeps -O1)."""
+    from modelgen.sim.plant import PLANT_FLAGS, PLANT_OPTIMISE_MAX_BYTES, plant_flags
+
+    assert plant_flags("x" * PLANT_OPTIMISE_MAX_BYTES) == PLANT_FLAGS
+    assert plant_flags("x" * (PLANT_OPTIMISE_MAX_BYTES + 1)) == ("-O0",)

@@ -56,6 +56,16 @@ PLANT_ENV = "MODELGEN_PLANT"
 #: Compiler flags of the plant library (``-O1``: most of ``-O2``'s speed here for about half
 #: its compile time on the generated code).
 PLANT_FLAGS = ("-O1",)
+#: Above this much generated C [bytes] the plant is built without optimisation (``-O0``): gcc's
+#: optimiser grows much faster than the source (the Panda with two elastic links, 2.9 MB: 52 s
+#: at -O1, 4 s at -O0), while the unoptimised plant runs only about 15 % slower (ADAM).
+PLANT_OPTIMISE_MAX_BYTES = 1_000_000
+
+
+def plant_flags(source: str) -> tuple[str, ...]:
+    """The compiler flags for a plant's generated C ``source`` (see
+    :data:`PLANT_OPTIMISE_MAX_BYTES`)."""
+    return PLANT_FLAGS if len(source) <= PLANT_OPTIMISE_MAX_BYTES else ("-O0",)
 #: The most integrators kept for reuse (one per model, drive structure, grid and tolerances).
 MAX_INTEGRATORS = 32
 
@@ -336,8 +346,9 @@ def plant_functions(model: Model, ideal: bool, compiled: bool) -> PlantFunctions
 
         try:
             dae, sense, rhs = load_library(
-                lambda rebuild: compile_library(source, library_name, flags=PLANT_FLAGS,
-                                                rebuild=rebuild), load)
+                lambda rebuild: compile_library(source, library_name,
+                                                flags=plant_flags(source), rebuild=rebuild),
+                load)
         except CompileError as exc:
             _failures.setdefault(model, {})[ideal] = exc
             raise

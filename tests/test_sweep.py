@@ -347,15 +347,32 @@ def test_a_random_sweep_is_drawn_as_points(tmp_path):
         heat_map(rows, "K_v", "mu", "dz3_peak", tmp_path / "other.png")
 
 
-def test_a_changed_simulator_never_reuses_a_stored_row(monkeypatch):
-    """The case hash covers the code that computes a row, not only modelgen's version."""
+def test_a_changed_simulator_never_reuses_a_stored_row(monkeypatch, tmp_path):
+    """The case hash covers the code that computes a row, not only modelgen's version: a
+    copy of the sources with one byte of the plant changed gives another fingerprint, and
+    another fingerprint gives every case another hash."""
+    from pathlib import Path
+
     from modelgen.study import keys
 
-    before = keys.code_fingerprint()
-    assert before == keys.code_fingerprint()
+    setup = load_setup(ADAM, "z")
+    before = case_inputs(setup, {"K_v": 32.0})["hash"]
+    package = Path(keys.__file__).resolve().parent.parent
+    copy = tmp_path / "modelgen"
+    for sub in keys.RESULT_CODE:
+        shutil.copytree(package / sub, copy / sub,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    plant = copy / "sim" / "plant.py"
+    fingerprint = keys.code_fingerprint()
+    monkeypatch.setattr(keys, "__file__", str(copy / "study" / "keys.py"))
     keys.code_fingerprint.cache_clear()
-    monkeypatch.setattr(keys, "RESULT_CODE", ("model", "analysis"))
     try:
-        assert keys.code_fingerprint() != before
-    finally:
+        assert keys.code_fingerprint() == fingerprint      # the same code, the same print
+        plant.write_text(plant.read_text() + "\n# changed\n")
         keys.code_fingerprint.cache_clear()
+        assert keys.code_fingerprint() != fingerprint
+        assert case_inputs(setup, {"K_v": 32.0})["hash"] != before
+    finally:
+        monkeypatch.undo()
+        keys.code_fingerprint.cache_clear()
+    assert case_inputs(setup, {"K_v": 32.0})["hash"] == before

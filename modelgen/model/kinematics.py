@@ -179,6 +179,7 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
     frame = _translate(b, frame, list(arm.base_translation), {}, qd, "base")
     frame = _rotate(b, frame, arm.base_axis, arm.base_angle, {}, qd, "base")
 
+    beam_field = any(link.field == "beam" for link in arm.elastic_links)
     for element in arm.chain:
         if isinstance(element, Joint):
             frame = _joint(b, frame, element, index, q, qd, out)
@@ -204,7 +205,7 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
                                     element.name)
             out.stations.append(Station(element.name, element.tip_mass, frame,
                                         element.tip_inertia))
-            if not any(link.field == "beam" for link in arm.elastic_links):
+            if not beam_field:
                 out.strain_energy = _add(b, out.strain_energy,
                                          elastic_model.strain_energy(element, e))
             elif element is arm.elastic_links[-1]:  # the beam field: one energy for the chain

@@ -52,8 +52,7 @@ def csv_columns(result: SimulationResult) -> list[str]:
 def coordinate_units(arm: Any) -> dict[str, str]:
     """The unit of each coordinate of ``arm`` (a :class:`~modelgen.model.arm.Arm`): ``rad``
     for revolute joints and twists, ``m`` for prismatic joints and bending deflections."""
-    units = {j.name: "m" if getattr(j, "kind", "revolute") == "prismatic" else "rad"
-             for j in arm.joints}
+    units = {j.name: j.unit for j in arm.joints}
     for link in arm.elastic_links:
         for k, name in enumerate(link.deflections):
             units[name] = "m" if k < len(link.bending) else "rad"

@@ -1,5 +1,6 @@
 """Wall time of ADAM's closed-loop experiments with the plant before the compiled plant, the
-interpreted plant and the compiled plant, and of ``modelgen reproduce``, cold and warm.
+interpreted plant (CVODES) and the compiled plant (Radau IIA in C), and of ``modelgen
+reproduce``, cold and warm.
 
 Run from anywhere (with modelgen installed, e.g. ``pip install -e .``)::
 
@@ -18,9 +19,11 @@ interleaved:
     mass matrix inverted by CasADi's symbolic QR, the Jacobian by CasADi's automatic
     differentiation, everything evaluated by CasADi's virtual machine and called through the
     ordinary Function call);
-  - *interpreted*: today's fallback (``Plant(..., compiled=False)``);
-  - *compiled*: ``Plant(..., compiled=True)``, the right-hand side and its Jacobian as C,
-    compiled before timing;
+  - *interpreted*: today's fallback (``Plant(..., compiled=False)``: CasADi's ``cvodes`` on
+    the parametric right-hand side);
+  - *compiled*: ``Plant(..., compiled=True)``, the right-hand side, its Jacobian and the
+    Radau IIA integrator in one C library (one ctypes call per sample), compiled before
+    timing;
 
   each with the emitted Python controller (what ``reproduce`` uses) and the emitted C
   controller through ctypes. The wall time covers all of ``run_experiment``: the initial
@@ -28,9 +31,13 @@ interleaved:
   building the plant is not in it (it is built once before the repeats and shown separately).
   CPU time (``time.process_time``) is shown beside it: on a loaded machine it is the steadier
   of the two. The ratio is the *before* plant's median over the row's, same controller;
+* **step statistics** of the compiled integrator per sample (steps tried, accepted,
+  rejected, right-hand sides, Jacobians, factorisations, Newton iterations);
 * **figures of merit** of every experiment with each plant (emitted Python controller) side by
   side and the largest relative difference against *before* (values below 1e-12 in magnitude
-  in both runs compared absolutely);
+  in both runs compared absolutely), and a *reference*: the interpreted plant at tolerances
+  100 times tighter (rtol 1e-9, atol 1e-12; run once, not timed), to show which of two plants
+  that differ is the nearer to the converged figures;
 * with ``--profile``: where the time of experiment z with the compiled plant goes (cProfile);
 * ``python -m modelgen.cli reproduce --out TMP`` in a subprocess (interpreter start-up and
   imports included), cold with a fresh empty ``MODELGEN_CACHE_DIR`` (derivation, C compilation
@@ -64,7 +71,7 @@ import casadi as ca
 import numpy as np
 from _common import ARM_FILE, EXPERIMENTS_FILE, load_average, nproc, versions
 
-from modelgen.sim.plant import DEFAULT_ATOL, DEFAULT_RTOL, Drive, DriveKind, Plant
+from modelgen.sim.plant import DEFAULT_ATOL, DEFAULT_RTOL, STATISTICS, Drive, DriveKind, Plant
 from modelgen.sim.wall import Wall
 
 TARGET_RATIO = 10.0
@@ -72,6 +79,8 @@ TARGET_Z_S = 0.3
 TARGET_REPRODUCE_COLD_S = 60.0
 STAGE_LINE = re.compile(r"^  (\S.*?)\s+(\d+\.\d+) s$")
 PLANTS = ("before", "interpreted", "compiled")
+#: The reference plant's tolerances (the interpreted plant, 100 times tighter).
+REFERENCE_RTOL, REFERENCE_ATOL = 1e-9, 1e-12
 CONTROLLERS = {"python": "emitted Python", "c": "emitted C (ctypes)"}
 
 
@@ -177,6 +186,7 @@ class Row:
     cpu: list[float] = field(default_factory=list)
     in_controller: list[float] = field(default_factory=list)
     merits: dict[str, float] = field(default_factory=dict)
+    steps: dict[str, float] = field(default_factory=dict)  # per sample, the compiled plant
 
     @property
     def median(self) -> float:
@@ -206,7 +216,13 @@ def _plant(kind: str, model: Any, exp: Any) -> Any:
     kw = {"period": exp.period, "output_substeps": exp.output_substeps}
     if kind == "before":
         return PlantBefore(*args, **kw)
+    if kind == "reference":
+        return Plant(*args, **kw, compiled=False, rtol=REFERENCE_RTOL, atol=REFERENCE_ATOL)
     return Plant(*args, **kw, compiled=kind == "compiled")
+
+
+def _counts(plant: Any) -> dict[str, float]:
+    return plant.step_statistics() if isinstance(plant, Plant) else {}
 
 
 def run_plants(repeat: int, work: Path) -> tuple[list[Row], Any]:
@@ -234,13 +250,24 @@ def run_plants(repeat: int, work: Path) -> tuple[list[Row], Any]:
         for row, exp, plant in runs:
             ctl = TimedController(make_controller(row.controller, pipe, emitted,
                                                   exp.gain_overrides))
+            counts = _counts(plant)
             start, cpu = time.perf_counter(), time.process_time()
             result = run_experiment(pipe.model, ctl, exp, plant=plant)
             row.wall.append(time.perf_counter() - start)
             row.cpu.append(time.process_time() - cpu)
             row.in_controller.append(ctl.seconds)
             row.merits = figures_of_merit(result, name=row.experiment).as_dict()
-    return [row for row, _, _ in runs], pipe
+            after = _counts(plant)
+            samples = after.get("samples", 0.0) - counts.get("samples", 0.0)
+            if samples and row.plant == "compiled":
+                row.steps = {k: (after[k] - counts[k]) / samples for k in STATISTICS}
+    rows = [row for row, _, _ in runs]
+    for name, exp in experiments.items():  # the reference figures of merit, once, untimed
+        ctl = make_controller("python", pipe, emitted, exp.gain_overrides)
+        result = run_experiment(pipe.model, ctl, exp, plant=_plant("reference", pipe.model, exp))
+        rows.append(Row(name, "reference", "python", exp.settle + exp.duration,
+                        merits=figures_of_merit(result, name=name).as_dict()))
+    return rows, pipe
 
 
 def relative_difference(a: float, b: float, floor: float = 1e-12) -> float:
@@ -260,6 +287,7 @@ def _med(values: Sequence[float], digits: int = 3) -> str:
 
 def plant_table(rows: list[Row]) -> str:
     base = {(r.experiment, r.controller): r for r in rows if r.plant == "before"}
+    rows = [r for r in rows if r.wall]
     out = ["| experiment | simulated [s] | plant | controller | wall [s] (median) | min - max | "
            "CPU [s] | in controller [s] | plant build [s] | wall ratio | CPU ratio |",
            "|---|--:|---|---|--:|--:|--:|--:|--:|--:|--:|"]
@@ -290,21 +318,46 @@ def targets(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
-def merit_table(rows: list[Row]) -> tuple[str, float]:
-    """Figures of merit side by side (emitted Python controller) and the largest relative
-    difference of the compiled plant against the one before."""
+def step_table(rows: list[Row]) -> str:
+    """The compiled integrator's counts per sample, from the last run of each experiment with
+    the emitted Python controller."""
+    out = ["| experiment | " + " | ".join(k.replace("_", " ") for k in STATISTICS) + " |",
+           "|---|" + "--:|" * len(STATISTICS)]
+    for r in rows:
+        if r.plant == "compiled" and r.controller == "python" and r.steps:
+            out.append(f"| {r.experiment} | "
+                       + " | ".join(f"{r.steps[k]:.2f}" for k in STATISTICS) + " |")
+    return "\n".join(out)
+
+
+def merit_table(rows: list[Row]) -> tuple[str, dict[str, tuple[float, str]]]:
+    """Figures of merit side by side (emitted Python controller); returns the table and, for
+    ``compiled`` (against before) and for ``before`` and ``compiled`` against the reference,
+    the largest relative difference and where it is."""
     by = {(r.experiment, r.plant): r.merits for r in rows if r.controller == "python"}
-    out = ["| experiment | figure of merit | before | interpreted | compiled | "
-           "rel. diff. interpreted | rel. diff. compiled |", "|---|---|--:|--:|--:|--:|--:|"]
-    worst = 0.0
+    out = ["| experiment | figure of merit | before | interpreted | compiled | reference | "
+           "rel. diff. interpreted | rel. diff. compiled | before vs ref. | compiled vs ref. |",
+           "|---|---|--:|--:|--:|--:|--:|--:|--:|--:|"]
+    worst = {"compiled": (0.0, "-"), "before vs ref.": (0.0, "-"),
+             "compiled vs ref.": (0.0, "-")}
+
+    def note(label: str, value: float, where: str) -> None:
+        if value > worst[label][0]:
+            worst[label] = (value, where)
+
     for experiment in dict.fromkeys(r.experiment for r in rows):
         before = by[(experiment, "before")]
         for key, value in before.items():
             a, b = by[(experiment, "interpreted")][key], by[(experiment, "compiled")][key]
+            ref = by[(experiment, "reference")][key]
             da, db = relative_difference(a, value), relative_difference(b, value)
-            worst = max(worst, db)
-            out.append(f"| {experiment} | {key} | {value:.6g} | {a:.6g} | {b:.6g} | "
-                       f"{da:.1e} | {db:.1e} |")
+            d_before, d_compiled = relative_difference(value, ref), relative_difference(b, ref)
+            where = f"{experiment} {key}"
+            note("compiled", db, where)
+            note("before vs ref.", d_before, where)
+            note("compiled vs ref.", d_compiled, where)
+            out.append(f"| {experiment} | {key} | {value:.6g} | {a:.6g} | {b:.6g} | {ref:.6g} "
+                       f"| {da:.1e} | {db:.1e} | {d_before:.1e} | {d_compiled:.1e} |")
     return "\n".join(out), worst
 
 
@@ -428,11 +481,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(plant_table(rows))
     print("\nTargets (issue 14):\n")
     print(targets(rows))
+    print("\n## The compiled integrator per sample (emitted Python controller)\n")
+    print(step_table(rows))
     merits, worst = merit_table(rows)
     print("\n## Figures of merit (emitted Python controller)\n")
+    print(f"reference: the interpreted plant at rtol {REFERENCE_RTOL:g}, atol "
+          f"{REFERENCE_ATOL:g} (the others at rtol {DEFAULT_RTOL:g}, atol {DEFAULT_ATOL:g})\n")
     print(merits)
-    print(f"\nLargest relative difference, compiled against before: {worst:.1e} "
-          f"(target <= 1e-4: {'met' if worst <= 1e-4 else '**not met**'})")
+    value, where = worst["compiled"]
+    print(f"\nLargest relative difference, compiled against before: {value:.1e} ({where}; "
+          f"target <= 1e-4: {'met' if value <= 1e-4 else '**not met**'})")
+    for label in ("before vs ref.", "compiled vs ref."):
+        value, where = worst[label]
+        print(f"Largest relative difference, {label.replace(' vs ref.', '')} against the "
+              f"reference: {value:.1e} ({where})")
     if profile:
         print("\n## Experiment z, compiled plant, emitted Python controller: cProfile "
               "(by own time)\n")

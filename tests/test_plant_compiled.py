@@ -1,5 +1,6 @@
 """The compiled plant: the right-hand side and Jacobian as C, checked against NumPy, finite
-differences and the interpreted plant, and built and trusted like the rest of the cache."""
+differences and the interpreted (CVODES) plant, and built and trusted like the rest of the
+cache. The integrator itself is checked against closed forms in test_plant_integrator.py."""
 
 from __future__ import annotations
 
@@ -20,8 +21,9 @@ from modelgen.compile import CompileError, compiler
 from modelgen.control import ReferenceController
 from modelgen.model.catalogue import ARMS_DIR
 from modelgen.sim import plant as plant_module
+from modelgen.sim import plant_library
 from modelgen.sim.experiments import load_experiments, run_experiment
-from modelgen.sim.plant import PLANT_ENV, Drive, Plant, plant_parameters
+from modelgen.sim.plant import PLANT_ENV, Drive, Plant
 from modelgen.sim.report import figures_of_merit
 from modelgen.sim.simulate import State, Wall, generalised_wall_force, simulate, touching_posture
 
@@ -108,40 +110,26 @@ def test_compiled_ideal_plant_matches_numpy_deflection_dynamics(adam_model):
 @pytest.mark.parametrize("drive", [Drive.velocity_servo(LAMBDA), Drive.ideal()],
                          ids=["servo", "ideal"])
 def test_compiled_jacobian_matches_finite_differences(adam_model, drive):
-    """The Jacobian CVODES is given (by the chain rule through M^-1) against central
-    differences of the compiled right-hand side, with respect to the state and the
-    parameters (command, gains, wall)."""
+    """The Jacobian the integrator's Newton iterations use (by the chain rule through M^-1)
+    against central differences of the compiled right-hand side."""
     model = adam_model
     plant = Plant(model, ADAM_WALL, drive, period=0.01, compiled=True)
-    functions = plant.functions
-    jacobian = functions.dae.jacobian()
     q_touch = touching_posture(model, ADAM_WALL, np.radians([0.0, 30.0, -30.0]))
     rng = np.random.default_rng(7)
     q, qd, u = next(random_states(model, q_touch, rng))
     qd[:3] += [0.3, -0.2, 0.25]                   # tangential speed well outside the band
     x = np.r_[q, qd[3:]] if drive.kind.value == "ideal" else np.r_[q, qd]
-    p = plant_parameters(model, ADAM_WALL, drive)
-    p[:3] = u
-
-    def rhs(xv, pv):
-        return np.asarray(functions.rhs(xv, pv), dtype=float).ravel()
-
-    out = jacobian(0.0, x, [], p, [], 0, [], [], [])
-    names = jacobian.name_out()
-    for wrt, point, block in (("x", x, "jac_ode_x"), ("p", p, "jac_ode_p")):
-        exact = np.asarray(out[names.index(block)].full())
-        numeric = np.empty_like(exact)
-        for j in range(point.size):
-            step = 1e-6 * max(1.0, abs(point[j]))
-            up, down = point.copy(), point.copy()
-            up[j] += step
-            down[j] -= step
-            args = ((up, p), (down, p)) if wrt == "x" else ((x, up), (x, down))
-            numeric[:, j] = (rhs(*args[0]) - rhs(*args[1])) / (2 * step)
-        scale = np.abs(exact).max(axis=1, keepdims=True) + 1e-12
-        assert np.abs(exact).max() > 1.0
-        np.testing.assert_allclose(exact / scale, numeric / scale, rtol=0, atol=2e-6,
-                                   err_msg=block)
+    exact = plant.rhs_jacobian(x, u)
+    numeric = np.empty_like(exact)
+    for j in range(x.size):
+        step = 1e-6 * max(1.0, abs(x[j]))
+        up, down = x.copy(), x.copy()
+        up[j] += step
+        down[j] -= step
+        numeric[:, j] = (plant.rhs(up, u) - plant.rhs(down, u)) / (2 * step)
+    scale = np.abs(exact).max(axis=1, keepdims=True) + 1e-12
+    assert np.abs(exact).max() > 1.0
+    np.testing.assert_allclose(exact / scale, numeric / scale, rtol=0, atol=2e-6)
 
 
 @NEEDS_CC
@@ -163,25 +151,24 @@ def test_structural_damping_enters_the_plant(fresh):
 
 
 @NEEDS_CC
-def test_adam_experiments_agree_with_the_interpreted_plant(adam_pipeline):
-    """The three experiments of arms/adam-experiments.yaml, in full (settle phases included),
-    on both plants: every figure of merit to 1e-4 relative (values below 1e-12 in magnitude,
-    numerical noise of unexcited deflections, to 1e-12 absolute)."""
+def test_adam_experiment_agrees_with_the_cvodes_plant(adam_pipeline):
+    """Experiment y of arms/adam-experiments.yaml in full on the compiled plant (Radau IIA)
+    and the interpreted one (CVODES, BDF), same tolerances: every figure of merit to 1e-4
+    relative (values below 1e-12 in magnitude, numerical noise of unexcited deflections, to
+    1e-12 absolute). benchmarks/simulate.py compares all three experiments."""
     pipe = adam_pipeline
-    experiments = load_experiments(ARMS_DIR / "adam-experiments.yaml",
-                                   constraint=pipe.constraint)
-    for name, exp in experiments.items():
-        merits = {}
-        for compiled in (True, False):
-            plant = Plant(pipe.model, exp.wall, exp.drive, period=exp.period,
-                          output_substeps=exp.output_substeps, compiled=compiled)
-            assert plant.compiled is compiled
-            controller = ReferenceController(pipe.law.with_overrides(exp.gain_overrides))
-            result = run_experiment(pipe.model, controller, exp, plant=plant)
-            merits[compiled] = figures_of_merit(result, name=name).as_dict()
-        assert merits[True]["f_n_peak"] > 1.0                       # in contact
-        for key, value in merits[False].items():
-            assert merits[True][key] == pytest.approx(value, rel=1e-4, abs=1e-12), (name, key)
+    exp = load_experiments(ARMS_DIR / "adam-experiments.yaml", constraint=pipe.constraint)["y"]
+    merits = {}
+    for compiled in (True, False):
+        plant = Plant(pipe.model, exp.wall, exp.drive, period=exp.period,
+                      output_substeps=exp.output_substeps, compiled=compiled)
+        assert plant.compiled is compiled
+        controller = ReferenceController(pipe.law.with_overrides(exp.gain_overrides))
+        result = run_experiment(pipe.model, controller, exp, plant=plant)
+        merits[compiled] = figures_of_merit(result, name="y").as_dict()
+    assert merits[True]["f_n_peak"] > 1.0                           # in contact
+    for key, value in merits[False].items():
+        assert merits[True][key] == pytest.approx(value, rel=1e-4, abs=1e-12), key
 
 
 # ---- building, caching, trust, fallback -------------------------------------------------------
@@ -276,7 +263,7 @@ def test_a_failed_build_falls_back_to_the_interpreted_plant(fresh, monkeypatch, 
     def failing(*args, **kwargs):
         raise CompileError("cc failed: planted error")
 
-    monkeypatch.setattr(plant_module, "compile_library", failing)
+    monkeypatch.setattr(plant_library, "compile_library", failing)
     monkeypatch.setattr(plant_module, "compiler", lambda: "/usr/bin/cc")
     model = pusher()
     with caplog.at_level(logging.WARNING):

@@ -349,8 +349,8 @@ def test_a_random_sweep_is_drawn_as_points(tmp_path):
 
 def test_a_changed_simulator_never_reuses_a_stored_row(monkeypatch, tmp_path):
     """The case hash covers the code that computes a row, not only modelgen's version: a
-    copy of the sources with one byte of the plant changed gives another fingerprint, and
-    another fingerprint gives every case another hash."""
+    copy of the sources with one byte of the plant or of its integrator's C template changed
+    gives another fingerprint, and another fingerprint gives every case another hash."""
     from pathlib import Path
 
     from modelgen.study import keys
@@ -359,10 +359,11 @@ def test_a_changed_simulator_never_reuses_a_stored_row(monkeypatch, tmp_path):
     before = case_inputs(setup, {"K_v": 32.0})["hash"]
     package = Path(keys.__file__).resolve().parent.parent
     copy = tmp_path / "modelgen"
-    for sub in keys.RESULT_CODE:
+    for sub in (*keys.RESULT_CODE, *keys.RESULT_TEMPLATES):
         shutil.copytree(package / sub, copy / sub,
                         ignore=shutil.ignore_patterns("__pycache__"))
     plant = copy / "sim" / "plant.py"
+    (template,) = (copy / "templates" / "plant").glob("*.jinja")
     fingerprint = keys.code_fingerprint()
     monkeypatch.setattr(keys, "__file__", str(copy / "study" / "keys.py"))
     keys.code_fingerprint.cache_clear()
@@ -370,8 +371,12 @@ def test_a_changed_simulator_never_reuses_a_stored_row(monkeypatch, tmp_path):
         assert keys.code_fingerprint() == fingerprint      # the same code, the same print
         plant.write_text(plant.read_text() + "\n# changed\n")
         keys.code_fingerprint.cache_clear()
-        assert keys.code_fingerprint() != fingerprint
+        changed = keys.code_fingerprint()
+        assert changed != fingerprint
         assert case_inputs(setup, {"K_v": 32.0})["hash"] != before
+        template.write_text(template.read_text() + "\n/* changed */\n")
+        keys.code_fingerprint.cache_clear()
+        assert keys.code_fingerprint() not in (fingerprint, changed)
     finally:
         monkeypatch.undo()
         keys.code_fingerprint.cache_clear()

@@ -1,31 +1,34 @@
-"""The plant of the closed loop: the joint drives (paper Eq. 11) and the CVODES integrator of
-the full nonlinear model against the wall (see :mod:`modelgen.sim.simulate`).
+"""The plant of the closed loop: the joint drives (paper Eq. 11) and the integrator of the
+full nonlinear model against the wall (see :mod:`modelgen.sim.simulate`).
 
 The right-hand side is one CasADi SX expression per (model, drive structure) whose numbers
 that vary from run to run are inputs, not constants: the held command, the servo gains, the
 wall's stiffness, friction, friction band, normal and offset (:func:`plant_parameters`). It is
-evaluated in one of two ways:
+integrated in one of two ways:
 
 compiled (the default where a C compiler exists)
-    The right-hand side, its Jacobian (by the state: what CVODES's Newton iterations need; and
-    by the parameters) and the sensing function are generated to C with CasADi's code generator,
-    compiled once per (model, drive structure) into a shared library in the cache folder
-    (:mod:`modelgen.compile`: keyed by the SHA-256 of the C, the library's own SHA-256 recorded
-    and checked before it is loaded), loaded with :func:`casadi.external` and handed to
-    ``cvodes``. One library serves every wall, gain and period.
+    The right-hand side, its Jacobian by the state (by the chain rule through M^-1) and the
+    sensing function are generated to C with CasADi's code generator, followed in the same
+    source by a Radau IIA integrator (:file:`templates/plant/integrator.c.jinja`: order 5,
+    L-stable, one step method, so it needs no restart when the held command jumps at a
+    sample instant, the Jacobian and its factorisations kept across steps and samples while
+    Newton converges), compiled once per (model, drive structure) into a shared library in
+    the cache folder (:mod:`modelgen.compile`: keyed by the SHA-256 of the C, the library's
+    own SHA-256 recorded and checked before it is loaded) and called through :mod:`ctypes`,
+    one call per sample. One library serves every wall, gain and period.
 interpreted (the fallback)
-    The same expression evaluated by CasADi's virtual machine, the Jacobian by automatic
-    differentiation: the path taken where there is no C compiler (warned once), with
-    ``compiled=False``, or with ``MODELGEN_PLANT=interpreted`` in the environment.
+    The same expression evaluated by CasADi's virtual machine and integrated by ``cvodes``
+    (BDF), the Jacobian by automatic differentiation: the path taken where there is no C
+    compiler (warned once), with ``compiled=False``, or with ``MODELGEN_PLANT=interpreted`` in
+    the environment.
 
-Both paths integrate the same equations with the same tolerances; their results agree to the
-integrator's tolerance.
+Both integrate the same equations to the same tolerances; the figures of merit of the ADAM
+experiments agree to 1e-4 relative (see the tests and ``benchmarks/simulate.py``).
 """
 
 from __future__ import annotations
 
 import enum
-import hashlib
 import logging
 import math
 import os
@@ -40,32 +43,32 @@ import casadi as ca
 import numpy as np
 
 from ..cache import safe_stem, warn_once
-from ..compile import CompileError, compile_library, compiler, load_library
+from ..compile import CompileError, compiler
 from ..model.derive import Model
+from .plant_library import (  # noqa: F401 - part of this module's interface
+    DEFAULT_ATOL,
+    DEFAULT_RTOL,
+    INTEGRATOR_STATUS,
+    PLANT_FLAGS,
+    PLANT_OPTIMISE_MAX_BYTES,
+    STATISTICS,
+    CompiledIntegrator,
+    PlantLibrary,
+    array_address,
+    compile_plant_library,
+    equations_source,
+    integrator_source,
+    is_second_order,
+    plant_flags,
+    radau_coefficients,
+)
 from .wall import WALL_PARAMETERS, Wall, contact_terms, wall_parameters
 
 log = logging.getLogger(__name__)
 
-#: Default relative and absolute tolerances of the integrator (halving them changes the
-#: figures of merit of the ADAM experiments by far less than 1 %; see the tests).
-DEFAULT_RTOL = 1e-7
-DEFAULT_ATOL = 1e-10
 #: Environment variable choosing the plant's evaluation: ``interpreted`` or ``compiled``
 #: (unset: compiled where a C compiler exists).
 PLANT_ENV = "MODELGEN_PLANT"
-#: Compiler flags of the plant library (``-O1``: most of ``-O2``'s speed here for about half
-#: its compile time on the generated code).
-PLANT_FLAGS = ("-O1",)
-#: Above this much generated C [bytes] the plant is built without optimisation (``-O0``): gcc's
-#: optimiser grows much faster than the source (the Panda with two elastic links, 2.9 MB: 52 s
-#: at -O1, 4 s at -O0), while the unoptimised plant runs only about 15 % slower (ADAM).
-PLANT_OPTIMISE_MAX_BYTES = 1_000_000
-
-
-def plant_flags(source: str) -> tuple[str, ...]:
-    """The compiler flags for a plant's generated C ``source`` (see
-    :data:`PLANT_OPTIMISE_MAX_BYTES`)."""
-    return PLANT_FLAGS if len(source) <= PLANT_OPTIMISE_MAX_BYTES else ("-O0",)
 #: The most integrators kept for reuse (one per model, drive structure, grid and tolerances).
 MAX_INTEGRATORS = 32
 
@@ -147,16 +150,15 @@ class PlantEquations:
 
     ``x`` the state (``[q; qd]``, or ``[theta; e; e_dot]`` for the ideal drive), ``p`` the
     parameters (:func:`plant_parameters`), ``ode`` dx/dt, ``jac_x`` its Jacobian with respect
-    to ``x`` and ``jac_p`` with respect to ``p`` (by the chain rule through M^-1, not by
-    differentiating a symbolic factorisation), ``q`` the coordinates, ``position`` the
-    end-effector position (3,) and ``normal_force`` f_n, both functions of ``q`` and ``p``.
+    to ``x`` (by the chain rule through M^-1, not by differentiating a symbolic
+    factorisation), ``q`` the coordinates, ``position`` the end-effector position (3,) and
+    ``normal_force`` f_n, both functions of ``q`` and ``p``.
     """
 
     x: ca.SX
     p: ca.SX
     ode: ca.SX
     jac_x: ca.SX
-    jac_p: ca.SX
     q: ca.SX
     position: ca.SX
     normal_force: ca.SX
@@ -198,20 +200,17 @@ def plant_equations(model: Model, ideal: bool) -> PlantEquations:
         M_e, r_e = M[rows, rows], rhs[rows]
         edd = _spd_solve(M_e, r_e)
         ode = ca.vertcat(u, ed, edd)
-        # d edd/dy = M_ee^-1 (dr_e/dy - d(M_ee a)/dy |a=edd)
-        nx, npar = x.numel(), p.numel()
+        # d edd/dx = M_ee^-1 (dr_e/dx - d(M_ee a)/dx |a=edd)
+        nx = x.numel()
         if n > nj:
             a = ca.SX.sym("a", n - nj)
             lhs = ca.mtimes(M_e, a)
-            dx = ca.substitute(ca.jacobian(r_e, x) - ca.jacobian(lhs, x), a, edd)
-            dp = ca.substitute(ca.jacobian(r_e, p) - ca.jacobian(lhs, p), a, edd)
-            sol = _spd_solve(M_e, ca.horzcat(dx, dp))
+            sol = _spd_solve(M_e, ca.substitute(ca.jacobian(r_e, x) - ca.jacobian(lhs, x),
+                                                a, edd))
         else:  # a rigid arm: nothing but the joints, which follow the command
-            sol = ca.SX(0, nx + npar)
+            sol = ca.SX(0, nx)
         jac_x = ca.vertcat(ca.SX.zeros(nj, nx), ca.horzcat(ca.SX.zeros(n - nj, n),
-                                                          ca.SX.eye(n - nj)), sol[:, :nx])
-        jac_p = ca.vertcat(ca.horzcat(ca.SX.eye(nj), ca.SX.zeros(nj, npar - nj)),
-                           ca.SX.zeros(n - nj, npar), sol[:, nx:])
+                                                          ca.SX.eye(n - nj)), sol)
     else:
         tau = ca.vertcat(lam * (u - qd[:nj]), ca.SX.zeros(n - nj))
         r = tau + rhs
@@ -219,11 +218,9 @@ def plant_equations(model: Model, ideal: bool) -> PlantEquations:
         ode = ca.vertcat(qd, qdd)
         a = ca.SX.sym("a", n)
         lhs = ca.mtimes(M, a)
-        dx = ca.substitute(ca.jacobian(r, x) - ca.jacobian(lhs, x), a, qdd)
-        sol = _spd_solve(M, ca.horzcat(dx, ca.jacobian(r, p)))
-        jac_x = ca.vertcat(ca.horzcat(ca.SX.zeros(n, n), ca.SX.eye(n)), sol[:, :2 * n])
-        jac_p = ca.vertcat(ca.SX.zeros(n, p.numel()), sol[:, 2 * n:])
-    return PlantEquations(x, p, ode, jac_x, jac_p, q, position, normal_force)
+        sol = _spd_solve(M, ca.substitute(ca.jacobian(r, x) - ca.jacobian(lhs, x), a, qdd))
+        jac_x = ca.vertcat(ca.horzcat(ca.SX.zeros(n, n), ca.SX.eye(n)), sol)
+    return PlantEquations(x, p, ode, jac_x, q, position, normal_force)
 
 
 def _spd_solve(M: ca.SX, B: ca.SX) -> ca.SX:
@@ -260,20 +257,21 @@ def _spd_solve(M: ca.SX, B: ca.SX) -> ca.SX:
     return ca.vertcat(*x)
 
 
-# ---- the compiled functions ----------------------------------------------------------------
-
-
 @dataclass(frozen=True)
 class PlantFunctions:
-    """The plant's functions for one model and drive structure: ``dae`` (CasADi's DAE
-    signature ``t, x, z, p, u -> ode, alg, quad, zero``; what ``cvodes`` integrates),
-    ``sense`` ``(q, p) -> (position, f_n)`` and ``rhs`` ``(x, p) -> ode``; ``compiled`` tells
-    whether they run as compiled C."""
+    """The plant's functions for one model and drive structure. Interpreted
+    (``compiled`` False): CasADi Functions ``dae`` (CasADi's DAE signature ``t, x, z, p, u ->
+    ode, alg, quad, zero``; what ``cvodes`` integrates), ``sense`` ``(q, p) -> (position,
+    f_n)``, ``rhs`` ``(x, p) -> ode`` and ``jac`` ``(x, p) -> df/dx``. Compiled: ``library``,
+    the :class:`PlantLibrary` (its integrator, right-hand side, Jacobian and sensing), and
+    ``source_sha``, the SHA-256 of its C source."""
 
-    dae: ca.Function
-    sense: ca.Function
-    rhs: ca.Function
     compiled: bool
+    dae: ca.Function | None = None
+    sense: ca.Function | None = None
+    rhs: ca.Function | None = None
+    jac: ca.Function | None = None
+    library: PlantLibrary | None = None
     source_sha: str | None = None
 
 
@@ -284,43 +282,15 @@ _failures: weakref.WeakKeyDictionary[Model, dict[bool, CompileError]] = \
 _integrators: OrderedDict[tuple, tuple[ca.Function, ca.Function]] = OrderedDict()
 
 
-def plant_source(model: Model, ideal: bool, name: str) -> str:
-    """The C source of the plant library: ``<name>`` (the DAE right-hand side),
-    ``jac_<name>`` (its Jacobian, CasADi's naming convention for an external function's
-    derivative), ``<name>_sense`` and ``<name>_rhs``."""
-    eq = plant_equations(model, ideal)
-    dae, sense, rhs = _symbolic_functions(eq, name, cse=True)
-    reference = dae.jacobian()  # the signature and sparsity CasADi expects of jac_<name>
-    inputs = [ca.SX.sym("t"), eq.x, ca.SX.sym("z", 0), eq.p, ca.SX.sym("u", 0),
-              *(ca.SX.sym(reference.name_in(i), reference.sparsity_in(i))
-                for i in range(5, reference.n_in()))]
-    exact = {"jac_ode_x": eq.jac_x, "jac_ode_p": eq.jac_p}
-    outputs = []
-    for i in range(reference.n_out()):
-        block, sparsity = reference.name_out(i), reference.sparsity_out(i)
-        # derivatives of the empty outputs, or by t, z, u, are empty or zero
-        outputs.append(ca.project(exact[block], sparsity) if block in exact
-                       else ca.SX(sparsity))
-    jac = ca.Function(f"jac_{name}", inputs, outputs, reference.name_in(),
-                      reference.name_out(), {"cse": True})
-    generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-    for function in (dae, jac, sense, rhs):
-        generator.add(function)
-    return generator.dump()
-
-
-def _symbolic_functions(eq: PlantEquations, name: str, cse: bool = False
-                        ) -> tuple[ca.Function, ca.Function, ca.Function]:
-    """The DAE, sensing and right-hand-side Functions of ``eq`` (``cse``: merge common
-    subexpressions, for generated code)."""
+def _interpreted_functions(eq: PlantEquations, name: str) -> PlantFunctions:
     empty = ca.SX(0, 1)
-    opts = {"cse": cse}
     dae = ca.Function(name, [ca.SX.sym("t"), eq.x, ca.SX.sym("z", 0), eq.p, ca.SX.sym("u", 0)],
-                      [eq.ode, empty, empty, empty], ca.dyn_in(), ca.dyn_out(), opts)
+                      [eq.ode, empty, empty, empty], ca.dyn_in(), ca.dyn_out())
     sense = ca.Function(f"{name}_sense", [eq.q, eq.p], [eq.position, eq.normal_force],
-                        ["q", "p"], ["position", "f_n"], opts)
-    rhs = ca.Function(f"{name}_rhs", [eq.x, eq.p], [eq.ode], ["x", "p"], ["ode"], opts)
-    return dae, sense, rhs
+                        ["q", "p"], ["position", "f_n"])
+    rhs = ca.Function(f"{name}_rhs", [eq.x, eq.p], [eq.ode], ["x", "p"], ["ode"])
+    jac = ca.Function(f"{name}_jac", [eq.x, eq.p], [eq.jac_x], ["x", "p"], ["jac_ode_x"])
+    return PlantFunctions(False, dae=dae, sense=sense, rhs=rhs, jac=jac)
 
 
 def plant_functions(model: Model, ideal: bool, compiled: bool) -> PlantFunctions:
@@ -337,26 +307,15 @@ def plant_functions(model: Model, ideal: bool, compiled: bool) -> PlantFunctions
         raise failed
     name = "modelgen_plant_ideal" if ideal else "modelgen_plant"
     if compiled:
-        source = plant_source(model, ideal, name)
-        library_name = f"{safe_stem(model.arm.name)}_{name}"
-
-        def load(path: Any) -> tuple[ca.Function, ...]:
-            return tuple(ca.external(fn, str(path)) for fn in (name, f"{name}_sense",
-                                                               f"{name}_rhs"))
-
         try:
-            dae, sense, rhs = load_library(
-                lambda rebuild: compile_library(source, library_name,
-                                                flags=plant_flags(source), rebuild=rebuild),
-                load)
+            library, sha = compile_plant_library(plant_equations(model, ideal), name,
+                                                 f"{safe_stem(model.arm.name)}_{name}")
         except CompileError as exc:
             _failures.setdefault(model, {})[ideal] = exc
             raise
-        functions = PlantFunctions(dae, sense, rhs, True,
-                                   hashlib.sha256(source.encode()).hexdigest())
+        functions = PlantFunctions(True, library=library, source_sha=sha)
     else:
-        functions = PlantFunctions(*_symbolic_functions(plant_equations(model, ideal), name),
-                                   False)
+        functions = _interpreted_functions(plant_equations(model, ideal), name)
     memo[key] = functions
     return functions
 
@@ -402,24 +361,35 @@ class _Buffer:
 class Plant:
     """The integrator of one (model, wall, drive, period, tolerances): build once, step often.
 
+    Compiled, it is the Radau IIA integrator of the plant library (see
+    :file:`templates/plant/integrator.c.jinja`), one C call per sample; it carries its step
+    size, Jacobian and factorisations from one sample to the next while each sample starts
+    where the last one ended (a run started elsewhere starts afresh: its result does not depend
+    on what the plant integrated before). Interpreted, it is CasADi's ``cvodes``.
+
     Parameters
     ----------
     model : the derived arm.
     wall : the wall, or ``None`` for no contact.
     drive : the joint drives.
     period : the sample period [s] (the integrator advances one sample per call).
-    rtol, atol : CVODES relative and absolute tolerances.
-    output_substeps : number of equal sub-intervals per sample at which the state is returned.
+    rtol, atol : relative and absolute tolerances (CVODES's; the compiled integrator takes
+        ``rtol`` as RADAU5 does, about the global error, its local tolerance being
+        ``0.1 rtol^(2/3)``, and ``atol`` as given).
+    output_substeps : number of equal sub-intervals per sample at which the state is returned
+        (the compiled integrator lands a step exactly on each).
     max_step : an upper bound on the integrator's internal step [s] (None: no bound; for
         step-halving checks).
-    max_num_steps : CVODES's bound on internal steps per sample.
-    compiled : True: the compiled right-hand side (raises
-        :class:`~modelgen.compile.CompileError` where it cannot be built); False: the
-        interpreted one; None (default): compiled unless ``MODELGEN_PLANT=interpreted`` or no
-        C compiler exists, falling back to interpreted (warned once) when the build fails.
+    max_num_steps : the bound on internal steps per sample (the compiled integrator counts
+        rejected steps too).
+    compiled : True: the compiled plant (raises :class:`~modelgen.compile.CompileError` where
+        it cannot be built); False: the interpreted one; None (default): compiled unless
+        ``MODELGEN_PLANT=interpreted`` or no C compiler exists, falling back to interpreted
+        (warned once) when the build fails.
 
     Attributes: ``compiled`` (whether it runs compiled), ``functions`` (its
-    :class:`PlantFunctions`), ``parameters`` (:func:`plant_parameters`), ``build_seconds``.
+    :class:`PlantFunctions`), ``parameters`` (:func:`plant_parameters`), ``build_seconds``,
+    ``statistics`` (the compiled integrator's counts, see :meth:`step_statistics`).
     """
 
     def __init__(self, model: Model, wall: Wall | None, drive: Drive, *, period: float,
@@ -430,6 +400,12 @@ class Plant:
             raise ValueError(f"period must be a positive number, got {period}")
         if output_substeps < 1:
             raise ValueError(f"output_substeps must be >= 1, got {output_substeps}")
+        if max_step is not None and not (max_step > 0):
+            raise ValueError(f"max_step must be a positive number or None, got {max_step}")
+        if not (0 < rtol < 1 and atol > 0 and math.isfinite(atol)):
+            raise ValueError(f"rtol must be in (0, 1) and atol positive, got {rtol}, {atol}")
+        if int(max_num_steps) < 1:
+            raise ValueError(f"max_num_steps must be >= 1, got {max_num_steps}")
         nj = model.n_joints
         if tuple(model.coordinates[:nj]) != tuple(model.joint_names):
             raise ValueError("the model's coordinates must list the joints first")
@@ -441,32 +417,63 @@ class Plant:
         self.gains = drive.gain_vector(model)
         n = model.n
         self.n, self.nj, self.ne = n, nj, n - nj
-        ideal = drive.kind is DriveKind.IDEAL
-        self.functions = self._functions(model, ideal, compiled)
+        self._ideal = drive.kind is DriveKind.IDEAL
+        self.functions = self._functions(model, self._ideal, compiled)
         self.compiled = self.functions.compiled
         self.parameters = plant_parameters(model, wall, drive)
-        grid = tuple(self.period * (k + 1) / self.output_substeps
-                     for k in range(self.output_substeps))
-        opts: dict[str, Any] = {"abstol": self.atol, "reltol": self.rtol,
-                                "max_num_steps": int(max_num_steps)}
-        if max_step is not None:
-            opts["max_step_size"] = float(max_step)
-        self._integrator = _integrator(self.functions.dae, grid, opts)
-        self._step = _Buffer(self._integrator)
-        self._x0 = self._step.inputs[self._integrator.index_in("x0")]
-        self._step.inputs[self._integrator.index_in("p")][:] = self.parameters
-        self._u = self._step.inputs[self._integrator.index_in("p")][:nj]
-        nx = self._x0.size
-        self._xf = self._step.outputs[self._integrator.index_out("xf")].reshape(
-            self.output_substeps, nx)
-        self._sense = _Buffer(self.functions.sense)
-        self._sense.inputs[1][:] = self.parameters
-        self._sense_q = self._sense.inputs[0]
-        self._sense_p, self._sense_fn = self._sense.outputs
+        nx = 2 * n - (nj if self._ideal else 0)
+        self.statistics = np.zeros(len(STATISTICS))
+        self.samples = 0
+        if self.functions.library is not None:
+            self._build_compiled(self.functions.library, nx, int(max_num_steps))
+        else:
+            self._build_interpreted(nx, int(max_num_steps))
         self.build_seconds = time.perf_counter() - start
         log.info("built the %s %s plant of %s (%d states) in %.3f s",
                  "compiled" if self.compiled else "interpreted", drive.kind.value,
                  model.arm.name, nx, self.build_seconds)
+
+    def _build_compiled(self, library: PlantLibrary, nx: int, max_num_steps: int) -> None:
+        self._integrator = CompiledIntegrator(library, rtol=self.rtol, atol=self.atol,
+                                              max_step=self.max_step,
+                                              max_num_steps=max_num_steps)
+        self.statistics = self._integrator.statistics
+        self._x0 = np.zeros(nx)
+        self._p = self.parameters.copy()
+        self._u = self._p[:self.nj]
+        self._xf = np.zeros((self.output_substeps, nx))
+        self._sense_q, self._sense_p, self._sense_fn = np.zeros(self.n), np.zeros(3), np.zeros(1)
+        # the per-sample calls with their addresses bound once
+        mem, p = array_address(self._integrator.memory), array_address(self._p)
+        advance, sense = library.advance, library.sense_rows
+        x0, xf = array_address(self._x0), array_address(self._xf)
+        stats = array_address(self.statistics)
+        period, substeps = self.period, self.output_substeps
+        self._advance = lambda: advance(mem, x0, p, period, substeps, xf, stats)
+        q, pos = array_address(self._sense_q), array_address(self._sense_p)
+        fn = array_address(self._sense_fn)
+        self._sense_one = lambda: sense(mem, q, 1, p, pos, fn)
+
+    def _build_interpreted(self, nx: int, max_num_steps: int) -> None:
+        grid = tuple(self.period * (k + 1) / self.output_substeps
+                     for k in range(self.output_substeps))
+        opts: dict[str, Any] = {"abstol": self.atol, "reltol": self.rtol,
+                                "max_num_steps": max_num_steps}
+        if self.max_step is not None:
+            opts["max_step_size"] = float(self.max_step)
+        assert self.functions.dae is not None and self.functions.sense is not None
+        integrator = _integrator(self.functions.dae, grid, opts)
+        step = _Buffer(integrator)
+        self._x0 = step.inputs[integrator.index_in("x0")]
+        step.inputs[integrator.index_in("p")][:] = self.parameters
+        self._u = step.inputs[integrator.index_in("p")][:self.nj]
+        self._xf = step.outputs[integrator.index_out("xf")].reshape(self.output_substeps, nx)
+        self._advance = step
+        buffer = _Buffer(self.functions.sense)
+        buffer.inputs[1][:] = self.parameters
+        self._sense_q = buffer.inputs[0]
+        self._sense_p, self._sense_fn = buffer.outputs
+        self._sense_one = buffer
 
     @staticmethod
     def _functions(model: Model, ideal: bool, compiled: bool | None) -> PlantFunctions:
@@ -484,19 +491,54 @@ class Plant:
     def sense(self, q: np.ndarray) -> tuple[np.ndarray, float]:
         """End-effector position p (3,) [m] and normal contact force f_n [N] at ``q``."""
         self._sense_q[:] = q
-        self._sense()
+        status = self._sense_one()
+        if self.compiled and status:
+            raise RuntimeError(f"sensing failed: {INTEGRATOR_STATUS.get(status, status)}")
         return self._sense_p.copy(), float(self._sense_fn[0])
 
     def sense_many(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`sense` over rows: ``q`` (K, n) gives positions (K, 3) [m] and f_n (K,) [N]."""
-        q = np.asarray(q, dtype=float).reshape(-1, self.n)
+        q = np.ascontiguousarray(np.asarray(q, dtype=float).reshape(-1, self.n))
         positions, forces = np.empty((len(q), 3)), np.empty(len(q))
+        if self.compiled:
+            self._integrator._call("sense_rows", q, len(q), self._p, positions, forces)
+            return positions, forces
         for i, row in enumerate(q):
             self._sense_q[:] = row
-            self._sense()
+            self._sense_one()
             positions[i] = self._sense_p
             forces[i] = self._sense_fn[0]
         return positions, forces
+
+    def rhs(self, x: Any, u: Any) -> np.ndarray:
+        """The plant's dx/dt (nx,) at the state ``x`` (``[q; qd]``, or ``[q; e_dot]`` for the
+        ideal drive) with the command ``u`` (n_joints,)."""
+        x, params = self._state_and_parameters(x, u)
+        if self.compiled:
+            out = np.empty(x.size)
+            self._integrator._call("rhs_at", x, params, out)
+            return out
+        assert self.functions.rhs is not None
+        return np.asarray(self.functions.rhs(x, params), dtype=float).reshape(-1)
+
+    def rhs_jacobian(self, x: Any, u: Any) -> np.ndarray:
+        """d(dx/dt)/dx (nx, nx) at the state ``x`` with the command ``u`` (see :meth:`rhs`):
+        the Jacobian the compiled integrator's Newton iterations use."""
+        x, params = self._state_and_parameters(x, u)
+        if self.compiled:
+            out = np.empty(x.size * x.size)
+            self._integrator._call("jacobian_at", x, params, out)
+            return out.reshape(x.size, x.size).T.copy()  # generated column-major
+        assert self.functions.jac is not None
+        return np.asarray(self.functions.jac(x, params), dtype=float)
+
+    def _state_and_parameters(self, x: Any, u: Any) -> tuple[np.ndarray, np.ndarray]:
+        x = np.array(x, dtype=float).reshape(-1)
+        if x.size != self._x0.size:
+            raise ValueError(f"the plant's state has {self._x0.size} entries, got {x.size}")
+        params = self.parameters.copy()
+        params[:self.nj] = np.asarray(u, dtype=float).reshape(self.nj)
+        return x, params
 
     def acceleration(self, q: Any, qd: Any, u: Any) -> np.ndarray:
         """The plant's qdd (n,) at ``q``, ``qd`` with the command ``u`` (n_joints,): the full
@@ -504,18 +546,15 @@ class Plant:
         q = np.asarray(q, dtype=float).reshape(-1)
         qd = np.asarray(qd, dtype=float).reshape(-1)
         u = np.asarray(u, dtype=float).reshape(-1)
-        if self.drive.kind is DriveKind.IDEAL:
+        if self._ideal:
             qd = np.concatenate([u, qd[self.nj:]])
-        params = self.parameters.copy()
-        params[:self.nj] = u
-        xdot = np.asarray(self.functions.rhs(self._pack(q, qd), params),
-                          dtype=float).reshape(-1)
-        if self.drive.kind is DriveKind.IDEAL:
+        xdot = self.rhs(self._pack(q, qd), u)
+        if self._ideal:
             return np.concatenate([np.zeros(self.nj), xdot[self.n:]])
         return xdot[self.n:]
 
     def _pack(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        if self.drive.kind is DriveKind.IDEAL:
+        if self._ideal:
             return np.concatenate([q, qd[self.nj:]])
         return np.concatenate([q, qd])
 
@@ -525,28 +564,42 @@ class Plant:
 
         Returns the states at the output grid points, ``q`` and ``qd`` of shape
         (output_substeps, n) (new arrays); the last row is the state at the end of the period.
+        Raises ``RuntimeError`` ("the integrator failed ...") when the integrator gives up.
         """
         n, nj = self.n, self.nj
         self._u[:] = u
-        if self.drive.kind is DriveKind.IDEAL:
-            self._x0[:n] = q
-            self._x0[n:] = qd[nj:]
+        self._x0[:n] = q
+        self._x0[n:] = qd[nj:] if self._ideal else qd
+        if self.compiled:
+            status = self._advance()
+            if status:
+                raise RuntimeError("the integrator failed: "
+                                   f"{INTEGRATOR_STATUS.get(status, status)}")
         else:
-            self._x0[:n] = q
-            self._x0[n:] = qd
-        try:
-            self._step()
-        except RuntimeError as exc:
-            raise RuntimeError(f"the integrator failed ({exc})") from None
+            try:
+                self._advance()
+            except RuntimeError as exc:
+                raise RuntimeError(f"the integrator failed ({exc})") from None
+        self.samples += 1
         xs = self._xf
         qs = xs[:, :n].copy()
-        if self.drive.kind is DriveKind.IDEAL:
+        if self._ideal:
             qds = np.empty((len(xs), n))
             qds[:, :nj] = u
             qds[:, nj:] = xs[:, n:]
         else:
             qds = xs[:, n:].copy()
         return qs, qds
+
+    def step_statistics(self) -> dict[str, float]:
+        """The compiled integrator's counts since the plant was built (:data:`STATISTICS`:
+        step attempts, accepted and rejected steps, right-hand-side evaluations, Jacobians,
+        factorisations (each a real and a complex LU), Newton iterations) and ``samples``,
+        the calls of :meth:`advance`; only ``samples`` for the interpreted plant."""
+        counts = {"samples": float(self.samples)}
+        if self.compiled:
+            counts.update(zip(STATISTICS, (float(v) for v in self.statistics), strict=True))
+        return counts
 
     def command_jump(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The ideal servo's velocity jump at a sample instant: joints to ``u``, deflection
@@ -575,6 +628,8 @@ def _integrator(dae: ca.Function, grid: tuple[float, ...], opts: dict[str, Any])
     return integrator
 
 
-__all__ = ["DEFAULT_ATOL", "DEFAULT_RTOL", "PLANT_ENV", "Drive", "DriveKind", "Plant",
-           "PlantEquations", "PlantFunctions", "joint_torques", "plant_equations",
-           "plant_functions", "plant_parameters", "plant_source", "use_compiled"]
+__all__ = ["DEFAULT_ATOL", "DEFAULT_RTOL", "INTEGRATOR_STATUS", "PLANT_ENV", "STATISTICS",
+           "CompiledIntegrator", "Drive", "DriveKind", "Plant", "PlantEquations",
+           "PlantFunctions", "PlantLibrary", "compile_plant_library", "equations_source",
+           "integrator_source", "is_second_order", "joint_torques", "plant_equations",
+           "plant_functions", "plant_parameters", "radau_coefficients", "use_compiled"]

@@ -41,14 +41,15 @@ Sampled loop
     velocity is the one just after the jump at ``t_k``.
 
 Integration
-    A CasADi ``cvodes`` integrator (variable-order BDF with Newton iterations and an exact
-    Jacobian), built once per (model, wall, drive, period, tolerances) as a :class:`Plant` from
-    SX expressions of the model's CasADi functions, and called once per sample with the held
-    command as its parameter. The right-hand side and its Jacobian run as C compiled once per
-    (model, drive structure) where a C compiler exists, else interpreted by CasADi (see
-    :mod:`modelgen.sim.plant`); both integrate the same equations. The plant is stiff (wall
-    mode ~27 Hz, bending modes to ~45 Hz, servo poles Lambda/M, a friction band of
-    ``mu f_n / band`` ~ 2000 N s/m), which BDF handles without step-size limits.
+    Built once per (model, wall, drive, period, tolerances) as a :class:`Plant` from SX
+    expressions of the model's CasADi functions, and called once per sample with the held
+    command as its parameter. Where a C compiler exists the right-hand side, its Jacobian and
+    a Radau IIA integrator (order 5, L-stable, one step: no restart when the command jumps)
+    run as one compiled library (:mod:`modelgen.sim.plant_library`); else CasADi's ``cvodes``
+    (BDF) integrates the interpreted expressions (see :mod:`modelgen.sim.plant`). Both
+    integrate the same equations. The plant is stiff (wall mode ~27 Hz, bending modes to
+    ~45 Hz, servo poles Lambda/M, a friction band of ``mu f_n / band`` ~ 2000 N s/m), which
+    both methods handle without step-size limits.
 
 Modules
     The wall is :mod:`modelgen.sim.wall`, the drives and the integrator

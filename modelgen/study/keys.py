@@ -347,17 +347,23 @@ def _canonical(data: Any) -> str:
 
 #: The subpackages whose code decides a case's row: a change there never reuses a stored row.
 RESULT_CODE = ("model", "analysis", "control", "sim", "study")
+#: The templates whose rendering computes a case: the plant's integrator (C).
+RESULT_TEMPLATES = ("templates/plant",)
 
 
 @functools.lru_cache(maxsize=1)
 def code_fingerprint() -> str:
-    """SHA-256 of the modules that compute a case (:data:`RESULT_CODE`), so that a changed
-    simulator or law never reuses a row stored by the old one, even without a version bump."""
+    """SHA-256 of the modules that compute a case (:data:`RESULT_CODE`) and of the templates
+    rendered into its compiled plant (:data:`RESULT_TEMPLATES`), so that a changed simulator,
+    integrator or law never reuses a row stored by the old one, even without a version
+    bump."""
     root = Path(__file__).resolve().parent.parent
     digest = hashlib.sha256()
-    for package in RESULT_CODE:
-        for path in sorted((root / package).glob("*.py")):
-            digest.update(f"{package}/{path.name}\0".encode())
+    folders = [(package, "*.py") for package in RESULT_CODE]
+    folders += [(folder, "*.jinja") for folder in RESULT_TEMPLATES]
+    for folder, pattern in folders:
+        for path in sorted((root / folder).glob(pattern)):
+            digest.update(f"{folder}/{path.name}\0".encode())
             digest.update(path.read_bytes())
     return digest.hexdigest()
 

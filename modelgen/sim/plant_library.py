@@ -1,0 +1,261 @@
+"""The compiled plant: the plant's equations generated to C by CasADi and, in the same
+source, a Radau IIA integrator (:file:`templates/plant/integrator.c.jinja`), built into one
+shared library and called through :mod:`ctypes` (see :mod:`modelgen.sim.plant`, which decides
+when it is used).
+
+Radau IIA of order 5 (after Hairer's RADAU5): L-stable and a one-step method, so it needs no
+restart when the held command jumps at a sample instant; the Jacobian and its factorisations
+are kept across steps and samples while Newton converges, and the step size carries over from
+one sample to the next.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import math
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import casadi as ca
+import jinja2
+import numpy as np
+
+from ..compile import compile_library, load_library
+
+if TYPE_CHECKING:
+    from .plant import PlantEquations
+
+#: Default relative and absolute tolerances of the integrator (halving them changes the
+#: figures of merit of the ADAM experiments by far less than 1 %; see the tests).
+DEFAULT_RTOL = 1e-7
+DEFAULT_ATOL = 1e-10
+#: Compiler flags of the plant library (``-O1``: most of ``-O2``'s speed here for about half
+#: its compile time on the generated code).
+PLANT_FLAGS = ("-O1",)
+#: Above this much generated C [bytes] the plant is built without optimisation (``-O0``): gcc's
+#: optimiser grows much faster than the source (the Panda with two elastic links, 2.9 MB: 52 s
+#: at -O1, 4 s at -O0), while the unoptimised plant runs only about 15 % slower (ADAM).
+PLANT_OPTIMISE_MAX_BYTES = 1_000_000
+
+
+def plant_flags(source: str) -> tuple[str, ...]:
+    """The compiler flags for a plant's generated C ``source`` (see
+    :data:`PLANT_OPTIMISE_MAX_BYTES`)."""
+    return PLANT_FLAGS if len(source) <= PLANT_OPTIMISE_MAX_BYTES else ("-O0",)
+
+
+#: Folder of the integrator's C template.
+TEMPLATE_DIR = Path(__file__).resolve().parent.parent / "templates" / "plant"
+#: The counts of the compiled integrator, in the order of its counters.
+STATISTICS = ("steps", "accepted", "rejected", "rhs_evaluations", "jacobians",
+              "factorisations", "newton_iterations")
+#: What each status of the compiled integrator means.
+INTEGRATOR_STATUS = {
+    1: "too many steps within one sample (max_num_steps)",
+    2: "the step size fell below 1e-12 of the period",
+    3: "a state or its derivative is not finite",
+    4: "a generated function of the plant returned an error",
+    5: "a bad argument (tolerances, max_step, max_num_steps, period or sizes)",
+}
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
+
+
+@functools.lru_cache(maxsize=1)
+def radau_coefficients() -> dict[str, Any]:
+    """The numbers of the 3-stage Radau IIA method (order 5) as the integrator uses them:
+    nodes ``c1``, ``c2`` (c3 = 1); the real eigenvalue ``gamma`` and the complex pair
+    ``alpha`` +- i ``beta`` of A^-1; ``t`` (3, 3) with ``T^-1 A^-1 T = [gamma 0 0; 0 alpha
+    -beta; 0 beta alpha]`` and ``ti`` = T^-1; ``dd`` (3,), the weights of the error estimate
+    ``(gamma/h I - J)^-1 (f(y0) + sum dd_i Z_i / h)`` (the embedded order-3 formula with
+    b0 = 1/gamma, Hairer and Wanner IV.8)."""
+    s6 = math.sqrt(6.0)
+    A = np.array([[(88 - 7 * s6) / 360, (296 - 169 * s6) / 1800, (-2 + 3 * s6) / 225],
+                  [(296 + 169 * s6) / 1800, (88 + 7 * s6) / 360, (-2 - 3 * s6) / 225],
+                  [(16 - s6) / 36, (16 + s6) / 36, 1 / 9]])
+    c = np.array([(4 - s6) / 10, (4 + s6) / 10, 1.0])
+    inverse = np.linalg.inv(A)
+    values, vectors = np.linalg.eig(inverse)
+    real, pair = int(np.argmin(np.abs(values.imag))), int(np.argmin(values.imag))
+    v1, v2 = vectors[:, real] / vectors[2, real], vectors[:, pair] / vectors[2, pair]
+    t = np.column_stack([v1.real, v2.real, v2.imag])  # last row [1, 1, 0], as in RADAU5
+    gamma0 = 1.0 / values[real].real
+    b_hat = np.linalg.solve(np.vstack([np.ones(3), c, c ** 2]), [1 - gamma0, 0.5, 1 / 3])
+    dd = (b_hat - A[2]) @ inverse / gamma0
+    return {"c1": c[0], "c2": c[1], "gamma": values[real].real, "alpha": values[pair].real,
+            "beta": -values[pair].imag, "t": t, "ti": np.linalg.inv(t), "dd": dd}
+
+
+def integrator_source(prefix: str, *, nx: int, nq: int, n_parameters: int,
+                      functions: Mapping[str, ca.Function], second_order: bool = False) -> str:
+    """The C of the integrator (:file:`templates/plant/integrator.c.jinja`) for a plant of
+    ``nx`` states, the first ``nq`` the coordinates, and ``n_parameters`` parameters, calling
+    the generated ``functions`` ``{"rhs": (x, p) -> dx/dt, "jac": (x, p) -> dense df/dx,
+    "sense": (q, p) -> (position, f_n)}`` (by their names); entry points ``<prefix>_...``.
+    ``second_order``: ``x = [q; v]`` with ``dq/dt = v`` (``nx = 2 nq``), whose Newton systems
+    the integrator reduces to the velocities (half the size)."""
+    names = {key: functions[key].name() for key in ("rhs", "jac", "sense")}
+    for name in (prefix, *names.values()):
+        if not _IDENTIFIER.fullmatch(name):
+            raise ValueError(f"not a C identifier: {name[:70]!r}")
+    sizes = [int(n) for n in (nx, nq, n_parameters)]
+    if not (sizes[0] >= 1 and 0 <= sizes[1] <= sizes[0] and sizes[2] >= 1) \
+            or (second_order and sizes[0] != 2 * sizes[1]):
+        raise ValueError(f"bad integrator sizes nx={nx}, nq={nq}, n_parameters={n_parameters}"
+                         f"{' (second order)' if second_order else ''}")
+    coefficients = radau_coefficients()
+
+    def number(value: float) -> str:
+        value = float(value)
+        if not math.isfinite(value):
+            raise ValueError("a coefficient of the method is not finite")
+        return repr(value)
+
+    fs = list(functions.values())
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
+                             undefined=jinja2.StrictUndefined, trim_blocks=True,
+                             lstrip_blocks=True, keep_trailing_newline=True, autoescape=False)
+    return env.get_template("integrator.c.jinja").render(
+        prefix=prefix, **names, nx=sizes[0], nq=sizes[1], np=sizes[2],
+        second_order=bool(second_order),
+        sz_arg=max(int(f.sz_arg()) for f in fs), sz_res=max(int(f.sz_res()) for f in fs),
+        sz_iw=max(int(f.sz_iw()) for f in fs), sz_w=max(int(f.sz_w()) for f in fs),
+        **{k: number(coefficients[k]) for k in ("c1", "c2", "gamma", "alpha", "beta")},
+        dd=[number(v) for v in coefficients["dd"]],
+        t=[[number(v) for v in row] for row in coefficients["t"]],
+        ti=[[number(v) for v in row] for row in coefficients["ti"]])
+
+
+def equations_source(eq: PlantEquations, name: str) -> str:
+    """The C source of a plant library: the generated ``<name>_rhs`` (x, p) -> dx/dt,
+    ``<name>_jac`` (x, p) -> df/dx (dense) and ``<name>_sense`` (q, p) -> (position, f_n) of
+    ``eq``, followed by the integrator calling them (entry points ``<name>_advance`` and the
+    others of :func:`integrator_source`)."""
+    functions = _generated_functions(eq, name)
+    generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+    for function in functions.values():
+        generator.add(function)
+    return generator.dump() + "\n" + integrator_source(
+        name, nx=eq.x.numel(), nq=eq.q.numel(), n_parameters=eq.p.numel(), functions=functions,
+        second_order=is_second_order(eq))
+
+
+def is_second_order(eq: PlantEquations) -> bool:
+    """Whether ``eq`` is ``x = [q; v]`` with ``dq/dt = v`` exactly (the servo and free drives;
+    not the ideal drive, whose joint angles follow the command)."""
+    nq = eq.q.numel()
+    return eq.x.numel() == 2 * nq and all(
+        ca.is_equal(eq.ode[i], eq.x[nq + i]) and ca.is_equal(eq.q[i], eq.x[i])
+        for i in range(nq))
+
+
+def compile_plant_library(eq: PlantEquations, name: str, library_name: str
+                          ) -> tuple[PlantLibrary, str]:
+    """Build (or take from the cache) and load the plant library of ``eq`` (C prefix
+    ``name``, library file named after ``library_name``); returns it and the SHA-256 of its
+    source. Raises :class:`~modelgen.compile.CompileError`."""
+    source = equations_source(eq, name)
+    sizes = (eq.x.numel(), eq.q.numel(), eq.p.numel())
+    library = load_library(
+        lambda rebuild: compile_library(source, library_name, flags=plant_flags(source),
+                                        rebuild=rebuild),
+        lambda path: PlantLibrary(path, name, *sizes))
+    return library, hashlib.sha256(source.encode()).hexdigest()
+
+
+def _generated_functions(eq: PlantEquations, name: str) -> dict[str, ca.Function]:
+    opts = {"cse": True}
+    return {"rhs": ca.Function(f"{name}_rhs", [eq.x, eq.p], [eq.ode], ["x", "p"], ["ode"],
+                               opts),
+            "jac": ca.Function(f"{name}_jac", [eq.x, eq.p], [ca.densify(eq.jac_x)], ["x", "p"],
+                               ["jac_ode_x"], opts),
+            "sense": ca.Function(f"{name}_sense", [eq.q, eq.p], [eq.position, eq.normal_force],
+                                 ["q", "p"], ["position", "f_n"], opts)}
+
+
+def array_address(array: np.ndarray) -> int:
+    """The address of a NumPy array's data, for a :mod:`ctypes` pointer argument (the caller
+    keeps the array alive, C-contiguous and float64)."""
+    return int(array.ctypes.data)
+
+
+class PlantLibrary:
+    """The compiled plant library loaded with :mod:`ctypes`: the entry points of
+    :func:`integrator_source` under ``prefix``, for ``nx`` states, ``nq`` coordinates and
+    ``n_parameters`` parameters. Raises ``OSError`` (cannot be loaded) or ``RuntimeError`` (an
+    entry point is missing)."""
+
+    def __init__(self, path: Path, prefix: str, nx: int, nq: int, n_parameters: int):
+        self.path, self.prefix = Path(path), prefix
+        self.nx, self.nq, self.n_parameters = nx, nq, n_parameters
+        self._dll = ctypes.CDLL(str(path))
+        ptr, dbl, i32 = ctypes.c_void_p, ctypes.c_double, ctypes.c_int
+        signatures = {
+            "memory_bytes": ([], ctypes.c_size_t),
+            "setup": ([ptr, dbl, dbl, dbl, ctypes.c_longlong], i32),
+            "advance": ([ptr, ptr, ptr, dbl, i32, ptr, ptr], i32),
+            "rhs_at": ([ptr, ptr, ptr, ptr], i32),
+            "jacobian_at": ([ptr, ptr, ptr, ptr], i32),
+            "sense_rows": ([ptr, ptr, i32, ptr, ptr, ptr], i32),
+        }
+        for entry, (argtypes, restype) in signatures.items():
+            try:
+                function = getattr(self._dll, f"{prefix}_{entry}")
+            except AttributeError:
+                raise RuntimeError(f"{path} has no {prefix}_{entry}") from None
+            function.argtypes, function.restype = argtypes, restype
+            setattr(self, entry, function)
+        self.memory_bytes_value = int(self.memory_bytes())
+
+
+class CompiledIntegrator:
+    """One integration state of a :class:`PlantLibrary` (its own memory: step size, Jacobian
+    and factorisations carried from call to call), with tolerances ``rtol``, ``atol`` (see
+    :class:`~modelgen.sim.plant.Plant`), ``max_step`` [s] (None: no bound) and
+    ``max_num_steps`` (step attempts per call). ``statistics`` (:data:`STATISTICS`) adds up
+    over the calls."""
+
+    def __init__(self, library: PlantLibrary, *, rtol: float = DEFAULT_RTOL,
+                 atol: float = DEFAULT_ATOL, max_step: float | None = None,
+                 max_num_steps: int = 100000):
+        self.library = library
+        self.memory = np.zeros(library.memory_bytes_value // 8 + 1)
+        self.statistics = np.zeros(len(STATISTICS))
+        status = library.setup(array_address(self.memory), float(rtol), float(atol),
+                               float(max_step or 0.0), int(max_num_steps))
+        if status:
+            raise ValueError("the compiled integrator refuses its settings (rtol "
+                             f"{rtol}, atol {atol}, max_step {max_step}, max_num_steps "
+                             f"{max_num_steps}): {INTEGRATOR_STATUS.get(status, status)}")
+
+    def advance(self, x0: Any, p: Any, period: float, n_out: int = 1) -> np.ndarray:
+        """The states (n_out, nx) at ``period (k + 1) / n_out`` [s] from ``x0`` (nx,) with the
+        parameters ``p`` held. Raises ``RuntimeError`` ("the integrator failed: ...")."""
+        lib = self.library
+        x0 = np.ascontiguousarray(np.asarray(x0, dtype=float).reshape(lib.nx))
+        p = np.ascontiguousarray(np.asarray(p, dtype=float).reshape(lib.n_parameters))
+        out = np.empty((int(n_out), lib.nx))
+        status = lib.advance(array_address(self.memory), array_address(x0), array_address(p),
+                             float(period), int(n_out), array_address(out),
+                             array_address(self.statistics))
+        if status:
+            raise RuntimeError(f"the integrator failed: {INTEGRATOR_STATUS.get(status, status)}")
+        return out
+
+    def _call(self, entry: str, *args: np.ndarray | int) -> None:
+        """Call the library's ``entry`` (``rhs_at``, ``jacobian_at``, ``sense_rows``) on this
+        memory with NumPy arrays (C-contiguous, float64, of the sizes the entry expects: the
+        caller checks them) or ints; raises ``RuntimeError``."""
+        addresses = [a if isinstance(a, int) else array_address(a) for a in args]
+        status = getattr(self.library, entry)(array_address(self.memory), *addresses)
+        if status:
+            raise RuntimeError(f"{entry} failed: {INTEGRATOR_STATUS.get(status, status)}")
+
+
+__all__ = ["DEFAULT_ATOL", "DEFAULT_RTOL", "INTEGRATOR_STATUS", "PLANT_FLAGS",
+           "PLANT_OPTIMISE_MAX_BYTES", "STATISTICS", "CompiledIntegrator", "PlantLibrary",
+           "array_address", "compile_plant_library", "equations_source", "integrator_source",
+           "is_second_order", "plant_flags", "radau_coefficients"]

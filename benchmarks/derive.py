@@ -51,8 +51,14 @@ describe one system. The baseline model:
   particle moving at the coordinate's rate, outside gravity);
 * gravity ``arm.gravity``: loads ``m g`` for Kane, particle potential energies for Lagrange.
 
+ADAM also runs in the beam field (:func:`beam_arms`): ``adam_beam`` (massless rods: one exact
+element per link, the tip rotations condensed) and ``adam_beam_rods`` (the steel rods' mass,
+4 elements per link: 40 node coordinates), beside the cantilever field's ``adam``; the
+baselines model the cantilever field only, so they are not run on these rows ("n/a").
+
 ``--arms`` picks rows by name (e.g. ``--arms panda,panda_flex``). Targets: ADAM <= 0.2 s,
-six links <= 2 s, the Panda <= 2 s rigid and <= 4 s flexible (cold, modelgen total).
+ADAM in the beam field with the rods' mass <= 1 s, six links <= 2 s, the Panda <= 2 s rigid
+and <= 4 s flexible (cold, modelgen total).
 """
 
 from __future__ import annotations
@@ -65,10 +71,11 @@ import platform
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+import yaml
 from _baselines import BaselineResult, run_baseline
 from _common import load_average, median_time, nproc, versions
 from sympy.core.cache import clear_cache
@@ -77,12 +84,31 @@ import modelgen
 from modelgen.model.arm import Arm
 from modelgen.model.catalogue import ARMS_DIR, adam, flexible_chain
 from modelgen.model.derive import derive_casadi, derive_symbolic
-from modelgen.model.elastic import CantileverLumpedModel
+from modelgen.model.elastic import CantileverLumpedModel, arm_with_field
 from modelgen.model.urdf import import_urdf
 
 SEED = 20240611
 #: Cold-derivation targets [s] by arm name (modelgen total).
-TARGETS = {"adam": 0.2, "chain6": 2.0, "panda": 2.0, "panda_flex": 4.0}
+TARGETS = {"adam": 0.2, "adam_beam_rods": 1.0, "chain6": 2.0, "panda": 2.0, "panda_flex": 4.0}
+#: ADAM's rods (paper): steel, 13 mm (link 3) and 10 mm (link 5).
+ADAM_RODS = {"link3": 0.013, "link5": 0.010}
+STEEL_DENSITY = 7850.0  # kg/m^3
+#: Rows the baselines do not model (the beam field).
+NO_BASELINE = {"adam_beam", "adam_beam_rods"}
+
+
+def beam_arms() -> list[Arm]:
+    """ADAM in the beam field: massless rods (``adam_beam``), and with the steel rods' mass
+    (density and diameter on each elastic link) in 4 elements per link (``adam_beam_rods``,
+    the default element count)."""
+    massless = replace(arm_with_field(adam(), "beam"), name="adam_beam")
+    data = yaml.safe_load((ARMS_DIR / "adam.yaml").read_text())
+    data.update(name="adam_beam_rods", field="beam")  # the arm-wide field key
+    for element in data["chain"]:
+        if element.get("type") == "elastic_link":
+            element.update(density=STEEL_DENSITY, diameter=ADAM_RODS[element["name"]],
+                           elements=4)
+    return [massless, modelgen.arm_from_dict(data)]
 
 
 def panda_arms() -> list[Arm]:
@@ -133,7 +159,8 @@ def benchmark_arm(arm: Arm, args: argparse.Namespace, skip: set[str],
     qd = rng.uniform(-1.0, 1.0, model.n)
     M_ref = model.mass_matrix(q)
     forcing_ref = -(model.bias_vector(q, qd) + model.gravity_vector(q) + model.elastic_force(q))
-    kane, lagrange = (BaselineResult(status="skipped") if method in skip
+    kane, lagrange = (BaselineResult(status="n/a") if arm.name in NO_BASELINE
+                      else BaselineResult(status="skipped") if method in skip
                       else run_baseline(method, arm, q, qd, args.cap)
                       for method in ("kane", "lagrange"))
     return Row(arm, total, sympy_part, casadi_part, kane, lagrange, M_ref, forcing_ref)
@@ -153,7 +180,8 @@ def _seconds(t: float) -> str:
 def _baseline_cell(r: BaselineResult, cap: float) -> str:
     if r.seconds is not None:
         return _seconds(r.seconds)
-    return {"cap": f"> {cap:g} s", "skipped": f"> {cap:g} s *", "error": "error"}[r.status]
+    return {"cap": f"> {cap:g} s", "skipped": f"> {cap:g} s *", "error": "error",
+            "n/a": "n/a"}[r.status]
 
 
 def _ratio(r: BaselineResult, total: float, cap: float) -> str:
@@ -279,7 +307,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.max_links < 1 or args.repeat < 1 or args.cap <= 0:
         parser.error("--max-links and --repeat must be at least 1, --cap positive")
 
-    arms = [adam()] + [flexible_chain(n) for n in range(1, args.max_links + 1)] + panda_arms()
+    arms = ([adam(), *beam_arms()] + [flexible_chain(n) for n in range(1, args.max_links + 1)]
+            + panda_arms())
     if args.arms:
         wanted = [name.strip() for name in args.arms.split(",") if name.strip()]
         unknown = sorted(set(wanted) - {arm.name for arm in arms})

@@ -21,26 +21,16 @@ from frame_fem import (
     adam_frame,
     adam_locked_frequencies,
 )
+from helpers import D5, EI5, GJ5, L5, LE5, M5, link5_alone
 
 import modelgen
 from modelgen.analysis.modes import deflection_modes
 from modelgen.model import catalogue
 
-# ADAM's link 5: EI [N m^2], GJ [N m^2], length, elastic length [m], tip mass [kg], rod [m]
-EI5, GJ5, L5, LE5, M5, D5 = 100.8, 78.54, 0.5, 0.394, 0.5, 0.010
-
 
 def _single_link(**extra: Any) -> modelgen.Arm:
     """Link 5 alone, clamped (a locked joint) at its root, a massless hand after its tip."""
-    link = {"type": "elastic_link", "name": "link5", "length": L5, "elastic_length": LE5,
-            "EI": EI5, "GJ": GJ5, "tip_mass": M5, **extra}
-    return modelgen.arm_from_dict({
-        "name": "link5_alone", "gravity": [0.0, 0.0, 0.0],
-        "chain": [{"type": "joint", "name": "root", "axis": [0, 0, 1], "fixed_angle": 0.0},
-                  link,
-                  {"type": "joint", "name": "wrist", "axis": [0, 0, 1], "drive_inertia": 0.01},
-                  {"type": "offset", "translation": [0.125, 0.0, 0.0]}],
-        "end_effector": {"point": [0.0, 0.0, 0.0]}})
+    return link5_alone(**extra)
 
 
 def _fem_link5(n_elements: int, density: float = 0.0, tip_inertia: Any = None

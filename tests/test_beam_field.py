@@ -96,7 +96,7 @@ def test_beam_field_symbolic_program_agrees_with_casadi(adam_beam: modelgen.Mode
 
 
 @pytest.mark.parametrize("extra, message", [
-    ({"density": "7850.0", "diameter": "0.01"}, "a massless rod"),
+    ({"density": "7850.0", "diameter": "0.01"}, "in the beam field with a massless rod"),
     ({"twist": "true", "deflections": "[a, b, c]"}, "no twist coordinate"),
     ({"slope_coupling": "false"}, "slope_coupling: true"),
 ])
@@ -120,7 +120,8 @@ def test_beam_field_refuses_mixed_fields_and_offsets_between_links() -> None:
     offset = _adam_text().replace(
         "  - {type: joint, name: joint5,",
         "  - {type: offset, translation: [0.0, 0.05, 0.0]}\n  - {type: joint, name: joint5,")
-    with pytest.raises(ArmError, match=r"chain\[5\]: the beam field takes only revolute"):
+    with pytest.raises(ArmError,
+                       match=r"chain\[5\]: the beam field with massless rods takes only revolute"):
         modelgen.derive(modelgen.arm_from_dict(yaml.safe_load(offset)), use_cache=False)
     with pytest.raises(ArmError, match="field: must be one of cantilever, beam"):
         modelgen.arm_from_dict(yaml.safe_load(_adam_text().replace("field: beam",
@@ -173,5 +174,6 @@ def test_beam_field_refuses_inertia_past_the_first_link() -> None:
         "  - {type: joint, name: joint5,",
         "  - {type: body, name: elbow, mass: 0.0, inertia: [1.0e-3, 1.0e-3, 1.0e-3, 0, 0, 0]}\n"
         "  - {type: joint, name: joint5,")
-    with pytest.raises(ArmError, match=r"chain\[5\]: the beam field takes no mass past"):
+    with pytest.raises(ArmError,
+                       match=r"chain\[5\]: the beam field with massless rods takes no mass past"):
         modelgen.derive(modelgen.arm_from_dict(yaml.safe_load(text)), use_cache=False)

@@ -14,6 +14,7 @@ import scipy.integrate
 import scipy.signal
 import sympy as sp
 import yaml
+from helpers import free_swing_energy
 
 import modelgen
 from modelgen.analysis.modes import deflection_modes
@@ -97,11 +98,6 @@ def test_free_vibration_decays_at_the_requested_ratio(rod: dict) -> None:
     assert _peaks_ratio(sol.t, sol.y[1]) == pytest.approx(zeta, rel=2e-3)
 
 
-def _energy(model: modelgen.Model, x: np.ndarray) -> float:
-    q, qd = x[:model.n], x[model.n:]
-    return model.kinetic_energy(q, qd) + model.potential_energy(q)
-
-
 @pytest.mark.parametrize("zeta", [0.0, 0.01])
 def test_energy_balance(zeta: float) -> None:
     """ADAM swinging freely under gravity from a deflected posture: without damping the total
@@ -110,47 +106,58 @@ def test_energy_balance(zeta: float) -> None:
     model = modelgen.derive(_adam(damping_ratio=zeta) if zeta else catalogue.adam())
     n = model.n
     q0 = np.concatenate([np.radians([0.0, 30.0, -30.0]), [2e-3, -1e-3, 2e-3, 1e-3]])
-    x0 = np.concatenate([q0, np.zeros(n)])
-
-    def rhs(_t: float, x: np.ndarray) -> np.ndarray:
-        return np.concatenate([x[n:], model.forward_dynamics(x[:n], x[n:])])
-
-    t = np.linspace(0.0, 0.3, 601)
-    sol = scipy.integrate.solve_ivp(rhs, (0.0, t[-1]), x0, t_eval=t, rtol=1e-10, atol=1e-12,
-                                    method="DOP853")
-    assert sol.success
-    energy = np.array([_energy(model, x) for x in sol.y.T])
-    scale = abs(energy[0]) + 1.0
+    sol, energy, scale = free_swing_energy(model, q0, 0.3, 601)
     if not zeta:
         assert np.ptp(energy) < 1e-7 * scale
         return
     assert np.all(np.diff(energy) < 1e-9 * scale)
     power = np.array([x[n:] @ model.damping_matrix(x[:n]) @ x[n:] for x in sol.y.T])
     dissipated = scipy.integrate.trapezoid(power, sol.t)
-    assert dissipated > 1e-3 * (energy[0] - _energy(model, np.concatenate([q0, 0 * q0])) + 1e-3)
+    at_rest = model.potential_energy(q0)  # the released posture's energy, at rest
+    assert dissipated > 1e-3 * (energy[0] - at_rest + 1e-3)
     assert energy[0] - energy[-1] == pytest.approx(dissipated, rel=1e-3)
 
 
-def test_experiment_y_without_friction_stays_in_contact() -> None:
-    """Experiment y with mu = 0: the undamped plant's force loop grows until contact is lost
-    (about 4 s; at 1 % of each link's first mode about 6 s: the unstable 22 Hz mode of the arm
-    on the wall gets less than 1 %). With 5 % the arm stays on the wall and the force
-    oscillation decays."""
+def _y_without_friction(arm: modelgen.Arm, duration: float) -> Any:
+    """Experiment y with mu = 0 on ``arm``, the reference controller in the loop."""
     from modelgen.control.reference import ReferenceController
     from modelgen.pipeline import build_pipeline
     from modelgen.sim.experiments import load_experiments, run_experiment
 
-    experiments = load_experiments(catalogue.ARMS_DIR / "adam-experiments.yaml")
-    exp = experiments["y"]
-    exp = dataclasses.replace(exp, duration=3.0,
+    exp = load_experiments(catalogue.ARMS_DIR / "adam-experiments.yaml")["y"]
+    exp = dataclasses.replace(exp, duration=duration,
                               wall=dataclasses.replace(exp.wall, friction=0.0))
-    pipe = build_pipeline(_adam(damping_ratio=0.05))
+    pipe = build_pipeline(arm)
     controller = ReferenceController(pipe.law.with_overrides(exp.gain_overrides))
-    res = run_experiment(pipe.model, controller, exp)
-    after = res.t >= 0.3
-    assert res.f_n[after].min() > 1.0  # N: in contact throughout
-    swing = [np.ptp(res.f_n[(res.t >= a) & (res.t < a + 1.0)]) for a in (1.0, 2.0)]
-    assert swing[1] < 0.8 * swing[0]
+    return run_experiment(pipe.model, controller, exp)
+
+
+def _swings(res: Any, starts: Any) -> list[float]:
+    """The force's peak-to-peak [N] over one second from each start [s]."""
+    return [float(np.ptp(res.f_n[(res.t >= a) & (res.t < a + 1.0)])) for a in starts]
+
+
+def test_experiment_y_without_friction_needs_more_than_one_percent_damping() -> None:
+    """Experiment y with mu = 0: without wall friction nothing but structural damping damps
+    the force loop's 22 Hz mode of the arm on the wall, which grows (doubling each second
+    undamped). At 1 % of each link's own first mode the growth slows but contact is still lost
+    (near 6.6 s; undamped near 4.9 s): 1 % is not enough. At 5 % the arm stays on the wall and the
+    force oscillation decays; so it does with stiffness-proportional damping of 2 % at the
+    arm's first locked-joint mode (beta = 2 zeta / omega_1)."""
+    lost = _y_without_friction(_adam(damping_ratio=0.01), 8.0)
+    contact = lost.f_n[lost.t >= 0.3] > 1e-9
+    assert not contact.all()
+    assert lost.t[lost.t >= 0.3][~contact][0] > 5.5  # s: later than without damping
+    for extra in ({"damping_ratio": 0.05}, None):
+        if extra is None:  # 2 % at the first locked mode of the undamped arm at the start
+            model = modelgen.derive(catalogue.adam())
+            q0 = np.concatenate([np.radians([0.0, 30.0, -30.0]), np.zeros(4)])
+            omega_1 = 2 * math.pi * deflection_modes(model, q0).frequencies_hz[0]
+            extra = {"rayleigh_beta": 2 * 0.02 / omega_1}
+        res = _y_without_friction(_adam(**extra), 3.0)
+        assert res.f_n[res.t >= 0.3].min() > 1.0, extra  # N: in contact throughout
+        swing = _swings(res, (1.0, 2.0))
+        assert swing[1] < 0.8 * swing[0], extra
 
 
 @pytest.mark.parametrize("extra, message", [

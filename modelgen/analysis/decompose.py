@@ -80,11 +80,18 @@ COUPLING_WARNING = 0.1
 # --------------------------------------------------------------------------------------------
 
 
-def _coordinate_kinds(model: Model) -> tuple[str, ...]:
+def coordinate_kinds(model: Model) -> tuple[str, ...]:
+    """Each coordinate's kind, ordered as ``model.coordinates``: ``"joint"``, ``"bending"``
+    (a deflection along a bending direction, or a beam node's displacement [m]), ``"twist"``
+    (a twist about the link [rad]) or ``"rotation"`` (a beam node's rotation about the link's
+    y or z axis [rad])."""
     kinds = {name: "joint" for name in model.joint_names}
     for link in model.arm.elastic_links:
-        for k, name in enumerate(link.deflections):
-            kinds[name] = "bending" if k < len(link.bending) else "twist"
+        dofs = dict(zip(link.deflections, (dof for _, dof in link.beam_dofs()), strict=False))
+        for name, unit in zip(link.deflections, link.coordinate_units, strict=True):
+            dof = dofs.get(name, "")
+            kinds[name] = ("bending" if unit == "m" else
+                           "rotation" if dof in ("ry", "rz") else "twist")
     return tuple(kinds[name] for name in model.coordinates)
 
 
@@ -222,12 +229,13 @@ def _unreached(opts: _Options, conv: np.ndarray, within: np.ndarray, singular: n
         "(task.nominal_posture_deg) or widen the range.")
 
 
-def _normalise(absj: np.ndarray, kinds: Sequence[str]) -> np.ndarray:
-    """Step 2: ``|j_phi|`` (K, n) normalised per sample and group: joints and twists by the
-    largest joint entry, bending deflections by the largest bending entry."""
+def normalised_magnitudes(absj: np.ndarray, kinds: Sequence[str]) -> np.ndarray:
+    """Step 2 of the decomposition: ``|j_phi|`` (K, n) normalised per sample and group:
+    joints, twists and node rotations by the largest joint entry, bending deflections by the
+    largest bending entry."""
     joints = np.array([k == "joint" for k in kinds])
     bending = np.array([k == "bending" for k in kinds])
-    twist = np.array([k == "twist" for k in kinds])
+    twist = np.array([k in ("twist", "rotation") for k in kinds])
     norm = np.zeros_like(absj)
     jscale = absj[:, joints].max(axis=1)
     norm[:, joints] = absj[:, joints] / jscale[:, None]
@@ -383,12 +391,12 @@ def decompose(model: Model, constraint: Constraint | str | None = None, *,
     """
     opts = _options(model, constraint, settings, nominal, range_deg, samples, threshold,
                     deflections, seed)
-    kinds = _coordinate_kinds(model)
+    kinds = coordinate_kinds(model)
     joints = np.array([k == "joint" for k in kinds])
     centre, Q, notes = _sample(model, opts, t)
     Q, jphi = _on_constraint(model, opts, centre, Q, t, joints)
     absj = np.abs(jphi)
-    norm = _normalise(absj, kinds)
+    norm = normalised_magnitudes(absj, kinds)
     split = _classify(norm, opts.threshold, joints)
     coupling = _coupling(model, Q, split, joints)
     names = model.coordinates

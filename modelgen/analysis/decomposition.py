@@ -183,7 +183,7 @@ class Decomposition:
         return write_plot(path, fig, force=force)
 
 
-_UNITS = {"joint": "m/rad", "bending": "m/m", "twist": "m/rad"}
+_UNITS = {"joint": "m/rad", "bending": "m/m", "twist": "m/rad", "rotation": "m/rad"}
 
 
 def constraint_path(model: Model, constraint: Constraint, centre: np.ndarray, t: float,

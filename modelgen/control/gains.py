@@ -270,12 +270,14 @@ def default_limits(arm: Arm) -> dict[str, Any]:
     for element in arm.chain:
         if isinstance(element, ElasticLink):
             mass += element.tip_mass
-            for k, name in enumerate(element.deflections):
-                if k < len(element.bending):
+            units = element.coordinate_units
+            for k, (name, unit) in enumerate(zip(element.deflections, units, strict=True)):
+                if unit == "m":  # a displacement (a bending deflection or a node's)
                     deflection[name] = float(element.elastic_length)
-                    ei = element.flexural_rigidity(element.bending[k])
-                    stiff.append(3.0 * ei / element.elastic_length**2)
-                else:
+                    if k < len(element.bending):
+                        ei = element.flexural_rigidity(element.bending[k])
+                        stiff.append(3.0 * ei / element.elastic_length**2)
+                else:  # a twist or a node's rotation
                     deflection[name] = math.pi / 2
         elif isinstance(element, MASS_ELEMENTS):
             mass += element.mass

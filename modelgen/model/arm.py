@@ -9,7 +9,9 @@ An arm is a serial chain of elements, walked from the base frame outwards:
 * ``elastic_link``: a rigid proximal part and an elastic distal part of length
   ``elastic_length`` (massless unless given a density or a mass per length) ending at a lumped
   tip mass (a *station*), with bending deflections along the link frame's y and/or z axes and
-  an optional twist about its x axis, optionally with structural damping;
+  an optional twist about its x axis, optionally with structural damping, in the cantilever
+  or the beam field (``field``, per link or for the whole arm; a rod with mass in the beam
+  field is ``elements`` elements whose nodes are its coordinates);
 * ``point_mass``: a point mass [kg] at a point of the current frame;
 * ``body``: a rigid body (mass, centre of mass, 3x3 inertia about it) fixed in the current frame.
 
@@ -124,8 +126,13 @@ class ElasticLink:
     (``density`` times the section's polar and second moments of area). Structural damping is
     stiffness-proportional: ``rayleigh_beta`` [s], or ``damping_ratio`` [-] of the link's own
     fixed-base first mode (at most one of the two is set; neither means no damping).
-    ``field`` is ``"cantilever"`` (the paper's lumped link) or ``"beam"`` (an exact beam
-    element per link, :func:`modelgen.model.elastic.beam_strain_energy`).
+    ``field`` is ``"cantilever"`` (the paper's lumped link) or ``"beam"``: for a massless rod
+    an exact beam element per link (:func:`modelgen.model.elastic.beam_strain_energy`), for a
+    rod with mass ``elements`` equal Euler-Bernoulli elements whose nodes' displacements and
+    rotations are the link's coordinates (:attr:`has_beam_nodes`). Then ``deflections`` names
+    every coordinate of the link, in the order of :meth:`beam_dofs`: first the user's names
+    (the tip node's ``u_y``, ``u_z`` and, with ``twist``, ``r_x``), then the generated
+    ``<link>_<dof><node>`` (:func:`beam_coordinate_names`). ``elements`` is 1 otherwise.
     """
 
     name: str
@@ -144,14 +151,89 @@ class ElasticLink:
     damping_ratio: float | None = None
     rayleigh_beta: float | None = None
     field: str = "cantilever"
+    elements: int = 1
 
     @property
     def rod_mass(self) -> float:
         """Mass of the elastic part [kg]."""
         return self.mass_per_length * self.elastic_length
 
+    @property
+    def has_rod_mass(self) -> bool:
+        """Whether the elastic rod carries mass or rotary inertia of its own."""
+        return self.mass_per_length != 0.0 or any(v != 0.0 for v in self.rod_inertia)
+
+    @property
+    def has_beam_nodes(self) -> bool:
+        """The beam field with rod mass: the link's coordinates are the absolute displacements
+        and small rotations of its ``elements`` nodes (:meth:`beam_dofs`)."""
+        return self.field == "beam" and self.has_rod_mass
+
+    @property
+    def named_deflections(self) -> tuple[str, ...]:
+        """The coordinates the description names (or the defaults ``d<dir>_<link>``,
+        ``tw_<link>``): one per bending direction, then the twist."""
+        return self.deflections[:len(self.bending) + int(self.twist)]
+
+    def beam_dofs(self) -> tuple[tuple[int, str], ...]:
+        """``(node, dof)`` of each coordinate of a link with beam nodes (node 1 .. elements,
+        the root node 0 clamped; dof one of :data:`BEAM_NODE_DOFS`), in the order of
+        ``deflections``; empty for any other link."""
+        return beam_dofs(self.elements, self.twist) if self.has_beam_nodes else ()
+
+    @property
+    def coordinate_units(self) -> tuple[str, ...]:
+        """The unit of each of the link's coordinates: ``m`` for a displacement, ``rad`` for
+        a twist or a node rotation."""
+        if self.has_beam_nodes:
+            return tuple("m" if dof.startswith("u") else "rad" for _, dof in self.beam_dofs())
+        return tuple("m" if k < len(self.bending) else "rad"
+                     for k in range(len(self.deflections)))
+
     def flexural_rigidity(self, direction: str) -> float:
         return dict(self.EI)[direction]
+
+
+#: The coordinates of a beam node, in order: displacements along the link's y and z axes [m],
+#: small rotations about its x (twist), y and z axes [rad].
+BEAM_NODE_DOFS = ("uy", "uz", "rx", "ry", "rz")
+#: The most elements a beam-field link with rod mass may have (``elements``), and the count
+#: when the description gives none.
+MAX_BEAM_ELEMENTS = 16
+DEFAULT_BEAM_ELEMENTS = 4
+
+
+def beam_dofs(elements: int, twist: bool) -> tuple[tuple[int, str], ...]:
+    """The ``(node, dof)`` of a beam-field link's coordinates, in order: the tip node's
+    ``uy``, ``uz`` (and ``rx`` with ``twist``), which keep the description's names, then every
+    other node dof, node by node from the root (1 .. ``elements``), in the order of
+    :data:`BEAM_NODE_DOFS`."""
+    named = [(elements, "uy"), (elements, "uz")] + ([(elements, "rx")] if twist else [])
+    rest = [(k, dof) for k in range(1, elements + 1) for dof in BEAM_NODE_DOFS
+            if (k, dof) not in named]
+    return tuple(named + rest)
+
+
+def beam_coordinate_names(link_name: str, named: tuple[str, ...], elements: int,
+                          twist: bool) -> tuple[str, ...]:
+    """Every coordinate name of a beam-field link with rod mass: the ``named`` ones
+    (:meth:`ElasticLink.named_deflections`), then ``<link>_<dof><node>`` for the others, e.g.
+    ``link3_uy1``, ``link3_rz4`` (:func:`beam_dofs`)."""
+    dofs = beam_dofs(elements, twist)
+    return tuple(named) + tuple(f"{link_name}_{dof}{node}" for node, dof in dofs[len(named):])
+
+
+def elastic_link_in_field(link: ElasticLink, field: str) -> ElasticLink:
+    """``link`` in ``field`` (``cantilever`` or ``beam``) with its coordinates renamed to
+    match: a rod with mass in the beam field gets its nodes' coordinates
+    (:func:`beam_coordinate_names`; the element count kept from a beam-field link, else
+    :data:`DEFAULT_BEAM_ELEMENTS`), any other link its named deflections alone."""
+    named = link.named_deflections
+    if field == "beam" and link.has_rod_mass:
+        elements = link.elements if link.has_beam_nodes else DEFAULT_BEAM_ELEMENTS
+        names = beam_coordinate_names(link.name, named, elements, link.twist)
+        return replace(link, field=field, elements=elements, deflections=names)
+    return replace(link, field=field, elements=1, deflections=named)
 
 
 @dataclass(frozen=True)
@@ -282,7 +364,10 @@ def load_arm(path: str | Path) -> Arm:
 
 
 _TOP_KEYS = {"name", "description", "gravity", "base", "chain", "end_effector", "task",
-             "controller"}
+             "controller", "field"}
+#: The elastic fields an elastic link may use (``ElasticLink.field``; ``field:`` at the top of
+#: a description sets every link's default).
+ELASTIC_FIELDS = ("cantilever", "beam")
 _ELEMENT_KEYS = {
     "joint": ({"type", "name", "axis", "kind", "fixed_angle", "fixed_angle_deg",
                "fixed_position", "drive_inertia", "limits", "damping", "friction"},
@@ -291,7 +376,8 @@ _ELEMENT_KEYS = {
     "elastic_link": (
         {"type", "name", "length", "elastic_length", "EI", "GJ", "tip_mass", "tip_inertia",
          "bending", "twist", "slope_coupling", "deflections", "density", "diameter", "area",
-         "second_moments", "mass_per_length", "damping_ratio", "rayleigh_beta", "field"},
+         "second_moments", "mass_per_length", "damping_ratio", "rayleigh_beta", "field",
+         "elements"},
         {"type", "name", "length", "elastic_length", "EI", "tip_mass"},
     ),
     "point_mass": ({"type", "name", "mass", "position"}, {"type", "name", "mass"}),
@@ -320,7 +406,9 @@ def arm_from_dict(data: Any, *, source: str | None = None) -> Arm:
     chain_data = top["chain"]
     if not isinstance(chain_data, list) or not chain_data:
         raise r.fail("chain", f"must be a non-empty list of elements, got {_kind(chain_data)}")
-    chain = tuple(_element(r, item, f"chain[{i}]") for i, item in enumerate(chain_data))
+    default_field = r.choice(top.get("field", "cantilever"), "field", ELASTIC_FIELDS)
+    chain = tuple(_element(r, item, f"chain[{i}]", default_field)
+                  for i, item in enumerate(chain_data))
 
     ee = r.mapping(top["end_effector"], "end_effector", {"point"}, set())
     end_effector = r.vector(ee.get("point", [0.0, 0.0, 0.0]), "end_effector.point")
@@ -360,7 +448,7 @@ def _rotation(r: FieldReader, value: Any, path: str) -> tuple[Vector3, float]:
     return axis, angle
 
 
-def _element(r: FieldReader, item: Any, path: str) -> Element:
+def _element(r: FieldReader, item: Any, path: str, default_field: str) -> Element:
     if not isinstance(item, Mapping):
         raise r.fail(path, f"must be a mapping with a 'type', got {_kind(item)}")
     kind = item.get("type")
@@ -393,7 +481,7 @@ def _element(r: FieldReader, item: Any, path: str) -> Element:
             inertia=(_body_inertia(r, d["inertia"], p("inertia")) if "inertia" in d
                      else ZERO_INERTIA),
         )
-    return _elastic_link(r, d, path)
+    return _elastic_link(r, d, path, default_field)
 
 
 def _joint(r: FieldReader, d: dict, path: str) -> Joint:
@@ -470,7 +558,7 @@ def _body_inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
     return rows
 
 
-def _elastic_link(r: FieldReader, d: dict, path: str) -> ElasticLink:
+def _elastic_link(r: FieldReader, d: dict, path: str, default_field: str) -> ElasticLink:
     p = lambda key: join(path, key)  # noqa: E731
     name = r.name(d["name"], p("name"))
     length = r.number(d["length"], p("length"), positive=True)
@@ -531,15 +619,53 @@ def _elastic_link(r: FieldReader, d: dict, path: str) -> ElasticLink:
     if "rayleigh_beta" in d:
         rayleigh_beta = r.number(d["rayleigh_beta"], p("rayleigh_beta"), non_negative=True)
 
-    return ElasticLink(
+    link = ElasticLink(
         name=name, length=length, elastic_length=elastic_length, EI=EI,
         tip_mass=r.number(d["tip_mass"], p("tip_mass"), non_negative=True),
         deflections=deflections, bending=bending, GJ=GJ, twist=twist,
         slope_coupling=r.boolean(d.get("slope_coupling", True), p("slope_coupling")),
         tip_inertia=tip_inertia, mass_per_length=mass_per_length, rod_inertia=rod_inertia,
         damping_ratio=damping_ratio, rayleigh_beta=rayleigh_beta,
-        field=r.choice(d.get("field", "cantilever"), p("field"), ("cantilever", "beam")),
+        field=r.choice(d.get("field", default_field), p("field"), ELASTIC_FIELDS),
     )
+    if "elements" in d and not link.has_beam_nodes:
+        why = ("the cantilever field has no elements (give 'field: beam')"
+               if link.field == "cantilever" else
+               "a massless rod in the beam field is one exact element (condensed); elements "
+               "divide a rod with mass ('density' with a section, or 'mass_per_length')")
+        raise r.fail(p("elements"), f"has no effect here: {why}")
+    if not link.has_beam_nodes:
+        return link
+    _check_beam_nodes(r, link, d, path)
+    elements = r.integer(d.get("elements", DEFAULT_BEAM_ELEMENTS), p("elements"), 1,
+                         MAX_BEAM_ELEMENTS)
+    if len(name) + 6 > MAX_NAME_LENGTH:  # the longest suffix: _<dof><node>, e.g. _rz16
+        raise r.fail(p("name"), f"a beam-field link with rod mass names its node coordinates "
+                                f"<link>_<dof><node> (e.g. {name[:8]}..._rz{elements}): the "
+                                f"link's name may have at most {MAX_NAME_LENGTH - 6} "
+                                f"characters, got {len(name)}")
+    names = beam_coordinate_names(name, deflections, elements, twist)
+    return replace(link, elements=elements, deflections=names)
+
+
+def _check_beam_nodes(r: FieldReader, link: ElasticLink, d: dict, path: str) -> None:
+    """What a beam-field link with rod mass needs: both bending directions, GJ, slope
+    coupling, and the section's polar inertia (its nodes' twists carry it)."""
+    p = lambda key: join(path, key)  # noqa: E731
+    what = "a beam-field link with rod mass"
+    if link.bending != ("y", "z"):
+        raise r.fail(p("bending"), f"{what} bends in both directions: give [y, z] (or leave "
+                                   "'bending' out)")
+    if link.GJ is None:
+        raise r.fail(p("GJ"), f"missing required field ({what} twists: its torsional "
+                              "rigidity [N m^2])")
+    if not link.slope_coupling:
+        raise r.fail(p("slope_coupling"), f"{what} turns the frame past its tip with the tip "
+                                          "node's rotations: leave it true")
+    if "mass_per_length" in d:
+        raise r.fail(p("mass_per_length"), f"{what} needs the section's polar inertia for its "
+                                           "nodes' twists: give 'density' with 'diameter', or "
+                                           "with 'area' and 'second_moments'")
 
 
 def _rod_mass(r: FieldReader, d: dict, path: str) -> tuple[float, Vector3]:
@@ -607,6 +733,12 @@ def _inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
     return rows  # type: ignore[return-value]
 
 
+def check_names(arm: Arm) -> None:
+    """Check an arm built in code (e.g. by :func:`elastic_link_in_field`) as a file is: every
+    name unique, a moving joint. Raises :class:`ArmError`."""
+    _check_chain(FieldReader(arm.source), arm)
+
+
 def _check_chain(r: FieldReader, arm: Arm) -> None:
     if not arm.joints:
         raise r.fail("chain", "has no moving joint (every arm needs at least one joint "
@@ -625,5 +757,12 @@ def _check_chain(r: FieldReader, arm: Arm) -> None:
             claim(element.name, f"{path}.name")
         elif isinstance(element, ElasticLink):
             claim(element.name, f"{path}.name")
-            for k, defl in enumerate(element.deflections):
+            named = len(element.named_deflections)
+            for k, defl in enumerate(element.deflections[:named]):
                 claim(defl, f"{path}.deflections[{k}]")
+            for defl in element.deflections[named:]:
+                if defl in seen:
+                    raise r.fail(seen[defl], f"the name {defl!r} is taken: {path} (a beam-field "
+                                             "link with rod mass) names its node coordinates "
+                                             "<link>_<dof><node>; rename one of the two")
+                seen[defl] = f"{path}.elements (a generated node coordinate name)"

@@ -76,6 +76,24 @@ class SympyBackend:
     def is_zero(x: Any) -> bool:
         return x == 0
 
+    @staticmethod
+    def add_many(terms: list) -> Any:
+        """One n-ary sum (flattened once)."""
+        return sp.Add(*terms)
+
+    def scaled(self, c: float, x: Any, hint: str) -> Any:
+        """``c * x`` as a fresh symbol (a number stays a number): a product that carries no
+        coefficient into the products it enters."""
+        if isinstance(x, (int, float)) or x.is_Number:
+            return c * x
+        symbol = sp.Symbol(f"_v{len(self.definitions)}")
+        # c * x as SymPy would build it for an atom x (Mul(Float(c), x)), without running
+        # its flattening and assumption machinery on every one of the many products
+        product = x if c == 1.0 else (sp.Mul(sp.Float(c), x, evaluate=False) if x.is_Atom
+                                      else c * x)
+        self.definitions.append((symbol, product))
+        return symbol
+
     def name(self, x: Any, hint: str) -> Any:
         if isinstance(x, (int, float)) or x.is_Atom:
             return x
@@ -101,6 +119,53 @@ class CasadiBackend:
     @staticmethod
     def name(x: Any, hint: str) -> Any:
         return x
+
+    @staticmethod
+    def station_sums(frame: Any, mass: float, moments: list[float], gravity: list
+                     ) -> tuple[dict, dict, dict]:
+        """A station's terms of M, h and g in matrix products (one CasADi call each instead
+        of one Python call per scalar product), for a station of positive ``mass`` and the
+        diagonal inertia ``moments`` (in its frame; empty: none): with ``Jv``, ``Jw`` the
+        (3, k) Jacobian columns, ``P = R^T Jw`` and ``I = diag(moments)``:
+        ``M = m Jv^T Jv + P^T I P``, ``h = m Jv^T a + P^T (I alpha_b + w_b x I w_b)``
+        (``alpha_b = R^T alpha``, ``w_b = R^T w``) and ``g = -m Jv^T g_vec``. Returns dicts
+        keyed by coordinate index: ``{(i, j): M_ij}`` for i <= j, ``{i: h_i}``, ``{i: g_i}``."""
+        def matrix(columns: list) -> ca.SX:
+            return ca.horzcat(*[ca.vertcat(*[ca.SX(x) for x in c]) for c in columns])
+
+        M: dict = {}
+        h: dict = {}
+        g: dict = {}
+
+        def add(out: dict, key: Any, value: Any) -> None:
+            out[key] = out[key] + value if key in out else value
+
+        keys = sorted(frame.Jv)
+        if keys:
+            Jv = matrix([frame.Jv[k] for k in keys])
+            block = mass * ca.mtimes(Jv.T, Jv)
+            bias = mass * ca.mtimes(Jv.T, matrix([frame.a_bias]))
+            weight = -mass * ca.mtimes(Jv.T, ca.DM(gravity))
+            for r, i in enumerate(keys):
+                add(h, i, bias[r])
+                add(g, i, weight[r])
+                for c in range(r, len(keys)):
+                    add(M, (i, keys[c]), block[r, c])
+        keys = sorted(frame.Jw)
+        if keys and any(moments):
+            R = ca.vertcat(*[ca.horzcat(*[ca.SX(x) for x in row]) for row in frame.R])
+            inertia = ca.diag(ca.DM(moments))
+            P = ca.mtimes(R.T, matrix([frame.Jw[k] for k in keys]))
+            block = ca.mtimes([P.T, inertia, P])
+            w_b = ca.mtimes(R.T, matrix([frame.w]))
+            al_b = ca.mtimes(R.T, matrix([frame.alpha_bias]))
+            torque = ca.mtimes(inertia, al_b) + ca.cross(w_b, ca.mtimes(inertia, w_b))
+            bias = ca.mtimes(P.T, torque)
+            for r, i in enumerate(keys):
+                add(h, i, bias[r])
+                for c in range(r, len(keys)):
+                    add(M, (i, keys[c]), block[r, c])
+        return M, h, g
 
 
 def rayleigh_betas(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, float]:
@@ -224,21 +289,16 @@ def derive_casadi(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, ca.Fun
         ["q", "qd", "tau"], ["qdd"])
     check_mass_matrix(arm, functions["mass_matrix"])
     # Coriolis matrix from Christoffel symbols of M (automatic differentiation; used to check
-    # the bias vector, which the walk builds without differentiating).
+    # the bias vector, which the walk builds without differentiating):
+    # C_ij = 1/2 sum_k (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) qd_k = 1/2 (Mdot + A - A^T)_ij
+    # with Mdot = sum_k dM/dq_k qd_k and A = d(M qd)/dq at fixed qd.
     M = exprs["mass_matrix"]
-    dM = [ca.jacobian(M[:, j], q) for j in range(n)]  # dM[j][i, k] = dM_ij/dq_k
-    C = ca.SX.zeros(n, n)
-    for i in range(n):
-        for j in range(n):
-            C[i, j] = 0.5 * ca.dot(_christoffel_row(dM, i, j, n), qd)
+    Mdot = ca.jtimes(M, q, qd)
+    A = ca.jacobian(ca.mtimes(M, qd), q)
+    C = 0.5 * (Mdot + A - A.T)
     functions["coriolis_matrix"] = ca.Function("coriolis_matrix", [q, qd], [C], ["q", "qd"],
                                                ["coriolis_matrix"])
     return functions
-
-
-def _christoffel_row(dM: list, i: int, j: int, n: int) -> Any:
-    """c_ijk = dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i, as a column over k."""
-    return ca.vertcat(*[dM[j][i, k] + dM[k][i, j] - dM[k][j, i] for k in range(n)])
 
 
 def _sx_matrix(rows: list) -> ca.SX:

@@ -19,6 +19,11 @@ Two more describe a rod with mass and structural damping:
   weights), empty for a massless rod;
 * :meth:`ElasticLinkModel.rayleigh_beta`: the stiffness-proportional damping coefficient [s]
   (the damping matrix is ``beta`` times the link's stiffness).
+
+The beam field (``ElasticLink.field == "beam"``) has two forms: massless rods, one exact
+element per link with the tip rotations condensed over the chain (:func:`beam_strain_energy`),
+and rods with mass, ``elements`` elements per link whose nodes are the coordinates
+(:class:`BeamNodesModel`).
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ import numpy as np
 import scipy.linalg
 
 from ..errors import ArmError
-from .arm import ElasticLink, Matrix3, Vector3
+from .arm import ELASTIC_FIELDS, ElasticLink, Matrix3, Vector3, beam_dofs
 
 _AXIS = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
@@ -92,11 +97,17 @@ class CantileverLumpedModel:
     turning x toward z for a z deflection (a rotation about -y). A twist coordinate turns the
     carried frame about x, with
     stiffness ``GJ / l_e``.
+
+    A link in the beam field with rod mass (``ElasticLink.has_beam_nodes``) is handed to
+    :class:`BeamNodesModel` by every method; a massless beam-field link keeps this model's
+    kinematics and mass (its stiffness is :func:`beam_strain_energy`'s, over the chain).
     """
 
     name = "cantilever-lumped"
 
     def tip_motion(self, link: ElasticLink) -> TipMotion:
+        if link.has_beam_nodes:
+            return BEAM_NODES.tip_motion(link)
         rates: dict[int, Vector3] = {}
         rotations: list[tuple[Vector3, dict[int, float]]] = []
         slope = 3.0 / (2.0 * link.elastic_length)
@@ -127,6 +138,8 @@ class CantileverLumpedModel:
         return values
 
     def strain_energy(self, link: ElasticLink, deflections: list[Any]) -> Any:
+        if link.has_beam_nodes:
+            return BEAM_NODES.strain_energy(link, deflections)
         energy: Any = 0
         for k, e in zip(self.stiffnesses(link), deflections, strict=True):
             energy = energy + 0.5 * k * e * e
@@ -177,7 +190,9 @@ class CantileverLumpedModel:
         """Gauss-Legendre stations of the rod's mass (:data:`ROD_GAUSS_POINTS`); none for a
         massless rod. Each carries ``w_i l_e mass_per_length`` and the section's rotary
         inertia ``w_i l_e rod_inertia`` (x polar, y, z)."""
-        if link.mass_per_length == 0.0 and not any(link.rod_inertia):
+        if link.has_beam_nodes:
+            return BEAM_NODES.rod_stations(link)
+        if not link.has_rod_mass:
             return ()
         points, weights = np.polynomial.legendre.leggauss(ROD_GAUSS_POINTS)
         turn = any(link.rod_inertia)
@@ -195,22 +210,9 @@ class CantileverLumpedModel:
     def own_matrices(self, link: ElasticLink) -> tuple[np.ndarray, np.ndarray]:
         """The link's own mass and stiffness matrices in its deflections, clamped at its root
         and carrying nothing past its tip, at zero deflection: ``(M, K)``, each (m, m)."""
-        m = len(link.deflections)
-        M = np.zeros((m, m))
-        bodies = [(self.tip_motion(link), link.tip_mass, link.tip_inertia)]
-        bodies += [(st.motion, st.mass, st.inertia) for st in self.rod_stations(link)]
-        for motion, mass, inertia in bodies:
-            Jv = np.zeros((3, m))
-            for k, rate in motion.translation_rates.items():
-                Jv[:, k] = rate
-            Jw = np.zeros((3, m))
-            for axis, coeffs in motion.rotations:
-                for k, c in coeffs.items():
-                    Jw[:, k] += c * np.asarray(axis)
-            M += mass * Jv.T @ Jv
-            if inertia is not None:
-                M += Jw.T @ np.asarray(inertia) @ Jw
-        return M, np.diag(self.stiffnesses(link))
+        K = (BEAM_NODES.stiffness_matrix(link) if link.has_beam_nodes
+             else np.diag(self.stiffnesses(link)))
+        return _own_mass(link, self.tip_motion(link), self.rod_stations(link)), K
 
     def first_frequency(self, link: ElasticLink) -> float:
         """The link's own fixed-base first natural frequency [rad/s] (:meth:`own_matrices`);
@@ -238,22 +240,205 @@ class CantileverLumpedModel:
         return 2.0 * link.damping_ratio / self.first_frequency(link)
 
 
+def _own_mass(link: ElasticLink, tip: TipMotion, rods: Sequence[RodStation]) -> np.ndarray:
+    """The mass matrix (m, m) of a link's own deflections at zero deflection, clamped at its
+    root: its tip body and rod stations, ``sum m Jv^T Jv + Jw^T I Jw`` with the stations'
+    local Jacobians (a turn about the local axis ``a`` by ``c e_k`` is the column ``c a``)."""
+    m = len(link.deflections)
+    M = np.zeros((m, m))
+    bodies = [(tip, link.tip_mass, link.tip_inertia)]
+    bodies += [(st.motion, st.mass, st.inertia) for st in rods]
+    for motion, mass, inertia in bodies:
+        Jv = np.zeros((3, m))
+        for k, rate in motion.translation_rates.items():
+            Jv[:, k] = rate
+        Jw = np.zeros((3, m))
+        for axis, coeffs in motion.rotations:
+            for k, c in coeffs.items():
+                Jw[:, k] += c * np.asarray(axis)
+        M += mass * Jv.T @ Jv
+        if inertia is not None:
+            M += Jw.T @ np.asarray(inertia) @ Jw
+    return M
+
+
+# ---- the beam field with rod mass: nodes ---------------------------------------------------
+
+
+def hermite_shapes(xi: float, h: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The cubic Hermite shapes of a beam element of length ``h`` [m] at ``xi = s / h``, for
+    the node values ``(w_a, t_a, w_b, t_b)`` with ``t = dw/ds``: the values ``N`` [-, m] and
+    their slopes ``dN/ds`` [1/m, -]."""
+    values = (1.0 - 3.0 * xi**2 + 2.0 * xi**3, h * (xi - 2.0 * xi**2 + xi**3),
+              3.0 * xi**2 - 2.0 * xi**3, h * (xi**3 - xi**2))
+    slopes = ((6.0 * xi**2 - 6.0 * xi) / h, 1.0 - 4.0 * xi + 3.0 * xi**2,
+              (6.0 * xi - 6.0 * xi**2) / h, 3.0 * xi**2 - 2.0 * xi)
+    return values, slopes
+
+
+class BeamNodesModel:
+    """The beam field of a rod with mass (``ElasticLink.has_beam_nodes``): ``elements`` equal
+    Euler-Bernoulli elements along the elastic part, in the link's root frame (a floating
+    frame: small deflections, exact rigid-body kinematics). The link's coordinates are the
+    nodes' absolute displacements ``u_y``, ``u_z`` [m] and small rotations ``r_x`` (twist),
+    ``r_y``, ``r_z`` [rad] about the link axes (:meth:`ElasticLink.beam_dofs`); the root node
+    is clamped. In-plane the slope is ``r_z = du_y/dx``, out of plane ``r_y = -du_z/dx``; the
+    twist is linear along each element; the rod is rigid axially.
+
+    * the tip: the link's end moved by the tip node's ``u_y``, ``u_z``, the frame past it
+      turned about x, y, z by the tip node's ``r_x``, ``r_y``, ``r_z`` (in that order; the
+      order matters at second order only);
+    * the rod's mass: :data:`ROD_GAUSS_POINTS` stations per element (exact for the consistent
+      mass of the cubic shapes), moved by the Hermite interpolation of the element's two
+      nodes, turned by the shapes' slopes and the interpolated twist;
+    * the strain energy ``1/2 e^T K e``, ``K`` the elements' assembled, root-clamped stiffness
+      (a constant matrix per link: bending ``EI_y``, ``EI_z``, torsion ``GJ / h``).
+    """
+
+    name = "beam-nodes"
+
+    @staticmethod
+    def _index(link: ElasticLink) -> dict[tuple[int, str], int]:
+        return {dof: k for k, dof in enumerate(link.beam_dofs())}
+
+    def tip_motion(self, link: ElasticLink) -> TipMotion:
+        """The tip node's motion (see the class docstring)."""
+        idx = self._index(link)
+        n = link.elements
+        rates = {idx[(n, "uy")]: (0.0, 1.0, 0.0), idx[(n, "uz")]: (0.0, 0.0, 1.0)}
+        rotations = tuple((_AXIS[a], {idx[(n, f"r{a}")]: 1.0}) for a in "xyz")
+        return TipMotion(translation=(link.length, 0.0, 0.0), translation_rates=rates,
+                         rotations=rotations)
+
+    def station_motion(self, link: ElasticLink, element: int, xi: float) -> TipMotion:
+        """The motion of the section at ``xi`` (0 .. 1) along ``element`` (1 .. elements):
+        translated by the Hermite interpolation of its nodes' displacements and slopes, turned
+        about x by the linear twist, about y and z by the slopes."""
+        idx = self._index(link)
+        h = link.elastic_length / link.elements
+        values, slopes = hermite_shapes(xi, h)
+        a, b = element - 1, element
+
+        def combine(terms: Sequence[tuple[int, str, float]]) -> dict[int, float]:
+            out: dict[int, float] = {}
+            for node, dof, c in terms:
+                if node > 0 and c != 0.0:  # the root node is clamped
+                    k = idx[(node, dof)]
+                    out[k] = out.get(k, 0.0) + c
+            return out
+
+        def plane(w: str, t: str, sign: float, shape: tuple[float, ...]) -> list:
+            # w = N1 w_a + N2 t_a + N3 w_b + N4 t_b with t = sign * (the rotation dof)
+            return [(a, w, shape[0]), (a, t, sign * shape[1]), (b, w, shape[2]),
+                    (b, t, sign * shape[3])]
+
+        u_y = combine(plane("uy", "rz", 1.0, values))
+        u_z = combine(plane("uz", "ry", -1.0, values))
+        rates: dict[int, Vector3] = {}
+        for k, c in u_y.items():
+            rates[k] = (0.0, c, 0.0)
+        for k, c in u_z.items():
+            y = rates.get(k, (0.0, 0.0, 0.0))[1]
+            rates[k] = (0.0, y, c)
+        r_x = combine([(a, "rx", 1.0 - xi), (b, "rx", xi)])
+        r_y = {k: -c for k, c in combine(plane("uz", "ry", -1.0, slopes)).items()}
+        r_z = combine(plane("uy", "rz", 1.0, slopes))
+        rotations = tuple((_AXIS[axis], coeffs) for axis, coeffs
+                          in (("x", r_x), ("y", r_y), ("z", r_z)) if coeffs)
+        x = link.length - link.elastic_length + h * (a + xi)
+        return TipMotion(translation=(x, 0.0, 0.0), translation_rates=rates,
+                         rotations=rotations)
+
+    def rod_stations(self, link: ElasticLink) -> tuple[RodStation, ...]:
+        """:data:`ROD_GAUSS_POINTS` Gauss-Legendre stations per element, each of mass
+        ``w_i h mass_per_length`` and rotary inertia ``w_i h rod_inertia`` (x polar, y, z)."""
+        points, weights = np.polynomial.legendre.leggauss(ROD_GAUSS_POINTS)
+        h = link.elastic_length / link.elements
+        out = []
+        for element in range(1, link.elements + 1):
+            for t, w in zip(points, weights, strict=True):
+                xi, weight = 0.5 * (float(t) + 1.0), 0.5 * float(w) * h
+                jx, jy, jz = (weight * v for v in link.rod_inertia)
+                inertia: Matrix3 = ((jx, 0.0, 0.0), (0.0, jy, 0.0), (0.0, 0.0, jz))
+                out.append(RodStation(self.station_motion(link, element, xi),
+                                      weight * link.mass_per_length, inertia))
+        return tuple(out)
+
+    def stiffness_matrix(self, link: ElasticLink) -> np.ndarray:
+        """The link's stiffness (m, m) over its coordinates (the order of ``deflections``):
+        per element of length ``h`` the planar Hermite stiffness ``EI / h^3 [[12, 6h, -12,
+        6h], [6h, 4h^2, -6h, 2h^2], ...]`` over ``(u_y, r_z)`` at both nodes (``EI_y``) and over
+        ``(u_z, -r_y)`` (``EI_z``), and ``GJ / h [[1, -1], [-1, 1]]`` over the twists; the root
+        node's rows and columns dropped (clamped)."""
+        assert link.GJ is not None
+        idx = self._index(link)
+        m = len(link.deflections)
+        K = np.zeros((m, m))
+        h = link.elastic_length / link.elements
+        bend = np.array([[12.0, 6.0 * h, -12.0, 6.0 * h],
+                         [6.0 * h, 4.0 * h * h, -6.0 * h, 2.0 * h * h],
+                         [-12.0, -6.0 * h, 12.0, -6.0 * h],
+                         [6.0 * h, 2.0 * h * h, -6.0 * h, 4.0 * h * h]]) / h**3
+        twist = np.array([[1.0, -1.0], [-1.0, 1.0]]) * link.GJ / h
+
+        def place(block: np.ndarray, dofs: list[tuple[int, str, float]]) -> None:
+            for (na, da, sa), row in zip(dofs, block, strict=True):
+                for (nb, db, sb), value in zip(dofs, row, strict=True):
+                    if na > 0 and nb > 0:
+                        K[idx[(na, da)], idx[(nb, db)]] += sa * sb * value
+
+        for a in range(link.elements):
+            b = a + 1
+            place(link.flexural_rigidity("y") * bend,
+                  [(a, "uy", 1.0), (a, "rz", 1.0), (b, "uy", 1.0), (b, "rz", 1.0)])
+            place(link.flexural_rigidity("z") * bend,
+                  [(a, "uz", 1.0), (a, "ry", -1.0), (b, "uz", 1.0), (b, "ry", -1.0)])
+            place(twist, [(a, "rx", 1.0), (b, "rx", 1.0)])
+        return K
+
+    def strain_energy(self, link: ElasticLink, deflections: list[Any]) -> Any:
+        """``1/2 e^T K e`` [J] (:meth:`stiffness_matrix`), exact zeros skipped."""
+        K = self.stiffness_matrix(link)
+        energy: Any = 0
+        for j, ej in enumerate(deflections):
+            for k in range(j, len(deflections)):
+                c = float(K[j, k]) * (0.5 if j == k else 1.0)
+                if c != 0.0:
+                    energy = energy + c * ej * deflections[k]
+        return energy
+
+
+BEAM_NODES = BeamNodesModel()
+
+
 # ---- the beam field ---------------------------------------------------------------------------
 
 #: The elastic fields an elastic link may use (``ElasticLink.field``).
-FIELDS = ("cantilever", "beam")
+FIELDS = ELASTIC_FIELDS
 
 
 def arm_with_field(arm: Any, field: str) -> Any:
     """A copy of ``arm`` with every elastic link in ``field`` (one of :data:`FIELDS`), for a
-    tool that compares the fields of one description. Raises :class:`ArmError` for an
-    unknown field; a chain the beam field does not cover is refused when derived."""
+    tool that compares the fields of one description. A rod with mass in the beam field gets
+    its nodes' coordinates (:func:`~modelgen.model.arm.elastic_link_in_field`), and the
+    controller section is read again for them. Raises :class:`ArmError` for an unknown field;
+    a chain the beam field does not cover is refused when derived."""
+    from .arm import check_names, elastic_link_in_field
+    from .settings import read_controller
+
     if field not in FIELDS:
         raise ArmError(f"unknown elastic field {field!r}; known: {', '.join(FIELDS)}",
                        source=arm.source, field="field")
-    chain = tuple(replace(e, field=field) if isinstance(e, ElasticLink) else e
+    chain = tuple(elastic_link_in_field(e, field) if isinstance(e, ElasticLink) else e
                   for e in arm.chain)
-    return replace(arm, chain=chain)
+    out = replace(arm, chain=chain)
+    if out.deflection_names != arm.deflection_names:  # rods with mass: node coordinates
+        check_names(out)
+        if arm.controller is not None:
+            out = replace(out, controller=read_controller(
+                arm.controller.given, joints=out.joint_names, deflections=out.deflection_names,
+                source=arm.source))
+    return out
 
 
 def beam_strain_energy(arm: Any, b: Any, q: Sequence[Any]) -> Any:
@@ -396,9 +581,47 @@ def _lin(*terms: tuple[Any, Any]) -> Any:
     return out
 
 
+def condensed_beam_field(arm: Any) -> bool:
+    """Whether ``arm``'s elastic links are in the condensed beam field (massless rods, the
+    tip rotations condensed over the chain: :func:`beam_strain_energy`)."""
+    return any(link.field == "beam" and not link.has_rod_mass for link in arm.elastic_links)
+
+
+def check_fields(arm: Any) -> None:
+    """Refuse, with an :class:`ArmError` naming the link, what an arm's beam-field links do
+    not cover (:func:`beam_strain_energy` for massless rods, :class:`BeamNodesModel` for rods
+    with mass)."""
+    for i, element in enumerate(arm.chain):
+        if isinstance(element, ElasticLink) and element.has_beam_nodes:
+            _check_beam_nodes_link(arm, element, f"chain[{i}]")
+    if condensed_beam_field(arm):
+        _check_beam_chain(arm)
+
+
+def _check_beam_nodes_link(arm: Any, link: ElasticLink, path: str) -> None:
+    problems = []
+    if link.bending != ("y", "z"):
+        problems.append("bending in both directions (bending: [y, z])")
+    if link.GJ is None:
+        problems.append("GJ (its torsional rigidity)")
+    if not link.slope_coupling:
+        problems.append("slope_coupling: true")
+    if link.rod_inertia[0] <= 0.0:
+        problems.append("the section's polar inertia for its nodes' twists ('density' with a "
+                        "section, not 'mass_per_length')")
+    if len(link.deflections) != len(beam_dofs(link.elements, link.twist)):
+        problems.append(f"5 coordinates per node (it has {len(link.deflections)} for "
+                        f"{link.elements} element(s); a link built in code gets them from "
+                        "modelgen.model.arm.elastic_link_in_field)")
+    if problems:
+        raise ArmError(f"field: beam with rod mass needs {'; '.join(problems)}",
+                       source=arm.source, field=path)
+
+
 def _check_beam_chain(arm: Any) -> list[tuple[ElasticLink, list[Any]]]:
-    """The elastic links of a beam-field arm, each with the joints between the previous
-    link's tip and it; raises :class:`ArmError` naming what the field does not cover."""
+    """The elastic links of a condensed beam-field arm, each with the joints between the
+    previous link's tip and it; raises :class:`ArmError` naming what the field does not
+    cover."""
     from .arm import Joint
 
     out: list[tuple[ElasticLink, list[Any]]] = []
@@ -415,12 +638,14 @@ def _check_beam_chain(arm: Any) -> list[tuple[ElasticLink, list[Any]]]:
         elif isinstance(element, Joint) and not element.is_prismatic:
             between.append(element)
         elif getattr(element, "mass", 0.0) or getattr(element, "has_rotary_inertia", False):
-            raise ArmError("the beam field takes no mass past the first elastic link other "
-                           "than the links' tip masses (it would turn with the condensed tip "
-                           "rotations)", source=arm.source, field=path)
+            raise ArmError("the beam field with massless rods takes no mass past the first "
+                           "elastic link other than the links' tip masses (it would turn with "
+                           "the condensed tip rotations; give the rods their mass, 'density' "
+                           "with a section, to place it)", source=arm.source, field=path)
         elif len(out) < len(arm.elastic_links):
-            raise ArmError("the beam field takes only revolute joints between elastic links "
-                           "(the next tip must lie on the next link's axis)", source=arm.source,
+            raise ArmError("the beam field with massless rods takes only revolute joints "
+                           "between elastic links (the next tip must lie on the next link's "
+                           "axis; give the rods their mass to allow more)", source=arm.source,
                            field=path)
     return out
 
@@ -430,19 +655,23 @@ def _check_beam_link(arm: Any, link: ElasticLink, path: str) -> None:
     if link.bending != ("y", "z"):
         problems.append("bending in both directions (bending: [y, z])")
     if link.twist:
-        problems.append("no twist coordinate (the field condenses the torsion)")
+        problems.append("no twist coordinate (the field condenses the torsion of massless "
+                        "rods)")
     if link.GJ is None:
         problems.append("GJ (its torsional rigidity)")
     if not link.slope_coupling:
         problems.append("slope_coupling: true")
-    if link.tip_inertia is not None or link.mass_per_length or any(link.rod_inertia):
-        problems.append("a massless rod and a point tip mass (no tip_inertia, density or "
-                        "mass_per_length)")
-    if any(other.field != "beam" for other in arm.elastic_links):
-        problems.append("every elastic link of the arm in the beam field")
+    if link.tip_inertia is not None:
+        problems.append("a point tip mass (no tip_inertia: the condensed tip rotations carry "
+                        "no inertia; give the rod its mass, 'density' with a section, to turn "
+                        "a tip body)")
+    if any(other.field != "beam" or other.has_rod_mass for other in arm.elastic_links):
+        problems.append("every elastic link of the arm in the beam field with a massless rod "
+                        "(the tip rotations are condensed over the chain; or give every "
+                        "beam-field rod its mass)")
     if problems:
-        raise ArmError(f"field: beam needs {'; '.join(problems)}", source=arm.source,
-                       field=path)
+        raise ArmError(f"field: beam with a massless rod needs {'; '.join(problems)}",
+                       source=arm.source, field=path)
 
 
 ELASTIC_MODELS: dict[str, type] = {CantileverLumpedModel.name: CantileverLumpedModel}

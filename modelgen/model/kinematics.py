@@ -29,7 +29,13 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from .arm import Arm, ElasticLink, Joint, Matrix3, Offset, PointMass, RigidBody, Vector3
-from .elastic import ElasticLinkModel, TipMotion, beam_strain_energy
+from .elastic import (
+    ElasticLinkModel,
+    TipMotion,
+    beam_strain_energy,
+    check_fields,
+    condensed_beam_field,
+)
 
 Scalar = Any
 Vec = list
@@ -125,6 +131,7 @@ def rotation_matrix(b: Backend, axis: Vector3, angle: Scalar) -> list:
         c, s = math.cos(angle), math.sin(angle)
         return [[_snap(cc * c + ss * s + kk) for cc, ss, kk in row]
                 for row in rotation_coefficients(axis)]
+    angle = b.name(angle, "angle")  # a compound angle once, not inside both cos and sin
     c, s = b.name(b.cos(angle), "cos"), b.name(b.sin(angle), "sin")
     return [[_add(b, _mul(b, cc, c), _mul(b, ss, s), kk) for cc, ss, kk in row]
             for row in rotation_coefficients(axis)]
@@ -179,7 +186,8 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
     frame = _translate(b, frame, list(arm.base_translation), {}, qd, "base")
     frame = _rotate(b, frame, arm.base_axis, arm.base_angle, {}, qd, "base")
 
-    beam_field = any(link.field == "beam" for link in arm.elastic_links)
+    check_fields(arm)
+    beam_field = condensed_beam_field(arm)
     for element in arm.chain:
         if isinstance(element, Joint):
             frame = _joint(b, frame, element, index, q, qd, out)
@@ -208,7 +216,7 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
             if not beam_field:
                 out.strain_energy = _add(b, out.strain_energy,
                                          elastic_model.strain_energy(element, e))
-            elif element is arm.elastic_links[-1]:  # the beam field: one energy for the chain
+            elif element is arm.elastic_links[-1]:  # massless beam rods: one energy, condensed
                 out.strain_energy = _add(b, out.strain_energy, beam_strain_energy(arm, b, q))
         else:  # pragma: no cover - the description layer admits no other element
             raise TypeError(f"unknown chain element {element!r}")
@@ -316,25 +324,28 @@ class Dynamics:
 
 
 def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
-    """Assemble M, h, g from the stations of a walk (see the module docstring)."""
+    """Assemble M, h, g from the stations of a walk (see the module docstring). Each entry's
+    terms are collected over the stations and summed once (:func:`_sum`)."""
     n = len(arm.coordinates)
-    M: list = [[0 for _ in range(n)] for _ in range(n)]
-    h: list = [0] * n
-    g: list = [0] * n
-    V: Scalar = 0
+    M_terms: list = [[[] for _ in range(n)] for _ in range(n)]
+    h_terms: list = [[] for _ in range(n)]
+    g_terms: list = [[] for _ in range(n)]
+    V_terms: list = []
     gvec = list(arm.gravity)
     for k, inertia in kin.drive_inertia.items():
-        M[k][k] = _add(b, M[k][k], inertia)
+        M_terms[k][k].append(inertia)
     for st in kin.stations:
         f = st.frame
         m = st.mass
-        V = _add(b, V, _mul(b, -m, dot(b, gvec, f.p)))
+        V_terms.append(_mul(b, -m, dot(b, gvec, f.p)))
+        if _rod_station_terms(b, st, gvec, M_terms, h_terms, g_terms):
+            continue
         for i, ci in f.Jv.items():
-            h[i] = _add(b, h[i], _mul(b, m, dot(b, ci, f.a_bias)))
-            g[i] = _add(b, g[i], _mul(b, -m, dot(b, ci, gvec)))
+            h_terms[i].append(_mul(b, m, dot(b, ci, f.a_bias)))
+            g_terms[i].append(_mul(b, -m, dot(b, ci, gvec)))
             for j, cj in f.Jv.items():
                 if j >= i:
-                    M[i][j] = _add(b, M[i][j], _mul(b, m, dot(b, ci, cj)))
+                    M_terms[i][j].append(_mul(b, m, dot(b, ci, cj)))
         if st.inertia is not None:
             Rt = [[f.R[j][i] for j in range(3)] for i in range(3)]
             Iw = [_name_vec(b, row, f"I_{st.name}")
@@ -342,12 +353,97 @@ def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
             Iw_w = matvec(b, Iw, f.w)
             torque = vadd(b, matvec(b, Iw, f.alpha_bias), cross(b, f.w, Iw_w))
             for i, ci in f.Jw.items():
-                h[i] = _add(b, h[i], dot(b, ci, torque))
+                h_terms[i].append(dot(b, ci, torque))
                 Ici = matvec(b, Iw, ci)
                 for j, cj in f.Jw.items():
                     if j >= i:
-                        M[i][j] = _add(b, M[i][j], dot(b, Ici, cj))
+                        M_terms[i][j].append(dot(b, Ici, cj))
+    M: list = [[0 for _ in range(n)] for _ in range(n)]
     for i in range(n):
+        for j in range(i, n):
+            M[i][j] = _sum(b, M_terms[i][j])
         for j in range(i):
             M[i][j] = M[j][i]
-    return Dynamics(M, h, g, V, kin.strain_energy)
+    h = [_sum(b, terms) for terms in h_terms]
+    g = [_sum(b, terms) for terms in g_terms]
+    return Dynamics(M, h, g, _sum(b, V_terms), kin.strain_energy)
+
+
+def _rod_station_terms(b: Backend, st: Station, gvec: Vec, M_terms: list, h_terms: list,
+                       g_terms: list) -> bool:
+    """Add a rod's quadrature station (``st.distributed``: many of them, each with many
+    Jacobian columns) to the terms of M, h and g in a form with fewer backend products, when
+    the backend forms such sums in matrix products (``b.station_sums``, CasADi) or can name a
+    scaled value (``b.scaled``, SymPy), the mass is a positive number and the inertia diagonal
+    numbers (in the station's frame); returns whether it did. The sums are those of
+    :func:`equations_of_motion`: with ``b_a`` the station's axes (columns of ``R``),
+    ``p_ia = b_a . Jw_i`` and ``I = diag(I_a)``,
+
+    * ``m Jv_i . Jv_j = (sqrt(m) Jv_i) . (sqrt(m) Jv_j)``, the scaled columns named once;
+    * ``Jw_i^T R I R^T Jw_j = sum_a (sqrt(I_a) p_ia) (sqrt(I_a) p_ja)``;
+    * ``Jw_i . (I_w alpha + w x I_w w) = sum_a p_ia tau_a`` with the body-frame torque
+      ``tau = I alpha_b + w_b x (I w_b)``, ``alpha_b = R^T alpha``, ``w_b = R^T w``.
+    """
+    scaled = getattr(b, "scaled", None)
+    station_sums = getattr(b, "station_sums", None)
+    f, m, inertia = st.frame, st.mass, st.inertia
+    if not st.distributed or (scaled is None and station_sums is None) \
+            or not isinstance(m, float) or m <= 0.0:
+        return False
+    moments: list[float] = []
+    if inertia is not None:
+        if any(not isinstance(inertia[r][c], float) or (r != c and inertia[r][c] != 0.0)
+               for r in range(3) for c in range(3)):
+            return False
+        moments = [inertia[a][a] for a in range(3)]
+    if station_sums is not None:  # the backend forms the sums in matrix products
+        M_part, h_part, g_part = station_sums(f, m, moments, gvec)
+        for (i, j), value in M_part.items():
+            M_terms[i][j].append(value)
+        for i, value in h_part.items():
+            h_terms[i].append(value)
+        for i, value in g_part.items():
+            g_terms[i].append(value)
+        return True
+    assert scaled is not None
+    root = math.sqrt(m)
+    Jv = {i: [scaled(root, x, f"mv_{st.name}") for x in ci] for i, ci in f.Jv.items()}
+    a_bias = [scaled(root, x, f"ma_{st.name}") for x in f.a_bias]
+    g_root = [root * x for x in gvec]
+    for i, ci in Jv.items():
+        h_terms[i].append(dot(b, ci, a_bias))
+        g_terms[i].append(_mul(b, -1.0, dot(b, ci, g_root)))
+        for j, cj in Jv.items():
+            if j >= i:
+                M_terms[i][j].append(dot(b, ci, cj))
+    if not any(moments):
+        return True
+    axes = [[f.R[r][a] for r in range(3)] for a in range(3)]
+    w_b = [b.name(dot(b, axes[a], f.w), f"wb_{st.name}") for a in range(3)]
+    al_b = [dot(b, axes[a], f.alpha_bias) for a in range(3)]
+    Iw_b = [_mul(b, moments[a], w_b[a]) for a in range(3)]
+    tau = _name_vec(b, vadd(b, [_mul(b, moments[a], al_b[a]) for a in range(3)],
+                            cross(b, w_b, Iw_b)), f"tau_{st.name}")
+    used = [a for a in range(3) if moments[a] > 0.0]
+    projected = {}
+    for i, ci in f.Jw.items():
+        p = [b.name(dot(b, axes[a], ci), f"pw_{st.name}") for a in range(3)]
+        h_terms[i].append(dot(b, p, tau))
+        projected[i] = [scaled(math.sqrt(moments[a]), p[a], f"pw_{st.name}") for a in used]
+    for i, si in projected.items():
+        for j, sj in projected.items():
+            if j >= i:
+                M_terms[i][j].append(dot(b, si, sj))
+    return True
+
+
+def _sum(b: Backend, terms: list) -> Scalar:
+    """The sum of ``terms``, in one n-ary sum when the backend has one (``b.add_many``: a
+    SymPy ``Add`` flattens once instead of once per term), else term by term."""
+    add_many = getattr(b, "add_many", None)
+    if add_many is None:
+        return _add(b, *terms)
+    terms = [t for t in terms if not b.is_zero(t)]
+    if not terms:
+        return 0
+    return terms[0] if len(terms) == 1 else add_many(terms)

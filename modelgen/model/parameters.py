@@ -82,7 +82,7 @@ _KNOWN_FIELDS: dict[type, set[str]] = {
     Offset: {"translation", "axis", "angle"},
     ElasticLink: {"name", "length", "elastic_length", "EI", "tip_mass", "deflections",
                   "bending", "GJ", "twist", "slope_coupling", "tip_inertia", "mass_per_length",
-                  "rod_inertia", "damping_ratio", "rayleigh_beta", "field"},
+                  "rod_inertia", "damping_ratio", "rayleigh_beta", "field", "elements"},
     PointMass: {"name", "mass", "position"},
     RigidBody: {"name", "mass", "com", "inertia"},
 }

@@ -110,12 +110,12 @@ def map_row(inputs: Mapping[str, Any]) -> list[dict[str, Any]]:
     """A Dask task: the values at the postures ``inputs["postures"]`` (lists of joint angles
     [deg] in joint order) of the arm ``inputs["arm"]`` (plain data). A posture that fails
     gives a row with ``error``."""
-    from ..analysis.decompose import _coordinate_kinds, _normalise
+    from ..analysis.decompose import coordinate_kinds, normalised_magnitudes
     from ..analysis.modes import deflection_modes
     from ..analysis.statics import static_deflection
 
     model, constraint = _model(inputs["arm"], str(inputs["arm_source"]))
-    kinds = _coordinate_kinds(model)
+    kinds = coordinate_kinds(model)
     rows = []
     for degrees in inputs["postures"]:
         theta = np.radians(np.asarray(degrees, dtype=float))
@@ -125,7 +125,7 @@ def map_row(inputs: Mapping[str, Any]) -> list[dict[str, Any]]:
             modes = deflection_modes(model, q)
             row["frequencies"] = [float(f) for f in modes.frequencies_hz]
             absj = np.abs(constraint.jacobian(model, q))[None, :]
-            row["jphi"] = [float(v) for v in _normalise(absj, kinds)[0]]
+            row["jphi"] = [float(v) for v in normalised_magnitudes(absj, kinds)[0]]
             row["phi"] = float(constraint.value(model.end_effector_position(q)))
         except (ModelgenError, ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
             row = {"error": " ".join(f"{type(exc).__name__}: {exc}".split())[:400]}

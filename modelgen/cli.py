@@ -156,7 +156,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     reproduce(args.arm or DEFAULT_ARM, out=args.out, experiments=args.experiments,
               controller=args.controller, force=args.force,
-              convergence=not args.no_convergence)
+              convergence=not args.no_convergence, field=args.field)
     return 0
 
 
@@ -168,6 +168,30 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                                   force=args.force)
     for name in dict.fromkeys(args.experiment):
         print(f"{name}: {result.out / (name + '.csv')}")
+    return 0
+
+
+def _compare_fields(args: argparse.Namespace, arm: Any) -> int:
+    """``modes --compare-fields``: both fields' locked-joint frequencies over the elbow."""
+    from .analysis.modes_path import compare_fields, sweep_angles, sweep_joint
+    from .output import check_file
+
+    for option, given in (("--field", args.field), ("--contact", args.contact)):
+        if given is not None:
+            raise ModelgenError(f"{option}: not with --compare-fields (it compares both "
+                                "fields of the free arm)")
+    if args.plot is not None:
+        check_file(args.plot, force=args.force, suffix=".png", what="plot")
+    names = arm.joint_names
+    posture = np.array([arm.task.nominal.get(n, 0.0) for n in names], dtype=float)
+    if args.posture is not None:
+        given = _posture(args.posture, names)
+        posture = np.array([given.get(n, v) for n, v in zip(names, posture, strict=True)])
+    joint = sweep_joint(arm)
+    comparison = compare_fields(arm, joint, sweep_angles(arm, joint), posture=posture)
+    print(comparison.table())
+    if args.plot is not None:
+        print(f"wrote {comparison.plot(args.plot, force=args.force)}")
     return 0
 
 
@@ -213,6 +237,8 @@ def cmd_modes(args: argparse.Namespace) -> int:
     wall_k = _number(args.contact, "--contact", lambda v: 0.0 < v <= 1e9,
                      "a wall stiffness in N/m, above 0 and at most 1e9")
     arm = load_arm(args.arm)
+    if args.compare_fields:
+        return _compare_fields(args, arm)
     if args.field is not None:
         arm = arm_with_field(arm, args.field)
     has_task = arm.task.expression is not None
@@ -359,6 +385,10 @@ def _add_run_commands(sub: Any) -> list[argparse.ArgumentParser]:
     rep.add_argument("--no-convergence", action="store_true",
                      help="skip the convergence study (each experiment re-run with halved "
                           "integrator tolerances)")
+    rep.add_argument("--field", choices=("cantilever", "beam"),
+                     help="also run the experiments with every elastic link in this field "
+                          "(into OUT/FIELD) and compare both in the report: figures of merit "
+                          "side by side, locked-joint frequencies over a joint sweep")
     _run_options(rep)
     sim = _command(sub, "simulate", "run named experiments of an arm's experiments file: "
                                     "derive, decompose, emit the controller in the loop, "
@@ -387,6 +417,11 @@ def _add_other_commands(sub: Any) -> list[argparse.ArgumentParser]:
                        help="the elastic field of every link (default: the file's; "
                             "cantilever: the paper's lumped link, beam: the exact "
                             "Euler-Bernoulli tip block with torsion)")
+    modes.add_argument("--compare-fields", action="store_true",
+                       help="both fields' locked-joint frequencies over a sweep of the elbow "
+                            "(the last joint before the last elastic link, +-90 deg about "
+                            "--posture), as a table and with --plot as a plot (paper Fig. 4 "
+                            "style)")
     urdf = _command(sub, "import-urdf", "turn the serial chain from a URDF link (base) to "
                                         "another (tip) into an arm description",
                     cmd_import_urdf, arm=False, force=False)

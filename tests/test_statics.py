@@ -227,3 +227,18 @@ def test_the_solver_is_the_one_behind_every_entry_point():
     assert constraint.static_deflection is statics.static_deflection
     assert constraint.StaticDeflectionError is statics.StaticDeflectionError
     assert issubclass(statics.TouchingPostureError, ModelgenError)
+
+
+def test_a_failed_touch_states_each_joint_in_its_own_unit():
+    """A slide along x then a hinge: the message gives the slide in m, the hinge in deg."""
+    from modelgen.model.arm import arm_from_dict
+    from modelgen.model.derive import derive
+
+    arm = arm_from_dict({"name": "slider", "end_effector": {"point": [0.3, 0, 0]}, "chain": [
+        {"type": "joint", "name": "s", "kind": "prismatic", "axis": [1, 0, 0]},
+        {"type": "body", "name": "cart", "mass": 1.0},
+        {"type": "joint", "name": "h", "axis": [0, 0, 1]},
+        {"type": "point_mass", "name": "bob", "mass": 0.5, "position": [0.3, 0, 0]}]})
+    with pytest.raises(statics.TouchingPostureError,
+                       match=r"found near s 0\.25 m, h 90 deg:"):
+        touching_posture(derive(arm), Wall((0.0, 0.0, 1.0), 0.1), [0.25, math.pi / 2])

@@ -8,6 +8,7 @@ results as path arrays and draws them. :func:`compare_fields` sets the elastic f
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from ..figures import check_plot, new_figure, write_plot
+from ..model.arm import Arm, ElasticLink, Joint
 from ..model.derive import Model
 from .modes import Modes, ModesError, _servo_vector, deflection_modes
 
@@ -265,6 +267,43 @@ class FieldComparison:
         ax.legend(fontsize=7, loc="best", ncol=2)
         ax.set_title("deflection modes: elastic fields compared")
         return write_plot(path, fig, force=force)
+
+
+#: The default sweep of :func:`compare_fields`: this far either side of the joint's nominal
+#: angle [rad], in this many postures.
+SWEEP_HALF_WIDTH = math.radians(90.0)
+SWEEP_POINTS = 37
+
+
+def sweep_joint(arm: Arm) -> str:
+    """The joint the frequency sweep turns: the last joint coordinate before the last elastic
+    link (the elbow that sets the lever arm of the outer link on the inner ones; theta4 for
+    ADAM), else the first joint coordinate. Raises :class:`ModesError` without one."""
+    last = None
+    for element in arm.chain:
+        if isinstance(element, Joint) and element.is_coordinate and not element.is_prismatic:
+            last = element.name
+        elif isinstance(element, ElasticLink) and element is arm.elastic_links[-1]:
+            break
+    if last is None:
+        revolute = [j.name for j in arm.joints if not j.is_prismatic]
+        if not revolute:
+            raise ModesError(f"{arm.name} has no revolute joint to sweep the modes over")
+        last = revolute[0]
+    return last
+
+
+def sweep_angles(arm: Arm, joint: str) -> np.ndarray:
+    """:data:`SWEEP_POINTS` angles [rad] of ``joint`` within :data:`SWEEP_HALF_WIDTH` of its
+    nominal angle (the task's, else 0), inside its limits where it has them."""
+    spec = next(j for j in arm.joints if j.name == joint)
+    centre = float(arm.task.nominal.get(joint, 0.0))
+    lo, hi = centre - SWEEP_HALF_WIDTH, centre + SWEEP_HALF_WIDTH
+    if spec.lower is not None:
+        lo = max(lo, spec.lower)
+    if spec.upper is not None:
+        hi = min(hi, spec.upper)
+    return np.linspace(lo, hi, SWEEP_POINTS)
 
 
 def compare_fields(arm: Any, joint: str, angles: Any, *, posture: Any = None,

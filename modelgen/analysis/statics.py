@@ -30,6 +30,7 @@ configuration stops when it has converged (or turned non-finite). On top of it:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -344,11 +345,21 @@ def touching_posture(model: Model, constraint: Constraint, theta: Any, *,
     if not sol.converged[0]:
         raise TouchingPostureError(
             f"no posture of {model.arm.name!r} touching phi = {constraint.expression} = 0 "
-            f"found near theta = {np.round(np.degrees(theta), 3).tolist()} deg: after "
+            f"found near {_joint_values(model, theta)}: after "
             f"{max_iter} iterations the end-effector is {float(sol.distance[0]):.3g} m from "
             f"it (static residual {float(sol.residual[0]):.3g}). Is the wall within reach of "
             "the arm, and can the joints move the end-effector across it?")
     return sol.q[0].copy()
+
+
+def _joint_values(model: Model, theta: np.ndarray) -> str:
+    """``theta1 30 deg, slide 0.1 m``: each joint's value in its unit (degrees for angles)."""
+    parts = []
+    for joint, value in zip(model.arm.joints, theta, strict=True):
+        text = (f"{value:.4g} m" if joint.unit == "m"
+                else f"{math.degrees(value):.4g} deg")
+        parts.append(f"{joint.name} {text}")
+    return ", ".join(parts)
 
 
 __all__ = [

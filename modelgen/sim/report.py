@@ -51,11 +51,11 @@ def csv_columns(result: SimulationResult) -> list[str]:
 
 def coordinate_units(arm: Any) -> dict[str, str]:
     """The unit of each coordinate of ``arm`` (a :class:`~modelgen.model.arm.Arm`): ``rad``
-    for revolute joints and twists, ``m`` for prismatic joints and bending deflections."""
+    for revolute joints, twists and beam nodes' rotations, ``m`` for prismatic joints and
+    displacements (bending deflections, beam nodes' displacements)."""
     units = {j.name: j.unit for j in arm.joints}
     for link in arm.elastic_links:
-        for k, name in enumerate(link.deflections):
-            units[name] = "m" if k < len(link.bending) else "rad"
+        units.update(zip(link.deflections, link.coordinate_units, strict=True))
     return units
 
 
@@ -237,10 +237,12 @@ def _label(name: str) -> str:
 def write_report(directory: str | Path, *, decomposition: str,
                  figures: str | Mapping[str, FiguresOfMerit], plots: Sequence[str | Path],
                  title: str = "Closed-loop experiments", notes: str = "",
-                 csv_files: Sequence[str | Path] = (), force: bool = False) -> Path:
+                 csv_files: Sequence[str | Path] = (),
+                 sections: Sequence[tuple[str, str]] = (), force: bool = False) -> Path:
     """Write ``report.md`` in ``directory``: the decomposition table (Markdown text), the
     figures of merit (a table, or FiguresOfMerit per experiment), the plots (linked relative
-    to the report) and optional notes and CSV links. Returns the report's path. Refuses
+    to the report), optional notes and CSV links, and further ``(title, Markdown)``
+    ``sections`` at the end. Returns the report's path. Refuses
     (:class:`~modelgen.output.OutputError`) to overwrite a ``report.md`` that modelgen did not
     write, unless ``force`` (see :mod:`modelgen.output`)."""
     directory = Path(directory)
@@ -266,6 +268,8 @@ def write_report(directory: str | Path, *, decomposition: str,
                   "event:", ""]
         parts += [f"- [{Path(c).name}]({_relative(Path(c), directory)})" for c in csv_files]
         parts.append("")
+    for heading, body in sections:
+        parts += [f"## {heading}", "", body.strip(), ""]
     path = OutputFolder(directory, force=force).write({REPORT: "\n".join(parts)})[0]
     log.info("wrote %s", path)
     return path

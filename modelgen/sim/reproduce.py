@@ -25,8 +25,10 @@ from ..emit.cbinding import CController
 from ..errors import ModelgenError
 from ..model.arm import Arm, load_arm
 from ..model.catalogue import ARMS_DIR
+from ..model.elastic import FIELDS
 from ..output import OutputFolder
 from ..pipeline import Pipeline, build_pipeline
+from . import fields
 from .experiments import (
     Experiment,
     ExperimentSet,
@@ -171,6 +173,8 @@ class ReproduceResult:
     c_python_max_difference: float | None
     report: Path
     timings: dict[str, float]
+    #: With ``field``: the figures of merit in that field, by experiment (else None).
+    other_field_figures: dict[str, FiguresOfMerit] | None = None
 
 
 def make_controller(kind: str, pipe: Pipeline, emitted: Mapping[str, Path],
@@ -309,7 +313,8 @@ def _run_all(experiments: Mapping[str, Experiment], names: tuple[str, ...],
 def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
               experiments: str | Path | None = None, controller: str = "python",
               only: tuple[str, ...] = (), progress: Callable[[str], None] = print,
-              force: bool = False, convergence: bool = True) -> ReproduceResult:
+              force: bool = False, convergence: bool = True,
+              field: str | None = None) -> ReproduceResult:
     """Run the whole pipeline and the experiments; write everything into ``out``
     (default ``./modelgen-out/<arm name>/``): the emitted C and Python (the C compiled and
     checked against the Python), one CSV and plot per experiment, the comparison plots the
@@ -321,10 +326,15 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
     are checked before anything is emitted or simulated: a file there that modelgen did not
     write (or that changed since) or a symbolic link is refused
     (:class:`~modelgen.output.OutputError`, :class:`~modelgen.emit.EmissionError`) unless
-    ``force`` (see :mod:`modelgen.output`)."""
+    ``force`` (see :mod:`modelgen.output`).
+
+    With ``field`` (one of :data:`modelgen.model.elastic.FIELDS`, not the arm file's own) the
+    experiments run again with every elastic link in that field, into ``out/<field>``, and the
+    report gains a section comparing both: the figures of merit side by side and the
+    locked-joint frequencies of both fields over a sweep of one joint (:mod:`.fields`)."""
     return _run(arm, out=out, experiments=experiments, controller=controller, only=only,
                 progress=progress, force=force, check=True, convergence=convergence,
-                command="reproduce")
+                command="reproduce", field=field)
 
 
 def simulate_experiments(arm: str | Path, names: tuple[str, ...], *,
@@ -345,7 +355,8 @@ def simulate_experiments(arm: str | Path, names: tuple[str, ...], *,
 
 def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | None,
          controller: str, only: tuple[str, ...], progress: Callable[[str], None], force: bool,
-         check: bool, convergence: bool, command: str) -> ReproduceResult:
+         check: bool, convergence: bool, command: str, field: str | None = None
+         ) -> ReproduceResult:
     """The steps of :func:`reproduce` and :func:`simulate_experiments`."""
     if controller not in CONTROLLERS:
         raise ModelgenError(f"unknown controller {controller!r}; choose from "
@@ -353,12 +364,18 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     steps = _Steps(progress)
     arm = Path(arm)
     arm_data = load_arm(arm)
+    other_arm = fields.arm_in_field(arm_data, field) if field is not None else None
     exp_path = Path(experiments) if experiments is not None else experiments_file(arm)
     all_experiments, names = _select(exp_path, arm_data, tuple(dict.fromkeys(only)))
     out = Path(out) if out is not None else Path("modelgen-out") / arm_data.name
     comparisons = all_experiments.comparisons
     # Every target is checked before anything is written or simulated: a refusal costs nothing.
-    OutputFolder(out, force=force).check(output_names(names, comparisons=comparisons))
+    OutputFolder(out, force=force).check(
+        output_names(names, comparisons=comparisons)
+        + ([fields.MODES_PLOT] if other_arm is not None else []))
+    if field is not None:
+        OutputFolder(out / field, force=force).check(
+            output_names(names, comparisons=comparisons, report=False))
     header = f"modelgen {command}: {arm}"
     progress(header + (f", experiment{'s' if len(names) > 1 else ''} {', '.join(names)}"
                        if command != "reproduce" else ""))
@@ -369,49 +386,131 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     progress(pipe.decomposition.report())
     progress("")
     emitted, difference = _emit_and_check(pipe, out, controller, force, steps, check=check)
+    runs = _Runs(all_experiments, names, controller, force, steps)
+    first = runs.run(pipe, emitted, out)
 
-    def run(exp: Experiment, **tolerances: float) -> SimulationResult:
-        ctl = make_controller(controller, pipe, emitted, exp.gain_overrides)
-        return run_experiment(pipe.model, ctl, exp, **tolerances)
-
-    results = _run_all(all_experiments, names, run, steps)
-    steps.begin()
-    progress("  settled forces from the static equilibrium ...")
-    settled_static = {name: static_settled_force(pipe, all_experiments[name]) for name in names}
-    progress("  figures of merit, plots and CSV ...")
-    figures, plots, csvs = write_outputs(
-        results, out, comparisons=comparisons, force=force,
-        descriptions={n: all_experiments[n].description for n in names},
-        predicted_forces={n: f for n, (f, _) in settled_static.items()},
-        units=coordinate_units(pipe.arm))
-    settled = {name: SettledForce(figures[name].settled_force, *settled_static[name])
-               for name in results}
-    steps.done("settled forces, plots, CSV")
     changes: dict[str, tuple[float, str]] = {}
     if convergence:
         steps.begin()
-        changes = _convergence(all_experiments, names, run, figures, progress)
+        changes = _convergence(all_experiments, names, first.run, first.figures, progress)
         steps.done("convergence (tolerances halved)")
         worst = max(changes.items(), key=lambda kv: kv[1][0])
         progress(f"  halving the integrator tolerances changes every figure of merit by at "
                  f"most {100 * worst[1][0]:.2g} % ({worst[0]}: {worst[1][1]})")
 
-    present = [g for g in comparisons if all(c in figures for c in g)]
-    notes = _notes(pipe, names, settled, difference, controller, changes,
-                   [suppression_statement(figures, g) for g in present])
+    present = [g for g in comparisons if all(c in first.figures for c in g)]
+    statements = [suppression_statement(first.figures, g) for g in present]
+    sections: list[tuple[str, str]] = []
+    second = None
+    if other_arm is not None and field is not None:
+        second, text = _in_other_field(arm_data, other_arm, field, runs, first, out, present)
+        sections.append(("Elastic fields compared", text))
+    notes = _notes(pipe, names, first.results, first.settled, difference, controller, changes,
+                   statements)
     report = write_report(out, decomposition="```\n" + pipe.decomposition.report() + "\n```",
-                          figures=figures, plots=plots, csv_files=csvs,
+                          figures=first.figures, plots=first.plots, csv_files=first.csvs,
                           title=f"modelgen {command}: {pipe.arm.name}", notes=notes,
-                          force=force)
+                          sections=sections, force=force)
     steps.timings["total"] = time.perf_counter() - steps.start
     progress("")
-    progress(summary_table(figures, settled))
-    for sentence in (suppression_statement(figures, g) for g in present):
+    progress(summary_table(first.figures, first.settled))
+    for sentence in statements:
         progress(sentence)
-    progress(f"wrote {report} and {len(plots)} plots, {len(csvs)} CSV files in {out} "
-             f"({steps.timings['total']:.1f} s)")
-    return ReproduceResult(out, pipe, results, figures, settled, changes, difference, report,
-                           steps.timings)
+    if second is not None:
+        progress("")
+        progress(f"with every elastic link in the {field} field:")
+        progress(summary_table(second.figures, second.settled))
+        for g in present:
+            progress(suppression_statement(second.figures, g))
+    progress(f"wrote {report} and {len(first.plots)} plots, {len(first.csvs)} CSV files in "
+             f"{out} ({steps.timings['total']:.1f} s)")
+    return ReproduceResult(out, pipe, first.results, first.figures, first.settled, changes,
+                           difference, report, steps.timings,
+                           second.figures if second is not None else None)
+
+
+@dataclass
+class _FieldRun:
+    """The experiments of one derived arm: results, figures, plots, CSV files, settled
+    forces, and ``run`` (an experiment with given tolerances, for the convergence study)."""
+
+    results: dict[str, SimulationResult]
+    figures: dict[str, FiguresOfMerit]
+    plots: list[Path]
+    csvs: list[Path]
+    settled: dict[str, SettledForce]
+    run: Callable[..., SimulationResult]
+
+
+@dataclass
+class _Runs:
+    """What every arm's experiments share: the experiments, the names to run, the controller
+    in the loop and the step reporter."""
+
+    experiments: ExperimentSet
+    names: tuple[str, ...]
+    controller: str
+    force: bool
+    steps: _Steps
+
+    def run(self, pipe: Pipeline, emitted: Mapping[str, Path], out: Path) -> _FieldRun:
+        """Run the experiments on ``pipe`` with the emitted controller; write the CSV files
+        and plots into ``out``; the settled forces against the static equilibrium."""
+        steps, names = self.steps, self.names
+
+        def run(exp: Experiment, **tolerances: float) -> SimulationResult:
+            ctl = make_controller(self.controller, pipe, emitted, exp.gain_overrides)
+            return run_experiment(pipe.model, ctl, exp, **tolerances)
+
+        results = _run_all(self.experiments, names, run, steps)
+        steps.begin()
+        steps.progress("  settled forces from the static equilibrium ...")
+        static = {name: static_settled_force(pipe, self.experiments[name]) for name in names}
+        steps.progress("  figures of merit, plots and CSV ...")
+        figures, plots, csvs = write_outputs(
+            results, out, comparisons=self.experiments.comparisons, force=self.force,
+            descriptions={n: self.experiments[n].description for n in names},
+            predicted_forces={n: f for n, (f, _) in static.items()},
+            units=coordinate_units(pipe.arm))
+        settled = {name: SettledForce(figures[name].settled_force, *static[name])
+                   for name in results}
+        steps.done("settled forces, plots, CSV")
+        return _FieldRun(results, figures, plots, csvs, settled, run)
+
+
+def _in_other_field(arm: Arm, other: Arm, field: str, runs: _Runs, first: _FieldRun,
+                    out: Path, comparisons: list[tuple[str, ...]]) -> tuple[_FieldRun, str]:
+    """The experiments again on ``other`` (``arm`` with every elastic link in ``field``),
+    into ``out/field``, and the report section comparing both fields, with the plot of their
+    locked-joint frequencies over :func:`~modelgen.analysis.modes_path.sweep_joint`."""
+    from ..analysis.modes_path import compare_fields, sweep_angles, sweep_joint
+
+    steps = runs.steps
+    steps.progress("")
+    steps.progress(f"  the experiments again with every elastic link in the {field} field: "
+                   "deriving and decomposing ...")
+    steps.begin()
+    pipe = build_pipeline(other)
+    steps.done(f"derive and decompose ({field})")
+    emitted, _ = _emit_and_check(pipe, out / field, runs.controller, runs.force, steps,
+                                 check=False)
+    second = runs.run(pipe, emitted, out / field)
+    steps.begin()
+    joint = sweep_joint(arm)
+    steps.progress(f"  locked-joint frequencies of both fields over {joint} ...")
+    own = fields.field_label(arm)
+    order = (own, field) if own in FIELDS else FIELDS
+    comparison = compare_fields(arm, joint, sweep_angles(arm, joint), fields=order)
+    plot = comparison.plot(out / fields.MODES_PLOT, force=runs.force)
+    steps.done(f"frequencies over {joint}")
+    labels = (f"{own} (the file's)", field)
+    table = fields.merit_table(labels, first.figures, second.figures,
+                               ({n: s.static for n, s in first.settled.items()},
+                                {n: s.static for n, s in second.settled.items()}))
+    statements = [f"{label}: {suppression_statement(run.figures, g)}"
+                  for label, run in ((labels[0], first), (field, second)) for g in comparisons]
+    plots = [p.relative_to(out).as_posix() for p in [plot, *second.plots]]
+    return second, fields.section(labels, table, statements, comparison.table(), plots)
 
 
 def summary_table(figures: Mapping[str, FiguresOfMerit],
@@ -436,8 +535,8 @@ def summary_table(figures: Mapping[str, FiguresOfMerit],
     return "\n".join(lines)
 
 
-def _notes(pipe: Pipeline, names: tuple[str, ...], settled: Mapping[str, SettledForce],
-           difference: float | None, controller: str,
+def _notes(pipe: Pipeline, names: tuple[str, ...], results: Mapping[str, SimulationResult],
+           settled: Mapping[str, SettledForce], difference: float | None, controller: str,
            convergence: Mapping[str, tuple[float, str]], suppression: list[str]) -> str:
     source = Path(pipe.arm.source or pipe.arm.name)
     try:
@@ -464,9 +563,15 @@ def _notes(pipe: Pipeline, names: tuple[str, ...], settled: Mapping[str, Settled
     lines.append("")
     if suppression:
         lines += ["Vibration suppression: " + " ".join(suppression), ""]
+    compiled = {bool(r.info.get("plant_compiled")) for r in results.values()}
+    method = {frozenset({True}): "Radau IIA compiled to C",
+              frozenset({False}): "CVODES, interpreted"}.get(frozenset(compiled),
+                                                           "Radau IIA compiled to C, and CVODES")
+    lines.append(f"Integration: {method}, relative tolerance {DEFAULT_RTOL:g}, absolute "
+                 f"{DEFAULT_ATOL:g}.")
+    lines.append("")
     if convergence:
-        lines.append("Integration (CVODES, relative tolerance "
-                     f"{DEFAULT_RTOL:g}, absolute {DEFAULT_ATOL:g}): halving both tolerances "
+        lines.append("Halving both tolerances "
                      "changes the figures of merit by at most "
                      + ", ".join(f"{100 * c:.2g} % ({n}, {k})"
                                  for n, (c, k) in convergence.items()) + ".")

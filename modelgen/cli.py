@@ -415,8 +415,9 @@ def _add_other_commands(sub: Any) -> list[argparse.ArgumentParser]:
                             "[N/m] (contact kept, no friction) instead of the free arm's")
     modes.add_argument("--field", choices=("cantilever", "beam"),
                        help="the elastic field of every link (default: the file's; "
-                            "cantilever: the paper's lumped link, beam: the exact "
-                            "Euler-Bernoulli tip block with torsion)")
+                            "cantilever: the paper's lumped link, beam: Euler-Bernoulli "
+                            "beams with torsion, one exact element per massless rod, "
+                            "elements whose nodes are coordinates for a rod with mass)")
     modes.add_argument("--compare-fields", action="store_true",
                        help="both fields' locked-joint frequencies over a sweep of the elbow "
                             "(the last joint before the last elastic link, +-90 deg about "

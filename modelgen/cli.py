@@ -303,6 +303,8 @@ def cmd_import_urdf(args: argparse.Namespace) -> int:
 FORCE_HELP = ("overwrite files that modelgen did not write (or that changed since), and "
               "replace symbolic links (never their targets)")
 CONTROLLERS = ("python", "c", "reference")
+#: The elastic fields (modelgen.model.elastic.FIELDS, kept here so that help needs no model).
+FIELDS = ("cantilever", "beam")
 
 
 def _command(sub: Any, name: str, summary: str, func: Callable[[argparse.Namespace], int], *,
@@ -385,7 +387,7 @@ def _add_run_commands(sub: Any) -> list[argparse.ArgumentParser]:
     rep.add_argument("--no-convergence", action="store_true",
                      help="skip the convergence study (each experiment re-run with halved "
                           "integrator tolerances)")
-    rep.add_argument("--field", choices=("cantilever", "beam"),
+    rep.add_argument("--field", choices=FIELDS,
                      help="also run the experiments with every elastic link in this field "
                           "(into OUT/FIELD) and compare both in the report: figures of merit "
                           "side by side, locked-joint frequencies over a joint sweep")
@@ -413,7 +415,7 @@ def _add_other_commands(sub: Any) -> list[argparse.ArgumentParser]:
     modes.add_argument("--contact", metavar="N_PER_M",
                        help="the modes against the task's wall of this normal stiffness "
                             "[N/m] (contact kept, no friction) instead of the free arm's")
-    modes.add_argument("--field", choices=("cantilever", "beam"),
+    modes.add_argument("--field", choices=FIELDS,
                        help="the elastic field of every link (default: the file's; "
                             "cantilever: the paper's lumped link, beam: Euler-Bernoulli "
                             "beams with torsion, one exact element per massless rod, "

@@ -5,6 +5,18 @@ from __future__ import annotations
 import pytest
 
 
+@pytest.fixture
+def fresh(tmp_path, monkeypatch):
+    """A private cache folder for one test (``MODELGEN_CACHE_DIR``), and the once-only
+    warnings reset; returns the folder (not yet created)."""
+    from modelgen import cache
+
+    folder = tmp_path / "cache"
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(folder))
+    monkeypatch.setattr(cache, "_warned", set())
+    return folder
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _private_cache(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:

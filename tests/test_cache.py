@@ -32,12 +32,9 @@ ELASTIC = CantileverLumpedModel.name
 
 
 @pytest.fixture(autouse=True)
-def fresh(tmp_path, monkeypatch):
-    """A private cache folder per test, and the once-only warnings reset."""
-    folder = tmp_path / "cache"
-    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(folder))
-    monkeypatch.setattr(cache, "_warned", set())
-    return folder
+def _every_test_fresh(fresh):
+    """Every test here with its own cache folder (conftest's ``fresh``)."""
+    return fresh
 
 
 def entry_path(folder: Path, arm: modelgen.Arm) -> Path:

@@ -212,3 +212,13 @@ def test_subprocess_unknown_option(tmp_path):
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     assert "unrecognized arguments: --frobnicate" in result.stderr
+
+
+def test_the_command_line_offers_the_package_s_fields_and_controllers():
+    """The CLI keeps its own copies (help needs no model): they must be the package's."""
+    from modelgen import cli
+    from modelgen.model.elastic import FIELDS
+    from modelgen.sim.controllers import CONTROLLERS
+
+    assert cli.FIELDS == FIELDS
+    assert cli.CONTROLLERS == CONTROLLERS

@@ -15,7 +15,6 @@ import pytest
 from helpers import NEEDS_CC
 
 import modelgen
-from modelgen import cache
 from modelgen import compile as compile_module
 from modelgen.model import compiled as compiled_module
 from modelgen.model.compiled import COMPILED_FUNCTIONS, generate_source
@@ -48,15 +47,6 @@ RIGID = {"name": "rigid3", "gravity": [0, 0, -9.81], "end_effector": {"point": [
 @pytest.fixture(scope="module")
 def rigid_model():
     return modelgen.derive(modelgen.arm_from_dict(RIGID))
-
-
-@pytest.fixture
-def fresh(tmp_path, monkeypatch):
-    """A private cache folder for this test, and the once-only warnings reset."""
-    folder = tmp_path / "cache"
-    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(folder))
-    monkeypatch.setattr(cache, "_warned", set())
-    return folder
 
 
 def twin(model: modelgen.Model) -> modelgen.Model:

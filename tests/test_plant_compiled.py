@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 
 from modelgen import arm_from_dict, derive
-from modelgen import cache as cache_module
 from modelgen.compile import CompileError, compiler
 from modelgen.control import ReferenceController
 from modelgen.model.catalogue import ARMS_DIR
@@ -43,15 +42,6 @@ def pusher(name: str = "pusher", rayleigh_beta: float | None = None):
         "chain": [{"type": "joint", "name": "theta1", "axis": [0, 0, 1], "drive_inertia": 0.01},
                   link],
         "end_effector": {"point": [0.0, 0.0, 0.0]}}), use_cache=False)
-
-
-@pytest.fixture
-def fresh(tmp_path, monkeypatch):
-    """A private cache folder, the once-only warnings reset."""
-    folder = tmp_path / "cache"
-    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(folder))
-    monkeypatch.setattr(cache_module, "_warned", set())
-    return folder
 
 
 def numpy_acceleration(model, wall, q, qd, tau):

@@ -501,7 +501,7 @@ class Plant:
         q = np.ascontiguousarray(np.asarray(q, dtype=float).reshape(-1, self.n))
         positions, forces = np.empty((len(q), 3)), np.empty(len(q))
         if self.compiled:
-            self._integrator._call("sense_rows", q, len(q), self._p, positions, forces)
+            self._integrator.call_entry("sense_rows", q, len(q), self._p, positions, forces)
             return positions, forces
         for i, row in enumerate(q):
             self._sense_q[:] = row
@@ -516,7 +516,7 @@ class Plant:
         x, params = self._state_and_parameters(x, u)
         if self.compiled:
             out = np.empty(x.size)
-            self._integrator._call("rhs_at", x, params, out)
+            self._integrator.call_entry("rhs_at", x, params, out)
             return out
         assert self.functions.rhs is not None
         return np.asarray(self.functions.rhs(x, params), dtype=float).reshape(-1)
@@ -527,7 +527,7 @@ class Plant:
         x, params = self._state_and_parameters(x, u)
         if self.compiled:
             out = np.empty(x.size * x.size)
-            self._integrator._call("jacobian_at", x, params, out)
+            self._integrator.call_entry("jacobian_at", x, params, out)
             return out.reshape(x.size, x.size).T.copy()  # generated column-major
         assert self.functions.jac is not None
         return np.asarray(self.functions.jac(x, params), dtype=float)

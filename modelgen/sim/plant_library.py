@@ -245,7 +245,7 @@ class CompiledIntegrator:
             raise RuntimeError(f"the integrator failed: {INTEGRATOR_STATUS.get(status, status)}")
         return out
 
-    def _call(self, entry: str, *args: np.ndarray | int) -> None:
+    def call_entry(self, entry: str, *args: np.ndarray | int) -> None:
         """Call the library's ``entry`` (``rhs_at``, ``jacobian_at``, ``sense_rows``) on this
         memory with NumPy arrays (C-contiguous, float64, of the sizes the entry expects: the
         caller checks them) or ints; raises ``RuntimeError``."""

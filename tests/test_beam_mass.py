@@ -324,3 +324,107 @@ def test_massless_beam_links_need_every_link_massless() -> None:
                                        "a massless rod") as err:
         modelgen.derive(modelgen.arm_from_dict(data), use_cache=False)
     assert err.value.field == "chain[3]"
+
+
+# ---- the rod's energies against a direct integration ---------------------------------------
+
+
+def _spun_rod() -> modelgen.Arm:
+    """One steel rod in 2 beam elements on a joint about a skew axis, a tip mass."""
+    return modelgen.arm_from_dict({
+        "name": "spun_rod", "gravity": [0.0, -3.0, -9.0],
+        "chain": [
+            {"type": "joint", "name": "q1", "axis": [0.3, 0.5, 0.81], "drive_inertia": 0.01},
+            {"type": "elastic_link", "name": "rod", "length": 0.5, "elastic_length": 0.4,
+             "EI": 100.8, "GJ": 78.54, "tip_mass": 0.2, "field": "beam",
+             "density": STEEL_DENSITY, "diameter": 0.012, "elements": 2}],
+        "end_effector": {"point": [0.0, 0.0, 0.0]}})
+
+
+def _rod_energies(arm: modelgen.Arm, q: np.ndarray, qd: np.ndarray, turn_sections: bool = True
+                  ) -> tuple[float, float]:
+    """Kinetic and gravity energy [J] of :func:`_spun_rod` integrated along the rod here (32
+    Gauss points per element on the Hermite interpolation of the nodes), each section a rigid
+    body turned by its small rotation vector (Rodrigues; or its inertia kept along the root's
+    axes, ``turn_sections=False``), with the tip mass and drive."""
+    joint, link = arm.joints[0], arm.elastic_links[0]
+    axis = np.asarray(joint.axis) / np.linalg.norm(joint.axis)
+    K = np.cross(np.eye(3), axis)
+    R = np.eye(3) + math.sin(q[0]) * K + (1.0 - math.cos(q[0])) * K @ K
+    omega = qd[0] * axis  # in the joint's (= the rod root's) frame, which turns by R
+    node = {dof: (q[1 + k], qd[1 + k]) for k, dof in enumerate(link.beam_dofs())}
+
+    def value(n: int, dof: str) -> tuple[float, float]:
+        return node.get((n, dof), (0.0, 0.0))
+
+    def interpolate(a: int, shape: list, w_dof: str, t_dof: str, sign: float
+                    ) -> tuple[float, float]:
+        """Value and rate on element ``a`` of the Hermite ``shape`` over (w, sign t)."""
+        parts = [value(a, w_dof), value(a, t_dof), value(a + 1, w_dof), value(a + 1, t_dof)]
+        signs = [1.0, sign, 1.0, sign]
+        return (sum(s * c * p[0] for s, c, p in zip(signs, shape, parts, strict=True)),
+                sum(s * c * p[1] for s, c, p in zip(signs, shape, parts, strict=True)))
+
+    mu = STEEL_DENSITY * math.pi * 0.012**2 / 4.0
+    j_bend = mu * 0.012**2 / 16.0  # per length: about y and z; twice that about x
+    h = link.elastic_length / link.elements
+    t, w = np.polynomial.legendre.leggauss(32)
+    kinetic = 0.5 * joint.drive_inertia * qd[0] ** 2
+    gravity = 0.0
+    gvec = np.asarray(arm.gravity)
+    for a in range(link.elements):
+        for ti, wi in zip(t, w, strict=True):
+            xi = 0.5 * (ti + 1.0)
+            N = [1 - 3 * xi**2 + 2 * xi**3, h * (xi - 2 * xi**2 + xi**3),
+                 3 * xi**2 - 2 * xi**3, h * (xi**3 - xi**2)]
+            dN = [(6 * xi**2 - 6 * xi) / h, 1 - 4 * xi + 3 * xi**2, (6 * xi - 6 * xi**2) / h,
+                  3 * xi**2 - 2 * xi]
+
+            uy, uy_dot = interpolate(a, N, "uy", "rz", 1.0)
+            uz, uz_dot = interpolate(a, N, "uz", "ry", -1.0)
+            rz, rz_dot = interpolate(a, dN, "uy", "rz", 1.0)
+            slope_z, slope_z_dot = interpolate(a, dN, "uz", "ry", -1.0)
+            rx0, rx0_dot = value(a, "rx")
+            rx1, rx1_dot = value(a + 1, "rx")
+            theta = np.array([(1 - xi) * rx0 + xi * rx1, -slope_z, rz])
+            theta_dot = np.array([(1 - xi) * rx0_dot + xi * rx1_dot, -slope_z_dot, rz_dot])
+            x = link.length - link.elastic_length + h * (a + xi)
+            rho = np.array([x, uy, uz])
+            velocity = np.cross(omega, rho) + np.array([0.0, uy_dot, uz_dot])
+            angle = np.linalg.norm(theta)
+            S = np.cross(np.eye(3), theta / angle) if angle else np.zeros((3, 3))
+            turn = np.eye(3) + math.sin(angle) * S + (1 - math.cos(angle)) * S @ S
+            inertia = np.diag([2 * j_bend, j_bend, j_bend])
+            if turn_sections:
+                inertia = turn @ inertia @ turn.T
+            spin = omega + theta_dot
+            weight = 0.5 * wi * h
+            kinetic += 0.5 * weight * (mu * velocity @ velocity + spin @ inertia @ spin)
+            gravity -= weight * mu * gvec @ (R @ rho)
+    tip = np.array([link.length, value(link.elements, "uy")[0], value(link.elements, "uz")[0]])
+    tip_rate = np.array([0.0, value(link.elements, "uy")[1], value(link.elements, "uz")[1]])
+    tip_velocity = np.cross(omega, tip) + tip_rate
+    kinetic += 0.5 * link.tip_mass * tip_velocity @ tip_velocity
+    gravity -= link.tip_mass * gvec @ (R @ tip)
+    return kinetic, gravity
+
+
+def test_rod_energies_against_a_direct_integration() -> None:
+    """The kinetic energy 1/2 qd^T M(q) qd and the gravity energy of a deflected, spinning,
+    vibrating rod against the integral along it. The translation of the rod's mass is exact;
+    the sections' rotary inertia follows their turn to first order where it meets the turn
+    of the root (a difference of order 1e-7 here), and not where it meets their own rates
+    (exact for a root at rest, with the sections' inertia along the root's axes)."""
+    arm = _spun_rod()
+    model = modelgen.derive(arm, use_cache=False)
+    rng = np.random.default_rng(4)
+    for _ in range(4):
+        q = np.concatenate([[rng.uniform(-math.pi, math.pi)], rng.normal(0.0, 0.01, model.n - 1)])
+        qd = np.concatenate([[rng.uniform(2.0, 5.0)], rng.normal(0.0, 0.05, model.n - 1)])
+        kinetic, gravity = _rod_energies(arm, q, qd)
+        assert model.kinetic_energy(q, qd) == pytest.approx(kinetic, rel=1e-6)
+        strain = 0.5 * q @ model.stiffness_matrix(q) @ q
+        assert model.potential_energy(q) - strain == pytest.approx(gravity, rel=1e-12, abs=1e-15)
+        qd[0] = 0.0
+        kinetic, _ = _rod_energies(arm, q, qd, turn_sections=False)
+        assert model.kinetic_energy(q, qd) == pytest.approx(kinetic, rel=1e-12)

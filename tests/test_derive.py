@@ -41,8 +41,39 @@ def twisty_arm() -> modelgen.Arm:
     })
 
 
+def rods_arm(field: str) -> modelgen.Arm:
+    """Two elastic rods with their own mass (steel, 10 and 8 mm) turned about skew axes, a tip
+    body with rotary inertia and a tool: in the beam field (2 elements per rod, 20 node
+    coordinates) or the cantilever field (bending in both planes and a twist)."""
+    def rod(name: str, length: float, diameter: float, tip: dict) -> dict:
+        extra = ({"elements": 2} if field == "beam"
+                 else {"twist": True, "bending": ["y", "z"]})
+        return {"type": "elastic_link", "name": name, "length": length,
+                "elastic_length": 0.8 * length, "EI": 80.0, "GJ": 60.0, "field": field,
+                "density": 7850.0, "diameter": diameter, **tip, **extra}
+
+    return modelgen.arm_from_dict({
+        "name": f"rods_{field}", "gravity": [0, 0, -9.81],
+        "chain": [
+            {"type": "joint", "name": "q1", "axis": [0, 0, 1], "drive_inertia": 0.05},
+            {"type": "joint", "name": "q2", "axis": [0, 1, 0], "drive_inertia": 0.05},
+            rod("l1", 0.4, 0.010, {"tip_mass": 0.5,
+                                   "tip_inertia": [[2e-3, 2e-4, 0], [2e-4, 1e-3, 0],
+                                                   [0, 0, 1.5e-3]]}),
+            {"type": "joint", "name": "q3", "axis": [1, 1, 0], "drive_inertia": 0.02},
+            {"type": "offset", "translation": [0.03, 0, 0.01],
+             "rotation": {"axis": [0, 0, 1], "angle_deg": 25}},
+            rod("l2", 0.3, 0.008, {"tip_mass": 0.3}),
+            {"type": "point_mass", "name": "tool", "mass": 0.2, "position": [0.05, 0.01, 0]},
+        ],
+        "end_effector": {"point": [0.1, 0, 0]},
+    })
+
+
 MODELS = {
     "adam": catalogue.adam,
+    "rods_beam": lambda: rods_arm("beam"),
+    "rods_cantilever": lambda: rods_arm("cantilever"),
     "chain3": lambda: catalogue.flexible_chain(3),
     "twisty": twisty_arm,
     "planar2": catalogue.planar_two_link,
@@ -262,7 +293,8 @@ def test_slope_coupling_turns_the_distal_frame():
 # ---- energy ---------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name, duration", [("adam", 2.0), ("planar2_file", 2.0), ("twisty", 0.5)])
+@pytest.mark.parametrize("name, duration", [("adam", 2.0), ("planar2_file", 2.0), ("twisty", 0.5),
+                                            ("rods_cantilever", 0.2)])
 def test_unforced_motion_conserves_energy(name, duration, request):
     """Relative energy drift below 1e-6 with an explicit 8th-order integrator (the twist
     arm, whose fast tumbling needs many small steps, over a shorter time to keep the suite

@@ -33,7 +33,7 @@ CACHE_FORMAT = 3
 #: Largest cache entry read [bytes].
 CACHE_ENTRY_MAX_BYTES = 64 * 2**20
 #: The modules a derivation runs (beside this package's version), hashed into the key.
-CONSTRUCTION = ("arm.py", "elastic.py", "kinematics.py", "symbolic.py", "derive.py",
+CONSTRUCTION = ("arm.py", "elastic.py", "kinematics.py", "rod.py", "symbolic.py", "derive.py",
                 "parameters.py")
 
 

@@ -20,9 +20,13 @@ with ``q = [theta; e]`` ordered as ``arm.coordinates``, ``V_e`` the strain energ
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import gc
 import logging
 import math
 import time
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import casadi as ca
@@ -60,6 +64,9 @@ from .symbolic import OUTPUTS, SymbolicModel  # noqa: F401 - part of this module
 
 log = logging.getLogger(__name__)
 
+#: SymPy's order of the arguments of a sum or product (what their flattening sorts by)
+_CANONICAL = functools.cmp_to_key(sp.Basic.compare)
+
 # ---- backends -------------------------------------------------------------------------------
 
 
@@ -78,21 +85,36 @@ class SympyBackend:
 
     @staticmethod
     def add_many(terms: list) -> Any:
-        """One n-ary sum (flattened once)."""
-        return sp.Add(*terms)
+        """One n-ary sum (flattened once). A sum of distinct symbols, each alone or times a
+        number (a linear form, most sums of a walk), and at most one number first, is built
+        directly in the form ``sp.Add`` gives (the terms in SymPy's canonical order)."""
+        constant = [t for t in terms if isinstance(t, (float, sp.Float))]
+        rest = [t for t in terms if not isinstance(t, (float, sp.Float))]
+        symbols = [t if isinstance(t, sp.Symbol) else
+                   t.args[1] if (isinstance(t, sp.Mul) and len(t.args) == 2
+                                 and isinstance(t.args[0], sp.Float)
+                                 and isinstance(t.args[1], sp.Symbol)) else None
+                   for t in rest]
+        if len(constant) > 1 or None in symbols or len(set(symbols)) < len(symbols) \
+                or (constant and float(constant[0]) == 0.0):
+            return sp.Add(*terms)
+        ordered = sorted(rest, key=_CANONICAL)
+        if constant:
+            ordered.insert(0, sp.Float(constant[0]))
+        return ordered[0] if len(ordered) == 1 else sp.Add._from_args(ordered)
 
-    def scaled(self, c: float, x: Any, hint: str) -> Any:
-        """``c * x`` as a fresh symbol (a number stays a number): a product that carries no
-        coefficient into the products it enters."""
-        if isinstance(x, (int, float)) or x.is_Number:
-            return c * x
-        symbol = sp.Symbol(f"_v{len(self.definitions)}")
-        # c * x as SymPy would build it for an atom x (Mul(Float(c), x)), without running
-        # its flattening and assumption machinery on every one of the many products
-        product = x if c == 1.0 else (sp.Mul(sp.Float(c), x, evaluate=False) if x.is_Atom
-                                      else c * x)
-        self.definitions.append((symbol, product))
-        return symbol
+    @staticmethod
+    def mul(x: Any, y: Any) -> Any:
+        """``x * y``. The product of two distinct symbols, or of a number and a symbol, is
+        built directly in the form ``x * y`` gives (the factors in SymPy's canonical order),
+        without its flattening and assumption queries: most products of a walk are these."""
+        if isinstance(x, float) and isinstance(y, sp.Symbol):
+            return sp.Mul._from_args((sp.Float(x), y))
+        if isinstance(y, float) and isinstance(x, sp.Symbol):
+            return sp.Mul._from_args((sp.Float(y), x))
+        if isinstance(x, sp.Symbol) and isinstance(y, sp.Symbol) and x != y:
+            return sp.Mul._from_args(tuple(sorted((x, y), key=_CANONICAL)))
+        return x * y
 
     def name(self, x: Any, hint: str) -> Any:
         if isinstance(x, (int, float)) or x.is_Atom:
@@ -120,53 +142,6 @@ class CasadiBackend:
     def name(x: Any, hint: str) -> Any:
         return x
 
-    @staticmethod
-    def station_sums(frame: Any, mass: float, moments: list[float], gravity: list
-                     ) -> tuple[dict, dict, dict]:
-        """A station's terms of M, h and g in matrix products (one CasADi call each instead
-        of one Python call per scalar product), for a station of positive ``mass`` and the
-        diagonal inertia ``moments`` (in its frame; empty: none): with ``Jv``, ``Jw`` the
-        (3, k) Jacobian columns, ``P = R^T Jw`` and ``I = diag(moments)``:
-        ``M = m Jv^T Jv + P^T I P``, ``h = m Jv^T a + P^T (I alpha_b + w_b x I w_b)``
-        (``alpha_b = R^T alpha``, ``w_b = R^T w``) and ``g = -m Jv^T g_vec``. Returns dicts
-        keyed by coordinate index: ``{(i, j): M_ij}`` for i <= j, ``{i: h_i}``, ``{i: g_i}``."""
-        def matrix(columns: list) -> ca.SX:
-            return ca.horzcat(*[ca.vertcat(*[ca.SX(x) for x in c]) for c in columns])
-
-        M: dict = {}
-        h: dict = {}
-        g: dict = {}
-
-        def add(out: dict, key: Any, value: Any) -> None:
-            out[key] = out[key] + value if key in out else value
-
-        keys = sorted(frame.Jv)
-        if keys:
-            Jv = matrix([frame.Jv[k] for k in keys])
-            block = mass * ca.mtimes(Jv.T, Jv)
-            bias = mass * ca.mtimes(Jv.T, matrix([frame.a_bias]))
-            weight = -mass * ca.mtimes(Jv.T, ca.DM(gravity))
-            for r, i in enumerate(keys):
-                add(h, i, bias[r])
-                add(g, i, weight[r])
-                for c in range(r, len(keys)):
-                    add(M, (i, keys[c]), block[r, c])
-        keys = sorted(frame.Jw)
-        if keys and any(moments):
-            R = ca.vertcat(*[ca.horzcat(*[ca.SX(x) for x in row]) for row in frame.R])
-            inertia = ca.diag(ca.DM(moments))
-            P = ca.mtimes(R.T, matrix([frame.Jw[k] for k in keys]))
-            block = ca.mtimes([P.T, inertia, P])
-            w_b = ca.mtimes(R.T, matrix([frame.w]))
-            al_b = ca.mtimes(R.T, matrix([frame.alpha_bias]))
-            torque = ca.mtimes(inertia, al_b) + ca.cross(w_b, ca.mtimes(inertia, w_b))
-            bias = ca.mtimes(P.T, torque)
-            for r, i in enumerate(keys):
-                add(h, i, bias[r])
-                for c in range(r, len(keys)):
-                    add(M, (i, keys[c]), block[r, c])
-        return M, h, g
-
 
 def rayleigh_betas(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, float]:
     """Each elastic link's stiffness-proportional damping coefficient [s], by link name."""
@@ -193,8 +168,7 @@ def _outputs(arm: Arm, kin: ChainKinematics, dyn: Dynamics, q: list, zero: Any,
     ee = kin.end_effector
     assert ee is not None
     jac = [[ee.Jv.get(k, [zero] * 3)[i] for k in range(n)] for i in range(3)]
-    named = [st for st in kin.stations if not st.distributed]
-    stations = [[st.frame.p[i] for st in named] for i in range(3)]
+    stations = [[st.frame.p[i] for st in kin.stations] for i in range(3)]
     grad, hess = hessian(dyn.strain_energy, q)
     _, damping = hessian(damping_potential, q)
     return {
@@ -233,8 +207,8 @@ def derive_symbolic(arm: Arm, elastic_model: ElasticLinkModel, *,
 
     def hessian(energy: Any, qs: list) -> tuple[list, list]:
         energy = sp.sympify(energy)
-        grad = [sp.diff(energy, s) for s in qs]
-        return [[x] for x in grad], [[sp.diff(gi, s) for s in qs] for gi in grad]
+        grad = _gradient(energy, qs)
+        return [[x] for x in grad], [_gradient(gi, qs) for gi in grad]
 
     damping = _damping_potential(walked, elastic_model, rayleigh_betas(arm, elastic_model),
                                  list(q))
@@ -254,6 +228,19 @@ def derive_symbolic(arm: Arm, elastic_model: ElasticLinkModel, *,
             raise RuntimeError(f"{key} uses symbols that are not inputs: {sorted(map(str, stray))}")
     return SymbolicModel(q=q, qd=qd, definitions=definitions, compact=compact,
                          parameters=parameters)
+
+
+def _gradient(expr: sp.Expr, qs: Sequence[sp.Symbol]) -> list:
+    """``[d expr / d q for q in qs]``; a sum is differentiated term by term, each term only by
+    the coordinates in it (a strain energy of many coordinates has many short terms)."""
+    terms = expr.args if isinstance(expr, sp.Add) else (expr,)
+    wanted = set(qs)
+    by_symbol: dict = {}
+    for term in terms:
+        for s in term.free_symbols & wanted:
+            by_symbol.setdefault(s, []).append(term)
+    return [sp.Add(*[sp.diff(t, s) for t in by_symbol[s]]) if s in by_symbol else sp.S.Zero
+            for s in qs]
 
 
 def derive_casadi(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, ca.Function]:
@@ -573,21 +560,37 @@ def derive(arm: Arm, *, elastic_model: str = CantileverLumpedModel.name,
     model_impl = ELASTIC_MODELS[elastic_model]()
     folder = trusted_dir() if use_cache else None
     path = key = None
-    if folder is not None:
-        key = cache_key(arm, elastic_model, symbolic_parameters=symbolic_parameters)
-        path = entry_path(folder, arm, key)
-        symbolic = load_entry(path, key,
-                              lambda data: _decode(data, arm, symbolic_parameters))
-        if symbolic is not None:
-            functions = derive_casadi(arm, model_impl)
-            return Model(arm, symbolic, functions, elastic_model,
-                         time.perf_counter() - start, from_cache=True)
-    symbolic = derive_symbolic(arm, model_impl, symbolic_parameters=symbolic_parameters)
-    functions = derive_casadi(arm, model_impl)
+    with _cyclic_gc_paused():
+        if folder is not None:
+            key = cache_key(arm, elastic_model, symbolic_parameters=symbolic_parameters)
+            path = entry_path(folder, arm, key)
+            symbolic = load_entry(path, key,
+                                  lambda data: _decode(data, arm, symbolic_parameters))
+            if symbolic is not None:
+                functions = derive_casadi(arm, model_impl)
+                return Model(arm, symbolic, functions, elastic_model,
+                             time.perf_counter() - start, from_cache=True)
+        symbolic = derive_symbolic(arm, model_impl, symbolic_parameters=symbolic_parameters)
+        functions = derive_casadi(arm, model_impl)
     if path is not None and key is not None:
         store_entry(path, key, symbolic.to_data)
     return Model(arm, symbolic, functions, elastic_model, time.perf_counter() - start,
                  from_cache=False)
+
+
+@contextlib.contextmanager
+def _cyclic_gc_paused() -> Iterator[None]:
+    """Pause Python's cyclic garbage collector while a derivation builds its expressions (a
+    burst of some 10^5 SymPy objects, none of them garbage, which the collector's passes
+    would traverse again and again: a third of a cold derivation of 40 coordinates); the
+    collector's state before is restored."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
 
 
 def _decode(data: Any, arm: Arm, symbolic_parameters: bool = False) -> SymbolicModel:

@@ -35,6 +35,7 @@ from typing import Any, Protocol
 
 import numpy as np
 import scipy.linalg
+import sympy as sp
 
 from ..errors import ArmError
 from .arm import ELASTIC_FIELDS, ElasticLink, Matrix3, Vector3, beam_dofs
@@ -61,11 +62,13 @@ class TipMotion:
 class RodStation:
     """A quadrature station of an elastic rod's distributed mass: ``motion`` as for the tip
     (relative to the link frame at the link root), ``mass`` [kg] and ``inertia`` [kg m^2] (3x3,
-    in the station's turned frame) its quadrature weights."""
+    in the station's turned frame) its quadrature weights, ``weight`` [m] the length of rod it
+    stands for."""
 
     motion: TipMotion
     mass: float
     inertia: Matrix3 | None
+    weight: float
 
 
 class ElasticLinkModel(Protocol):
@@ -204,7 +207,7 @@ class CantileverLumpedModel:
                 jx, jy, jz = (weight * v for v in link.rod_inertia)
                 inertia = ((jx, 0.0, 0.0), (0.0, jy, 0.0), (0.0, 0.0, jz))
             out.append(RodStation(self.station_motion(link, xi, turn),
-                                  weight * link.mass_per_length, inertia))
+                                  weight * link.mass_per_length, inertia, weight))
         return tuple(out)
 
     def own_matrices(self, link: ElasticLink) -> tuple[np.ndarray, np.ndarray]:
@@ -361,7 +364,7 @@ class BeamNodesModel:
                 jx, jy, jz = (weight * v for v in link.rod_inertia)
                 inertia: Matrix3 = ((jx, 0.0, 0.0), (0.0, jy, 0.0), (0.0, 0.0, jz))
                 out.append(RodStation(self.station_motion(link, element, xi),
-                                      weight * link.mass_per_length, inertia))
+                                      weight * link.mass_per_length, inertia, weight))
         return tuple(out)
 
     def stiffness_matrix(self, link: ElasticLink) -> np.ndarray:
@@ -399,13 +402,15 @@ class BeamNodesModel:
     def strain_energy(self, link: ElasticLink, deflections: list[Any]) -> Any:
         """``1/2 e^T K e`` [J] (:meth:`stiffness_matrix`), exact zeros skipped."""
         K = self.stiffness_matrix(link)
-        energy: Any = 0
+        terms = []
         for j, ej in enumerate(deflections):
             for k in range(j, len(deflections)):
                 c = float(K[j, k]) * (0.5 if j == k else 1.0)
                 if c != 0.0:
-                    energy = energy + c * ej * deflections[k]
-        return energy
+                    terms.append(c * ej * deflections[k])
+        if terms and all(isinstance(t, sp.Expr) for t in terms):
+            return sp.Add(*terms)  # one flattening, not one per term
+        return sum(terms[1:], terms[0]) if terms else 0
 
 
 BEAM_NODES = BeamNodesModel()

@@ -14,7 +14,8 @@ A revolute joint turns the frame about its axis (a ``Jw`` column, and ``Jv`` col
 points beyond it); a prismatic joint moves the origin along its axis (a ``Jv`` column, the world
 axis, and no ``Jw`` column: the ``2 w x rdot`` term of :func:`_translate` is its Coriolis
 acceleration). Point masses, bodies (at the centre of mass, with their inertia) and elastic-link
-tips are the stations.
+tips are the stations; an elastic rod's own mass enters through whole-rod integrals at the
+link's root (:mod:`modelgen.model.rod`).
 
 A backend supplies ``sin``, ``cos``, ``is_zero`` and ``name`` (which may replace an expression
 by a fresh symbol, as the SymPy backend does to keep expressions small, or return it unchanged,
@@ -36,6 +37,7 @@ from .elastic import (
     check_fields,
     condensed_beam_field,
 )
+from .rod import RodMass, rod_integrals, rod_terms
 
 Scalar = Any
 Vec = list
@@ -53,10 +55,16 @@ class Backend(Protocol):
 
 
 def _add(b: Backend, *terms: Scalar) -> Scalar:
-    out: Scalar = 0
-    for t in terms:
-        if not b.is_zero(t):
-            out = t if (isinstance(out, (int, float)) and out == 0) else out + t
+    """The sum of the nonzero ``terms``, in one n-ary sum where the backend has one
+    (``b.add_many``), else term by term."""
+    kept = [t for t in terms if not b.is_zero(t)]
+    if not kept:
+        return 0
+    if len(kept) > 2 and hasattr(b, "add_many"):
+        return b.add_many(kept)
+    out = kept[0]
+    for t in kept[1:]:
+        out = out + t
     return out
 
 
@@ -71,7 +79,8 @@ def _mul(b: Backend, x: Scalar, y: Scalar) -> Scalar:
         return -y
     if isinstance(y, (int, float)) and y == -1:
         return -x
-    return x * y
+    mul = getattr(b, "mul", None)
+    return x * y if mul is None else mul(x, y)
 
 
 def dot(b: Backend, u: Sequence[Scalar], v: Sequence[Scalar]) -> Scalar:
@@ -161,7 +170,6 @@ class Station:
     mass: float
     frame: Frame
     inertia: Matrix3 | None = None
-    distributed: bool = False  # a quadrature station of a rod's mass (not a named station)
 
 
 @dataclass
@@ -169,6 +177,7 @@ class ChainKinematics:
     """Everything the walk produces, in the backend's scalars."""
 
     stations: list[Station] = field(default_factory=list)
+    rods: list[RodMass] = field(default_factory=list)  # the elastic rods' own mass
     end_effector: Frame | None = None
     strain_energy: Scalar = 0
     drive_inertia: dict[int, float] = field(default_factory=dict)
@@ -204,10 +213,11 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
         elif isinstance(element, ElasticLink):
             ids = [index[n] for n in element.deflections]
             e = [q[i] for i in ids]
-            for i, rod in enumerate(elastic_model.rod_stations(element)):
-                at = _elastic_motion(b, frame, rod.motion, ids, e, qd, f"{element.name}_rod{i}")
-                out.stations.append(Station(f"{element.name}_rod{i}", rod.mass, at, rod.inertia,
-                                            distributed=True))
+            stations = elastic_model.rod_stations(element)
+            if stations:  # the rod's mass, in whole-rod integrals at the link root
+                out.rods.append(RodMass(element.name, frame, ids, e, [qd[i] for i in ids],
+                                        rod_integrals(stations, len(ids)),
+                                        element.mass_per_length, tuple(element.rod_inertia)))
             # the tip body turns with the tip (slope, twist): its inertia sees the rotations
             frame = _elastic_motion(b, frame, elastic_model.tip_motion(element), ids, e, qd,
                                     element.name)
@@ -338,8 +348,6 @@ def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
         f = st.frame
         m = st.mass
         V_terms.append(_mul(b, -m, dot(b, gvec, f.p)))
-        if _rod_station_terms(b, st, gvec, M_terms, h_terms, g_terms):
-            continue
         for i, ci in f.Jv.items():
             h_terms[i].append(_mul(b, m, dot(b, ci, f.a_bias)))
             g_terms[i].append(_mul(b, -m, dot(b, ci, gvec)))
@@ -358,6 +366,8 @@ def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
                 for j, cj in f.Jw.items():
                     if j >= i:
                         M_terms[i][j].append(dot(b, Ici, cj))
+    for rod in kin.rods:
+        rod_terms(b, rod, gvec, M_terms, h_terms, g_terms, V_terms)
     M: list = [[0 for _ in range(n)] for _ in range(n)]
     for i in range(n):
         for j in range(i, n):
@@ -367,74 +377,6 @@ def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
     h = [_sum(b, terms) for terms in h_terms]
     g = [_sum(b, terms) for terms in g_terms]
     return Dynamics(M, h, g, _sum(b, V_terms), kin.strain_energy)
-
-
-def _rod_station_terms(b: Backend, st: Station, gvec: Vec, M_terms: list, h_terms: list,
-                       g_terms: list) -> bool:
-    """Add a rod's quadrature station (``st.distributed``: many of them, each with many
-    Jacobian columns) to the terms of M, h and g in a form with fewer backend products, when
-    the backend forms such sums in matrix products (``b.station_sums``, CasADi) or can name a
-    scaled value (``b.scaled``, SymPy), the mass is a positive number and the inertia diagonal
-    numbers (in the station's frame); returns whether it did. The sums are those of
-    :func:`equations_of_motion`: with ``b_a`` the station's axes (columns of ``R``),
-    ``p_ia = b_a . Jw_i`` and ``I = diag(I_a)``,
-
-    * ``m Jv_i . Jv_j = (sqrt(m) Jv_i) . (sqrt(m) Jv_j)``, the scaled columns named once;
-    * ``Jw_i^T R I R^T Jw_j = sum_a (sqrt(I_a) p_ia) (sqrt(I_a) p_ja)``;
-    * ``Jw_i . (I_w alpha + w x I_w w) = sum_a p_ia tau_a`` with the body-frame torque
-      ``tau = I alpha_b + w_b x (I w_b)``, ``alpha_b = R^T alpha``, ``w_b = R^T w``.
-    """
-    scaled = getattr(b, "scaled", None)
-    station_sums = getattr(b, "station_sums", None)
-    f, m, inertia = st.frame, st.mass, st.inertia
-    if not st.distributed or (scaled is None and station_sums is None) \
-            or not isinstance(m, float) or m <= 0.0:
-        return False
-    moments: list[float] = []
-    if inertia is not None:
-        if any(not isinstance(inertia[r][c], float) or (r != c and inertia[r][c] != 0.0)
-               for r in range(3) for c in range(3)):
-            return False
-        moments = [inertia[a][a] for a in range(3)]
-    if station_sums is not None:  # the backend forms the sums in matrix products
-        M_part, h_part, g_part = station_sums(f, m, moments, gvec)
-        for (i, j), value in M_part.items():
-            M_terms[i][j].append(value)
-        for i, value in h_part.items():
-            h_terms[i].append(value)
-        for i, value in g_part.items():
-            g_terms[i].append(value)
-        return True
-    assert scaled is not None
-    root = math.sqrt(m)
-    Jv = {i: [scaled(root, x, f"mv_{st.name}") for x in ci] for i, ci in f.Jv.items()}
-    a_bias = [scaled(root, x, f"ma_{st.name}") for x in f.a_bias]
-    g_root = [root * x for x in gvec]
-    for i, ci in Jv.items():
-        h_terms[i].append(dot(b, ci, a_bias))
-        g_terms[i].append(_mul(b, -1.0, dot(b, ci, g_root)))
-        for j, cj in Jv.items():
-            if j >= i:
-                M_terms[i][j].append(dot(b, ci, cj))
-    if not any(moments):
-        return True
-    axes = [[f.R[r][a] for r in range(3)] for a in range(3)]
-    w_b = [b.name(dot(b, axes[a], f.w), f"wb_{st.name}") for a in range(3)]
-    al_b = [dot(b, axes[a], f.alpha_bias) for a in range(3)]
-    Iw_b = [_mul(b, moments[a], w_b[a]) for a in range(3)]
-    tau = _name_vec(b, vadd(b, [_mul(b, moments[a], al_b[a]) for a in range(3)],
-                            cross(b, w_b, Iw_b)), f"tau_{st.name}")
-    used = [a for a in range(3) if moments[a] > 0.0]
-    projected = {}
-    for i, ci in f.Jw.items():
-        p = [b.name(dot(b, axes[a], ci), f"pw_{st.name}") for a in range(3)]
-        h_terms[i].append(dot(b, p, tau))
-        projected[i] = [scaled(math.sqrt(moments[a]), p[a], f"pw_{st.name}") for a in used]
-    for i, si in projected.items():
-        for j, sj in projected.items():
-            if j >= i:
-                M_terms[i][j].append(dot(b, si, sj))
-    return True
 
 
 def _sum(b: Backend, terms: list) -> Scalar:

@@ -47,6 +47,8 @@ def coordinates_without_inertia(arm: Arm, kin: ChainKinematics, b: Backend) -> t
             moved |= {k for k, col in frame.Jv.items() if not all(b.is_zero(x) for x in col)}
         if station.inertia is not None:
             moved |= {k for k, col in frame.Jw.items() if not all(b.is_zero(x) for x in col)}
+    for rod in kin.rods:
+        moved |= rod.moved()
     return tuple(name for k, name in enumerate(arm.coordinates) if k not in moved)
 
 
@@ -122,40 +124,36 @@ def check_mass_matrix(arm: Arm, mass_matrix: Callable[[np.ndarray], Any],
 
 def checked_solve(M: ca.SX, rhs: ca.SX, tol: float = PIVOT_TOLERANCE) -> ca.SX:
     """``M^{-1} rhs`` by an ``L D L^T`` factorisation in CasADi SX (M symmetric positive
-    definite), all NaN when a pivot fails ``d_k > tol * max_j M_jj`` (see :func:`pivots`)."""
+    definite), all NaN when a pivot fails ``d_k > tol * max_j M_jj`` (see :func:`pivots`).
+    Each column of ``L`` and each step of the substitutions is one matrix product."""
     n = M.shape[0]
     largest: Any = M[0, 0]
     for j in range(1, n):
         largest = ca.fmax(largest, M[j, j])
     bound = tol * largest
-    L = [[ca.SX(0) for _ in range(n)] for _ in range(n)]
-    d: list[Any] = []
+    L = ca.SX.zeros(n, n)
+    d = ca.SX.zeros(n, 1)
     ok: Any = ca.SX(1)
     for j in range(n):
-        dj = M[j, j]
-        for k in range(j):
-            dj = dj - L[j][k] * L[j][k] * d[k]
-        d.append(dj)
+        if j == 0:
+            dj = M[0, 0]
+            column = M[1:, 0]
+        else:
+            scaled = L[j, :j].T * d[:j]  # (j, 1): L_jk d_k
+            dj = M[j, j] - ca.mtimes(L[j, :j], scaled)
+            column = M[j + 1:, j] - ca.mtimes(L[j + 1:, :j], scaled) if j + 1 < n else None
+        d[j] = dj
         ok = ca.logic_and(ok, dj > bound)
-        for i in range(j + 1, n):
-            lij = M[i, j]
-            for k in range(j):
-                lij = lij - L[i][k] * L[j][k] * d[k]
-            L[i][j] = lij / dj
-    y: list[Any] = []
+        if column is not None and j + 1 < n:
+            L[j + 1:, j] = column / dj
+    y = ca.SX.zeros(n, 1)
     for i in range(n):
-        yi = rhs[i]
-        for k in range(i):
-            yi = yi - L[i][k] * y[k]
-        y.append(yi)
-    x: list[Any] = [None] * n
+        y[i] = rhs[i] - ca.mtimes(L[i, :i], y[:i]) if i else rhs[0]
+    x = ca.SX.zeros(n, 1)
     for i in reversed(range(n)):
-        xi = y[i] / d[i]
-        for k in range(i + 1, n):
-            xi = xi - L[k][i] * x[k]
-        x[i] = xi
+        x[i] = y[i] / d[i] - (ca.mtimes(L[i + 1:, i].T, x[i + 1:]) if i + 1 < n else 0)
     flag = ca.if_else(ok, 0.0, float("nan"))
-    return ca.vertcat(*[xi + flag for xi in x])
+    return x + flag
 
 
 def _listed(names: Sequence[str]) -> str:

@@ -1,7 +1,8 @@
 """Equations of motion of an arm by Hamilton's principle, in SymPy and CasADi.
 
 One construction (:func:`modelgen.model.kinematics.walk_chain` and
-:func:`modelgen.model.kinematics.equations_of_motion`) runs on two backends:
+:func:`modelgen.model.kinematics.equations_of_motion`) runs on two backends
+(:mod:`modelgen.model.backends`):
 
 * SymPy, where every intermediate (a rotation entry, a Jacobian column, a bias acceleration)
   becomes a fresh symbol with its definition recorded. The result is a straight-line program,
@@ -21,7 +22,6 @@ with ``q = [theta; e]`` ordered as ``arm.coordinates``, ``V_e`` the strain energ
 from __future__ import annotations
 
 import contextlib
-import functools
 import gc
 import logging
 import math
@@ -42,6 +42,7 @@ from ..cache import (  # noqa: F401 - part of this module's interface
 )
 from ..errors import SingularMassMatrixError
 from .arm import MASS_ELEMENTS, Arm, ElasticLink
+from .backends import CasadiBackend, SympyBackend
 from .cached import (  # noqa: F401 - part of this module's interface
     CACHE_ENTRY_MAX_BYTES,
     CACHE_FORMAT,
@@ -63,85 +64,6 @@ from .singular import (
 from .symbolic import OUTPUTS, SymbolicModel  # noqa: F401 - part of this module's interface
 
 log = logging.getLogger(__name__)
-
-#: SymPy's order of the arguments of a sum or product (what their flattening sorts by)
-_CANONICAL = functools.cmp_to_key(sp.Basic.compare)
-
-# ---- backends -------------------------------------------------------------------------------
-
-
-class SympyBackend:
-    """SymPy scalars; every compound intermediate becomes a symbol ``_v<N>``."""
-
-    def __init__(self) -> None:
-        self.definitions: list[tuple[sp.Symbol, sp.Expr]] = []
-
-    sin = staticmethod(sp.sin)
-    cos = staticmethod(sp.cos)
-
-    @staticmethod
-    def is_zero(x: Any) -> bool:
-        return x == 0
-
-    @staticmethod
-    def add_many(terms: list) -> Any:
-        """One n-ary sum (flattened once). A sum of distinct symbols, each alone or times a
-        number (a linear form, most sums of a walk), and at most one number first, is built
-        directly in the form ``sp.Add`` gives (the terms in SymPy's canonical order)."""
-        constant = [t for t in terms if isinstance(t, (float, sp.Float))]
-        rest = [t for t in terms if not isinstance(t, (float, sp.Float))]
-        symbols = [t if isinstance(t, sp.Symbol) else
-                   t.args[1] if (isinstance(t, sp.Mul) and len(t.args) == 2
-                                 and isinstance(t.args[0], sp.Float)
-                                 and isinstance(t.args[1], sp.Symbol)) else None
-                   for t in rest]
-        if len(constant) > 1 or None in symbols or len(set(symbols)) < len(symbols) \
-                or (constant and float(constant[0]) == 0.0):
-            return sp.Add(*terms)
-        ordered = sorted(rest, key=_CANONICAL)
-        if constant:
-            ordered.insert(0, sp.Float(constant[0]))
-        return ordered[0] if len(ordered) == 1 else sp.Add._from_args(ordered)
-
-    @staticmethod
-    def mul(x: Any, y: Any) -> Any:
-        """``x * y``. The product of two distinct symbols, or of a number and a symbol, is
-        built directly in the form ``x * y`` gives (the factors in SymPy's canonical order),
-        without its flattening and assumption queries: most products of a walk are these."""
-        if isinstance(x, float) and isinstance(y, sp.Symbol):
-            return sp.Mul._from_args((sp.Float(x), y))
-        if isinstance(y, float) and isinstance(x, sp.Symbol):
-            return sp.Mul._from_args((sp.Float(y), x))
-        if isinstance(x, sp.Symbol) and isinstance(y, sp.Symbol) and x != y:
-            return sp.Mul._from_args(tuple(sorted((x, y), key=_CANONICAL)))
-        return x * y
-
-    def name(self, x: Any, hint: str) -> Any:
-        if isinstance(x, (int, float)) or x.is_Atom:
-            return x
-        if x.is_Mul and len(x.args) == 2 and x.args[0].is_Number and x.args[1].is_Atom:
-            return x
-        symbol = sp.Symbol(f"_v{len(self.definitions)}")
-        self.definitions.append((symbol, x))
-        return symbol
-
-
-class CasadiBackend:
-    """CasADi SX scalars, shared by construction."""
-
-    sin = staticmethod(ca.sin)
-    cos = staticmethod(ca.cos)
-
-    @staticmethod
-    def is_zero(x: Any) -> bool:
-        if isinstance(x, (int, float)):
-            return x == 0
-        return bool(x.is_zero())
-
-    @staticmethod
-    def name(x: Any, hint: str) -> Any:
-        return x
-
 
 def rayleigh_betas(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, float]:
     """Each elastic link's stiffness-proportional damping coefficient [s], by link name."""

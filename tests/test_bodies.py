@@ -555,3 +555,21 @@ def test_forward_dynamics_is_the_solve_of_m(adam_model):
         expected = np.linalg.solve(model.mass_matrix(q), rhs)
         np.testing.assert_allclose(model.forward_dynamics(q, qd, tau), expected, rtol=1e-9,
                                    atol=1e-9 * np.abs(expected).max())
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 43])
+def test_the_symbolic_ldlt_solve_agrees_with_numpy_and_flags_a_failed_pivot(n):
+    """The forward dynamics' solve (a column of L per matrix product) on symbolic M and rhs:
+    the solution of random SPD systems of 1 to 43 unknowns, and all NaN when a pivot fails."""
+    import casadi as ca
+
+    from modelgen.model.singular import checked_solve
+
+    M, rhs = ca.SX.sym("M", n, n), ca.SX.sym("rhs", n)
+    solve = ca.Function("solve", [M, rhs], [checked_solve(M, rhs)])
+    A = RNG.normal(size=(n, n))
+    spd, b = A @ A.T + n * np.eye(n), RNG.normal(size=n)
+    np.testing.assert_allclose(np.asarray(solve(spd, b)).ravel(), np.linalg.solve(spd, b),
+                               rtol=1e-12, atol=1e-12)
+    spd[-1, :] = spd[:, -1] = 0.0  # the last coordinate moves nothing
+    assert np.isnan(np.asarray(solve(spd, b))).all()

@@ -135,17 +135,16 @@ def checked_solve(M: ca.SX, rhs: ca.SX, tol: float = PIVOT_TOLERANCE) -> ca.SX:
     d = ca.SX.zeros(n, 1)
     ok: Any = ca.SX(1)
     for j in range(n):
-        if j == 0:
-            dj = M[0, 0]
-            column = M[1:, 0]
-        else:
+        if j:
             scaled = L[j, :j].T * d[:j]  # (j, 1): L_jk d_k
             dj = M[j, j] - ca.mtimes(L[j, :j], scaled)
-            column = M[j + 1:, j] - ca.mtimes(L[j + 1:, :j], scaled) if j + 1 < n else None
+            below = M[j + 1:, j] - ca.mtimes(L[j + 1:, :j], scaled)
+        else:
+            dj, below = M[0, 0], M[1:, 0]
         d[j] = dj
         ok = ca.logic_and(ok, dj > bound)
-        if column is not None and j + 1 < n:
-            L[j + 1:, j] = column / dj
+        if j + 1 < n:
+            L[j + 1:, j] = below / dj
     y = ca.SX.zeros(n, 1)
     for i in range(n):
         y[i] = rhs[i] - ca.mtimes(L[i, :i], y[:i]) if i else rhs[0]

@@ -82,9 +82,10 @@ from sympy.core.cache import clear_cache
 
 import modelgen
 from modelgen.model.arm import Arm
+from modelgen.model.beam_field import arm_with_field
 from modelgen.model.catalogue import ARMS_DIR, adam, flexible_chain
 from modelgen.model.derive import derive_casadi, derive_symbolic
-from modelgen.model.elastic import CantileverLumpedModel, arm_with_field
+from modelgen.model.elastic import CantileverLumpedModel
 from modelgen.model.urdf import import_urdf
 
 SEED = 20240611

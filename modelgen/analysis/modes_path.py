@@ -309,13 +309,13 @@ def sweep_angles(arm: Arm, joint: str) -> np.ndarray:
 def compare_fields(arm: Any, joint: str, angles: Any, *, posture: Any = None,
                    fields: Sequence[str] = ("cantilever", "beam")) -> FieldComparison:
     """Locked-joint frequencies of ``arm`` with every elastic link in each of ``fields``
-    (:func:`modelgen.model.elastic.arm_with_field`), sweeping ``joint`` over ``angles`` [rad]
+    (:func:`modelgen.model.beam_field.arm_with_field`), sweeping ``joint`` over ``angles`` [rad]
     with the other joints at ``posture`` [rad] (shape (n_joints,); default: the task's
     nominal posture, else 0), about the undeformed arm (deflections 0, gravity stiffness
     left out). Raises :class:`ModesError` for an unknown joint or a bad sweep, and what
     deriving the arm in a field raises (a chain the beam field does not cover)."""
+    from ..model.beam_field import arm_with_field
     from ..model.derive import derive
-    from ..model.elastic import arm_with_field
 
     names = list(arm.joint_names)
     if joint not in names:

@@ -33,8 +33,8 @@ CACHE_FORMAT = 3
 #: Largest cache entry read [bytes].
 CACHE_ENTRY_MAX_BYTES = 64 * 2**20
 #: The modules a derivation runs (beside this package's version), hashed into the key.
-CONSTRUCTION = ("arm.py", "elastic.py", "kinematics.py", "rod.py", "backends.py", "symbolic.py",
-                "derive.py", "parameters.py")
+CONSTRUCTION = ("arm.py", "elastic.py", "beam_field.py", "kinematics.py", "rod.py", "backends.py",
+                "symbolic.py", "derive.py", "parameters.py")
 
 
 def code_fingerprint() -> str:

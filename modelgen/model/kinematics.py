@@ -30,13 +30,8 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from .arm import Arm, ElasticLink, Joint, Matrix3, Offset, PointMass, RigidBody, Vector3
-from .elastic import (
-    ElasticLinkModel,
-    TipMotion,
-    beam_strain_energy,
-    check_fields,
-    condensed_beam_field,
-)
+from .beam_field import beam_strain_energy, check_fields, condensed_beam_field
+from .elastic import ElasticLinkModel, TipMotion
 from .rod import RodMass, rod_integrals, rod_terms
 
 Scalar = Any

@@ -55,7 +55,7 @@ def _add(b: Backend, *terms: Scalar) -> Scalar:
     kept = [t for t in terms if not b.is_zero(t)]
     if not kept:
         return 0
-    if len(kept) > 2 and hasattr(b, "add_many"):
+    if len(kept) > 1 and hasattr(b, "add_many"):
         return b.add_many(kept)
     out = kept[0]
     for t in kept[1:]:
@@ -330,7 +330,7 @@ class Dynamics:
 
 def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
     """Assemble M, h, g from the stations of a walk (see the module docstring). Each entry's
-    terms are collected over the stations and summed once (:func:`_sum`)."""
+    terms are collected over the stations and summed once (:func:`_add`)."""
     n = len(arm.coordinates)
     M_terms: list = [[[] for _ in range(n)] for _ in range(n)]
     h_terms: list = [[] for _ in range(n)]
@@ -366,21 +366,9 @@ def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
     M: list = [[0 for _ in range(n)] for _ in range(n)]
     for i in range(n):
         for j in range(i, n):
-            M[i][j] = _sum(b, M_terms[i][j])
+            M[i][j] = _add(b, *M_terms[i][j])
         for j in range(i):
             M[i][j] = M[j][i]
-    h = [_sum(b, terms) for terms in h_terms]
-    g = [_sum(b, terms) for terms in g_terms]
-    return Dynamics(M, h, g, _sum(b, V_terms), kin.strain_energy)
-
-
-def _sum(b: Backend, terms: list) -> Scalar:
-    """The sum of ``terms``, in one n-ary sum when the backend has one (``b.add_many``: a
-    SymPy ``Add`` flattens once instead of once per term), else term by term."""
-    add_many = getattr(b, "add_many", None)
-    if add_many is None:
-        return _add(b, *terms)
-    terms = [t for t in terms if not b.is_zero(t)]
-    if not terms:
-        return 0
-    return terms[0] if len(terms) == 1 else add_many(terms)
+    h = [_add(b, *terms) for terms in h_terms]
+    g = [_add(b, *terms) for terms in g_terms]
+    return Dynamics(M, h, g, _add(b, *V_terms), kin.strain_energy)

@@ -147,7 +147,7 @@ def _coefficient(c: Any) -> Any:
     return float(c) if _is_number(c) else c
 
 
-def _nonzero(values: np.ndarray) -> bool:
+def _any_nonzero(values: np.ndarray) -> bool:
     return any(x != 0 for x in values.flat)
 
 
@@ -227,7 +227,7 @@ def rod_terms(b: Any, rod: RodMass, gvec: Sequence[float], M_terms: list, h_term
 
     # c(e), u_ab = W_ab e (the products' contraction with e), E_k, Q
     c = name([lin(ig.rates[a], rod.e, ig.first[a]) for a in range(3)], "c")
-    pairs = [(a, bb) for a in range(3) for bb in range(3) if _nonzero(ig.products[a, bb])]
+    pairs = [(a, bb) for a in range(3) for bb in range(3) if _any_nonzero(ig.products[a, bb])]
     u = {(a, bb): [lin(ig.products[a, bb, k], rod.e) for k in range(n)] for a, bb in pairs}
 
     E_values: dict = {}
@@ -310,7 +310,7 @@ def rod_terms(b: Any, rod: RodMass, gvec: Sequence[float], M_terms: list, h_term
           for cc, bb in pairs if cc != bb}
     omega_sq = dot(b, omega, omega)
     spread = [(a, bb) for a in range(3) for bb in range(3)
-              if (a, bb) in u or _nonzero(ig.cross[a, bb])]
+              if (a, bb) in u or _any_nonzero(ig.cross[a, bb])]
     for k in range(n):
         centrifugal = _add(b, *(_mul(b, _mul(b, omega[a], omega[bb]), E(k, a, bb))
                                 for a, bb in spread))

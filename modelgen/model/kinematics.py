@@ -17,9 +17,8 @@ acceleration). Point masses, bodies (at the centre of mass, with their inertia) 
 tips are the stations; an elastic rod's own mass enters through whole-rod integrals at the
 link's root (:mod:`modelgen.model.rod`).
 
-A backend supplies ``sin``, ``cos``, ``is_zero`` and ``name`` (which may replace an expression
-by a fresh symbol, as the SymPy backend does to keep expressions small, or return it unchanged,
-as the CasADi backend does). Scalars are anything that supports ``+ - *`` with floats.
+The walk is written over a scalar backend and the vector algebra of
+:mod:`modelgen.model.algebra` (which says what a backend supplies).
 """
 
 from __future__ import annotations
@@ -27,90 +26,27 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
 
+from .algebra import (
+    Backend,
+    Scalar,
+    Vec,
+    add,
+    cross,
+    dot,
+    is_zero_vec,
+    matmul,
+    matvec,
+    mul,
+    vadd,
+    vscale,
+)
 from .arm import Arm, ElasticLink, Joint, Matrix3, Offset, PointMass, RigidBody, Vector3
 from .beam_field import beam_strain_energy, check_fields, condensed_beam_field
 from .elastic import ElasticLinkModel, TipMotion
 from .rod import RodMass, rod_integrals, rod_terms
 
-Scalar = Any
-Vec = list
 Columns = dict  # coordinate index -> Vec
-
-
-class Backend(Protocol):
-    def sin(self, x: Scalar) -> Scalar: ...
-    def cos(self, x: Scalar) -> Scalar: ...
-    def is_zero(self, x: Scalar) -> bool: ...
-    def name(self, x: Scalar, hint: str) -> Scalar: ...
-
-
-# ---- small vector algebra that skips exact zeros --------------------------------------------
-
-
-def _add(b: Backend, *terms: Scalar) -> Scalar:
-    """The sum of the nonzero ``terms``, in one n-ary sum where the backend has one
-    (``b.add_many``), else term by term."""
-    kept = [t for t in terms if not b.is_zero(t)]
-    if not kept:
-        return 0
-    if len(kept) > 1 and hasattr(b, "add_many"):
-        return b.add_many(kept)
-    out = kept[0]
-    for t in kept[1:]:
-        out = out + t
-    return out
-
-
-def _mul(b: Backend, x: Scalar, y: Scalar) -> Scalar:
-    if b.is_zero(x) or b.is_zero(y):
-        return 0
-    if isinstance(x, (int, float)) and x == 1:
-        return y
-    if isinstance(y, (int, float)) and y == 1:
-        return x
-    if isinstance(x, (int, float)) and x == -1:
-        return -y
-    if isinstance(y, (int, float)) and y == -1:
-        return -x
-    mul = getattr(b, "mul", None)
-    return x * y if mul is None else mul(x, y)
-
-
-def dot(b: Backend, u: Sequence[Scalar], v: Sequence[Scalar]) -> Scalar:
-    return _add(b, *(_mul(b, x, y) for x, y in zip(u, v, strict=True)))
-
-
-def _sub(b: Backend, x: Scalar, y: Scalar) -> Scalar:
-    if b.is_zero(y):
-        return x
-    return -y if b.is_zero(x) else x - y
-
-
-def cross(b: Backend, u: Sequence[Scalar], v: Sequence[Scalar]) -> Vec:
-    j, k = (1, 2, 0), (2, 0, 1)
-    return [_sub(b, _mul(b, u[j[i]], v[k[i]]), _mul(b, u[k[i]], v[j[i]])) for i in range(3)]
-
-
-def vadd(b: Backend, *vs: Sequence[Scalar]) -> Vec:
-    return [_add(b, *(v[i] for v in vs)) for i in range(3)]
-
-
-def vscale(b: Backend, s: Scalar, v: Sequence[Scalar]) -> Vec:
-    return [_mul(b, s, x) for x in v]
-
-
-def matvec(b: Backend, m: Sequence[Sequence[Scalar]], v: Sequence[Scalar]) -> Vec:
-    return [dot(b, row, v) for row in m]
-
-
-def matmul(b: Backend, a: Sequence[Sequence[Scalar]], c: Sequence[Sequence[Scalar]]) -> list:
-    return [[dot(b, a[i], [c[k][j] for k in range(3)]) for j in range(3)] for i in range(3)]
-
-
-def _is_zero_vec(b: Backend, v: Sequence[Scalar]) -> bool:
-    return all(b.is_zero(x) for x in v)
 
 
 def _snap(x: float) -> float:
@@ -137,7 +73,7 @@ def rotation_matrix(b: Backend, axis: Vector3, angle: Scalar) -> list:
                 for row in rotation_coefficients(axis)]
     angle = b.name(angle, "angle")  # a compound angle once, not inside both cos and sin
     c, s = b.name(b.cos(angle), "cos"), b.name(b.sin(angle), "sin")
-    return [[_add(b, _mul(b, cc, c), _mul(b, ss, s), kk) for cc, ss, kk in row]
+    return [[add(b, mul(b, cc, c), mul(b, ss, s), kk) for cc, ss, kk in row]
             for row in rotation_coefficients(axis)]
 
 
@@ -219,10 +155,10 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
             out.stations.append(Station(element.name, element.tip_mass, frame,
                                         element.tip_inertia))
             if not beam_field:
-                out.strain_energy = _add(b, out.strain_energy,
+                out.strain_energy = add(b, out.strain_energy,
                                          elastic_model.strain_energy(element, e))
             elif element is arm.elastic_links[-1]:  # massless beam rods: one energy, condensed
-                out.strain_energy = _add(b, out.strain_energy, beam_strain_energy(arm, b, q))
+                out.strain_energy = add(b, out.strain_energy, beam_strain_energy(arm, b, q))
         else:  # pragma: no cover - the description layer admits no other element
             raise TypeError(f"unknown chain element {element!r}")
 
@@ -258,7 +194,7 @@ def _elastic_motion(b: Backend, frame: Frame, motion: TipMotion, ids: list[int],
     r = vadd(b, r0, *(vscale(b, e[k], v) for k, v in motion.translation_rates.items()))
     frame = _translate(b, frame, r, rates, qd, hint)
     for axis, coeffs in motion.rotations:
-        angle = _add(b, *(_mul(b, c, e[k]) for k, c in coeffs.items()))
+        angle = add(b, *(mul(b, c, e[k]) for k, c in coeffs.items()))
         frame = _rotate(b, frame, axis, angle, {ids[k]: c for k, c in coeffs.items()}, qd, hint)
     return frame
 
@@ -268,7 +204,7 @@ def _name_vec(b: Backend, v: Sequence[Scalar], hint: str) -> Vec:
 
 
 def _name_cols(b: Backend, cols: Columns, hint: str) -> Columns:
-    return {k: _name_vec(b, v, hint) for k, v in cols.items() if not _is_zero_vec(b, v)}
+    return {k: _name_vec(b, v, hint) for k, v in cols.items() if not is_zero_vec(b, v)}
 
 
 def _rotate(b: Backend, f: Frame, axis: Vector3, angle: Scalar, rates: dict[int, float],
@@ -296,7 +232,7 @@ def _translate(b: Backend, f: Frame, r: Vec, rates: dict[int, Vec], qd: Sequence
                hint: str) -> Frame:
     """Move the origin by the local vector ``r`` (affine in the coordinates: d r / d q_k =
     ``rates[k]``), keeping the orientation."""
-    if _is_zero_vec(b, r) and not rates:
+    if is_zero_vec(b, r) and not rates:
         return f
     d = _name_vec(b, matvec(b, f.R, r), f"d_{hint}")
     p = _name_vec(b, vadd(b, f.p, d), f"p_{hint}")
@@ -330,7 +266,7 @@ class Dynamics:
 
 def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
     """Assemble M, h, g from the stations of a walk (see the module docstring). Each entry's
-    terms are collected over the stations and summed once (:func:`_add`)."""
+    terms are collected over the stations and summed once (:func:`~modelgen.model.algebra.add`)."""
     n = len(arm.coordinates)
     M_terms: list = [[[] for _ in range(n)] for _ in range(n)]
     h_terms: list = [[] for _ in range(n)]
@@ -342,13 +278,13 @@ def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
     for st in kin.stations:
         f = st.frame
         m = st.mass
-        V_terms.append(_mul(b, -m, dot(b, gvec, f.p)))
+        V_terms.append(mul(b, -m, dot(b, gvec, f.p)))
         for i, ci in f.Jv.items():
-            h_terms[i].append(_mul(b, m, dot(b, ci, f.a_bias)))
-            g_terms[i].append(_mul(b, -m, dot(b, ci, gvec)))
+            h_terms[i].append(mul(b, m, dot(b, ci, f.a_bias)))
+            g_terms[i].append(mul(b, -m, dot(b, ci, gvec)))
             for j, cj in f.Jv.items():
                 if j >= i:
-                    M_terms[i][j].append(_mul(b, m, dot(b, ci, cj)))
+                    M_terms[i][j].append(mul(b, m, dot(b, ci, cj)))
         if st.inertia is not None:
             Rt = [[f.R[j][i] for j in range(3)] for i in range(3)]
             Iw = [_name_vec(b, row, f"I_{st.name}")
@@ -362,13 +298,20 @@ def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
                     if j >= i:
                         M_terms[i][j].append(dot(b, Ici, cj))
     for rod in kin.rods:
-        rod_terms(b, rod, gvec, M_terms, h_terms, g_terms, V_terms)
+        terms = rod_terms(b, rod, gvec)
+        for (i, j), values in terms.mass.items():
+            M_terms[i][j].extend(values)
+        for i, values in terms.bias.items():
+            h_terms[i].extend(values)
+        for i, values in terms.gravity.items():
+            g_terms[i].extend(values)
+        V_terms.append(terms.potential)
     M: list = [[0 for _ in range(n)] for _ in range(n)]
     for i in range(n):
         for j in range(i, n):
-            M[i][j] = _add(b, *M_terms[i][j])
+            M[i][j] = add(b, *M_terms[i][j])
         for j in range(i):
             M[i][j] = M[j][i]
-    h = [_add(b, *terms) for terms in h_terms]
-    g = [_add(b, *terms) for terms in g_terms]
-    return Dynamics(M, h, g, _add(b, *V_terms), kin.strain_energy)
+    h = [add(b, *terms) for terms in h_terms]
+    g = [add(b, *terms) for terms in g_terms]
+    return Dynamics(M, h, g, add(b, *V_terms), kin.strain_energy)

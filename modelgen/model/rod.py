@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from .algebra import Backend, add, cross, dot, mul, sub, vadd, vscale
 from .elastic import RodStation
 
 Scalar = Any
@@ -175,46 +176,30 @@ def _scaled(s: Scalar, c: Any) -> Scalar:
     return s * c
 
 
-def rod_terms(b: Any, rod: RodMass, gvec: Sequence[float], M_terms: list, h_terms: list,
-              g_terms: list, V_terms: list) -> None:
-    """Add the rod's terms of M, h, g and the gravity potential V (module docstring) to the
-    per-entry term lists of :func:`~modelgen.model.kinematics.equations_of_motion`."""
-    from .kinematics import _add, _mul, _sub, cross, dot, vadd, vscale
+@dataclass(frozen=True)
+class RodFrame:
+    """The rod's root frame B as the rod's terms need it, every vector in B's axes: the
+    coordinates ``keys`` that move B, their Jacobian columns ``v[i]`` (linear) and ``w[i]``
+    (angular), B's rate ``omega`` [rad/s], its bias accelerations ``acc`` [m/s^2] and ``alpha``
+    [rad/s^2] (with q_ddot = 0) and the gravity vector ``gamma`` [m/s^2]."""
 
-    f, ig = rod.frame, rod.integrals
-    n = len(rod.ids)
-    mu, j = rod.mu, rod.j
-    numeric_mu = _is_number(mu)
-    scale = float(mu) if numeric_mu else 1.0  # folded into the numbers when it is one
-    factor: Scalar = 1.0 if numeric_mu else mu
+    keys: list[int]
+    v: dict[int, list]
+    w: dict[int, list]
+    omega: list
+    acc: list
+    alpha: list
+    gamma: list
 
-    def combo(s: Scalar, coeffs: np.ndarray, xs: Sequence[Scalar], constant: float = 0.0
-              ) -> Scalar:
-        """``s * (constant + sum coeffs_k xs_k)``, a number ``s`` folded into the numbers."""
-        fold, outer = (float(s), 1.0) if _is_number(s) else (1.0, s)
-        if fold == 0.0:
-            return 0
-        terms = [_mul(b, _coefficient(c) * fold, x) for c, x in zip(coeffs, xs, strict=True)
-                 if c != 0]
-        return _mul(b, outer, b.name(_add(b, constant * fold, *terms), f"lin_{rod.name}"))
 
-    def lin(coeffs: np.ndarray, xs: Sequence[Scalar], constant: float = 0.0) -> Scalar:
-        """``mu * (constant + sum coeffs_k xs_k)``."""
-        return combo(mu, coeffs, xs, constant)
-
-    def turned(xs: Sequence[Scalar]) -> list:
-        """The change of the sections' rotary inertia (in B) with their turn by ``Phi xs``:
-        ``sum_a j_a sum_k xs_k turn_inertia[a, k]`` (3, 3)."""
-        return [[_add(b, *(combo(j[a], ig.turn_inertia[a, :, r, col], xs) for a in range(3)))
-                 for col in range(3)] for r in range(3)]
-
-    def name(v: Sequence[Scalar], hint: str) -> list:
-        return [b.name(x, f"{hint}_{rod.name}") for x in v]
-
+def rod_frame(b: Backend, rod: RodMass, gvec: Sequence[float]) -> RodFrame:
+    """The root frame of ``rod`` in its own axes (the world frame's vectors turned into B);
+    ``gvec`` is gravity in the world [m/s^2]."""
+    f = rod.frame
     axes = [[f.R[r][a] for r in range(3)] for a in range(3)]  # B's axes in the world
 
-    def to_body(v: Sequence[Scalar]) -> list:
-        return name([dot(b, axes[a], v) for a in range(3)], "B")
+    def to_body(vec: Sequence[Scalar]) -> list:
+        return _named(b, [dot(b, axes[a], vec) for a in range(3)], f"B_{rod.name}")
 
     zero = [0, 0, 0]
     keys = sorted(set(f.Jv) | set(f.Jw))
@@ -222,115 +207,221 @@ def rod_terms(b: Any, rod: RodMass, gvec: Sequence[float], M_terms: list, h_term
     v = {i: to_body(f.Jv.get(i, zero)) for i in keys}
     w = {i: to_body(f.Jw.get(i, zero)) for i in keys}
     omega, acc, alpha = to_body(f.w), to_body(f.a_bias), to_body(f.alpha_bias)
-    gamma = to_body(list(gvec))
-    mass = _scaled(mu, ig.length)
+    return RodFrame(keys, v, w, omega, acc, alpha, to_body(list(gvec)))
 
-    # c(e), u_ab = W_ab e (the products' contraction with e), E_k, Q
-    c = name([lin(ig.rates[a], rod.e, ig.first[a]) for a in range(3)], "c")
-    pairs = [(a, bb) for a in range(3) for bb in range(3) if _any_nonzero(ig.products[a, bb])]
-    u = {(a, bb): [lin(ig.products[a, bb, k], rod.e) for k in range(n)] for a, bb in pairs}
 
-    E_values: dict = {}
+class RodInvariants:
+    """The inertia invariants of one rod at its coordinates ``e`` (module docstring), as
+    backend scalars: the mass ``mass`` [kg], ``c`` = c(e) [kg m], the inertia about B's origin
+    ``inertia`` = Theta + J + dJ(e) [kg m^2] (3, 3), and per coordinate ``k`` the columns
+    ``C[k]``, ``H[k]`` and ``P[k]`` (3,); ``E(k, a, b)`` gives (E_k)_ab, built on first use.
+    :meth:`linear` and :meth:`turned` build the sums over the rod's coordinates that the
+    terms of M and h share."""
 
-    def E(k: int, a: int, bb: int) -> Scalar:  # (E_k)_ab = mu (cross[a,b,k] + u_ab[k])
-        if (k, a, bb) not in E_values:
-            base = _scaled(factor, _coefficient(ig.cross[a, bb, k]) * scale)
-            value = _add(b, base, u[(a, bb)][k]) if (a, bb) in u else base
-            E_values[(k, a, bb)] = b.name(value, f"E_{rod.name}")
-        return E_values[(k, a, bb)]
+    def __init__(self, b: Backend, rod: RodMass) -> None:
+        self.b, self.rod, self.ig = b, rod, rod.integrals
+        ig, mu, j, n = self.ig, rod.mu, rod.j, len(rod.ids)
+        numeric_mu = _is_number(mu)
+        self._scale = float(mu) if numeric_mu else 1.0  # folded into the numbers when one
+        self._factor: Scalar = 1.0 if numeric_mu else mu
+        self._E: dict = {}
+        self.mass = _scaled(mu, ig.length)
+        self.c = self.name([self.linear(ig.rates[a], rod.e, ig.first[a]) for a in range(3)],
+                           "c")
+        # u_ab = W_ab e: the products' contraction with e, for the pairs (a, b) that have any
+        self.pairs = [(a, bb) for a in range(3) for bb in range(3)
+                      if _any_nonzero(ig.products[a, bb])]
+        self.u = {(a, bb): [self.linear(ig.products[a, bb, k], rod.e) for k in range(n)]
+                  for a, bb in self.pairs}
+        self.inertia = self._inertia()
+        self.H = [self.name(self.levi(lambda cc, bb, k=k: self.E(k, cc, bb)), "H")
+                  for k in range(n)]
+        self.P = [[_scaled(j[a], _coefficient(ig.turn_first[a, k])) for a in range(3)]
+                  for k in range(n)]
+        self.C = [[_scaled(self._factor, _coefficient(ig.rates[a, k]) * self._scale)
+                   for a in range(3)] for k in range(n)]
 
-    Q = [[0] * 3 for _ in range(3)]
-    for a in range(3):
-        for bb in range(a, 3):
-            linear = lin(ig.cross[a, bb] + ig.cross[bb, a], rod.e, _coefficient(ig.second[a, bb]))
-            quadratic = dot(b, rod.e, u[(a, bb)]) if (a, bb) in u else 0
-            Q[a][bb] = Q[bb][a] = b.name(_add(b, linear, quadratic), f"Q_{rod.name}")
-    trace = _add(b, Q[0][0], Q[1][1], Q[2][2])
-    rotary = [_scaled(j[a], ig.length) for a in range(3)]
-    turn = turned(rod.e)
-    inertia = [[_add(b, _sub(b, trace, Q[a][a]) if a == bb else _sub(b, 0, Q[a][bb]),
-                     rotary[a] if a == bb else 0, turn[a][bb])
-                for bb in range(3)] for a in range(3)]  # Theta + J + dJ(e), about B's origin
+    def name(self, vec: Sequence[Scalar], hint: str) -> list:
+        """``vec`` with each entry named ``<hint>_<rod>`` by the backend."""
+        return _named(self.b, vec, f"{hint}_{self.rod.name}")
 
-    def times_inertia(x: Sequence[Scalar]) -> list:
-        return name([dot(b, inertia[a], x) for a in range(3)], "Iw")
+    def combination(self, s: Scalar, coeffs: np.ndarray, xs: Sequence[Scalar],
+                    constant: float = 0.0) -> Scalar:
+        """``s * (constant + sum_k coeffs_k xs_k)``, a number ``s`` folded into the numbers."""
+        b = self.b
+        fold, outer = (float(s), 1.0) if _is_number(s) else (1.0, s)
+        if fold == 0.0:
+            return 0
+        terms = [mul(b, _coefficient(c) * fold, x) for c, x in zip(coeffs, xs, strict=True)
+                 if c != 0]
+        return mul(b, outer, b.name(add(b, constant * fold, *terms), f"lin_{self.rod.name}"))
 
-    def levi(vec_of: Any) -> list:  # sum_bc eps_abc X[c][b] for X given by vec_of(c, b)
+    def linear(self, coeffs: np.ndarray, xs: Sequence[Scalar], constant: float = 0.0
+               ) -> Scalar:
+        """``mu * (constant + sum_k coeffs_k xs_k)``."""
+        return self.combination(self.rod.mu, coeffs, xs, constant)
+
+    def turned(self, xs: Sequence[Scalar]) -> list:
+        """The change of the sections' rotary inertia (in B) with their turn by ``Phi xs``:
+        ``sum_a j_a sum_k xs_k turn_inertia[a, k]`` (3, 3)."""
+        b, j, ti = self.b, self.rod.j, self.ig.turn_inertia
+        return [[add(b, *(self.combination(j[a], ti[a, :, r, col], xs) for a in range(3)))
+                 for col in range(3)] for r in range(3)]
+
+    def E(self, k: int, a: int, bb: int) -> Scalar:
+        """(E_k)_ab = mu (cross[a, b, k] + u_ab[k]), named on first use."""
+        if (k, a, bb) not in self._E:
+            base = _scaled(self._factor, _coefficient(self.ig.cross[a, bb, k]) * self._scale)
+            u = self.u.get((a, bb))
+            value = add(self.b, base, u[k]) if u is not None else base
+            self._E[(k, a, bb)] = self.b.name(value, f"E_{self.rod.name}")
+        return self._E[(k, a, bb)]
+
+    def levi(self, entry: Any) -> list:
+        """``sum_bc eps_abc X_cb`` (3,) for the matrix X whose entries ``entry(c, b)`` gives."""
+        b = self.b
         out: list = [0, 0, 0]
         for a, bb, cc, sign in _LEVI_CIVITA:
-            out[a] = _add(b, out[a], _mul(b, sign, vec_of(cc, bb)))
+            out[a] = add(b, out[a], mul(b, sign, entry(cc, bb)))
         return out
 
-    H = [name(levi(lambda cc, bb, k=k: E(k, cc, bb)), "H") for k in range(n)]
-    P = [[_scaled(j[a], _coefficient(ig.turn_first[a, k])) for a in range(3)]
-         for k in range(n)]
-    C = [[_scaled(factor, _coefficient(ig.rates[a, k]) * scale) for a in range(3)]
-         for k in range(n)]
+    def times_inertia(self, x: Sequence[Scalar]) -> list:
+        """``(Theta + J + dJ(e)) x`` (3,)."""
+        return self.name([dot(self.b, self.inertia[a], x) for a in range(3)], "Iw")
 
-    # M: root columns with each other and with the link's coordinates; the own block is constant
-    momentum = {i: name(vadd(b, vscale(b, mass, v[i]), cross(b, w[i], c)), "pm") for i in keys}
-    moment = {i: name(vadd(b, cross(b, c, v[i]), times_inertia(w[i])), "am") for i in keys}
+    def _inertia(self) -> list:
+        """Theta + J + dJ(e) (3, 3) from Q(e) = mu int rho rho^T ds."""
+        b, ig, rod = self.b, self.ig, self.rod
+        Q: list = [[0] * 3 for _ in range(3)]
+        for a in range(3):
+            for bb in range(a, 3):
+                linear = self.linear(ig.cross[a, bb] + ig.cross[bb, a], rod.e,
+                                     _coefficient(ig.second[a, bb]))
+                quadratic = dot(b, rod.e, self.u[(a, bb)]) if (a, bb) in self.u else 0
+                Q[a][bb] = Q[bb][a] = b.name(add(b, linear, quadratic), f"Q_{rod.name}")
+        trace = add(b, Q[0][0], Q[1][1], Q[2][2])
+        rotary = [_scaled(rod.j[a], ig.length) for a in range(3)]
+        turn = self.turned(rod.e)
+        return [[add(b, sub(b, trace, Q[a][a]) if a == bb else sub(b, 0, Q[a][bb]),
+                     rotary[a] if a == bb else 0, turn[a][bb])
+                 for bb in range(3)] for a in range(3)]
 
-    def put(terms: list, i: int, k: int, value: Scalar) -> None:
+
+def rod_mass_terms(b: Backend, rod: RodMass, fr: RodFrame, inv: RodInvariants
+                   ) -> dict[tuple[int, int], list]:
+    """The rod's terms of M (module docstring, the ``M_ij``, ``M_ik`` and ``M_kl`` lines): a
+    list of terms per entry ``(i, j)``, ``i <= j``, in the order they are met."""
+    v, w, c = fr.v, fr.w, inv.c
+    momentum = {i: inv.name(vadd(b, vscale(b, inv.mass, v[i]), cross(b, w[i], c)), "pm")
+                for i in fr.keys}
+    moment = {i: inv.name(vadd(b, cross(b, c, v[i]), inv.times_inertia(w[i])), "am")
+              for i in fr.keys}
+    out: dict[tuple[int, int], list] = {}
+
+    def put(i: int, k: int, value: Scalar) -> None:
         if not b.is_zero(value):
-            terms[min(i, k)][max(i, k)].append(value)
+            out.setdefault((min(i, k), max(i, k)), []).append(value)
 
-    for x, i in enumerate(keys):
-        for jj in keys[x:]:
-            put(M_terms, i, jj, _add(b, dot(b, v[i], momentum[jj]), dot(b, w[i], moment[jj])))
+    n = len(rod.ids)
+    for x, i in enumerate(fr.keys):
+        for jj in fr.keys[x:]:
+            put(i, jj, add(b, dot(b, v[i], momentum[jj]), dot(b, w[i], moment[jj])))
         for k in range(n):
-            put(M_terms, i, rod.ids[k], _add(b, dot(b, v[i], C[k]),
-                                             dot(b, w[i], vadd(b, H[k], P[k]))))
-    own = _own_mass(ig, mu, j)
+            put(i, rod.ids[k], add(b, dot(b, v[i], inv.C[k]),
+                                   dot(b, w[i], vadd(b, inv.H[k], inv.P[k]))))
+    own = _own_mass(rod.integrals, rod.mu, rod.j)
     for k in range(n):
         for m in range(k, n):
-            put(M_terms, rod.ids[k], rod.ids[m], own[k][m])
+            put(rod.ids[k], rod.ids[m], own[k][m])
+    return out
 
-    # h
-    Ce = name([lin(ig.rates[a], rod.e_dot) for a in range(3)], "Ced")
-    Pe = name([_add(b, *(_mul(b, P[k][a], rod.e_dot[k]) for k in range(n))) for a in range(3)],
-              "Ped")
-    N = [[_add(b, *(_mul(b, rod.e_dot[k], E(k, a, bb)) for k in range(n))) for bb in range(3)]
+
+def rod_bias_terms(b: Backend, rod: RodMass, fr: RodFrame, inv: RodInvariants
+                   ) -> dict[int, list]:
+    """The rod's terms of h (module docstring: ``h_i`` with F and G, and ``h_k``): a list of
+    terms per coordinate, in the order they are met."""
+    ig, n, e_dot = rod.integrals, len(rod.ids), rod.e_dot
+    omega, acc, alpha, c = fr.omega, fr.acc, fr.alpha, inv.c
+    Ce = inv.name([inv.linear(ig.rates[a], e_dot) for a in range(3)], "Ced")
+    Pe = inv.name([add(b, *(mul(b, inv.P[k][a], e_dot[k]) for k in range(n)))
+                   for a in range(3)], "Ped")
+    N = [[add(b, *(mul(b, e_dot[k], inv.E(k, a, bb)) for k in range(n))) for bb in range(3)]
          for a in range(3)]
-    N = [name(row, "N") for row in N]
-    trace_N = _add(b, N[0][0], N[1][1], N[2][2])
-    F = vadd(b, vscale(b, mass, acc), cross(b, alpha, c), cross(b, omega, cross(b, omega, c)),
-             vscale(b, 2.0, cross(b, omega, Ce)))
-    F = name(F, "F")
-    spin = vadd(b, times_inertia(omega), Pe)
-    turning = turned(rod.e_dot)
-    G = vadd(b, cross(b, c, acc), times_inertia(alpha), cross(b, omega, spin),
-             [dot(b, turning[a], omega) for a in range(3)],
-             vscale(b, 2.0, [_sub(b, _mul(b, trace_N, omega[a]), dot(b, N[a], omega))
-                             for a in range(3)]))
-    G = name(G, "G")
-    for i in keys:
-        h_terms[i].append(_add(b, dot(b, v[i], F), dot(b, w[i], G)))
-    ud = {(cc, bb): [lin(ig.products[cc, bb, k], rod.e_dot) for k in range(n)]
-          for cc, bb in pairs if cc != bb}
+    N = [inv.name(row, "N") for row in N]
+    trace_N = add(b, N[0][0], N[1][1], N[2][2])
+    F = inv.name(vadd(b, vscale(b, inv.mass, acc), cross(b, alpha, c),
+                      cross(b, omega, cross(b, omega, c)),
+                      vscale(b, 2.0, cross(b, omega, Ce))), "F")
+    spin = vadd(b, inv.times_inertia(omega), Pe)
+    turning = inv.turned(e_dot)
+    G = inv.name(vadd(b, cross(b, c, acc), inv.times_inertia(alpha), cross(b, omega, spin),
+                      [dot(b, turning[a], omega) for a in range(3)],
+                      vscale(b, 2.0, [sub(b, mul(b, trace_N, omega[a]), dot(b, N[a], omega))
+                                      for a in range(3)])), "G")
+    out: dict[int, list] = {}
+    for i in fr.keys:
+        out.setdefault(i, []).append(add(b, dot(b, fr.v[i], F), dot(b, fr.w[i], G)))
+    ud = {(cc, bb): [inv.linear(ig.products[cc, bb, k], e_dot) for k in range(n)]
+          for cc, bb in inv.pairs if cc != bb}
     omega_sq = dot(b, omega, omega)
     spread = [(a, bb) for a in range(3) for bb in range(3)
-              if (a, bb) in u or _any_nonzero(ig.cross[a, bb])]
+              if (a, bb) in inv.u or _any_nonzero(ig.cross[a, bb])]
     for k in range(n):
-        centrifugal = _add(b, *(_mul(b, _mul(b, omega[a], omega[bb]), E(k, a, bb))
-                                for a, bb in spread))
-        trace_E = _add(b, *(E(k, a, a) for a in range(3)))
-        gyro = levi(lambda cc, bb, k=k: ud[(cc, bb)][k] if (cc, bb) in ud else 0)
-        spun = [[_add(b, *(_scaled(j[a], _coefficient(ig.turn_inertia[a, k, r, col]))
-                           for a in range(3)))
+        centrifugal = add(b, *(mul(b, mul(b, omega[a], omega[bb]), inv.E(k, a, bb))
+                               for a, bb in spread))
+        trace_E = add(b, *(inv.E(k, a, a) for a in range(3)))
+        gyro = inv.levi(lambda cc, bb, k=k: ud[(cc, bb)][k] if (cc, bb) in ud else 0)
+        spun = [[add(b, *(_scaled(rod.j[a], _coefficient(ig.turn_inertia[a, k, r, col]))
+                          for a in range(3)))
                  for col in range(3)] for r in range(3)]  # d(dJ)/de_k
-        h_terms[rod.ids[k]].append(_add(
-            b, dot(b, C[k], acc), dot(b, vadd(b, H[k], P[k]), alpha),
-            _sub(b, centrifugal, _mul(b, omega_sq, trace_E)),
-            _mul(b, 2.0, dot(b, omega, gyro)),
-            _mul(b, -0.5, dot(b, omega, [dot(b, spun[a], omega) for a in range(3)]))))
+        out.setdefault(rod.ids[k], []).append(add(
+            b, dot(b, inv.C[k], acc), dot(b, vadd(b, inv.H[k], inv.P[k]), alpha),
+            sub(b, centrifugal, mul(b, omega_sq, trace_E)),
+            mul(b, 2.0, dot(b, omega, gyro)),
+            mul(b, -0.5, dot(b, omega, [dot(b, spun[a], omega) for a in range(3)]))))
+    return out
 
-    # g and V
-    weight = vscale(b, mass, gamma)
-    torque = cross(b, c, gamma)
-    for i in keys:
-        g_terms[i].append(_sub(b, 0, _add(b, dot(b, v[i], weight), dot(b, w[i], torque))))
-    for k in range(n):
-        g_terms[rod.ids[k]].append(_sub(b, 0, dot(b, C[k], gamma)))
-    V_terms.append(_sub(b, 0, _add(b, _mul(b, mass, dot(b, list(gvec), f.p)),
-                                   dot(b, gamma, c))))
+
+def rod_gravity_terms(b: Backend, rod: RodMass, fr: RodFrame, inv: RodInvariants,
+                      gvec: Sequence[float]) -> tuple[dict[int, list], Scalar]:
+    """The rod's terms of g per coordinate and its gravity potential V [J] (module docstring,
+    the ``g_i``, ``g_k`` and ``V`` lines); ``gvec`` is gravity in the world [m/s^2]."""
+    gamma = fr.gamma
+    weight = vscale(b, inv.mass, gamma)
+    torque = cross(b, inv.c, gamma)
+    out: dict[int, list] = {}
+    for i in fr.keys:
+        out.setdefault(i, []).append(
+            sub(b, 0, add(b, dot(b, fr.v[i], weight), dot(b, fr.w[i], torque))))
+    for k in range(len(rod.ids)):
+        out.setdefault(rod.ids[k], []).append(sub(b, 0, dot(b, inv.C[k], gamma)))
+    potential = sub(b, 0, add(b, mul(b, inv.mass, dot(b, list(gvec), rod.frame.p)),
+                              dot(b, gamma, inv.c)))
+    return out, potential
+
+
+@dataclass(frozen=True)
+class RodTerms:
+    """One rod's share of the equations of motion: lists of terms per entry of M (``(i, j)``,
+    ``i <= j``), of h and of g (per coordinate), and its gravity potential [J]."""
+
+    mass: dict[tuple[int, int], list]
+    bias: dict[int, list]
+    gravity: dict[int, list]
+    potential: Scalar
+
+
+def rod_terms(b: Backend, rod: RodMass, gvec: Sequence[float]) -> RodTerms:
+    """The rod's terms of M, h, g and the gravity potential V (module docstring), for
+    :func:`~modelgen.model.kinematics.equations_of_motion` to add to those of the stations;
+    ``gvec`` is gravity in the world [m/s^2]."""
+    fr = rod_frame(b, rod, gvec)
+    inv = RodInvariants(b, rod)
+    mass = rod_mass_terms(b, rod, fr, inv)
+    bias = rod_bias_terms(b, rod, fr, inv)
+    gravity, potential = rod_gravity_terms(b, rod, fr, inv, gvec)
+    return RodTerms(mass, bias, gravity, potential)
+
+
+def _named(b: Backend, vec: Sequence[Scalar], hint: str) -> list:
+    return [b.name(x, hint) for x in vec]

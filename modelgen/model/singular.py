@@ -27,8 +27,9 @@ import casadi as ca
 import numpy as np
 
 from ..errors import SingularMassMatrixError
+from .algebra import Backend
 from .arm import Arm
-from .kinematics import Backend, ChainKinematics
+from .kinematics import ChainKinematics
 
 #: A pivot ``d_k`` at most this fraction of the largest diagonal entry of M is singular
 #: (``cond(M) > 1e14``).

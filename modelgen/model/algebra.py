@@ -1,0 +1,100 @@
+"""Small vector algebra over any scalar backend that skips exact zeros.
+
+The walk of :mod:`modelgen.model.kinematics` and the rod integrals of :mod:`modelgen.model.rod`
+build M, h and g from these few operations, so that the same construction gives SymPy
+expressions (to read) and CasADi ones (to evaluate and generate code). A backend supplies
+``sin``, ``cos``, ``is_zero`` and ``name`` (which may replace an expression by a fresh symbol,
+as the SymPy backend does to keep expressions small, or return it unchanged, as the CasADi
+backend does), and optionally ``add_many`` (one n-ary sum) and ``mul``. Scalars are anything
+that supports ``+ - *`` with floats; vectors are lists of 3 scalars, matrices lists of rows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Protocol
+
+Scalar = Any
+Vec = list
+
+
+class Backend(Protocol):
+    """The scalar operations a construction needs (see the module docstring)."""
+
+    def sin(self, x: Scalar) -> Scalar: ...
+    def cos(self, x: Scalar) -> Scalar: ...
+    def is_zero(self, x: Scalar) -> bool: ...
+    def name(self, x: Scalar, hint: str) -> Scalar: ...
+
+
+def add(b: Backend, *terms: Scalar) -> Scalar:
+    """The sum of the nonzero ``terms``, in one n-ary sum where the backend has one
+    (``b.add_many``), else term by term; 0 when every term is zero."""
+    kept = [t for t in terms if not b.is_zero(t)]
+    if not kept:
+        return 0
+    if len(kept) > 1 and hasattr(b, "add_many"):
+        return b.add_many(kept)
+    out = kept[0]
+    for t in kept[1:]:
+        out = out + t
+    return out
+
+
+def mul(b: Backend, x: Scalar, y: Scalar) -> Scalar:
+    """``x * y``: 0 when either is zero, the other when one is an exact +-1."""
+    if b.is_zero(x) or b.is_zero(y):
+        return 0
+    if isinstance(x, (int, float)) and x == 1:
+        return y
+    if isinstance(y, (int, float)) and y == 1:
+        return x
+    if isinstance(x, (int, float)) and x == -1:
+        return -y
+    if isinstance(y, (int, float)) and y == -1:
+        return -x
+    product = getattr(b, "mul", None)
+    return x * y if product is None else product(x, y)
+
+
+def sub(b: Backend, x: Scalar, y: Scalar) -> Scalar:
+    """``x - y``, skipping an exact zero on either side."""
+    if b.is_zero(y):
+        return x
+    return -y if b.is_zero(x) else x - y
+
+
+def dot(b: Backend, u: Sequence[Scalar], v: Sequence[Scalar]) -> Scalar:
+    """``u . v`` for vectors of equal length."""
+    return add(b, *(mul(b, x, y) for x, y in zip(u, v, strict=True)))
+
+
+def cross(b: Backend, u: Sequence[Scalar], v: Sequence[Scalar]) -> Vec:
+    """``u x v`` for 3-vectors."""
+    j, k = (1, 2, 0), (2, 0, 1)
+    return [sub(b, mul(b, u[j[i]], v[k[i]]), mul(b, u[k[i]], v[j[i]])) for i in range(3)]
+
+
+def vadd(b: Backend, *vs: Sequence[Scalar]) -> Vec:
+    """The sum of 3-vectors."""
+    return [add(b, *(v[i] for v in vs)) for i in range(3)]
+
+
+def vscale(b: Backend, s: Scalar, v: Sequence[Scalar]) -> Vec:
+    """``s v`` for a scalar ``s``."""
+    return [mul(b, s, x) for x in v]
+
+
+def matvec(b: Backend, m: Sequence[Sequence[Scalar]], v: Sequence[Scalar]) -> Vec:
+    """``m v`` for a matrix given by its rows."""
+    return [dot(b, row, v) for row in m]
+
+
+def matmul(b: Backend, a: Sequence[Sequence[Scalar]], c: Sequence[Sequence[Scalar]]) -> list:
+    """``a c`` for 3 x 3 matrices given by their rows."""
+    return [[dot(b, a[i], [c[k][j] for k in range(3)]) for j in range(3)] for i in range(3)]
+
+
+def is_zero_vec(b: Backend, v: Sequence[Scalar]) -> bool:
+    """Whether every entry of ``v`` is an exact zero."""
+    return all(b.is_zero(x) for x in v)

@@ -82,10 +82,9 @@ from sympy.core.cache import clear_cache
 
 import modelgen
 from modelgen.model.arm import Arm
-from modelgen.model.beam_field import arm_with_field
 from modelgen.model.catalogue import ARMS_DIR, adam, flexible_chain
 from modelgen.model.derive import derive_casadi, derive_symbolic
-from modelgen.model.elastic import CantileverLumpedModel
+from modelgen.model.fields import arm_with_field
 from modelgen.model.urdf import import_urdf
 
 SEED = 20240611
@@ -149,10 +148,9 @@ class Row:
 
 def benchmark_arm(arm: Arm, args: argparse.Namespace, skip: set[str],
                   rng: np.random.Generator) -> Row:
-    elastic = CantileverLumpedModel()
     total, model = _median_time(lambda: modelgen.derive(arm, use_cache=False), args.repeat)
-    sympy_part, _ = _median_time(lambda: derive_symbolic(arm, elastic), args.repeat)
-    casadi_part, _ = _median_time(lambda: derive_casadi(arm, elastic), args.repeat)
+    sympy_part, _ = _median_time(lambda: derive_symbolic(arm), args.repeat)
+    casadi_part, _ = _median_time(lambda: derive_casadi(arm), args.repeat)
 
     n_joints = len(arm.joint_names)
     q = np.concatenate([rng.uniform(-math.pi, math.pi, n_joints),

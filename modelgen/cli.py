@@ -229,8 +229,8 @@ def cmd_modes(args: argparse.Namespace) -> int:
     from .analysis.constraint import static_deflection
     from .analysis.modes import deflection_modes, servo_gains
     from .model.arm import load_arm
-    from .model.beam_field import arm_with_field
     from .model.derive import derive
+    from .model.fields import arm_with_field
     from .output import check_file
     from .pipeline import build_pipeline
 
@@ -303,7 +303,7 @@ def cmd_import_urdf(args: argparse.Namespace) -> int:
 FORCE_HELP = ("overwrite files that modelgen did not write (or that changed since), and "
               "replace symbolic links (never their targets)")
 CONTROLLERS = ("python", "c", "reference")
-#: The elastic fields (modelgen.model.beam_field.FIELDS, kept here so that help needs no model).
+#: The elastic fields (modelgen.model.fields.FIELDS, kept here so that help needs no model).
 FIELDS = ("cantilever", "beam")
 
 

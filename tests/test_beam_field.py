@@ -129,7 +129,7 @@ def test_beam_field_refuses_mixed_fields_and_offsets_between_links() -> None:
 
 
 def test_arm_with_field_is_the_file_key(adam_beam: modelgen.Model) -> None:
-    from modelgen.model.beam_field import arm_with_field
+    from modelgen.model.fields import arm_with_field
 
     arm = arm_with_field(catalogue.adam(), "beam")
     assert arm.fingerprint() == adam_beam.arm.fingerprint()

@@ -23,7 +23,7 @@ import modelgen
 from modelgen.analysis.modes import deflection_modes
 from modelgen.errors import ArmError
 from modelgen.model import catalogue
-from modelgen.model.beam_field import arm_with_field
+from modelgen.model.fields import arm_with_field
 
 # ADAM's link 5: EI, GJ [N m^2], length, elastic length [m], tip mass [kg], rod diameter [m]
 J_TIP = 2.0e-4  # kg m^2: a polar tip inertia for the torsion case

@@ -23,12 +23,10 @@ from modelgen import cache
 from modelgen.emit.cbinding import STRICT_FLAGS, CController, compile_shared, compiler
 from modelgen.model import catalogue
 from modelgen.model.derive import SymbolicModel, cache_key, derive_symbolic
-from modelgen.model.elastic import CantileverLumpedModel
 
 ROOT = Path(__file__).resolve().parent.parent
 ADAM_C = ROOT / "generated" / "adam" / "c"
 NEEDS_CC = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc/gcc) on PATH")
-ELASTIC = CantileverLumpedModel.name
 
 
 @pytest.fixture(autouse=True)
@@ -52,7 +50,7 @@ def float_bits(expr: sp.Basic) -> list:
 @pytest.mark.parametrize("arm", [catalogue.adam(), catalogue.flexible_chain(2)],
                          ids=lambda a: a.name)
 def test_symbolic_model_round_trips_exactly(arm):
-    sym = derive_symbolic(arm, CantileverLumpedModel())
+    sym = derive_symbolic(arm)
     back = SymbolicModel.from_data(json.loads(json.dumps(sym.to_data())))
     assert back.q == sym.q and back.qd == sym.qd
     assert back.definitions == sym.definitions
@@ -104,7 +102,7 @@ def test_cache_folder_is_created_private_and_entries_are_data(fresh):
     assert stat.S_IMODE(fresh.stat().st_mode) == 0o700
     entry = entry_path(fresh, arm)
     assert stat.S_IMODE(entry.stat().st_mode) == 0o600
-    assert json.loads(entry.read_bytes())["key"] == cache_key(arm, ELASTIC)
+    assert json.loads(entry.read_bytes())["key"] == cache_key(arm)
     assert modelgen.derive(arm).from_cache
 
 
@@ -135,7 +133,7 @@ class _Touch:
 @pytest.mark.parametrize("suffix", [".pkl", ".json"])
 def test_planted_pickle_entry_does_not_run(fresh, tmp_path, suffix):
     arm = catalogue.flexible_chain(1)
-    key = cache_key(arm, ELASTIC)
+    key = cache_key(arm)
     marker = tmp_path / "marker"
     fresh.mkdir(mode=0o700)
     (fresh / f"{arm.name}-{key[:20]}{suffix}").write_bytes(

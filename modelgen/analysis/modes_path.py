@@ -18,7 +18,8 @@ import numpy as np
 
 from ..figures import check_plot, new_figure, write_plot
 from ..model.arm import Arm, ElasticLink, Joint
-from ..model.derive import Model
+from ..model.derive import Model, derive
+from ..model.fields import FIELDS, arm_with_field
 from .modes import Modes, ModesError, _servo_vector, deflection_modes
 
 
@@ -307,15 +308,13 @@ def sweep_angles(arm: Arm, joint: str) -> np.ndarray:
 
 
 def compare_fields(arm: Any, joint: str, angles: Any, *, posture: Any = None,
-                   fields: Sequence[str] = ("cantilever", "beam")) -> FieldComparison:
+                   fields: Sequence[str] = FIELDS) -> FieldComparison:
     """Locked-joint frequencies of ``arm`` with every elastic link in each of ``fields``
-    (:func:`modelgen.model.beam_field.arm_with_field`), sweeping ``joint`` over ``angles`` [rad]
+    (:func:`modelgen.model.fields.arm_with_field`), sweeping ``joint`` over ``angles`` [rad]
     with the other joints at ``posture`` [rad] (shape (n_joints,); default: the task's
     nominal posture, else 0), about the undeformed arm (deflections 0, gravity stiffness
     left out). Raises :class:`ModesError` for an unknown joint or a bad sweep, and what
     deriving the arm in a field raises (a chain the beam field does not cover)."""
-    from ..model.beam_field import arm_with_field
-    from ..model.derive import derive
 
     names = list(arm.joint_names)
     if joint not in names:

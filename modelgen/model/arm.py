@@ -127,7 +127,7 @@ class ElasticLink:
     stiffness-proportional: ``rayleigh_beta`` [s], or ``damping_ratio`` [-] of the link's own
     fixed-base first mode (at most one of the two is set; neither means no damping).
     ``field`` is ``"cantilever"`` (the paper's lumped link) or ``"beam"``: for a massless rod
-    an exact beam element per link (:func:`modelgen.model.beam_field.beam_strain_energy`), for a
+    an exact beam element per link (:func:`modelgen.model.fields.beam_strain_energy`), for a
     rod with mass ``elements`` equal Euler-Bernoulli elements whose nodes' displacements and
     rotations are the link's coordinates (:attr:`has_beam_nodes`). Then ``deflections`` names
     every coordinate of the link, in the order of :meth:`beam_dofs`: first the user's names

@@ -2,7 +2,7 @@
 
 An entry is one JSON file in the trusted cache folder (:func:`modelgen.cache.trusted_dir`),
 ``{"format": CACHE_FORMAT, "key": <key>, "symbolic": <data>}``, named after the arm and the
-key. The key hashes the description, the elastic-link model, modelgen's, SymPy's and CasADi's
+key. The key hashes the description (the links' fields among it), modelgen's, SymPy's and CasADi's
 versions and the code of the construction, so that a changed derivation never reuses an entry
 made by the old one. What the data means is the caller's (:mod:`modelgen.model.derive`):
 it passes the encoding and decoding in.
@@ -33,8 +33,10 @@ CACHE_FORMAT = 3
 #: Largest cache entry read [bytes].
 CACHE_ENTRY_MAX_BYTES = 64 * 2**20
 #: The modules a derivation runs (beside this package's version), hashed into the key.
-CONSTRUCTION = ("arm.py", "elastic.py", "beam_field.py", "kinematics.py", "rod.py", "backends.py",
-                "symbolic.py", "derive.py", "parameters.py")
+CONSTRUCTION = ("arm.py", "algebra.py", "fields/base.py", "fields/cantilever.py",
+                "fields/beam_nodes.py", "fields/condensed_beam.py", "fields/registry.py",
+                "kinematics.py", "rod.py", "backends.py", "symbolic.py", "derive.py",
+                "parameters.py")
 
 
 def code_fingerprint() -> str:
@@ -47,10 +49,10 @@ def code_fingerprint() -> str:
     return digest.hexdigest()
 
 
-def cache_key(arm: Arm, elastic_model: str, *, symbolic_parameters: bool = False) -> str:
-    """Hash of the description, the elastic model, whether the physical parameters are kept
-    as symbols, modelgen's version and derivation code."""
-    text = (f"{arm.fingerprint()}|{elastic_model}|{__version__}|{CACHE_FORMAT}|"
+def cache_key(arm: Arm, *, symbolic_parameters: bool = False) -> str:
+    """Hash of the description (its links' fields among it), whether the physical parameters
+    are kept as symbols, modelgen's version and derivation code."""
+    text = (f"{arm.fingerprint()}|{__version__}|{CACHE_FORMAT}|"
             f"{sp.__version__}|{ca.__version__}|{code_fingerprint()}")
     if symbolic_parameters:
         text += "|symbolic-parameters"

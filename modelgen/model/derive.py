@@ -51,7 +51,7 @@ from .cached import (  # noqa: F401 - part of this module's interface
     load_entry,
     store_entry,
 )
-from .elastic import ELASTIC_MODELS, CantileverLumpedModel, ElasticLinkModel
+from .fields import check_fields, field_of, strain_energy
 from .kinematics import ChainKinematics, Dynamics, equations_of_motion, walk_chain
 from .parameters import exact_numbers, parameterise
 from .singular import (
@@ -65,25 +65,24 @@ from .symbolic import OUTPUTS, SymbolicModel  # noqa: F401 - part of this module
 
 log = logging.getLogger(__name__)
 
-def rayleigh_betas(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, float]:
+def rayleigh_betas(arm: Arm) -> dict[str, float]:
     """Each elastic link's stiffness-proportional damping coefficient [s], by link name."""
-    return {link.name: float(elastic_model.rayleigh_beta(link)) for link in arm.elastic_links}
+    return {link.name: float(field_of(link).rayleigh_beta(link)) for link in arm.elastic_links}
 
 
-def _damping_potential(arm: Arm, elastic_model: ElasticLinkModel, betas: dict[str, float],
-                       q: list) -> Any:
-    """``sum beta_l V_l(e_l)`` over the damped links: its Hessian is the damping matrix
-    ``D = sum beta_l K_l`` (0 when no link is damped)."""
+def _damping_potential(arm: Arm, betas: dict[str, float], q: list) -> Any:
+    """``sum beta_l V_l(e_l)`` over the damped links, ``V_l`` the link's own strain energy:
+    its Hessian is the damping matrix ``D = sum beta_l K_l`` (0 when no link is damped)."""
     index = {name: i for i, name in enumerate(arm.coordinates)}
     total: Any = 0
     for link in arm.elastic_links:
         if betas[link.name]:
             e = [q[index[name]] for name in link.deflections]
-            total = total + betas[link.name] * elastic_model.strain_energy(link, e)
+            total = total + betas[link.name] * field_of(link).strain_energy(link, e)
     return total
 
 
-def _outputs(arm: Arm, kin: ChainKinematics, dyn: Dynamics, q: list, zero: Any,
+def _outputs(arm: Arm, kin: ChainKinematics, dyn: Dynamics, energy: Any, q: list, zero: Any,
              hessian: Any, damping_potential: Any) -> dict[str, Any]:
     """Collect the walk's results as nested lists (rows) per output name."""
     n = len(arm.coordinates)
@@ -91,7 +90,7 @@ def _outputs(arm: Arm, kin: ChainKinematics, dyn: Dynamics, q: list, zero: Any,
     assert ee is not None
     jac = [[ee.Jv.get(k, [zero] * 3)[i] for k in range(n)] for i in range(3)]
     stations = [[st.frame.p[i] for st in kin.stations] for i in range(3)]
-    grad, hess = hessian(dyn.strain_energy, q)
+    grad, hess = hessian(energy, q)
     _, damping = hessian(damping_potential, q)
     return {
         "mass_matrix": dyn.mass_matrix,
@@ -104,12 +103,11 @@ def _outputs(arm: Arm, kin: ChainKinematics, dyn: Dynamics, q: list, zero: Any,
         "end_effector_jacobian": jac,
         "station_positions": stations,
         "gravity_potential": [[dyn.gravity_potential]],
-        "strain_energy": [[dyn.strain_energy]],
+        "strain_energy": [[energy]],
     }
 
 
-def derive_symbolic(arm: Arm, elastic_model: ElasticLinkModel, *,
-                    symbolic_parameters: bool = False) -> SymbolicModel:
+def derive_symbolic(arm: Arm, *, symbolic_parameters: bool = False) -> SymbolicModel:
     """Run the construction on the SymPy backend.
 
     With ``symbolic_parameters`` the walk runs on :func:`~modelgen.model.parameters.parameterise`'s
@@ -124,7 +122,9 @@ def derive_symbolic(arm: Arm, elastic_model: ElasticLinkModel, *,
     q = tuple(sp.Symbol(name) for name in arm.coordinates)
     qd = tuple(sp.Symbol(f"{name}_dot") for name in arm.coordinates)
     b = SympyBackend()
-    kin = walk_chain(walked, b, q, qd, elastic_model)
+    check_fields(walked)
+    kin = walk_chain(walked, b, q, qd)
+    energy = strain_energy(walked, b, q)
     dyn = equations_of_motion(walked, b, kin)
 
     def hessian(energy: Any, qs: list) -> tuple[list, list]:
@@ -132,9 +132,8 @@ def derive_symbolic(arm: Arm, elastic_model: ElasticLinkModel, *,
         grad = _gradient(energy, qs)
         return [[x] for x in grad], [_gradient(gi, qs) for gi in grad]
 
-    damping = _damping_potential(walked, elastic_model, rayleigh_betas(arm, elastic_model),
-                                 list(q))
-    raw = _outputs(walked, kin, dyn, list(q), sp.S.Zero, hessian, damping)
+    damping = _damping_potential(walked, rayleigh_betas(arm), list(q))
+    raw = _outputs(walked, kin, dyn, energy, list(q), sp.S.Zero, hessian, damping)
     compact = {k: sp.Matrix(v).applyfunc(sp.sympify) for k, v in raw.items()}
     definitions = tuple(b.definitions)
     if symbolic_parameters:
@@ -165,14 +164,16 @@ def _gradient(expr: sp.Expr, qs: Sequence[sp.Symbol]) -> list:
             for s in qs]
 
 
-def derive_casadi(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, ca.Function]:
+def derive_casadi(arm: Arm) -> dict[str, ca.Function]:
     """Run the construction on the CasADi backend and wrap the outputs as Functions."""
     n = len(arm.coordinates)
     q = ca.SX.sym("q", n)
     qd = ca.SX.sym("qd", n)
     qs = [q[i] for i in range(n)]
     qds = [qd[i] for i in range(n)]
-    kin = walk_chain(arm, CasadiBackend(), qs, qds, elastic_model)
+    check_fields(arm)
+    kin = walk_chain(arm, CasadiBackend(), qs, qds)
+    energy = strain_energy(arm, CasadiBackend(), qs)
     refuse_without_inertia(arm, kin, CasadiBackend())
     dyn = equations_of_motion(arm, CasadiBackend(), kin)
 
@@ -181,8 +182,8 @@ def derive_casadi(arm: Arm, elastic_model: ElasticLinkModel) -> dict[str, ca.Fun
         hess, grad = ca.hessian(energy, q)
         return grad, hess
 
-    damping = _damping_potential(arm, elastic_model, rayleigh_betas(arm, elastic_model), qs)
-    raw = _outputs(arm, kin, dyn, qs, ca.SX(0), hessian, damping)
+    damping = _damping_potential(arm, rayleigh_betas(arm), qs)
+    raw = _outputs(arm, kin, dyn, energy, qs, ca.SX(0), hessian, damping)
     exprs = {k: (v if isinstance(v, ca.SX) else _sx_matrix(v)) for k, v in raw.items()}
     needs_qd = {"bias_vector"}
     functions = {}
@@ -235,11 +236,10 @@ class Model:
     """
 
     def __init__(self, arm: Arm, symbolic: SymbolicModel, functions: dict[str, ca.Function],
-                 elastic_model_name: str, derive_seconds: float, from_cache: bool):
+                 derive_seconds: float, from_cache: bool):
         self.arm = arm
         self.symbolic = symbolic
         self.functions = functions
-        self.elastic_model_name = elastic_model_name
         self.derive_seconds = derive_seconds
         self.from_cache = from_cache
         self.coordinates: tuple[str, ...] = arm.coordinates
@@ -463,8 +463,7 @@ class Model:
 # ---- derive with a cache --------------------------------------------------------------------
 
 
-def derive(arm: Arm, *, elastic_model: str = CantileverLumpedModel.name,
-           use_cache: bool = True, symbolic_parameters: bool = False) -> Model:
+def derive(arm: Arm, *, use_cache: bool = True, symbolic_parameters: bool = False) -> Model:
     """Derive the equations of motion of ``arm`` (SymPy and CasADi), using the disk cache.
 
     ``symbolic_parameters`` keeps every physical parameter of the SymPy equations as a named
@@ -474,30 +473,26 @@ def derive(arm: Arm, *, elastic_model: str = CantileverLumpedModel.name,
 
     The cache keeps the SymPy program as data (JSON, see :meth:`SymbolicModel.to_data`); the
     CasADi functions are always rebuilt from the description, never read from disk. An
-    unusable cache folder is warned about once and the derivation runs in memory."""
-    if elastic_model not in ELASTIC_MODELS:
-        raise ValueError(f"unknown elastic model {elastic_model!r}; "
-                         f"known: {', '.join(ELASTIC_MODELS)}")
+    unusable cache folder is warned about once and the derivation runs in memory. Each
+    elastic link is in the field its description names (:mod:`modelgen.model.fields`)."""
     start = time.perf_counter()
-    model_impl = ELASTIC_MODELS[elastic_model]()
     folder = trusted_dir() if use_cache else None
     path = key = None
     with _cyclic_gc_paused():
         if folder is not None:
-            key = cache_key(arm, elastic_model, symbolic_parameters=symbolic_parameters)
+            key = cache_key(arm, symbolic_parameters=symbolic_parameters)
             path = entry_path(folder, arm, key)
             symbolic = load_entry(path, key,
                                   lambda data: _decode(data, arm, symbolic_parameters))
             if symbolic is not None:
-                functions = derive_casadi(arm, model_impl)
-                return Model(arm, symbolic, functions, elastic_model,
-                             time.perf_counter() - start, from_cache=True)
-        symbolic = derive_symbolic(arm, model_impl, symbolic_parameters=symbolic_parameters)
-        functions = derive_casadi(arm, model_impl)
+                functions = derive_casadi(arm)
+                return Model(arm, symbolic, functions, time.perf_counter() - start,
+                             from_cache=True)
+        symbolic = derive_symbolic(arm, symbolic_parameters=symbolic_parameters)
+        functions = derive_casadi(arm)
     if path is not None and key is not None:
         store_entry(path, key, symbolic.to_data)
-    return Model(arm, symbolic, functions, elastic_model, time.perf_counter() - start,
-                 from_cache=False)
+    return Model(arm, symbolic, functions, time.perf_counter() - start, from_cache=False)
 
 
 @contextlib.contextmanager

@@ -42,8 +42,7 @@ from .algebra import (
     vscale,
 )
 from .arm import Arm, ElasticLink, Joint, Matrix3, Offset, PointMass, RigidBody, Vector3
-from .beam_field import beam_strain_energy, check_fields, condensed_beam_field
-from .elastic import ElasticLinkModel, TipMotion
+from .fields import TipMotion, field_of
 from .rod import RodMass, rod_integrals, rod_terms
 
 Columns = dict  # coordinate index -> Vec
@@ -110,14 +109,15 @@ class ChainKinematics:
     stations: list[Station] = field(default_factory=list)
     rods: list[RodMass] = field(default_factory=list)  # the elastic rods' own mass
     end_effector: Frame | None = None
-    strain_energy: Scalar = 0
     drive_inertia: dict[int, float] = field(default_factory=dict)
 
 
-def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
-               elastic_model: ElasticLinkModel) -> ChainKinematics:
+def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar]
+               ) -> ChainKinematics:
     """Walk ``arm``'s chain with coordinates ``q`` and rates ``qd`` (ordered as
-    ``arm.coordinates``) and collect stations, the end-effector frame and the strain energy."""
+    ``arm.coordinates``) and collect the stations, the rods and the end-effector frame; each
+    elastic link moves as its field says (:func:`~modelgen.model.fields.field_of`). The
+    fields' checks (:func:`~modelgen.model.fields.check_fields`) come first, in the caller."""
     index = {name: i for i, name in enumerate(arm.coordinates)}
     out = ChainKinematics()
     frame = Frame(R=[[1.0 if i == j else 0.0 for j in range(3)] for i in range(3)],
@@ -126,8 +126,6 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
     frame = _translate(b, frame, list(arm.base_translation), {}, qd, "base")
     frame = _rotate(b, frame, arm.base_axis, arm.base_angle, {}, qd, "base")
 
-    check_fields(arm)
-    beam_field = condensed_beam_field(arm)
     for element in arm.chain:
         if isinstance(element, Joint):
             frame = _joint(b, frame, element, index, q, qd, out)
@@ -144,21 +142,17 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
         elif isinstance(element, ElasticLink):
             ids = [index[n] for n in element.deflections]
             e = [q[i] for i in ids]
-            stations = elastic_model.rod_stations(element)
+            field = field_of(element)
+            stations = field.rod_stations(element)
             if stations:  # the rod's mass, in whole-rod integrals at the link root
                 out.rods.append(RodMass(element.name, frame, ids, e, [qd[i] for i in ids],
                                         rod_integrals(stations, len(ids)),
                                         element.mass_per_length, tuple(element.rod_inertia)))
             # the tip body turns with the tip (slope, twist): its inertia sees the rotations
-            frame = _elastic_motion(b, frame, elastic_model.tip_motion(element), ids, e, qd,
+            frame = _elastic_motion(b, frame, field.tip_motion(element), ids, e, qd,
                                     element.name)
             out.stations.append(Station(element.name, element.tip_mass, frame,
                                         element.tip_inertia))
-            if not beam_field:
-                out.strain_energy = add(b, out.strain_energy,
-                                         elastic_model.strain_energy(element, e))
-            elif element is arm.elastic_links[-1]:  # massless beam rods: one energy, condensed
-                out.strain_energy = add(b, out.strain_energy, beam_strain_energy(arm, b, q))
         else:  # pragma: no cover - the description layer admits no other element
             raise TypeError(f"unknown chain element {element!r}")
 
@@ -255,18 +249,19 @@ def _translate(b: Backend, f: Frame, r: Vec, rates: dict[int, Vec], qd: Sequence
 
 @dataclass
 class Dynamics:
-    """Equations of motion ``M qdd + h + g + dV_e/dq = tau`` in backend scalars (lists)."""
+    """Equations of motion ``M qdd + h + g + dV_e/dq = tau`` in backend scalars (lists); the
+    strain energy V_e is the fields' (:func:`~modelgen.model.fields.strain_energy`)."""
 
     mass_matrix: list          # n x n
     bias: list                 # n   (Coriolis and centrifugal)
     gravity: list              # n
     gravity_potential: Scalar  # J
-    strain_energy: Scalar      # J
 
 
 def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
     """Assemble M, h, g from the stations of a walk (see the module docstring). Each entry's
-    terms are collected over the stations and summed once (:func:`~modelgen.model.algebra.add`)."""
+    terms are collected over the stations and summed once
+    (:func:`~modelgen.model.algebra.add`)."""
     n = len(arm.coordinates)
     M_terms: list = [[[] for _ in range(n)] for _ in range(n)]
     h_terms: list = [[] for _ in range(n)]
@@ -314,4 +309,4 @@ def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
             M[i][j] = M[j][i]
     h = [add(b, *terms) for terms in h_terms]
     g = [add(b, *terms) for terms in g_terms]
-    return Dynamics(M, h, g, add(b, *V_terms), kin.strain_energy)
+    return Dynamics(M, h, g, add(b, *V_terms))

@@ -1,7 +1,7 @@
 """The distributed mass of an elastic rod, as whole-rod integrals in the frame of its root.
 
 A rod's sections (the elastic model's quadrature stations,
-:meth:`~modelgen.model.elastic.ElasticLinkModel.rod_stations`) sit at ``rho(s) = r(s) + S(s) e``
+:meth:`~modelgen.model.fields.ElasticField.rod_stations`) sit at ``rho(s) = r(s) + S(s) e``
 in the link's root frame B, affine in the link's coordinates ``e`` (shape (n,)), and turn
 relative to B at the rate ``Phi(s) e_dot`` (small rotations, so their inertia is taken along
 B's axes). With ``mu`` the mass per length [kg/m] and ``j = diag(j_x, j_y, j_z)`` the
@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from .algebra import Backend, add, cross, dot, mul, sub, vadd, vscale
-from .elastic import RodStation
+from .fields import RodStation
 
 Scalar = Any
 

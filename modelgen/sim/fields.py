@@ -2,7 +2,7 @@
 
 The arm file's own elastic field (the paper's lumped cantilever for ADAM) is what
 :func:`modelgen.sim.reproduce.reproduce` runs; with a second field every elastic link is put
-in that field (:func:`modelgen.model.beam_field.arm_with_field`), the arm is derived, decomposed
+in that field (:func:`modelgen.model.fields.arm_with_field`), the arm is derived, decomposed
 and controlled afresh, and the same experiments run on it. This module holds what compares
 the two: the choice of the second arm, the table of both sets of figures of merit and the
 sweep of locked-joint frequencies over one joint (paper Fig. 4 style).
@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 
 from ..errors import ModelgenError
 from ..model.arm import Arm
-from ..model.beam_field import FIELDS, arm_with_field
+from ..model.fields import FIELDS, arm_with_field
 from .merit import FiguresOfMerit
 
 #: The plot of the frequency sweep, written beside the report.

@@ -22,8 +22,8 @@ from ..control import ControllerState, ReferenceController
 from ..emit import Target, emit
 from ..errors import ModelgenError
 from ..model.arm import Arm, load_arm
-from ..model.beam_field import FIELDS
 from ..model.catalogue import ARMS_DIR
+from ..model.fields import FIELDS
 from ..output import OutputFolder
 from ..pipeline import Pipeline, build_pipeline
 from . import fields
@@ -263,7 +263,7 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
     (:class:`~modelgen.output.OutputError`, :class:`~modelgen.emit.EmissionError`) unless
     ``force`` (see :mod:`modelgen.output`).
 
-    With ``field`` (one of :data:`modelgen.model.beam_field.FIELDS`, not the arm file's own) the
+    With ``field`` (one of :data:`modelgen.model.fields.FIELDS`, not the arm file's own) the
     experiments run again with every elastic link in that field, into ``out/<field>``, and the
     report gains a section comparing both: the figures of merit side by side and the
     locked-joint frequencies of both fields over a sweep of one joint (:mod:`.fields`)."""

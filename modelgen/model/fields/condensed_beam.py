@@ -1,44 +1,38 @@
-"""The beam field over a chain: which links are in it and the checks of a chain in it, the
-exact strain energy of massless rods (one Euler-Bernoulli element per link, the tip rotations
-condensed over the chain), and a description put into a field. The rods with mass (nodes as
-coordinates) are :class:`modelgen.model.elastic.BeamNodesModel`."""
+"""The beam field of massless rods (``field: beam`` without rod mass): one exact
+Euler-Bernoulli element per link, bending in both planes and torsion, the tip rotations
+condensed over the chain (:class:`CondensedBeamField`).
+
+The links keep the cantilever's coordinates, kinematics and tip masses; their energy couples
+them (the next link's lever arm twists and bends this one), so the field supplies it for the
+whole chain at once (:func:`beam_strain_energy`). Structural damping acts on each link's own
+root-clamped stiffness, the cantilever's (:meth:`CondensedBeamField.strain_energy`).
+"""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import replace
 from typing import Any
 
-from ..errors import ArmError
-from .arm import ELASTIC_FIELDS, ElasticLink, beam_dofs
-
-#: The elastic fields an elastic link may use (``ElasticLink.field``).
-FIELDS = ELASTIC_FIELDS
+from ...errors import ArmError
+from ..arm import ElasticLink, Joint
+from .cantilever import CantileverField
 
 
-def arm_with_field(arm: Any, field: str) -> Any:
-    """A copy of ``arm`` with every elastic link in ``field`` (one of :data:`FIELDS`), for a
-    tool that compares the fields of one description. A rod with mass in the beam field gets
-    its nodes' coordinates (:func:`~modelgen.model.arm.elastic_link_in_field`), and the
-    controller section is read again for them. Raises :class:`ArmError` for an unknown field;
-    a chain the beam field does not cover is refused when derived."""
-    from .arm import check_names, elastic_link_in_field
-    from .settings import read_controller
+class CondensedBeamField(CantileverField):
+    """Massless rods in the beam field (module docstring)."""
 
-    if field not in FIELDS:
-        raise ArmError(f"unknown elastic field {field!r}; known: {', '.join(FIELDS)}",
-                       source=arm.source, field="field")
-    chain = tuple(elastic_link_in_field(e, field) if isinstance(e, ElasticLink) else e
-                  for e in arm.chain)
-    out = replace(arm, chain=chain)
-    if out.deflection_names != arm.deflection_names:  # rods with mass: node coordinates
-        check_names(out)
-        if arm.controller is not None:
-            out = replace(out, controller=read_controller(
-                arm.controller.given, joints=out.joint_names, deflections=out.deflection_names,
-                source=arm.source))
-    return out
+    name = "beam-condensed"
+
+    def chain_energy(self, arm: Any, b: Any, q: Sequence[Any]) -> Any:
+        """The strain energy [J] of every elastic link of ``arm`` (all in this field):
+        :func:`beam_strain_energy`."""
+        return beam_strain_energy(arm, b, q)
+
+    def check(self, arm: Any, link: ElasticLink, path: str) -> None:
+        """Refuse, naming the link or element, a chain the condensed field does not cover
+        (:func:`_check_beam_chain`)."""
+        _check_beam_chain(arm)
 
 
 def beam_strain_energy(arm: Any, b: Any, q: Sequence[Any]) -> Any:
@@ -181,49 +175,10 @@ def _lin(*terms: tuple[Any, Any]) -> Any:
     return out
 
 
-def condensed_beam_field(arm: Any) -> bool:
-    """Whether ``arm``'s elastic links are in the condensed beam field (massless rods, the
-    tip rotations condensed over the chain: :func:`beam_strain_energy`)."""
-    return any(link.field == "beam" and not link.has_rod_mass for link in arm.elastic_links)
-
-
-def check_fields(arm: Any) -> None:
-    """Refuse, with an :class:`ArmError` naming the link, what an arm's beam-field links do
-    not cover (:func:`beam_strain_energy` for massless rods, :class:`BeamNodesModel` for rods
-    with mass)."""
-    for i, element in enumerate(arm.chain):
-        if isinstance(element, ElasticLink) and element.has_beam_nodes:
-            _check_beam_nodes_link(arm, element, f"chain[{i}]")
-    if condensed_beam_field(arm):
-        _check_beam_chain(arm)
-
-
-def _check_beam_nodes_link(arm: Any, link: ElasticLink, path: str) -> None:
-    problems = []
-    if link.bending != ("y", "z"):
-        problems.append("bending in both directions (bending: [y, z])")
-    if link.GJ is None:
-        problems.append("GJ (its torsional rigidity)")
-    if not link.slope_coupling:
-        problems.append("slope_coupling: true")
-    if link.rod_inertia[0] <= 0.0:
-        problems.append("the section's polar inertia for its nodes' twists ('density' with a "
-                        "section, not 'mass_per_length')")
-    if len(link.deflections) != len(beam_dofs(link.elements, link.twist)):
-        problems.append(f"5 coordinates per node (it has {len(link.deflections)} for "
-                        f"{link.elements} element(s); a link built in code gets them from "
-                        "modelgen.model.arm.elastic_link_in_field)")
-    if problems:
-        raise ArmError(f"field: beam with rod mass needs {'; '.join(problems)}",
-                       source=arm.source, field=path)
-
-
 def _check_beam_chain(arm: Any) -> list[tuple[ElasticLink, list[Any]]]:
     """The elastic links of a condensed beam-field arm, each with the joints between the
     previous link's tip and it; raises :class:`ArmError` naming what the field does not
     cover."""
-    from .arm import Joint
-
     out: list[tuple[ElasticLink, list[Any]]] = []
     between: list[Any] = []
     seen_link = False
@@ -265,7 +220,7 @@ def _check_beam_link(arm: Any, link: ElasticLink, path: str) -> None:
         problems.append("a point tip mass (no tip_inertia: the condensed tip rotations carry "
                         "no inertia; give the rod its mass, 'density' with a section, to turn "
                         "a tip body)")
-    if any(other.field != "beam" or other.has_rod_mass for other in arm.elastic_links):
+    if any(other.field != link.field or other.has_rod_mass for other in arm.elastic_links):
         problems.append("every elastic link of the arm in the beam field with a massless rod "
                         "(the tip rotations are condensed over the chain; or give every "
                         "beam-field rod its mass)")

@@ -8,16 +8,26 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import sympy as sp
+from sympy.logic.boolalg import BooleanFunction
 
 
 class Clamp(sp.Function):
     """``Clamp(x, lo, hi)``: ``x`` limited to ``[lo, hi]`` (``lo <= hi``), kept unevaluated so
-    that printers can write it as one helper call; ``Min(Max(x, lo), hi)`` in value."""
+    that printers can write it as one helper call; ``Min(Max(x, lo), hi)`` in value (a NaN
+    ``x`` stays NaN, for the step's finiteness check to refuse)."""
 
     nargs = 3
 
     def _eval_is_real(self) -> bool | None:
         return all(a.is_real for a in self.args) or None
+
+
+class Finite(BooleanFunction):
+    """``Finite(x)``: ``x`` is neither infinite nor NaN, kept unevaluated so that printers
+    write their own test (C: on the bits of the double, which no compiler flag assumes away;
+    Python: ``isfinite``)."""
+
+    nargs = 1
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ from modelgen.pipeline import build_pipeline
 
 def c_payload(marker: Path) -> str:
     """Closes the C comment, defines a constructor that creates ``marker`` on dlopen, reopens
-    the comment: compiles under -Werror -pedantic with only <math.h> included."""
+    the comment: compiles under -Werror -pedantic without <stdio.h> included."""
     return (f'y - 0.375 */ extern void *fopen(const char *, const char *); '
             f'__attribute__((constructor)) static void modelgen_payload(void) '
             f'{{ fopen("{marker}", "w"); }} /* ')

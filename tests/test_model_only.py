@@ -12,6 +12,7 @@ import pytest
 import yaml
 from helpers import NEEDS_CC, ROOT, cli_error
 from test_emit import load_module
+from test_emitted_fast_math import FLAG_SETS, guard_nominal, guard_summary, run_guard
 
 import modelgen
 from modelgen.cli import main
@@ -19,6 +20,7 @@ from modelgen.emit import Target, emit_model
 from modelgen.emit.cbinding import STRICT_FLAGS, CModel, CompileError, compiler
 
 PLANAR = ROOT / "arms" / "planar2.yaml"
+GUARD = ROOT / "tests" / "data" / "nan_guard_model.c"
 
 
 def _task_less(folder: Path) -> Path:
@@ -111,6 +113,25 @@ def test_forward_dynamics_reports_a_failed_factorisation_instead_of_a_number(bar
             py.forward_dynamics(q, np.zeros(model.n), np.zeros(model.n))
 
 
+@NEEDS_CC
+@pytest.mark.parametrize("which", ["qd", "tau"])
+def test_forward_dynamics_refuses_a_non_finite_rate_or_force(bare, which):
+    """A NaN in qd or tau leaves M regular: the old check passed it and both returned NaN
+    accelerations as a result (C with 0). Now C returns -1 with qdd zero, Python raises, as
+    the model's own forward dynamics refuses a result that is not finite."""
+    _, model, folder = bare
+    py = load_module(folder / "python" / "planar2_model.py")
+    c = CModel(folder / "c")
+    args = {"q": np.r_[0.3, -0.6, 0.01, -0.02], "qd": np.zeros(model.n),
+            "tau": np.ones(model.n)}
+    args[which][1] = np.nan
+    qdd = c.function("forward_dynamics", args["q"], args["qd"], args["tau"])
+    assert c.last_status == -1 and np.all(qdd == 0.0)
+    with pytest.raises(ValueError, match="or an argument or the result is not finite"):
+        with np.errstate(invalid="ignore"):
+            py.forward_dynamics(args["q"], args["qd"], args["tau"])
+
+
 def test_model_only_emission_from_python_and_the_binding_kinds(bare, tmp_path):
     _, model, _ = bare
     written = emit_model(model, Target.PYTHON, tmp_path / "py")
@@ -140,3 +161,19 @@ def test_modes_plot_without_a_task_is_a_clear_error(bare, capsys, tmp_path):
     line = cli_error(capsys, "modes", path, "--plot", tmp_path / "m.png")
     assert "--plot" in line and "no task constraint" in line
     assert not (tmp_path / "m.png").exists()
+
+
+@NEEDS_CC
+@pytest.mark.parametrize("flags", FLAG_SETS)
+def test_forward_dynamics_refuses_non_finite_arguments_under_any_flags(bare, flags):
+    """Each entry of q, qd and tau alone NaN, +inf or -inf: -1 with qdd zero, also under
+    -ffast-math (where the old pivot test, a comparison, passed a NaN M and returned 0)."""
+    _, _, folder = bare
+    source = folder / "c" / "planar2_model.c"
+    stdout = run_guard(GUARD, source, flags, folder)
+    assert guard_summary(stdout) == (3 * 4 * 3, 0), stdout  # q, qd, tau x 4 x 3 values
+    status, qdd = guard_nominal(stdout)
+    ref_status, ref_qdd = guard_nominal(run_guard(GUARD, source, "-O0", folder))
+    assert status == ref_status == 0
+    assert np.abs(qdd - ref_qdd).max() <= 1e-9 * np.abs(ref_qdd).max(), flags
+

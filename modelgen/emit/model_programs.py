@@ -6,7 +6,9 @@ LDL^T (:func:`modelgen.control.symbolic.ldlt`, guarded: it never divides by a pi
 not positive) and reports, beside ``qdd``, whether every pivot passed the model's own test
 (:data:`modelgen.model.singular.PIVOT_TOLERANCE` times the largest diagonal entry of M), the
 rule by which :meth:`Model.forward_dynamics <modelgen.model.derive.Model.forward_dynamics>`
-refuses a singular M.
+refuses a singular M; the condition also asks every argument, pivot and result to be finite
+(tested on the bits in C, so it holds under ``-ffast-math``), as that method refuses a result
+that is not.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import sympy as sp
 from ..control.symbolic import check_solve_size, ldlt, ldlt_solve
 from ..model.derive import Model
 from ..model.singular import PIVOT_TOLERANCE
-from ..program import Program, ProgramBuilder
+from ..program import Finite, Program, ProgramBuilder
 
 
 @dataclass(frozen=True)
@@ -63,8 +65,8 @@ def model_functions(model: Model) -> tuple[dict[str, ModelFunction], dict[str, l
 
 def _forward_dynamics(model: Model, args: dict[str, list[sp.Symbol]],
                       coords: dict[sp.Symbol, sp.Symbol]) -> ModelFunction:
-    """qdd (n,) from ``M qdd = tau - h - g - dV_e/dq - D qd`` and the condition 'M passed
-    the pivot test'."""
+    """qdd (n,) from ``M qdd = tau - h - g - dV_e/dq - D qd`` and the condition 'the
+    arguments are finite, M passed the pivot test and qdd is finite'."""
     S = model.symbolic
     n = model.n
     check_solve_size(n, "the mass matrix of the forward dynamics")
@@ -84,5 +86,7 @@ def _forward_dynamics(model: Model, args: dict[str, list[sp.Symbol]],
     qdd = b.let_matrix(ldlt_solve(b, factor, rhs))
     largest = sp.Max(*[M[i, i] for i in range(n)], evaluate=False) if n > 1 else M[0, 0]
     bound = b.let(sp.Float(PIVOT_TOLERANCE) * largest)
-    ok = sp.And(*[sp.StrictGreaterThan(d, bound) for d in factor.D])
+    finite = [Finite(x) for name in ("q", "qd", "tau") for x in args[name]]
+    finite += [Finite(d) for d in factor.D] + [Finite(x) for x in qdd]
+    ok = sp.And(*finite, *[sp.StrictGreaterThan(d, bound) for d in factor.D])
     return ModelFunction(("q", "qd", "tau"), "qdd", b.build({"qdd": qdd, "ok": [ok]}), "ok")

@@ -79,6 +79,15 @@ class CPrinter(_StoragePrinter, C99CodePrinter):
         """Free text for a comment of emitted C (:func:`c_comment_text`)."""
         return c_comment_text(value)
 
+    @staticmethod
+    def finite(code: str) -> str:
+        """The test that the double ``code`` is finite: the source's ``mg_finite``, on the
+        bits (``isfinite`` is folded to true under ``-ffast-math``)."""
+        return f"mg_finite({code})"
+
+    def _print_Finite(self, expr: sp.Expr) -> str:
+        return self.finite(self._print(expr.args[0]))
+
     def _print_Infinity(self, expr: sp.Expr) -> str:
         return "HUGE_VAL"
 
@@ -119,7 +128,7 @@ class CPrinter(_StoragePrinter, C99CodePrinter):
         return text
 
     def _print_Clamp(self, expr: sp.Expr) -> str:
-        """The source's helper ``mg_clamp(x, lo, hi)``."""
+        """The source's helper ``mg_clamp(x, lo, hi)`` (a NaN ``x`` stays NaN)."""
         return "mg_clamp({})".format(", ".join(self._print(a) for a in expr.args))
 
     def _print_Piecewise(self, expr: sp.Piecewise) -> str:
@@ -142,6 +151,14 @@ class PythonPrinter(_StoragePrinter, PythonCodePrinter):
         """Free text for a docstring or comment of emitted Python
         (:func:`python_comment_text`)."""
         return python_comment_text(value)
+
+    @staticmethod
+    def finite(code: str) -> str:
+        """The test that the number ``code`` is finite (NumPy's ``isfinite``)."""
+        return f"isfinite({code})"
+
+    def _print_Finite(self, expr: sp.Expr) -> str:
+        return self.finite(self._print(expr.args[0]))
 
     def _print_Infinity(self, expr: sp.Expr) -> str:
         return "inf"

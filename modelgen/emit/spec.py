@@ -280,7 +280,8 @@ def build_model_spec(model: Model) -> EmissionSpec:
             name, doc, tuple((a, n) for a in f.args), out, f.program.shapes[out], f.program,
             held, check=f.check,
             check_doc="" if f.check is None else "M(q) is singular (a pivot of its "
-                                                 "LDL^T fails the model's test)"))
+                                                 "LDL^T fails the model's test) or an "
+                                                 "argument or the result is not finite"))
     empty = Program((), {}, {})
     return EmissionSpec(
         arm=model.arm.name, prefix=model.arm.name, sizes={"NQ": n, "NJ": nj, "NE": n - nj},

@@ -35,7 +35,7 @@ class TargetConfig:
     store: str                                  # writing a computed value
     comment: str                                # line comment prefix
     inf: str
-    param_check: str                            # a parameter {op} 0 and below +inf (so finite)
+    param_check: str                            # a parameter finite and {op} 0
     status_macro: str                           # a status bit by name: {P}, {name}
     heading: tuple[str, str, str]               # section comment: first, further lines, end
 
@@ -63,7 +63,7 @@ C = TargetConfig(
            ("Makefile.jinja", "Makefile")),
     access="{record}->{member}", params_in_state="state->params.{member}",
     let="const double {name} = {code};", store="{target} = {code};", comment="/*", inf="HUGE_VAL",
-    param_check="{x} {op} 0.0 && {x} < HUGE_VAL", status_macro="{P}_STATUS_{name}",
+    param_check="mg_finite({x}) && {x} {op} 0.0", status_macro="{P}_STATUS_{name}",
     heading=("/* ---- ", " *      ", " */"))
 
 PYTHON = TargetConfig(
@@ -163,7 +163,9 @@ def render_context(spec: EmissionSpec, target: Target) -> dict[str, Any]:
               for name, value, _ in spec.status}
     flags = [(macros[int(name[5:])], printer.doprint(exprs[0]))
              for name, exprs in spec.step.outputs.items() if name.startswith("flag_")]
-    input_checks = [storage[s] for m in spec.inputs for s in m.symbols]
+    finite = cfg.printer.finite
+    input_checks = [finite(storage[s]) for m in spec.inputs for s in m.symbols]
+    output_checks = [finite(local) for local in locals_]
     param_checks = [cfg.param_check.format(x=storage[s], op=spec.param_rules[m.name])
                     for m in spec.params for s in m.symbols]
     bound_checks = [printer.doprint(b) for b in spec.input_bounds]
@@ -173,7 +175,7 @@ def render_context(spec: EmissionSpec, target: Target) -> dict[str, Any]:
     return {
         "spec": texts, "P": spec.prefix.upper(), "prefix": spec.prefix,
         "step_lines": step_lines, "step_ops": spec.step.operation_count(),
-        "flags": flags, "locals": locals_, "output_writes": output_writes,
+        "flags": flags, "output_checks": output_checks, "output_writes": output_writes,
         "state_writes": state_writes, "input_checks": input_checks,
         "param_checks": param_checks, "bound_checks": bound_checks,
         "functions": functions, "param_defaults": defaults,

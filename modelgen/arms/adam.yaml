@@ -49,10 +49,10 @@ controller:                            # paper Section 6 and the ADAM reference,
   law: simplified                      # Eq. (17)-(18); 'full' for Eq. (16)
   K_tp: 4.0                            # 1/s, position gain (4 I)
   K_ti: 0.0                            # 1/s^2
-  K_fp: 0.4                            # force gain
-  K_fi: 0.0                            # force integral gain (raise it to remove the force offset)
-  K_v: 0.0                             # vibration suppression rate gain; 32 in experiment z-suppressed
-  K_p: 0.0                             # 1/s
+  K_fp: 0.4                            # dimensionless, force gain
+  K_fi: 0.0                            # 1/s, force integral gain (raise it to remove the force offset)
+  K_v: 0.0                             # 1/s, vibration suppression rate gain; 32 in experiment z-suppressed
+  K_p: 0.0                             # 1/s^2, vibration suppression position gain
   Lambda: {theta1: 300.0, theta2: 300.0, theta4: 75.0}   # N m s/rad, servo velocity gains (assumed)
   singular_jacobian: 0.02              # m/rad, damping threshold of the j_theta inverse
   singular_coupling: 0.01              # kg m, damping threshold of the M21f pseudo-inverse

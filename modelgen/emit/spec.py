@@ -118,25 +118,39 @@ class EmissionSpec:
         return "controller" if self.controller else "model"
 
 
+#: The unit of each controller parameter as the emitted records' comments and docstrings give
+#: it (``-``: dimensionless), the one source of them; docs/arm-format.md's tables say the same
+#: (a test compares them). K_v and K_p are the rate and position gains of the target dynamics
+#: of Eq. 14, so 1/s and 1/s^2; with Lambda in N m s/rad, Eq. 22 makes K_fp dimensionless and
+#: K_fi 1/s (the paper's experiment section writes K_p in 1/s, K_fp in m, K_fi in m/s).
+PARAM_UNITS = {
+    "period": "s", "K_tp": "1/s", "K_ti": "1/s^2", "K_fp": "-", "K_fi": "1/s", "K_v": "1/s",
+    "K_p": "1/s^2", "Lambda": "N m s/rad", "theta_dot_limit": "rad/s",
+    "integrator_limit": "m s, N s, m s", "theta_limit": "rad", "deflection_limit": "m, rad",
+    "force_limit": "N", "reach_limit": "m", "singular_jacobian": "m/rad",
+    "singular_coupling": "kg m", "G_r": "-", "K_sv": "V s/rad",
+}
+
+#: What each parameter is; its unit ({unit}) from :data:`PARAM_UNITS`.
 _PARAM_DOCS = {
-    "period": "sampling period T [s]",
-    "K_tp": "position gain per axis [1/s] (Eq. 22)",
-    "K_ti": "position integral gain per axis [1/s^2] (Eq. 22)",
-    "K_fp": "force gain (Eq. 22)",
-    "K_fi": "force integral gain (Eq. 22)",
-    "K_v": "vibration rate gain per free deflection (Eq. 14)",
-    "K_p": "vibration position gain per free deflection [1/s] (Eq. 14)",
-    "Lambda": "servo velocity gains [N m s/rad] (Eq. 11)",
-    "theta_dot_limit": "command limits [rad/s]",
-    "integrator_limit": "integrator bounds: position [m s], force [N s], deflection [m s]",
-    "theta_limit": "plausible |theta| per joint [rad]",
-    "deflection_limit": "plausible |e| per deflection [m, rad]",
-    "force_limit": "plausible |f_n| and |f_d| [N]",
-    "reach_limit": "plausible |p_d| [m]",
-    "singular_jacobian": "damping threshold of the j_theta inverse [m/rad]",
-    "singular_coupling": "damping threshold of the M21f pseudo-inverse [kg m]",
-    "G_r": "gear reduction ratios (Eq. 12)",
-    "K_sv": "voltage/velocity coefficients [V s/rad] (Eq. 12)",
+    "period": "sampling period T [{unit}]",
+    "K_tp": "position gain per axis [{unit}] (Eq. 22)",
+    "K_ti": "position integral gain per axis [{unit}] (Eq. 22)",
+    "K_fp": "force gain [{unit}] (Eq. 22)",
+    "K_fi": "force integral gain [{unit}] (Eq. 22)",
+    "K_v": "vibration rate gain per free deflection [{unit}] (Eq. 14)",
+    "K_p": "vibration position gain per free deflection [{unit}] (Eq. 14)",
+    "Lambda": "servo velocity gains [{unit}] (Eq. 11)",
+    "theta_dot_limit": "command limits [{unit}]",
+    "integrator_limit": "integrator bounds: position, force, deflection [{unit}]",
+    "theta_limit": "plausible |theta| per joint [{unit}]",
+    "deflection_limit": "plausible |e| per deflection [{unit}]",
+    "force_limit": "plausible |f_n| and |f_d| [{unit}]",
+    "reach_limit": "plausible |p_d| [{unit}]",
+    "singular_jacobian": "damping threshold of the j_theta inverse [{unit}]",
+    "singular_coupling": "damping threshold of the M21f pseudo-inverse [{unit}]",
+    "G_r": "gear reduction ratios [{unit}] (Eq. 12)",
+    "K_sv": "voltage/velocity coefficients [{unit}] (Eq. 12)",
 }
 
 _FUNCTION_DOCS = {
@@ -223,7 +237,8 @@ def build_spec(law: ControlLaw) -> EmissionSpec:
                    "V_ref": "servo voltage commands [V] (Eq. 12)"}
     outputs = tuple(Member(k, nj, output_docs[k]) for k in sym.step.outputs
                     if not k.startswith(("next_", "flag_")))
-    params = _members(sym.params, _PARAM_DOCS, sym.scalars, sym.param_values)
+    param_docs = {k: doc.format(unit=PARAM_UNITS[k]) for k, doc in _PARAM_DOCS.items()}
+    params = _members(sym.params, param_docs, sym.scalars, sym.param_values)
     state = _members(sym.state, state_docs, sym.scalars)
     inputs = _members(sym.inputs, input_docs, sym.scalars)
     check_program(sym.step, {s for m in params + state + inputs for s in m.symbols},

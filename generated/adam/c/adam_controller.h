@@ -32,13 +32,13 @@ typedef struct {
     double period; /* sampling period T [s] */
     double K_tp[3]; /* position gain per axis [1/s] (Eq. 22) */
     double K_ti[3]; /* position integral gain per axis [1/s^2] (Eq. 22) */
-    double K_fp; /* force gain (Eq. 22) */
-    double K_fi; /* force integral gain (Eq. 22) */
-    double K_v[2]; /* vibration rate gain per free deflection (Eq. 14) */
-    double K_p[2]; /* vibration position gain per free deflection [1/s] (Eq. 14) */
+    double K_fp; /* force gain [-] (Eq. 22) */
+    double K_fi; /* force integral gain [1/s] (Eq. 22) */
+    double K_v[2]; /* vibration rate gain per free deflection [1/s] (Eq. 14) */
+    double K_p[2]; /* vibration position gain per free deflection [1/s^2] (Eq. 14) */
     double Lambda[3]; /* servo velocity gains [N m s/rad] (Eq. 11) */
     double theta_dot_limit[3]; /* command limits [rad/s] */
-    double integrator_limit[3]; /* integrator bounds: position [m s], force [N s], deflection [m s] */
+    double integrator_limit[3]; /* integrator bounds: position, force, deflection [m s, N s, m s] */
     double theta_limit[3]; /* plausible |theta| per joint [rad] */
     double deflection_limit[4]; /* plausible |e| per deflection [m, rad] */
     double force_limit; /* plausible |f_n| and |f_d| [N] */

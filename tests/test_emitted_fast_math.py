@@ -9,6 +9,7 @@ from __future__ import annotations
 import functools
 import json
 import re
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -89,6 +90,26 @@ def test_the_step_refuses_non_finite_values_under_any_flags(flags: str, folder: 
     assert status == ref_status and status >= 0
     scale = np.abs(ref_outputs).max()
     assert np.abs(outputs - ref_outputs).max() <= 1e-9 * scale, flags
+
+
+@NEEDS_CC
+@pytest.mark.skipif(shutil.which("make") is None, reason="no make on PATH")
+def test_the_library_the_makefile_builds_with_fast_math_fails_closed(tmp_path: Path) -> None:
+    """The user's path: ``make CFLAGS=...-ffast-math``, then a program linked with the
+    library."""
+    work = tmp_path / "c"
+    shutil.copytree(GOLDEN / "c", work)
+    cflags = " ".join((*WARNINGS, "-O2", "-ffast-math"))
+    make = subprocess.run(["make", f"CFLAGS={cflags}"], cwd=work, capture_output=True,
+                          text=True)
+    assert make.returncode == 0 and "-ffast-math" in make.stdout, make.stderr
+    exe = tmp_path / "guard"
+    build = subprocess.run([compiler(), *cflags.split(), f"-I{work}", "-o", str(exe),
+                            str(HARNESS), str(work / "libadam_controller.a"), "-lm"],
+                           capture_output=True, text=True)
+    assert build.returncode == 0 and build.stderr == "", build.stderr
+    result = subprocess.run([str(exe)], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0 and guard_summary(result.stdout)[1] == 0, result.stdout
 
 
 def test_the_emitted_c_tests_finiteness_on_the_bits() -> None:

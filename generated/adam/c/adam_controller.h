@@ -5,7 +5,9 @@
  * Coordinates q = (theta1, theta2, theta4, dy3, dz3, dy5, dz5).
  * Constraint phi = y - 0.375; free joints: theta1;
  * free deflections: dz3, dz5; law: simplified.
- * C99, no allocation, no I/O, no global state; link with -lm.
+ * C99, no allocation, no I/O, no global state; link with -lm. Finiteness is tested on the bits
+ * of each double, so the NaN and infinity guards hold under any compiler flags, -ffast-math,
+ * -ffinite-math-only and -Ofast included.
  */
 #ifndef ADAM_CONTROLLER_H
 #define ADAM_CONTROLLER_H
@@ -30,13 +32,13 @@ typedef struct {
     double period; /* sampling period T [s] */
     double K_tp[3]; /* position gain per axis [1/s] (Eq. 22) */
     double K_ti[3]; /* position integral gain per axis [1/s^2] (Eq. 22) */
-    double K_fp; /* force gain (Eq. 22) */
-    double K_fi; /* force integral gain (Eq. 22) */
-    double K_v[2]; /* vibration rate gain per free deflection (Eq. 14) */
-    double K_p[2]; /* vibration position gain per free deflection [1/s] (Eq. 14) */
+    double K_fp; /* force gain [-] (Eq. 22) */
+    double K_fi; /* force integral gain [1/s] (Eq. 22) */
+    double K_v[2]; /* vibration rate gain per free deflection [1/s] (Eq. 14) */
+    double K_p[2]; /* vibration position gain per free deflection [1/s^2] (Eq. 14) */
     double Lambda[3]; /* servo velocity gains [N m s/rad] (Eq. 11) */
     double theta_dot_limit[3]; /* command limits [rad/s] */
-    double integrator_limit[3]; /* integrator bounds: position [m s], force [N s], deflection [m s] */
+    double integrator_limit[3]; /* integrator bounds: position, force, deflection [m s, N s, m s] */
     double theta_limit[3]; /* plausible |theta| per joint [rad] */
     double deflection_limit[4]; /* plausible |e| per deflection [m, rad] */
     double force_limit; /* plausible |f_n| and |f_d| [N] */

@@ -21,8 +21,10 @@ from modelgen.control import (
     STATUS_JACOBIAN_DAMPED,
     ReferenceController,
     damped_pinv,
+    symbolic_step,
 )
 from modelgen.emit import Target, build_spec, emit, render
+from modelgen.emit import spec as spec_module
 from modelgen.emit.cbinding import CController
 from modelgen.emit.spec import SpecError
 from modelgen.emit.targets import PYTHON, C
@@ -166,25 +168,25 @@ def test_section_headings_are_escaped_comments():
 
 
 def test_a_step_using_a_value_without_storage_is_refused_naming_it(busy, monkeypatch):
-    sym = busy.law.symbolic_step()
+    sym = symbolic_step(busy.law)
     ghost = sp.Symbol("ghost", real=True)
     outputs = dict(sym.step.outputs)
     outputs["theta_dot_t"] = [e + ghost for e in outputs["theta_dot_t"]]
     broken = replace(sym, step=replace(sym.step, outputs=outputs))
-    monkeypatch.setattr(type(busy.law), "symbolic_step", lambda self: broken)
+    monkeypatch.setattr(spec_module, "symbolic_step", lambda law: broken)
     with pytest.raises(SpecError, match="output theta_dot_t\\[0\\] uses ghost") as err:
         build_spec(busy.law)
     assert isinstance(err.value, ModelgenError)
 
 
 def test_a_model_function_using_an_unknown_symbol_is_refused(busy, monkeypatch):
-    sym = busy.law.symbolic_step()
+    sym = symbolic_step(busy.law)
     args, program = sym.functions["mass_matrix"]
     stray = sp.Symbol("theta[0]", real=True)  # looks like storage, but is not an argument
     out = {"M": [program.outputs["M"][0] + stray] + program.outputs["M"][1:]}
     functions = {**sym.functions, "mass_matrix": (args, replace(program, outputs=out))}
-    monkeypatch.setattr(type(busy.law), "symbolic_step",
-                        lambda self: replace(sym, functions=functions))
+    monkeypatch.setattr(spec_module, "symbolic_step",
+                        lambda law: replace(sym, functions=functions))
     with pytest.raises(SpecError, match="function mass_matrix: output M\\[0\\] uses theta"):
         build_spec(busy.law)
 

@@ -40,7 +40,7 @@ The subpackage: :mod:`~modelgen.control.gains` (gains, limits, statuses),
 itself, written once in :mod:`~modelgen.control.step` over a small backend, run by
 :mod:`~modelgen.control.reference` (NumPy and the model's CasADi functions:
 :class:`ReferenceController`) and by :mod:`~modelgen.control.symbolic` (the program builder:
-:meth:`ControlLaw.symbolic_step`, for code emission).
+:func:`~modelgen.control.symbolic.symbolic_step`, for code emission).
 """
 
 from .gains import (
@@ -67,7 +67,7 @@ from .reference import (
     damped_pinv,
     plausible_inputs,
 )
-from .symbolic import SCALAR_PARAMS, SymbolicStep
+from .symbolic import SCALAR_PARAMS, SymbolicStep, symbolic_step
 
 __all__ = [
     "GENERIC_LIMITS", "INTEGRATOR_HORIZON", "LAWS", "NONNEGATIVE_PARAMS", "POSITIVE_PARAMS",
@@ -75,5 +75,5 @@ __all__ = [
     "STATUS_IMPLAUSIBLE_INPUT", "STATUS_INTEGRATOR_CLAMPED", "STATUS_JACOBIAN_DAMPED",
     "STATUS_NOT_FINITE", "STATUS_SATURATED", "ControlLaw", "ControllerState", "Gains",
     "ReferenceController", "StepResult", "SymbolicStep", "build_control_law", "damped_pinv",
-    "default_limits", "plausible_inputs",
+    "default_limits", "plausible_inputs", "symbolic_step",
 ]

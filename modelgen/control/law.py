@@ -4,8 +4,8 @@ emission are built from)."""
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -15,10 +15,6 @@ from ..errors import ArmError
 from ..model.derive import Model
 from ..model.settings import ControllerSettings
 from .gains import Gains, default_limits
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .symbolic import SymbolicStep
-
 
 # ---- the law --------------------------------------------------------------------------------
 
@@ -33,7 +29,6 @@ class ControlLaw:
     decomposition: Decomposition
     gains: Gains
     name: str = ""
-    _cache: dict = field(default_factory=dict, repr=False)
 
     @property
     def joints(self) -> tuple[str, ...]:
@@ -79,14 +74,6 @@ class ControlLaw:
         """The same law with the arm file's gains and ``overrides`` on top."""
         return build_control_law(self.model, self.constraint, self.decomposition,
                                  overrides=overrides)
-
-    def symbolic_step(self) -> SymbolicStep:
-        """The step as SymPy expressions (see :class:`SymbolicStep`); memoised."""
-        if "step" not in self._cache:
-            from .symbolic import symbolic_step  # the symbolic form builds on this law
-
-            self._cache["step"] = symbolic_step(self)
-        return self._cache["step"]
 
 
 def build_control_law(model: Model, constraint: Constraint, decomposition: Decomposition,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -245,8 +246,19 @@ SCALAR_PARAMS = ("period", "K_fp", "K_fi", "force_limit", "reach_limit", "singul
                  "singular_coupling")
 
 
+#: The symbolic step of each law built so far (a law is immutable; its step is costly).
+_STEPS: weakref.WeakKeyDictionary[ControlLaw, SymbolicStep] = weakref.WeakKeyDictionary()
+
+
 def symbolic_step(law: ControlLaw) -> SymbolicStep:
-    """The step and the model functions of ``law`` as straight-line SymPy programs."""
+    """The step and the model functions of ``law`` as straight-line SymPy programs; built once
+    per law."""
+    if law not in _STEPS:
+        _STEPS[law] = _build_step(law)
+    return _STEPS[law]
+
+
+def _build_step(law: ControlLaw) -> SymbolicStep:
     model = law.model
     nj, m = model.n_joints, model.n - model.n_joints
     mf = len(law.free_deflection_index)

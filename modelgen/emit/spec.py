@@ -23,6 +23,7 @@ from ..control import (
     STATUS_NOT_FINITE,
     STATUS_SATURATED,
     ControlLaw,
+    symbolic_step,
 )
 from ..errors import ModelgenError
 from ..model.derive import Model
@@ -220,7 +221,7 @@ def _check_symbols(expr: sp.Expr, defined: set[sp.Symbol], where: str) -> None:
 def build_spec(law: ControlLaw) -> EmissionSpec:
     """Prepare the emission spec of ``law`` (SymPy programs with their shapes and names)."""
     model = law.model
-    sym = law.symbolic_step()
+    sym = symbolic_step(law)
     nj, nq = model.n_joints, model.n
     nfe = len(law.free_deflection_index)
     sizes = {"NQ": nq, "NJ": nj, "NE": nq - nj, "NFJ": len(law.free_joint_index), "NFE": nfe}

@@ -3,6 +3,7 @@ controller and the model, guards, and the closed-loop effect of vibration suppre
 
 from __future__ import annotations
 
+import difflib
 import importlib.util
 import os
 import shutil
@@ -56,11 +57,17 @@ def test_generated_adam_is_what_the_generator_emits_today(tmp_path):
                         if p.suffix not in (".o", ".a"))
         assert fresh == golden
         for name in fresh:
-            assert (tmp_path / target.value / name).read_bytes() == \
-                (GOLDEN / target.value / name).read_bytes(), (
-                f"generated/adam/{target.value}/{name} is stale: regenerate with "
-                f"`modelgen emit arms/adam.yaml --lang {target.value} "
-                f"--out generated/adam/{target.value}`")
+            now = (tmp_path / target.value / name).read_bytes()
+            kept = (GOLDEN / target.value / name).read_bytes()
+            if now != kept:
+                diff = "".join(difflib.unified_diff(
+                    kept.decode(errors="replace").splitlines(keepends=True),
+                    now.decode(errors="replace").splitlines(keepends=True),
+                    f"generated/adam/{target.value}/{name}", "emitted today", n=2))
+                pytest.fail(f"generated/adam/{target.value}/{name} is stale: regenerate with "
+                            f"`modelgen emit arms/adam.yaml --lang {target.value} "
+                            f"--out generated/adam/{target.value}`\n{diff[:20000]}",
+                            pytrace=False)
 
 
 def test_emission_is_deterministic_across_processes(tmp_path):

@@ -6,22 +6,39 @@ control law) -> :mod:`modelgen.emit` (C and Python code) -> :mod:`modelgen.sim` 
 experiments, reports), with :mod:`modelgen.pipeline` and :mod:`modelgen.cli` on top.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from ._version import __version__
-from .analysis.constraint import Constraint
-from .analysis.decompose import Decomposition, decompose
-from .analysis.statics import static_deflection
 from .errors import ArmError, ModelgenError, SingularMassMatrixError
-from .model.arm import (
-    Arm,
-    ElasticLink,
-    Joint,
-    Offset,
-    PointMass,
-    RigidBody,
-    arm_from_dict,
-    load_arm,
-)
-from .model.derive import Model, SymbolicModel, derive
+
+if TYPE_CHECKING:  # pragma: no cover - the names below, for type checkers and readers
+    from .analysis.constraint import Constraint
+    from .analysis.decompose import Decomposition, decompose
+    from .analysis.statics import static_deflection
+    from .model.arm import (
+        Arm,
+        ElasticLink,
+        Joint,
+        Offset,
+        PointMass,
+        RigidBody,
+        arm_from_dict,
+        load_arm,
+    )
+    from .model.derive import Model, SymbolicModel, derive
+
+#: Where each public name is defined: imported on first use, so that ``import modelgen`` and
+#: the command line's help do not load SymPy, SciPy and CasADi.
+_HOMES = {
+    "Constraint": "analysis.constraint", "Decomposition": "analysis.decompose",
+    "decompose": "analysis.decompose", "static_deflection": "analysis.statics",
+    **dict.fromkeys(("Arm", "ElasticLink", "Joint", "Offset", "PointMass", "RigidBody",
+                     "arm_from_dict", "load_arm"), "model.arm"),
+    **dict.fromkeys(("Model", "SymbolicModel", "derive"), "model.derive"),
+}
 
 __all__ = [
     "Arm", "ArmError", "Constraint", "Decomposition", "ElasticLink", "Joint", "Model",
@@ -29,3 +46,16 @@ __all__ = [
     "SymbolicModel", "__version__", "arm_from_dict",
     "decompose", "derive", "load_arm", "static_deflection",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    """A public name of :data:`_HOMES`, imported from its module on first use."""
+    if name not in _HOMES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{_HOMES[name]}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

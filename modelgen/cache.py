@@ -6,15 +6,32 @@ user and is not writable by group or others; the folder is created with mode 070
 folder cannot be trusted (or is not a folder at all) modelgen warns once and works without
 the cache. Files are written to unique temporary names and moved into place with
 :func:`os.replace`, so concurrent processes never see a half-written file.
+
+**Authentication.** Whoever can write a file of the cache can write the record beside it, so
+the trust rules alone cannot tell a file modelgen wrote from a planted one. Every derivation
+entry and every library record is therefore sealed with an HMAC-SHA256 (:func:`seal`,
+checked by :func:`unseal` with :func:`hmac.compare_digest` before the file is parsed) keyed by
+a random per-user secret of :data:`KEY_BYTES` bytes that the cache folder does not hold: the
+key file (:func:`key_path`: ``$MODELGEN_CACHE_KEY``, else ``$XDG_CONFIG_HOME/modelgen/cache-key``,
+else ``~/.config/modelgen/cache-key``), created on first use with mode 0600 in a folder of mode
+0700, and read under the same rules as the cache (not a symlink, owned by the current user, not
+writable by group or others, its folder likewise) and, being a secret, only if group and others
+cannot read it. The MAC covers the kind of file, its name and its whole JSON text, so an entry
+or record that was changed, written under another key, or copied to another name does not
+verify and is rebuilt, never used. When the key file cannot be used modelgen warns once and
+works without the cache. A sealed file is one JSON object whose first member is ``"mac"``
+(64 hexadecimal digits), followed by the members of the sealed object as written.
 """
 
 from __future__ import annotations
 
 import hashlib
+import hmac
 import json
 import logging
 import os
 import re
+import secrets
 import stat
 import tempfile
 from pathlib import Path
@@ -23,6 +40,10 @@ log = logging.getLogger(__name__)
 
 #: Environment variable that sets the cache folder.
 CACHE_ENV = "MODELGEN_CACHE_DIR"
+#: Environment variable that sets the key file authenticating the cache (see :func:`key_path`).
+KEY_ENV = "MODELGEN_CACHE_KEY"
+#: Length of the cache's secret key [bytes] (stored as twice as many hexadecimal digits).
+KEY_BYTES = 32
 #: Longest name part of a cache file built from user text (an arm name) [characters].
 STEM_MAX = 40
 
@@ -95,12 +116,12 @@ def trusted_dir(sub: str | None = None) -> Path | None:
     return folders[-1]
 
 
-def read_trusted(path: Path, max_bytes: int) -> bytes | None:
+def read_trusted(path: Path, max_bytes: int, *, secret: bool = False) -> bytes | None:
     """The bytes of the cache file ``path``, or None if there is none.
 
     Opened without following symlinks and checked on the open file: a regular file owned by
-    the current user, not writable by group or others, at most ``max_bytes`` long; otherwise
-    raises :class:`UntrustedError`."""
+    the current user, not writable by group or others (with ``secret``, not readable by them
+    either), at most ``max_bytes`` long; otherwise raises :class:`UntrustedError`."""
     flags = (os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
              | getattr(os, "O_NONBLOCK", 0))  # a planted FIFO must not block the open
     try:
@@ -116,6 +137,8 @@ def read_trusted(path: Path, max_bytes: int) -> bytes | None:
         reason = untrusted_reason(st)
         if reason is None and not stat.S_ISREG(st.st_mode):
             reason = "is not a regular file"
+        if reason is None and secret and st.st_mode & (stat.S_IRGRP | stat.S_IROTH):
+            reason = f"is readable by group or others (mode {stat.S_IMODE(st.st_mode):04o})"
         if reason is None and st.st_size > max_bytes:
             reason = f"is larger than {max_bytes} bytes"
         if reason is not None:
@@ -147,6 +170,100 @@ def sha256_file(path: Path, max_bytes: int) -> str | None:
     there is none."""
     data = read_trusted(path, max_bytes)
     return None if data is None else hashlib.sha256(data).hexdigest()
+
+
+# ---- the key that authenticates the cache ---------------------------------------------------
+
+_MAC_PREFIX = b'{"mac":"'
+_MAC_HEX = 2 * hashlib.sha256().digest_size
+
+
+def key_path() -> Path:
+    """The key file that authenticates the cache: $MODELGEN_CACHE_KEY, else
+    $XDG_CONFIG_HOME/modelgen/cache-key, else ~/.config/modelgen/cache-key (outside the cache
+    folder; not created or checked, see :func:`cache_secret`)."""
+    if os.environ.get(KEY_ENV):
+        return Path(os.environ[KEY_ENV])
+    base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
+    return Path(base) / "modelgen" / "cache-key"
+
+
+def _create_key(path: Path) -> None:
+    """Write a new random key to ``path`` unless a file is there (a concurrent creator wins:
+    the key is written in full to a temporary file first, then linked into place)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-key-")  # mode 0600
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(secrets.token_hex(KEY_BYTES).encode() + b"\n")
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            pass
+    finally:
+        os.unlink(tmp)
+
+
+def _read_key(path: Path) -> bytes:
+    """The secret in the key file ``path``, created if missing; raises OSError."""
+    folder = path.parent
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    reason = untrusted_reason(os.lstat(folder))
+    if reason is None and not folder.is_dir():
+        reason = "is not a folder"
+    if reason is not None:
+        raise UntrustedError(f"{folder} {reason}")
+    data = read_trusted(path, 4 * KEY_BYTES, secret=True)
+    if data is None:
+        _create_key(path)
+        data = read_trusted(path, 4 * KEY_BYTES, secret=True)
+    text = (data or b"").strip()
+    if not re.fullmatch(rb"[0-9a-f]{%d}" % (2 * KEY_BYTES), text):
+        raise UntrustedError(f"{path} is not a modelgen cache key ({2 * KEY_BYTES} lowercase "
+                             "hexadecimal digits)")
+    return bytes.fromhex(text.decode())
+
+
+def cache_secret() -> bytes | None:
+    """The per-user secret (:data:`KEY_BYTES` bytes) that authenticates the cache, read from
+    :func:`key_path` (created on first use: mode 0600 in a folder of mode 0700), or None,
+    warning once, when the key file is untrusted, malformed or cannot be created (the caller
+    then works without the cache)."""
+    path = key_path()
+    try:
+        return _read_key(path)
+    except OSError as exc:
+        detail = str(exc) if isinstance(exc, UntrustedError) else f"{path}: {exc.strerror or exc}"
+        warn_once(f"the cache key is not usable ({detail}); working without the cache")
+        return None
+
+
+def _mac(path: Path, kind: str, payload: bytes, key: bytes) -> bytes:
+    message = b"modelgen-cache-1\0" + kind.encode() + b"\0" + path.name.encode() + b"\0"
+    return hmac.new(key, message + payload, hashlib.sha256).hexdigest().encode()
+
+
+def seal(path: Path, kind: str, payload: bytes, key: bytes) -> bytes:
+    """The text of the cache file ``path`` holding the JSON object ``payload`` (bytes, at least
+    one member) under an HMAC-SHA256 keyed by ``key`` over ``kind`` (what the file is), the
+    file's name and ``payload``: ``{"mac":"<64 hex>",`` then ``payload`` after its ``{``."""
+    if not (payload.startswith(b"{") and payload.endswith(b"}")) or payload.strip() == b"{}":
+        raise ValueError("a sealed payload must be a JSON object with members")
+    return _MAC_PREFIX + _mac(path, kind, payload, key) + b'",' + payload[1:]
+
+
+def unseal(path: Path, kind: str, data: bytes, key: bytes) -> bytes:
+    """The JSON object (bytes) sealed in ``data``, the text of the cache file ``path`` (see
+    :func:`seal`); raises :class:`UntrustedError` when there is no MAC or it does not verify
+    (compared with :func:`hmac.compare_digest`)."""
+    start = len(_MAC_PREFIX)
+    given = data[start:start + _MAC_HEX]
+    if not data.startswith(_MAC_PREFIX) or data[start + _MAC_HEX:start + _MAC_HEX + 2] != b'",':
+        raise UntrustedError(f"{path} has no MAC (not written by modelgen under this cache key)")
+    payload = b"{" + data[start + _MAC_HEX + 2:]
+    if not hmac.compare_digest(given, _mac(path, kind, payload, key)):
+        raise UntrustedError(f"{path}: its MAC does not verify (changed since modelgen wrote "
+                             "it, written under another cache key, or copied from another name)")
+    return payload
 
 
 # ---- a data-only encoding of SymPy expressions ----------------------------------------------

@@ -3,13 +3,24 @@
 A library is keyed by the SHA-256 of what determines it (the C source, the headers it
 includes, the compiler and its flags) and lives in the ``clib`` folder of the cache (see
 :mod:`modelgen.cache`) as ``lib<name>-<key>-<sha>.so``, beside a JSON record
-``lib<name>-<key>.json`` of its own SHA-256. A cached library is returned only if it and its
-record pass the trust rules (not a symlink, owned by the current user, not writable by group or
-others) and the library's hash matches the record; otherwise it is rebuilt. A build compiles a
-private copy of the sources into a unique temporary file that is moved into place with
-:func:`os.replace` (the record likewise), so concurrent builds of the same source all succeed.
-When the cache folder cannot be trusted, libraries go to a private temporary folder of this
-process instead.
+``lib<name>-<key>.json`` of its name and its own SHA-256, sealed with the cache's MAC
+(:func:`modelgen.cache.seal`, kind ``"clib"``; it covers the record's name, hence the key, the
+library's name and its SHA-256). A cached library is used only if it and its record pass the
+trust rules (not a symlink, owned by the current user, not writable by group or others), the
+record's MAC verifies and the library's bytes have the recorded SHA-256; otherwise it is rebuilt, never loaded.
+
+No check and load race (TOCTOU): the library is read once, through a descriptor opened without
+following symlinks and checked on the open file; those bytes are hashed and compared with the
+record, and then written to a fresh file in a folder private to this process (created with
+:func:`tempfile.mkdtemp`, mode 0700, inside the same trusted folder, removed at exit), whose
+path :func:`compile_library` returns for loading. A library replaced or rewritten in the cache
+after the check is therefore never the one loaded; a freshly built library is handed over the
+same way, from the bytes that were hashed for its record.
+
+A build compiles a private copy of the sources into a unique temporary file that is moved into
+place with :func:`os.replace` (the record likewise), so concurrent builds of the same source
+all succeed. When the cache folder or its key cannot be used, libraries go to a private
+temporary folder of this process instead, their records sealed with a key of this process.
 
 :func:`compile_library` raises :class:`CompileError`; :func:`compiled_library` is the same for
 callers that have a fallback: it warns once and returns None (no compiler, a failed build).
@@ -19,9 +30,11 @@ from __future__ import annotations
 
 import atexit
 import hashlib
+import hmac
 import json
 import os
 import re
+import secrets
 import shutil
 import subprocess
 import tempfile
@@ -31,10 +44,12 @@ from typing import TypeVar
 
 from .cache import (
     UntrustedError,
+    cache_secret,
     read_trusted,
     safe_stem,
-    sha256_file,
+    seal,
     trusted_dir,
+    unseal,
     warn_once,
     write_atomic,
 )
@@ -53,7 +68,14 @@ COMPILE_TIMEOUT_S = 900.0
 
 _LIBRARY_NAME = re.compile(r"lib[A-Za-z0-9_-]+-[0-9a-f]{16}-[0-9a-f]{16}\.so")
 _FILE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}\.[ch]")
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+#: What the MAC of a library record names it (see :func:`modelgen.cache.seal`).
+RECORD_KIND = "clib"
 _private_dir: Path | None = None
+#: The key of the records in :data:`_private_dir` (that folder lives only as long as this process).
+_PROCESS_KEY = secrets.token_bytes(32)
+#: Per library folder, the folder private to this process that holds the copies it loads.
+_loaded_dirs: dict[Path, Path] = {}
 
 
 class CompileError(ModelgenError):
@@ -65,17 +87,44 @@ def compiler() -> str | None:
     return shutil.which("cc") or shutil.which("gcc")
 
 
-def library_folder() -> Path:
-    """The trusted ``clib`` cache folder, or (warning once) a private temporary folder of this
-    process when the cache folder cannot be trusted."""
+def _remove_at_exit(folder: Path) -> None:
+    """Remove ``folder`` when this process exits (not when a forked child does)."""
+    pid = os.getpid()
+    atexit.register(lambda: os.getpid() == pid and shutil.rmtree(folder, ignore_errors=True))
+
+
+def _library_place() -> tuple[Path, bytes]:
+    """The folder libraries are built in and the key of their records: the trusted ``clib``
+    cache folder and the cache key, or (warning once) a private temporary folder of this
+    process and a key of this process when either cannot be used."""
     global _private_dir
     folder = trusted_dir("clib")
     if folder is not None:
-        return folder
+        secret = cache_secret()
+        if secret is not None:
+            return folder, secret
     if _private_dir is None:
         _private_dir = Path(tempfile.mkdtemp(prefix="modelgen-clib-"))
-        atexit.register(shutil.rmtree, _private_dir, ignore_errors=True)
-    return _private_dir
+        _remove_at_exit(_private_dir)
+    return _private_dir, _PROCESS_KEY
+
+
+def library_folder() -> Path:
+    """The trusted ``clib`` cache folder, or (warning once) a private temporary folder of this
+    process when the cache folder or its key cannot be used."""
+    return _library_place()[0]
+
+
+def _loadable_copy(folder: Path, name: str, data: bytes) -> Path:
+    """``data`` (a library's checked bytes) written as ``name`` in a folder private to this
+    process inside ``folder`` (mode 0700, removed at exit): the file to load."""
+    loaded = _loaded_dirs.get(folder)
+    if loaded is None or not loaded.is_dir():
+        loaded = _loaded_dirs[folder] = Path(tempfile.mkdtemp(dir=folder, prefix=".loaded-"))
+        _remove_at_exit(loaded)
+    path = loaded / name
+    write_atomic(path, data)
+    return path
 
 
 def _as_bytes(text: str | bytes, what: str) -> bytes:
@@ -96,24 +145,28 @@ def library_key(source: str | bytes, headers: Mapping[str, str | bytes], cc: str
     return digest.hexdigest()[:16]
 
 
-def _recorded_library(folder: Path, record: Path) -> Path | None:
-    """The library the record names, if both are trusted and the library's SHA-256 matches the
-    record; else None."""
+def _recorded_library(folder: Path, record: Path, secret: bytes) -> Path | None:
+    """A private copy (:func:`_loadable_copy`) of the library the record names, if both are
+    trusted, the record's MAC verifies under ``secret`` and the library's bytes have the
+    recorded SHA-256; else None (warned about, unless there
+    is no record or no library)."""
     try:
         data = read_trusted(record, 4096)
         if data is None:
             return None
-        entry = json.loads(data)
+        entry = json.loads(unseal(record, RECORD_KIND, data, secret))
         name, digest = entry["library"], entry["sha256"]
         if not isinstance(name, str) or not _LIBRARY_NAME.fullmatch(name):
             raise ValueError("bad library name")
+        if not isinstance(digest, str) or not _SHA256.fullmatch(digest):
+            raise ValueError("bad SHA-256")
         library = folder / name
-        actual = sha256_file(library, LIBRARY_MAX_BYTES)
-        if actual is None:
+        content = read_trusted(library, LIBRARY_MAX_BYTES)  # read once: these bytes are loaded
+        if content is None:
             return None
-        if actual != digest:
+        if not hmac.compare_digest(hashlib.sha256(content).hexdigest(), digest):
             raise ValueError(f"{library} does not match its recorded SHA-256")
-        return library
+        return _loadable_copy(folder, name, content)
     except UntrustedError as exc:
         warn_once(f"refusing the compiled library ({exc}); rebuilding")
     except (OSError, ValueError, KeyError, TypeError) as exc:
@@ -122,11 +175,12 @@ def _recorded_library(folder: Path, record: Path) -> Path | None:
 
 
 def _build(cmd_prefix: list[str], sources: Mapping[str, bytes], main: str, folder: Path,
-           stem: str, record: Path) -> Path:
+           stem: str, record: Path, secret: bytes) -> Path:
     """Compile a private copy of ``sources`` (``main`` the file compiled) into a unique
-    temporary file, then move it to its content-addressed name and record its SHA-256 (both
-    with :func:`os.replace`: a concurrent build of the same source just replaces one good
-    library with another)."""
+    temporary file, then move it to its content-addressed name and record its SHA-256 in a
+    record sealed with ``secret`` (both with :func:`os.replace`: a concurrent build of the same
+    source just replaces one good library with another); returns the private copy of the
+    bytes hashed (:func:`_loadable_copy`)."""
     fd, tmp_name = tempfile.mkstemp(dir=folder, prefix=f".tmp-{stem}-", suffix=".so")
     os.close(fd)
     tmp = Path(tmp_name)
@@ -144,13 +198,15 @@ def _build(cmd_prefix: list[str], sources: Mapping[str, bytes], main: str, folde
             if result.returncode != 0:
                 raise CompileError(f"{' '.join(cmd)} failed:\n{result.stderr[-4000:]}")
         os.chmod(tmp, 0o700)
-        digest = hashlib.sha256(tmp.read_bytes()).hexdigest()
+        content = tmp.read_bytes()
+        digest = hashlib.sha256(content).hexdigest()
         library = folder / f"{stem}-{digest[:16]}.so"
         os.replace(tmp, library)
     finally:
         tmp.unlink(missing_ok=True)
-    write_atomic(record, json.dumps({"library": library.name, "sha256": digest}).encode())
-    return library
+    payload = json.dumps({"library": library.name, "sha256": digest}).encode()
+    write_atomic(record, seal(record, RECORD_KIND, payload, secret))
+    return _loadable_copy(folder, library.name, content)
 
 
 def compile_library(source: str | bytes, name: str, *,
@@ -161,8 +217,10 @@ def compile_library(source: str | bytes, name: str, *,
     ``name`` names the library (sanitised to letters, digits, ``_`` and ``-``); ``headers``
     maps file names (``foo.h``) to the text of headers the source includes; ``flags`` are the
     compiler flags (``-shared -fPIC`` and ``-lm`` are added); ``rebuild`` skips the cached
-    library (a library that failed to load). Raises :class:`CompileError` with the compiler's
-    message, or when there is no compiler or the library cannot be written."""
+    library (a library that failed to load). Returns the path to load: a private copy of this
+    process, made from the very bytes checked against the authenticated record (see the
+    module notes). Raises :class:`CompileError` with the compiler's message, or when there is
+    no compiler or the library cannot be written."""
     headers = dict(headers or {})
     for header in headers:
         if not isinstance(header, str) or not _FILE_NAME.fullmatch(header):
@@ -172,10 +230,10 @@ def compile_library(source: str | bytes, name: str, *,
         raise CompileError("no C compiler (cc or gcc) on PATH")
     flags = tuple(str(f) for f in flags)
     stem = f"lib{safe_stem(name)}-{library_key(source, headers, cc, flags)}"
-    folder = library_folder()
+    folder, secret = _library_place()
     record = folder / f"{stem}.json"
     if not rebuild:
-        library = _recorded_library(folder, record)
+        library = _recorded_library(folder, record, secret)
         if library is not None:
             return library
     main = f"{safe_stem(name)}.c"
@@ -184,7 +242,8 @@ def compile_library(source: str | bytes, name: str, *,
         raise CompileError(f"a header is named like the source {main}")
     sources[main] = _as_bytes(source, "the C source")
     try:
-        return _build([cc, *flags, "-shared", "-fPIC"], sources, main, folder, stem, record)
+        return _build([cc, *flags, "-shared", "-fPIC"], sources, main, folder, stem, record,
+                      secret)
     except OSError as exc:
         raise CompileError(f"cannot build the C library in {folder} ({exc})") from None
 

@@ -1,4 +1,5 @@
-"""Test-session settings: the derivation cache lives in a temporary folder, never the user's."""
+"""Test-session settings: the derivation cache and the key that authenticates it live in
+temporary folders of the session, never the user's."""
 
 from __future__ import annotations
 
@@ -19,8 +20,13 @@ def fresh(tmp_path, monkeypatch):
 
 @pytest.fixture(scope="session", autouse=True)
 def _private_cache(tmp_path_factory):
+    """The session's cache folder and cache key file (``MODELGEN_CACHE_KEY``: created on first
+    use in a private folder of the session), inherited by the processes tests start."""
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("MODELGEN_CACHE_DIR", str(tmp_path_factory.mktemp("modelgen-cache")))
+        key_folder = tmp_path_factory.mktemp("modelgen-key")
+        key_folder.chmod(0o700)
+        mp.setenv("MODELGEN_CACHE_KEY", str(key_folder / "cache-key"))
         yield
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
@@ -20,6 +21,7 @@ import sympy as sp
 
 import modelgen
 from modelgen import cache
+from modelgen.compile import compile_library
 from modelgen.emit.cbinding import STRICT_FLAGS, CController, compile_shared, compiler
 from modelgen.model import catalogue
 from modelgen.model.derive import SymbolicModel, cache_key, derive_symbolic
@@ -40,6 +42,14 @@ def _every_test_fresh(fresh):
 def entry_path(folder: Path, arm: modelgen.Arm) -> Path:
     (path,) = folder.glob(f"{arm.name}-*.json")
     return path
+
+
+def reseal(path: Path, kind: str, content: dict, key: bytes | None = None) -> None:
+    """Write ``content`` (its ``mac`` member dropped) to ``path`` sealed like modelgen does,
+    with the session's cache key or ``key``: a forged file that passes the MAC."""
+    content = {k: v for k, v in content.items() if k != "mac"}
+    path.write_bytes(cache.seal(path, kind, json.dumps(content).encode(),
+                                key or cache.cache_secret()))
 
 
 # ---- the expression format ------------------------------------------------------------------
@@ -163,10 +173,124 @@ def test_entry_with_hostile_node_is_rebuilt(fresh, caplog, edit):
         sym["compact"]["mass_matrix"][2][0] = len(sym["nodes"]) - 1
     else:
         sym["nodes"][sym["definitions"][0][0]] = ["S", "injected", {}]
-    path.write_text(json.dumps(entry))
+    reseal(path, "entry", entry)  # a valid MAC: the decoder's checks stop it
     with caplog.at_level(logging.WARNING):
         model = modelgen.derive(arm)
     assert not model.from_cache and "rebuilding" in caplog.text
+    assert model.symbolic.compact == first.symbolic.compact
+    assert modelgen.derive(arm).from_cache
+
+
+# ---- the cache key and the MAC --------------------------------------------------------------
+
+
+def test_key_path_is_outside_the_cache(monkeypatch, tmp_path):
+    monkeypatch.setenv(cache.KEY_ENV, str(tmp_path / "k"))
+    assert cache.key_path() == tmp_path / "k"
+    monkeypatch.delenv(cache.KEY_ENV)
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "config"))
+    assert cache.key_path() == tmp_path / "config" / "modelgen" / "cache-key"
+    monkeypatch.delenv("XDG_CONFIG_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert cache.key_path() == tmp_path / "home" / ".config" / "modelgen" / "cache-key"
+
+
+def test_key_file_is_created_private_and_entries_are_sealed(fresh, tmp_path, monkeypatch):
+    key_file = tmp_path / "config" / "modelgen" / "cache-key"
+    monkeypatch.setenv(cache.KEY_ENV, str(key_file))
+    arm = catalogue.flexible_chain(1)
+    assert not modelgen.derive(arm).from_cache
+    assert stat.S_IMODE(key_file.stat().st_mode) == 0o600
+    assert stat.S_IMODE(key_file.parent.stat().st_mode) == 0o700
+    assert len(bytes.fromhex(key_file.read_text())) == cache.KEY_BYTES
+    entry = json.loads(entry_path(fresh, arm).read_bytes())
+    assert list(entry)[0] == "mac" and len(entry["mac"]) == 64
+    assert modelgen.derive(arm).from_cache
+
+
+def test_a_cache_without_its_key_file_is_rebuilt(fresh, tmp_path, monkeypatch, caplog):
+    """A cache carried to another key (another user's or machine's) is derived again."""
+    arm = catalogue.flexible_chain(1)
+    modelgen.derive(arm)
+    monkeypatch.setenv(cache.KEY_ENV, str(tmp_path / "other" / "cache-key"))
+    with caplog.at_level(logging.WARNING):
+        assert not modelgen.derive(arm).from_cache
+    assert "MAC does not verify" in caplog.text
+    assert modelgen.derive(arm).from_cache
+
+
+def test_concurrent_first_uses_agree_on_one_key(tmp_path, monkeypatch):
+    monkeypatch.setenv(cache.KEY_ENV, str(tmp_path / "keys" / "cache-key"))
+    script = "from modelgen import cache; print(cache.cache_secret().hex())"
+    procs = [subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                              text=True) for _ in range(4)]
+    keys = {p.communicate(timeout=60)[0].strip() for p in procs}
+    assert keys == {(tmp_path / "keys" / "cache-key").read_text().strip()}
+    assert not list((tmp_path / "keys").glob(".tmp-*"))
+
+
+@pytest.mark.parametrize("spoil", ["group-readable", "other-writable", "other-uid", "symlink",
+                                   "folder-other-writable", "malformed"])
+def test_untrusted_key_file_means_no_cache(fresh, tmp_path, monkeypatch, caplog, spoil):
+    folder = tmp_path / "keys"
+    folder.mkdir(mode=0o700)
+    key_file = folder / "cache-key"
+    key_file.write_text("ab" * cache.KEY_BYTES)
+    key_file.chmod(0o600)
+    if spoil == "group-readable":
+        key_file.chmod(0o640)
+    elif spoil == "other-writable":
+        key_file.chmod(0o602)
+    elif spoil == "other-uid":
+        os.chown(key_file, 65534, -1)
+    elif spoil == "symlink":
+        key_file.rename(folder / "real")
+        key_file.symlink_to(folder / "real")
+    elif spoil == "folder-other-writable":
+        folder.chmod(0o777)
+    else:
+        key_file.write_text("not a key")
+    monkeypatch.setenv(cache.KEY_ENV, str(key_file))
+    arm = catalogue.flexible_chain(1)
+    with caplog.at_level(logging.WARNING):
+        assert not modelgen.derive(arm).from_cache
+        assert not modelgen.derive(arm).from_cache
+    assert caplog.text.count("the cache key is not usable") == 1
+    assert not list(fresh.glob("*.json"))
+
+
+def _changed_number(entry: dict) -> dict:
+    """``entry`` with its first float node (a physical number) scaled by 1.5."""
+    nodes = entry["symbolic"]["nodes"]
+    i = next(i for i, n in enumerate(nodes) if n[0] == "F" and n[2] > 1)
+    value = sp.Float._new(tuple(nodes[i][1:5]), nodes[i][5])
+    enc = cache.ExprEncoder()
+    enc.add(sp.Float(float(value) * 1.5, precision=nodes[i][5]))
+    nodes[i] = enc.nodes[0]
+    return entry
+
+
+@pytest.mark.parametrize("forgery", ["changed-number", "resealed-with-another-key",
+                                     "copied-from-another-arm", "unsealed"])
+def test_changed_or_forged_entry_is_refused(fresh, caplog, forgery):
+    arm = catalogue.flexible_chain(1)
+    first = modelgen.derive(arm)
+    path = entry_path(fresh, arm)
+    entry = json.loads(path.read_bytes())
+    if forgery == "changed-number":  # the old MAC kept
+        path.write_text(json.dumps(_changed_number(entry), separators=(",", ":")))
+    elif forgery == "resealed-with-another-key":
+        reseal(path, "entry", _changed_number(entry), key=os.urandom(cache.KEY_BYTES))
+    elif forgery == "copied-from-another-arm":  # sealed by modelgen, for another name
+        other = dataclasses.replace(arm, name="other")
+        modelgen.derive(other)
+        path.write_bytes(entry_path(fresh, other).read_bytes())
+    else:  # an entry as written before entries were sealed
+        del entry["mac"]
+        path.write_text(json.dumps(_changed_number(entry)))
+    with caplog.at_level(logging.WARNING):
+        model = modelgen.derive(arm)
+    assert not model.from_cache and "refusing" in caplog.text
     assert model.symbolic.compact == first.symbolic.compact
     assert modelgen.derive(arm).from_cache
 
@@ -306,8 +430,8 @@ def planted_library(tmp_path: Path, marker: Path) -> bytes:
     return out.read_bytes()
 
 
-def record_of(fresh: Path) -> tuple[Path, Path]:
-    (record,) = (fresh / "clib").glob("*.json")
+def record_of(fresh: Path, pattern: str = "*.json") -> tuple[Path, Path]:
+    (record,) = (fresh / "clib").glob(pattern)
     return record, fresh / "clib" / json.loads(record.read_text())["library"]
 
 
@@ -315,9 +439,13 @@ def record_of(fresh: Path) -> tuple[Path, Path]:
 def test_library_is_recorded_and_reused(fresh, tiny):
     first = compile_shared(tiny)
     record, library = record_of(fresh)
-    assert library == first
-    assert json.loads(record.read_text())["sha256"] == hashlib.sha256(
-        library.read_bytes()).hexdigest()
+    # what is loaded is a private copy of the checked bytes, named like the library
+    assert first.name == library.name and first.read_bytes() == library.read_bytes()
+    assert first.parent.parent == library.parent
+    assert stat.S_IMODE(first.parent.stat().st_mode) == 0o700
+    entry = json.loads(record.read_text())
+    assert entry["sha256"] == hashlib.sha256(library.read_bytes()).hexdigest()
+    assert len(entry["mac"]) == 64
     assert stat.S_IMODE((fresh / "clib").stat().st_mode) == 0o700
     mtime = library.stat().st_mtime_ns
     assert compile_shared(tiny) == first and library.stat().st_mtime_ns == mtime
@@ -346,10 +474,10 @@ def test_planted_library_at_the_recorded_name_is_not_loaded(fresh, tiny, tmp_pat
     record, library = record_of(fresh)
     planted = planted_library(tmp_path, marker)
     library.write_bytes(planted)
-    if spoil != "content":  # a consistent record: only the ownership rules stop it
-        entry = json.loads(record.read_text())
-        entry["sha256"] = hashlib.sha256(planted).hexdigest()
-        record.write_text(json.dumps(entry))
+    if spoil != "content":  # a record sealed for it: only the ownership rules stop it
+        digest = hashlib.sha256(planted).hexdigest()
+        library = library.rename(library.with_name(f"{record.stem}-{digest[:16]}.so"))
+        reseal(record, "clib", {"library": library.name, "sha256": digest})
     if spoil == "other-uid":
         os.chown(library, 65534, -1)
     elif spoil == "other-writable":
@@ -364,16 +492,82 @@ def test_planted_library_at_the_recorded_name_is_not_loaded(fresh, tiny, tmp_pat
         planted).hexdigest()
 
 
+@pytest.fixture(scope="module")
+def one_link():
+    """A one-link elastic arm derived without the cache (2 coordinates)."""
+    return modelgen.derive(catalogue.flexible_chain(1), use_cache=False)
+
+
+def load_library_of(kind: str, tiny: Path, model: modelgen.Model) -> str:
+    """Build (or take from the cache) and load the library of ``kind`` through its own path;
+    returns the glob of its record."""
+    if kind == "controller":
+        check_tiny(tiny)
+        return "libtiny_controller-*.json"
+    if kind == "model":
+        other = copy.copy(model)
+        other._compiled = None
+        assert other.compile()
+        q = np.full(model.n, 0.2)
+        np.testing.assert_allclose(other.mass_matrix(q), model.functions["mass_matrix"](q),
+                                   rtol=1e-12)
+        return "*_model-*.json"
+    from modelgen.sim.plant import plant_equations
+    from modelgen.sim.plant_library import compile_plant_library
+
+    library, _ = compile_plant_library(plant_equations(model, False), "modelgen_plant",
+                                       f"{model.arm.name}_modelgen_plant")
+    assert library.memory_bytes_value > 0
+    return "*_modelgen_plant-*.json"
+
+
+@NEEDS_CC
+@pytest.mark.parametrize("record_kind", ["unsealed", "sealed-with-another-key",
+                                         "copied-from-another-library"])
+@pytest.mark.parametrize("kind", ["controller", "model", "plant"])
+def test_planted_library_with_any_record_is_never_loaded(fresh, tiny, tmp_path, one_link,
+                                                          caplog, kind, record_kind):
+    """A library whose constructor writes a marker, planted with a record that vouches for it,
+    is refused and rebuilt: the marker never appears."""
+    marker = tmp_path / "marker"
+    pattern = load_library_of(kind, tiny, one_link)
+    record, genuine = record_of(fresh, pattern)
+    planted = planted_library(tmp_path, marker)
+    digest = hashlib.sha256(planted).hexdigest()
+    if record_kind == "copied-from-another-library":
+        # modelgen builds the planted source itself (without loading it): a record it sealed
+        compile_library(MARKER_C % marker, "planted")
+        donor, _ = record_of(fresh, "libplanted-*.json")
+        record.write_bytes(donor.read_bytes())
+    else:
+        library = genuine.with_name(f"{record.stem}-{digest[:16]}.so")
+        library.write_bytes(planted)
+        content = {"library": library.name, "sha256": digest}
+        if record_kind == "unsealed":
+            record.write_text(json.dumps(content))
+        else:
+            reseal(record, "clib", content, key=os.urandom(cache.KEY_BYTES))
+    with caplog.at_level(logging.WARNING):
+        load_library_of(kind, tiny, one_link)
+    assert "refusing the compiled library" in caplog.text
+    assert not marker.exists()
+    _, rebuilt = record_of(fresh, pattern)
+    assert rebuilt == genuine and rebuilt.read_bytes() != planted
+    load_library_of(kind, tiny, one_link)
+    assert not marker.exists()
+
+
 @NEEDS_CC
 @pytest.mark.parametrize("recorded", [False, True])
 def test_corrupt_library_is_rebuilt(fresh, tiny, recorded):
-    library = compile_shared(tiny)
+    compile_shared(tiny)
+    record, library = record_of(fresh)
     library.write_bytes(b"\x7fELF corrupt")
-    if recorded:  # the record matches the corrupt file: only dlopen finds out
-        record, _ = record_of(fresh)
-        entry = json.loads(record.read_text())
-        entry["sha256"] = hashlib.sha256(b"\x7fELF corrupt").hexdigest()
-        record.write_text(json.dumps(entry))
+    if recorded:  # a record sealed for the corrupt file: only dlopen finds out
+        digest = hashlib.sha256(b"\x7fELF corrupt").hexdigest()
+        corrupt = library.with_name(f"{record.stem}-{digest[:16]}.so")
+        library.rename(corrupt)
+        reseal(record, "clib", {"library": corrupt.name, "sha256": digest})
     check_tiny(tiny)
     check_tiny(tiny)
 

@@ -15,6 +15,7 @@ import pytest
 from helpers import NEEDS_CC
 
 import modelgen
+from modelgen import cache
 from modelgen import compile as compile_module
 from modelgen.model import compiled as compiled_module
 from modelgen.model.compiled import COMPILED_FUNCTIONS, generate_source
@@ -216,7 +217,8 @@ def test_library_is_cached_and_reused(planar_model, fresh):
         library.read_bytes()).hexdigest()
     mtime = library.stat().st_mtime_ns
     again = twin(planar_model)
-    assert again.compile() and again._compiled.path == library
+    # what is loaded is a private copy of the checked bytes, named like the library
+    assert again.compile() and again._compiled.path.name == library.name
     assert library.stat().st_mtime_ns == mtime
 
 
@@ -227,14 +229,16 @@ def test_tampered_library_is_refused_and_rebuilt(planar_model, fresh, tmp_path, 
     built = compile_module.compile_library(source, f"{planar_model.arm.name}_model",
                                            flags=compiled_module.COMPILE_FLAGS)  # not loaded
     record, library = only_library(fresh)
-    assert built == library
+    assert built.name == library.name and built.read_bytes() == library.read_bytes()
     marker = tmp_path / "marker"
     planted = b"\x7fELF corrupt" if spoil == "corrupt" else planted_library(tmp_path, marker)
     library.write_bytes(planted)
-    if spoil != "content":  # the record matches: only the ownership rules or dlopen stop it
-        entry = json.loads(record.read_text())
-        entry["sha256"] = hashlib.sha256(planted).hexdigest()
-        record.write_text(json.dumps(entry))
+    if spoil != "content":  # a sealed record for it: only the ownership rules or dlopen stop it
+        digest = hashlib.sha256(planted).hexdigest()
+        library = library.rename(library.with_name(f"{record.stem}-{digest[:16]}.so"))
+        content = json.dumps({"library": library.name, "sha256": digest}).encode()
+        record.write_bytes(cache.seal(record, compile_module.RECORD_KIND, content,
+                                      cache.cache_secret()))
     if spoil == "consistent-record-other-writable":
         library.chmod(0o757)
     model = twin(planar_model)

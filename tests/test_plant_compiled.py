@@ -217,7 +217,7 @@ def test_tampered_plant_library_is_refused_and_rebuilt(fresh, recorded):
     (record,) = plant_records(fresh)
     library = record.parent / json.loads(record.read_text())["library"]
     library.write_bytes(b"\x7fELF corrupt")
-    if recorded:  # the record matches the corrupt file: only loading it finds out
+    if recorded:  # a record for the corrupt file, its MAC no longer verifying
         entry = json.loads(record.read_text())
         entry["sha256"] = hashlib.sha256(b"\x7fELF corrupt").hexdigest()
         record.write_text(json.dumps(entry))

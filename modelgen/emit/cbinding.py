@@ -4,8 +4,9 @@ The record layouts come from the ``manifest.json`` written beside the C files, s
 needs only the emitted folder.
 
 Libraries are built and cached by :mod:`modelgen.compile`: in the ``clib`` folder of the cache
-under a name with their own SHA-256, beside a JSON record of it; a library is loaded only if it
-and its record pass the trust rules and the hash matches. Builds go to unique temporary files
+under a name with their own SHA-256, beside a JSON record of it sealed with the cache's MAC; a
+library is loaded only if it and its record pass the trust rules, the MAC verifies and the hash
+matches, and then from a private copy of the bytes checked. Builds go to unique temporary files
 moved into place with :func:`os.replace`, so concurrent bindings of the same C all succeed.
 """
 
@@ -62,8 +63,9 @@ def _locate(c_dir: Path, flags: tuple[str, ...], rebuild: bool) -> Path:
 def compile_shared(c_dir: str | Path, *, flags: tuple[str, ...] = STRICT_FLAGS) -> Path:
     """Compile ``<prefix>_controller.c`` in ``c_dir`` into a shared library, cached by the
     source's hash with the library's SHA-256 recorded beside it; a cached library is used only
-    if it is trusted (owner, permissions) and matches its record (see :mod:`modelgen.compile`).
-    Raises :class:`CompileError` with the compiler's message."""
+    if it is trusted (owner, permissions) and matches its authenticated record (see
+    :mod:`modelgen.compile`). Returns the path to load: this process's private copy of the
+    checked library. Raises :class:`CompileError` with the compiler's message."""
     return _locate(Path(c_dir), flags, rebuild=False)
 
 

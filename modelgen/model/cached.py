@@ -21,7 +21,15 @@ import casadi as ca
 import sympy as sp
 
 from .._version import __version__
-from ..cache import UntrustedError, read_trusted, safe_stem, write_atomic
+from ..cache import (
+    UntrustedError,
+    cache_secret,
+    read_trusted,
+    safe_stem,
+    seal,
+    unseal,
+    write_atomic,
+)
 from .arm import Arm
 
 log = logging.getLogger(__name__)
@@ -30,6 +38,8 @@ T = TypeVar("T")
 
 #: Bump when the cached content changes shape (3: the damping matrix among the outputs).
 CACHE_FORMAT = 3
+#: What the MAC of an entry names it (see :func:`modelgen.cache.seal`).
+ENTRY_KIND = "entry"
 #: Largest cache entry read [bytes].
 CACHE_ENTRY_MAX_BYTES = 64 * 2**20
 #: The modules a derivation runs (beside this package's version), hashed into the key.
@@ -64,13 +74,17 @@ def entry_path(folder: Path, arm: Arm, key: str) -> Path:
 
 def load_entry(path: Path, key: str, decode: Callable[[Any], T]) -> T | None:
     """``decode`` of the data stored at ``path`` under ``key``, or None when the entry is
-    missing, untrusted, stale or broken (warned about; the caller rebuilds). ``decode`` raises
+    missing, untrusted, unauthenticated, stale or broken (warned about; the caller rebuilds), or
+    when there is no usable cache key (:func:`modelgen.cache.cache_secret`). ``decode`` raises
     any exception for data it cannot use."""
+    secret = cache_secret()
+    if secret is None:
+        return None
     try:
         data = read_trusted(path, CACHE_ENTRY_MAX_BYTES)
         if data is None:
             return None
-        entry = json.loads(data)
+        entry = json.loads(unseal(path, ENTRY_KIND, data, secret))
         if not isinstance(entry, dict) or entry.get("format") != CACHE_FORMAT:
             raise ValueError("not a modelgen cache entry of this format")
         if entry.get("key") != key:
@@ -87,10 +101,14 @@ def load_entry(path: Path, key: str, decode: Callable[[Any], T]) -> T | None:
 def store_entry(path: Path, key: str, encode: Callable[[], Any]) -> None:
     """Store ``encode()`` (JSON data) at ``path`` under ``key``; a value the format cannot
     hold (``ValueError``, ``RecursionError`` from ``encode``) or a write that fails is warned
-    about and skipped: the cache is an optimisation, never fatal."""
+    about and skipped: the cache is an optimisation, never fatal. Nothing is stored without a
+    usable cache key."""
+    secret = cache_secret()
+    if secret is None:
+        return
     try:
         entry = {"format": CACHE_FORMAT, "key": key, "symbolic": encode()}
-        data = json.dumps(entry, separators=(",", ":")).encode()
+        data = seal(path, ENTRY_KIND, json.dumps(entry, separators=(",", ":")).encode(), secret)
     except (ValueError, RecursionError) as exc:  # a node type the format does not know
         log.warning("not caching %s (%s)", path.name, exc)
         return

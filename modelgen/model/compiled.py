@@ -20,8 +20,9 @@ path.
 
 The source is compiled once per model with the system C compiler into the ``clib`` folder of
 the cache, keyed by the SHA-256 of the generated source, compiler and flags, under the trust
-rules of :mod:`modelgen.compile` (the library's SHA-256 recorded beside it and checked before
-it is loaded, unique temporary names, :func:`os.replace`). A library is loaded once per
+rules of :mod:`modelgen.compile` (the library's SHA-256 recorded beside it in a record sealed
+with the cache's MAC and checked before it is loaded, from a private copy of the checked bytes;
+unique temporary names, :func:`os.replace`). A library is loaded once per
 process (one :class:`CompiledModel` per library, since the bound buffers live in its static
 pointers). Single calls copy into the bound input buffers and out of the bound output buffer
 under a lock, so a model may be shared between threads; batched calls use fresh arrays.

@@ -14,8 +14,8 @@ compiled (the default where a C compiler exists)
     sample instant, the Jacobian and its factorisations kept across steps and samples while
     Newton converges), compiled once per (model, drive structure) into a shared library in
     the cache folder (:mod:`modelgen.compile`: keyed by the SHA-256 of the C, the library's
-    own SHA-256 recorded and checked before it is loaded) and called through :mod:`ctypes`,
-    one call per sample. One library serves every wall, gain and period.
+    own SHA-256 in an authenticated record, checked before it is loaded) and called through
+    :mod:`ctypes`, one call per sample. One library serves every wall, gain and period.
 interpreted (the fallback)
     The same expression evaluated by CasADi's virtual machine and integrated by ``cvodes``
     (BDF), the Jacobian by automatic differentiation: the path taken where there is no C

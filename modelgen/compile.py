@@ -7,7 +7,8 @@ includes, the compiler and its flags) and lives in the ``clib`` folder of the ca
 (:func:`modelgen.cache.seal`, kind ``"clib"``; it covers the record's name, hence the key, the
 library's name and its SHA-256). A cached library is used only if it and its record pass the
 trust rules (not a symlink, owned by the current user, not writable by group or others), the
-record's MAC verifies and the library's bytes have the recorded SHA-256; otherwise it is rebuilt, never loaded.
+record's MAC verifies, the record names the library of its own key, and the library's bytes
+have the recorded SHA-256; otherwise it is rebuilt, never loaded.
 
 No check and load race (TOCTOU): the library is read once, through a descriptor opened without
 following symlinks and checked on the open file; those bytes are hashed and compared with the
@@ -147,8 +148,8 @@ def library_key(source: str | bytes, headers: Mapping[str, str | bytes], cc: str
 
 def _recorded_library(folder: Path, record: Path, secret: bytes) -> Path | None:
     """A private copy (:func:`_loadable_copy`) of the library the record names, if both are
-    trusted, the record's MAC verifies under ``secret`` and the library's bytes have the
-    recorded SHA-256; else None (warned about, unless there
+    trusted, the record's MAC verifies under ``secret``, it names the library of its own key
+    and the library's bytes have the recorded SHA-256; else None (warned about, unless there
     is no record or no library)."""
     try:
         data = read_trusted(record, 4096)
@@ -160,6 +161,8 @@ def _recorded_library(folder: Path, record: Path, secret: bytes) -> Path | None:
             raise ValueError("bad library name")
         if not isinstance(digest, str) or not _SHA256.fullmatch(digest):
             raise ValueError("bad SHA-256")
+        if name != f"{record.stem}-{digest[:16]}.so":
+            raise ValueError(f"it names {name}, not the library of its own key {record.stem}")
         library = folder / name
         content = read_trusted(library, LIBRARY_MAX_BYTES)  # read once: these bytes are loaded
         if content is None:

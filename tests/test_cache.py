@@ -557,6 +557,30 @@ def test_planted_library_with_any_record_is_never_loaded(fresh, tiny, tmp_path, 
     assert not marker.exists()
 
 
+OTHER_C = """int other_function(void) { return 1; }
+"""
+
+
+@NEEDS_CC
+@pytest.mark.parametrize("record_kind", ["copied", "sealed"])
+def test_record_naming_another_library_of_the_cache_is_refused(fresh, tiny, caplog,
+                                                               record_kind):
+    check_tiny(tiny)
+    record, genuine = record_of(fresh, "libtiny_controller-*.json")
+    compile_library(OTHER_C, "other")
+    donor, other = record_of(fresh, "libother-*.json")
+    if record_kind == "copied":
+        record.write_bytes(donor.read_bytes())
+    else:  # even under a valid MAC, a record must name the library of its own key
+        reseal(record, "clib", json.loads(donor.read_text()))
+    with caplog.at_level(logging.WARNING):
+        check_tiny(tiny)  # not an AttributeError from the other library's symbols
+    reason = ("MAC does not verify" if record_kind == "copied"
+              else f"names {other.name}, not the library of its own key")
+    assert reason in caplog.text and "rebuilding" in caplog.text
+    assert record_of(fresh, "libtiny_controller-*.json")[1] == genuine
+
+
 @NEEDS_CC
 @pytest.mark.parametrize("recorded", [False, True])
 def test_corrupt_library_is_rebuilt(fresh, tiny, recorded):

@@ -78,7 +78,7 @@ def test_symbolic_model_round_trips_exactly(arm):
 def test_unusual_numbers_and_symbols_round_trip():
     x = sp.Symbol("x", real=True, positive=True)
     exprs = [sp.Float("0.1", 30) * x, sp.Rational(-3, 7) + x ** sp.Rational(1, 3),
-             sp.Integer(2) ** 300 * sp.exp(-x), sp.pi * sp.E * sp.atan2(x, 2),
+             sp.Integer(2) ** 62 * sp.exp(-x), sp.pi * sp.E * sp.atan2(x, 2),
              sp.Float(-2.5e-300), sp.Float(0.0)]
     enc = cache.ExprEncoder()
     ids = [enc.add(e) for e in exprs]
@@ -95,6 +95,8 @@ def test_unusual_numbers_and_symbols_round_trip():
     [["S", "x);exit(1", {}]],                           # a name that is not an identifier
     [["S", "x", {}], ["A", 0, 2]],                      # a forward reference (a cycle)
     [["I", 10 ** 2000]],                                # an unbounded integer
+    [["I", 2 ** 63]],                                   # beyond a C integer constant
+    [["Q", 1, 2 ** 63]], [["Q", 2, 4]], [["Q", 3, 1]],  # big, or not in lowest terms
     [["S", "x", {}]] + [["f", "sin", i] for i in range(cache.MAX_DEPTH + 1)],  # too deep
     {"nodes": []},                                      # not a table
     [["C", ["pi"]]],                                    # a constant's name not a string
@@ -104,6 +106,54 @@ def test_decoder_rejects_anything_outside_the_format(nodes):
     with pytest.raises(cache.ExprFormatError):
         cache.decode_exprs(nodes)
 
+
+
+X_NODE = ["S", "x", {}]
+BIG = 2 ** 62
+
+
+@pytest.mark.parametrize("nodes", [
+    [["I", 10], ["I", 10 ** 1000], ["P", 0, 1]],                   # 10**(10**1000)
+    [["I", 10], ["I", 65], ["P", 0, 1]],                           # an exponent beyond 64
+    [["I", 10], ["Q", 1, 65], ["P", 0, 1]],                        # its denominator too
+    [X_NODE, ["F", 0, 1, 7, 1, 53], ["P", 0, 1]],                  # a float exponent of 128
+    [["I", 10], ["I", 64], ["P", 0, 1], ["P", 2, 1], ["P", 3, 1]],  # powers of powers
+    [X_NODE, ["I", 64], ["P", 0, 1], ["P", 2, 1], ["P", 3, 1]],   # x**(64**3)
+    [["I", BIG], ["M", *[0] * 600]],                               # a product of big integers
+    [["Q", 1, BIG]] + [["Q", 1, BIG - i] for i in range(1, 600)]
+    + [["A", *range(600)]],                                        # a sum of rationals
+    [X_NODE, ["F", 0, 3, 0, 4000, 53], ["M", 0, 1]],               # a mantissa's bits mismatched
+    [["F", 0, 4, 0, 3, 53]], [["F", 0, -3, 0, 2, 53]],            # even, negative mantissas
+    [["F", 0, 2 ** 60 + 1, 0, 61, 53]],                            # more bits than precision
+    [["F", 0, 1, 0, 1, 4096]],                                     # precision beyond 1024 bits
+    [["F", 1, 0, 0, 0, 53]], [["F", 0, 0, -123, -1, 53]],          # a signed zero, mpmath's nan
+    [["F", -1, 1, 0, 1, 53]],                                      # a sign that is not 0 or 1
+    [X_NODE, ["F", 0, 1, 2 ** 31, 1, 53], ["M", 0, 1]],            # 2**(2**31): inf as a double
+    [["F", 0, 1, 1024, 1, 53]], [["F", 0, 1, -1100, 1, 53]],       # beyond a double's range
+])
+def test_decoder_bounds_the_values_not_just_the_sizes(nodes):
+    with pytest.raises(cache.ExprFormatError):
+        cache.decode_exprs(nodes)
+
+
+def test_values_at_the_bounds_are_held():
+    x = sp.Symbol("x")
+    exprs = [sp.Integer(BIG), sp.Rational(-BIG, BIG + 1), x ** 64,
+             sp.Pow(x ** 64, 64, evaluate=False), sp.Float(2.0 ** 1023), sp.Float(5e-324),
+             sp.Float("1.5", 300) * x,
+             sp.Pow(x, sp.Rational(-63, 64), evaluate=False)]
+    enc = cache.ExprEncoder()
+    ids = [enc.add(e) for e in exprs]
+    back = cache.decode_exprs(json.loads(json.dumps(enc.nodes)))
+    assert [back[i] for i in ids] == exprs
+
+
+@pytest.mark.parametrize("expr", [sp.Integer(2) ** 64, sp.Pow(10, 65, evaluate=False),
+                                  sp.Pow(sp.Symbol("x"), 10 ** 6), sp.Float("1e400"),
+                                  sp.Float("1e-400"), sp.Float(1.0, 2000)])
+def test_encoder_never_writes_what_the_decoder_refuses(expr):
+    with pytest.raises(cache.ExprFormatError):
+        cache.ExprEncoder().add(expr)
 
 # ---- derivation entries ---------------------------------------------------------------------
 
@@ -294,6 +344,32 @@ def test_changed_or_forged_entry_is_refused(fresh, caplog, forgery):
     assert model.symbolic.compact == first.symbolic.compact
     assert modelgen.derive(arm).from_cache
 
+
+
+@pytest.mark.parametrize("forged", [
+    lambda n: [["I", 10], ["I", 10 ** 1000], ["P", n, n + 1]],   # emit ran past 90 s
+    lambda n: [["F", 0, 3, 0, 4000, 53]],                        # derive hung in mpmath
+    lambda n: [["F", 0, 1, 2 ** 31, 1, 53]],                     # emit wrote M[0] = inf;
+], ids=["huge-power", "float-bits-mismatched", "float-beyond-double"])
+def test_entry_with_costly_numbers_is_rebuilt(fresh, caplog, forged):
+    """An entry under a valid MAC (as a key holder could write it) reaches the decoder, which
+    refuses values that would cost without bound: warned, derived again. ``forged`` gives the
+    nodes appended to the table (starting at index ``n``); the last is M[0, 0]."""
+    arm = catalogue.flexible_chain(1)
+    first = modelgen.derive(arm)
+    path = entry_path(fresh, arm)
+    entry = json.loads(path.read_bytes())
+    sym = entry["symbolic"]
+    nodes = sym["nodes"]
+    nodes.extend(forged(len(nodes)))
+    sym["compact"]["mass_matrix"][2][0] = len(nodes) - 1
+    reseal(path, "entry", entry)
+    with caplog.at_level(logging.WARNING):
+        model = modelgen.derive(arm)
+    assert not model.from_cache
+    assert "ignoring unreadable cache entry" in caplog.text and "rebuilding" in caplog.text
+    assert model.symbolic.compact == first.symbolic.compact
+    assert modelgen.derive(arm).from_cache
 
 @pytest.mark.parametrize("spoil", ["other-uid", "other-writable", "group-writable", "symlink"])
 def test_untrusted_entry_is_refused(fresh, tmp_path, spoil, caplog):

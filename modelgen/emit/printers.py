@@ -7,6 +7,7 @@ emitted code goes through it, so no text can end a comment or docstring early.""
 
 from __future__ import annotations
 
+import math
 import unicodedata
 from collections.abc import Mapping
 
@@ -55,10 +56,30 @@ def python_comment_text(text: str) -> str:
     return plain_line(text).replace("\\", "\\\\").replace('"', '\\"')
 
 
+def check_finite(expr: object) -> None:
+    """Raise ValueError when ``expr`` (a SymPy expression or matrix, or a Python number) holds
+    a number that is not finite as a double (inf, -inf, nan, zoo, or a Float beyond the range
+    of a double), which would print as a literal that is not a number (``inf``: not C)."""
+    if isinstance(expr, (sp.Basic, sp.MatrixBase)):
+        atoms = expr.atoms()
+    else:
+        atoms = {sp.Float(expr)} if isinstance(expr, float) else set()
+    for atom in atoms:
+        if atom in (sp.oo, sp.S.NegativeInfinity, sp.zoo, sp.nan) or (
+                isinstance(atom, sp.Float) and not math.isfinite(float(atom))):
+            raise ValueError(f"cannot emit the non-finite number {atom} (in "
+                             f"{str(expr)[:80]})")
+
+
 class _StoragePrinter:
-    """Symbols print as their storage (``storage[symbol]``, else their name); floats exactly."""
+    """Symbols print as their storage (``storage[symbol]``, else their name); floats exactly;
+    an expression holding a non-finite number is refused (:func:`check_finite`)."""
 
     storage: dict[sp.Symbol, str]
+
+    def doprint(self, expr: sp.Basic, assign_to: object = None) -> str:
+        check_finite(expr)
+        return super().doprint(expr, assign_to)
 
     def _print_Symbol(self, expr: sp.Symbol) -> str:
         return self.storage.get(expr, expr.name)

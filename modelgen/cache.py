@@ -191,15 +191,25 @@ def key_path() -> Path:
 
 def _create_key(path: Path) -> None:
     """Write a new random key to ``path`` unless a file is there (a concurrent creator wins:
-    the key is written in full to a temporary file first, then linked into place)."""
+    the key is written in full to a temporary file first, then linked into place; where the
+    file system has no hard links, created exclusively and written)."""
+    text = secrets.token_hex(KEY_BYTES).encode() + b"\n"
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-key-")  # mode 0600
     try:
         with os.fdopen(fd, "wb") as fh:
-            fh.write(secrets.token_hex(KEY_BYTES).encode() + b"\n")
+            fh.write(text)
         try:
             os.link(tmp, path)
         except FileExistsError:
             pass
+        except OSError:  # no hard links here
+            flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+            try:
+                out = os.open(path, flags, 0o600)
+            except FileExistsError:
+                return
+            with os.fdopen(out, "wb") as fh:
+                fh.write(text)
     finally:
         os.unlink(tmp)
 

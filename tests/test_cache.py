@@ -279,6 +279,19 @@ def test_concurrent_first_uses_agree_on_one_key(tmp_path, monkeypatch):
     assert not list((tmp_path / "keys").glob(".tmp-*"))
 
 
+
+def test_key_file_without_hard_links(tmp_path, monkeypatch):
+    def no_links(src, dst):
+        raise PermissionError(1, "Operation not permitted")
+
+    key_file = tmp_path / "keys" / "cache-key"
+    monkeypatch.setenv(cache.KEY_ENV, str(key_file))
+    monkeypatch.setattr(os, "link", no_links)
+    secret = cache.cache_secret()
+    assert secret is not None and len(secret) == cache.KEY_BYTES
+    assert stat.S_IMODE(key_file.stat().st_mode) == 0o600
+    assert cache.cache_secret() == secret and not list(key_file.parent.glob(".tmp-*"))
+
 @pytest.mark.parametrize("spoil", ["group-readable", "other-writable", "other-uid", "symlink",
                                    "folder-other-writable", "malformed"])
 def test_untrusted_key_file_means_no_cache(fresh, tmp_path, monkeypatch, caplog, spoil):

@@ -1,4 +1,4 @@
-"""The compiled plant's Radau IIA integrator (templates/plant/integrator.c.jinja) on linear
+"""The compiled plant's Radau IIA integrator (modelgen/native/radau_iia.c) on linear
 systems with a held input, against their exact solution by the matrix exponential, and its
 order, tolerances, carried state, bounds, failures and warnings."""
 
@@ -13,15 +13,20 @@ from scipy.linalg import expm
 
 from modelgen import arm_from_dict, derive
 from modelgen.compile import compiler
+from modelgen.native import (
+    CONFIG_HEADER,
+    RADAU_SOURCE,
+    config_header,
+    integrator_source,
+    radau_coefficients,
+)
 from modelgen.sim.plant import (
     CompiledIntegrator,
     Drive,
     Plant,
     PlantEquations,
     compile_plant_library,
-    integrator_source,
     is_second_order,
-    radau_coefficients,
 )
 from modelgen.sim.simulate import State, Wall, simulate
 
@@ -246,6 +251,27 @@ def test_integrator_compiles_without_warnings(tmp_path, second_order):
                             capture_output=True, text=True, check=False, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stderr == ""
+
+
+def test_the_integrator_compiles_as_a_file_of_its_own(tmp_path):
+    """modelgen/native/radau_iia.c compiles strict-clean where it lies, beside nothing but a
+    configuration header (no rendering): the file a reader lints and steps through."""
+    eq = second_order_equations()[0]
+    f = {"rhs": ca.Function("w_rhs", [eq.x, eq.p], [eq.ode]),
+         "jac": ca.Function("w_jac", [eq.x, eq.p], [ca.densify(eq.jac_x)]),
+         "sense": ca.Function("w_sense", [eq.q, eq.p], [eq.position, eq.normal_force])}
+    (tmp_path / CONFIG_HEADER).write_text(config_header(
+        "w", nx=eq.x.numel(), nq=eq.q.numel(), n_parameters=1, functions=f, second_order=True))
+    result = subprocess.run([compiler(), "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror",
+                             "-O2", "-I", str(tmp_path), "-c", str(RADAU_SOURCE), "-o",
+                             str(tmp_path / "radau.o")],
+                            capture_output=True, text=True, check=False, timeout=120)
+    assert result.returncode == 0, result.stderr
+    symbols = subprocess.run(["nm", str(tmp_path / "radau.o")], capture_output=True, text=True,
+                             check=False).stdout
+    assert all(f" w_{entry}" in symbols or f" T w_{entry}" in symbols
+               for entry in ("memory_bytes", "setup", "advance", "rhs_at", "jacobian_at",
+                             "sense_rows")), symbols
 
 
 def test_bad_names_never_reach_the_c(library):

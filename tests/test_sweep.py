@@ -359,11 +359,11 @@ def test_a_changed_simulator_never_reuses_a_stored_row(monkeypatch, tmp_path):
     before = case_inputs(setup, {"K_v": 32.0})["hash"]
     package = Path(keys.__file__).resolve().parent.parent
     copy = tmp_path / "modelgen"
-    for sub in (*keys.RESULT_CODE, *keys.RESULT_TEMPLATES):
+    for sub in dict.fromkeys((*keys.RESULT_CODE, *keys.RESULT_SOURCES)):
         shutil.copytree(package / sub, copy / sub,
                         ignore=shutil.ignore_patterns("__pycache__"))
     plant = copy / "sim" / "plant.py"
-    (template,) = (copy / "templates" / "plant").glob("*.jinja")
+    (template,) = (copy / "native").glob("*.c")
     fingerprint = keys.code_fingerprint()
     monkeypatch.setattr(keys, "__file__", str(copy / "study" / "keys.py"))
     keys.code_fingerprint.cache_clear()

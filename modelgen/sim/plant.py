@@ -9,7 +9,7 @@ integrated in one of two ways:
 compiled (the default where a C compiler exists)
     The right-hand side, its Jacobian by the state (by the chain rule through M^-1) and the
     sensing function are generated to C with CasADi's code generator, followed in the same
-    source by a Radau IIA integrator (:file:`templates/plant/integrator.c.jinja`: order 5,
+    source by a Radau IIA integrator (:mod:`modelgen.native`, :file:`radau_iia.c`: order 5,
     L-stable, one step method, so it needs no restart when the held command jumps at a
     sample instant, the Jacobian and its factorisations kept across steps and samples while
     Newton converges), compiled once per (model, drive structure) into a shared library in
@@ -57,10 +57,8 @@ from .plant_library import (  # noqa: F401 - part of this module's interface
     array_address,
     compile_plant_library,
     equations_source,
-    integrator_source,
     is_second_order,
     plant_flags,
-    radau_coefficients,
 )
 from .wall import WALL_PARAMETERS, Wall, contact_terms, wall_parameters
 
@@ -362,7 +360,7 @@ class Plant:
     """The integrator of one (model, wall, drive, period, tolerances): build once, step often.
 
     Compiled, it is the Radau IIA integrator of the plant library (see
-    :file:`templates/plant/integrator.c.jinja`), one C call per sample; it carries its step
+    :mod:`modelgen.native`), one C call per sample; it carries its step
     size, Jacobian and factorisations from one sample to the next while each sample starts
     where the last one ended (a run started elsewhere starts afresh: its result does not depend
     on what the plant integrated before). Interpreted, it is CasADi's ``cvodes``.
@@ -631,5 +629,5 @@ def _integrator(dae: ca.Function, grid: tuple[float, ...], opts: dict[str, Any])
 __all__ = ["DEFAULT_ATOL", "DEFAULT_RTOL", "INTEGRATOR_STATUS", "PLANT_ENV", "STATISTICS",
            "CompiledIntegrator", "Drive", "DriveKind", "Plant", "PlantEquations",
            "PlantFunctions", "PlantLibrary", "compile_plant_library", "equations_source",
-           "integrator_source", "is_second_order", "joint_torques", "plant_equations",
-           "plant_functions", "plant_parameters", "radau_coefficients", "use_compiled"]
+           "is_second_order", "joint_torques", "plant_equations", "plant_functions",
+           "plant_parameters", "use_compiled"]

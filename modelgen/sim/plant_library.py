@@ -1,5 +1,6 @@
 """The compiled plant: the plant's equations generated to C by CasADi and, in the same
-source, a Radau IIA integrator (:file:`templates/plant/integrator.c.jinja`), built into one
+source, the Radau IIA integrator (:mod:`modelgen.native`: real C with a generated
+configuration header), built into one
 shared library and called through :mod:`ctypes` (see :mod:`modelgen.sim.plant`, which decides
 when it is used).
 
@@ -12,19 +13,15 @@ one sample to the next.
 from __future__ import annotations
 
 import ctypes
-import functools
 import hashlib
-import math
-import re
-from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import casadi as ca
-import jinja2
 import numpy as np
 
 from ..compile import compile_library, load_library
+from ..native import integrator_source
 
 if TYPE_CHECKING:
     from .plant import PlantEquations
@@ -48,8 +45,6 @@ def plant_flags(source: str) -> tuple[str, ...]:
     return PLANT_FLAGS if len(source) <= PLANT_OPTIMISE_MAX_BYTES else ("-O0",)
 
 
-#: Folder of the integrator's C template.
-TEMPLATE_DIR = Path(__file__).resolve().parent.parent / "templates" / "plant"
 #: The counts of the compiled integrator, in the order of its counters.
 STATISTICS = ("steps", "accepted", "rejected", "rhs_evaluations", "jacobians",
               "factorisations", "newton_iterations")
@@ -61,72 +56,6 @@ INTEGRATOR_STATUS = {
     4: "a generated function of the plant returned an error",
     5: "a bad argument (tolerances, max_step, max_num_steps, period or sizes)",
 }
-_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
-
-
-@functools.lru_cache(maxsize=1)
-def radau_coefficients() -> dict[str, Any]:
-    """The numbers of the 3-stage Radau IIA method (order 5) as the integrator uses them:
-    nodes ``c1``, ``c2`` (c3 = 1); the real eigenvalue ``gamma`` and the complex pair
-    ``alpha`` +- i ``beta`` of A^-1; ``t`` (3, 3) with ``T^-1 A^-1 T = [gamma 0 0; 0 alpha
-    -beta; 0 beta alpha]`` and ``ti`` = T^-1; ``dd`` (3,), the weights of the error estimate
-    ``(gamma/h I - J)^-1 (f(y0) + sum dd_i Z_i / h)`` (the embedded order-3 formula with
-    b0 = 1/gamma, Hairer and Wanner IV.8)."""
-    s6 = math.sqrt(6.0)
-    A = np.array([[(88 - 7 * s6) / 360, (296 - 169 * s6) / 1800, (-2 + 3 * s6) / 225],
-                  [(296 + 169 * s6) / 1800, (88 + 7 * s6) / 360, (-2 - 3 * s6) / 225],
-                  [(16 - s6) / 36, (16 + s6) / 36, 1 / 9]])
-    c = np.array([(4 - s6) / 10, (4 + s6) / 10, 1.0])
-    inverse = np.linalg.inv(A)
-    values, vectors = np.linalg.eig(inverse)
-    real, pair = int(np.argmin(np.abs(values.imag))), int(np.argmin(values.imag))
-    v1, v2 = vectors[:, real] / vectors[2, real], vectors[:, pair] / vectors[2, pair]
-    t = np.column_stack([v1.real, v2.real, v2.imag])  # last row [1, 1, 0], as in RADAU5
-    gamma0 = 1.0 / values[real].real
-    b_hat = np.linalg.solve(np.vstack([np.ones(3), c, c ** 2]), [1 - gamma0, 0.5, 1 / 3])
-    dd = (b_hat - A[2]) @ inverse / gamma0
-    return {"c1": c[0], "c2": c[1], "gamma": values[real].real, "alpha": values[pair].real,
-            "beta": -values[pair].imag, "t": t, "ti": np.linalg.inv(t), "dd": dd}
-
-
-def integrator_source(prefix: str, *, nx: int, nq: int, n_parameters: int,
-                      functions: Mapping[str, ca.Function], second_order: bool = False) -> str:
-    """The C of the integrator (:file:`templates/plant/integrator.c.jinja`) for a plant of
-    ``nx`` states, the first ``nq`` the coordinates, and ``n_parameters`` parameters, calling
-    the generated ``functions`` ``{"rhs": (x, p) -> dx/dt, "jac": (x, p) -> dense df/dx,
-    "sense": (q, p) -> (position, f_n)}`` (by their names); entry points ``<prefix>_...``.
-    ``second_order``: ``x = [q; v]`` with ``dq/dt = v`` (``nx = 2 nq``), whose Newton systems
-    the integrator reduces to the velocities (half the size)."""
-    names = {key: functions[key].name() for key in ("rhs", "jac", "sense")}
-    for name in (prefix, *names.values()):
-        if not _IDENTIFIER.fullmatch(name):
-            raise ValueError(f"not a C identifier: {name[:70]!r}")
-    sizes = [int(n) for n in (nx, nq, n_parameters)]
-    if not (sizes[0] >= 1 and 0 <= sizes[1] <= sizes[0] and sizes[2] >= 1) \
-            or (second_order and sizes[0] != 2 * sizes[1]):
-        raise ValueError(f"bad integrator sizes nx={nx}, nq={nq}, n_parameters={n_parameters}"
-                         f"{' (second order)' if second_order else ''}")
-    coefficients = radau_coefficients()
-
-    def number(value: float) -> str:
-        value = float(value)
-        if not math.isfinite(value):
-            raise ValueError("a coefficient of the method is not finite")
-        return repr(value)
-
-    fs = list(functions.values())
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(TEMPLATE_DIR),
-                             undefined=jinja2.StrictUndefined, trim_blocks=True,
-                             lstrip_blocks=True, keep_trailing_newline=True, autoescape=False)
-    return env.get_template("integrator.c.jinja").render(
-        prefix=prefix, **names, nx=sizes[0], nq=sizes[1], np=sizes[2],
-        second_order=bool(second_order),
-        sz_arg=max(int(f.sz_arg()) for f in fs), sz_res=max(int(f.sz_res()) for f in fs),
-        sz_iw=max(int(f.sz_iw()) for f in fs), sz_w=max(int(f.sz_w()) for f in fs),
-        **{k: number(coefficients[k]) for k in ("c1", "c2", "gamma", "alpha", "beta")},
-        dd=[number(v) for v in coefficients["dd"]],
-        t=[[number(v) for v in row] for row in coefficients["t"]],
-        ti=[[number(v) for v in row] for row in coefficients["ti"]])
 
 
 def equations_source(eq: PlantEquations, name: str) -> str:
@@ -257,5 +186,5 @@ class CompiledIntegrator:
 
 __all__ = ["DEFAULT_ATOL", "DEFAULT_RTOL", "INTEGRATOR_STATUS", "PLANT_FLAGS",
            "PLANT_OPTIMISE_MAX_BYTES", "STATISTICS", "CompiledIntegrator", "PlantLibrary",
-           "array_address", "compile_plant_library", "equations_source", "integrator_source",
-           "is_second_order", "plant_flags", "radau_coefficients"]
+           "array_address", "compile_plant_library", "equations_source", "is_second_order",
+           "plant_flags"]

@@ -346,21 +346,21 @@ def _canonical(data: Any) -> str:
 
 
 #: The subpackages whose code decides a case's row: a change there never reuses a stored row.
-RESULT_CODE = ("model", "analysis", "control", "sim", "study")
-#: The templates whose rendering computes a case: the plant's integrator (C).
-RESULT_TEMPLATES = ("templates/plant",)
+RESULT_CODE = ("model", "analysis", "control", "native", "sim", "study")
+#: The C sources compiled into a case's plant: the integrator.
+RESULT_SOURCES = ("native",)
 
 
 @functools.lru_cache(maxsize=1)
 def code_fingerprint() -> str:
-    """SHA-256 of the modules that compute a case (:data:`RESULT_CODE`) and of the templates
-    rendered into its compiled plant (:data:`RESULT_TEMPLATES`), so that a changed simulator,
+    """SHA-256 of the modules that compute a case (:data:`RESULT_CODE`) and of the C sources
+    compiled into its plant (:data:`RESULT_SOURCES`), so that a changed simulator,
     integrator or law never reuses a row stored by the old one, even without a version
     bump."""
     root = Path(__file__).resolve().parent.parent
     digest = hashlib.sha256()
     folders = [(package, "*.py") for package in RESULT_CODE]
-    folders += [(folder, "*.jinja") for folder in RESULT_TEMPLATES]
+    folders += [(folder, "*.c") for folder in RESULT_SOURCES]
     for folder, pattern in folders:
         for path in sorted((root / folder).glob(pattern)):
             digest.update(f"{folder}/{path.name}\0".encode())

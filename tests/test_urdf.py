@@ -6,15 +6,18 @@ from __future__ import annotations
 
 import logging
 import math
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 import modelgen
 from modelgen.cli import main
 from modelgen.model import catalogue
+from modelgen.model.arm import mechanical_differences
 
 pytest.importorskip("urdf_parser_py", reason="the URDF import needs urdf-parser-py")
 
@@ -206,21 +209,23 @@ class TreeReference:
 
 
 def assert_matches(model: modelgen.Model, ref: TreeReference, q_joints: np.ndarray,
-                   deflections: int = 0) -> None:
-    """M, h, g, p, J of the joint block (deflections at 0) against the reference."""
+                   deflections: int = 0, scale: float = 1.0) -> None:
+    """M, h, g, p, J of the joint block (deflections at 0) against the reference; ``scale``
+    widens every tolerance (an arm read from a written file: its numbers have 12 digits)."""
     nj = ref.n
     q = np.concatenate([q_joints, np.zeros(deflections)])
     qd = np.concatenate([RNG.normal(size=nj), np.zeros(deflections)])
     M = model.mass_matrix(q)
-    np.testing.assert_allclose(M[:nj, :nj], ref.mass_matrix(q_joints), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(M[:nj, :nj], ref.mass_matrix(q_joints), rtol=0,
+                               atol=1e-12 * scale)
     np.testing.assert_allclose(model.bias_vector(q, qd)[:nj], ref.bias(q_joints, qd[:nj]),
-                               rtol=0, atol=1e-11)
+                               rtol=0, atol=1e-11 * scale)
     np.testing.assert_allclose(model.gravity_vector(q)[:nj], ref.gravity(q_joints),
-                               rtol=0, atol=1e-11)
+                               rtol=0, atol=1e-11 * scale)
     np.testing.assert_allclose(model.end_effector_position(q), ref.tip_position(q_joints),
-                               rtol=0, atol=1e-13)
+                               rtol=0, atol=1e-13 * scale)
     np.testing.assert_allclose(model.end_effector_jacobian(q)[:, :nj],
-                               ref.tip_jacobian(q_joints), rtol=0, atol=1e-13)
+                               ref.tip_jacobian(q_joints), rtol=0, atol=1e-13 * scale)
     assert np.linalg.eigvalsh(M).min() > 0
 
 
@@ -429,7 +434,7 @@ def test_shipped_import_loads(tmp_path: Path) -> None:
         ("forearm", 0.35, {"y": 90.0, "z": 110.0}, 0.0)
     assert [j.drive_inertia for j in arm.joints] == [0.05, 0.05, 0.02]
     out = write_arm_yaml(description, tmp_path / "arm.yaml")
-    assert modelgen.load_arm(out).fingerprint() == arm.fingerprint()
+    assert mechanical_differences(modelgen.load_arm(out), arm) == []   # 12 digits written
     assert str(tmp_path) not in out.read_text()  # no machine paths in the file
 
 
@@ -469,15 +474,85 @@ def test_shipped_panda_flex() -> None:
     shipped = modelgen.load_arm(catalogue.ARMS_DIR / "panda-flex.yaml")
     imported = modelgen.arm_from_dict(
         import_urdf(panda, catalogue.ARMS_DIR / "urdf" / "panda.flex.yaml", tip="panda_link8"))
-    assert shipped.fingerprint() == imported.fingerprint()
+    # within the 12 digits the file is written to, not by fingerprint: the import's last bits
+    # depend on the CPU
+    assert mechanical_differences(shipped, imported) == []
     assert shipped.task.expression == "x - 0.45"
     model = modelgen.derive(shipped)
     ref = TreeReference(panda, "panda_link8")
     assert model.joint_names == tuple(ref.coordinates)
     for _ in range(3):
-        assert_matches(model, ref, RNG.uniform(-math.pi, math.pi, 7), deflections=4)
+        # the file's 12 digits (angles within 5e-12 rad) move M by up to about 1e-11
+        assert_matches(model, ref, RNG.uniform(-math.pi, math.pi, 7), deflections=4,
+                       scale=100.0)
     np.testing.assert_allclose(np.diag(model.stiffness_matrix())[7:],
                                [3 * 2357.0 / 0.25**3] * 2 + [3 * 2357.0 / 0.3**3] * 2)
+
+
+PANDA = catalogue.ARMS_DIR / "urdf" / "panda.urdf"
+PANDA_FLEX = catalogue.ARMS_DIR / "urdf" / "panda.flex.yaml"
+
+
+def _noisy(monkeypatch: pytest.MonkeyPatch, seed: int) -> None:
+    """Make every rigid transform and mass sum of the import off by up to 2 units in the last
+    place, as another CPU's vector code paths may compute them."""
+    from modelgen.model import urdf_read
+
+    rng = np.random.default_rng(seed)
+    matmul, add = urdf_read.Transform.__matmul__, urdf_read.MassProperties.__add__
+
+    def nudge(a: np.ndarray) -> np.ndarray:
+        steps = rng.integers(-2, 3, size=np.shape(a))
+        out = np.asarray(a, dtype=float).copy()
+        for _ in range(2):
+            out = np.where(steps > 0, np.nextafter(out, np.inf), out)
+            out = np.where(steps < 0, np.nextafter(out, -np.inf), out)
+            steps = steps - np.sign(steps)
+        return out
+
+    def noisy_matmul(self: urdf_read.Transform, other: urdf_read.Transform
+                     ) -> urdf_read.Transform:
+        T = matmul(self, other)
+        return urdf_read.Transform(nudge(T.R), nudge(T.p))
+
+    def noisy_add(self: urdf_read.MassProperties, other: urdf_read.MassProperties
+                  ) -> urdf_read.MassProperties:
+        m = add(self, other)
+        return urdf_read.MassProperties(m.mass, nudge(m.com), nudge(m.inertia))
+
+    monkeypatch.setattr(urdf_read.Transform, "__matmul__", noisy_matmul)
+    monkeypatch.setattr(urdf_read.MassProperties, "__add__", noisy_add)
+
+
+def test_written_file_does_not_depend_on_the_last_bits(tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """Reproducer: the shipped Panda's merged angle came out 2.22059402765038 on one CPU and
+    2.22059402765037 on another. The written file rounds every number to 12 significant
+    digits, so last-bit noise in the import writes the same file."""
+    from modelgen.model.urdf_read import SIGNIFICANT_DIGITS
+
+    clean = write_arm_yaml(import_urdf(PANDA, PANDA_FLEX, tip="panda_link8"),
+                           tmp_path / "clean.yaml").read_text()
+    for seed in range(3):
+        with monkeypatch.context() as patch:
+            _noisy(patch, seed)
+            noisy = import_urdf(PANDA, PANDA_FLEX, tip="panda_link8")
+        assert write_arm_yaml(noisy, tmp_path / f"noisy{seed}.yaml").read_text() == clean
+    numbers = re.findall(r"-?\d+\.\d+(?:e-?\d+)?", clean)
+    assert numbers and all(float(n) == float(f"{float(n):.{SIGNIFICANT_DIGITS}g}")
+                           for n in numbers)
+    assert "2.22059402765}" in clean            # the merged angle of the reproducer
+
+
+def test_mechanical_differences_name_the_field() -> None:
+    arm = catalogue.adam()
+    data = yaml.safe_load((catalogue.ARMS_DIR / "adam.yaml").read_text())
+    assert mechanical_differences(arm, modelgen.arm_from_dict(data)) == []
+    data["chain"][3]["EI"] = data["chain"][3]["EI"] * (1 + 1e-13)    # within the tolerance
+    assert mechanical_differences(arm, modelgen.arm_from_dict(data)) == []
+    data["chain"][3]["EI"] = data["chain"][3]["EI"] * (1 + 1e-9)
+    lines = mechanical_differences(arm, modelgen.arm_from_dict(data))
+    assert [line.split(": ")[0] for line in lines] == ["chain[3].EI[0][1]", "chain[3].EI[1][1]"]
 
 
 def test_cmd_import_urdf(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -338,15 +338,56 @@ class Arm:
         data["controller"] = self.controller.to_dict() if self.controller else None
         return data
 
-    def fingerprint(self) -> str:
-        """SHA-256 of the mechanical description: everything the equations of motion depend
-        on (independent of file layout, comments, the description text and the task and
-        controller sections)."""
+    def mechanics(self) -> dict[str, Any]:
+        """The mechanical description as plain data: :meth:`to_dict` without the description
+        text and the task and controller sections (what :meth:`fingerprint` hashes)."""
         data = self.to_dict()
         for key in ("description", "task", "controller"):
             data.pop(key)
-        text = json.dumps(data, sort_keys=True, default=list)
+        return data
+
+    def fingerprint(self) -> str:
+        """SHA-256 of the mechanical description: everything the equations of motion depend
+        on (independent of file layout, comments, the description text and the task and
+        controller sections). Exact: two arms whose numbers differ in the last bit differ;
+        compare computed descriptions with :func:`mechanical_differences`."""
+        text = json.dumps(self.mechanics(), sort_keys=True, default=list)
         return hashlib.sha256(text.encode()).hexdigest()
+
+
+def mechanical_differences(a: Arm, b: Arm, *, rtol: float = 1e-11,
+                           atol: float = 1e-14) -> list[str]:
+    """Where the mechanics of two arms differ (:meth:`Arm.mechanics`), one line per field
+    path (e.g. ``chain[17].angle: 2.22059402765 vs 2.22059402765037``); numbers agree when
+    ``|x - y| <= atol + rtol max(|x|, |y|)`` (units as in the description), everything else
+    must be equal. Empty when the arms agree. The defaults admit the 12 significant digits of
+    an arm file written by the URDF import (:data:`modelgen.model.urdf_read.
+    SIGNIFICANT_DIGITS`)."""
+    out: list[str] = []
+
+    def walk(x: Any, y: Any, path: str) -> None:
+        if isinstance(x, Mapping) and isinstance(y, Mapping):
+            for key in sorted(set(x) | set(y), key=str):
+                if key not in x or key not in y:
+                    out.append(f"{join(path, str(key))}: only in the "
+                               f"{'second' if key not in x else 'first'} arm")
+                else:
+                    walk(x[key], y[key], join(path, str(key)))
+        elif isinstance(x, (list, tuple)) and isinstance(y, (list, tuple)):
+            if len(x) != len(y):
+                out.append(f"{path}: {len(x)} entries vs {len(y)}")
+            else:
+                for i, (u, v) in enumerate(zip(x, y, strict=True)):
+                    walk(u, v, f"{path}[{i}]")
+        elif (isinstance(x, (int, float)) and isinstance(y, (int, float))
+              and not isinstance(x, bool) and not isinstance(y, bool)):
+            if not (x == y or abs(x - y) <= atol + rtol * max(abs(x), abs(y))):
+                out.append(f"{path}: {x!r} vs {y!r}")
+        elif x != y:
+            out.append(f"{path}: {x!r} vs {y!r}")
+
+    walk(a.mechanics(), b.mechanics(), "")
+    return out
 
 
 _TYPE_OF = {Joint: "joint", Offset: "offset", ElasticLink: "elastic_link", PointMass: "point_mass",

@@ -47,6 +47,14 @@ What the import keeps and how (all SI: m, kg, rad, kg m^2)
 * **Gravity** is ``[0, 0, -9.81]`` in the root link's frame (the ROS convention, z up) unless
   the flex file gives ``gravity``. The end-effector is the origin of the tip link's frame.
 
+**Numbers written.** :func:`write_arm_yaml` (and so ``modelgen import-urdf``) writes every
+number rounded to :data:`~modelgen.model.urdf_read.SIGNIFICANT_DIGITS` (12) significant
+digits: what the import computes differs between CPUs in the last bits, and rounded it does
+not, so a rerun on any machine writes the same file. A written value is within 5e-13 of
+itself relative to the import's (:func:`import_urdf` returns the values unrounded); compare an
+arm read back with a fresh import within a tolerance (:func:`modelgen.model.arm.
+mechanical_differences`), not by fingerprint.
+
 Names become identifiers in emitted code: characters other than ASCII letters, digits and
 ``_`` are replaced by ``_``, a name that is a keyword, reserved or already used gets a suffix,
 and every such change is logged. The body of a piece named after an elastic link is named
@@ -105,6 +113,7 @@ from .urdf_read import (
     axis_angle,
     joint_origin,
     link_mass_properties,
+    rounded,
     select_chain,
 )
 from .yamlfile import load_yaml
@@ -276,12 +285,14 @@ class _Flex:
 
 
 def _offset(T: Transform) -> dict[str, Any] | None:
-    """The ``offset`` element of ``T`` (None for the identity)."""
+    """The ``offset`` element of ``T`` (None for the identity, decided on the written
+    values: a translation or angle at rounding level is none, on every CPU)."""
     axis, angle = axis_angle(T.R)
     offset: dict[str, Any] = {"type": "offset"}
-    if np.any(T.p != 0.0):
-        offset["translation"] = [_clean(v) for v in T.p]
-    if angle != 0.0:
+    translation = [_clean(v) for v in T.p]
+    if any(translation):
+        offset["translation"] = translation
+    if _clean(angle) != 0.0:
         offset["rotation"] = {"axis": [_clean(v) for v in axis], "angle": _clean(angle)}
     return offset if len(offset) > 1 else None
 
@@ -560,7 +571,9 @@ def _flow(value: Any) -> str:
 
 def write_arm_yaml(description: Mapping[str, Any], out_path: str | Path, *,
                    force: bool = False, notes: Sequence[str] = ()) -> Path:
-    """Write a description as an arm YAML file (one chain element per line).
+    """Write a description as an arm YAML file (one chain element per line), every number
+    rounded to :data:`~modelgen.model.urdf_read.SIGNIFICANT_DIGITS` (12) significant digits
+    (the same file on every machine; see the module docstring).
 
     Parameters
     ----------
@@ -586,7 +599,7 @@ def write_arm_yaml(description: Mapping[str, Any], out_path: str | Path, *,
         ``force`` is false, or the description is invalid.
     """
     out = Path(out_path)
-    description = _plain(description)
+    description = rounded(description)
     try:
         arm_from_dict(description)
     except ArmError as exc:

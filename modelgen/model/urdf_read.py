@@ -77,6 +77,28 @@ def _clean(x: float) -> float:
     return 0.0 if abs(x) < 1e-15 else float(f"{float(x):.15g}")
 
 
+#: Significant digits of every number in an arm file that the import writes. The last bits of
+#: what the import computes (products of rotations, axis-angle, parallel axes) differ between
+#: CPUs (NumPy's and BLAS's vector code paths); rounded to 12 digits, a value moves by at most
+#: 5e-13 of itself, and the same URDF and flex file give the same file on any machine (but
+#: for a value within a few 1e-16 of a rounding boundary, about one in a thousand).
+SIGNIFICANT_DIGITS = 12
+
+
+def rounded(value: Any, digits: int = SIGNIFICANT_DIGITS) -> Any:
+    """Plain data (:func:`_plain`) with every finite float rounded to ``digits`` significant
+    digits (-0.0 as 0.0); booleans, integers, text and non-finite floats unchanged."""
+    if isinstance(value, Mapping):
+        return {str(k): rounded(v, digits) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [rounded(v, digits) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and math.isfinite(value):
+        return float(f"{value:.{digits}g}") + 0.0
+    return value
+
+
 def _plain(value: Any) -> Any:
     """Plain YAML data: tuples to lists, NumPy scalars and arrays to floats and lists."""
     if isinstance(value, Mapping):

@@ -149,6 +149,21 @@ def test_settings_argument_replaces_the_arm_files(adam: modelgen.Model,
         modelgen.decompose(adam, settings=TaskSettings())
 
 
+def test_the_arms_task_settings_are_the_settings(adam: modelgen.Model,
+                                                 adam_split: modelgen.Decomposition) -> None:
+    """Reproducer: ``decompose(model, wall, settings=arm.task)`` raised AttributeError: the
+    arm's TaskSettings and the one decompose took were two classes of one name."""
+    from modelgen.analysis.constraint import TaskSettings
+    from modelgen.model.settings import TaskSettings as ModelTaskSettings
+
+    assert TaskSettings is ModelTaskSettings and isinstance(adam.arm.task, TaskSettings)
+    assert TaskSettings.from_arm(adam.arm) is adam.arm.task
+    d = modelgen.decompose(adam, "y - 0.375", settings=adam.arm.task)
+    np.testing.assert_array_equal(d.samples_q, adam_split.samples_q)
+    with pytest.raises(ConstraintError, match="settings must be task settings.*dict"):
+        modelgen.decompose(adam, settings={"constraint": "y - 0.375"})
+
+
 # ---- tilted joint axis: "close to zero" ------------------------------------------------------
 
 

@@ -33,7 +33,7 @@ from __future__ import annotations
 import logging
 import re
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -65,7 +65,6 @@ from .kernels import kernels as _kernels
 from .statics import StaticDeflectionError, static_deflection  # noqa: F401 - re-exported
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..model.arm import Arm
     from ..model.derive import Model
 
 log = logging.getLogger(__name__)
@@ -292,31 +291,5 @@ class Constraint:
         return grad * jac
 
 
-# --------------------------------------------------------------------------------------------
-# The task section of an arm file
-# --------------------------------------------------------------------------------------------
-
-
-class TaskSettings(_settings.TaskSettings):
-    """An arm file's typed task settings (:class:`modelgen.model.settings.TaskSettings`, what
-    ``arm.task`` holds) with the constraint built: :attr:`constraint`."""
-
-    @property
-    def constraint(self) -> Constraint | None:
-        """The task's constraint (from ``constraint:`` or ``plane:``), or None."""
-        return Constraint(self.expression) if self.expression is not None else None
-
-    @classmethod
-    def from_arm(cls, arm: Arm) -> TaskSettings:
-        """The arm's task settings (validated when the arm was loaded)."""
-        task = arm.task
-        return cls(**{f.name: getattr(task, f.name) for f in fields(task)})
-
-    @classmethod
-    def from_task(cls, task: Mapping[str, Any] | None, source: str | None = None,
-                  joint_names: Sequence[str] | None = None) -> TaskSettings:
-        """Read and validate a ``task:`` mapping (see :func:`modelgen.model.settings.read_task`;
-        joint names checked against ``joint_names`` when given); raises
-        :class:`TaskConstraintError`."""
-        task = _settings.read_task(task, source=source, joint_names=joint_names)
-        return cls(**{f.name: getattr(task, f.name) for f in fields(task)})
+#: The task settings of an arm file, re-exported: the one class (``arm.task`` is one).
+TaskSettings = _settings.TaskSettings

@@ -50,8 +50,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ConstraintError
-from ..model.settings import DecompositionSettings
-from .constraint import Constraint, TaskSettings
+from ..model.settings import DecompositionSettings, TaskSettings
+from .constraint import Constraint
 from .decomposition import Decomposition, constraint_path
 from .kernels import kernels
 from .statics import postures_on_constraint
@@ -142,9 +142,14 @@ def _options(model: Model, constraint: Constraint | str | None, settings: TaskSe
     """Resolve and check the settings; the one place the task's settings are read."""
     model.arm.refuse_prismatic("the decomposition (joints sampled within +-range_deg)")
     if settings is None:
-        settings = TaskSettings.from_arm(model.arm)
+        settings = model.arm.task
+    elif not isinstance(settings, TaskSettings):
+        raise ConstraintError(f"decompose: settings must be task settings (arm.task, or "
+                              f"TaskSettings.from_task(...)), got {type(settings).__name__}")
+    task_constraint = (Constraint(settings.expression) if settings.expression is not None
+                       else None)
     if constraint is None:
-        constraint = settings.constraint
+        constraint = task_constraint
         if constraint is None:
             raise ConstraintError(f"arm {model.arm.name!r}: no constraint given and the arm "
                                   "file has no task.constraint (or task.plane)")
@@ -157,9 +162,9 @@ def _options(model: Model, constraint: Constraint | str | None, settings: TaskSe
     seed = int(_first(seed, settings.seed, 0))
     DecompositionSettings.checked(range_deg=range_deg, samples=samples, threshold=threshold,
                                   deflections=deflections, path="decompose")
-    from_task = settings.constraint is not None \
-        and settings.constraint.expression == constraint.expression
-    task_field = model.arm.task.constraint_field if from_task else None
+    from_task = task_constraint is not None \
+        and task_constraint.expression == constraint.expression
+    task_field = settings.constraint_field if from_task else None
     return _Options(constraint, task_field, _nominal_vector(model, nominal, settings),
                     float(range_deg), int(samples), float(threshold), deflections, seed)
 
@@ -373,8 +378,9 @@ def decompose(model: Model, constraint: Constraint | str | None = None, *,
         Points along the path.
     settings : TaskSettings, optional
         The task's settings (constraint, nominal posture, decomposition settings) that the
-        arguments left as None fall back on; default: read from the arm
-        (``TaskSettings.from_arm(model.arm)``).
+        arguments left as None fall back on, e.g. ``arm.task`` or
+        ``TaskSettings.from_task({...})`` (:class:`modelgen.model.settings.TaskSettings`);
+        default: the arm's (``model.arm.task``).
 
     Returns
     -------

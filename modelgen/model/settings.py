@@ -106,7 +106,10 @@ class TaskSettings(_SectionView):
 
     ``expression`` is the constraint phi as text (``constraint:``, or the plane's phi for
     ``plane:``), checked by the constraint parser; ``plane`` the plane when given so;
-    ``nominal`` maps joint names to angles [rad] (joints not named: 0)."""
+    ``nominal`` maps joint names to angles [rad] (joints not named: 0). The one class of task
+    settings: ``arm.task``, the ``settings`` of :func:`modelgen.decompose` and
+    ``modelgen.analysis.constraint.TaskSettings`` are this class; :attr:`constraint` builds
+    the constraint object."""
 
     expression: str | None = None
     plane: Plane | None = None
@@ -114,6 +117,29 @@ class TaskSettings(_SectionView):
     decomposition: DecompositionSettings = field(default_factory=DecompositionSettings)
     source: str | None = field(default=None, compare=False)
     given: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    @classmethod
+    def from_arm(cls, arm: Any) -> TaskSettings:
+        """The task settings of ``arm`` (an :class:`~modelgen.model.arm.Arm`, validated when
+        it was loaded): ``arm.task`` itself."""
+        return arm.task
+
+    @classmethod
+    def from_task(cls, task: Mapping[str, Any] | None, source: str | None = None,
+                  joint_names: Sequence[str] | None = None) -> TaskSettings:
+        """Read and validate a ``task:`` mapping (:func:`read_task`; joint names checked
+        against ``joint_names`` when given). Raises :class:`TaskConstraintError`."""
+        return read_task(task, source=source, joint_names=joint_names)
+
+    @property
+    def constraint(self) -> Any:
+        """The task's :class:`modelgen.Constraint` (from ``constraint:`` or ``plane:``), or
+        None without one (built on each call; the parser checked the text on loading)."""
+        if self.expression is None:
+            return None
+        from ..analysis.constraint import Constraint  # the analysis stage builds on this one
+
+        return Constraint(self.expression)
 
     @property
     def constraint_field(self) -> str | None:

@@ -404,3 +404,52 @@ def test_stale_cache_entry_is_rebuilt(tmp_path, monkeypatch):
     entry.write_text(json.dumps(data))
     assert not modelgen.derive(arm).from_cache
     assert modelgen.derive(arm).from_cache
+
+
+# ---- the coordinate limit ----------------------------------------------------------------
+
+
+def _long_chain(n: int) -> dict:
+    """A chain of ``n`` continuous joints, each with a small body (as a URDF of many joints
+    imports)."""
+    chain: list[dict] = []
+    for i in range(n):
+        chain += [{"type": "joint", "name": f"j{i}", "axis": [0, 0, 1]},
+                  {"type": "offset", "translation": [0.01, 0, 0]},
+                  {"type": "body", "name": f"b{i}", "mass": 0.1, "com": [0.005, 0, 0],
+                   "inertia": [1e-5, 1e-5, 1e-5, 0, 0, 0]}]
+    return {"name": "many_joints", "chain": chain, "end_effector": {"point": [0, 0, 0]}}
+
+
+def test_derive_refuses_more_coordinates_than_the_limit(monkeypatch: pytest.MonkeyPatch
+                                                        ) -> None:
+    """Reproducer: a URDF of 9,800 continuous joints imported in 6 s and derive then ran for
+    minutes. More than 200 coordinates are refused at once, naming the limit and both ways to
+    raise it."""
+    import time
+
+    from modelgen.model.derive import MAX_COORDINATES, MAX_COORDINATES_ENV
+
+    monkeypatch.delenv(MAX_COORDINATES_ENV, raising=False)
+    arm = modelgen.arm_from_dict(_long_chain(9800), source="robot.yaml")
+    start = time.perf_counter()
+    with pytest.raises(modelgen.ArmError) as info:
+        modelgen.derive(arm, use_cache=False)
+    assert time.perf_counter() - start < 1.0
+    message = str(info.value)
+    assert message.startswith("robot.yaml: chain: 9800 coordinates (9800 joints, 0 deflections) "
+                              f"exceed the limit of {MAX_COORDINATES}")
+    assert f"{MAX_COORDINATES_ENV}=9800" in message and "max_coordinates=9800" in message
+    small = modelgen.arm_from_dict(_long_chain(3))
+    with pytest.raises(modelgen.ArmError, match="3 coordinates .* the limit of 2"):
+        modelgen.derive(small, use_cache=False, max_coordinates=2)
+    monkeypatch.setenv(MAX_COORDINATES_ENV, "2")
+    with pytest.raises(modelgen.ArmError, match="the limit of 2"):
+        modelgen.derive(small, use_cache=False)
+    assert modelgen.derive(small, use_cache=False, max_coordinates=3).n == 3   # the keyword wins
+    monkeypatch.setenv(MAX_COORDINATES_ENV, "many")
+    with pytest.raises(modelgen.ModelgenError, match=f"{MAX_COORDINATES_ENV}: expected an "
+                                                      "integer >= 1, got 'many'"):
+        modelgen.derive(small, use_cache=False)
+    with pytest.raises(modelgen.ModelgenError, match="max_coordinates: expected an integer"):
+        modelgen.derive(small, use_cache=False, max_coordinates=0)

@@ -40,7 +40,7 @@ from ..cache import (  # noqa: F401 - part of this module's interface
     decode_exprs,
     trusted_dir,
 )
-from ..errors import SingularMassMatrixError
+from ..errors import ArmError, ModelgenError, SingularMassMatrixError
 from .arm import MASS_ELEMENTS, Arm, ElasticLink
 from .backends import CasadiBackend, SympyBackend
 from .cached import (  # noqa: F401 - part of this module's interface
@@ -463,9 +463,60 @@ class Model:
 # ---- derive with a cache --------------------------------------------------------------------
 
 
+#: The most coordinates :func:`derive` takes unless told otherwise. The derivation's time grows
+#: about as n^2.5 (a rigid chain of 40 joints: 35 s on 2 cores), so 200 is about half an hour
+#: and a URDF of thousands of joints would run for days.
+MAX_COORDINATES = 200
+#: The environment variable that sets another limit (an integer >= 1).
+MAX_COORDINATES_ENV = "MODELGEN_MAX_COORDINATES"
+
+
+def coordinate_limit(max_coordinates: int | None = None) -> int:
+    """The coordinate limit in force: ``max_coordinates`` when given, else
+    ``$MODELGEN_MAX_COORDINATES``, else :data:`MAX_COORDINATES`. Raises
+    :class:`~modelgen.errors.ModelgenError` for a limit that is not an integer >= 1."""
+    import os
+
+    if max_coordinates is None:
+        text = os.environ.get(MAX_COORDINATES_ENV, "").strip()
+        if not text:
+            return MAX_COORDINATES
+        try:
+            max_coordinates = int(text, 10)
+        except ValueError:
+            raise ModelgenError(f"{MAX_COORDINATES_ENV}: expected an integer >= 1, got "
+                                f"{text[:40]!r}") from None
+        where = MAX_COORDINATES_ENV
+    else:
+        where = "max_coordinates"
+    if isinstance(max_coordinates, bool) or not isinstance(max_coordinates, int) \
+            or max_coordinates < 1:
+        raise ModelgenError(f"{where}: expected an integer >= 1, got {max_coordinates!r}")
+    return max_coordinates
+
+
+def check_coordinate_count(arm: Arm, max_coordinates: int | None = None) -> None:
+    """Refuse (:class:`~modelgen.errors.ArmError` naming ``chain``) an arm with more
+    coordinates than :func:`coordinate_limit`, before any work."""
+    limit = coordinate_limit(max_coordinates)
+    n = len(arm.coordinates)
+    if n > limit:
+        raise ArmError(f"{n} coordinates ({len(arm.joint_names)} joints, "
+                       f"{len(arm.deflection_names)} deflections) exceed the limit of {limit} "
+                       "that derive takes (the derivation's time grows about as n^2.5: 40 "
+                       f"coordinates take about 35 s); to derive it anyway set "
+                       f"{MAX_COORDINATES_ENV}={n} or call derive(..., max_coordinates={n})",
+                       source=arm.source, field="chain")
+
+
 def derive(arm: Arm, *, elastic_model: str = CantileverLumpedModel.name,
-           use_cache: bool = True, symbolic_parameters: bool = False) -> Model:
+           use_cache: bool = True, symbolic_parameters: bool = False,
+           max_coordinates: int | None = None) -> Model:
     """Derive the equations of motion of ``arm`` (SymPy and CasADi), using the disk cache.
+
+    An arm of more than ``max_coordinates`` coordinates (default ``$MODELGEN_MAX_COORDINATES``,
+    else :data:`MAX_COORDINATES` = 200) is refused with an :class:`~modelgen.errors.ArmError`
+    before any work.
 
     ``symbolic_parameters`` keeps every physical parameter of the SymPy equations as a named
     symbol (``m_link3``, ``l_e_link3``, ``EI_y_link3``, ``J_theta1``, ``g`` ...; see
@@ -478,6 +529,7 @@ def derive(arm: Arm, *, elastic_model: str = CantileverLumpedModel.name,
     if elastic_model not in ELASTIC_MODELS:
         raise ValueError(f"unknown elastic model {elastic_model!r}; "
                          f"known: {', '.join(ELASTIC_MODELS)}")
+    check_coordinate_count(arm, max_coordinates)
     start = time.perf_counter()
     model_impl = ELASTIC_MODELS[elastic_model]()
     folder = trusted_dir() if use_cache else None

@@ -670,6 +670,19 @@ def test_tree_structure_errors(tmp_path: Path) -> None:
         import_urdf(two_parents)
 
 
+def test_duplicate_names_are_refused(tmp_path: Path) -> None:
+    """Reproducer: a second 5 kg link 'arm' silently replaced the first 1 kg one."""
+    links = _urdf(tmp_path, _link("base"), _link("arm", mass=1.0), _link("arm", mass=5.0),
+                  _joint("j1", "base", "arm"), name="links.urdf")
+    with pytest.raises(UrdfError, match=r"links\.urdf: 2 <link> elements are named 'arm': "
+                                        r"every link needs its own name"):
+        import_urdf(links)
+    joints = _urdf(tmp_path, _link("base"), _link("a"), _link("b"), _joint("j1", "base", "a"),
+                   _joint("j1", "a", "b"), name="joints.urdf")
+    with pytest.raises(UrdfError, match=r"joints\.urdf: 2 <joint> elements are named 'j1'"):
+        import_urdf(joints, tip="b")
+
+
 def test_flex_file_errors(tmp_path: Path) -> None:
     flex = tmp_path / "bad.flex.yaml"
     flex.write_text("elastic_links:\n  upper_arm: {elastic_length: 0.3, EI: 250, tip_mas: 1}\n")

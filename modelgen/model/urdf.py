@@ -185,7 +185,8 @@ def import_urdf(urdf_path: str | Path,
     Raises
     ------
     UrdfError
-        An unreadable or invalid URDF, an unknown tip or base, a tree without ``tip``, a
+        An unreadable or invalid URDF, two links or two joints of one name, an unknown tip
+        or base, a tree without ``tip``, a
         floating/planar/mimic joint on the chain, no moving joint, an elastic link off the
         chain or without length, or a flex file with an unknown key, a link the URDF does not
         have, or an invalid value (named by its field path, e.g.

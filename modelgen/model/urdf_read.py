@@ -269,11 +269,14 @@ def select_chain(robot: Any, source: str, *, tip: str | None, base: str | None) 
     """Pick the serial chain from ``base`` (default: the tree's root) to ``tip`` out of the
     URDF tree (``tip`` may be left out only when the tree below ``base`` has one leaf).
 
-    Raises :class:`UrdfError` for an undefined link, a link with two parents, several roots
+    Raises :class:`UrdfError` for two links or two joints of one name, an undefined link, a
+    link with two parents, several roots
     or links not connected to the root, an unknown ``tip`` or ``base`` (with the candidates),
     a tip not below the base, and a floating, planar or mimic joint on the path.
     """
     links = [link.name for link in robot.links]
+    for what, names in (("link", links), ("joint", [joint.name for joint in robot.joints])):
+        _refuse_duplicates(what, names, source)
     link_set = set(links)
     parent_of: dict[str, Any] = {}
     children: dict[str, list[Any]] = {name: [] for name in links}
@@ -348,6 +351,18 @@ def select_chain(robot: Any, source: str, *, tip: str | None, base: str | None) 
                           children={k: tuple(v) for k, v in children.items()},
                           to_base=tuple(to_base),
                           outside=tuple(name for name in links if name not in inside))
+
+
+def _refuse_duplicates(what: str, names: list[str], source: str) -> None:
+    """Raise :class:`UrdfError` when two ``<what>`` elements share a name (the parser keeps
+    both and a lookup by name would silently take one)."""
+    seen: set[str] = set()
+    for name in names:
+        if name in seen:
+            count = names.count(name)
+            raise UrdfError(f"{count} <{what}> elements are named {name!r}: every {what} "
+                            "needs its own name (rename or remove the others)", source=source)
+        seen.add(name)
 
 
 def _below(link: str, children: Mapping[str, list[Any]]) -> list[str]:

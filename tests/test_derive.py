@@ -453,3 +453,29 @@ def test_derive_refuses_more_coordinates_than_the_limit(monkeypatch: pytest.Monk
         modelgen.derive(small, use_cache=False)
     with pytest.raises(modelgen.ModelgenError, match="max_coordinates: expected an integer"):
         modelgen.derive(small, use_cache=False, max_coordinates=0)
+
+
+def test_one_coordinate_arm_keeps_matrix_shapes() -> None:
+    """Reproducer: M of a one-coordinate arm came out with shape (1,) instead of (1, 1) (and
+    K, D and J as vectors), on the CasADi and on the compiled path."""
+    arm = modelgen.arm_from_dict({
+        "name": "pendulum", "chain": [
+            {"type": "joint", "name": "a", "axis": [0, 0, 1]},
+            {"type": "offset", "translation": [0.3, 0, 0]},
+            {"type": "point_mass", "name": "bob", "mass": 2.0}],
+        "end_effector": {"point": [0, 0, 0]}})
+    model = modelgen.derive(arm, use_cache=False)
+    q, Q = np.array([0.4]), np.full((5, 1), 0.4)
+    for compiled in (False, True):
+        if compiled and not model.compile():
+            pytest.skip("no C compiler")
+        assert model.mass_matrix(q).shape == (1, 1)
+        assert model.mass_matrix(Q).shape == (5, 1, 1)
+        assert model.stiffness_matrix().shape == model.damping_matrix().shape == (1, 1)
+        assert model.end_effector_jacobian(q).shape == (3, 1)
+        assert model.end_effector_jacobian(Q).shape == (5, 3, 1)
+        assert model.bias_vector(q, q).shape == model.gravity_vector(q).shape == (1,)
+        assert model.forward_dynamics(q, q).shape == (1,)
+        assert model.end_effector_position(q).shape == (3,)
+        np.testing.assert_allclose(model.mass_matrix(q), [[2.0 * 0.3**2]], rtol=1e-14)
+        assert model.kinetic_energy(q, [2.0]) == pytest.approx(0.5 * 0.18 * 4.0, rel=1e-14)

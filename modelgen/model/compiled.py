@@ -40,6 +40,7 @@ import numpy as np
 
 from ..cache import warn_once
 from ..compile import CompileError, compile_library, load_library
+from .symbolic import result_shape
 
 #: The model functions given a compiled path (every one takes vectors of the n coordinates).
 COMPILED_FUNCTIONS = ("mass_matrix", "bias_vector", "gravity_vector", "elastic_force",
@@ -60,8 +61,8 @@ _CASADI_INT_BYTES = 8  # the generator's default ``long long int``
 @dataclass(frozen=True)
 class CompiledFunction:
     """What the Python side knows of one compiled function: its inputs' names (each a vector
-    of the n coordinates), its result's shape (``(rows,)`` for a column, else
-    ``(rows, cols)``) and the C work sizes it was generated with."""
+    of the n coordinates), its result's shape (:func:`~modelgen.model.symbolic.result_shape`:
+    a matrix stays one when n is 1) and the C work sizes it was generated with."""
 
     name: str
     inputs: tuple[str, ...]
@@ -84,9 +85,8 @@ def _describe(key: str, function: ca.Function, n: int) -> CompiledFunction:
                              f"{n} coordinates")
     if function.n_out() != 1:
         raise ValueError(f"{key}: expected one output, got {function.n_out()}")
-    rows, cols = function.size_out(0)
     return CompiledFunction(
-        name=key, inputs=tuple(function.name_in()), shape=(rows,) if cols == 1 else (rows, cols),
+        name=key, inputs=tuple(function.name_in()), shape=result_shape(key, *function.size_out(0)),
         n_arg=int(function.sz_arg()), n_res=int(function.sz_res()), n_iw=int(function.sz_iw()),
         n_w=int(function.sz_w()))
 

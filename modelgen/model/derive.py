@@ -61,7 +61,7 @@ from .singular import (
     refuse_without_inertia,
     singular_coordinates,
 )
-from .symbolic import OUTPUTS, SymbolicModel  # noqa: F401 - part of this module's interface
+from .symbolic import OUTPUTS, SymbolicModel, result_shape  # noqa: F401 - part of this module's interface
 
 log = logging.getLogger(__name__)
 
@@ -356,8 +356,7 @@ class Model:
         arrays, batch = self._points(key, names, args)
         if call is not None:
             return compiled.batch(key, *arrays) if batch else call(*arrays)
-        rows, cols = self.functions[key].size_out(0)
-        shape = (rows,) if cols == 1 else (rows, cols)
+        shape = result_shape(key, *self.functions[key].size_out(0))
         if not batch:
             return self._call(key, *arrays).reshape(shape)
         out = np.empty((arrays[0].shape[0], *shape))

@@ -20,6 +20,17 @@ from ..cache import ExprEncoder, decode_exprs
 OUTPUTS = ("mass_matrix", "bias_vector", "gravity_vector", "elastic_force", "stiffness_matrix",
            "damping_matrix", "end_effector_position", "end_effector_jacobian",
            "station_positions", "gravity_potential", "strain_energy")
+#: The numeric functions that are matrices, (n, n) or (3, n), also when n is 1; the others
+#: (h, g, dV_e/dq, p, the forward dynamics) are vectors.
+MATRIX_OUTPUTS = frozenset({"mass_matrix", "stiffness_matrix", "damping_matrix",
+                            "end_effector_jacobian", "coriolis_matrix"})
+
+
+def result_shape(key: str, rows: int, cols: int) -> tuple[int, ...]:
+    """The shape of the numeric function ``key``'s result of ``rows`` x ``cols``: ``(rows,
+    cols)`` for :data:`MATRIX_OUTPUTS` (M of a one-coordinate arm is (1, 1), not (1,)) and
+    whatever has more than one column, else ``(rows,)``."""
+    return (rows, cols) if key in MATRIX_OUTPUTS or cols != 1 else (rows,)
 
 
 @dataclass

@@ -13,19 +13,25 @@ Rules (:class:`OutputFolder`):
 * Each file is written as a temporary file in the target folder and moved into place with
   ``os.replace`` (atomic; never follows a link at the target name).
 * The output folder must be a folder: a file there, or a path under a file, is a clear error.
+* A write that records its files (the check, the files and the manifest's read-merge-write)
+  holds an exclusive lock (``flock``) on :data:`LOCK_FILE` in the folder (removed again when
+  released), so that processes writing into one folder at once keep each other's records; a
+  writer waits at most :data:`LOCK_TIMEOUT` seconds for it, and then writes nothing.
 
 Every problem raises an :class:`OutputError` (or the ``error`` class given), never an OSError.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
 import re
 import stat
 import tempfile
-from collections.abc import Iterable, Mapping
+import time
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 
 from .errors import ModelgenError
@@ -36,12 +42,16 @@ FILES_MANIFEST = ".modelgen-files.json"
 EMIT_MANIFEST = "manifest.json"
 #: Manifests consulted for the record of a file (in this order).
 MANIFESTS = (FILES_MANIFEST, EMIT_MANIFEST)
+#: The lock file beside the manifest, held while the manifest is read, merged and written.
+LOCK_FILE = ".modelgen-files.lock"
+#: The longest wait for the manifest's lock [s].
+LOCK_TIMEOUT = 30.0
 #: A manifest larger than this [bytes] is not one of modelgen's.
 _MAX_MANIFEST_BYTES = 16 * 1024 * 1024
 _SHA256 = re.compile(r"[0-9a-f]{64}")
 
-__all__ = ["EMIT_MANIFEST", "FILES_MANIFEST", "OutputError", "OutputFolder", "check_file",
-           "is_manifest", "sha256", "write_file", "write_files"]
+__all__ = ["EMIT_MANIFEST", "FILES_MANIFEST", "LOCK_FILE", "OutputError", "OutputFolder",
+           "check_file", "is_manifest", "sha256", "write_file", "write_files"]
 
 
 class OutputError(ModelgenError):
@@ -190,7 +200,7 @@ class OutputFolder:
         names = list(dict.fromkeys(names))
         for name in names:
             _check_name(name, self.error)
-            if name == self.manifest:
+            if name == self.manifest or (self.manifest and name == LOCK_FILE):
                 raise self.error(f"{self.folder / name}: the name is reserved for modelgen's "
                                  "record of the files it wrote; choose another")
         self._check_folder()
@@ -241,12 +251,16 @@ class OutputFolder:
                              f"({exc.strerror or exc})") from None
         data = {name: content.encode("utf-8") if isinstance(content, str) else bytes(content)
                 for name, content in files.items()}
-        written = [self._replace(name, content) for name, content in data.items()]
-        if self.manifest:
+        if not self.manifest:
+            return [self._replace(name, content) for name, content in data.items()]
+        with self._locked():  # the check, the files and their records: one writer at a time
+            self.check(files)
+            written = [self._replace(name, content) for name, content in data.items()]
             self._record({name: sha256(content) for name, content in data.items()})
         return written
 
     def _record(self, hashes: Mapping[str, str]) -> None:
+        """Merge ``{name: sha256}`` into the manifest (the caller holds the folder's lock)."""
         assert self.manifest is not None
         from . import __version__
 
@@ -258,6 +272,61 @@ class OutputFolder:
                     "files": dict(sorted(files.items()))}
         self._replace(self.manifest, (json.dumps(document, indent=2, sort_keys=True)
                                       + "\n").encode("utf-8"))
+
+    @contextlib.contextmanager
+    def _locked(self) -> Iterator[None]:
+        """Hold an exclusive ``flock`` on :data:`LOCK_FILE` in the folder, waiting at most
+        :data:`LOCK_TIMEOUT` s. The file is created (never followed through a link) and
+        removed again by its holder, so no lock file stays behind: a lock taken on a file
+        that was removed meanwhile is dropped and taken again on the new one. Without
+        ``fcntl`` (not POSIX) no lock is taken."""
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - POSIX has it
+            yield
+            return
+        path = self.folder / LOCK_FILE
+        deadline = time.monotonic() + LOCK_TIMEOUT
+        delay = 0.001
+        while True:
+            try:
+                fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0)
+                             | getattr(os, "O_NONBLOCK", 0), 0o600)
+            except OSError as exc:
+                raise self.error(f"{path}: cannot open the manifest's lock "
+                                 f"({exc.strerror or exc}; a symbolic link is refused)"
+                                 ) from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                if time.monotonic() > deadline:
+                    raise self.error(f"{path}: another process has held the manifest's lock "
+                                     f"for more than {LOCK_TIMEOUT:g} s; try again when it "
+                                     "has finished") from None
+                time.sleep(delay)
+                delay = min(2 * delay, 0.005)
+                continue
+            except OSError as exc:
+                os.close(fd)
+                raise self.error(f"{path}: cannot lock the manifest ({exc.strerror or exc})"
+                                 ) from None
+            try:
+                held, named = os.fstat(fd), os.lstat(path)
+            except OSError:
+                named = None
+            if named is not None and stat.S_ISREG(held.st_mode) \
+                    and (held.st_dev, held.st_ino) == (named.st_dev, named.st_ino):
+                break
+            os.close(fd)     # removed (or replaced) by its holder meanwhile: take it again
+        try:
+            yield
+        finally:
+            try:
+                os.unlink(path)
+            except OSError:
+                pass
+            os.close(fd)
 
     def _replace(self, name: str, content: bytes) -> Path:
         """Write ``content`` to a temporary file in the folder and move it to ``name``."""

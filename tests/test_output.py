@@ -265,3 +265,61 @@ def test_report_csv_and_plots_refuse_a_users_files(tmp_path):
     write_outputs(runs, tmp_path)
     write_report(tmp_path, decomposition="D", figures=figures, plots=plots)
     assert set(_manifest(tmp_path)["files"]) == {"y.csv", "y.png", "report.md"}
+
+
+# ---- concurrent writers -----------------------------------------------------------------------
+
+
+def _write_many(folder: str, worker: int, count: int, start: object) -> None:
+    """One writer process: ``count`` files of its own into ``folder``, once all have started."""
+    start.wait()  # type: ignore[attr-defined]
+    for i in range(count):
+        write_file(Path(folder) / f"w{worker}-{i}.txt", f"worker {worker} file {i}\n")
+
+
+def test_concurrent_writers_keep_every_record(tmp_path: Path) -> None:
+    """Reproducer: 200 files written into one folder by concurrent processes left 71 records
+    in the manifest (each read-merge-write lost the others'), after which modelgen refused its
+    own files. The read-merge-write is locked."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("fork")
+    workers, count = 4, 15
+    start = ctx.Barrier(workers)
+    procs = [ctx.Process(target=_write_many, args=(str(tmp_path), w, count, start))
+             for w in range(workers)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(60)
+    assert [p.exitcode for p in procs] == [0] * workers
+    records = _manifest(tmp_path)["files"]
+    names = {f"w{w}-{i}.txt" for w in range(workers) for i in range(count)}
+    assert set(records) == names
+    for name in names:                                   # every file is modelgen's own again
+        write_file(tmp_path / name, "rewritten\n")
+    assert _leftovers(tmp_path) == [] and not (tmp_path / ".modelgen-files.lock").exists()
+
+
+def test_a_held_lock_is_waited_for_a_bounded_time(tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    import fcntl
+
+    from modelgen import output
+
+    write_file(tmp_path / "a.txt", "one")
+    monkeypatch.setattr(output, "LOCK_TIMEOUT", 0.05)
+    with open(tmp_path / output.LOCK_FILE, "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        with pytest.raises(OutputError, match=r"\.modelgen-files\.lock: another process has "
+                                              r"held the manifest's lock for more than 0\.05 s"):
+            write_file(tmp_path / "b.txt", "two")
+    write_file(tmp_path / "b.txt", "two")              # released: written and recorded
+    assert set(_manifest(tmp_path)["files"]) == {"a.txt", "b.txt"}
+    with pytest.raises(OutputError, match="reserved"):
+        write_file(tmp_path / output.LOCK_FILE, "mine")
+    assert not (tmp_path / output.LOCK_FILE).exists()   # its holder removes it
+    (tmp_path / output.LOCK_FILE).symlink_to(tmp_path / "elsewhere")
+    with pytest.raises(OutputError, match="cannot open the manifest's lock"):
+        write_file(tmp_path / "c.txt", "three")
+    assert not (tmp_path / "elsewhere").exists()

@@ -225,6 +225,23 @@ def _posture(text: str, joints: tuple[str, ...]) -> dict[str, float]:
     return out
 
 
+def _modes_task(arm: Any) -> Any:
+    """What ``modes`` needs of the task: the model, the constraint and the decomposition
+    (its nominal posture on the constraint, its path), never the control law (modes need
+    only the servo gains; gains naming the other elastic field's coordinates are refused
+    where the law is built)."""
+    from types import SimpleNamespace
+
+    from .analysis.constraint import Constraint
+    from .analysis.decompose import decompose
+    from .model.derive import derive
+
+    model = derive(arm)
+    constraint = Constraint.from_task(arm.task, arm.source)
+    return SimpleNamespace(model=model, constraint=constraint,
+                           decomposition=decompose(model, constraint))
+
+
 def cmd_modes(args: argparse.Namespace) -> int:
     from .analysis.constraint import static_deflection
     from .analysis.modes import deflection_modes, servo_gains
@@ -232,7 +249,6 @@ def cmd_modes(args: argparse.Namespace) -> int:
     from .model.beam_field import arm_with_field
     from .model.derive import derive
     from .output import check_file
-    from .pipeline import build_pipeline
 
     wall_k = _number(args.contact, "--contact", lambda v: 0.0 < v <= 1e9,
                      "a wall stiffness in N/m, above 0 and at most 1e9")
@@ -248,7 +264,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
                                 f"{args.arm} has no task constraint")
     if args.plot is not None:
         check_file(args.plot, force=args.force, suffix=".png", what="plot")
-    pipe = build_pipeline(arm) if has_task else None
+    pipe = _modes_task(arm) if has_task else None
     model = pipe.model if pipe is not None else derive(arm)
     nj = model.n_joints
     # without a task: the task section's nominal posture if any, else every joint at 0

@@ -254,3 +254,73 @@ def test_modes_tracked_through_a_crossing(adam_model: modelgen.Model) -> None:
     np.testing.assert_allclose(np.sort(tracked.servo_frequencies_hz, axis=1),
                                sorted_.servo_frequencies_hz, rtol=1e-12)
     np.testing.assert_array_equal(tracked.servo_order[0], np.arange(4))
+
+
+# ---- one arm file for both fields (modes --field) ---------------------------------------------
+
+
+def _adam_file(tmp_path, name: str, *, rods: bool = False, field: str | None = None,
+               K_v: object = 0.0, deflection_limit: object = None) -> str:
+    """arms/adam.yaml with steel rods (1 element per link: few coordinates), a top-level
+    field, K_v and a deflection limit as given, and a quick decomposition."""
+    data = yaml.safe_load((catalogue.ARMS_DIR / "adam.yaml").read_text())
+    if rods:
+        for element in data["chain"]:
+            if element.get("type") == "elastic_link":
+                element.update(density=7850.0, diameter=0.013, damping_ratio=0.01)
+                if field == "beam":
+                    element["elements"] = 1
+    if field is not None:
+        data["field"] = field
+    data["controller"]["K_v"] = K_v
+    if deflection_limit is not None:
+        data["controller"]["deflection_limit"] = deflection_limit
+    data["task"]["decomposition"] = {"samples": 12}
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return str(path)
+
+
+def test_modes_in_the_other_field_need_only_the_servo_gains(tmp_path, capsys) -> None:
+    """Reproducer: ``modes --field`` refused an arm file whose gains name the coordinates of
+    the file's own field (K_v per free deflection of the cantilever, or naming a beam node);
+    modes need only the servo gains, and the law refuses such gains where it is built."""
+    from modelgen.cli import main
+    from modelgen.control.law import build_control_law
+    from modelgen.model.beam_field import arm_with_field
+
+    assert main(["modes", str(catalogue.ARMS_DIR / "adam.yaml"), "--field", "beam"]) == 0
+    listed = _adam_file(tmp_path, "listed.yaml", rods=True, K_v=[32.0, 32.0])
+    assert main(["modes", listed, "--field", "beam"]) == 0          # K_v: one per dz3, dz5
+    beam = _adam_file(tmp_path, "beam.yaml", rods=True, field="beam",
+                      K_v={"dz3": 32.0, "link3_ry1": 1.0},
+                      deflection_limit={"link3_ry1": 0.1})
+    assert main(["modes", beam, "--field", "cantilever"]) == 0
+    assert "elastic field cantilever" in capsys.readouterr().out
+    arm = arm_with_field(modelgen.load_arm(beam), "cantilever")
+    assert arm.controller is not None and "link3_ry1" not in arm.controller.deflections
+    model = modelgen.derive(arm)
+    dec = modelgen.decompose(model, samples=12)
+    wall = modelgen.Constraint.from_task(arm.task)
+    with pytest.raises(ArmError, match=r"controller\.deflection_limit\.link3_ry1: 'link3_ry1' "
+                                       r"is a coordinate of this arm in its other elastic "
+                                       r"field, not of this model \(its deflections: dy3"):
+        build_control_law(model, wall, dec)
+    with pytest.raises(ArmError, match=r"controller\.K_v\.link3_ry1: .* other elastic field"):
+        build_control_law(model, wall, dec, overrides={"deflection_limit": {"dy3": 0.1}})
+    assert build_control_law(model, wall, dec, overrides={"K_v": 32.0,
+                                                          "deflection_limit": {}}) is not None
+    with pytest.raises(ArmError, match=r"controller\.K_v\.dz9: unknown deflection"):
+        modelgen.load_arm(_adam_file(tmp_path, "typo.yaml", K_v={"dz9": 1.0}))
+
+
+def test_compare_fields_with_rods_of_mass(tmp_path, capsys) -> None:
+    """Reproducer: ``modes --compare-fields`` of an arm with rods of mass ended in "zip()
+    argument 2 is longer than argument 1": the beam field has more modes than the
+    cantilever; the excess is that of the modes both have."""
+    from modelgen.cli import main
+
+    rods = _adam_file(tmp_path, "rods.yaml", rods=True)
+    assert main(["modes", rods, "--compare-fields"]) == 0
+    row = capsys.readouterr().out.splitlines()[1]
+    assert len(row.split("|")[-1].split()) == 4

@@ -237,15 +237,17 @@ class FieldComparison:
 
     def table(self) -> str:
         """One line per angle: each field's frequencies, and the first field's excess over the
-        last [%] (cantilever over beam by default)."""
+        last [%] (cantilever over beam by default) for the modes both have (the lowest: a
+        rod with mass in the beam field has more)."""
         names = list(self.frequencies_hz)
         first, last = self.frequencies_hz[names[0]], self.frequencies_hz[names[-1]]
         lines = [f"locked-joint frequencies [Hz] over {self.joint} ({' | '.join(names)} | "
                  f"{names[0]} / {names[-1]} - 1 [%])"]
         for i, angle in enumerate(self.angles):
             parts = [" ".join(f"{f:7.3f}" for f in self.frequencies_hz[n][i]) for n in names]
+            both = min(first.shape[1], last.shape[1])
             excess = " ".join(f"{100.0 * (a / b - 1.0):+6.1f}" for a, b in
-                              zip(first[i], last[i], strict=True))
+                              zip(first[i, :both], last[i, :both], strict=True))
             lines.append(f"{np.degrees(angle):8.2f} deg  " + "  |  ".join(parts)
                          + f"  |  {excess}")
         return "\n".join(lines)

@@ -107,6 +107,7 @@ class Gains:
             raise ArmError("missing: the arm file has no controller section (give at least "
                            "'period' and 'Lambda')", field="controller")
         defaults = dict(GENERIC_LIMITS if defaults is None else defaults)
+        settings.check_deflection_limit()
         return cls(
             period=settings.period, K_tp=settings.K_tp, K_ti=settings.K_ti,
             K_fp=settings.K_fp, K_fi=settings.K_fi,

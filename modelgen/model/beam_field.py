@@ -34,10 +34,11 @@ def arm_with_field(arm: Any, field: str) -> Any:
     out = replace(arm, chain=chain)
     if out.deflection_names != arm.deflection_names:  # rods with mass: node coordinates
         check_names(out)
-        if arm.controller is not None:
+        if arm.controller is not None:  # gains naming the other field's: refused by the law
             out = replace(out, controller=read_controller(
                 arm.controller.given, joints=out.joint_names, deflections=out.deflection_names,
-                source=arm.source))
+                source=arm.source, other_deflections=(
+                    *arm.deflection_names, *arm.controller.other_field_deflections)))
     return out
 
 

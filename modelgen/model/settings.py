@@ -288,8 +288,26 @@ class ControllerSettings(_SectionView):
     singular_coupling: float = 0.01
     G_r: tuple[float, ...] | None = None
     K_sv: tuple[float, ...] | None = None
+    other_field_deflections: tuple[str, ...] = ()
     source: str | None = field(default=None, compare=False)
     given: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def _not_free(self, name: str, free: Sequence[str]) -> str:
+        """Why ``name`` (a deflection a gain or limit names) has no place here."""
+        if name in self.other_field_deflections and name not in self.deflections:
+            return (f"{name!r} is a coordinate of this arm in its other elastic field, not of "
+                    f"this model (its deflections: {', '.join(self.deflections) or 'none'})")
+        return (f"{name!r} is not a free deflection of this decomposition (free: "
+                f"{', '.join(free) or 'none'})")
+
+    def check_deflection_limit(self) -> None:
+        """Raise :class:`~modelgen.errors.ArmError` naming ``controller.deflection_limit.
+        <name>`` when the limit names a coordinate of the arm's other elastic field (accepted
+        when the field was changed, refused where the law uses it)."""
+        for name in self.deflection_limit:
+            if name not in self.deflections:
+                raise ArmError(self._not_free(name, self.deflections), source=self.source,
+                               field=f"controller.deflection_limit.{name}")
 
     def deflection_gains(self, key: str, free: Sequence[str]) -> tuple[float, ...]:
         """``K_v`` or ``K_p`` (``key``) for the ``free`` deflections (in that order), once the
@@ -301,8 +319,7 @@ class ControllerSettings(_SectionView):
         if isinstance(value, Mapping):
             for name in value:
                 if name not in free:
-                    raise ArmError(f"{name!r} is not a free deflection of this decomposition "
-                                   f"(free: {', '.join(free) or 'none'})", source=self.source,
+                    raise ArmError(self._not_free(name, free), source=self.source,
                                    field=f"{path}.{name}")
             return tuple(float(value.get(name, 0.0)) for name in free)
         if isinstance(value, tuple):
@@ -319,17 +336,24 @@ class ControllerSettings(_SectionView):
         if not overrides:
             return self
         return read_controller({**self.given, **overrides}, joints=self.joints,
-                               deflections=self.deflections, source=self.source)
+                               deflections=self.deflections, source=self.source,
+                               other_deflections=self.other_field_deflections)
 
 
 def read_controller(value: Any, *, joints: Sequence[str], deflections: Sequence[str] = (),
-                    source: str | None = None, error: type[FieldError] = ArmError
-                    ) -> ControllerSettings:
+                    source: str | None = None, error: type[FieldError] = ArmError,
+                    other_deflections: Sequence[str] = ()) -> ControllerSettings:
     """Validate a ``controller:`` mapping against the arm's ``joints`` and ``deflections``
-    (names). Raises ``error`` naming ``controller.<key>``."""
+    (names). ``other_deflections`` are the coordinates the arm has in its other elastic field
+    only (an arm put into another field, :func:`modelgen.model.beam_field.arm_with_field`):
+    ``K_v``, ``K_p`` and ``deflection_limit`` may name them too, and they are refused where
+    the control law uses them, not here (so that ``modes --field`` needs only the servo
+    gains). Raises ``error`` naming ``controller.<key>``."""
     r = FieldReader(source, error)
     d = r.mapping(value, "controller", CONTROLLER_KEYS, {"period", "Lambda"})
     joints, deflections = tuple(joints), tuple(deflections)
+    other = tuple(n for n in dict.fromkeys(other_deflections) if n not in deflections)
+    known = deflections + other
     if ("G_r" in d) != ("K_sv" in d):
         raise r.fail(f"controller.{'K_sv' if 'G_r' in d else 'G_r'}",
                      "missing: G_r and K_sv go together (Eq. 12)")
@@ -360,18 +384,18 @@ def read_controller(value: Any, *, joints: Sequence[str], deflections: Sequence[
         law=r.choice(d.get("law", "simplified"), "controller.law", LAWS),
         K_tp=axes("K_tp"), K_ti=axes("K_ti"),
         K_fp=number("K_fp", 0.0, positive=False), K_fi=number("K_fi", 0.0, positive=False),
-        K_v=_deflection_gains(r, d, "K_v", deflections),
-        K_p=_deflection_gains(r, d, "K_p", deflections),
+        K_v=_deflection_gains(r, d, "K_v", known),
+        K_p=_deflection_gains(r, d, "K_p", known),
         theta_dot_limit=optional("theta_dot_limit", joints, "joint"),
         theta_limit=optional("theta_limit", joints, "joint"),
-        deflection_limit=optional("deflection_limit", deflections, "deflection"),
+        deflection_limit=optional("deflection_limit", known, "deflection"),
         integrator_limit=_integrator_limit(r, d),
         force_limit=number("force_limit", None), reach_limit=number("reach_limit", None),
         singular_jacobian=number("singular_jacobian", 0.02),  # type: ignore[arg-type]
         singular_coupling=number("singular_coupling", 0.01),  # type: ignore[arg-type]
         G_r=tuple(per_joint("G_r").values()) if "G_r" in d else None,
         K_sv=tuple(per_joint("K_sv").values()) if "K_sv" in d else None,
-        source=source, given=d)
+        other_field_deflections=other, source=source, given=d)
 
 
 def _deflection_gains(r: FieldReader, d: Mapping, key: str, deflections: Sequence[str]

@@ -601,9 +601,39 @@ def _one_line(message: str) -> str:
     return "; ".join(lines) if lines else "unknown error"
 
 
+#: The exit status when the reader of standard output went away (``modelgen ... | head``):
+#: 128 + SIGPIPE, as a shell reports a command ended by it.
+EXIT_BROKEN_PIPE = 141
+
+
+def _broken_pipe() -> int:
+    """Standard output's reader is gone: point standard output at the null device (so that
+    the interpreter's last flush cannot fail again) and return :data:`EXIT_BROKEN_PIPE`,
+    quietly."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # no file descriptor behind sys.stdout
+        pass
+    return EXIT_BROKEN_PIPE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``modelgen`` command; returns the exit code (2 on an error, after one line
-    ``modelgen: error: ...`` on standard error; argparse's own usage errors exit 2 too)."""
+    ``modelgen: error: ...`` on standard error; argparse's own usage errors exit 2 too;
+    :data:`EXIT_BROKEN_PIPE`, quietly, when standard output's reader went away)."""
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        return _broken_pipe()
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    """:func:`main` without the broken pipe (which may come from any print, and from the
+    last flush, done here)."""
     import logging
 
     logging.basicConfig(level=logging.WARNING, format="modelgen: %(levelname)s: %(message)s")
@@ -611,10 +641,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv:
         parser.print_help()
+        sys.stdout.flush()
         return 0
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()
+        return status
+    except BrokenPipeError:
+        raise
     except ModelgenError as exc:
         message = str(exc)
     except OSError as exc:

@@ -172,3 +172,23 @@ def test_plot_numbers_the_modes_as_the_table_does(adam_pipeline):
     assert along.start == start
     with pytest.raises(ValueError, match="start must index the path"):
         modes_along(model, path, start=len(path))
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path) -> None:
+    """Reproducer: ``modelgen modes ... | head`` ended with "modelgen: error: Broken pipe".
+    The reader gone, modelgen exits with 141 (128 + SIGPIPE) and says nothing."""
+    import os
+    import subprocess
+    import sys
+
+    for argv in (["derive", str(ADAM)], []):
+        read, write = os.pipe()
+        os.close(read)                                   # the reader has gone before any output
+        try:
+            done = subprocess.run([sys.executable, "-m", "modelgen.cli", *argv], stdout=write,
+                                  stderr=subprocess.PIPE, text=True, timeout=120,
+                                  cwd=tmp_path)
+        finally:
+            os.close(write)
+        # 141 (argparse's help swallows the error itself: 0)
+        assert done.returncode == (141 if argv else 0) and done.stderr == "", argv

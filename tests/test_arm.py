@@ -533,6 +533,10 @@ def test_flag_not_a_boolean(tmp_path, key, value):
     ([[1, 0, 0], [0, 1, 0], [0, 0]], "chain[1].tip_inertia[2]", "must be a list of 3 numbers"),
     ([1, [0, 1, 0], 1], "chain[1].tip_inertia[0]", "must be a list of 3 numbers"),
     ([1, "a", 1], "chain[1].tip_inertia[1]", "must be a number"),
+    # reproducer: a tip inertia skipped the check a body's gets (no body has these moments)
+    ([1e-3, 0, 0], "chain[1].tip_inertia", "violates the triangle inequality: a principal "
+                                           "moment (0.001 kg m^2) exceeds the sum of the other"),
+    ([[2, 0, 0], [0, 0.5, 0.4], [0, 0.4, 0.5]], "chain[1].tip_inertia", "triangle inequality"),
     ([1, float("nan"), 1], "chain[1].tip_inertia[1]", "must be finite"),
 ])
 def test_bad_tip_inertia(tmp_path, value, field, problem):
@@ -540,11 +544,11 @@ def test_bad_tip_inertia(tmp_path, value, field, problem):
 
 
 def test_tip_inertia_accepted_forms(tmp_path):
-    diag = load_arm(write(tmp_path, edited((("chain", 1, "tip_inertia"), [1e-3, 2e-3, 0]))))
-    assert diag.chain[1].tip_inertia == ((1e-3, 0.0, 0.0), (0.0, 2e-3, 0.0), (0.0, 0.0, 0.0))
-    full = [[2, 1, 0], [1, 2, 0], [0, 0, 1]]
+    diag = load_arm(write(tmp_path, edited((("chain", 1, "tip_inertia"), [1e-3, 2e-3, 1e-3]))))
+    assert diag.chain[1].tip_inertia == ((1e-3, 0.0, 0.0), (0.0, 2e-3, 0.0), (0.0, 0.0, 1e-3))
+    full = [[2, 0.5, 0], [0.5, 2, 0], [0, 0, 1.5]]
     arm = load_arm(write(tmp_path, edited((("chain", 1, "tip_inertia"), full)), "full.yaml"))
-    assert arm.chain[1].tip_inertia == ((2.0, 1.0, 0.0), (1.0, 2.0, 0.0), (0.0, 0.0, 1.0))
+    assert arm.chain[1].tip_inertia == ((2.0, 0.5, 0.0), (0.5, 2.0, 0.0), (0.0, 0.0, 1.5))
 
 
 @pytest.mark.parametrize(("EI", "field", "problem"), [

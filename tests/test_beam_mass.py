@@ -100,9 +100,15 @@ def _single_link(elements: int, **extra: Any) -> modelgen.Arm:
 
 @pytest.fixture(scope="module")
 def rod_alone() -> modelgen.Model:
-    """The single rod with a polar tip inertia and 2 % damping of its own first mode."""
-    return modelgen.derive(_single_link(ELEMENTS, tip_inertia=[J_TIP, 0.0, 0.0],
-                                        damping_ratio=0.02))
+    """The single rod with its tip mass and 2 % damping of its own first mode."""
+    return modelgen.derive(_single_link(ELEMENTS, damping_ratio=0.02))
+
+
+@pytest.fixture(scope="module")
+def rod_twisting() -> modelgen.Model:
+    """The single rod with a thin disk at its tip: polar inertia J_TIP, J_TIP / 2 about the
+    bending axes (a tip inertia must be one a body can have)."""
+    return modelgen.derive(_single_link(ELEMENTS, tip_inertia=[J_TIP, J_TIP / 2, J_TIP / 2]))
 
 
 def _subsystem(model: modelgen.Model, dofs: tuple[str, ...]) -> np.ndarray:
@@ -150,7 +156,7 @@ def test_cantilever_with_tip_mass_first_two_bending_frequencies(rod_alone: model
         np.testing.assert_allclose(_subsystem(rod_alone, plane)[:2], exact, rtol=5e-3)
 
 
-def test_pure_torsion_with_tip_inertia(rod_alone: modelgen.Model) -> None:
+def test_pure_torsion_with_tip_inertia(rod_twisting: modelgen.Model) -> None:
     """The twist of a shaft of polar inertia I_r = rho J_p l carrying a tip inertia J:
     b tan b = I_r / J, omega = (b / l) sqrt(GJ / (rho J_p)); within 0.5 %, and within
     I_r / (3 J) of the massless shaft's sqrt(GJ / (l J))."""
@@ -158,7 +164,7 @@ def test_pure_torsion_with_tip_inertia(rod_alone: modelgen.Model) -> None:
     inertia_ratio = rho_jp * LE5 / J_TIP
     (b,) = _roots(lambda x: x * math.tan(x) - inertia_ratio, 1, 1.5)
     exact = b / LE5 * math.sqrt(GJ5 / rho_jp) / (2.0 * math.pi)
-    f = _subsystem(rod_alone, ("rx",))[0]
+    f = _subsystem(rod_twisting, ("rx",))[0]
     assert f == pytest.approx(exact, rel=5e-3)
     massless = math.sqrt(GJ5 / (LE5 * J_TIP)) / (2.0 * math.pi)
     assert f / massless == pytest.approx(1.0, abs=inertia_ratio / 3.0)

@@ -218,7 +218,7 @@ def test_no_modes_from_a_singular_mass_matrix() -> None:
     """A twist of link 3 without rotary inertia anywhere: out of the arm's plane three
     deflections (dz3, tw3, dz5) move two point masses, so a combination of them moves no
     inertia at every posture. The modes name a coordinate of it instead of returning
-    frequencies; a polar tip inertia at the elbow gives the twist its inertia."""
+    frequencies; a disk's tip inertia at the elbow gives the twist its inertia."""
     text = (catalogue.ARMS_DIR / "adam.yaml").read_text()
     assert text.count("deflections: [dy3, dz3]") == 1
     text = text.replace("deflections: [dy3, dz3]", "twist: true\n    deflections: [dy3, dz3, tw3]")
@@ -231,7 +231,7 @@ def test_no_modes_from_a_singular_mass_matrix() -> None:
                 deflection_modes(model, q, servo=servo)
             assert len(info.value.coordinates) == 1
             assert info.value.coordinates[0] in ("dz3", "tw3", "dz5")
-    text = text.replace("twist: true", "twist: true\n    tip_inertia: [1.0e-3, 0.0, 0.0]")
+    text = text.replace("twist: true", "twist: true\n    tip_inertia: [1.0e-3, 5.0e-4, 5.0e-4]")
     model = derive(modelgen.arm_from_dict(yaml.safe_load(text)))
     q = np.zeros(model.n)
     q[1:3] = np.radians([30.0, -30.0])

@@ -575,7 +575,6 @@ def _body_inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
     """A body's inertia about its centre of mass [kg m^2]: six numbers
     ``[ixx, iyy, izz, ixy, ixz, iyz]`` or a symmetric 3x3 matrix; positive semidefinite and
     physically realisable (each principal moment at most the sum of the other two)."""
-    import numpy as np
 
     if isinstance(value, list) and len(value) == 6 \
             and not any(isinstance(v, list) for v in value):
@@ -587,6 +586,16 @@ def _body_inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
     else:
         raise r.fail(path, "must be 6 numbers [ixx, iyy, izz, ixy, ixz, iyz] or a 3x3 matrix "
                            f"[kg m^2], got {_kind(value)}")
+    _check_realisable(r, rows, path)
+    return rows
+
+
+def _check_realisable(r: FieldReader, rows: Matrix3, path: str) -> None:
+    """Raise ``r``'s error at ``path`` unless the symmetric inertia ``rows`` (3x3) [kg m^2]
+    is positive semidefinite and physically realisable: each principal moment at most the
+    sum of the other two (the triangle inequality every body satisfies)."""
+    import numpy as np
+
     eig = np.linalg.eigvalsh(np.array(rows))
     scale = max(1.0, float(np.abs(eig).max()))
     if eig.min() < -1e-12 * scale:
@@ -596,7 +605,6 @@ def _body_inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
         raise r.fail(path, "violates the triangle inequality: a principal moment "
                            f"({eig.max():.6g} kg m^2) exceeds the sum of the other two, which "
                            "no body has")
-    return rows
 
 
 def _elastic_link(r: FieldReader, d: dict, path: str, default_field: str) -> ElasticLink:
@@ -635,6 +643,7 @@ def _elastic_link(r: FieldReader, d: dict, path: str, default_field: str) -> Ela
     tip_inertia = None
     if "tip_inertia" in d:
         tip_inertia = _inertia(r, d["tip_inertia"], p("tip_inertia"))
+        _check_realisable(r, tip_inertia, p("tip_inertia"))
 
     n_defl = len(bending) + int(twist)
     if "deflections" in d:
@@ -755,7 +764,8 @@ def _rod_mass(r: FieldReader, d: dict, path: str) -> tuple[float, Vector3]:
 
 
 def _inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
-    """A rotary inertia: 3 principal moments or a 3x3 symmetric positive semidefinite matrix."""
+    """A rotary inertia [kg m^2]: 3 principal moments or a symmetric 3x3 matrix (checked by
+    :func:`_check_realisable` where it is used)."""
     if isinstance(value, list) and len(value) == 3 and not any(isinstance(v, list) for v in value):
         diag = r.vector(value, path)
         rows = tuple(tuple(diag[i] if i == j else 0.0 for j in range(3)) for i in range(3))
@@ -767,10 +777,6 @@ def _inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
         for j in range(3):
             if abs(rows[i][j] - rows[j][i]) > 1e-12 * (1 + abs(rows[i][j])):
                 raise r.fail(path, "must be symmetric")
-    import numpy as np
-
-    if np.linalg.eigvalsh(np.array(rows)).min() < -1e-12:
-        raise r.fail(path, "must be positive semidefinite")
     return rows  # type: ignore[return-value]
 
 

@@ -244,7 +244,7 @@ def _modes_task(arm: Any) -> Any:
 
 def cmd_modes(args: argparse.Namespace) -> int:
     from .analysis.constraint import static_deflection
-    from .analysis.modes import deflection_modes, servo_gains
+    from .analysis.modes import deflection_modes, servo_gains, torsion_note
     from .model.arm import load_arm
     from .model.beam_field import arm_with_field
     from .model.derive import derive
@@ -291,6 +291,9 @@ def cmd_modes(args: argparse.Namespace) -> int:
               "loop are not computed")
     else:
         print(deflection_modes(model, q, servo=servo, contact=contact).table(where))
+    note = torsion_note(arm)
+    if note is not None:
+        print(note)
     if args.plot is not None and pipe is not None:
         print(f"wrote {_modes_plot(model, pipe, q, servo, args.plot, args.force)}")
     return 0

@@ -324,3 +324,27 @@ def test_compare_fields_with_rods_of_mass(tmp_path, capsys) -> None:
     assert main(["modes", rods, "--compare-fields"]) == 0
     row = capsys.readouterr().out.splitlines()[1]
     assert len(row.split("|")[-1].split()) == 4
+
+
+def test_modes_name_the_torsion_the_field_leaves_out(tmp_path, capsys) -> None:
+    """Reproducer: modes said nothing of the torsion modes that the links' GJ implies and
+    the field in use leaves out (the cantilever without twist: ADAM's links 3 and 5)."""
+    from modelgen.analysis.modes import torsion_left_out
+    from modelgen.cli import main
+    from modelgen.model.beam_field import arm_with_field
+
+    assert main(["modes", str(catalogue.ARMS_DIR / "adam.yaml")]) == 0
+    note = capsys.readouterr().out.splitlines()[-1]
+    assert note.startswith("note: link3, link5 have GJ but no torsion coordinate")
+    assert "--compare-fields" in note
+    adam = catalogue.adam()
+    assert torsion_left_out(arm_with_field(adam, "beam")) == ("link3", "link5")  # condensed
+    rods = modelgen.load_arm(_adam_file(tmp_path, "rods.yaml", rods=True, field="beam"))
+    assert torsion_left_out(rods) == ()                       # the nodes twist
+    text = (catalogue.ARMS_DIR / "adam.yaml").read_text().replace(
+        "deflections: [dy3, dz3]", "twist: true\n    tip_inertia: [1.0e-3, 5.0e-4, 5.0e-4]\n"
+        "    deflections: [dy3, dz3, tw3]")
+    twisted = tmp_path / "twisted.yaml"
+    twisted.write_text(text)
+    assert main(["modes", str(twisted)]) == 0
+    assert capsys.readouterr().out.splitlines()[-1].startswith("note: link5 has GJ but no")

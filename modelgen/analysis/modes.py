@@ -150,6 +150,31 @@ class Modes:
         return "\n".join(lines)
 
 
+# ---- what a field leaves out -------------------------------------------------------------------
+
+
+def torsion_left_out(arm: Any) -> tuple[str, ...]:
+    """The elastic links of ``arm`` (an :class:`~modelgen.model.arm.Arm`) that have a
+    torsional rigidity ``GJ`` but no twist coordinate in their field, so that their torsion
+    modes are missing from a modal analysis: a cantilever link without ``twist: true``, and a
+    massless rod in the beam field (its torsion is condensed). A beam-field rod with mass
+    (its nodes twist) and a twisting cantilever keep theirs."""
+    return tuple(link.name for link in arm.elastic_links
+                 if link.GJ is not None and not link.twist and not link.has_beam_nodes)
+
+
+def torsion_note(arm: Any) -> str | None:
+    """One line naming the links of :func:`torsion_left_out` (None when there are none)."""
+    links = torsion_left_out(arm)
+    if not links:
+        return None
+    return (f"note: {', '.join(links)} {'has' if len(links) == 1 else 'have'} GJ but no "
+            "torsion coordinate in this elastic field (a cantilever without 'twist: true', or "
+            "a massless rod in the beam field), so their torsion modes are left out of these "
+            "tables; --compare-fields compares the fields, and 'twist: true' or a rod's mass "
+            "in the beam field gives the torsion its coordinates")
+
+
 # ---- gains ------------------------------------------------------------------------------------
 
 

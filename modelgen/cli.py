@@ -225,14 +225,30 @@ def _posture(text: str, joints: tuple[str, ...]) -> dict[str, float]:
     return out
 
 
+def _modes_task(arm: Any) -> Any:
+    """What ``modes`` needs of the task: the model, the constraint and the decomposition
+    (its nominal posture on the constraint, its path), never the control law (modes need
+    only the servo gains; gains naming the other elastic field's coordinates are refused
+    where the law is built)."""
+    from types import SimpleNamespace
+
+    from .analysis.constraint import Constraint
+    from .analysis.decompose import decompose
+    from .model.derive import derive
+
+    model = derive(arm)
+    constraint = Constraint.from_task(arm.task, arm.source)
+    return SimpleNamespace(model=model, constraint=constraint,
+                           decomposition=decompose(model, constraint))
+
+
 def cmd_modes(args: argparse.Namespace) -> int:
     from .analysis.constraint import static_deflection
-    from .analysis.modes import deflection_modes, servo_gains
+    from .analysis.modes import deflection_modes, servo_gains, torsion_note
     from .model.arm import load_arm
     from .model.derive import derive
     from .model.fields import arm_with_field
     from .output import check_file
-    from .pipeline import build_pipeline
 
     wall_k = _number(args.contact, "--contact", lambda v: 0.0 < v <= 1e9,
                      "a wall stiffness in N/m, above 0 and at most 1e9")
@@ -248,7 +264,7 @@ def cmd_modes(args: argparse.Namespace) -> int:
                                 f"{args.arm} has no task constraint")
     if args.plot is not None:
         check_file(args.plot, force=args.force, suffix=".png", what="plot")
-    pipe = build_pipeline(arm) if has_task else None
+    pipe = _modes_task(arm) if has_task else None
     model = pipe.model if pipe is not None else derive(arm)
     nj = model.n_joints
     # without a task: the task section's nominal posture if any, else every joint at 0
@@ -275,6 +291,9 @@ def cmd_modes(args: argparse.Namespace) -> int:
               "loop are not computed")
     else:
         print(deflection_modes(model, q, servo=servo, contact=contact).table(where))
+    note = torsion_note(arm)
+    if note is not None:
+        print(note)
     if args.plot is not None and pipe is not None:
         print(f"wrote {_modes_plot(model, pipe, q, servo, args.plot, args.force)}")
     return 0
@@ -585,9 +604,39 @@ def _one_line(message: str) -> str:
     return "; ".join(lines) if lines else "unknown error"
 
 
+#: The exit status when the reader of standard output went away (``modelgen ... | head``):
+#: 128 + SIGPIPE, as a shell reports a command ended by it.
+EXIT_BROKEN_PIPE = 141
+
+
+def _broken_pipe() -> int:
+    """Standard output's reader is gone: point standard output at the null device (so that
+    the interpreter's last flush cannot fail again) and return :data:`EXIT_BROKEN_PIPE`,
+    quietly."""
+    import os
+
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # no file descriptor behind sys.stdout
+        pass
+    return EXIT_BROKEN_PIPE
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``modelgen`` command; returns the exit code (2 on an error, after one line
-    ``modelgen: error: ...`` on standard error; argparse's own usage errors exit 2 too)."""
+    ``modelgen: error: ...`` on standard error; argparse's own usage errors exit 2 too;
+    :data:`EXIT_BROKEN_PIPE`, quietly, when standard output's reader went away)."""
+    try:
+        return _main(argv)
+    except BrokenPipeError:
+        return _broken_pipe()
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    """:func:`main` without the broken pipe (which may come from any print, and from the
+    last flush, done here)."""
     import logging
 
     logging.basicConfig(level=logging.WARNING, format="modelgen: %(levelname)s: %(message)s")
@@ -595,10 +644,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if not argv:
         parser.print_help()
+        sys.stdout.flush()
         return 0
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()
+        return status
+    except BrokenPipeError:
+        raise
     except ModelgenError as exc:
         message = str(exc)
     except OSError as exc:

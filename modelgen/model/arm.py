@@ -338,15 +338,56 @@ class Arm:
         data["controller"] = self.controller.to_dict() if self.controller else None
         return data
 
-    def fingerprint(self) -> str:
-        """SHA-256 of the mechanical description: everything the equations of motion depend
-        on (independent of file layout, comments, the description text and the task and
-        controller sections)."""
+    def mechanics(self) -> dict[str, Any]:
+        """The mechanical description as plain data: :meth:`to_dict` without the description
+        text and the task and controller sections (what :meth:`fingerprint` hashes)."""
         data = self.to_dict()
         for key in ("description", "task", "controller"):
             data.pop(key)
-        text = json.dumps(data, sort_keys=True, default=list)
+        return data
+
+    def fingerprint(self) -> str:
+        """SHA-256 of the mechanical description: everything the equations of motion depend
+        on (independent of file layout, comments, the description text and the task and
+        controller sections). Exact: two arms whose numbers differ in the last bit differ;
+        compare computed descriptions with :func:`mechanical_differences`."""
+        text = json.dumps(self.mechanics(), sort_keys=True, default=list)
         return hashlib.sha256(text.encode()).hexdigest()
+
+
+def mechanical_differences(a: Arm, b: Arm, *, rtol: float = 1e-11,
+                           atol: float = 1e-14) -> list[str]:
+    """Where the mechanics of two arms differ (:meth:`Arm.mechanics`), one line per field
+    path (e.g. ``chain[17].angle: 2.22059402765 vs 2.22059402765037``); numbers agree when
+    ``|x - y| <= atol + rtol max(|x|, |y|)`` (units as in the description), everything else
+    must be equal. Empty when the arms agree. The defaults admit the 12 significant digits of
+    an arm file written by the URDF import (:data:`modelgen.model.urdf_read.
+    SIGNIFICANT_DIGITS`)."""
+    out: list[str] = []
+
+    def walk(x: Any, y: Any, path: str) -> None:
+        if isinstance(x, Mapping) and isinstance(y, Mapping):
+            for key in sorted(set(x) | set(y), key=str):
+                if key not in x or key not in y:
+                    out.append(f"{join(path, str(key))}: only in the "
+                               f"{'second' if key not in x else 'first'} arm")
+                else:
+                    walk(x[key], y[key], join(path, str(key)))
+        elif isinstance(x, (list, tuple)) and isinstance(y, (list, tuple)):
+            if len(x) != len(y):
+                out.append(f"{path}: {len(x)} entries vs {len(y)}")
+            else:
+                for i, (u, v) in enumerate(zip(x, y, strict=True)):
+                    walk(u, v, f"{path}[{i}]")
+        elif (isinstance(x, (int, float)) and isinstance(y, (int, float))
+              and not isinstance(x, bool) and not isinstance(y, bool)):
+            if not (x == y or abs(x - y) <= atol + rtol * max(abs(x), abs(y))):
+                out.append(f"{path}: {x!r} vs {y!r}")
+        elif x != y:
+            out.append(f"{path}: {x!r} vs {y!r}")
+
+    walk(a.mechanics(), b.mechanics(), "")
+    return out
 
 
 _TYPE_OF = {Joint: "joint", Offset: "offset", ElasticLink: "elastic_link", PointMass: "point_mass",
@@ -534,7 +575,6 @@ def _body_inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
     """A body's inertia about its centre of mass [kg m^2]: six numbers
     ``[ixx, iyy, izz, ixy, ixz, iyz]`` or a symmetric 3x3 matrix; positive semidefinite and
     physically realisable (each principal moment at most the sum of the other two)."""
-    import numpy as np
 
     if isinstance(value, list) and len(value) == 6 \
             and not any(isinstance(v, list) for v in value):
@@ -546,6 +586,16 @@ def _body_inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
     else:
         raise r.fail(path, "must be 6 numbers [ixx, iyy, izz, ixy, ixz, iyz] or a 3x3 matrix "
                            f"[kg m^2], got {_kind(value)}")
+    _check_realisable(r, rows, path)
+    return rows
+
+
+def _check_realisable(r: FieldReader, rows: Matrix3, path: str) -> None:
+    """Raise ``r``'s error at ``path`` unless the symmetric inertia ``rows`` (3x3) [kg m^2]
+    is positive semidefinite and physically realisable: each principal moment at most the
+    sum of the other two (the triangle inequality every body satisfies)."""
+    import numpy as np
+
     eig = np.linalg.eigvalsh(np.array(rows))
     scale = max(1.0, float(np.abs(eig).max()))
     if eig.min() < -1e-12 * scale:
@@ -555,7 +605,6 @@ def _body_inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
         raise r.fail(path, "violates the triangle inequality: a principal moment "
                            f"({eig.max():.6g} kg m^2) exceeds the sum of the other two, which "
                            "no body has")
-    return rows
 
 
 def _elastic_link(r: FieldReader, d: dict, path: str, default_field: str) -> ElasticLink:
@@ -594,6 +643,7 @@ def _elastic_link(r: FieldReader, d: dict, path: str, default_field: str) -> Ela
     tip_inertia = None
     if "tip_inertia" in d:
         tip_inertia = _inertia(r, d["tip_inertia"], p("tip_inertia"))
+        _check_realisable(r, tip_inertia, p("tip_inertia"))
 
     n_defl = len(bending) + int(twist)
     if "deflections" in d:
@@ -714,7 +764,8 @@ def _rod_mass(r: FieldReader, d: dict, path: str) -> tuple[float, Vector3]:
 
 
 def _inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
-    """A rotary inertia: 3 principal moments or a 3x3 symmetric positive semidefinite matrix."""
+    """A rotary inertia [kg m^2]: 3 principal moments or a symmetric 3x3 matrix (checked by
+    :func:`_check_realisable` where it is used)."""
     if isinstance(value, list) and len(value) == 3 and not any(isinstance(v, list) for v in value):
         diag = r.vector(value, path)
         rows = tuple(tuple(diag[i] if i == j else 0.0 for j in range(3)) for i in range(3))
@@ -726,10 +777,6 @@ def _inertia(r: FieldReader, value: Any, path: str) -> Matrix3:
         for j in range(3):
             if abs(rows[i][j] - rows[j][i]) > 1e-12 * (1 + abs(rows[i][j])):
                 raise r.fail(path, "must be symmetric")
-    import numpy as np
-
-    if np.linalg.eigvalsh(np.array(rows)).min() < -1e-12:
-        raise r.fail(path, "must be positive semidefinite")
     return rows  # type: ignore[return-value]
 
 

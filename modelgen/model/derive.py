@@ -40,7 +40,7 @@ from ..cache import (  # noqa: F401 - part of this module's interface
     decode_exprs,
     trusted_dir,
 )
-from ..errors import SingularMassMatrixError
+from ..errors import ArmError, ModelgenError, SingularMassMatrixError
 from .arm import MASS_ELEMENTS, Arm, ElasticLink
 from .backends import CasadiBackend, SympyBackend
 from .cached import (  # noqa: F401 - part of this module's interface
@@ -61,7 +61,7 @@ from .singular import (
     refuse_without_inertia,
     singular_coordinates,
 )
-from .symbolic import OUTPUTS, SymbolicModel  # noqa: F401 - part of this module's interface
+from .symbolic import OUTPUTS, SymbolicModel, result_shape  # noqa: F401 - part of this module's interface
 
 log = logging.getLogger(__name__)
 
@@ -356,8 +356,7 @@ class Model:
         arrays, batch = self._points(key, names, args)
         if call is not None:
             return compiled.batch(key, *arrays) if batch else call(*arrays)
-        rows, cols = self.functions[key].size_out(0)
-        shape = (rows,) if cols == 1 else (rows, cols)
+        shape = result_shape(key, *self.functions[key].size_out(0))
         if not batch:
             return self._call(key, *arrays).reshape(shape)
         out = np.empty((arrays[0].shape[0], *shape))
@@ -463,8 +462,59 @@ class Model:
 # ---- derive with a cache --------------------------------------------------------------------
 
 
-def derive(arm: Arm, *, use_cache: bool = True, symbolic_parameters: bool = False) -> Model:
+#: The most coordinates :func:`derive` takes unless told otherwise. The derivation's time grows
+#: about as n^2.5 (a rigid chain of 40 joints: 35 s on 2 cores), so 200 is about half an hour
+#: and a URDF of thousands of joints would run for days.
+MAX_COORDINATES = 200
+#: The environment variable that sets another limit (an integer >= 1).
+MAX_COORDINATES_ENV = "MODELGEN_MAX_COORDINATES"
+
+
+def coordinate_limit(max_coordinates: int | None = None) -> int:
+    """The coordinate limit in force: ``max_coordinates`` when given, else
+    ``$MODELGEN_MAX_COORDINATES``, else :data:`MAX_COORDINATES`. Raises
+    :class:`~modelgen.errors.ModelgenError` for a limit that is not an integer >= 1."""
+    import os
+
+    if max_coordinates is None:
+        text = os.environ.get(MAX_COORDINATES_ENV, "").strip()
+        if not text:
+            return MAX_COORDINATES
+        try:
+            max_coordinates = int(text, 10)
+        except ValueError:
+            raise ModelgenError(f"{MAX_COORDINATES_ENV}: expected an integer >= 1, got "
+                                f"{text[:40]!r}") from None
+        where = MAX_COORDINATES_ENV
+    else:
+        where = "max_coordinates"
+    if isinstance(max_coordinates, bool) or not isinstance(max_coordinates, int) \
+            or max_coordinates < 1:
+        raise ModelgenError(f"{where}: expected an integer >= 1, got {max_coordinates!r}")
+    return max_coordinates
+
+
+def check_coordinate_count(arm: Arm, max_coordinates: int | None = None) -> None:
+    """Refuse (:class:`~modelgen.errors.ArmError` naming ``chain``) an arm with more
+    coordinates than :func:`coordinate_limit`, before any work."""
+    limit = coordinate_limit(max_coordinates)
+    n = len(arm.coordinates)
+    if n > limit:
+        raise ArmError(f"{n} coordinates ({len(arm.joint_names)} joints, "
+                       f"{len(arm.deflection_names)} deflections) exceed the limit of {limit} "
+                       "that derive takes (the derivation's time grows about as n^2.5: 40 "
+                       f"coordinates take about 35 s); to derive it anyway set "
+                       f"{MAX_COORDINATES_ENV}={n} or call derive(..., max_coordinates={n})",
+                       source=arm.source, field="chain")
+
+
+def derive(arm: Arm, *, use_cache: bool = True, symbolic_parameters: bool = False,
+           max_coordinates: int | None = None) -> Model:
     """Derive the equations of motion of ``arm`` (SymPy and CasADi), using the disk cache.
+
+    An arm of more than ``max_coordinates`` coordinates (default ``$MODELGEN_MAX_COORDINATES``,
+    else :data:`MAX_COORDINATES` = 200) is refused with an :class:`~modelgen.errors.ArmError`
+    before any work.
 
     ``symbolic_parameters`` keeps every physical parameter of the SymPy equations as a named
     symbol (``m_link3``, ``l_e_link3``, ``EI_y_link3``, ``J_theta1``, ``g`` ...; see
@@ -475,6 +525,7 @@ def derive(arm: Arm, *, use_cache: bool = True, symbolic_parameters: bool = Fals
     CasADi functions are always rebuilt from the description, never read from disk. An
     unusable cache folder is warned about once and the derivation runs in memory. Each
     elastic link is in the field its description names (:mod:`modelgen.model.fields`)."""
+    check_coordinate_count(arm, max_coordinates)
     start = time.perf_counter()
     folder = trusted_dir() if use_cache else None
     path = key = None

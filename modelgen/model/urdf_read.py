@@ -77,6 +77,28 @@ def _clean(x: float) -> float:
     return 0.0 if abs(x) < 1e-15 else float(f"{float(x):.15g}")
 
 
+#: Significant digits of every number in an arm file that the import writes. The last bits of
+#: what the import computes (products of rotations, axis-angle, parallel axes) differ between
+#: CPUs (NumPy's and BLAS's vector code paths); rounded to 12 digits, a value moves by at most
+#: 5e-13 of itself, and the same URDF and flex file give the same file on any machine (but
+#: for a value within a few 1e-16 of a rounding boundary, about one in a thousand).
+SIGNIFICANT_DIGITS = 12
+
+
+def rounded(value: Any, digits: int = SIGNIFICANT_DIGITS) -> Any:
+    """Plain data (:func:`_plain`) with every finite float rounded to ``digits`` significant
+    digits (-0.0 as 0.0); booleans, integers, text and non-finite floats unchanged."""
+    if isinstance(value, Mapping):
+        return {str(k): rounded(v, digits) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [rounded(v, digits) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and math.isfinite(value):
+        return float(f"{value:.{digits}g}") + 0.0
+    return value
+
+
 def _plain(value: Any) -> Any:
     """Plain YAML data: tuples to lists, NumPy scalars and arrays to floats and lists."""
     if isinstance(value, Mapping):
@@ -247,11 +269,14 @@ def select_chain(robot: Any, source: str, *, tip: str | None, base: str | None) 
     """Pick the serial chain from ``base`` (default: the tree's root) to ``tip`` out of the
     URDF tree (``tip`` may be left out only when the tree below ``base`` has one leaf).
 
-    Raises :class:`UrdfError` for an undefined link, a link with two parents, several roots
+    Raises :class:`UrdfError` for two links or two joints of one name, an undefined link, a
+    link with two parents, several roots
     or links not connected to the root, an unknown ``tip`` or ``base`` (with the candidates),
     a tip not below the base, and a floating, planar or mimic joint on the path.
     """
     links = [link.name for link in robot.links]
+    for what, names in (("link", links), ("joint", [joint.name for joint in robot.joints])):
+        _refuse_duplicates(what, names, source)
     link_set = set(links)
     parent_of: dict[str, Any] = {}
     children: dict[str, list[Any]] = {name: [] for name in links}
@@ -326,6 +351,18 @@ def select_chain(robot: Any, source: str, *, tip: str | None, base: str | None) 
                           children={k: tuple(v) for k, v in children.items()},
                           to_base=tuple(to_base),
                           outside=tuple(name for name in links if name not in inside))
+
+
+def _refuse_duplicates(what: str, names: list[str], source: str) -> None:
+    """Raise :class:`UrdfError` when two ``<what>`` elements share a name (the parser keeps
+    both and a lookup by name would silently take one)."""
+    seen: set[str] = set()
+    for name in names:
+        if name in seen:
+            count = names.count(name)
+            raise UrdfError(f"{count} <{what}> elements are named {name!r}: every {what} "
+                            "needs its own name (rename or remove the others)", source=source)
+        seen.add(name)
 
 
 def _below(link: str, children: Mapping[str, list[Any]]) -> list[str]:

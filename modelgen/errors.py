@@ -103,6 +103,12 @@ class ExperimentError(FieldError):
     """
 
 
+class SimulationError(ModelgenError, RuntimeError):
+    """A closed-loop run could not be completed: the plant's integrator gave up (a state or its
+    derivative not finite, too many steps within a sample). The message names the arm, the
+    sample time [s] and the integrator's reason; a ``RuntimeError`` too, as it was before."""
+
+
 class SingularMassMatrixError(ModelgenError):
     """The mass matrix is singular: some coordinate moves no inertia (no mass, no rotary
     inertia, no drive inertia), so its acceleration is undetermined. ``coordinates`` names

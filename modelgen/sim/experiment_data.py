@@ -4,6 +4,7 @@ itself (what :mod:`modelgen.sim.experiment_file` reads from an experiments file)
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -12,6 +13,7 @@ import numpy as np
 
 from ..errors import ExperimentError
 from ..model.derive import Model
+from .merit import MeritWindows
 from .simulate import Drive, DriveKind, Wall
 
 #: Gain names an experiment may override (the paper's Eq. 22 and Eq. 19 names).
@@ -23,6 +25,17 @@ TIME_TOLERANCE = 1e-9
 MAX_PERIODS = 1_000_000
 #: The most output points per controller period.
 MAX_OUTPUT_SUBSTEPS = 1000
+#: The most output points of one run (settle and duration, every substep): each holds the
+#: coordinates and their rates, so a million points of a 43-coordinate arm are 0.7 GB.
+MAX_OUTPUT_POINTS = 1_000_000
+#: The narrowest and widest friction band accepted [m/s]: below 1 um/s the band's linear
+#: damping mu f_n / band (1e5 N s/m at 10 N) only makes the integration fail.
+MIN_FRICTION_BAND, MAX_FRICTION_BAND = 1e-6, 10.0
+#: The largest velocity-servo gain Lambda accepted [N m s/rad] (the Panda's are 1.6e3; a
+#: servo of 1e6 is ideal for any arm modelgen describes: use ``type: ideal`` beyond).
+MAX_SERVO_GAIN = 1e6
+#: The most RMS windows of one experiment.
+MAX_WINDOWS = 8
 #: A wall given in an experiments file must match the task's plane to this [-, m].
 PLANE_TOLERANCE = 1e-9
 #: The stiffest wall accepted [N/m] (steel on steel is about 1e8-1e9; stiffer only makes the
@@ -133,8 +146,10 @@ class Experiment:
 
     ``duration`` [s] after the start event t = 0, ``settle`` [s] before it, ``period`` [s] the
     controller's sample period, ``output_substeps`` the finer output per sample, ``gains`` the
-    controller gain overrides (name, number or tuple of numbers), ``arm_path`` the arm file
-    named in the experiments file (resolved), ``source`` that file.
+    controller gain overrides (name, then a number, a tuple of numbers, or for ``K_v``/``K_p``
+    a tuple of (deflection, gain) pairs), ``arm_path`` the arm file named in the experiments
+    file (resolved), ``source`` that file, ``merit`` the windows of the figures of merit as
+    given (:attr:`merit_windows` resolves them for the duration).
     """
 
     name: str
@@ -150,11 +165,62 @@ class Experiment:
     gains: tuple[tuple[str, float | tuple[float, ...]], ...] = ()
     arm_path: Path | None = None
     source: str | None = None
+    merit: MeritWindows = field(default_factory=MeritWindows)
 
     @property
-    def gain_overrides(self) -> dict[str, float | tuple[float, ...]]:
-        """The controller gain overrides as a dict."""
-        return dict(self.gains)
+    def gain_overrides(self) -> dict[str, Any]:
+        """The controller gain overrides as a dict (``K_v``/``K_p`` given by deflection name
+        as a dict, as the arm file's ``controller:`` takes them)."""
+        out: dict[str, Any] = {}
+        for key, value in self.gains:
+            named = isinstance(value, tuple) and value and isinstance(value[0], tuple)
+            out[key] = dict(value) if named else value  # type: ignore[arg-type]
+        return out
+
+    @property
+    def merit_windows(self) -> MeritWindows:
+        """The windows of the figures of merit, resolved for :attr:`duration`."""
+        return self.merit.resolve(self.duration)
+
+    def merit_arguments(self) -> dict[str, Any]:
+        """Keyword arguments of :func:`~modelgen.sim.merit.figures_of_merit` for this
+        experiment's run."""
+        return self.merit.arguments(self.duration)
+
+    def resolved_gains(self, free: Sequence[str]) -> dict[str, Any]:
+        """The gain overrides for a law whose free deflections are ``free`` (in order):
+        ``K_v``/``K_p`` by deflection name become one gain per free deflection (a free
+        deflection not named: 0, as in the arm file). Call it once the decomposition is known,
+        before emitting anything: raises :class:`ExperimentError` naming
+        ``experiments.<name>.controller.<key>`` for a gain the law does not have (``K_v`` or
+        ``K_p`` when no deflection is free), a name that is not a free deflection or a list
+        of the wrong length."""
+        from ..model.reader import did_you_mean
+
+        where = f"experiments.{self.name}.controller"
+        out = self.gain_overrides
+        for key in ("K_v", "K_p"):
+            if key not in out:
+                continue
+            value = out[key]
+            if not free:
+                raise ExperimentError(
+                    f"the control law has no {key}: the decomposition leaves no deflection "
+                    f"free ({key} acts on the free subsystem's deflections only); remove the "
+                    "override", source=self.source, field=f"{where}.{key}")
+            if isinstance(value, dict):
+                for name in value:
+                    if name not in free:
+                        raise ExperimentError(
+                            f"{name!r} is not a free deflection of this decomposition"
+                            f"{did_you_mean(name, free)}; free: {', '.join(free)}",
+                            source=self.source, field=f"{where}.{key}.{name}")
+                out[key] = tuple(float(value.get(name, 0.0)) for name in free)
+            elif isinstance(value, tuple) and len(value) != len(free):
+                raise ExperimentError(f"must have {len(free)} entries, one per free deflection "
+                                      f"({', '.join(free)}), got {len(value)}",
+                                      source=self.source, field=f"{where}.{key}")
+        return out
 
     def check(self, model: Model) -> None:
         """Check the names against ``model`` (joints, deflections, drive gains); raises
@@ -181,7 +247,8 @@ class Experiment:
 
 
 __all__ = [
-    "GAIN_NAMES", "MAX_FRICTION", "MAX_OUTPUT_SUBSTEPS", "MAX_PERIODS", "MAX_STIFFNESS",
+    "GAIN_NAMES", "MAX_FRICTION", "MAX_FRICTION_BAND", "MAX_OUTPUT_POINTS", "MAX_SERVO_GAIN",
+    "MAX_WINDOWS", "MIN_FRICTION_BAND", "MAX_OUTPUT_SUBSTEPS", "MAX_PERIODS", "MAX_STIFFNESS",
     "PLANE_TOLERANCE", "TIME_TOLERANCE", "Change", "Experiment", "InitialPosture", "Profile",
     "Reference", "ResolvedReference",
 ]

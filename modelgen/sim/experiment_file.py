@@ -22,9 +22,14 @@ from ..model.yamlfile import load_yaml
 from .experiment_data import (
     GAIN_NAMES,
     MAX_FRICTION,
+    MAX_FRICTION_BAND,
+    MAX_OUTPUT_POINTS,
     MAX_OUTPUT_SUBSTEPS,
     MAX_PERIODS,
+    MAX_SERVO_GAIN,
     MAX_STIFFNESS,
+    MAX_WINDOWS,
+    MIN_FRICTION_BAND,
     PLANE_TOLERANCE,
     Change,
     Experiment,
@@ -32,6 +37,7 @@ from .experiment_data import (
     Profile,
     Reference,
 )
+from .merit import MeritWindows
 from .simulate import Drive, DriveKind, Wall
 
 _EXPERIMENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*\Z")
@@ -51,9 +57,10 @@ class ExperimentSet(dict):
 
     comparisons: tuple[tuple[str, ...], ...] = ()
 _EXPERIMENT_KEYS = {"description", "duration", "period", "settle", "output_substeps", "wall",
-                    "drive", "initial", "reference", "controller"}
+                    "drive", "initial", "reference", "controller", "merit"}
 _REQUIRED = {"duration", "period", "wall", "drive", "initial"}
 _WALL_KEYS = {"normal", "offset", "stiffness", "friction", "friction_band"}
+_MERIT_KEYS = {"rms_windows", "settled_window", "decay_fraction"}
 
 
 def load_experiments(path: str | Path, *, constraint: Constraint | None = None
@@ -107,8 +114,22 @@ class _TaskPlane:
                 except ModelgenError as exc:
                     raise self.r.fail("arm", f"the wall's plane comes from the arm file's "
                                              f"task.constraint, which cannot be read: "
-                                             f"{exc}") from None
+                                             f"{_without_content(exc, self.arm_path)}"
+                                      ) from None
         return self.constraint
+
+
+def _without_content(exc: Exception, path: Path) -> str:
+    """Why the arm file ``path`` cannot be read, quoting nothing of what it holds (it may be
+    any file: ``arm: /etc/passwd``): the field path and the problem up to its first quote,
+    ", got" or line break."""
+    field = getattr(exc, "field", None)
+    problem = str(getattr(exc, "problem", "") or exc)
+    problem = re.split(r"[\n'\"`]|, got |: got ", problem, maxsplit=1)[0].strip(" :;,(")
+    if problem.count("(") > problem.count(")"):
+        problem = problem.rsplit("(", 1)[0].strip()
+    problem = problem[:200] or "not an arm description"
+    return f"{path}: " + (f"{field}: " if field else "") + problem
 
 
 def experiments_from_dict(data: Any, *, source: str | None = None,
@@ -190,7 +211,19 @@ def _comparisons(r: FieldReader, value: Any, names: tuple[str, ...]
 _SECTION_KEYS = {
     "wall": _WALL_KEYS, "drive": {"type", "gains"},
     "initial": {"joints", "joints_deg", "deflections", "contact"},
-    "reference": {"force", "position"}, "controller": set(GAIN_NAMES),
+    "reference": {"force", "position"}, "controller": set(GAIN_NAMES), "merit": _MERIT_KEYS,
+}
+
+#: Every key an experiments file may hold, by where it is written (``experiments.<name>``
+#: stands for every experiment and ``defaults``; the sections under it by their key), for
+#: the documentation's check.
+KEYS: dict[str, frozenset[str]] = {
+    "": frozenset(_TOP_KEYS), "experiments.<name>": frozenset(_EXPERIMENT_KEYS),
+    **{f"experiments.<name>.{k}": frozenset(v) for k, v in _SECTION_KEYS.items()},
+    "experiments.<name>.reference.force": frozenset({"initial", "changes"}),
+    "experiments.<name>.reference.position": frozenset({"origin", "initial", "changes"}),
+    "experiments.<name>.reference.force.changes[]": frozenset({"time", "value", "ramp"}),
+    "experiments.<name>.reference.position.changes[]": frozenset({"time", "offset", "ramp"}),
 }
 
 
@@ -228,6 +261,9 @@ def _experiment(r: FieldReader, name: str, d: dict, path: str,
             raise r.fail(p(key), f"{value} s is more than {MAX_PERIODS} periods ({period} s)")
         if abs(k - round(k)) > 1e-6:
             raise r.fail(p(key), f"must be a whole number of periods ({period} s), got {value}")
+    if round(duration / period) < 1:
+        raise r.fail(p("duration"), f"{duration:g} s is less than one period ({period:g} s): "
+                                    "an experiment runs at least one period")
     if (duration + settle) / period > MAX_PERIODS:
         raise r.fail(p("duration"), f"settle and duration together are more than "
                                     f"{MAX_PERIODS} periods ({period} s)")
@@ -236,6 +272,13 @@ def _experiment(r: FieldReader, name: str, d: dict, path: str,
             1 <= substeps <= MAX_OUTPUT_SUBSTEPS:
         raise r.fail(p("output_substeps"), f"must be a whole number from 1 to "
                                            f"{MAX_OUTPUT_SUBSTEPS}, got {substeps!r}")
+    points = round((duration + settle) / period) * substeps + 1
+    if points > MAX_OUTPUT_POINTS:
+        raise r.fail(p("output_substeps"), f"{substeps} output points per period over "
+                                           f"{round((duration + settle) / period)} periods "
+                                           f"are {points:,} points: at most "
+                                           f"{MAX_OUTPUT_POINTS:,} (the output points' "
+                                           "limit); fewer substeps or a shorter run")
     return Experiment(
         name=name, description=" ".join(description.split()), duration=duration,
         period=period, settle=settle, output_substeps=substeps,
@@ -244,7 +287,39 @@ def _experiment(r: FieldReader, name: str, d: dict, path: str,
         initial=_initial(r, d["initial"], p("initial")),
         reference=_reference(r, d.get("reference", {}), p("reference")),
         gains=_gains(r, d.get("controller", {}) or {}, p("controller")),
-        arm_path=arm_path, source=r.source)
+        arm_path=arm_path, source=r.source,
+        merit=_merit(r, d.get("merit", {}) or {}, p("merit"), duration))
+
+
+def _merit(r: FieldReader, value: Any, path: str, duration: float) -> MeritWindows:
+    """The ``merit:`` section: ``rms_windows`` (a list of [start, end] [s]), ``settled_window``
+    ([start, end] [s]) and ``decay_fraction`` (0 < f < 1), every window inside [0, duration]."""
+    m = r.mapping(value, path, _MERIT_KEYS, set())
+    rms = None
+    if "rms_windows" in m:
+        given = m["rms_windows"]
+        where = f"{path}.rms_windows"
+        if not isinstance(given, list) or not 1 <= len(given) <= MAX_WINDOWS:
+            raise r.fail(where, f"must be a list of 1 to {MAX_WINDOWS} windows [start, end] "
+                                f"[s], got {given!r}"[:300])
+        rms = tuple(_window(r, w, f"{where}[{i}]", duration) for i, w in enumerate(given))
+    settled = (_window(r, m["settled_window"], f"{path}.settled_window", duration)
+               if "settled_window" in m else None)
+    fraction = (r.between(m["decay_fraction"], f"{path}.decay_fraction", 0.0, 1.0,
+                          high_open=True) if "decay_fraction" in m else 0.1)
+    return MeritWindows(rms, settled, fraction)
+
+
+def _window(r: FieldReader, value: Any, path: str, duration: float) -> tuple[float, float]:
+    """A window ``[start, end]`` [s] with 0 <= start < end <= duration."""
+    if not isinstance(value, list) or len(value) != 2:
+        raise r.fail(path, f"must be a window [start, end] in seconds after the start event, "
+                           f"got {value!r}"[:300])
+    a, b = (r.number(v, f"{path}[{i}]") for i, v in enumerate(value))
+    if not 0.0 <= a < b <= duration + 1e-9:
+        raise r.fail(path, f"[{a:g}, {b:g}] s is not inside the run: a window needs "
+                           f"0 <= start < end <= the duration ({duration:g} s)")
+    return (a, min(b, duration))
 
 
 def _wall(r: FieldReader, value: Any, path: str, task_plane: _TaskPlane) -> Wall:
@@ -277,8 +352,9 @@ def _wall(r: FieldReader, value: Any, path: str, task_plane: _TaskPlane) -> Wall
                 friction=_at_most(r, r.number(w.get("friction", 0.0), f"{path}.friction",
                                               non_negative=True), MAX_FRICTION,
                                   f"{path}.friction", "(Coulomb coefficient)"),
-                friction_band=r.number(w.get("friction_band", 1e-3), f"{path}.friction_band",
-                                       positive=True))
+                friction_band=r.between(w.get("friction_band", 1e-3), f"{path}.friction_band",
+                                        MIN_FRICTION_BAND, MAX_FRICTION_BAND, low_open=False,
+                                        unit=" m/s (the friction's linear band)"))
 
 
 def _at_most(r: FieldReader, value: float, limit: float, path: str, unit: str) -> float:
@@ -320,21 +396,25 @@ def _drive(r: FieldReader, value: Any, path: str) -> Drive:
             raise r.fail(f"{path}.gains", "missing required field (Lambda per joint, "
                                           "N m s/rad)")
         gains = _named_numbers(r, d["gains"], f"{path}.gains", positive=True)
+        for name, gain in gains:
+            _at_most(r, gain, MAX_SERVO_GAIN, f"{path}.gains.{name}",
+                     "N m s/rad (a stiffer servo is the ideal drive: type: ideal)")
         return Drive.velocity_servo(dict(gains))
     if "gains" in d:
         raise r.fail(f"{path}.gains", f"a drive of type {kind.value!r} takes no gains")
     return Drive.ideal() if kind is DriveKind.IDEAL else Drive.free()
 
 
-def _named_numbers(r: FieldReader, value: Any, path: str, *, positive: bool = False
-                   ) -> tuple[tuple[str, float], ...]:
+def _named_numbers(r: FieldReader, value: Any, path: str, *, positive: bool = False,
+                   non_negative: bool = False) -> tuple[tuple[str, float], ...]:
     if not isinstance(value, Mapping) or not value:
         raise r.fail(path, "must be a non-empty mapping from names to numbers")
     out = []
     for key, number in value.items():
-        if not isinstance(key, str):
-            raise r.fail(path, f"key {key!r} must be a name")
-        out.append((key, r.number(number, f"{path}.{key}", positive=positive)))
+        if not isinstance(key, str) or len(key) > MAX_NAME_LENGTH:
+            raise r.fail(path, f"key {str(key)[:MAX_NAME_LENGTH]!r} must be a name")
+        out.append((key, r.number(number, f"{path}.{key}", positive=positive,
+                                  non_negative=non_negative)))
     return tuple(out)
 
 
@@ -404,12 +484,13 @@ def _sized(r: FieldReader, value: Any, path: str, size: int) -> tuple[float, ...
     return (r.number(value, path),)
 
 
-def _gains(r: FieldReader, value: Any, path: str
-           ) -> tuple[tuple[str, float | tuple[float, ...]], ...]:
+def _gains(r: FieldReader, value: Any, path: str) -> tuple[tuple[str, Any], ...]:
     """Gain overrides: ``K_tp``/``K_ti`` a number or 3 (per axis), ``K_fp``/``K_fi`` a number,
-    ``K_v``/``K_p`` a number or a list (one per free deflection); every gain >= 0."""
+    ``K_v``/``K_p`` a number, a list (one per free deflection) or gains by deflection name
+    (``{dz3: 10}``: a tuple of (name, gain) pairs, the names checked against the law's free
+    deflections once the decomposition is known); every gain >= 0."""
     g = r.mapping(value, path, GAIN_NAMES)
-    out: list[tuple[str, float | tuple[float, ...]]] = []
+    out: list[tuple[str, Any]] = []
     for key, given in g.items():
         where = f"{path}.{key}"
         if key in ("K_tp", "K_ti") and not isinstance(given, (int, float)):
@@ -417,9 +498,11 @@ def _gains(r: FieldReader, value: Any, path: str
             out.append((key, tuple(values[a] for a in AXES)))
         elif key in ("K_v", "K_p") and isinstance(given, list):
             out.append((key, r.numbers(given, where, non_negative=True)))
+        elif key in ("K_v", "K_p") and isinstance(given, Mapping):
+            out.append((key, _named_numbers(r, given, where, non_negative=True)))
         else:
             out.append((key, r.number(given, where, non_negative=True)))
     return tuple(out)
 
 
-__all__ = ["experiments_from_dict", "load_experiments", "wall_plane"]
+__all__ = ["KEYS", "experiments_from_dict", "load_experiments", "wall_plane"]

@@ -2,10 +2,10 @@
 overrides of a closed-loop run, read from YAML (``arms/adam-experiments.yaml`` holds ADAM's
 three experiments of the paper's Sec. 6, Figs. 5-7).
 
-The file format is described in the header of ``arms/adam-experiments.yaml``: a ``defaults``
-mapping merged under every entry of ``experiments`` (mappings merge key by key; numbers and
-lists replace), and an optional ``arm`` (a path relative to the file). Everything is validated
-when loaded: an unknown key, a missing field or a bad number raises
+The file format is documented in ``docs/experiments-format.md`` (every key, unit and default):
+a ``defaults`` mapping merged under every entry of ``experiments`` (mappings merge key by key;
+numbers and lists replace), and an optional ``arm`` (a path relative to the file). Everything
+is validated when loaded: an unknown key, a missing field or a bad number raises
 :class:`~modelgen.errors.ExperimentError` naming the file, the field path and the problem.
 
 The wall's plane is the task's constraint (the ``task.constraint`` of the arm file, or the

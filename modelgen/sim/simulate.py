@@ -68,6 +68,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from ..errors import SimulationError
 from ..model.derive import Model
 from .equilibrium import (
     StaticEquilibrium,
@@ -313,8 +314,9 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
         try:
             qs, qds = plant.advance(q, qd, u)
         except RuntimeError as exc:
-            raise RuntimeError(f"simulation of {model.arm.name} failed in the sample at "
-                               f"t = {t:.4f} s: {exc}") from None
+            raise SimulationError(f"simulation of {model.arm.name} failed in the sample at "
+                                  f"t = {t:.4f} s: {exc} (verdict: integrator failure)"
+                                  ) from None
         if fine is not None:
             for i in range(substeps - 1):
                 fine.append((t + period * (i + 1) / substeps, qs[i], qds[i]))

@@ -25,7 +25,10 @@ from .merit import (
     DEFAULT_WINDOWS,
     DeflectionMerit,
     FiguresOfMerit,
+    MeritWindows,
     decay_time,
+    default_windows,
+    display_unit,
     envelope,
     figures_of_merit,
     figures_table,
@@ -57,6 +60,14 @@ def coordinate_units(arm: Any) -> dict[str, str]:
     for link in arm.elastic_links:
         units.update(zip(link.deflections, link.coordinate_units, strict=True))
     return units
+
+
+def named_deflections(arm: Any) -> tuple[str, ...]:
+    """The deflections the arm file names (:attr:`ElasticLink.named_deflections`: each link's
+    tip deflections and twist), in coordinate order: what summaries and plots show unless
+    every coordinate is asked for. A beam-field link with rod mass has many more coordinates
+    (its nodes'), generated from these."""
+    return tuple(name for link in arm.elastic_links for name in link.named_deflections)
 
 
 def csv_header(result: SimulationResult, units: Mapping[str, str] | None = None) -> list[str]:
@@ -137,25 +148,42 @@ def _save(fig: Any, axes: Any, path: Path, title: str, dpi: int, force: bool) ->
 
 def plot_experiment(result: SimulationResult, path: str | Path, *, title: str = "",
                     start: float = 0.0, predicted_force: float | None = None, dpi: int = 120,
-                    force: bool = False) -> Path:
+                    force: bool = False, shown: Sequence[str] | None = None,
+                    units: Mapping[str, str] | None = None) -> Path:
     """Plot one run in the style of the paper's Figs. 5-7: contact force (with f_d and, when
     given, the predicted settled force [N]), end-effector position (change from t = start, mm)
-    and each deflection (mm) over time; writes a PNG (the name must end in .png; a file
-    modelgen did not write is refused unless ``force``)."""
+    and each deflection of ``shown`` (default: all; mm, rotations in mrad by ``units``) over
+    time; writes a PNG (the name must end in .png; a file modelgen did not write is refused
+    unless ``force``)."""
     path = Path(path)
     check_file(path, force=force, suffix=".png", what="plot")
-    return _save(*_experiment_figure(result, start, predicted_force), path, title, dpi, force)
+    return _save(*_experiment_figure(result, start, predicted_force, shown, units), path,
+                 title, dpi, force)
+
+
+def _grid(panels: int) -> tuple[int, int, float]:
+    """Rows, columns and the figure's width [inch] for ``panels`` panels: two columns, four
+    beyond 12 panels."""
+    cols = 2 if panels <= 12 else 4
+    return math.ceil(panels / cols), cols, 9.0 if cols == 2 else 16.0
+
+
+def _scaled(name: str, units: Mapping[str, str]) -> tuple[float, str]:
+    """Display scale and unit of a coordinate: mm for metres, mrad for radians."""
+    return 1e3, display_unit(units.get(name, "m"))
 
 
 def _experiment_figure(result: SimulationResult, start: float,
-                       predicted_force: float | None = None) -> tuple[Any, Any]:
+                       predicted_force: float | None = None,
+                       shown: Sequence[str] | None = None,
+                       units: Mapping[str, str] | None = None) -> tuple[Any, Any]:
     """The figure of :func:`plot_experiment`, without the time labels and title."""
     t, q, f_n, p = _after(result, start)
-    names = result.deflection_names
+    units = units or {}
+    names = tuple(n for n in result.deflection_names if shown is None or n in shown)
     n_panels = 2 + len(names)
-    cols = 2
-    rows = math.ceil(n_panels / cols)
-    fig, axes = new_figure(rows, cols, (9.0, 2.3 * rows))
+    rows, cols, width = _grid(n_panels)
+    fig, axes = new_figure(rows, cols, (width, 2.3 * rows))
     ax = axes.flat
     ax[0].plot(t, f_n, color="k", lw=1.0, label="f_n")
     keep = result.t >= start - 1e-12
@@ -174,9 +202,10 @@ def _experiment_figure(result: SimulationResult, start: float,
     ax[1].legend(loc="best", fontsize=8, ncols=3)
     for k, dname in enumerate(names):
         a = ax[2 + k]
-        y = 1e3 * q[:, result.index(dname)]
+        scale, unit = _scaled(dname, units)
+        y = scale * q[:, result.index(dname)]
         a.plot(t, y, color="k", lw=1.0)
-        a.set_ylabel(f"{_label(dname)} [mm]")
+        a.set_ylabel(f"{_label(dname)} [{unit}]")
         _min_span(a, y)
     for a in list(ax)[n_panels:]:
         a.set_visible(False)
@@ -187,31 +216,35 @@ def _experiment_figure(result: SimulationResult, start: float,
 
 def plot_comparison(results: Mapping[str, SimulationResult], path: str | Path, *,
                     names: Sequence[str] | None = None, title: str = "",
-                    start: float = 0.0, dpi: int = 120, force: bool = False) -> Path:
-    """Overlay the deflections (mm) of several runs, one panel per deflection (e.g. z against
-    z-suppressed); writes a PNG (the name must end in .png; a file modelgen did not write is
-    refused unless ``force``)."""
+                    start: float = 0.0, dpi: int = 120, force: bool = False,
+                    units: Mapping[str, str] | None = None) -> Path:
+    """Overlay the deflections of several runs (mm, rotations in mrad by ``units``), one
+    panel per deflection of ``names`` (default: all; e.g. z against z-suppressed); writes a
+    PNG (the name must end in .png; a file modelgen did not write is refused unless
+    ``force``)."""
     path = Path(path)
     check_file(path, force=force, suffix=".png", what="plot")
-    return _save(*_comparison_figure(results, names, start), path, title, dpi, force)
+    return _save(*_comparison_figure(results, names, start, units), path, title, dpi, force)
 
 
 def _comparison_figure(results: Mapping[str, SimulationResult], names: Sequence[str] | None,
-                       start: float) -> tuple[Any, Any]:
+                       start: float, units: Mapping[str, str] | None = None
+                       ) -> tuple[Any, Any]:
     """The figure of :func:`plot_comparison`, without the time labels and title."""
     first = next(iter(results.values()))
     names = tuple(names) if names is not None else first.deflection_names
-    cols = 2
-    rows = math.ceil(len(names) / cols)
-    fig, axes = new_figure(rows, cols, (9.0, 2.5 * rows))
+    units = units or {}
+    rows, cols, width = _grid(len(names))
+    fig, axes = new_figure(rows, cols, (width, 2.5 * rows))
     for k, dname in enumerate(names):
         a = axes.flat[k]
+        scale, unit = _scaled(dname, units)
         for i, (label, res) in enumerate(results.items()):
             t, q, _, _ = _after(res, start)
-            a.plot(t, 1e3 * q[:, res.index(dname)], lw=1.0, color=f"C{i}", label=label)
-        _min_span(a, np.concatenate([1e3 * _after(r, start)[1][:, r.index(dname)]
+            a.plot(t, scale * q[:, res.index(dname)], lw=1.0, color=f"C{i}", label=label)
+        _min_span(a, np.concatenate([scale * _after(r, start)[1][:, r.index(dname)]
                                      for r in results.values()]))
-        a.set_ylabel(f"{_label(dname)} [mm]")
+        a.set_ylabel(f"{_label(dname)} [{unit}]")
         a.grid(True, lw=0.3)
         a.legend(loc="best", fontsize=8)
     for a in list(axes.flat)[len(names):]:
@@ -238,24 +271,32 @@ def write_report(directory: str | Path, *, decomposition: str,
                  figures: str | Mapping[str, FiguresOfMerit], plots: Sequence[str | Path],
                  title: str = "Closed-loop experiments", notes: str = "",
                  csv_files: Sequence[str | Path] = (),
-                 sections: Sequence[tuple[str, str]] = (), force: bool = False) -> Path:
+                 sections: Sequence[tuple[str, str]] = (), force: bool = False,
+                 verdicts: Mapping[str, Any] | None = None,
+                 shown: Sequence[str] | None = None) -> Path:
     """Write ``report.md`` in ``directory``: the decomposition table (Markdown text), the
-    figures of merit (a table, or FiguresOfMerit per experiment), the plots (linked relative
-    to the report), optional notes and CSV links, and further ``(title, Markdown)``
-    ``sections`` at the end. Returns the report's path. Refuses
+    figures of merit (a table, or FiguresOfMerit per experiment, with each run's verdict from
+    ``verdicts`` leading its row and the deflections of ``shown``, default all), the plots
+    (linked relative to the report), optional notes and CSV links, and further
+    ``(title, Markdown)`` ``sections`` at the end. Returns the report's path. Refuses
     (:class:`~modelgen.output.OutputError`) to overwrite a ``report.md`` that modelgen did not
     write, unless ``force`` (see :mod:`modelgen.output`)."""
     directory = Path(directory)
     OutputFolder(directory, force=force).check([REPORT])
-    table = figures if isinstance(figures, str) else figures_table(figures)
+    table = figures if isinstance(figures, str) else figures_table(figures, verdicts,
+                                                                   shown=shown)
     parts = [f"# {title}", ""]
     if notes:
         parts += [notes.strip(), ""]
     parts += ["## Decomposition", "", decomposition.strip(), "",
               "## Figures of merit", "",
-              "RMS of each deflection about its settled value (its mean over the last second), "
-              "envelope = running maximum of the deviation over the remaining time; the 10 % "
-              "time is when it falls below 10 % of its peak. t = 0 is the start event.", "",
+              "RMS of each deflection about its settled value (its mean over the settled "
+              "window, stated per experiment: by default the last second of the run, the last "
+              "third when it is shorter than 3 s), envelope = running maximum of the deviation "
+              "over the remaining time; the 10 % time is when it falls below 10 % of its peak "
+              "(the fraction an experiment may set). t = 0 is the start event. Displacements "
+              "in mm, rotations in mrad. The verdict of each run: see the experiments "
+              "format's *Verdicts*.", "",
               table.strip(), ""]
     if plots:
         parts += ["## Plots", ""]
@@ -301,12 +342,21 @@ def output_names(names: Sequence[str], *, comparisons: Sequence[Sequence[str]] =
     return out + ([REPORT] if report else [])
 
 
-def plot_title(name: str, description: str = "", width: int = 100) -> str:
-    """A plot title: the experiment's name and its description, wrapped to ``width``."""
+def plot_title(name: str, description: str = "", width: int = 100,
+               verdict: Any | None = None) -> str:
+    """A plot title: the verdict (a :class:`~modelgen.sim.verdict.Verdict`: ``[stable]``, or
+    ``NOT STABLE: <status>`` and its reason on a line of its own), the experiment's name and
+    its description, wrapped to ``width``."""
     import textwrap
 
     text = f"{name}: {description}" if description else name
-    return "\n".join(textwrap.wrap(text, width)[:3])
+    lines = textwrap.wrap(text, width)[:3]
+    if verdict is None:
+        return "\n".join(lines)
+    if verdict.stable:
+        return "\n".join([f"[stable] {lines[0]}", *lines[1:]])
+    head = textwrap.wrap(f"NOT STABLE: {verdict.line()}", width)[:2]
+    return "\n".join(head + lines[:2])
 
 
 def write_outputs(results: Mapping[str, SimulationResult], directory: str | Path, *,
@@ -314,28 +364,35 @@ def write_outputs(results: Mapping[str, SimulationResult], directory: str | Path
                   descriptions: Mapping[str, str] | None = None,
                   predicted_forces: Mapping[str, float] | None = None,
                   units: Mapping[str, str] | None = None, force: bool = False,
+                  figures: Mapping[str, FiguresOfMerit] | None = None,
+                  verdicts: Mapping[str, Any] | None = None,
+                  shown: Sequence[str] | None = None,
                   ) -> tuple[dict[str, FiguresOfMerit], list[Path], list[Path]]:
-    """For each run: ``<name>.csv``, ``<name>.png`` (titled with its description, the force
-    panel showing f_d and the predicted settled force when given [N]) and its figures of
-    merit; plus ``<a>-vs-<b>.png`` comparing the deflections of each group in
-    ``comparisons`` whose runs are all present. Returns ``(figures, plot paths, csv paths)``.
-    The targets are checked before anything is rendered: a file modelgen did not write is
-    refused (:class:`~modelgen.output.OutputError`) unless ``force`` (see
-    :mod:`modelgen.output`)."""
+    """For each run: ``<name>.csv``, ``<name>.png`` (titled with its verdict when
+    ``verdicts`` has one, and its description; the force panel showing f_d and the predicted
+    settled force when given [N]; the deflections of ``shown``, default all) and its figures
+    of merit (``figures``, else computed with the windows for the run's duration); plus
+    ``<a>-vs-<b>.png`` comparing the deflections of each group in ``comparisons`` whose runs
+    are all present. Returns ``(figures, plot paths, csv paths)``. The targets are checked
+    before anything is rendered: a file modelgen did not write is refused
+    (:class:`~modelgen.output.OutputError`) unless ``force`` (see :mod:`modelgen.output`)."""
     folder = OutputFolder(directory, force=force)
     folder.check(output_names(list(results), comparisons=comparisons, report=False))
     descriptions = descriptions or {}
     predicted_forces = predicted_forces or {}
-    figures: dict[str, FiguresOfMerit] = {}
+    verdicts = verdicts or {}
+    given = figures or {}
+    figures = {}
     files: dict[str, bytes | str] = {}
     for name, res in results.items():
         files[f"{name}.csv"] = csv_text(res, units=units)
-        figure = _experiment_figure(res, 0.0, predicted_forces.get(name))
-        files[f"{name}.png"] = _finish(*figure, plot_title(name, descriptions.get(name, "")),
-                                       120)
-        figures[name] = figures_of_merit(res, name=name)
+        figure = _experiment_figure(res, 0.0, predicted_forces.get(name), shown, units)
+        files[f"{name}.png"] = _finish(*figure, plot_title(name, descriptions.get(name, ""),
+                                                           verdict=verdicts.get(name)), 120)
+        figures[name] = given.get(name) or figures_of_merit(res, name=name, units=units)
     for group in _present(comparisons, list(results)):
-        fig, axes = _comparison_figure({c: results[c] for c in group}, None, 0.0)
+        names = shown if shown is not None else None
+        fig, axes = _comparison_figure({c: results[c] for c in group}, names, 0.0, units)
         files[f"{comparison_name(group)}.png"] = _finish(
             fig, axes, "Deflections: " + " against ".join(group), 120)
     written = folder.write(files)
@@ -347,38 +404,55 @@ def write_outputs(results: Mapping[str, SimulationResult], directory: str | Path
 
 
 def suppression_statement(figures: Mapping[str, FiguresOfMerit], group: Sequence[str],
-                          window: int = 1) -> str:
-    """One sentence on how the RMS of each deflection over RMS window ``window`` (default
-    0.5-1 s) changes from the first run of ``group`` to each other, e.g. "From z to
-    z-suppressed the RMS of the deflections over 0.5-1 s falls 18.4x (dz3) and 8.5x (dz5).";
-    a rise is said as such."""
+                          window: int = 1, shown: Sequence[str] | None = None) -> str:
+    """One sentence on how the RMS of each deflection (of ``shown``, default all) over RMS
+    window ``window`` (default 0.5-1 s) changes from the first run of ``group`` to each
+    other, e.g. "From z to z-suppressed the RMS of the deflections over 0.5-1 s falls 18.4x
+    (dz3) and 8.5x (dz5)."; a rise is said as such, and deflections that change alike (below
+    the floor, unchanged) are named together."""
     base = figures[group[0]]
+    window = min(window, len(base.windows) - 1)
     a, b = base.windows[window]
     parts = []
     for other in group[1:]:
-        changes = []
+        changes: dict[str, list[str]] = {}
         for d0, d1 in zip(base.deflections, figures[other].deflections, strict=True):
-            r0, r1 = d0.rms[window], d1.rms[window]
+            if shown is not None and d0.name not in shown:
+                continue
+            r0, r1 = d0.rms[window], d1.rms[min(window, len(d1.rms) - 1)]
+            unit = display_unit(d0.unit)
             if r0 <= base.floor and r1 <= base.floor:
-                changes.append(f"stays below {1e3 * base.floor:.2g} mm ({d0.name})")
+                phrase = f"stays below {1e3 * base.floor:.2g} {unit}"
             elif r1 <= 0.0:
-                changes.append(f"falls to zero ({d0.name})")
+                phrase = "falls to zero"
             elif abs(r0 / r1 - 1.0) < 0.01:
-                changes.append(f"is unchanged ({d0.name})")
+                phrase = "is unchanged"
             elif r0 >= r1:
-                changes.append(f"falls {r0 / r1:.3g}x ({d0.name})")
+                phrase = f"falls {r0 / r1:.3g}x"
             else:
-                changes.append(f"rises {r1 / r0:.3g}x ({d0.name})")
-        joined = ", ".join(changes[:-1]) + (" and " if len(changes) > 1 else "") + changes[-1]
+                phrase = f"rises {r1 / r0:.3g}x"
+            changes.setdefault(phrase, []).append(d0.name)
+        said = [f"{phrase} ({_names(names)})" for phrase, names in changes.items()]
+        if not said:
+            continue
+        joined = ", ".join(said[:-1]) + (" and " if len(said) > 1 else "") + said[-1]
         parts.append(f"From {group[0]} to {other} the RMS of the deflections over "
                      f"{a:g}-{b:g} s {joined}.")
     return " ".join(parts)
 
 
+def _names(names: Sequence[str], most: int = 6) -> str:
+    """``a, b, c`` or, for many, ``33 coordinates: a, b, ... z``."""
+    if len(names) <= most:
+        return ", ".join(names)
+    return f"{len(names)} coordinates: {', '.join(names[:3])}, ..., {names[-1]}"
+
+
 __all__ = [
     "DEFAULT_SETTLED_WINDOW", "DEFAULT_WINDOWS", "DeflectionMerit", "FiguresOfMerit",
-    "comparison_name", "coordinate_units", "csv_columns", "csv_header", "csv_text",
-    "decay_time", "envelope", "figures_of_merit", "figures_table",
+    "MeritWindows", "comparison_name", "coordinate_units", "csv_columns", "csv_header",
+    "csv_text", "decay_time", "default_windows", "display_unit", "envelope", "figures_of_merit",
+    "figures_table", "named_deflections",
     "output_names", "plot_comparison", "plot_experiment", "plot_title", "settled_value",
     "suppression_statement", "window_rms", "write_csv", "write_outputs", "write_report",
 ]

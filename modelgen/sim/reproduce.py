@@ -8,10 +8,11 @@ and the settled force checked against an independent static equilibrium.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,13 +45,16 @@ from .experiments import (
 from .report import (
     FiguresOfMerit,
     coordinate_units,
+    display_unit,
     figures_of_merit,
+    named_deflections,
     output_names,
     suppression_statement,
     write_outputs,
     write_report,
 )
 from .simulate import DEFAULT_ATOL, DEFAULT_RTOL, DriveKind, SimulationResult, static_equilibrium
+from .verdict import Verdict, classify, deflection_bounds
 
 log = logging.getLogger(__name__)
 
@@ -81,7 +85,7 @@ def static_settled_force(pipe: Pipeline, experiment: Experiment) -> tuple[float,
     """Solve the static equations of the plant (q_dot = 0) with the joint torques of the
     velocity servo driven by the control law at rest, ``tau = Lambda_servo theta_dot_com(q)``,
     for the experiment's final references. Returns (f_n [N], how it was obtained)."""
-    law = pipe.law.with_overrides(experiment.gain_overrides)
+    law = pipe.law.with_overrides(experiment.resolved_gains(pipe.decomposition.free_deflections))
     g = law.gains
     end = experiment.duration
     state0 = initial_state(pipe.model, experiment)
@@ -150,6 +154,14 @@ class ReproduceResult:
     timings: dict[str, float]
     #: With ``field``: the figures of merit in that field, by experiment (else None).
     other_field_figures: dict[str, FiguresOfMerit] | None = None
+    #: The verdict of each run (:mod:`modelgen.sim.verdict`), by experiment; with ``field``
+    #: the other field's too, as ``<field>/<name>``.
+    verdicts: dict[str, Verdict] = dataclasses.field(default_factory=dict)
+
+    @property
+    def stable(self) -> bool:
+        """Whether every run is stable (``--strict`` exits 1 otherwise)."""
+        return all(v.stable for v in self.verdicts.values())
 
 
 class _Steps:
@@ -220,14 +232,16 @@ def _convergence(experiments: Mapping[str, Experiment], names: tuple[str, ...],
                  run: Callable[..., SimulationResult],
                  figures: Mapping[str, FiguresOfMerit],
                  progress: Callable[[str], None]) -> dict[str, tuple[float, str]]:
-    """For each experiment, the largest change of its figures of merit when the integrator
-    tolerances are halved (see :func:`merit_change`)."""
+    """For each experiment, the largest change of its figures of merit (same windows) when
+    the integrator tolerances are halved (see :func:`merit_change`)."""
     convergence: dict[str, tuple[float, str]] = {}
     for name in names:
         progress(f"  convergence: experiment {name} again with the integrator tolerances "
                  "halved ...")
-        finer = run(experiments[name], rtol=DEFAULT_RTOL / 2, atol=DEFAULT_ATOL / 2)
-        convergence[name] = merit_change(figures[name], figures_of_merit(finer, name=name))
+        exp = experiments[name]
+        finer = run(exp, rtol=DEFAULT_RTOL / 2, atol=DEFAULT_ATOL / 2)
+        convergence[name] = merit_change(figures[name], figures_of_merit(
+            finer, name=name, **exp.merit_arguments()))
     return convergence
 
 
@@ -249,7 +263,7 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
               experiments: str | Path | None = None, controller: str = "python",
               only: tuple[str, ...] = (), progress: Callable[[str], None] = print,
               force: bool = False, convergence: bool = True,
-              field: str | None = None) -> ReproduceResult:
+              field: str | None = None, all_coordinates: bool = False) -> ReproduceResult:
     """Run the whole pipeline and the experiments; write everything into ``out``
     (default ``./modelgen-out/<arm name>/``): the emitted C and Python (the C compiled and
     checked against the Python), one CSV and plot per experiment, the comparison plots the
@@ -266,16 +280,22 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
     With ``field`` (one of :data:`modelgen.model.beam_field.FIELDS`, not the arm file's own) the
     experiments run again with every elastic link in that field, into ``out/<field>``, and the
     report gains a section comparing both: the figures of merit side by side and the
-    locked-joint frequencies of both fields over a sweep of one joint (:mod:`.fields`)."""
+    locked-joint frequencies of both fields over a sweep of one joint (:mod:`.fields`).
+
+    Every run gets a verdict (:mod:`modelgen.sim.verdict`), leading its summary line, its row
+    of the report and its plot's title. Summaries and plots show the deflections the arm file
+    names (each link's tip deflections and twist); ``all_coordinates`` shows every one (a
+    beam-field link with rod mass has many node coordinates)."""
     return _run(arm, out=out, experiments=experiments, controller=controller, only=only,
                 progress=progress, force=force, check=True, convergence=convergence,
-                command="reproduce", field=field)
+                command="reproduce", field=field, all_coordinates=all_coordinates)
 
 
 def simulate_experiments(arm: str | Path, names: tuple[str, ...], *,
                          out: str | Path | None = None, experiments: str | Path | None = None,
                          controller: str = "python", progress: Callable[[str], None] = print,
-                         force: bool = False) -> ReproduceResult:
+                         force: bool = False, all_coordinates: bool = False
+                         ) -> ReproduceResult:
     """Run the experiments ``names`` of ``arm`` (what ``modelgen simulate`` runs): the names
     are checked before any work; the arm is derived and decomposed, only the controller in
     the loop is emitted (none for the reference implementation), and each experiment's CSV
@@ -285,13 +305,13 @@ def simulate_experiments(arm: str | Path, names: tuple[str, ...], *,
         raise ModelgenError("simulate: name at least one experiment")
     return _run(arm, out=out, experiments=experiments, controller=controller, only=names,
                 progress=progress, force=force, check=False, convergence=False,
-                command="simulate")
+                command="simulate", all_coordinates=all_coordinates)
 
 
 def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | None,
          controller: str, only: tuple[str, ...], progress: Callable[[str], None], force: bool,
-         check: bool, convergence: bool, command: str, field: str | None = None
-         ) -> ReproduceResult:
+         check: bool, convergence: bool, command: str, field: str | None = None,
+         all_coordinates: bool = False) -> ReproduceResult:
     """The steps of :func:`reproduce` and :func:`simulate_experiments`."""
     if controller not in CONTROLLERS:
         raise ModelgenError(f"unknown controller {controller!r}; choose from "
@@ -317,11 +337,12 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     progress("  deriving the equations of motion and decomposing ...")
     pipe = build_pipeline(arm_data)
     steps.done("derive and decompose")
+    _check_gains(pipe, all_experiments, names)
     progress("")
     progress(pipe.decomposition.report())
     progress("")
     emitted, difference = _emit_and_check(pipe, out, controller, force, steps, check=check)
-    runs = _Runs(all_experiments, names, controller, force, steps)
+    runs = _Runs(all_experiments, names, controller, force, steps, all_coordinates)
     first = runs.run(pipe, emitted, out)
 
     changes: dict[str, tuple[float, str]] = {}
@@ -334,7 +355,7 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
                  f"most {100 * worst[1][0]:.2g} % ({worst[0]}: {worst[1][1]})")
 
     present = [g for g in comparisons if all(c in first.figures for c in g)]
-    statements = [suppression_statement(first.figures, g) for g in present]
+    statements = [suppression_statement(first.figures, g, shown=first.shown) for g in present]
     sections: list[tuple[str, str]] = []
     second = None
     if other_arm is not None and field is not None:
@@ -345,23 +366,36 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     report = write_report(out, decomposition="```\n" + pipe.decomposition.report() + "\n```",
                           figures=first.figures, plots=first.plots, csv_files=first.csvs,
                           title=f"modelgen {command}: {pipe.arm.name}", notes=notes,
-                          sections=sections, force=force)
+                          sections=sections, force=force, verdicts=first.verdicts,
+                          shown=first.shown)
     steps.timings["total"] = time.perf_counter() - steps.start
     progress("")
-    progress(summary_table(first.figures, first.settled))
+    progress(summary_table(first.figures, first.settled, first.verdicts, shown=first.shown))
     for sentence in statements:
         progress(sentence)
+    verdicts = dict(first.verdicts)
     if second is not None:
         progress("")
         progress(f"with every elastic link in the {field} field:")
-        progress(summary_table(second.figures, second.settled))
+        progress(summary_table(second.figures, second.settled, second.verdicts,
+                               shown=second.shown))
         for g in present:
-            progress(suppression_statement(second.figures, g))
+            progress(suppression_statement(second.figures, g, shown=second.shown))
+        verdicts.update({f"{field}/{n}": v for n, v in second.verdicts.items()})
     progress(f"wrote {report} and {len(first.plots)} plots, {len(first.csvs)} CSV files in "
              f"{out} ({steps.timings['total']:.1f} s)")
     return ReproduceResult(out, pipe, first.results, first.figures, first.settled, changes,
                            difference, report, steps.timings,
-                           second.figures if second is not None else None)
+                           second.figures if second is not None else None, verdicts)
+
+
+def _check_gains(pipe: Pipeline, experiments: Mapping[str, Experiment],
+                 names: Sequence[str]) -> None:
+    """Check the gain overrides of the experiments ``names`` against the decomposition's free
+    deflections: right after decomposing, before anything is emitted or simulated (the file's
+    loader does not know the law). Raises :class:`~modelgen.errors.ExperimentError`."""
+    for name in names:
+        experiments[name].resolved_gains(pipe.decomposition.free_deflections)
 
 
 @dataclass
@@ -375,6 +409,9 @@ class _FieldRun:
     csvs: list[Path]
     settled: dict[str, SettledForce]
     run: Callable[..., SimulationResult]
+    verdicts: dict[str, Verdict]
+    #: The deflections summaries and plots show (None: all).
+    shown: tuple[str, ...] | None
 
 
 @dataclass
@@ -387,30 +424,42 @@ class _Runs:
     controller: str
     force: bool
     steps: _Steps
+    all_coordinates: bool = False
 
     def run(self, pipe: Pipeline, emitted: Mapping[str, Path], out: Path) -> _FieldRun:
-        """Run the experiments on ``pipe`` with the emitted controller; write the CSV files
-        and plots into ``out``; the settled forces against the static equilibrium."""
+        """Run the experiments on ``pipe`` with the emitted controller; their figures of
+        merit (each experiment's windows) and verdicts; write the CSV files and plots into
+        ``out``; the settled forces against the static equilibrium."""
         steps, names = self.steps, self.names
+        free = pipe.decomposition.free_deflections
 
         def run(exp: Experiment, **tolerances: float) -> SimulationResult:
-            ctl = make_controller(self.controller, pipe, emitted, exp.gain_overrides)
+            ctl = make_controller(self.controller, pipe, emitted, exp.resolved_gains(free))
             return run_experiment(pipe.model, ctl, exp, **tolerances)
 
         results = _run_all(self.experiments, names, run, steps)
         steps.begin()
         steps.progress("  settled forces from the static equilibrium ...")
         static = {name: static_settled_force(pipe, self.experiments[name]) for name in names}
-        steps.progress("  figures of merit, plots and CSV ...")
+        steps.progress("  figures of merit, verdicts, plots and CSV ...")
+        units = coordinate_units(pipe.arm)
+        bounds = deflection_bounds(pipe.arm)
+        figures = {n: figures_of_merit(r, name=n, units=units,
+                                       **self.experiments[n].merit_arguments())
+                   for n, r in results.items()}
+        verdicts = {n: classify(r, figures[n], bounds=bounds) for n, r in results.items()}
+        named = named_deflections(pipe.arm)
+        shown = None if self.all_coordinates or len(named) == len(pipe.model.deflection_names) \
+            else named
         figures, plots, csvs = write_outputs(
             results, out, comparisons=self.experiments.comparisons, force=self.force,
             descriptions={n: self.experiments[n].description for n in names},
             predicted_forces={n: f for n, (f, _) in static.items()},
-            units=coordinate_units(pipe.arm))
+            units=units, figures=figures, verdicts=verdicts, shown=shown)
         settled = {name: SettledForce(figures[name].settled_force, *static[name])
                    for name in results}
         steps.done("settled forces, plots, CSV")
-        return _FieldRun(results, figures, plots, csvs, settled, run)
+        return _FieldRun(results, figures, plots, csvs, settled, run, verdicts, shown)
 
 
 def _in_other_field(arm: Arm, other: Arm, field: str, runs: _Runs, first: _FieldRun,
@@ -427,6 +476,7 @@ def _in_other_field(arm: Arm, other: Arm, field: str, runs: _Runs, first: _Field
     steps.begin()
     pipe = build_pipeline(other)
     steps.done(f"derive and decompose ({field})")
+    _check_gains(pipe, runs.experiments, runs.names)
     emitted, _ = _emit_and_check(pipe, out / field, runs.controller, runs.force, steps,
                                  check=False)
     second = runs.run(pipe, emitted, out / field)
@@ -449,25 +499,53 @@ def _in_other_field(arm: Arm, other: Arm, field: str, runs: _Runs, first: _Field
 
 
 def summary_table(figures: Mapping[str, FiguresOfMerit],
-                  settled: Mapping[str, SettledForce]) -> str:
-    """One line per experiment: settled force (simulated, static), RMS of the deflections over
-    0.5-1.0 s and their 10 % decay times."""
-    names = next(iter(figures.values())).deflections if figures else ()
-    defl = [d.name for d in names]
-    head = (f"{'experiment':<14}{'f_n [N]':>9}{'static':>9}{'err':>7}  "
-            + "  ".join(f"{d + ' rms':>10}" for d in defl)
-            + "  " + "  ".join(f"{d + ' t10':>8}" for d in defl))
+                  settled: Mapping[str, SettledForce],
+                  verdicts: Mapping[str, Verdict] | None = None, *,
+                  shown: Sequence[str] | None = None) -> str:
+    """One line per experiment, its verdict first (when ``verdicts`` has it): settled force
+    (simulated, static), the RMS of the deflections of ``shown`` (default all) over the second
+    RMS window (mm, rotations mrad) and their decay times; then, for each run that is not
+    stable, its verdict's reason on a line of its own."""
+    verdicts = verdicts or {}
+    first = next(iter(figures.values())).deflections if figures else ()
+    defl = [d for d in first if shown is None or d.name in shown]
+    width = max([len("verdict")] + [len(v.status) for v in verdicts.values()])
+    lead = f"{'verdict':<{width}}  " if verdicts else ""
+    head = (f"{lead}{'experiment':<14}{'f_n [N]':>9}{'static':>9}{'err':>9}  "
+            + "  ".join(f"{d.name + ' rms':>12}" for d in defl)
+            + "  " + "  ".join(f"{d.name + ' t10':>8}" for d in defl))
     lines = [head, "-" * len(head)]
+    notes = []
     for name, f in figures.items():
         s = settled[name]
-        rms = [f"{1e3 * d.rms[1]:>8.3f}mm" if len(d.rms) > 1 else f"{'-':>10}"
-               for d in f.deflections]
-        decay = [f"{'never':>8}" if math.isinf(d.decay_time) else f"{d.decay_time:>7.2f}s"
-                 for d in f.deflections]
-        lines.append(f"{name:<14}{s.simulated:>9.3f}{s.static:>9.3f}"
-                     f"{100 * s.relative_error:>6.2f}%  " + "  ".join(rms) + "  "
+        by_name = {d.name: d for d in f.deflections}
+        rms, decay = [], []
+        for d0 in defl:
+            d = by_name.get(d0.name)
+            if d is None or len(d.rms) < 2:
+                rms.append(f"{'-':>12}")
+            else:
+                rms.append(f"{1e3 * d.rms[1]:>8.3f}{display_unit(d.unit):<4}")
+            decay.append(f"{'-':>8}" if d is None else f"{'never':>8}"
+                         if math.isinf(d.decay_time) else f"{d.decay_time:>7.2f}s")
+        verdict = verdicts.get(name)
+        cell = f"{verdict.status:<{width}}  " if verdict is not None else \
+            (" " * (width + 2) if verdicts else "")
+        lines.append(f"{cell}{name:<14}{s.simulated:>9.3f}{s.static:>9.3f}"
+                     f"{100 * s.relative_error:>8.2f}%  " + "  ".join(rms) + "  "
                      + "  ".join(decay))
-    return "\n".join(lines)
+        if verdict is not None and not verdict.stable:
+            notes.append(f"{name}: {verdict.line()}")
+    if figures:
+        base = next(iter(figures.values()))
+        a, b = base.windows[min(1, len(base.windows) - 1)]
+        lines.append(f"(rms over {a:g}-{b:g} s; settled over "
+                     + ", ".join(f"{n} {f.settled_window[0]:g}-{f.settled_window[1]:g} s"
+                                 for n, f in figures.items()) + ")")
+    hidden = len(first) - len(defl)
+    if hidden:
+        lines.append(f"({hidden} further coordinates left out: --all-coordinates shows them)")
+    return "\n".join(lines + notes)
 
 
 def _notes(pipe: Pipeline, names: tuple[str, ...], results: Mapping[str, SimulationResult],
@@ -511,9 +589,17 @@ def _notes(pipe: Pipeline, names: tuple[str, ...], results: Mapping[str, Simulat
                      + ", ".join(f"{100 * c:.2g} % ({n}, {k})"
                                  for n, (c, k) in convergence.items()) + ".")
         lines.append("")
-    lines.append(
-        "With a velocity servo of finite gain and no force integral (K_fi = 0) the law settles "
-        "below f_d: at rest the servo torque Lambda theta_dot_com must balance gravity and the "
-        "contact force, so a force error remains. Set `K_fi` in the arm file's controller "
-        "section to remove it.")
+    short = [n for n in names if not settled[n].how.startswith("f_d")]
+    if short:
+        lines.append(
+            f"In {_and(short)} the law runs with a velocity servo of finite gain and no force "
+            "integral (K_fi = 0), so it settles below f_d: at rest the servo torque Lambda "
+            "theta_dot_com must balance gravity and the contact force, so a force error "
+            "remains. Set `K_fi` in the arm file's controller section (or the experiment's "
+            "`controller:`) to remove it.")
     return "\n".join(lines)
+
+
+def _and(names: Sequence[str]) -> str:
+    """``a``, ``a and b``, ``a, b and c``."""
+    return names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]

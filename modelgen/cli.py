@@ -151,13 +151,23 @@ def cmd_emit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _strict(args: argparse.Namespace, stable: bool, what: str) -> int:
+    """The exit code of a command that ran: 1 with ``--strict`` when a run is not stable."""
+    if args.strict and not stable:
+        print(f"modelgen: --strict: {what} not stable", file=sys.stderr)
+        return 1
+    return 0
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from .sim.reproduce import DEFAULT_ARM, reproduce
 
-    reproduce(args.arm or DEFAULT_ARM, out=args.out, experiments=args.experiments,
-              controller=args.controller, force=args.force,
-              convergence=not args.no_convergence, field=args.field)
-    return 0
+    result = reproduce(args.arm or DEFAULT_ARM, out=args.out, experiments=args.experiments,
+                       controller=args.controller, force=args.force,
+                       convergence=not args.no_convergence, field=args.field,
+                       all_coordinates=args.all_coordinates)
+    bad = [n for n, v in result.verdicts.items() if not v.stable]
+    return _strict(args, not bad, f"{', '.join(bad)} {'is' if len(bad) == 1 else 'are'}")
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -165,10 +175,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     result = simulate_experiments(args.arm, tuple(args.experiment), out=args.out or None,
                                   experiments=args.experiments, controller=args.controller,
-                                  force=args.force)
+                                  force=args.force, all_coordinates=args.all_coordinates)
     for name in dict.fromkeys(args.experiment):
-        print(f"{name}: {result.out / (name + '.csv')}")
-    return 0
+        print(f"{name}: {result.verdicts[name].line()}: {result.out / (name + '.csv')}")
+    bad = [n for n, v in result.verdicts.items() if not v.stable]
+    return _strict(args, not bad, f"{', '.join(bad)} {'is' if len(bad) == 1 else 'are'}")
 
 
 def _compare_fields(args: argparse.Namespace, arm: Any) -> int:
@@ -333,6 +344,19 @@ def _run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", choices=CONTROLLERS, default="python",
                    help="controller in the loop: the emitted Python (default), the emitted C "
                         "through ctypes, or the reference implementation")
+    p.add_argument("--all-coordinates", action="store_true",
+                   help="summaries, report rows and plots for every deflection coordinate "
+                        "(default: those the arm file names, each link's tip deflections "
+                        "and twist; a beam-field link with rod mass has many more)")
+    _strict_option(p)
+
+
+STRICT_HELP = ("exit 1 when a run is not stable (its verdict: not settled, contact lost, "
+               "diverged, large deflection, integrator failure)")
+
+
+def _strict_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--strict", action="store_true", help=STRICT_HELP)
 
 
 def _add_model_commands(sub: Any) -> list[argparse.ArgumentParser]:
@@ -474,11 +498,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     samples = _integer(args.samples, "--samples", 1, 100_000)
     seed = _integer(args.seed, "--seed", 0, 2**63 - 1)
     workers = _integer(args.workers, "--workers", 1, 256)
-    sweep(args.arm, args.experiment, grid=grid, random=random, samples=samples,
-          seed=seed or 0, out=args.out, experiments=args.experiments,
-          scheduler=args.scheduler, workers=workers, plot=_plot_spec(args.plot),
-          force=args.force)
-    return 0
+    result = sweep(args.arm, args.experiment, grid=grid, random=random, samples=samples,
+                   seed=seed or 0, out=args.out, experiments=args.experiments,
+                   scheduler=args.scheduler, workers=workers, plot=_plot_spec(args.plot),
+                   force=args.force)
+    bad = sum(1 for r in result.rows if not r.get("stable"))
+    return _strict(args, result.stable, f"{bad} of {len(result.rows)} cases are")
 
 
 def cmd_sweep_plot(args: argparse.Namespace) -> int:
@@ -532,7 +557,9 @@ def _add_study_commands(sub: Any) -> list[argparse.ArgumentParser]:
     sw.add_argument("--out", required=True, metavar="DIR",
                     help="output folder: results.parquet, results.csv, cases/")
     sw.add_argument("--plot", metavar="XKEY,YKEY,MERIT",
-                    help="also draw a heat map of MERIT (a column of the table)")
+                    help="also draw a heat map of MERIT (a column of the table; checked "
+                         "before any case runs)")
+    _strict_option(sw)
     plot = _command(sub, "sweep-plot", "heat map of a figure of merit over two keys of a "
                                        "sweep, the cases that are not stable marked",
                     cmd_sweep_plot, arm=False)

@@ -1,6 +1,8 @@
 """Heat maps of a sweep: one figure of merit over two keys, the cells that are not stable
-marked with the letter of their verdict (D divergence, C contact lost, I integrator failure,
-F failed) over a hatched cell.
+marked with the letter of their verdict (:data:`LETTERS`: D diverged, C contact lost, N not
+settled, L large deflection, I integrator failure, F failed) over a hatched cell, uncoloured:
+the colour scale spans the stable cells only (a diverged cell's value would set its top), and
+the colour bar states the merit's unit (:func:`merit_unit`).
 
 Every other swept key must take one value among the rows drawn (``where`` fixes them). With
 ``ratio=(KEY, BASE)`` a cell shows ``merit(KEY = BASE) / merit(KEY = the other value)``, e.g.
@@ -27,7 +29,27 @@ from .keys import SweepError
 MAX_CELLS = 40
 #: A cell's value is written into it when the map has at most this many cells.
 MAX_ANNOTATED = 120
-LETTERS = {"divergence": "D", "contact lost": "C", "integrator failure": "I", "failed": "F"}
+LETTERS = {"diverged": "D", "contact lost": "C", "not settled": "N", "large deflection": "L",
+           "integrator failure": "I", "failed": "F"}
+#: A title is wrapped to lines of at most this many characters.
+TITLE_WIDTH = 80
+
+
+def merit_unit(merit: str, ratio: bool = False) -> str:
+    """The unit of a column of a sweep's table (SI, as stored): N for forces, s for times,
+    m for positions, m (rad for a rotation coordinate) for the deflections' figures, 1 for
+    fractions and ratios."""
+    if ratio or merit.endswith("_fraction"):
+        return "1"
+    if merit.startswith("f_n"):
+        return "N"
+    if re.search(r"_t\d+\Z", merit) or merit.endswith("seconds"):
+        return "s"
+    if merit in ("x_settled", "y_settled", "z_settled"):
+        return "m"
+    if re.search(r"_(rms_[0-9.e+-]+_[0-9.e+-]+|peak|settled)\Z", merit):
+        return "m; rad for a rotation"
+    return "as stored"
 _SAFE = re.compile(r"[^A-Za-z0-9_.-]")
 
 
@@ -134,16 +156,19 @@ def heat_map(rows: Sequence[Mapping[str, Any]], x: str, y: str, merit: str,
     xs = sorted({c[0] for c in cells})
     ys = sorted({c[1] for c in cells})
     values = np.array([c[2] for c in cells])
-    finite = values[np.isfinite(values)]
+    stable = np.array([c[3] == "stable" for c in cells])
+    finite = values[np.isfinite(values) & stable]
     positive = finite.size and finite.min() > 0 and finite.max() / finite.min() > 20
     norm = LogNorm(finite.min(), finite.max()) if positive else \
         Normalize(*(finite.min(), finite.max()) if finite.size else (0.0, 1.0))
     fig, axes = new_figure(1, 1, (7.0, 5.2))
     ax = axes[0, 0]
     label = merit if ratio is None else f"{merit}: ratio, {ratio[0]} = {ratio[1]:g} over this"
+    bar = f"{label} [{merit_unit(merit, ratio is not None)}]"
     if len(xs) > MAX_CELLS or len(ys) > MAX_CELLS:
-        pts = ax.scatter([c[0] for c in cells], [c[1] for c in cells], c=values, norm=norm,
-                         cmap="viridis", s=18)
+        good = [c for c in cells if c[3] == "stable"]
+        pts = ax.scatter([c[0] for c in good], [c[1] for c in good], c=[c[2] for c in good],
+                         norm=norm, cmap="viridis", s=18)
         bad = [c for c in cells if c[3] != "stable"]
         ax.scatter([c[0] for c in bad], [c[1] for c in bad], marker="x", color="red", s=30,
                    label="not stable")
@@ -151,11 +176,12 @@ def heat_map(rows: Sequence[Mapping[str, Any]], x: str, y: str, merit: str,
         ax.set_ylabel(y)
         if bad:
             ax.legend(fontsize=8)
-        fig.colorbar(pts, ax=ax, label=label)
+        fig.colorbar(pts, ax=ax, label=bar)
     else:
         grid = np.full((len(ys), len(xs)), np.nan)
-        for cx, cy, v, _ in cells:
-            grid[ys.index(cy), xs.index(cx)] = v
+        for cx, cy, v, status in cells:
+            if status == "stable":
+                grid[ys.index(cy), xs.index(cx)] = v
         image = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis", norm=norm)
         annotate = len(xs) * len(ys) <= MAX_ANNOTATED
         for cx, cy, v, status in cells:
@@ -176,9 +202,12 @@ def heat_map(rows: Sequence[Mapping[str, Any]], x: str, y: str, merit: str,
         ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
         ax.set_xlabel(x)
         ax.set_ylabel(y)
-        fig.colorbar(image, ax=ax, label=label)
-    ax.set_title(title or f"{label}; not stable: D divergence, C contact lost, "
-                          "I integrator failure, F failed", fontsize=9)
+        fig.colorbar(image, ax=ax, label=bar)
+    import textwrap
+
+    text = title or (f"{label}; not stable (uncoloured, out of the colour scale): "
+                     + ", ".join(f"{letter} {status}" for status, letter in LETTERS.items()))
+    ax.set_title("\n".join(textwrap.wrap(text, TITLE_WIDTH)), fontsize=8)
     return write_plot(path, fig, force=force)
 
 
@@ -189,4 +218,4 @@ def _hatch(j: int, i: int) -> Any:
                      edgecolor="red", linewidth=0.0)
 
 
-__all__ = ["LETTERS", "check_plot_keys", "heat_map", "plot_file_name"]
+__all__ = ["LETTERS", "check_plot_keys", "heat_map", "merit_unit", "plot_file_name"]

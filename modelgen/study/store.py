@@ -3,12 +3,15 @@
 The folder (``<out>/cases``) is written through :mod:`modelgen.output` (its manifest records
 every file's SHA-256), in batches as results arrive (at least every :data:`FLUSH_SECONDS`, and
 when the sweep ends or is interrupted; a process killed outright loses at most that much).
-A sweep started again reads back the cases it finds and runs only the others. A file is
-trusted no further than this: it must be a regular file recorded in the manifest with its
-current hash, at most :data:`MAX_CASE_BYTES`, JSON (no NaN or Infinity literals) with the
-schema below, numbers finite or one of the strings ``"inf"``, ``"-inf"``, ``"nan"``, strings
-and names bounded, and the hash inside equal to its name. Anything else counts as not
-finished (the case runs again).
+A sweep started again reads back the cases it finds and runs only the others. A sweep killed
+between writing a case file and recording it in the manifest leaves a file without a record:
+when that file is a case file of this sweep (its schema below, the hash inside equal to its
+name) it is not trusted either, but run again and overwritten without ``--force`` (any other
+unrecorded file is still refused). A file is trusted no further than this: it must be a regular
+file recorded in the manifest with its current hash, at most :data:`MAX_CASE_BYTES`, JSON (no
+NaN or Infinity literals) with the schema below, numbers finite or one of the strings
+``"inf"``, ``"-inf"``, ``"nan"``, strings and names bounded, and the hash inside equal to its
+name. Anything else counts as not finished (the case runs again).
 
 Schema: ``{"format": "modelgen-sweep-case", "version": 1, "hash": <64 hex>,
 "parameters": {key: number}, "numbers": {name: number}, "text": {name: string},
@@ -127,6 +130,9 @@ class CaseStore:
     def __init__(self, folder: str | Path, *, force: bool = False) -> None:
         self.folder = OutputFolder(folder, force=force)
         self._pending: dict[str, str] = {}
+        #: Case files of this sweep without a record (a sweep killed before recording them):
+        #: run again and overwritten.
+        self._orphans: set[str] = set()
         self._last_flush = time.monotonic()
 
     @staticmethod
@@ -145,6 +151,10 @@ class CaseStore:
         for digest in digests:
             name = self.name(digest)
             if name not in records:
+                path = folder / name
+                text = None if path.is_symlink() else _read_bounded(path)
+                if text is not None and decode(text, digest) is not None:
+                    self._orphans.add(name)
                 continue
             text = _read_bounded(folder / name)
             if text is None or not self.folder.is_own(name, records):
@@ -157,7 +167,7 @@ class CaseStore:
     def check(self, digests: Iterable[str]) -> None:
         """Raise :class:`~modelgen.output.OutputError` unless every case file could be
         written (nothing is written)."""
-        self.folder.check([self.name(d) for d in digests])
+        self.folder.check([n for n in map(self.name, digests) if n not in self._orphans])
 
     def add(self, digest: str, parameters: Mapping[str, float], row: Mapping[str, Any]) -> None:
         """Keep a finished case; written with the next :meth:`flush` (at the latest after
@@ -168,8 +178,13 @@ class CaseStore:
 
     def flush(self) -> None:
         """Write the cases kept since the last flush."""
-        if self._pending:
-            self.folder.write(self._pending)
+        orphans = {n: t for n, t in self._pending.items() if n in self._orphans}
+        others = {n: t for n, t in self._pending.items() if n not in self._orphans}
+        if others:
+            self.folder.write(others)
+        if orphans:  # case files of this sweep, checked when loaded: replaced
+            OutputFolder(self.folder.folder, force=True).write(orphans)
+            self._orphans -= set(orphans)
         self._pending = {}
         self._last_flush = time.monotonic()
 

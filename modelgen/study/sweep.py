@@ -49,6 +49,11 @@ class SweepResult:
     seconds: float
 
     @property
+    def stable(self) -> bool:
+        """Whether every case in the table is stable (``--strict`` exits 1 otherwise)."""
+        return all(bool(r.get("stable")) for r in self.rows)
+
+    @property
     def complete(self) -> bool:
         """Whether every case has a row (False after a sweep stopped by ``limit``)."""
         return len(self.rows) == self.total
@@ -79,8 +84,7 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
     parameters = make_cases(grid, random, samples=samples, seed=seed)
     inputs = [case_inputs(setup, p) for p in parameters]
     arms: dict[str, Any] = {}
-    for item in inputs:
-        validate_case(item, arms=arms)
+    checked = [validate_case(item, arms=arms) for item in inputs]
     digests = [item["hash"] for item in inputs]
     if len(set(digests)) != len(digests):
         raise SweepError("two cases have the same inputs (a value repeats after rounding?)")
@@ -90,6 +94,7 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
         from .plot import check_plot_keys, plot_file_name
 
         check_plot_keys(plot, keys)
+        _check_merit(plot[2], checked)
         varied = [k for k in keys if k not in plot[:2] and len({p[k] for p in parameters}) > 1]
         if varied:
             raise SweepError(f"--plot: the sweep varies {', '.join(varied)} too; draw it "
@@ -127,6 +132,29 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
              f"ran {ran}, reused {len(done)}; wrote {', '.join(str(f) for f in files)} "
              f"({seconds:.1f} s)")
     return SweepResult(keys, rows, len(inputs), ran, len(done), files, seconds)
+
+
+#: The columns of a case's row besides its figures of merit that a heat map may draw.
+ROW_NUMBERS = ("contact_lost_fraction", "contact_lost_seconds", "seconds", "f_n_final")
+
+
+def _check_merit(merit: str, checked: Sequence[tuple[Any, Any, Any]]) -> None:
+    """Raise :class:`SweepError` before any case runs unless ``merit`` is a column some case
+    will have: a figure of merit of its arm's deflections over its experiment's windows, or
+    one of :data:`ROW_NUMBERS`."""
+    from ..model.reader import did_you_mean
+    from ..sim.merit import merit_names
+
+    known: dict[str, None] = dict.fromkeys(ROW_NUMBERS)
+    for arm, experiment, _ in checked:
+        windows = experiment.merit_windows
+        deflections = [d for link in arm.elastic_links for d in link.deflections]
+        known.update(dict.fromkeys(merit_names(deflections, windows.rms, windows.fraction)))
+    if merit not in known:
+        shown = [k for k in known if not k.startswith(("theta",))][:12]
+        raise SweepError(f"--plot: no figure of merit {merit[:80]!r}"
+                         f"{did_you_mean(merit, list(known))}; the table will have "
+                         f"{', '.join(shown)} ...")
 
 
 def _run(todo: list[int], inputs: list[dict[str, Any]], parameters: list[dict[str, float]],

@@ -5,35 +5,11 @@
 # Units are SI: m, s, N, N/m, N m s/rad; angles in degrees where a key ends in `_deg`.
 # Time t = 0 is each experiment's start event; a `settle` phase runs before it.
 #
-# Each entry under `experiments:` is merged over `defaults:` (mappings merge key by key, lists
-# and numbers replace), so a new experiment only states what differs. Keys:
-#   description       free text
-#   duration          [s] simulated time after the start event
-#   period            [s] controller sample period (zero-order hold on the velocity command)
-#   settle            [s] time before t = 0 under the reference's values for t < 0 (0: none)
-#   output_substeps   state output this many times per sample (finer plots and figures of merit)
-#   wall              stiffness [N/m], friction (Coulomb mu), friction_band [m/s]. The wall's
-#                     plane is the arm file's task.constraint (ADAM: y - 0.375, the arm on the
-#                     side y < 0.375); a wall may restate it as normal (3-vector) and offset [m]
-#                     (the plane normal . p = offset, the arm on the side normal . p < offset),
-#                     which must then describe the same plane and side
-#   drive             type: velocity_servo (paper Eq. 11, gains: Lambda per joint [N m s/rad]),
-#                     ideal (theta_dot = theta_dot_com) or free (no torque)
-#   initial           joints_deg (or joints, in rad): the posture; deflections: static (under
-#                     gravity at that posture) or a mapping of values; contact: touch (correct
-#                     the joints by the least-norm change that puts the end-effector on the wall
-#                     with zero force) or none (use the posture as given)
-#   reference         force: desired contact force f_d [N]; position: desired end-effector
-#                     position p_d = origin + offset, origin `start` (the end-effector position
-#                     at the beginning of the simulation, settle phase included) or [x, y, z].
-#                     Each is `initial` (value for t < first change) and `changes`, a list of
-#                     {time [s], value (force) or offset (position), ramp [s] (0: a step)}.
-#   controller        gain overrides over the arm file's `controller:` section
-#                     (K_tp, K_ti, K_fp, K_fi, K_v, K_p: a number or a list per direction)
-#
-# `compare:` (top level) declares comparison plots of the deflections: a list of experiment
-# names (one plot, `<a>-vs-<b>.png`), or a list of such lists; the report states how the RMS
-# of each deflection changes from the first to the others.
+# The format, every key with its unit and default: docs/experiments-format.md. In short: each
+# entry under `experiments:` is merged over `defaults:` (mappings merge key by key, lists and
+# numbers replace); the wall's plane is the arm file's task.constraint (ADAM: y - 0.375);
+# `merit:` may set the windows of the figures of merit (default: 0-0.5, 0.5-1 s and the last
+# second, settled over the last second); `compare:` declares comparison plots.
 
 arm: adam.yaml
 compare: [z, z-suppressed]        # paper Figs. 6 and 7

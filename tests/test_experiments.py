@@ -264,3 +264,156 @@ def test_gain_overrides_per_axis_become_three_numbers():
                                               "K_v": [1, 2]}
     exp = experiments_from_dict(data)["z"]
     assert exp.gain_overrides == {"K_tp": (1.0, 2.0, 3.0), "K_v": (1.0, 2.0)}
+
+
+# ---- bounds at load: periods, output points, friction band, servo gains ----------------------
+
+
+@pytest.mark.parametrize(("where", "value", "expected"), [
+    (("duration",), 1e-9, "experiments.y.duration: 1e-09 s is less than one period"),
+    (("period",), 1e308, "experiments.y.duration: 3 s is less than one period (1e+308 s)"),
+    (("wall", "friction_band"), 1e-300, "experiments.y.wall.friction_band: must be in "
+                                        "[1e-06, 10] m/s"),
+    (("drive", "gains", "theta2"), 1e308, "experiments.y.drive.gains.theta2: 1e+308 is out of "
+                                          "range: at most 1e+06 N m s/rad"),
+])
+def test_values_without_a_run_or_beyond_physics_fail_at_load(tmp_path, where, value, expected):
+    data = _data()
+    entry = data["experiments"]["y"]
+    for key in where[:-1]:
+        entry = entry.setdefault(key, {})
+    entry[where[-1]] = value
+    assert expected in _error(tmp_path, data)
+
+
+def test_output_points_are_bounded(tmp_path):
+    data = _data()
+    data["experiments"]["y"].update(duration=1e4, output_substeps=1000)   # 1e6 periods
+    message = _error(tmp_path, data)
+    assert "experiments.y.output_substeps" in message and "at most 1,000,000" in message
+    data["experiments"]["y"].update(duration=10.0, output_substeps=10)     # 10,001 points
+    experiments_from_dict(data)
+
+
+# ---- the windows of the figures of merit --------------------------------------------------------
+
+
+def test_windows_default_by_duration_and_can_be_set(tmp_path):
+    data = _data()
+    data["experiments"] = {
+        "long": {"duration": 6.0},
+        "short": {"duration": 2.0},
+        "mine": {"duration": 4.0, "merit": {"rms_windows": [[0.0, 1.0], [3.0, 4.0]],
+                                            "settled_window": [3.5, 4.0],
+                                            "decay_fraction": 0.05}}}
+    experiments = experiments_from_dict(data)
+    paper = load_experiments(ADAM_EXPERIMENTS)["y"].merit_windows
+    assert paper.rms == ((0.0, 0.5), (0.5, 1.0), (2.0, 3.0)) and paper.settled == (2.0, 3.0)
+    long = experiments["long"].merit_windows
+    assert long.rms == ((0.0, 0.5), (0.5, 1.0), (5.0, 6.0)) and long.settled == (5.0, 6.0)
+    short = experiments["short"].merit_windows
+    assert short.settled == (1.33, 2.0) and short.rms[-1] == (1.33, 2.0)
+    assert short.rms[:2] == ((0.0, 0.333), (0.333, 0.667))
+    mine = experiments["mine"].merit_arguments()
+    assert mine == {"windows": ((0.0, 1.0), (3.0, 4.0)), "settled_window": (3.5, 4.0),
+                    "fraction": 0.05}
+
+
+@pytest.mark.parametrize(("merit", "expected"), [
+    ({"settled_window": [2.0, 4.0]}, "experiments.y.merit.settled_window: [2, 4] s is not "
+                                     "inside the run"),
+    ({"rms_windows": [[0, 0.5], [1.0, 0.5]]}, "experiments.y.merit.rms_windows[1]: [1, 0.5] s"),
+    ({"rms_windows": [[-1, 0.5]]}, "experiments.y.merit.rms_windows[0]: [-1, 0.5] s"),
+    ({"rms_window": [[0, 1]]}, "experiments.y.merit.rms_window: unknown key (did you mean "
+                               "'rms_windows'?)"),
+    ({"decay_fraction": 1.0}, "experiments.y.merit.decay_fraction: must be in (0, 1)"),
+    ({"settled_window": 2.0}, "experiments.y.merit.settled_window: must be a window"),
+])
+def test_windows_are_checked_against_the_duration_at_load(tmp_path, merit, expected):
+    data = _data()
+    data["experiments"]["y"]["merit"] = merit
+    assert expected in _error(tmp_path, data)
+
+
+# ---- gains by deflection name ---------------------------------------------------------------
+
+
+def test_deflection_gains_by_name_are_resolved_against_the_free_deflections(tmp_path):
+    data = _data()
+    data["experiments"]["z"]["controller"] = {"K_v": {"dz5": 10.0}, "K_p": [1.0, 2.0]}
+    exp = experiments_from_dict(data, source="mine.yaml")["z"]
+    assert exp.gain_overrides["K_v"] == {"dz5": 10.0}
+    assert exp.resolved_gains(("dz3", "dz5")) == {"K_v": (0.0, 10.0), "K_p": (1.0, 2.0)}
+    with pytest.raises(ExperimentError, match=r"mine.yaml: experiments.z.controller.K_v.dz5: "
+                                              r"'dz5' is not a free deflection .*did you mean "
+                                              r"'dz3'"):
+        exp.resolved_gains(("dz3", "dy5"))
+    with pytest.raises(ExperimentError, match=r"experiments.z.controller.K_p: must have 3 "):
+        exp.resolved_gains(("dz3", "dz5", "dy3"))
+    with pytest.raises(ExperimentError, match=r"experiments.z.controller.K_v: the control law "
+                                              r"has no K_v: the decomposition leaves no "
+                                              r"deflection free"):
+        exp.resolved_gains(())
+    data["experiments"]["z"]["controller"] = {"K_v": {"dz5": -1.0}}
+    assert "experiments.z.controller.K_v.dz5: must not be negative" in _error(tmp_path, data)
+
+
+def test_a_gain_the_law_lacks_fails_before_anything_is_emitted(capsys, tmp_path, monkeypatch):
+    """planar2's decomposition leaves nothing free: K_v fails right after decomposing."""
+    from helpers import cli_error
+
+    import modelgen.sim.reproduce as reproduce
+
+    def no_emission(*args, **kwargs):
+        raise AssertionError("emitted before the gains were checked")
+
+    monkeypatch.setattr(reproduce, "emit", no_emission)
+    data = yaml.safe_load((ARMS_DIR / "planar2-experiments.yaml").read_text(encoding="utf-8"))
+    data["arm"] = str(ARMS_DIR / "planar2.yaml")
+    data["experiments"]["force"]["controller"] = {"K_v": 5.0}
+    path = tmp_path / "planar2-experiments.yaml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    line = cli_error(capsys, "simulate", ARMS_DIR / "planar2.yaml", "--experiment", "force",
+                     "--experiments", path, "--out", tmp_path / "out",
+                     "--controller", "python")
+    assert f"{path}: experiments.force.controller.K_v: the control law has no K_v" in line
+    assert not (tmp_path / "out" / "generated").exists()
+
+
+# ---- the format's documentation -------------------------------------------------------------
+
+
+def test_the_format_document_lists_every_key_the_loader_takes():
+    """Each ``### `path``` section's table of docs/experiments-format.md has one row per key
+    of that place, no more, no less."""
+    import re
+
+    from modelgen.sim.experiment_file import KEYS
+
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "experiments-format.md"
+           ).read_text(encoding="utf-8")
+    documented: dict[str, set[str]] = {}
+    section = None
+    for line in doc.splitlines():
+        if line.startswith("## "):
+            section = None
+        elif line.startswith("### "):
+            heading = re.match(r"### (?:`([^`]+)`|Top level)\Z", line)
+            assert heading, line
+            section = heading.group(1) or ""
+            documented[section] = set()
+        elif section is not None and line.startswith("| `"):
+            documented[section].add(line.split("`")[1])
+    assert documented == {path: set(keys) for path, keys in KEYS.items()}
+
+
+def test_an_error_never_quotes_the_file_arm_names(tmp_path):
+    secret = tmp_path / "secret.txt"
+    for content in ("root:x:0:0:SECRET-LINE\n", "key: [SECRET-LINE\n", "- SECRET-LINE\n"):
+        secret.write_text(content, encoding="utf-8")
+        data = _data()
+        data["arm"] = str(secret)
+        message = _error(tmp_path, data)
+        assert f"arm: the wall's plane comes from the arm file's task.constraint, which " \
+               f"cannot be read: {secret}" in message
+        assert "SECRET" not in message

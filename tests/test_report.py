@@ -240,7 +240,7 @@ def test_plots_report_and_outputs(tmp_path):
     # dz3 falls 5x (1 -> 0.2), dy5 stays, dz5 is never excited
     said = suppression_statement(figures, ("z", "z-suppressed"))
     assert said.startswith("From z to z-suppressed the RMS of the deflections over 0.5-1 s ")
-    assert "falls 5x (dz3)" in said and "is unchanged (dy5)" in said
+    assert "falls 5x (dy3, dz3)" in said and "is unchanged (dy5)" in said  # grouped
     assert "stays below" in said and "(dz5)" in said
     assert write_outputs(runs, tmp_path / "none", force=True)[1][-1].name == "z-suppressed.png"
     table_only = write_report(tmp_path / "t", decomposition="D", figures="| my | table |",
@@ -265,3 +265,104 @@ def test_plots_must_be_png_and_respect_a_users_file(tmp_path):
     assert _is_png(plot_experiment(run, mine, force=True))
     assert _is_png(plot_experiment(run, mine))  # modelgen's own now
     assert not list(tmp_path.glob("*.jpg")) and not list(tmp_path.glob("*.svg"))
+
+
+# ---- windows that fit the run -------------------------------------------------------------------
+
+
+def _mean_over(t, x, a, b):
+    """Time average of x over [a, b] by numpy's trapezoid on the samples inside."""
+    keep = (t >= a - 1e-12) & (t <= b + 1e-12)
+    return float(np.trapezoid(x[keep], t[keep]) / (t[keep][-1] - t[keep][0]))
+
+
+def test_a_long_push_is_settled_over_its_last_second():
+    """A force still rising through 2-3 s and flat over 5-6 s: the settled value is the last
+    second's mean, and the windows end at the end."""
+    t = np.round(np.arange(0.0, 6.0 + 1e-9, 1e-3), 12)
+    f_n = 0.997 * (1.0 - np.exp(-2.0 * t)) ** 4
+    fom = figures_of_merit(_result(t, {"dz3": 1e-3 * np.exp(-t)}, f_n=f_n), name="push")
+    assert fom.settled_window == (5.0, 6.0)
+    assert fom.windows == ((0.0, 0.5), (0.5, 1.0), (5.0, 6.0))
+    assert fom.settled_force == pytest.approx(_mean_over(t, f_n, 5.0, 6.0), rel=1e-9)
+    assert fom.settled_force == pytest.approx(0.997, rel=1e-3)
+    assert _mean_over(t, f_n, 2.0, 3.0) < 0.97 * fom.settled_force  # the old window's answer
+    table = figures_table({"push": fom})
+    assert "| push | 5-6 |" in table and "RMS 5-6 s" in table
+
+
+def test_a_short_run_has_windows_inside_it():
+    t = np.round(np.arange(0.0, 2.0 + 1e-9, 1e-3), 12)
+    f_n = 2.0 - np.exp(-3 * t)
+    fom = figures_of_merit(_result(t, {"dz5": 1e-3 * np.sin(40 * t) * np.exp(-2 * t)},
+                                   f_n=f_n))
+    assert fom.settled_window == (1.33, 2.0) and fom.windows[-1] == (1.33, 2.0)
+    assert fom.settled_force == pytest.approx(_mean_over(t, f_n, 1.33, 2.0), rel=1e-6)
+
+
+# ---- large arms: the named coordinates, rotations in mrad, notes grouped -------------------
+
+
+def _beam_arm():
+    """ADAM with its rods in the beam field with mass: 3 joints, 40 node coordinates."""
+    import yaml
+
+    from modelgen import arm_from_dict
+    from modelgen.model import catalogue
+
+    data = yaml.safe_load((catalogue.ARMS_DIR / "adam.yaml").read_text())
+    data["field"] = "beam"
+    for element in data["chain"]:
+        if element.get("type") == "elastic_link":
+            element.update(density=7850.0, diameter=0.01, elements=4)
+    return arm_from_dict(data, source="adam-rods.yaml")
+
+
+def _beam_result(arm, t):
+    from modelgen.sim.report import coordinate_units
+
+    names = tuple(n for link in arm.elastic_links for n in link.deflections)
+    joints = tuple(j.name for j in arm.joints if j.fixed_angle is None)
+    q = np.zeros((len(t), len(joints) + len(names)))
+    for k in range(len(names)):
+        q[:, len(joints) + k] = 1e-3 * (k + 1) * np.exp(-3 * t) * np.sin(30 * t)
+    return SimulationResult(
+        t=t, q=q, qd=np.zeros_like(q), f_n=np.full(len(t), 1.0), p=np.zeros((len(t), 3)),
+        theta_dot_com=np.zeros((len(t), len(joints))), p_d=np.zeros((len(t), 3)),
+        f_d=np.full(len(t), 1.0), coordinates=joints + names, joint_names=joints,
+        deflection_names=names, period=float(t[1] - t[0])), coordinate_units(arm)
+
+
+def test_a_large_arm_shows_its_named_coordinates_with_units():
+    from modelgen.sim.report import _experiment_figure, named_deflections
+    from modelgen.sim.reproduce import SettledForce, summary_table
+
+    arm = _beam_arm()
+    t = np.round(np.arange(0.0, 3.0 + 1e-9, 0.01), 12)
+    result, units = _beam_result(arm, t)
+    assert len(result.coordinates) == 43
+    named = named_deflections(arm)
+    assert named == ("dy3", "dz3", "dy5", "dz5")
+    fom = figures_of_merit(result, name="y", units=units)
+    rotation = next(n for n, u in units.items() if u == "rad" and n in result.deflection_names)
+    assert fom.deflection(rotation).unit == "rad"
+    settled = {"y": SettledForce(1.0, 1.0, "statics")}
+    short = summary_table({"y": fom}, settled, shown=named)
+    assert max(len(line) for line in short.splitlines()) < 200
+    assert "36 further coordinates left out: --all-coordinates" in short   # 40 - 4 named
+    every = summary_table({"y": fom}, settled)
+    assert "mrad" in every and rotation in every
+    table = figures_table({"y": fom}, shown=named)
+    assert f"| {rotation} |" not in table and "| y | dz5 | mm |" in table
+    assert f"| y | {rotation} | mrad |" in figures_table({"y": fom})
+    fig, axes = _experiment_figure(result, 0.0, None, named, units)
+    assert sum(a.get_visible() for a in axes.flat) == 2 + 4
+    fig, axes = _experiment_figure(result, 0.0, None, None, units)
+    visible = [a for a in axes.flat if a.get_visible()]
+    assert len(visible) == 2 + 40 and axes.shape[1] == 4
+    labels = {a.get_ylabel() for a in visible}
+    assert f"{rotation} [mrad]" in labels and "δz5 [mm]" in labels
+    # identical notes once, with the coordinates counted
+    quiet = {n: figures_of_merit(_beam_result(arm, t)[0], name=n, units=units) for n in "ab"}
+    said = suppression_statement(quiet, ("a", "b"))
+    assert said.count("is unchanged") == 1 and "40 coordinates: " in said

@@ -28,7 +28,8 @@ pytest.importorskip("distributed")
 pytest.importorskip("pyarrow")
 
 WALL_OFFSET = 0.375  # ADAM's task: y - 0.375
-STATUSES = {"stable", "divergence", "contact lost", "integrator failure", "failed"}
+STATUSES = {"stable", "not settled", "diverged", "contact lost", "large deflection",
+            "integrator failure", "failed"}
 GRID_64 = ["duration=0.2", "K_fp=0.2,0.4,2,50", "mu=0,0.1,0.2,0.4",
            "stiffness=5000,10000,20000,40000"]
 
@@ -87,7 +88,7 @@ def test_sweep_of_64_cases_on_two_workers(sweep64, cluster, adam_pipeline):
     assert all(r["stable"] == (r["status"] == "stable") for r in table)
     # K_fp = 50 drives the force loop unstable (it bounces off the wall); the paper's gain
     # does not.
-    assert all(r["status"] in ("divergence", "contact lost") for r in table if r["K_fp"] == 50)
+    assert all(r["status"] in ("diverged", "contact lost") for r in table if r["K_fp"] == 50)
     assert all(r["stable"] for r in table if r["K_fp"] == 0.4 and r["mu"] == 0.2)
     # The CSV holds the same table.
     lines = (out / "results.csv").read_text().splitlines()
@@ -186,6 +187,8 @@ def test_a_task_that_raises_is_reported(cluster):
     (["--grid", "K_v=1", "--plot", "K_v,mu,f_n_settled"], "--plot: the y key 'mu' is not swept"),
     (["--grid", "K_v=1,2", "--grid", "mu=0,1", "--grid", "K_fp=1,2", "--plot",
       "K_v,mu,f_n_settled"], "--plot: the sweep varies K_fp too"),
+    (["--grid", "K_v=1,2", "--grid", "mu=0,1", "--plot", "K_v,mu,dz5_rms"],
+     "--plot: no figure of merit 'dz5_rms' (did you mean dz5_rms_0.5_1?)"),
 ])
 def test_bad_keys_and_values_are_one_line_errors(capsys, tmp_path, argv, message):
     line = cli_error(capsys, "sweep", ADAM, "--experiment", "y", "--out", tmp_path, *argv)
@@ -236,7 +239,7 @@ def test_heat_maps(sweep64, capsys, tmp_path):
     value = {(r["K_fp"], r["mu"]): r["f_n_settled"] for r in rows}
     assert cells[(0.2, 0.1)][2] == pytest.approx(1.0)
     assert cells[(0.4, 0.1)][2] == pytest.approx(value[(0.2, 0.1)] / value[(0.4, 0.1)])
-    assert cells[(50.0, 0.1)][3] in ("divergence", "contact lost")
+    assert cells[(50.0, 0.1)][3] in ("diverged", "contact lost")
 
 
 def test_case_files_are_read_back_as_data_only():
@@ -381,3 +384,42 @@ def test_a_changed_simulator_never_reuses_a_stored_row(monkeypatch, tmp_path):
         monkeypatch.undo()
         keys.code_fingerprint.cache_clear()
     assert case_inputs(setup, {"K_v": 32.0})["hash"] == before
+
+
+def test_strict_sweeps_exit_1_on_an_unstable_case(cluster, tmp_path, capsys):
+    from modelgen.cli import main
+
+    argv = ["sweep", str(ADAM), "--experiment", "y", "--grid", "duration=0.1", "--grid",
+            "K_fp=0.4,50", "--out", str(tmp_path), "--scheduler", cluster[0]]
+    assert main(argv + ["--strict"]) == 1
+    assert "--strict: 1 of 2 cases are not stable" in capsys.readouterr().err
+    assert main(argv) == 0                       # the same table, reused, without --strict
+
+
+def test_a_case_file_without_its_record_is_run_again(cluster, tmp_path):
+    """A sweep killed between writing a case file and recording it resumes without --force;
+    a file of anything else there is still refused."""
+    from modelgen.output import FILES_MANIFEST
+
+    grid = [parse_grid(g) for g in ("duration=0.1", "K_fp=0.2,0.3")]
+    first = sweep(ADAM, "y", grid=grid, out=tmp_path, scheduler=cluster[0],
+                  progress=lambda _: None)
+    manifest = tmp_path / CASES_FOLDER / FILES_MANIFEST
+    document = json.loads(manifest.read_text())
+    name = sorted(document["files"])[0]
+    del document["files"][name]
+    manifest.write_text(json.dumps(document))
+    again = sweep(ADAM, "y", grid=grid, out=tmp_path, scheduler=cluster[0],
+                  progress=lambda _: None)
+    assert (again.ran, again.reused) == (1, 1)
+    assert name in json.loads(manifest.read_text())["files"]
+    assert again.rows == first.rows or all(
+        a["f_n_settled"] == pytest.approx(b["f_n_settled"], rel=1e-12)
+        for a, b in zip(again.rows, first.rows, strict=True))
+    document = json.loads(manifest.read_text())
+    del document["files"][name]
+    manifest.write_text(json.dumps(document))
+    (tmp_path / CASES_FOLDER / name).write_text("a user's notes\n")
+    with pytest.raises(Exception, match="did not generate"):
+        sweep(ADAM, "y", grid=grid, out=tmp_path, scheduler=cluster[0],
+              progress=lambda _: None)

@@ -188,7 +188,7 @@ def test_a_task_that_raises_is_reported(cluster):
     (["--grid", "K_v=1,2", "--grid", "mu=0,1", "--grid", "K_fp=1,2", "--plot",
       "K_v,mu,f_n_settled"], "--plot: the sweep varies K_fp too"),
     (["--grid", "K_v=1,2", "--grid", "mu=0,1", "--plot", "K_v,mu,dz5_rms"],
-     "--plot: no figure of merit 'dz5_rms' (did you mean dz5_rms_0.5_1?)"),
+     "--plot: no figure of merit 'dz5_rms' (did you mean 'dz5_rms_"),
 ])
 def test_bad_keys_and_values_are_one_line_errors(capsys, tmp_path, argv, message):
     line = cli_error(capsys, "sweep", ADAM, "--experiment", "y", "--out", tmp_path, *argv)

@@ -175,3 +175,39 @@ def test_an_integrator_failure_is_one_line(capsys, tmp_path, monkeypatch):
     assert "simulation of adam failed in the sample at t = 0.0000 s: the integrator failed" \
         in line and "verdict: integrator failure" in line
     assert issubclass(SimulationError, RuntimeError)
+
+
+def test_the_k_fi_paragraph_only_for_runs_without_a_force_integral(adam_pipeline):
+    from modelgen.sim.reproduce import SettledForce, _notes
+
+    settled = {"y": SettledForce(10.0, 10.0, "f_d (the force integral K_fi removes the error)"),
+               "z": SettledForce(1.8, 1.8, "static equilibrium with tau = Lambda ...")}
+    both = _notes(adam_pipeline, ("y", "z"), {}, settled, None, "python", {}, [])
+    assert "In z the law runs with a velocity servo" in both and "In y" not in both
+    only_y = _notes(adam_pipeline, ("y",), {}, settled, None, "python", {}, [])
+    assert "K_fi = 0" not in only_y and "Set `K_fi`" not in only_y
+
+
+def test_sweep_plot_scales_colours_by_the_stable_cells(tmp_path, monkeypatch):
+    import modelgen.figures as figures
+    from modelgen.study.plot import heat_map
+
+    drawn = {}
+
+    def keep(path, fig, **kwargs):
+        drawn["fig"] = fig
+        return path
+
+    monkeypatch.setattr(figures, "write_plot", keep)
+    rows = [{"case": i, "K_v": float(k), "mu": float(m), "status": status,
+             "stable": status == "stable", "f_n_settled": value, "hash": f"{i:064x}"}
+            for i, (k, m, status, value) in enumerate([
+                (0, 0, "stable", 1.0), (1, 0, "stable", 2.0), (0, 1, "stable", 3.0),
+                (1, 1, "diverged", 1e9)])]
+    heat_map(rows, "K_v", "mu", "f_n_settled", tmp_path / "map.png")
+    fig = drawn["fig"]
+    image = fig.axes[0].images[0]
+    assert image.norm.vmax == pytest.approx(3.0) and image.norm.vmin == pytest.approx(1.0)
+    assert fig.axes[1].get_ylabel() == "f_n_settled [N]"
+    title = fig.axes[0].get_title()
+    assert all(len(line) <= 80 for line in title.splitlines()) and "D diverged" in title

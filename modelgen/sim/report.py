@@ -345,8 +345,9 @@ def output_names(names: Sequence[str], *, comparisons: Sequence[Sequence[str]] =
 def plot_title(name: str, description: str = "", width: int = 100,
                verdict: Any | None = None) -> str:
     """A plot title: the verdict (a :class:`~modelgen.sim.verdict.Verdict`: ``[stable]``, or
-    ``NOT STABLE: <status>`` and its reason on a line of its own), the experiment's name and
-    its description, wrapped to ``width``."""
+    ``NOT STABLE: <status>: <its first finding>`` on at most two lines of their own, the
+    count of further findings), the experiment's name and its description, wrapped to
+    ``width``."""
     import textwrap
 
     text = f"{name}: {description}" if description else name
@@ -355,7 +356,13 @@ def plot_title(name: str, description: str = "", width: int = 100,
         return "\n".join(lines)
     if verdict.stable:
         return "\n".join([f"[stable] {lines[0]}", *lines[1:]])
-    head = textwrap.wrap(f"NOT STABLE: {verdict.line()}", width)[:2]
+    first, _, rest = verdict.reason.partition("; ")
+    more = f" (and {rest.count('; ') + 1} more: see the report)" if rest else ""
+    head = textwrap.wrap(f"NOT STABLE: {verdict.status}" + (f": {first}" if first else "")
+                         + more, width)
+    if len(head) > 2:
+        head = head[:2]
+        head[1] = head[1][:width - 3].rstrip() + "..."
     return "\n".join(head + lines[:2])
 
 

@@ -537,11 +537,15 @@ def summary_table(figures: Mapping[str, FiguresOfMerit],
         if verdict is not None and not verdict.stable:
             notes.append(f"{name}: {verdict.line()}")
     if figures:
-        base = next(iter(figures.values()))
-        a, b = base.windows[min(1, len(base.windows) - 1)]
-        lines.append(f"(rms over {a:g}-{b:g} s; settled over "
-                     + ", ".join(f"{n} {f.settled_window[0]:g}-{f.settled_window[1]:g} s"
-                                 for n, f in figures.items()) + ")")
+        def span(w: tuple[float, float]) -> str:
+            return f"{w[0]:g}-{w[1]:g} s"
+
+        second = {n: span(f.windows[min(1, len(f.windows) - 1)]) for n, f in figures.items()}
+        rms = (next(iter(second.values())) if len(set(second.values())) == 1
+               else ", ".join(f"{n} {w}" for n, w in second.items()))
+        lines.append(f"(rms over {rms}; settled over "
+                     + ", ".join(f"{n} {span(f.settled_window)}" for n, f in figures.items())
+                     + ")")
     hidden = len(first) - len(defl)
     if hidden:
         lines.append(f"({hidden} further coordinates left out: --all-coordinates shows them)")

@@ -417,3 +417,22 @@ def test_an_error_never_quotes_the_file_arm_names(tmp_path):
         assert f"arm: the wall's plane comes from the arm file's task.constraint, which " \
                f"cannot be read: {secret}" in message
         assert "SECRET" not in message
+
+
+def test_joint_names_are_checked_against_the_arm_file_before_deriving(capsys, tmp_path,
+                                                                      monkeypatch):
+    from helpers import cli_error
+
+    import modelgen.pipeline as pipeline
+
+    def no_derivation(*args, **kwargs):
+        raise AssertionError("derived before the names were checked")
+
+    monkeypatch.setattr(pipeline, "derive", no_derivation)
+    data = _data()
+    data["defaults"]["drive"]["gains"] = {"theta1": 300.0, "theta22": 300.0, "theta4": 75.0}
+    path = _write(tmp_path, data)
+    line = cli_error(capsys, "simulate", ARMS_DIR / "adam.yaml", "--experiment", "z",
+                     "--experiments", path, "--out", tmp_path / "out")
+    assert (f"{path}: experiments.z.drive.gains.theta22: 'theta22' is not a joint of the arm "
+            "(did you mean 'theta2'?); must give a gain for every joint of adam") in line

@@ -225,25 +225,37 @@ class Experiment:
     def check(self, model: Model) -> None:
         """Check the names against ``model`` (joints, deflections, drive gains); raises
         :class:`ExperimentError`."""
+        self.check_names(model.arm.name, model.joint_names, model.deflection_names)
+
+    def check_names(self, arm: str, joints: Sequence[str], deflections: Sequence[str]) -> None:
+        """Check the joint and deflection names (the initial posture, the initial deflections,
+        the servo gains) against those of the arm ``arm``, e.g. from its file before anything
+        is derived: each once, a misspelt one with "did you mean"; raises
+        :class:`ExperimentError` naming the field."""
         where = f"experiments.{self.name}"
-        joints = [name for name, _ in self.initial.joints]
-        if sorted(joints) != sorted(model.joint_names):
-            raise ExperimentError(f"must give every joint of {model.arm.name} once: "
-                                  f"{', '.join(model.joint_names)} (got {', '.join(joints)})",
-                                  source=self.source, field=f"{where}.initial.joints")
+        self._names([n for n, _ in self.initial.joints], joints, f"{where}.initial.joints",
+                     f"must give every joint of {arm} once", "joint")
         if self.initial.deflections is not None:
-            names = [name for name, _ in self.initial.deflections]
-            if sorted(names) != sorted(model.deflection_names):
-                raise ExperimentError(
-                    f"must give every deflection of {model.arm.name} once: "
-                    f"{', '.join(model.deflection_names)} (got {', '.join(names)})",
-                    source=self.source, field=f"{where}.initial.deflections")
+            self._names([n for n, _ in self.initial.deflections], deflections,
+                        f"{where}.initial.deflections",
+                        f"must give every deflection of {arm} once", "deflection")
         if self.drive.kind is DriveKind.VELOCITY_SERVO:
-            names = [name for name, _ in self.drive.gains]
-            if sorted(names) != sorted(model.joint_names):
-                raise ExperimentError(f"must give a gain for every joint of {model.arm.name}: "
-                                      f"{', '.join(model.joint_names)} (got {', '.join(names)})",
-                                      source=self.source, field=f"{where}.drive.gains")
+            self._names([n for n, _ in self.drive.gains], joints, f"{where}.drive.gains",
+                        f"must give a gain for every joint of {arm}", "joint")
+
+    def _names(self, given: Sequence[str], names: Sequence[str], path: str, rule: str,
+               what: str) -> None:
+        from ..model.reader import did_you_mean
+
+        for name in given:
+            if name not in names:
+                raise ExperimentError(f"{name!r} is not a {what} of the arm"
+                                      f"{did_you_mean(name, names)}; {rule}: "
+                                      f"{', '.join(names)}", source=self.source,
+                                      field=f"{path}.{name}")
+        if sorted(given) != sorted(names):
+            raise ExperimentError(f"{rule}: {', '.join(names)} (got {', '.join(given)})",
+                                  source=self.source, field=path)
 
 
 __all__ = [

@@ -183,8 +183,8 @@ class _Steps:
 def _select(exp_path: Path, arm: Arm,
             only: tuple[str, ...]) -> tuple[ExperimentSet, tuple[str, ...]]:
     """The experiments of ``exp_path`` (the wall's plane from ``arm``'s task) and the names to
-    run (``only``, else all, in order): read before anything is derived, so that an unknown
-    name costs nothing."""
+    run (``only``, else all, in order), their joint and deflection names checked against the
+    arm file's: read before anything is derived, so that an unknown name costs nothing."""
     experiments = load_experiments(exp_path, constraint=Constraint.from_task(arm.task,
                                                                              arm.source))
     names = only or tuple(experiments)
@@ -192,6 +192,8 @@ def _select(exp_path: Path, arm: Arm,
     if unknown:
         raise ModelgenError(f"{exp_path}: no experiment named {', '.join(unknown)}; "
                             f"known: {', '.join(experiments)}")
+    for name in names:
+        experiments[name].check_names(arm.name, arm.joint_names, arm.deflection_names)
     return experiments, names
 
 

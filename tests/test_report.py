@@ -366,3 +366,21 @@ def test_a_large_arm_shows_its_named_coordinates_with_units():
     quiet = {n: figures_of_merit(_beam_result(arm, t)[0], name=n, units=units) for n in "ab"}
     said = suppression_statement(quiet, ("a", "b"))
     assert said.count("is unchanged") == 1 and "40 coordinates: " in said
+
+
+def test_runs_of_different_lengths_state_their_own_windows():
+    from modelgen.sim.reproduce import SettledForce, summary_table
+
+    runs = {}
+    for name, end in (("short", 1.5), ("long", 4.0)):
+        t = np.round(np.arange(0.0, end + 1e-9, 1e-3), 12)
+        runs[name] = figures_of_merit(_result(t, {"dz3": 1e-3 * np.exp(-5 * t)},
+                                              f_n=np.full(len(t), 2.0)), name=name)
+    table = figures_table(runs)
+    assert "RMS window 1 | RMS window 2 | RMS window 3" in table
+    assert "RMS windows: short 0-0.25, 0.25-0.5, 1-1.5 s; long 0-0.5, 0.5-1, 3-4 s." in table
+    assert "| short | 1-1.5 |" in table and "| long | 3-4 |" in table
+    settled = {n: SettledForce(2.0, 2.0, "statics") for n in runs}
+    text = summary_table(runs, settled)
+    assert "(rms over short 0.25-0.5 s, long 0.5-1 s; settled over short 1-1.5 s, long " \
+           "3-4 s)" in text

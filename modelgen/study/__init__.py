@@ -5,7 +5,8 @@ a task on Dask (a :class:`distributed.LocalCluster` on this machine, or an exist
   ``theta2`` ...) and turns each case into validated plain data: the arm description, the
   experiment and the controller overrides, every value checked before any work;
 * :mod:`.cases` runs one case on a worker (the model derived once per worker and arm) and
-  classifies it (stable; contact lost, divergence, integrator failure, failed);
+  classifies it with the classifier ``simulate`` uses (:mod:`modelgen.sim.verdict`: stable,
+  not settled, contact lost, diverged, large deflection, integrator failure; failed);
 * :mod:`.store` keeps finished cases, one small JSON file each, by a hash of their inputs,
   so that an interrupted sweep resumes; :mod:`.table` writes the table of every case as
   Parquet and CSV; :mod:`.plot` draws heat maps;

@@ -384,3 +384,14 @@ def test_runs_of_different_lengths_state_their_own_windows():
     text = summary_table(runs, settled)
     assert "(rms over short 0.25-0.5 s, long 0.5-1 s; settled over short 1-1.5 s, long " \
            "3-4 s)" in text
+
+
+def test_the_field_comparison_labels_rotations_in_mrad():
+    from modelgen.sim.fields import merit_table
+
+    t = np.round(np.arange(0.0, 3.0 + 1e-9, 1e-3), 12)
+    run = _result(t, {"dz3": 1e-3 * np.exp(-5 * t)})
+    units = {"dz3": "rad"}
+    fom = {"y": figures_of_merit(run, name="y", units=units)}
+    table = merit_table(("cantilever", "beam"), fom, fom)
+    assert "| y | dz3 RMS 0.5-1 s [mrad] |" in table and "| y | dy3 RMS 0.5-1 s [mm] |" in table

@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 from ..errors import ModelgenError
 from ..model.arm import Arm
 from ..model.beam_field import FIELDS, arm_with_field
-from .merit import FiguresOfMerit
+from .merit import FiguresOfMerit, display_unit
 
 #: The plot of the frequency sweep, written beside the report.
 MODES_PLOT = "fields-modes.png"
@@ -49,7 +49,8 @@ def merit_table(labels: tuple[str, str], first: Mapping[str, FiguresOfMerit],
                 window: int = 1) -> str:
     """A Markdown table of both fields' figures of merit, experiment by experiment: the
     settled contact force [N] (with the static prediction where given), and per deflection
-    its RMS over RMS window ``window`` (default 0.5-1 s) [mm] and its 10 % decay time [s];
+    its RMS over RMS window ``window`` (default 0.5-1 s) [mm, rotations mrad] and its 10 %
+    decay time [s];
     the last column is the second field's change against the first."""
     a_name, b_name = labels
     lines = [f"| experiment | quantity | {a_name} | {b_name} | {b_name} / {a_name} |",
@@ -60,10 +61,11 @@ def merit_table(labels: tuple[str, str], first: Mapping[str, FiguresOfMerit],
         sa, sb = forces[0].get(name), forces[1].get(name)
         if sa is not None and sb is not None and math.isfinite(sa + sb):
             rows.append(("static f_n [N]", sa, sb, "{:.4f}"))
-        w0, w1 = fa.windows[window]
+        k = min(window, len(fa.windows) - 1)
+        w0, w1 = fa.windows[k]
         for da, db in zip(fa.deflections, fb.deflections, strict=True):
-            rows.append((f"{da.name} RMS {w0:g}-{w1:g} s [mm]", 1e3 * da.rms[window],
-                         1e3 * db.rms[window], "{:.4g}"))
+            rows.append((f"{da.name} RMS {w0:g}-{w1:g} s [{display_unit(da.unit)}]",
+                         1e3 * da.rms[k], 1e3 * db.rms[min(k, len(db.rms) - 1)], "{:.4g}"))
             rows.append((f"{da.name} t10 [s]", da.decay_time, db.decay_time, "{:.3g}"))
         for quantity, va, vb, fmt in rows:
             lines.append(f"| {name} | {quantity} | {_cell(va, fmt)} | {_cell(vb, fmt)} | "

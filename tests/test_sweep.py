@@ -423,3 +423,20 @@ def test_a_case_file_without_its_record_is_run_again(cluster, tmp_path):
     with pytest.raises(Exception, match="did not generate"):
         sweep(ADAM, "y", grid=grid, out=tmp_path, scheduler=cluster[0],
               progress=lambda _: None)
+
+
+def test_joint_names_are_checked_before_any_case_runs(tmp_path):
+    import yaml
+
+    data = yaml.safe_load(ADAM.with_name("adam-experiments.yaml").read_text())
+    data["arm"] = str(ADAM)
+    data["defaults"]["drive"]["gains"]["theta22"] = data["defaults"]["drive"]["gains"].pop(
+        "theta2")
+    path = tmp_path / "mine.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(SweepError, match=r"case K_v=1: .*experiments.y.drive.gains.theta22: "
+                                         r"'theta22' is not a joint of the arm \(did you mean "
+                                         r"'theta2'\?\)"):
+        sweep(ADAM, "y", grid=[parse_grid("K_v=1")], out=tmp_path / "out", experiments=path,
+              workers=1, progress=lambda _: None)
+    assert not (tmp_path / "out").exists()

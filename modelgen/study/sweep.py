@@ -85,6 +85,7 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
     inputs = [case_inputs(setup, p) for p in parameters]
     arms: dict[str, Any] = {}
     checked = [validate_case(item, arms=arms) for item in inputs]
+    _check_names(checked, parameters)
     digests = [item["hash"] for item in inputs]
     if len(set(digests)) != len(digests):
         raise SweepError("two cases have the same inputs (a value repeats after rounding?)")
@@ -132,6 +133,18 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
              f"ran {ran}, reused {len(done)}; wrote {', '.join(str(f) for f in files)} "
              f"({seconds:.1f} s)")
     return SweepResult(keys, rows, len(inputs), ran, len(done), files, seconds)
+
+
+def _check_names(checked: Sequence[tuple[Any, Any, Any]],
+                 parameters: Sequence[dict[str, float]]) -> None:
+    """Each case's joint and deflection names against its arm, before any case runs."""
+    from ..errors import ModelgenError
+
+    for (arm, experiment, _), params in zip(checked, parameters, strict=True):
+        try:
+            experiment.check_names(arm.name, arm.joint_names, arm.deflection_names)
+        except ModelgenError as exc:
+            raise SweepError(f"case {describe(params)}: {exc}") from None
 
 
 #: The columns of a case's row besides its figures of merit that a heat map may draw.

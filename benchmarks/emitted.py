@@ -359,7 +359,7 @@ def python_benches(pipe: Any, point: Point) -> tuple[dict[str, Callable[[], Any]
     """The Python callables to time and the setup times worth reporting [s]."""
     import sympy as sp
 
-    from modelgen.sim.reproduce import load_emitted_python, make_controller
+    from modelgen.sim.controllers import load_emitted_python, make_controller
 
     model = pipe.model
     points = [point.shifted(DELTA * 16 * k) for k in range(VARIANTS)]
@@ -467,7 +467,7 @@ def print_checks(pipe: Any, point: Point, c_checks: dict[str, np.ndarray],
                  pin_result: dict[str, Any] | None, check_theta: list[np.ndarray]
                  ) -> None:
     """The emitted C, the CasADi-generated C and Pinocchio against the model."""
-    from modelgen.sim.reproduce import make_controller
+    from modelgen.sim.controllers import make_controller
 
     model = pipe.model
     nj = model.n_joints

@@ -71,7 +71,8 @@ import casadi as ca
 import numpy as np
 from _common import ARM_FILE, EXPERIMENTS_FILE, load_average, nproc, versions
 
-from modelgen.sim.plant import DEFAULT_ATOL, DEFAULT_RTOL, STATISTICS, Drive, DriveKind, Plant
+from modelgen.sim.plant import Drive, DriveKind, Plant
+from modelgen.sim.plant_library import DEFAULT_ATOL, DEFAULT_RTOL, STATISTICS
 from modelgen.sim.wall import Wall
 
 TARGET_RATIO = 10.0
@@ -229,9 +230,10 @@ def run_plants(repeat: int, work: Path) -> tuple[list[Row], Any]:
     """The plant rows (every experiment x plant x controller) and the pipeline."""
     from modelgen.emit import Target, emit
     from modelgen.pipeline import build_pipeline
-    from modelgen.sim.experiments import load_experiments, run_experiment
-    from modelgen.sim.report import figures_of_merit
-    from modelgen.sim.reproduce import make_controller
+    from modelgen.sim.controllers import make_controller
+    from modelgen.sim.experiment_file import load_experiments
+    from modelgen.sim.experiments import run_experiment
+    from modelgen.sim.merit import figures_of_merit
 
     pipe = build_pipeline(ARM_FILE)
     experiments = load_experiments(EXPERIMENTS_FILE)
@@ -363,8 +365,9 @@ def merit_table(rows: list[Row]) -> tuple[str, dict[str, tuple[float, str]]]:
 
 def profile_z(pipe: Any, work: Path) -> str:
     """cProfile of experiment z with the compiled plant and the emitted Python controller."""
-    from modelgen.sim.experiments import load_experiments, run_experiment
-    from modelgen.sim.reproduce import make_controller
+    from modelgen.sim.controllers import make_controller
+    from modelgen.sim.experiment_file import load_experiments
+    from modelgen.sim.experiments import run_experiment
 
     exp = load_experiments(EXPERIMENTS_FILE)["z"]
     emitted = {"python": work / "generated" / "python"}

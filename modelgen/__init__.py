@@ -16,7 +16,8 @@ from .errors import ArmError, ModelgenError, SingularMassMatrixError
 
 if TYPE_CHECKING:  # pragma: no cover - the names below, for type checkers and readers
     from .analysis.constraint import Constraint
-    from .analysis.decompose import Decomposition, decompose
+    from .analysis.decompose import decompose
+    from .analysis.decomposition import Decomposition
     from .analysis.statics import static_deflection
     from .model.arm import (
         Arm,
@@ -28,7 +29,8 @@ if TYPE_CHECKING:  # pragma: no cover - the names below, for type checkers and r
         arm_from_dict,
         load_arm,
     )
-    from .model.derive import Model, SymbolicModel, derive
+    from .model.derive import Model, derive
+    from .model.symbolic import SymbolicModel
 
 #: Where each public name is defined: imported on first use, so that ``import modelgen`` and
 #: the command line's help do not load SymPy, SciPy and CasADi.

@@ -254,8 +254,8 @@ def _modes_task(arm: Any) -> Any:
 
 
 def cmd_modes(args: argparse.Namespace) -> int:
-    from .analysis.constraint import static_deflection
     from .analysis.modes import deflection_modes, servo_gains, torsion_note
+    from .analysis.statics import static_deflection
     from .model.arm import load_arm
     from .model.derive import derive
     from .model.fields import arm_with_field

@@ -262,7 +262,7 @@ class OutputFolder:
     def _record(self, hashes: Mapping[str, str]) -> None:
         """Merge ``{name: sha256}`` into the manifest (the caller holds the folder's lock)."""
         assert self.manifest is not None
-        from . import __version__
+        from ._version import __version__
 
         old = _read_manifest(self.folder / self.manifest) or {}
         files = {name: digest for name, digest in old.items()

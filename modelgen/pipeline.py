@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from .analysis.constraint import Constraint
-from .analysis.decompose import Decomposition, decompose
+from .analysis.decompose import decompose
+from .analysis.decomposition import Decomposition
 from .control import ControlLaw, build_control_law
 from .model.arm import Arm, load_arm
 from .model.derive import Model, derive

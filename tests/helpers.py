@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 
 from modelgen.cli import main
-from modelgen.emit.cbinding import compiler
+from modelgen.compile import compiler
 
 #: The repository, ADAM's arm file and the golden emitted code.
 ROOT = Path(__file__).resolve().parent.parent

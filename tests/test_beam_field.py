@@ -142,7 +142,8 @@ def test_arm_with_field_is_the_file_key(adam_beam: modelgen.Model) -> None:
 def test_compare_fields_over_the_elbow(tmp_path) -> None:
     """The two fields side by side over theta4 (paper Fig. 4 style): the beam column is the
     frame FEM's, the cantilever's first out-of-plane mode +55 % above it at theta4 = -90 deg."""
-    from modelgen.analysis.modes_path import ModesError, compare_fields
+    from modelgen.analysis.modes import ModesError
+    from modelgen.analysis.modes_path import compare_fields
 
     angles = np.radians([-30.0, -90.0, -120.0])
     comparison = compare_fields(catalogue.adam(), "theta4", angles)

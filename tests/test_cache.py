@@ -21,10 +21,12 @@ import sympy as sp
 
 import modelgen
 from modelgen import cache
-from modelgen.compile import compile_library
-from modelgen.emit.cbinding import STRICT_FLAGS, CController, compile_shared, compiler
+from modelgen.compile import compile_library, compiler
+from modelgen.emit.cbinding import STRICT_FLAGS, CController, compile_shared
 from modelgen.model import catalogue
-from modelgen.model.derive import SymbolicModel, cache_key, derive_symbolic
+from modelgen.model.cached import cache_key
+from modelgen.model.derive import derive_symbolic
+from modelgen.model.symbolic import SymbolicModel
 
 ROOT = Path(__file__).resolve().parent.parent
 ADAM_C = ROOT / "generated" / "adam" / "c"

@@ -10,7 +10,7 @@ from helpers import ADAM, ROOT, cli_error
 
 from modelgen import cli
 from modelgen.errors import ExperimentError
-from modelgen.sim.experiments import experiments_from_dict, load_experiments
+from modelgen.sim.experiment_file import experiments_from_dict, load_experiments
 
 EXPERIMENTS = ROOT / "arms" / "adam-experiments.yaml"
 
@@ -123,8 +123,8 @@ def test_the_readme_command_table_lists_every_command_and_option():
 def test_contact_stiffness_is_the_wall_forces_derivative(adam_pipeline):
     """k_w j_n^T j_n against a central difference of the generalised wall force
     -k_w J^T n (n . p - offset) about a posture on the wall."""
-    from modelgen.analysis.constraint import static_deflection
     from modelgen.analysis.modes import contact_stiffness
+    from modelgen.analysis.statics import static_deflection
 
     model, constraint = adam_pipeline.model, adam_pipeline.constraint
     theta = np.array(adam_pipeline.decomposition.nominal, dtype=float)[:model.n_joints]

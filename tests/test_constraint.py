@@ -14,14 +14,12 @@ import yaml
 
 import modelgen
 from modelgen.analysis import constraint
-from modelgen.analysis.constraint import (
-    T,
-    TaskConstraintError,
-    TaskSettings,
-)
+from modelgen.analysis.constraint import TaskSettings
 from modelgen.analysis.statics import StaticDeflectionError
 from modelgen.errors import ArmError, ConstraintError
 from modelgen.model import catalogue
+from modelgen.model.expression import T
+from modelgen.model.settings import TaskConstraintError
 
 WALL = "y - 0.375"
 NOMINAL = np.radians([0.0, 30.0, -30.0])

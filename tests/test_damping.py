@@ -122,7 +122,8 @@ def _y_without_friction(arm: modelgen.Arm, duration: float) -> Any:
     """Experiment y with mu = 0 on ``arm``, the reference controller in the loop."""
     from modelgen.control.reference import ReferenceController
     from modelgen.pipeline import build_pipeline
-    from modelgen.sim.experiments import load_experiments, run_experiment
+    from modelgen.sim.experiment_file import load_experiments
+    from modelgen.sim.experiments import run_experiment
 
     exp = load_experiments(catalogue.ARMS_DIR / "adam-experiments.yaml")["y"]
     exp = dataclasses.replace(exp, duration=duration,

@@ -16,6 +16,7 @@ import pytest
 from helpers import ADAM, GOLDEN, NEEDS_CC
 
 import modelgen
+from modelgen.compile import compiler
 from modelgen.control import (
     STATUS_COUPLING_DAMPED,
     STATUS_JACOBIAN_DAMPED,
@@ -25,7 +26,7 @@ from modelgen.control import (
     damped_pinv,
 )
 from modelgen.emit import EmissionError, Target, emit
-from modelgen.emit.cbinding import STRICT_FLAGS, CController, compiler
+from modelgen.emit.cbinding import STRICT_FLAGS, CController
 from modelgen.pipeline import build_pipeline
 
 #: Gains with every term active, so agreement covers all of Eqs. 16-22.

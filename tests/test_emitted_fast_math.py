@@ -18,9 +18,10 @@ import pytest
 from helpers import ADAM, GOLDEN, NEEDS_CC
 from test_emit import BUSY, load_module
 
+from modelgen.compile import compiler
 from modelgen.control import STATUS_NOT_FINITE, ReferenceController
 from modelgen.emit import Target, emit
-from modelgen.emit.cbinding import CController, compiler
+from modelgen.emit.cbinding import CController
 from modelgen.pipeline import build_pipeline
 
 HARNESS = Path(__file__).resolve().parent / "data" / "nan_guard_adam.c"

@@ -12,6 +12,7 @@ import pytest
 from helpers import ADAM, ROOT
 
 import modelgen
+from modelgen.compile import compiler
 from modelgen.control import (
     STATUS_BAD_PARAMETER,
     STATUS_IMPLAUSIBLE_INPUT,
@@ -23,12 +24,13 @@ from modelgen.control import (
     default_limits,
 )
 from modelgen.emit import Target, emit
-from modelgen.emit.cbinding import CController, compiler
+from modelgen.emit.cbinding import CController
 from modelgen.errors import ArmError
 from modelgen.model import catalogue
 from modelgen.pipeline import build_pipeline
-from modelgen.sim.experiments import load_experiments, run_experiment
-from modelgen.sim.reproduce import make_controller
+from modelgen.sim.controllers import make_controller
+from modelgen.sim.experiment_file import load_experiments
+from modelgen.sim.experiments import run_experiment
 
 HAS_CC = compiler() is not None
 OUTPUTS = ("theta_dot_com", "theta_dot_t", "theta_dot_f", "theta_dot_e")

@@ -17,8 +17,9 @@ from pathlib import Path
 import pytest
 from helpers import ADAM, NEEDS_CC
 
+from modelgen.compile import compiler
 from modelgen.emit import Target, build_spec, render
-from modelgen.emit.cbinding import STRICT_FLAGS, CController, compiler
+from modelgen.emit.cbinding import STRICT_FLAGS, CController
 from modelgen.emit.printers import (
     CPrinter,
     PythonPrinter,

@@ -34,7 +34,7 @@ from modelgen.errors import FieldError, ModelgenError  # noqa: E402
 from modelgen.model import catalogue  # noqa: E402
 from modelgen.model.arm import load_arm  # noqa: E402
 from modelgen.model.urdf import import_urdf  # noqa: E402
-from modelgen.sim.experiments import load_experiments  # noqa: E402
+from modelgen.sim.experiment_file import load_experiments  # noqa: E402
 
 ARMS = catalogue.ARMS_DIR
 ADAM = ARMS / "adam.yaml"

@@ -15,7 +15,7 @@ from helpers import cli_error
 from modelgen import ArmError, arm_from_dict, load_arm
 from modelgen.errors import MAX_FILE_BYTES, ExperimentError, read_user_file
 from modelgen.model.catalogue import ARMS_DIR
-from modelgen.sim.experiments import load_experiments
+from modelgen.sim.experiment_file import load_experiments
 
 ADAM = ARMS_DIR / "adam.yaml"
 ADAM_EXPERIMENTS = ARMS_DIR / "adam-experiments.yaml"

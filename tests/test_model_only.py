@@ -16,8 +16,9 @@ from test_emitted_fast_math import FLAG_SETS, guard_nominal, guard_summary, run_
 
 import modelgen
 from modelgen.cli import main
+from modelgen.compile import CompileError, compiler
 from modelgen.emit import Target, emit_model
-from modelgen.emit.cbinding import STRICT_FLAGS, CModel, CompileError, compiler
+from modelgen.emit.cbinding import STRICT_FLAGS, CModel
 
 PLANAR = ROOT / "arms" / "planar2.yaml"
 GUARD = ROOT / "tests" / "data" / "nan_guard_model.c"

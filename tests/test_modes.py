@@ -15,9 +15,9 @@ from modelgen.analysis.modes import (
     ModesError,
     deflection_modes,
     linear_stiffness,
-    modes_along,
     servo_gains,
 )
+from modelgen.analysis.modes_path import modes_along
 from modelgen.errors import ArmError, SingularMassMatrixError
 from modelgen.model import catalogue
 

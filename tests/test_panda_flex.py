@@ -19,7 +19,8 @@ from modelgen.analysis.statics import static_deflection
 from modelgen.control import ReferenceController
 from modelgen.model.catalogue import ARMS_DIR
 from modelgen.pipeline import build_pipeline
-from modelgen.sim.experiments import load_experiments, run_experiment
+from modelgen.sim.experiment_file import load_experiments
+from modelgen.sim.experiments import run_experiment
 from modelgen.sim.plant import PLANT_ENV
 from modelgen.sim.reproduce import static_settled_force
 

@@ -11,11 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from modelgen.compile import compiler
 from modelgen.control import ReferenceController
 from modelgen.emit import Target, emit
-from modelgen.emit.cbinding import STRICT_FLAGS, CController, compiler
+from modelgen.emit.cbinding import STRICT_FLAGS, CController
 from modelgen.pipeline import build_pipeline
-from modelgen.sim.reproduce import load_emitted_python
+from modelgen.sim.controllers import load_emitted_python
 
 ROOT = Path(__file__).resolve().parent.parent
 ARM = ROOT / "arms" / "planar2.yaml"

@@ -21,10 +21,13 @@ from modelgen.control import ReferenceController
 from modelgen.model.catalogue import ARMS_DIR
 from modelgen.sim import plant as plant_module
 from modelgen.sim import plant_library
-from modelgen.sim.experiments import load_experiments, run_experiment
+from modelgen.sim.equilibrium import touching_posture
+from modelgen.sim.experiment_file import load_experiments
+from modelgen.sim.experiments import run_experiment
+from modelgen.sim.merit import figures_of_merit
 from modelgen.sim.plant import PLANT_ENV, Drive, Plant
-from modelgen.sim.report import figures_of_merit
-from modelgen.sim.simulate import State, Wall, generalised_wall_force, simulate, touching_posture
+from modelgen.sim.simulate import State, simulate
+from modelgen.sim.wall import Wall, generalised_wall_force
 
 NEEDS_CC = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc/gcc) on PATH")
 LAMBDA = {"theta1": 300.0, "theta2": 300.0, "theta4": 75.0}
@@ -318,7 +321,7 @@ def test_rigid_arm_on_both_drives(fresh):
 def test_a_large_plant_is_built_without_optimisation():
     """gcc's optimiser takes minutes on megabytes of generated C: above the bound the plant is
     built at -O0 (ADAM's plant, about 0.3 MB, keeps -O1)."""
-    from modelgen.sim.plant import PLANT_FLAGS, PLANT_OPTIMISE_MAX_BYTES, plant_flags
+    from modelgen.sim.plant_library import PLANT_FLAGS, PLANT_OPTIMISE_MAX_BYTES, plant_flags
 
     assert plant_flags("x" * PLANT_OPTIMISE_MAX_BYTES) == PLANT_FLAGS
     assert plant_flags("x" * (PLANT_OPTIMISE_MAX_BYTES + 1)) == ("-O0",)

@@ -20,15 +20,15 @@ from modelgen.native import (
     integrator_source,
     radau_coefficients,
 )
-from modelgen.sim.plant import (
+from modelgen.sim.plant import Drive, Plant
+from modelgen.sim.plant_library import (
     CompiledIntegrator,
-    Drive,
-    Plant,
     PlantEquations,
     compile_plant_library,
     is_second_order,
 )
-from modelgen.sim.simulate import State, Wall, simulate
+from modelgen.sim.simulate import State, simulate
+from modelgen.sim.wall import Wall
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc/gcc) on PATH")
 

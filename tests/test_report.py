@@ -9,18 +9,20 @@ import numpy as np
 import pytest
 from scipy import optimize
 
-from modelgen.sim.report import (
-    csv_columns,
-    csv_header,
+from modelgen.sim.merit import (
     decay_time,
     envelope,
     figures_of_merit,
     figures_table,
+    settled_value,
+    window_rms,
+)
+from modelgen.sim.report import (
+    csv_columns,
+    csv_header,
     plot_comparison,
     plot_experiment,
-    settled_value,
     suppression_statement,
-    window_rms,
     write_csv,
     write_outputs,
     write_report,

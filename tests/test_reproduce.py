@@ -13,14 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from modelgen.sim.experiments import load_experiments, run_experiment
-from modelgen.sim.report import figures_of_merit
-from modelgen.sim.reproduce import (
-    load_emitted_python,
-    set_parameters,
-    static_settled_force,
-    summary_table,
-)
+from modelgen.sim.controllers import load_emitted_python, set_parameters
+from modelgen.sim.experiment_file import load_experiments
+from modelgen.sim.experiments import run_experiment
+from modelgen.sim.merit import figures_of_merit
+from modelgen.sim.reproduce import static_settled_force, summary_table
 
 ROOT = Path(__file__).resolve().parent.parent
 EMITTED = ROOT / "generated" / "adam" / "python" / "adam_controller.py"

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from modelgen.emit.cbinding import compiler
+from modelgen.compile import compiler
 
 ROOT = Path(__file__).resolve().parent.parent
 GOLDEN = ROOT / "generated" / "adam" / "c"

@@ -10,20 +10,11 @@ from scipy import optimize
 
 from modelgen import arm_from_dict, derive
 from modelgen.model.catalogue import adam, flexible_chain, single_link
-from modelgen.sim.report import figures_of_merit
-from modelgen.sim.simulate import (
-    ConstantReference,
-    Drive,
-    Plant,
-    State,
-    Wall,
-    energy,
-    generalised_wall_force,
-    simulate,
-    static_deflections,
-    static_equilibrium,
-    touching_posture,
-)
+from modelgen.sim.equilibrium import static_deflections, static_equilibrium, touching_posture
+from modelgen.sim.merit import figures_of_merit
+from modelgen.sim.plant import Drive, Plant
+from modelgen.sim.simulate import ConstantReference, State, energy, simulate
+from modelgen.sim.wall import Wall, generalised_wall_force
 
 LAMBDA = {"theta1": 300.0, "theta2": 300.0, "theta4": 75.0}
 ADAM_WALL = Wall((0.0, 1.0, 0.0), 0.375, 1.0e4, 0.2, 1.0e-3)

@@ -16,6 +16,7 @@ from helpers import NEEDS_CC
 from oracle import damped_pinv as oracle_pinv
 from test_emit import load_module, step_scale
 
+from modelgen.compile import compiler
 from modelgen.control import ReferenceController
 from modelgen.control import step as law_step
 from modelgen.control.symbolic import (
@@ -26,7 +27,7 @@ from modelgen.control.symbolic import (
     ldlt_solve,
 )
 from modelgen.emit import Target, build_spec, emit
-from modelgen.emit.cbinding import STRICT_FLAGS, CController, compiler
+from modelgen.emit.cbinding import STRICT_FLAGS, CController
 from modelgen.emit.targets import PYTHON, _program_lines
 from modelgen.errors import ModelgenError
 from modelgen.pipeline import build_pipeline

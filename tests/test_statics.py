@@ -16,8 +16,11 @@ from modelgen.analysis.constraint import Constraint
 from modelgen.analysis.kernels import Kernels, kernels
 from modelgen.errors import ModelgenError
 from modelgen.model.catalogue import ARMS_DIR, adam, single_link
-from modelgen.sim.experiments import InitialPosture, initial_state, load_experiments
-from modelgen.sim.simulate import Wall, static_deflections, touching_posture
+from modelgen.sim.equilibrium import static_deflections, touching_posture
+from modelgen.sim.experiment_data import InitialPosture
+from modelgen.sim.experiment_file import load_experiments
+from modelgen.sim.experiments import initial_state
+from modelgen.sim.wall import Wall
 
 EI, LE, LENGTH = 288.1, 0.359, 0.5
 NOMINAL = np.radians([0.0, 30.0, -30.0])

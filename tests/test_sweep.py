@@ -60,7 +60,8 @@ def _direct_row(pipe, params):
     """The case run by hand: experiment y of the file with the wall and duration replaced on
     the dataclasses, the reference controller with K_fp overridden."""
     from modelgen.control import ReferenceController
-    from modelgen.sim.experiments import load_experiments, run_experiment
+    from modelgen.sim.experiment_file import load_experiments
+    from modelgen.sim.experiments import run_experiment
     from modelgen.sim.merit import figures_of_merit
 
     exp = load_experiments(ADAM.with_name("adam-experiments.yaml"),

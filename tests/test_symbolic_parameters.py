@@ -257,7 +257,7 @@ def test_emission_from_named_parameters_prints_numbers(tmp_path):
     from modelgen.control.law import build_control_law
     from modelgen.emit import emit
     from modelgen.pipeline import build_pipeline
-    from modelgen.sim.reproduce import load_emitted_python
+    from modelgen.sim.controllers import load_emitted_python
 
     numeric = build_pipeline(ADAM)
     arm = numeric.arm

@@ -22,13 +22,13 @@ from modelgen.model.arm import mechanical_differences
 pytest.importorskip("urdf_parser_py", reason="the URDF import needs urdf-parser-py")
 
 from modelgen.model.urdf import (  # noqa: E402
-    UrdfError,
     cmd_import_urdf,
     import_urdf,
     read_urdf,
     write_arm_yaml,
     x_onto,
 )
+from modelgen.model.urdf_read import UrdfError  # noqa: E402
 
 URDF = catalogue.ARMS_DIR / "urdf" / "two_link_flex.urdf"
 FLEX = catalogue.ARMS_DIR / "urdf" / "two_link_flex.flex.yaml"

@@ -91,8 +91,9 @@ def test_a_deflection_beyond_the_small_deflection_range_is_named():
 
 def test_the_papers_three_experiments_are_stable(adam_pipeline):
     """--strict passes on them: the classifier over the paper's full runs."""
-    from modelgen.sim.experiments import load_experiments, run_experiment
-    from modelgen.sim.reproduce import load_emitted_python, set_parameters
+    from modelgen.sim.controllers import load_emitted_python, set_parameters
+    from modelgen.sim.experiment_file import load_experiments
+    from modelgen.sim.experiments import run_experiment
 
     experiments = load_experiments(ROOT / "arms" / "adam-experiments.yaml")
     bounds = deflection_bounds(adam_pipeline.arm)

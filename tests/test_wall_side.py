@@ -13,13 +13,14 @@ from helpers import cli_error
 
 import modelgen
 from modelgen import arm_from_dict, load_arm
-from modelgen.analysis.constraint import Constraint, TaskConstraintError
+from modelgen.analysis.constraint import Constraint
 from modelgen.analysis.wall_side import arm_points, check_side
 from modelgen.errors import ConstraintError, ExperimentError
 from modelgen.model import catalogue
 from modelgen.model.catalogue import ARMS_DIR
+from modelgen.model.settings import TaskConstraintError
 from modelgen.pipeline import build_pipeline
-from modelgen.sim.experiments import experiments_from_dict, load_experiments, wall_plane
+from modelgen.sim.experiment_file import experiments_from_dict, load_experiments, wall_plane
 
 ADAM = ARMS_DIR / "adam.yaml"
 PLANAR2 = ARMS_DIR / "planar2.yaml"

@@ -42,12 +42,9 @@ from sympy.printing.str import StrPrinter
 
 from ..errors import ConstraintError
 from ..model import settings as _settings
-from ..model.expression import (  # noqa: F401 - the parser's names, re-exported
-    ALLOWED_CHARACTERS,
+from ..model.expression import (
     CONSTANTS,
     FUNCTIONS,
-    MAX_LENGTH,
-    MAX_NESTING,
     SYMBOLS,
     T,
     X,
@@ -56,13 +53,10 @@ from ..model.expression import (  # noqa: F401 - the parser's names, re-exported
     parse_constraint,
     plane_expression,
 )
-from ..model.settings import (  # noqa: F401 - re-exported
-    DECOMPOSITION_KEYS,
-    TASK_KEYS,
+from ..model.settings import (
     TaskConstraintError,
 )
 from .kernels import kernels as _kernels
-from .statics import StaticDeflectionError, static_deflection  # noqa: F401 - re-exported
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..model.derive import Model

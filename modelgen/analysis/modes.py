@@ -397,13 +397,3 @@ def _normalise(vectors: np.ndarray) -> np.ndarray:
         out[:, k] = out[:, k] / out[i, k]
         out[i, k] = 1.0
     return out
-
-
-def __getattr__(name: str) -> Any:
-    """:func:`modes_along` and :class:`ModesAlongPath` live in :mod:`.modes_path`; they stay
-    importable from here."""
-    if name in ("modes_along", "ModesAlongPath"):
-        from . import modes_path
-
-        return getattr(modes_path, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

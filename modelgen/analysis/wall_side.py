@@ -21,8 +21,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import ConstraintError, ModelgenError
-from ..model.settings import Plane
-from .constraint import Constraint, TaskConstraintError
+from ..model.settings import Plane, TaskConstraintError
+from .constraint import Constraint
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..model.derive import Model

@@ -43,10 +43,10 @@ itself, written once in :mod:`~modelgen.control.step` over a small backend, run 
 :func:`~modelgen.control.symbolic.symbolic_step`, for code emission).
 """
 
+from ..model.settings import LAWS
 from .gains import (
     GENERIC_LIMITS,
     INTEGRATOR_HORIZON,
-    LAWS,
     NONNEGATIVE_PARAMS,
     POSITIVE_PARAMS,
     STATUS_BAD_PARAMETER,

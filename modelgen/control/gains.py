@@ -12,9 +12,8 @@ import numpy as np
 
 from ..errors import ArmError
 from ..model.arm import MASS_ELEMENTS, Arm, ElasticLink, Joint, Offset
-from ..model.settings import (  # noqa: F401 - LAWS re-exported
+from ..model.settings import (
     INTEGRATOR_KEYS,
-    LAWS,
     ControllerSettings,
     read_controller,
 )

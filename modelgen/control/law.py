@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..analysis.constraint import Constraint
-from ..analysis.decompose import Decomposition
+from ..analysis.decomposition import Decomposition
 from ..errors import ArmError
 from ..model.derive import Model
 from ..model.settings import ControllerSettings

@@ -8,8 +8,8 @@ from typing import Any
 
 import sympy as sp
 
-from ..analysis.constraint import T, X, Y, Z
 from ..errors import ModelgenError
+from ..model.expression import T, X, Y, Z
 from ..program import Clamp, Program, ProgramBuilder
 from .law import ControlLaw
 from .step import StepValues, control_step, input_bounds, parameter_values

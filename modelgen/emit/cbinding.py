@@ -19,10 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from ..compile import LIBRARY_MAX_BYTES, CompileError, compile_library, compiler, load_library
+from ..compile import CompileError, compile_library, load_library
 
-__all__ = ["LIBRARY_MAX_BYTES", "STRICT_FLAGS", "CController", "CModel", "CompileError",
-           "compile_shared", "compiler", "load_shared"]
+__all__ = ["STRICT_FLAGS", "CController", "CModel", "compile_shared", "load_shared"]
 
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2")
 

@@ -30,12 +30,8 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ArmError
-from .reader import (  # noqa: F401 - re-exported: the names' rules
-    C_KEYWORDS,
-    MAX_INTEGER,
+from .reader import (
     MAX_NAME_LENGTH,
-    PYTHON_SOFT_KEYWORDS,
-    RESERVED_NAMES,
     FieldReader,
     Vector3,
     join,
@@ -48,7 +44,7 @@ from .settings import (
     read_controller,
     read_task,
 )
-from .yamlfile import MAX_YAML_DEPTH, load_yaml  # noqa: F401 - re-exported
+from .yamlfile import load_yaml
 
 Matrix3 = tuple[Vector3, Vector3, Vector3]
 

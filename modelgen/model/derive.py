@@ -33,19 +33,13 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from ..cache import (  # noqa: F401 - part of this module's interface
-    CACHE_ENV,
-    ExprEncoder,
-    cache_dir,
-    decode_exprs,
+from ..cache import (
     trusted_dir,
 )
 from ..errors import ArmError, ModelgenError, SingularMassMatrixError
 from .arm import MASS_ELEMENTS, Arm, ElasticLink
 from .backends import CasadiBackend, SympyBackend
-from .cached import (  # noqa: F401 - part of this module's interface
-    CACHE_ENTRY_MAX_BYTES,
-    CACHE_FORMAT,
+from .cached import (
     cache_key,
     entry_path,
     load_entry,
@@ -61,7 +55,7 @@ from .singular import (
     refuse_without_inertia,
     singular_coordinates,
 )
-from .symbolic import OUTPUTS, SymbolicModel, result_shape  # noqa: F401 - part of this module's interface
+from .symbolic import SymbolicModel, result_shape
 
 log = logging.getLogger(__name__)
 

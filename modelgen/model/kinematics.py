@@ -41,8 +41,9 @@ from .algebra import (
     vadd,
     vscale,
 )
-from .arm import Arm, ElasticLink, Joint, Matrix3, Offset, PointMass, RigidBody, Vector3
+from .arm import Arm, ElasticLink, Joint, Matrix3, Offset, PointMass, RigidBody
 from .fields import TipMotion, field_of
+from .reader import Vector3
 from .rod import RodMass, rod_integrals, rod_terms
 
 Columns = dict  # coordinate index -> Vec

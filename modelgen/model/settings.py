@@ -107,9 +107,8 @@ class TaskSettings(_SectionView):
     ``expression`` is the constraint phi as text (``constraint:``, or the plane's phi for
     ``plane:``), checked by the constraint parser; ``plane`` the plane when given so;
     ``nominal`` maps joint names to angles [rad] (joints not named: 0). The one class of task
-    settings: ``arm.task``, the ``settings`` of :func:`modelgen.decompose` and
-    ``modelgen.analysis.constraint.TaskSettings`` are this class; :attr:`constraint` builds
-    the constraint object."""
+    settings: ``arm.task`` and the ``settings`` of :func:`modelgen.decompose`;
+    :meth:`modelgen.Constraint.from_task` builds its constraint."""
 
     expression: str | None = None
     plane: Plane | None = None
@@ -130,16 +129,6 @@ class TaskSettings(_SectionView):
         """Read and validate a ``task:`` mapping (:func:`read_task`; joint names checked
         against ``joint_names`` when given). Raises :class:`TaskConstraintError`."""
         return read_task(task, source=source, joint_names=joint_names)
-
-    @property
-    def constraint(self) -> Any:
-        """The task's :class:`modelgen.Constraint` (from ``constraint:`` or ``plane:``), or
-        None without one (built on each call; the parser checked the text on loading)."""
-        if self.expression is None:
-            return None
-        from ..analysis.constraint import Constraint  # the analysis stage builds on this one
-
-        return Constraint(self.expression)
 
     @property
     def constraint_field(self) -> str | None:

@@ -14,7 +14,8 @@ import numpy as np
 from ..errors import ExperimentError
 from ..model.derive import Model
 from .merit import MeritWindows
-from .simulate import Drive, DriveKind, Wall
+from .plant import Drive, DriveKind
+from .wall import Wall
 
 #: Gain names an experiment may override (the paper's Eq. 22 and Eq. 19 names).
 GAIN_NAMES = frozenset({"K_tp", "K_ti", "K_fp", "K_fi", "K_v", "K_p"})

@@ -38,7 +38,8 @@ from .experiment_data import (
     Reference,
 )
 from .merit import MeritWindows
-from .simulate import Drive, DriveKind, Wall
+from .plant import Drive, DriveKind
+from .wall import Wall
 
 _EXPERIMENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*\Z")
 

@@ -24,38 +24,13 @@ import logging
 import numpy as np
 
 from ..model.derive import Model
-from .experiment_data import (  # noqa: F401 - the experiment's data, re-exported
-    GAIN_NAMES,
-    MAX_FRICTION,
-    MAX_OUTPUT_SUBSTEPS,
-    MAX_PERIODS,
-    MAX_STIFFNESS,
-    PLANE_TOLERANCE,
-    TIME_TOLERANCE,
-    Change,
+from .equilibrium import static_deflections, touching_posture
+from .experiment_data import (
     Experiment,
-    InitialPosture,
-    Profile,
-    Reference,
-    ResolvedReference,
 )
-from .experiment_file import (  # noqa: F401 - the file reader, re-exported
-    ExperimentSet,
-    experiments_from_dict,
-    load_experiments,
-    wall_plane,
-)
-from .simulate import (
-    DEFAULT_ATOL,
-    DEFAULT_RTOL,
-    Controller,
-    Plant,
-    SimulationResult,
-    State,
-    simulate,
-    static_deflections,
-    touching_posture,
-)
+from .plant import Plant
+from .plant_library import DEFAULT_ATOL, DEFAULT_RTOL
+from .simulate import Controller, SimulationResult, State, simulate
 
 log = logging.getLogger(__name__)
 
@@ -97,8 +72,4 @@ def run_experiment(model: Model, controller: Controller, experiment: Experiment,
                     max_step=max_step, plant=plant)
 
 
-__all__ = [
-    "GAIN_NAMES", "Change", "Experiment", "ExperimentSet", "InitialPosture", "Profile",
-    "Reference", "ResolvedReference", "experiments_from_dict", "initial_state",
-    "load_experiments", "run_experiment",
-]
+__all__ = ["initial_state", "run_experiment"]

@@ -45,20 +45,16 @@ import numpy as np
 from ..cache import safe_stem, warn_once
 from ..compile import CompileError, compiler
 from ..model.derive import Model
-from .plant_library import (  # noqa: F401 - part of this module's interface
+from .plant_library import (
     DEFAULT_ATOL,
     DEFAULT_RTOL,
     INTEGRATOR_STATUS,
-    PLANT_FLAGS,
-    PLANT_OPTIMISE_MAX_BYTES,
     STATISTICS,
     CompiledIntegrator,
+    PlantEquations,
     PlantLibrary,
     array_address,
     compile_plant_library,
-    equations_source,
-    is_second_order,
-    plant_flags,
 )
 from .wall import WALL_PARAMETERS, Wall, contact_terms, wall_parameters
 
@@ -140,26 +136,6 @@ def plant_parameters(model: Model, wall: Wall | None, drive: Drive) -> np.ndarra
     command ``u`` [rad/s] left zero (it is set every sample)."""
     nj = model.n_joints
     return np.concatenate([np.zeros(nj), drive.gain_vector(model), wall_parameters(wall)])
-
-
-@dataclass(frozen=True)
-class PlantEquations:
-    """The plant's SX expressions for one model and drive structure.
-
-    ``x`` the state (``[q; qd]``, or ``[theta; e; e_dot]`` for the ideal drive), ``p`` the
-    parameters (:func:`plant_parameters`), ``ode`` dx/dt, ``jac_x`` its Jacobian with respect
-    to ``x`` (by the chain rule through M^-1, not by differentiating a symbolic
-    factorisation), ``q`` the coordinates, ``position`` the end-effector position (3,) and
-    ``normal_force`` f_n, both functions of ``q`` and ``p``.
-    """
-
-    x: ca.SX
-    p: ca.SX
-    ode: ca.SX
-    jac_x: ca.SX
-    q: ca.SX
-    position: ca.SX
-    normal_force: ca.SX
 
 
 def plant_equations(model: Model, ideal: bool) -> PlantEquations:
@@ -626,8 +602,6 @@ def _integrator(dae: ca.Function, grid: tuple[float, ...], opts: dict[str, Any])
     return integrator
 
 
-__all__ = ["DEFAULT_ATOL", "DEFAULT_RTOL", "INTEGRATOR_STATUS", "PLANT_ENV", "STATISTICS",
-           "CompiledIntegrator", "Drive", "DriveKind", "Plant", "PlantEquations",
-           "PlantFunctions", "PlantLibrary", "compile_plant_library", "equations_source",
-           "is_second_order", "joint_torques", "plant_equations", "plant_functions",
-           "plant_parameters", "use_compiled"]
+__all__ = ["PLANT_ENV", "Drive", "DriveKind", "Plant", "PlantFunctions",
+           "joint_torques", "plant_equations", "plant_functions", "plant_parameters",
+           "use_compiled"]

@@ -14,17 +14,15 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from ..compile import compile_library, load_library
 from ..native import integrator_source
-
-if TYPE_CHECKING:
-    from .plant import PlantEquations
 
 #: Default relative and absolute tolerances of the integrator (halving them changes the
 #: figures of merit of the ADAM experiments by far less than 1 %; see the tests).
@@ -37,6 +35,26 @@ PLANT_FLAGS = ("-O1",)
 #: optimiser grows much faster than the source (the Panda with two elastic links, 2.9 MB: 52 s
 #: at -O1, 4 s at -O0), while the unoptimised plant runs only about 15 % slower (ADAM).
 PLANT_OPTIMISE_MAX_BYTES = 1_000_000
+
+
+@dataclass(frozen=True)
+class PlantEquations:
+    """The plant's SX expressions for one model and drive structure.
+
+    ``x`` the state (``[q; qd]``, or ``[theta; e; e_dot]`` for the ideal drive), ``p`` the
+    parameters (:func:`modelgen.sim.plant.plant_parameters`), ``ode`` dx/dt, ``jac_x`` its
+    Jacobian with respect to ``x`` (by the chain rule through M^-1, not by differentiating a
+    symbolic factorisation), ``q`` the coordinates, ``position`` the end-effector position (3,) and
+    ``normal_force`` f_n, both functions of ``q`` and ``p``.
+    """
+
+    x: ca.SX
+    p: ca.SX
+    ode: ca.SX
+    jac_x: ca.SX
+    q: ca.SX
+    position: ca.SX
+    normal_force: ca.SX
 
 
 def plant_flags(source: str) -> tuple[str, ...]:
@@ -184,7 +202,7 @@ class CompiledIntegrator:
             raise RuntimeError(f"{entry} failed: {INTEGRATOR_STATUS.get(status, status)}")
 
 
-__all__ = ["DEFAULT_ATOL", "DEFAULT_RTOL", "INTEGRATOR_STATUS", "PLANT_FLAGS",
+__all__ = ["DEFAULT_ATOL", "PlantEquations", "DEFAULT_RTOL", "INTEGRATOR_STATUS", "PLANT_FLAGS",
            "PLANT_OPTIMISE_MAX_BYTES", "STATISTICS", "CompiledIntegrator", "PlantLibrary",
            "array_address", "compile_plant_library", "equations_source", "is_second_order",
            "plant_flags"]

@@ -21,19 +21,10 @@ import numpy as np
 from ..figures import new_figure, png_bytes
 from ..output import OutputFolder, check_file, write_file
 from .merit import (
-    DEFAULT_SETTLED_WINDOW,
-    DEFAULT_WINDOWS,
-    DeflectionMerit,
     FiguresOfMerit,
-    MeritWindows,
-    decay_time,
-    default_windows,
     display_unit,
-    envelope,
     figures_of_merit,
     figures_table,
-    settled_value,
-    window_rms,
 )
 from .simulate import SimulationResult
 
@@ -455,11 +446,6 @@ def _names(names: Sequence[str], most: int = 6) -> str:
     return f"{len(names)} coordinates: {', '.join(names[:3])}, ..., {names[-1]}"
 
 
-__all__ = [
-    "DEFAULT_SETTLED_WINDOW", "DEFAULT_WINDOWS", "DeflectionMerit", "FiguresOfMerit",
-    "MeritWindows", "comparison_name", "coordinate_units", "csv_columns", "csv_header",
-    "csv_text", "decay_time", "default_windows", "display_unit", "envelope", "figures_of_merit",
-    "figures_table", "named_deflections",
-    "output_names", "plot_comparison", "plot_experiment", "plot_title", "settled_value",
-    "suppression_statement", "window_rms", "write_csv", "write_outputs", "write_report",
-]
+__all__ = ["comparison_name", "coordinate_units", "csv_columns", "csv_header", "csv_text",
+           "named_deflections", "output_names", "plot_comparison", "plot_experiment", "plot_title",
+           "suppression_statement", "write_csv", "write_outputs", "write_report"]

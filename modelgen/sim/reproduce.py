@@ -28,32 +28,27 @@ from ..model.fields import FIELDS
 from ..output import OutputFolder
 from ..pipeline import Pipeline, build_pipeline
 from . import fields
-from .controllers import (  # noqa: F401 - part of this module's interface
+from .controllers import (
     CONTROLLERS,
     check_c_against_python,
-    load_emitted_python,
     make_controller,
-    set_parameters,
 )
-from .experiments import (
-    Experiment,
-    ExperimentSet,
-    initial_state,
-    load_experiments,
-    run_experiment,
-)
+from .equilibrium import static_equilibrium
+from .experiment_data import Experiment
+from .experiment_file import ExperimentSet, load_experiments
+from .experiments import initial_state, run_experiment
+from .merit import FiguresOfMerit, display_unit, figures_of_merit
+from .plant import DriveKind
+from .plant_library import DEFAULT_ATOL, DEFAULT_RTOL
 from .report import (
-    FiguresOfMerit,
     coordinate_units,
-    display_unit,
-    figures_of_merit,
     named_deflections,
     output_names,
     suppression_statement,
     write_outputs,
     write_report,
 )
-from .simulate import DEFAULT_ATOL, DEFAULT_RTOL, DriveKind, SimulationResult, static_equilibrium
+from .simulate import SimulationResult
 from .verdict import Verdict, classify, deflection_bounds
 
 log = logging.getLogger(__name__)

@@ -70,15 +70,9 @@ import numpy as np
 
 from ..errors import SimulationError
 from ..model.derive import Model
-from .equilibrium import (
-    StaticEquilibrium,
-    static_deflections,
-    static_equilibrium,
-    static_residual,
-    touching_posture,
-)
-from .plant import DEFAULT_ATOL, DEFAULT_RTOL, Drive, DriveKind, Plant, joint_torques
-from .wall import Wall, generalised_wall_force
+from .plant import Drive, DriveKind, Plant
+from .plant_library import DEFAULT_ATOL, DEFAULT_RTOL
+from .wall import Wall
 
 log = logging.getLogger(__name__)
 
@@ -378,9 +372,5 @@ def energy(model: Model, q: Any, qd: Any, wall: Wall | None = None) -> float:
     return float(total)
 
 
-__all__ = [
-    "DEFAULT_ATOL", "DEFAULT_RTOL", "ConstantReference", "Controller", "Drive", "DriveKind",
-    "FineOutput", "Plant", "ReferenceProfile", "SimulationResult", "State", "StaticEquilibrium",
-    "Wall", "energy", "generalised_wall_force", "joint_torques", "simulate", "static_deflections",
-    "static_equilibrium", "static_residual", "touching_posture",
-]
+__all__ = ["ConstantReference", "Controller", "FineOutput", "ReferenceProfile", "SimulationResult",
+           "State", "energy", "simulate"]

@@ -34,7 +34,8 @@ import numpy as np
 import scipy.linalg
 
 from ...errors import ArmError
-from ..arm import ElasticLink, Matrix3, Vector3
+from ..arm import ElasticLink, Matrix3
+from ..reader import Vector3
 
 #: The link frame's unit axes by name.
 AXIS = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}

@@ -171,6 +171,48 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_linearize(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .model.arm import load_arm
+    from .output import OutputFolder
+    from .pipeline import build_pipeline
+    from .sim.linearize import LINEAR_FILES, linearize
+    from .sim.reproduce import _select, experiments_file
+
+    start = time.perf_counter()
+    arm = load_arm(args.arm)
+    exp_path = Path(args.experiments) if args.experiments else experiments_file(args.arm)
+    found, _ = _select(exp_path, arm, (args.experiment,))
+    out = Path(args.out) if args.out else Path("modelgen-out") / arm.name
+    folder = OutputFolder(out, force=args.force)
+    folder.check(LINEAR_FILES)
+    lin = linearize(build_pipeline(arm), found[args.experiment])
+    op = lin.operating_point
+    nj = len(lin.input_names)
+    print(f"{arm.name}, experiment {args.experiment}: the sampled loop linearized at T = "
+          f"{1e3 * lin.period:g} ms")
+    print(f"fixed point (references at t = {op.t:g} s held): "
+          + ", ".join(f"{n} {np.degrees(v):.3f} deg" for n, v in
+                      zip(lin.state_names[:nj], op.q[:nj], strict=True))
+          + f"; f_n {op.f_n:.4g} N (f_d {op.f_d:g} N)")
+    print(f"contact       {op.regime}")
+    print(f"states        {len(lin.closed_loop_names)}: plant {len(lin.state_names)} (q, qd), "
+          f"controller {len(lin.controller_state_names)}"
+          + (f" ({', '.join(lin.controller_state_names)})" if lin.controller_state_names
+             else "")
+          + (f"; left out (cannot act, eigenvalue 1): {', '.join(lin.inert_states)}"
+             if lin.inert_states else ""))
+    print("closed-loop poles (z = eigenvalue, s = ln z / T: frequency |s|/2pi, damping "
+          "-Re s/|s|):")
+    print(lin.table())
+    print(lin.verdict())
+    for path in folder.write(lin.files()):
+        print(f"wrote {path}")
+    print(f"time          {time.perf_counter() - start:.2f} s")
+    return 0
+
+
 def _compare_fields(args: argparse.Namespace, arm: Any) -> int:
     """``modes --compare-fields``: both fields' locked-joint frequencies over the elbow."""
     from .analysis.modes_path import compare_fields, sweep_angles, sweep_joint
@@ -398,7 +440,18 @@ def _add_run_commands(sub: Any) -> list[argparse.ArgumentParser]:
     sim.add_argument("--experiment", action="append", required=True, metavar="NAME",
                      help="experiment to run (repeatable; checked before any work)")
     _run_options(sim)
-    return [emit, rep, sim]
+    lin = _command(sub, "linearize", "the sampled closed loop of an experiment linearized "
+                                     "about its fixed point: poles, spectral radius, verdict; "
+                                     "linear.npz and linear.mat", cmd_linearize)
+    lin.add_argument("--experiment", required=True, metavar="NAME",
+                     help="the experiment whose loop (wall, drive, period, gains, references "
+                          "at its end) is linearized")
+    lin.add_argument("--experiments", metavar="FILE",
+                     help="experiments file (default: <arm>-experiments.yaml beside the arm)")
+    lin.add_argument("--out", metavar="DIR",
+                     help="output folder for linear.npz and linear.mat (default "
+                          "./modelgen-out/<arm>/)")
+    return [emit, rep, sim, lin]
 
 
 def _add_other_commands(sub: Any) -> list[argparse.ArgumentParser]:

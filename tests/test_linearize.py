@@ -159,7 +159,8 @@ def test_verdicts_agree_with_simulation_and_the_slow_decay(adam_pipeline, experi
     """Over K_v in {0, 32, 128} x T in {5, 10, 20 ms} (experiment z) the linear verdict is
     the simulated one in every cell (only K_v = 128 at 20 ms diverges); in z-suppressed the
     slowest pole's decay rate is that of the envelope of dz5 about its fixed point late in
-    the run (within 20 %), and the oscillatory pole's frequency that of dz5's vibration."""
+    the run (asked: within 20 %; measured 0.01 %, checked to 2 %), and the oscillatory
+    pole's frequency that of dz5's vibration."""
     from modelgen.study.stability import stability_grid
 
     cells = stability_grid(adam_pipeline, experiments["z"],
@@ -177,7 +178,7 @@ def test_verdicts_agree_with_simulation_and_the_slow_decay(adam_pipeline, experi
     te, env = envelope(t, q, reference=ref, start=2.0)
     rate = -np.polyfit(te, np.log(env), 1)[0]
     slowest = min(p.decay_rate for p in lin.poles())
-    assert rate == pytest.approx(slowest, rel=0.2), (rate, slowest)
+    assert rate == pytest.approx(slowest, rel=0.02), (rate, slowest)
     # the vibration: the oscillatory pole dz5 rings at, against the run's spectrum
     window = (t > 0.0) & (t < 0.6)
     seg = q[window] - q[window].mean()

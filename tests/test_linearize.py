@@ -117,14 +117,63 @@ def test_z_suppressed_stable_and_kv128_at_20ms_unstable(adam_pipeline, experimen
     assert zsup.closed_loop.shape == (2 * adam_pipeline.model.n,) * 2
 
 
-def test_an_integral_gain_keeps_its_state(adam_pipeline, experiments):
-    """K_fi > 0: the force integrator acts, stays in the loop and the fixed point then has
-    f_n = f_d (the integrator's increment is zero)."""
-    lin = linearize_experiment(adam_pipeline, experiments["z-suppressed"],
-                               overrides={"K_fi": 1.0})
+def test_integral_gains_keep_their_states(adam_pipeline, experiments):
+    """K_fi > 0: the force integrator acts, stays in the loop and the fixed point has
+    f_n = f_d; K_ti > 0: the tangential position integrators act (the normal one is
+    projected out) and the end-effector sits at p_d along the wall."""
+    exp = experiments["z-suppressed"]
+    lin = linearize_experiment(adam_pipeline, exp, overrides={"K_fi": 1.0})
     assert "I_f" in lin.controller_state_names and "I_f" not in lin.inert_states
     assert lin.operating_point.f_n == pytest.approx(lin.operating_point.f_d, rel=1e-8)
-    assert lin.closed_loop.shape[0] == 2 * adam_pipeline.model.n + 1
+    assert lin.closed_loop.shape[0] == 2 * adam_pipeline.model.n + 1 and lin.stable
+    lin = linearize_experiment(adam_pipeline, exp, overrides={"K_ti": 0.5})
+    assert lin.controller_state_names == ("I_p_x", "I_p_z") and "I_p_y" in lin.inert_states
+    op = lin.operating_point
+    assert np.abs((op.p - op.p_d)[[0, 2]]).max() < 1e-9 and lin.stable
+
+
+def test_an_integrator_against_a_proportional_loop_is_marginal(adam_pipeline, experiments):
+    """K_p > 0 with K_ti = 0: the deflection integrator on the free joint balances the
+    position loop's error, so the loop has an eigenvalue 1 (marginal, not asymptotically
+    stable); the nonlinear loop started off the fixed point along that direction stays
+    there (50 samples) instead of returning."""
+    from modelgen.sim.linearize import (
+        MARGINAL_TOLERANCE,
+        controller_state_names,
+        observable_basis,
+    )
+
+    exp = experiments["z-suppressed"]
+    lin = linearize_experiment(adam_pipeline, exp, overrides={"K_p": 40.0})
+    assert lin.marginal and not lin.stable and "marginal" in lin.verdict()
+    assert abs(lin.spectral_radius - 1) <= MARGINAL_TOLERANCE
+    assert len(lin.controller_state_names) == 1 and "I_e_dz" in lin.controller_state_names[0]
+    w, v = np.linalg.eig(lin.closed_loop)
+    k = int(np.argmax(np.abs(w)))
+    model, op = adam_pipeline.model, lin.operating_point
+    n = model.n
+    vec = np.real(v[:, k])
+    vec *= 1e-4 / np.abs(vec[:n]).max()  # 0.1 mrad of joint motion at most
+    law = adam_pipeline.law.with_overrides({**exp.gain_overrides, "K_p": 40.0})
+    # the kept controller direction over the full controller state (observable_basis's row)
+    jac = controller_jacobians(law, np.r_[op.q, op.f_n], op.z, np.r_[op.p_d, op.f_d], op.t)
+    basis, _, _ = observable_basis(jac.Dz_z, jac.Du_z, controller_state_names(law))
+    z0 = op.z + basis.T @ vec[2 * n:]
+
+    class Started(ReferenceController):
+        def reset(self, theta=None, e=None):
+            super().reset(theta, e)
+            self.state = dataclasses.replace(self.state, I_p=z0[:3], I_f=float(z0[3]),
+                                             I_e=z0[4:])
+
+    steps = 50
+    result = simulate(model, Started(law), wall=exp.wall, drive=exp.drive,
+                      duration=op.t + steps * exp.period, period=exp.period,
+                      reference=ConstantReference(tuple(op.p_d), op.f_d),
+                      initial_state=State(op.q + vec[:n], vec[n:2 * n]), start_time=op.t,
+                      rtol=1e-10, atol=1e-14)
+    start, end = vec[:n], result.q[-1] - op.q
+    assert np.linalg.norm(end - start) < 0.05 * np.linalg.norm(start)
 
 
 def test_closed_loop_predicts_a_short_nonlinear_run(adam_pipeline, experiments, zsup):

@@ -75,6 +75,10 @@ LINEAR_FILES = ("linear.npz", "linear.mat")
 #: Below this (relative to the largest singular value, and at least absolutely) a direction
 #: of the controller state is unobservable in the command.
 OBSERVABILITY_TOLERANCE = 1e-9
+#: A spectral radius within this of 1 is marginal (an eigenvalue on the unit circle: a
+#: direction of fixed points, e.g. an integrator that balances a proportional loop): not
+#: asymptotically stable.
+MARGINAL_TOLERANCE = 1e-6
 #: The fixed point's residual must fall below this (scaled: torques [N m], deflection rows
 #: divided by their stiffness [m], integrator rates [per s]).
 FIXED_POINT_TOLERANCE = 1e-8
@@ -169,8 +173,14 @@ class Linearization:
 
     @property
     def stable(self) -> bool:
-        """Whether the sampled loop is asymptotically stable (spectral radius < 1)."""
-        return self.spectral_radius < 1.0
+        """Whether the sampled loop is asymptotically stable: spectral radius below
+        ``1 - MARGINAL_TOLERANCE``."""
+        return self.spectral_radius < 1.0 - MARGINAL_TOLERANCE
+
+    @property
+    def marginal(self) -> bool:
+        """Whether the spectral radius is 1 within :data:`MARGINAL_TOLERANCE`."""
+        return abs(self.spectral_radius - 1.0) <= MARGINAL_TOLERANCE
 
     @property
     def margin(self) -> float:
@@ -191,7 +201,11 @@ class Linearization:
         rho = self.spectral_radius
         if self.stable:
             return f"stable: spectral radius {rho:.6f} < 1 (margin {self.margin:.3g})"
-        return f"unstable: spectral radius {rho:.6f} >= 1 (exceeds 1 by {-self.margin:.3g})"
+        if self.marginal:
+            return (f"unstable (marginal): spectral radius {rho:.9f}, 1 within "
+                    f"{MARGINAL_TOLERANCE:g}: an eigenvalue on the unit circle, a direction "
+                    "of fixed points the loop does not restore")
+        return f"unstable: spectral radius {rho:.6f} > 1 (exceeds 1 by {-self.margin:.3g})"
 
     def table(self, limit: int | None = None) -> str:
         """The poles as text: |z|, frequency [Hz], damping ratio, decay rate [1/s]."""
@@ -404,9 +418,18 @@ def observable_basis(Az: np.ndarray, Cz: np.ndarray, names: tuple[str, ...]
         kept = tuple(names[i] for i in coordinate)
         inert = tuple(n for i, n in enumerate(names) if i not in coordinate)
     else:
-        kept = tuple(f"z_{k}" for k in range(rank))
-        inert = tuple(f"{nz - rank} combination(s) of {', '.join(names)}",) if rank < nz else ()
+        kept = tuple(_combination(row, names) for row in V)
+        inert = tuple(_combination(row, names) for row in _complement(V, nz))
     return V, kept, inert
+
+
+def _combination(row: np.ndarray, names: tuple[str, ...]) -> str:
+    """A direction of the controller state as text, e.g. ``0.707 I_e_dz3 - 0.707 I_e_dz5``
+    (terms below 1e-3 left out)."""
+    row = row * (1.0 if row[np.argmax(np.abs(row))] > 0 else -1.0)
+    terms = [(c, n) for c, n in zip(row, names, strict=True) if abs(c) >= 1e-3]
+    text = " ".join(f"{'-' if c < 0 else '+'} {abs(c):.3g} {n}" for c, n in terms)
+    return text[2:] if text.startswith("+ ") else text
 
 
 # ---- the operating point -----------------------------------------------------------------
@@ -466,13 +489,23 @@ def operating_point(pipe: Pipeline, law: Any, experiment: Experiment, *,
         z_next = np.r_[nxt.I_p, nxt.I_f, nxt.I_e]
         return np.r_[res, V @ (z_next - z) / period, W @ z]
 
-    sol = optimize.root(residual, np.r_[q0, np.zeros(nz)], method="hybr", tol=1e-12)
-    v = sol.x
-    res = float(np.linalg.norm(residual(v)))
-    if not np.all(np.isfinite(v)) or res > FIXED_POINT_TOLERANCE:
+    v, res, message = np.r_[q0, np.zeros(nz)], math.inf, ""
+    # hybr first; Levenberg-Marquardt where hybr stalls (a family of fixed points makes the
+    # equations' Jacobian singular)
+    for method in ("hybr", "lm"):
+        sol = optimize.root(residual, v if math.isfinite(res) else np.r_[q0, np.zeros(nz)],
+                            method=method, tol=1e-12)
+        if np.all(np.isfinite(sol.x)):
+            trial = float(np.linalg.norm(residual(sol.x)))
+            if trial < res:
+                v, res = sol.x, trial
+        message = " ".join(str(sol.message).split())
+        if res <= FIXED_POINT_TOLERANCE:
+            break
+    if res > FIXED_POINT_TOLERANCE:
         raise LinearizationError(f"experiments.{experiment.name}: no fixed point of the loop "
-                                 f"near the initial posture ({sol.message.strip()}; residual "
-                                 f"{res:.3g})")
+                                 f"near the {'guess' if guess is not None else 'initial posture'}"
+                                 f" ({message}; residual {res:.3g})")
     q, z = v[:n], v[n:]
     result, _ = step(q, z)
     if result.status < 0:
@@ -604,7 +637,7 @@ def linearize(arm: Pipeline | str | Path, experiment: str | Experiment, *,
     return linearize_experiment(pipe, experiment, overrides=overrides, guess=guess)
 
 
-__all__ = ["FIXED_POINT_TOLERANCE", "LINEAR_FILES", "Linearization", "LinearizationError",
-           "OperatingPoint", "Pole", "controller_jacobians", "controller_state_names",
-           "discretize", "linearize", "linearize_experiment", "observable_basis",
-           "operating_point", "plant_linearization"]
+__all__ = ["FIXED_POINT_TOLERANCE", "LINEAR_FILES", "MARGINAL_TOLERANCE", "Linearization",
+           "LinearizationError", "OperatingPoint", "Pole", "controller_jacobians",
+           "controller_state_names", "discretize", "linearize", "linearize_experiment",
+           "observable_basis", "operating_point", "plant_linearization"]

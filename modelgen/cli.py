@@ -171,6 +171,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+#: The keys ``linearize --set`` takes: gains over the experiment's, and the period [s] (the
+#: controller's and the sample period together).
+LINEAR_KEYS = ("K_tp", "K_ti", "K_fp", "K_fi", "K_v", "K_p", "period")
+
+
 def cmd_linearize(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -185,9 +190,20 @@ def cmd_linearize(args: argparse.Namespace) -> int:
     exp_path = Path(args.experiments) if args.experiments else experiments_file(args.arm)
     found, _ = _select(exp_path, arm, (args.experiment,))
     out = Path(args.out) if args.out else Path("modelgen-out") / arm.name
+    overrides: dict[str, float] = {}
+    for item in args.set or ():
+        key, value = _key_value(item, "--set")
+        if key not in LINEAR_KEYS:
+            raise ModelgenError(f"--set: unknown key {key!r}; expected one of "
+                                f"{', '.join(LINEAR_KEYS)}")
+        positive = key == "period"
+        if not (value > 0 if positive else value >= 0):
+            expected = "a positive period [s]" if positive else "a non-negative gain"
+            raise ModelgenError(f"--set {key}: expected {expected}, got {value:g}")
+        overrides[key] = value
     folder = OutputFolder(out, force=args.force)
     folder.check(LINEAR_FILES)
-    lin = linearize(build_pipeline(arm), found[args.experiment])
+    lin = linearize(build_pipeline(arm), found[args.experiment], overrides=overrides)
     op = lin.operating_point
     nj = len(lin.input_names)
     print(f"{arm.name}, experiment {args.experiment}: the sampled loop linearized at T = "
@@ -448,6 +464,9 @@ def _add_run_commands(sub: Any) -> list[argparse.ArgumentParser]:
                           "at its end) is linearized")
     lin.add_argument("--experiments", metavar="FILE",
                      help="experiments file (default: <arm>-experiments.yaml beside the arm)")
+    lin.add_argument("--set", action="append", metavar="KEY=NUMBER",
+                     help="a gain over the experiment's (K_tp, K_ti, K_fp, K_fi, K_v, K_p) or "
+                          "the period [s] (controller and sampling together); repeatable")
     lin.add_argument("--out", metavar="DIR",
                      help="output folder for linear.npz and linear.mat (default "
                           "./modelgen-out/<arm>/)")

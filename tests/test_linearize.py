@@ -284,3 +284,13 @@ def test_cli_linearize(tmp_path, capsys):
     assert main(["linearize", str(ARM), "--experiment", "nope", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "no experiment named nope" in err and len(err.strip().splitlines()) == 1
+    assert main(["linearize", str(ARM), "--experiment", "z", "--set", "K_v=128", "--set",
+                 "period=0.02", "--out", str(tmp_path / "bad")]) == 0
+    assert "unstable: spectral radius 1.1" in capsys.readouterr().out
+    data = np.load(tmp_path / "bad" / "linear.npz")
+    assert float(data["gain_period"]) == 0.02 and np.all(data["gain_K_v"] == 128)
+    for item, message in (("K_w=1", "--set: unknown key 'K_w'"),
+                          ("period=0", "--set period: expected a positive period")):
+        assert main(["linearize", str(ARM), "--experiment", "z", "--set", item, "--out",
+                     str(tmp_path / "bad")]) == 2
+        assert message in capsys.readouterr().err

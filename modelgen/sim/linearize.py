@@ -256,7 +256,8 @@ class Linearization:
                 "closed_loop_output": self.closed_loop_output,
                 "eigenvalues": self.eigenvalues, "spectral_radius": self.spectral_radius,
                 "period": self.period, "q_op": op.q, "z_op": op.z, "u_op": op.u,
-                "f_n_op": op.f_n, "p_op": op.p, "p_d": op.p_d, "f_d": op.f_d, **names}
+                "f_n_op": op.f_n, "p_op": op.p, "p_d": op.p_d, "f_d": op.f_d, **names,
+                **{f"gain_{k}": np.asarray(v, dtype=float) for k, v in self.gains.items()}}
 
     def files(self) -> dict[str, bytes]:
         """``linear.npz`` (NumPy) and ``linear.mat`` (MATLAB, via scipy.io.savemat) as bytes."""

@@ -22,14 +22,14 @@ from _common import ARM_FILE, EXPERIMENTS_FILE
 
 def main() -> int:
     from modelgen.pipeline import build_pipeline
-    from modelgen.sim.reproduce import _select
+    from modelgen.sim.linearize import experiment_named
     from modelgen.study.stability import grid_table, stability_grid
 
     start = time.perf_counter()
     pipe = build_pipeline(ARM_FILE)
-    experiments, _ = _select(EXPERIMENTS_FILE, pipe.arm, ("z",))
+    experiment = experiment_named(pipe.arm, "z", EXPERIMENTS_FILE)
     print(f"pipeline built in {time.perf_counter() - start:.2f} s")
-    cells = stability_grid(pipe, experiments["z"], {"K_v": (0.0, 32.0, 128.0),
+    cells = stability_grid(pipe, experiment, {"K_v": (0.0, 32.0, 128.0),
                                                     "period": (0.005, 0.01, 0.02)})
     print(grid_table(cells))
     print(f"total {time.perf_counter() - start:.1f} s")

@@ -182,13 +182,11 @@ def cmd_linearize(args: argparse.Namespace) -> int:
     from .model.arm import load_arm
     from .output import OutputFolder
     from .pipeline import build_pipeline
-    from .sim.linearize import LINEAR_FILES, linearize
-    from .sim.reproduce import _select, experiments_file
+    from .sim.linearize import LINEAR_FILES, experiment_named, linearize
 
     start = time.perf_counter()
     arm = load_arm(args.arm)
-    exp_path = Path(args.experiments) if args.experiments else experiments_file(args.arm)
-    found, _ = _select(exp_path, arm, (args.experiment,))
+    experiment = experiment_named(arm, args.experiment, args.experiments)
     out = Path(args.out) if args.out else Path("modelgen-out") / arm.name
     overrides: dict[str, float] = {}
     for item in args.set or ():
@@ -203,7 +201,7 @@ def cmd_linearize(args: argparse.Namespace) -> int:
         overrides[key] = value
     folder = OutputFolder(out, force=args.force)
     folder.check(LINEAR_FILES)
-    lin = linearize(build_pipeline(arm), found[args.experiment], overrides=overrides)
+    lin = linearize(build_pipeline(arm), experiment, overrides=overrides)
     op = lin.operating_point
     nj = len(lin.input_names)
     print(f"{arm.name}, experiment {args.experiment}: the sampled loop linearized at T = "

@@ -14,12 +14,12 @@ from modelgen.model.catalogue import ARMS_DIR
 from modelgen.sim.linearize import (
     LinearizationError,
     controller_jacobians,
+    experiment_named,
     linearize,
     linearize_experiment,
 )
 from modelgen.sim.merit import envelope
 from modelgen.sim.plant import Drive, Plant
-from modelgen.sim.reproduce import _select
 from modelgen.sim.simulate import ConstantReference, State, simulate
 
 ARM = ARMS_DIR / "adam.yaml"
@@ -28,8 +28,8 @@ EXPERIMENTS = ARMS_DIR / "adam-experiments.yaml"
 
 @pytest.fixture(scope="module")
 def experiments(adam_pipeline):
-    found, _ = _select(EXPERIMENTS, adam_pipeline.arm, ("z", "z-suppressed"))
-    return found
+    return {name: experiment_named(adam_pipeline.arm, name, EXPERIMENTS)
+            for name in ("z", "z-suppressed")}
 
 
 @pytest.fixture(scope="module")
@@ -258,7 +258,7 @@ def test_to_control_and_files(zsup, tmp_path):
 
 def test_by_name_is_the_same(adam_pipeline, zsup):
     """linearize() with the experiment's name gives the loop of the Experiment itself."""
-    again = linearize(adam_pipeline, "z-suppressed", experiments=EXPERIMENTS)
+    again = linearize(adam_pipeline, "z-suppressed")  # the file beside the arm's
     assert np.allclose(again.closed_loop, zsup.closed_loop, rtol=1e-9, atol=1e-12)
 
 

@@ -15,6 +15,7 @@ the branch taken.
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -152,10 +153,15 @@ class CasadiStep:
     sizes: dict[str, int]
 
 
+#: The step of each law, built once while the law lives.
+_STEPS: weakref.WeakKeyDictionary[ControlLaw, CasadiStep] = \
+    weakref.WeakKeyDictionary()
+
+
 def casadi_step(law: ControlLaw) -> CasadiStep:
     """The step of ``law`` (its gains as constants) as a CasADi function (see
     :class:`CasadiStep`); memoised on the law."""
-    cached = law._cache.get("casadi_step")
+    cached = _STEPS.get(law)
     if cached is not None:
         return cached
     model = law.model
@@ -176,7 +182,7 @@ def casadi_step(law: ControlLaw) -> CasadiStep:
     function = ca.Function(f"{law.name or 'law'}_step", [sym[k] for k in STEP_INPUTS], outputs,
                            list(STEP_INPUTS), list(STEP_OUTPUTS))
     result = CasadiStep(function, sizes)
-    law._cache["casadi_step"] = result
+    _STEPS[law] = result
     return result
 
 

@@ -59,14 +59,16 @@ import casadi as ca
 import numpy as np
 from scipy import linalg, optimize
 
+from ..analysis.constraint import Constraint
 from ..control import ControllerState, ReferenceController
 from ..control.casadi_step import casadi_step
 from ..errors import ModelgenError
+from ..model.arm import Arm, load_arm
 from ..model.derive import Model
 from ..output import OutputFolder
 from ..pipeline import Pipeline, build_pipeline
 from .equilibrium import static_residual
-from .experiments import Experiment, initial_state
+from .experiments import Experiment, initial_state, load_experiments
 from .plant import Drive, DriveKind, plant_equations, plant_parameters
 from .wall import Wall
 
@@ -309,15 +311,19 @@ def _plant_function(model: Model) -> ca.Function:
     return fn
 
 
+def _check_drive(drive: Drive) -> None:
+    if drive.kind is DriveKind.IDEAL:
+        raise LinearizationError("drive.type: ideal: the linearization covers the velocity "
+                                 "servo (Eq. 11) and the free drive, not the ideal servo's "
+                                 "velocity jump at each sample")
+
+
 def plant_linearization(model: Model, wall: Wall | None, drive: Drive, x: Any, u: Any
                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The continuous plant's ``A`` (2n, 2n), ``B`` (2n, n_j), ``C`` (n + 1, 2n), ``D``
     (n + 1, n_j) at the state ``x = [q; qd]`` and command ``u`` (n_j,) [rad/s]; outputs
     ``[q; f_n]``. The velocity-servo or free drive only."""
-    if drive.kind is DriveKind.IDEAL:
-        raise LinearizationError("drive.type: ideal: the linearization covers the velocity "
-                                 "servo (Eq. 11) and the free drive, not the ideal servo's "
-                                 "velocity jump at each sample")
+    _check_drive(drive)
     p = plant_parameters(model, wall, drive)
     p[:model.n_joints] = np.asarray(u, dtype=float).reshape(-1)
     out = _plant_function(model)(np.asarray(x, dtype=float).reshape(-1), p)
@@ -365,9 +371,12 @@ class _ControllerJacobians:
 
 
 
+_LINEAR_STEPS: weakref.WeakKeyDictionary[Any, ca.Function] = weakref.WeakKeyDictionary()
+
+
 def _controller_function(law: Any) -> ca.Function:
     """``(y, z, r, t) -> (u, z+, du/dy, du/dz, du/dr, dz+/dy, dz+/dz, dz+/dr)``."""
-    cached = law._cache.get("linear_step")
+    cached = _LINEAR_STEPS.get(law)
     if cached is not None:
         return cached
     step = casadi_step(law)
@@ -382,7 +391,7 @@ def _controller_function(law: Any) -> ca.Function:
     jac = ca.Function("linear_step", [y, z, r, t],
                       [u, zn, ca.jacobian(u, y), ca.jacobian(u, z), ca.jacobian(u, r),
                        ca.jacobian(zn, y), ca.jacobian(zn, z), ca.jacobian(zn, r)])
-    law._cache["linear_step"] = jac
+    _LINEAR_STEPS[law] = jac
     return jac
 
 
@@ -449,9 +458,7 @@ def operating_point(pipe: Pipeline, law: Any, experiment: Experiment, *,
     if law.constraint.is_rheonomous:
         raise LinearizationError("task.constraint: a moving constraint (it depends on t) has "
                                  "no fixed point to linearize about")
-    if experiment.drive.kind is DriveKind.IDEAL:
-        plant_linearization(model, wall, experiment.drive, np.zeros(2 * model.n),
-                            np.zeros(model.n_joints))  # raises, naming the drive
+    _check_drive(experiment.drive)
     nj, n = model.n_joints, model.n
     state0 = initial_state(model, experiment)
     q0 = state0.q if guess is None else np.asarray(guess, dtype=float).reshape(n)
@@ -599,46 +606,50 @@ def linearize_experiment(pipe: Pipeline, experiment: Experiment, *,
         operating_point=op, gains=gains_used, seconds=time.perf_counter() - start)
 
 
-def linearize(arm: Pipeline | str | Path, experiment: str | Experiment, *,
+def experiment_named(arm: Arm, name: str, experiments: str | Path | None = None
+                     ) -> Experiment:
+    """The experiment ``name`` of the experiments file ``experiments`` (default:
+    ``<arm>-experiments.yaml`` beside the arm file), the wall's plane from the arm's task.
+    Raises :class:`~modelgen.errors.ModelgenError` naming the file when there is none."""
+    from .reproduce import experiments_file
+
+    if experiments is None:
+        if arm.source is None:
+            raise LinearizationError("experiments: give the experiments file (the arm was "
+                                     "not read from a file)")
+        experiments = experiments_file(arm.source)
+    found = load_experiments(experiments, constraint=Constraint.from_task(arm.task,
+                                                                          arm.source))
+    if name not in found:
+        raise ModelgenError(f"{experiments}: no experiment named {name}; known: "
+                            f"{', '.join(found)}")
+    return found[name]
+
+
+def linearize(arm: Pipeline | Arm | str | Path, experiment: str | Experiment, *,
               experiments: str | Path | None = None,
               overrides: Mapping[str, Any] | None = None, guess: Any = None
               ) -> Linearization:
     """Linearize the sampled closed loop of an experiment about its fixed point.
 
-    ``arm`` is an arm file (derived and decomposed here) or a built :class:`Pipeline`;
-    ``experiment`` a name in ``experiments`` (default: ``<arm>-experiments.yaml`` beside the
-    arm file) or an :class:`Experiment`; ``overrides`` gains on top of the experiment's
-    (``K_v``, ``period`` ...); ``guess`` a starting q (n,) for the fixed point (default: the
-    experiment's initial posture). Returns a :class:`Linearization`."""
-    from .reproduce import _select, experiments_file
-
+    ``arm`` is an arm file or :class:`~modelgen.model.arm.Arm` (derived and decomposed here)
+    or a built :class:`Pipeline`; ``experiment`` a name in ``experiments`` (default:
+    ``<arm>-experiments.yaml`` beside the arm file, see :func:`experiment_named`) or an
+    :class:`Experiment`; ``overrides`` gains on top of the experiment's (``K_v``, ``period``
+    ...); ``guess`` a starting q (n,) for the fixed point (default: the experiment's initial
+    posture). Returns a :class:`Linearization`."""
     if isinstance(arm, Pipeline):
-        pipe = arm
+        arm_data = arm.arm
     else:
-        pipe = None
+        arm_data = arm if isinstance(arm, Arm) else load_arm(arm)
     if not isinstance(experiment, Experiment):
-        if pipe is None:
-            from ..model.arm import load_arm
-
-            arm_data = load_arm(arm)
-            path = Path(experiments) if experiments is not None else experiments_file(arm)
-        else:
-            arm_data = pipe.arm
-            if experiments is None and pipe.arm.source is None:
-                raise LinearizationError("experiments: give the experiments file (the arm "
-                                         "was not read from a file)")
-            path = Path(experiments) if experiments is not None else \
-                experiments_file(pipe.arm.source)
-        found, _ = _select(path, arm_data, (experiment,))
-        experiment = found[experiment]
-        if pipe is None:
-            pipe = build_pipeline(arm_data)
-    elif pipe is None:
-        pipe = build_pipeline(arm)
+        experiment = experiment_named(arm_data, experiment, experiments)
+    pipe = arm if isinstance(arm, Pipeline) else build_pipeline(arm_data)
     return linearize_experiment(pipe, experiment, overrides=overrides, guess=guess)
 
 
 __all__ = ["FIXED_POINT_TOLERANCE", "LINEAR_FILES", "MARGINAL_TOLERANCE", "Linearization",
            "LinearizationError", "OperatingPoint", "Pole", "controller_jacobians",
-           "controller_state_names", "discretize", "linearize", "linearize_experiment",
+           "controller_state_names", "discretize", "experiment_named", "linearize",
+           "linearize_experiment",
            "observable_basis", "operating_point", "plant_linearization"]

@@ -244,7 +244,10 @@ class Linearization:
                             f"discrete_plant, got {which!r}")
 
     def arrays(self) -> dict[str, Any]:
-        """Everything :meth:`save` writes, by name (matrices, eigenvalues, names, point)."""
+        """Everything :meth:`save` writes, by name: the plant continuous (``A, B, C, D``) and
+        discrete (``Ad = Phi``, ``Bd = Gamma``, ``Cd = C``, ``Dd = D``), the controller, the
+        closed loop, its eigenvalues and spectral radius, the names, the operating point
+        and the gains (``gain_<name>``)."""
         op = self.operating_point
         names = {k: np.array(v, dtype=str) for k, v in (
             ("state_names", self.state_names), ("input_names", self.input_names),
@@ -252,7 +255,8 @@ class Linearization:
             ("controller_state_names", self.controller_state_names),
             ("inert_states", self.inert_states), ("closed_loop_names", self.closed_loop_names))}
         return {"A": self.A, "B": self.B, "C": self.C, "D": self.D, "Phi": self.Phi,
-                "Gamma": self.Gamma, "Ac": self.Ac, "Bc": self.Bc, "Br": self.Br,
+                "Gamma": self.Gamma, "Ad": self.Phi, "Bd": self.Gamma, "Cd": self.C,
+                "Dd": self.D, "Ac": self.Ac, "Bc": self.Bc, "Br": self.Br,
                 "Cc": self.Cc, "Dc": self.Dc, "Dr": self.Dr, "closed_loop": self.closed_loop,
                 "closed_loop_input": self.closed_loop_input,
                 "closed_loop_output": self.closed_loop_output,

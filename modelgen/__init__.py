@@ -29,7 +29,8 @@ if TYPE_CHECKING:  # pragma: no cover - the names below, for type checkers and r
         arm_from_dict,
         load_arm,
     )
-    from .model.derive import Model, derive
+    from .model.derive import derive
+    from .model.numeric import Model
     from .model.symbolic import SymbolicModel
 
 #: Where each public name is defined: imported on first use, so that ``import modelgen`` and
@@ -39,7 +40,7 @@ _HOMES = {
     "decompose": "analysis.decompose", "static_deflection": "analysis.statics",
     **dict.fromkeys(("Arm", "ElasticLink", "Joint", "Offset", "PointMass", "RigidBody",
                      "arm_from_dict", "load_arm"), "model.arm"),
-    **dict.fromkeys(("Model", "SymbolicModel", "derive"), "model.derive"),
+    "Model": "model.numeric", "SymbolicModel": "model.symbolic", "derive": "model.derive",
 }
 
 __all__ = [

@@ -16,7 +16,8 @@ from .analysis.decompose import decompose
 from .analysis.decomposition import Decomposition
 from .control import ControlLaw, build_control_law
 from .model.arm import Arm, load_arm
-from .model.derive import Model, derive
+from .model.derive import derive
+from .model.numeric import Model
 
 
 @dataclass(frozen=True, eq=False)

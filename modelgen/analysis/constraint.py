@@ -2,7 +2,7 @@
 
 A constraint is a scalar function of the end-effector position ``p = (x, y, z)`` [m] in the base
 frame and of the time ``t`` [s] (paper Eq. 1, rheonomous). From it and a derived
-:class:`~modelgen.model.derive.Model` this module gives (paper Eqs. 4-5):
+:class:`~modelgen.model.numeric.Model` this module gives (paper Eqs. 4-5):
 
 * the constraint Jacobian ``j_phi = (d phi / d p) j_q`` over all coordinates, joints and
   deflections, numerically (:meth:`Constraint.jacobian`) and in SymPy
@@ -59,7 +59,7 @@ from ..model.settings import (
 from .kernels import kernels as _kernels
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..model.derive import Model
+    from ..model.numeric import Model
 
 log = logging.getLogger(__name__)
 

@@ -58,7 +58,7 @@ from .statics import postures_on_constraint
 from .wall_side import check_side
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..model.derive import Model
+    from ..model.numeric import Model
 
 log = logging.getLogger(__name__)
 

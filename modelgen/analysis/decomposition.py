@@ -18,7 +18,7 @@ from .kernels import kernels
 from .statics import postures_on_constraint
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..model.derive import Model
+    from ..model.numeric import Model
     from .constraint import Constraint
 
 

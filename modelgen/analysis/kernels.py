@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..model.derive import Model
+    from ..model.numeric import Model
 
 
 class Kernels:

@@ -60,7 +60,7 @@ import numpy as np
 import scipy.linalg
 
 from ..errors import ArmError, ModelgenError, SingularMassMatrixError
-from ..model.derive import Model
+from ..model.numeric import Model
 from ..model.singular import PIVOT_TOLERANCE, singular_coordinates
 
 log = logging.getLogger(__name__)

@@ -18,8 +18,9 @@ import numpy as np
 
 from ..figures import check_plot, new_figure, write_plot
 from ..model.arm import Arm, ElasticLink, Joint
-from ..model.derive import Model, derive
+from ..model.derive import derive
 from ..model.fields import FIELDS, arm_with_field
+from ..model.numeric import Model
 from .modes import Modes, ModesError, _servo_vector, deflection_modes
 
 

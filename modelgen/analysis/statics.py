@@ -40,7 +40,7 @@ from ..errors import ConstraintError, ModelgenError
 from .kernels import Kernels, kernels
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..model.derive import Model
+    from ..model.numeric import Model
     from .constraint import Constraint
 
 #: Distance to the surface ``|phi| / |grad phi|`` [m] counted as on it.

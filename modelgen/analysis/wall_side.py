@@ -25,7 +25,7 @@ from ..model.settings import Plane, TaskConstraintError
 from .constraint import Constraint
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..model.derive import Model
+    from ..model.numeric import Model
 
 #: A point closer to the surface than this [m] (|phi| / |grad phi|) counts as on it.
 ON_SURFACE = 1e-6

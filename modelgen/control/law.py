@@ -12,7 +12,7 @@ import numpy as np
 from ..analysis.constraint import Constraint
 from ..analysis.decomposition import Decomposition
 from ..errors import ArmError
-from ..model.derive import Model
+from ..model.numeric import Model
 from ..model.settings import ControllerSettings
 from .gains import Gains, default_limits
 

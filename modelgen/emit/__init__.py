@@ -21,7 +21,7 @@ import sympy as sp
 from .._version import __version__
 from ..control import ControlLaw
 from ..errors import ModelgenError
-from ..model.derive import Model
+from ..model.numeric import Model
 from .spec import EmissionSpec, build_model_spec, build_spec
 from .targets import Target, render_context
 

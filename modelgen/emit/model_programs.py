@@ -5,7 +5,7 @@ The forward dynamics solves ``M qdd = tau - h - g - dV_e/dq - D qd`` by the emit
 LDL^T (:func:`modelgen.control.symbolic.ldlt`, guarded: it never divides by a pivot that is
 not positive) and reports, beside ``qdd``, whether every pivot passed the model's own test
 (:data:`modelgen.model.singular.PIVOT_TOLERANCE` times the largest diagonal entry of M), the
-rule by which :meth:`Model.forward_dynamics <modelgen.model.derive.Model.forward_dynamics>`
+rule by which :meth:`Model.forward_dynamics <modelgen.model.numeric.Model.forward_dynamics>`
 refuses a singular M; the condition also asks every argument, pivot and result to be finite
 (tested on the bits in C, so it holds under ``-ffast-math``), as that method refuses a result
 that is not.
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from ..control.symbolic import check_solve_size, ldlt, ldlt_solve
-from ..model.derive import Model
+from ..model.numeric import Model
 from ..model.singular import PIVOT_TOLERANCE
 from ..program import Finite, Program, ProgramBuilder
 

@@ -26,7 +26,7 @@ from ..control import (
     symbolic_step,
 )
 from ..errors import ModelgenError
-from ..model.derive import Model
+from ..model.numeric import Model
 from ..program import Program
 
 

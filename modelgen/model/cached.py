@@ -46,7 +46,7 @@ CACHE_ENTRY_MAX_BYTES = 64 * 2**20
 CONSTRUCTION = ("arm.py", "algebra.py", "fields/base.py", "fields/cantilever.py",
                 "fields/beam_nodes.py", "fields/condensed_beam.py", "fields/registry.py",
                 "kinematics.py", "rod.py", "backends.py", "symbolic.py", "derive.py",
-                "parameters.py")
+                "numeric.py", "parameters.py")
 
 
 def code_fingerprint() -> str:

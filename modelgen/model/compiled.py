@@ -226,7 +226,7 @@ class CompiledModel:
     """The compiled functions of one model, called through ctypes.
 
     :meth:`single` (:attr:`single_calls`) and :meth:`batch` take arrays already checked by the
-    caller (:class:`modelgen.model.derive.Model`): float64 vectors of shape ``(n,)``, or
+    caller (:class:`modelgen.model.numeric.Model`): float64 vectors of shape ``(n,)``, or
     C-contiguous float64 arrays of shape ``(N, n)``."""
 
     def __init__(self, library: ctypes.CDLL, specs: Sequence[CompiledFunction], n: int,

@@ -14,7 +14,7 @@ import re
 
 import sympy as sp
 
-from .derive import Model
+from .numeric import Model
 from .readable import SHOWN, Entry, View, build_view, rounded
 
 _GREEK = {"alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta", "theta", "iota", "kappa",

@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 
 import sympy as sp
 
-from .derive import Model
+from .numeric import Model
 
 #: The matrices shown, with their plain-text and LaTeX names.
 SHOWN = (("mass_matrix", "M", "M(q)"), ("bias_vector", "h", r"h(q,\dot q)"),

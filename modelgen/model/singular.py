@@ -13,7 +13,7 @@ returns huge or non-finite numbers. Three checks keep that from passing silently
   ``d_k <= tol * max_j M_jj`` flags coordinate ``k``. Since ``d_k >= lambda_min(M)`` and
   ``max_j M_jj <= lambda_max(M)``, a flag means ``cond(M) > 1 / tol``;
 * :func:`checked_solve`, the same test inside the symbolic forward dynamics: the solution is
-  NaN when a pivot fails it, which :meth:`modelgen.model.derive.Model.forward_dynamics` turns
+  NaN when a pivot fails it, which :meth:`modelgen.model.numeric.Model.forward_dynamics` turns
   into a :class:`~modelgen.errors.SingularMassMatrixError` (a finiteness check of the result
   in the fast path, the diagnosis only on failure).
 """

@@ -17,7 +17,7 @@ import numpy as np
 from scipy import optimize
 
 from ..analysis import statics
-from ..model.derive import Model
+from ..model.numeric import Model
 from .wall import Wall, generalised_wall_force
 
 

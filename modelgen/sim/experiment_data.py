@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ExperimentError
-from ..model.derive import Model
+from ..model.numeric import Model
 from .merit import MeritWindows
 from .plant import Drive, DriveKind
 from .wall import Wall

@@ -23,7 +23,7 @@ import logging
 
 import numpy as np
 
-from ..model.derive import Model
+from ..model.numeric import Model
 from .equilibrium import static_deflections, touching_posture
 from .experiment_data import (
     Experiment,

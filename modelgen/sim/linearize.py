@@ -64,7 +64,7 @@ from ..control import ControllerState, ReferenceController
 from ..control.casadi_step import casadi_step
 from ..errors import ModelgenError
 from ..model.arm import Arm, load_arm
-from ..model.derive import Model
+from ..model.numeric import Model
 from ..output import OutputFolder
 from ..pipeline import Pipeline, build_pipeline
 from .equilibrium import static_residual

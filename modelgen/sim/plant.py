@@ -44,7 +44,7 @@ import numpy as np
 
 from ..cache import safe_stem, warn_once
 from ..compile import CompileError, compiler
-from ..model.derive import Model
+from ..model.numeric import Model
 from .plant_library import (
     DEFAULT_ATOL,
     DEFAULT_RTOL,

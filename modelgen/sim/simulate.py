@@ -69,7 +69,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from ..errors import SimulationError
-from ..model.derive import Model
+from ..model.numeric import Model
 from .plant import Drive, DriveKind, Plant
 from .plant_library import DEFAULT_ATOL, DEFAULT_RTOL
 from .wall import Wall

@@ -14,7 +14,7 @@ import numpy as np
 from ..analysis.constraint import Constraint
 
 if TYPE_CHECKING:  # pragma: no cover
-    from ..model.derive import Model
+    from ..model.numeric import Model
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ import pytest
 import sympy as sp
 
 import modelgen
-from modelgen import cache
+from modelgen import cache, expr_format
 from modelgen.compile import compile_library, compiler
 from modelgen.emit.cbinding import STRICT_FLAGS, CController, compile_shared
 from modelgen.model import catalogue
@@ -80,9 +80,9 @@ def test_unusual_numbers_and_symbols_round_trip():
     exprs = [sp.Float("0.1", 30) * x, sp.Rational(-3, 7) + x ** sp.Rational(1, 3),
              sp.Integer(2) ** 62 * sp.exp(-x), sp.pi * sp.E * sp.atan2(x, 2),
              sp.Float(-2.5e-300), sp.Float(0.0)]
-    enc = cache.ExprEncoder()
+    enc = expr_format.ExprEncoder()
     ids = [enc.add(e) for e in exprs]
-    back = cache.decode_exprs(json.loads(json.dumps(enc.nodes)))
+    back = expr_format.decode_exprs(json.loads(json.dumps(enc.nodes)))
     for i, e in zip(ids, exprs, strict=True):
         assert back[i] == e and sp.srepr(back[i]) == sp.srepr(e)
         assert float_bits(back[i]) == float_bits(e)
@@ -97,14 +97,14 @@ def test_unusual_numbers_and_symbols_round_trip():
     [["I", 10 ** 2000]],                                # an unbounded integer
     [["I", 2 ** 63]],                                   # beyond a C integer constant
     [["Q", 1, 2 ** 63]], [["Q", 2, 4]], [["Q", 3, 1]],  # big, or not in lowest terms
-    [["S", "x", {}]] + [["f", "sin", i] for i in range(cache.MAX_DEPTH + 1)],  # too deep
+    [["S", "x", {}]] + [["f", "sin", i] for i in range(expr_format.MAX_DEPTH + 1)],  # too deep
     {"nodes": []},                                      # not a table
     [["C", ["pi"]]],                                    # a constant's name not a string
     [["S", "x", {}], ["f", ["sin"], 0]],                # a function's name not a string
 ])
 def test_decoder_rejects_anything_outside_the_format(nodes):
-    with pytest.raises(cache.ExprFormatError):
-        cache.decode_exprs(nodes)
+    with pytest.raises(expr_format.ExprFormatError):
+        expr_format.decode_exprs(nodes)
 
 
 
@@ -132,8 +132,8 @@ BIG = 2 ** 62
     [["F", 0, 1, 1024, 1, 53]], [["F", 0, 1, -1100, 1, 53]],       # beyond a double's range
 ])
 def test_decoder_bounds_the_values_not_just_the_sizes(nodes):
-    with pytest.raises(cache.ExprFormatError):
-        cache.decode_exprs(nodes)
+    with pytest.raises(expr_format.ExprFormatError):
+        expr_format.decode_exprs(nodes)
 
 
 def test_values_at_the_bounds_are_held():
@@ -142,9 +142,9 @@ def test_values_at_the_bounds_are_held():
              sp.Pow(x ** 64, 64, evaluate=False), sp.Float(2.0 ** 1023), sp.Float(5e-324),
              sp.Float("1.5", 300) * x,
              sp.Pow(x, sp.Rational(-63, 64), evaluate=False)]
-    enc = cache.ExprEncoder()
+    enc = expr_format.ExprEncoder()
     ids = [enc.add(e) for e in exprs]
-    back = cache.decode_exprs(json.loads(json.dumps(enc.nodes)))
+    back = expr_format.decode_exprs(json.loads(json.dumps(enc.nodes)))
     assert [back[i] for i in ids] == exprs
 
 
@@ -152,8 +152,8 @@ def test_values_at_the_bounds_are_held():
                                   sp.Pow(sp.Symbol("x"), 10 ** 6), sp.Float("1e400"),
                                   sp.Float("1e-400"), sp.Float(1.0, 2000)])
 def test_encoder_never_writes_what_the_decoder_refuses(expr):
-    with pytest.raises(cache.ExprFormatError):
-        cache.ExprEncoder().add(expr)
+    with pytest.raises(expr_format.ExprFormatError):
+        expr_format.ExprEncoder().add(expr)
 
 # ---- derivation entries ---------------------------------------------------------------------
 
@@ -327,7 +327,7 @@ def _changed_number(entry: dict) -> dict:
     nodes = entry["symbolic"]["nodes"]
     i = next(i for i, n in enumerate(nodes) if n[0] == "F" and n[2] > 1)
     value = sp.Float._new(tuple(nodes[i][1:5]), nodes[i][5])
-    enc = cache.ExprEncoder()
+    enc = expr_format.ExprEncoder()
     enc.add(sp.Float(float(value) * 1.5, precision=nodes[i][5]))
     nodes[i] = enc.nodes[0]
     return entry

@@ -1,6 +1,6 @@
 """The equations of motion in SymPy as a straight-line program (:class:`SymbolicModel`):
 its definitions, its outputs in them, the outputs fully substituted on request, and a
-data-only form for the cache (:mod:`modelgen.cache`'s expression format).
+data-only form for the cache (:mod:`modelgen.expr_format`).
 
 Built by :func:`modelgen.model.derive.derive_symbolic`.
 """
@@ -14,7 +14,7 @@ from typing import Any
 
 import sympy as sp
 
-from ..cache import ExprEncoder, decode_exprs
+from ..expr_format import ExprEncoder, decode_exprs
 
 #: The outputs every model has; the order is the order of the CasADi functions' outputs.
 OUTPUTS = ("mass_matrix", "bias_vector", "gravity_vector", "elastic_force", "stiffness_matrix",
@@ -113,8 +113,9 @@ class SymbolicModel:
                    + sum(sp.count_ops(self.compact[k]) for k in keys))
 
     def to_data(self) -> dict[str, Any]:
-        """A JSON-ready, data-only form of the program (see :class:`modelgen.cache.ExprEncoder`);
-        raises ValueError for a node type the format does not know."""
+        """A JSON-ready, data-only form of the program (see
+        :class:`modelgen.expr_format.ExprEncoder`); raises ValueError for a node type the format
+        does not know."""
         enc = ExprEncoder()
         q = [enc.add(s) for s in self.q]
         qd = [enc.add(s) for s in self.qd]

@@ -264,6 +264,28 @@ def default_limits(arm: Arm) -> dict[str, Any]:
             theta_dot[joint.name] = joint.velocity_limit
         span = [abs(v) for v in (joint.lower, joint.upper) if v is not None]
         theta[joint.name] = max([theta[joint.name], *span])
+    deflection, force = _deflection_and_force_limits(arm)
+    reach_limit = float(np.linalg.norm(arm.base_translation)) + 2.0 * reach
+    if reach_limit <= 0:
+        reach_limit = 1.0
+    deflection = {name: _round3(v) for name, v in deflection.items()}
+    force, reach_limit = _round3(force), _round3(reach_limit)
+    horizon = INTEGRATOR_HORIZON
+    return {
+        "theta_dot_limit": theta_dot,
+        "theta_limit": theta,
+        "deflection_limit": deflection,
+        "force_limit": force,
+        "reach_limit": reach_limit,
+        "integrator_limit": {
+            "position": _round3(reach_limit * horizon), "force": _round3(force * horizon),
+            "deflection": _round3(max(deflection.values(), default=1.0) * horizon)},
+    }
+
+
+def _deflection_and_force_limits(arm: Arm) -> tuple[dict[str, float], float]:
+    """:func:`default_limits`'s ``deflection_limit`` by deflection and ``force_limit``, not
+    rounded."""
     deflection: dict[str, float] = {}
     stiff: list[float] = []
     mass = 0.0
@@ -282,22 +304,7 @@ def default_limits(arm: Arm) -> dict[str, Any]:
         elif isinstance(element, MASS_ELEMENTS):
             mass += element.mass
     force = min(stiff) if stiff else 100.0 * max(mass, 1.0) * 9.81
-    reach_limit = float(np.linalg.norm(arm.base_translation)) + 2.0 * reach
-    if reach_limit <= 0:
-        reach_limit = 1.0
-    deflection = {name: _round3(v) for name, v in deflection.items()}
-    force, reach_limit = _round3(force), _round3(reach_limit)
-    horizon = INTEGRATOR_HORIZON
-    return {
-        "theta_dot_limit": theta_dot,
-        "theta_limit": theta,
-        "deflection_limit": deflection,
-        "force_limit": force,
-        "reach_limit": reach_limit,
-        "integrator_limit": {
-            "position": _round3(reach_limit * horizon), "force": _round3(force * horizon),
-            "deflection": _round3(max(deflection.values(), default=1.0) * horizon)},
-    }
+    return deflection, force
 
 
 def _round3(value: float) -> float:

@@ -36,7 +36,7 @@ if TYPE_CHECKING:  # pragma: no cover - the names below, for type checkers and r
 #: Where each public name is defined: imported on first use, so that ``import modelgen`` and
 #: the command line's help do not load SymPy, SciPy and CasADi.
 _HOMES = {
-    "Constraint": "analysis.constraint", "Decomposition": "analysis.decompose",
+    "Constraint": "analysis.constraint", "Decomposition": "analysis.decomposition",
     "decompose": "analysis.decompose", "static_deflection": "analysis.statics",
     **dict.fromkeys(("Arm", "ElasticLink", "Joint", "Offset", "PointMass", "RigidBody",
                      "arm_from_dict", "load_arm"), "model.arm"),

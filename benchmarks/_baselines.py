@@ -30,8 +30,9 @@ from sympy.physics.mechanics import (
     inertia,
 )
 
-from modelgen.model.arm import Arm, ElasticLink, Joint, Offset, PointMass
-from modelgen.model.arm import RigidBody as BodyElement
+from modelgen.model.arm import Arm
+from modelgen.model.elements import ElasticLink, Joint, Offset, PointMass
+from modelgen.model.elements import RigidBody as BodyElement
 
 
 @dataclass

@@ -39,7 +39,7 @@ def rigid_spec(arm: Any) -> dict[str, Any]:
     turned into the joint's frame) per RigidBody, the drive inertias as armature, and the
     end-effector placement. Masses before the first moving joint hang on the fixed base
     (Pinocchio's joint 0): they add nothing to M."""
-    from modelgen.model.arm import ElasticLink, Joint, Offset, PointMass, RigidBody
+    from modelgen.model.elements import ElasticLink, Joint, Offset, PointMass, RigidBody
 
     R, p = np.eye(3), np.asarray(arm.base_translation, dtype=float)
     if arm.base_angle:

@@ -19,17 +19,9 @@ if TYPE_CHECKING:  # pragma: no cover - the names below, for type checkers and r
     from .analysis.decompose import decompose
     from .analysis.decomposition import Decomposition
     from .analysis.statics import static_deflection
-    from .model.arm import (
-        Arm,
-        ElasticLink,
-        Joint,
-        Offset,
-        PointMass,
-        RigidBody,
-        arm_from_dict,
-        load_arm,
-    )
+    from .model.arm import Arm, arm_from_dict, load_arm
     from .model.derive import Model, derive
+    from .model.elements import ElasticLink, Joint, Offset, PointMass, RigidBody
     from .model.symbolic import SymbolicModel
 
 #: Where each public name is defined: imported on first use, so that ``import modelgen`` and
@@ -37,8 +29,9 @@ if TYPE_CHECKING:  # pragma: no cover - the names below, for type checkers and r
 _HOMES = {
     "Constraint": "analysis.constraint", "Decomposition": "analysis.decompose",
     "decompose": "analysis.decompose", "static_deflection": "analysis.statics",
-    **dict.fromkeys(("Arm", "ElasticLink", "Joint", "Offset", "PointMass", "RigidBody",
-                     "arm_from_dict", "load_arm"), "model.arm"),
+    **dict.fromkeys(("Arm", "arm_from_dict", "load_arm"), "model.arm"),
+    **dict.fromkeys(("ElasticLink", "Joint", "Offset", "PointMass", "RigidBody"),
+                    "model.elements"),
     **dict.fromkeys(("Model", "SymbolicModel", "derive"), "model.derive"),
 }
 

@@ -16,7 +16,8 @@ import modelgen
 from modelgen.control.gains import default_limits
 from modelgen.errors import ArmError, SingularMassMatrixError
 from modelgen.model import catalogue
-from modelgen.model.arm import RigidBody, arm_from_dict
+from modelgen.model.arm import arm_from_dict
+from modelgen.model.elements import RigidBody
 
 RNG = np.random.default_rng(20261216)
 GRAVITY = 9.81

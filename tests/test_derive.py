@@ -11,7 +11,7 @@ import scipy.optimize
 
 import modelgen
 from modelgen.model import catalogue
-from modelgen.model.arm import ElasticLink, PointMass
+from modelgen.model.elements import ElasticLink, PointMass
 
 RNG = np.random.default_rng(20261213)
 

@@ -17,8 +17,9 @@ from typing import Any
 import numpy as np
 
 from ..figures import check_plot, new_figure, write_plot
-from ..model.arm import Arm, ElasticLink, Joint
+from ..model.arm import Arm
 from ..model.derive import Model, derive
+from ..model.elements import ElasticLink, Joint
 from ..model.fields import FIELDS, arm_with_field
 from .modes import Modes, ModesError, _servo_vector, deflection_modes
 

@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ArmError
-from ..model.arm import MASS_ELEMENTS, Arm, ElasticLink, Joint, Offset
+from ..model.arm import Arm
+from ..model.elements import MASS_ELEMENTS, ElasticLink, Joint, Offset
 from ..model.settings import (
     INTEGRATOR_KEYS,
     ControllerSettings,

@@ -37,7 +37,7 @@ from ..cache import (
     trusted_dir,
 )
 from ..errors import ArmError, ModelgenError, SingularMassMatrixError
-from .arm import MASS_ELEMENTS, Arm, ElasticLink
+from .arm import Arm
 from .backends import CasadiBackend, SympyBackend
 from .cached import (
     cache_key,
@@ -45,6 +45,7 @@ from .cached import (
     load_entry,
     store_entry,
 )
+from .elements import MASS_ELEMENTS, ElasticLink
 from .fields import check_fields, field_of, strain_energy
 from .kinematics import ChainKinematics, Dynamics, equations_of_motion, walk_chain
 from .parameters import exact_numbers, parameterise

@@ -41,7 +41,8 @@ from .algebra import (
     vadd,
     vscale,
 )
-from .arm import Arm, ElasticLink, Joint, Matrix3, Offset, PointMass, RigidBody
+from .arm import Arm
+from .elements import ElasticLink, Joint, Matrix3, Offset, PointMass, RigidBody
 from .fields import TipMotion, field_of
 from .reader import Vector3
 from .rod import RodMass, rod_integrals, rod_terms

@@ -36,7 +36,8 @@ from typing import Any
 import sympy as sp
 
 from ..errors import ArmError
-from .arm import Arm, ElasticLink, Joint, Offset, PointMass, RigidBody
+from .arm import Arm
+from .elements import ElasticLink, Joint, Offset, PointMass, RigidBody
 
 _AXES = "xyz"
 #: Largest denominator an exact number of the data's precision may have (data carry at most a

@@ -34,7 +34,7 @@ import numpy as np
 import scipy.linalg
 
 from ...errors import ArmError
-from ..arm import ElasticLink, Matrix3
+from ..elements import ElasticLink, Matrix3
 from ..reader import Vector3
 
 #: The link frame's unit axes by name.

@@ -11,7 +11,7 @@ import numpy as np
 import sympy as sp
 
 from ...errors import ArmError
-from ..arm import ElasticLink, Matrix3, beam_dofs
+from ..elements import ElasticLink, Matrix3, beam_dofs
 from ..reader import Vector3
 from .base import AXIS, LinkField, RodStation, TipMotion, gauss_points
 

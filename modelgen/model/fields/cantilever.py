@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ..arm import ElasticLink, Matrix3
+from ..elements import ElasticLink, Matrix3
 from ..reader import Vector3
 from .base import AXIS, LinkField, RodStation, TipMotion, gauss_points
 

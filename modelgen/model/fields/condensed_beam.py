@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from ...errors import ArmError
-from ..arm import ElasticLink, Joint
+from ..elements import ElasticLink, Joint
 from .cantilever import CantileverField
 
 

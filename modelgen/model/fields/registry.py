@@ -16,7 +16,8 @@ from typing import Any
 
 from ...errors import ArmError
 from ..algebra import Backend, Scalar, add
-from ..arm import ELASTIC_FIELDS, Arm, ElasticLink, check_names, elastic_link_in_field
+from ..arm import Arm, check_names
+from ..elements import ELASTIC_FIELDS, ElasticLink, elastic_link_in_field
 from ..settings import read_controller
 from .base import ElasticField
 from .beam_nodes import BeamNodesField

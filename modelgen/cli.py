@@ -381,9 +381,12 @@ def _modes_plot(model: Any, pipe: Any, q: np.ndarray, servo: Any, path: str,
 
 
 def cmd_import_urdf(args: argparse.Namespace) -> int:
-    from .model.urdf import cmd_import_urdf as run
+    from .model.urdf import import_urdf_file
 
-    return run(args.urdf, args.flex, args.output, args.force, tip=args.tip, base=args.base)
+    written = import_urdf_file(args.urdf, args.flex, args.output, force=args.force,
+                               tip=args.tip, base=args.base)
+    print("\n".join(written.summary))
+    return 0
 
 
 FORCE_HELP = ("overwrite files that modelgen did not write (or that changed since), and "

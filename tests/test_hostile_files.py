@@ -260,26 +260,28 @@ def test_an_experiments_fifo_is_refused(tmp_path):
 
 urdf = pytest.importorskip("modelgen.model.urdf")
 
+from modelgen.model.urdf_read import UrdfError  # noqa: E402
+
 
 def test_hostile_flex_files(tmp_path):
     laughs = _write(tmp_path, "laughs.flex.yaml", BILLION_LAUGHS_YAML)
-    with pytest.raises(urdf.UrdfError, match="anchors and aliases are not accepted"):
+    with pytest.raises(UrdfError, match="anchors and aliases are not accepted"):
         urdf.import_urdf(URDF, laughs)
     deep = _write(tmp_path, "deep.flex.yaml", "elastic_links: " + "[" * 3000 + "]" * 3000)
-    with pytest.raises(urdf.UrdfError, match="nested more than 32"):
+    with pytest.raises(UrdfError, match="nested more than 32"):
         urdf.import_urdf(URDF, deep)
     text = FLEX.read_text(encoding="utf-8")
     big = _write(tmp_path, "big.flex.yaml", text.replace("EI: 250.0", "EI: " + "7" * 400))
-    with pytest.raises(urdf.UrdfError, match=r"elastic_links.upper_arm.EI: the integer 777"):
+    with pytest.raises(UrdfError, match=r"elastic_links.upper_arm.EI: the integer 777"):
         urdf.import_urdf(URDF, big)
     long = _write(tmp_path, "long.flex.yaml", text.replace("dy_upper", "d" * 230))
-    with pytest.raises(urdf.UrdfError, match=r"elastic_links.upper_arm.deflections\[0\]: .*230 "
+    with pytest.raises(UrdfError, match=r"elastic_links.upper_arm.deflections\[0\]: .*230 "
                                              "characters long"):
         urdf.import_urdf(URDF, long)
     fifo = tmp_path / "fifo.flex.yaml"
     os.mkfifo(fifo)
     error = error_reading_fifo(fifo, lambda path: urdf.import_urdf(URDF, path))
-    assert isinstance(error, urdf.UrdfError) and "not a regular file" in str(error)
+    assert isinstance(error, UrdfError) and "not a regular file" in str(error)
 
 
 BILLION_LAUGHS_XML = """<?xml version="1.0"?>
@@ -301,7 +303,7 @@ BILLION_LAUGHS_XML = """<?xml version="1.0"?>
 def test_billion_laughs_urdf_is_refused_fast(tmp_path, capsys):
     path = _write(tmp_path, "laughs.urdf", BILLION_LAUGHS_XML)
     start = time.perf_counter()
-    with pytest.raises(urdf.UrdfError, match=r"a DOCTYPE declaration \(line 2\) is not accepted"):
+    with pytest.raises(UrdfError, match=r"a DOCTYPE declaration \(line 2\) is not accepted"):
         urdf.import_urdf(path, None)
     assert time.perf_counter() - start < 1.0
     line = cli_error(capsys, "import-urdf", str(path), "--flex", str(FLEX), "-o",
@@ -313,13 +315,13 @@ def test_deeply_nested_and_huge_urdf_files_are_refused(tmp_path):
     text = URDF.read_text(encoding="utf-8")
     deep = _write(tmp_path, "deep.urdf", text.replace(
         "</robot>", "<x>" * 3000 + "</x>" * 3000 + "</robot>"))
-    with pytest.raises(urdf.UrdfError, match="nested more than 64 levels deep"):
+    with pytest.raises(UrdfError, match="nested more than 64 levels deep"):
         urdf.import_urdf(deep, None)
     big = _write(tmp_path, "big.urdf", text + "<!--" + "x" * (2 * 1024 * 1024) + "-->\n")
-    with pytest.raises(urdf.UrdfError, match="file too large"):
+    with pytest.raises(UrdfError, match="file too large"):
         urdf.import_urdf(big, None)
     broken = _write(tmp_path, "broken.urdf", text.replace("</robot>", "</robt>"))
-    with pytest.raises(urdf.UrdfError, match="not a valid URDF: mismatched tag"):
+    with pytest.raises(UrdfError, match="not a valid URDF: mismatched tag"):
         urdf.import_urdf(broken, None)
 
 

@@ -4,6 +4,7 @@ whole tree in 4x4 transforms, read with ElementTree, not modelgen), and the erro
 
 from __future__ import annotations
 
+import argparse
 import logging
 import math
 import re
@@ -15,20 +16,16 @@ import pytest
 import yaml
 
 import modelgen
-from modelgen.cli import main
+from modelgen.cli import cmd_import_urdf, main
 from modelgen.model import catalogue
 from modelgen.model.arm import mechanical_differences
 
 pytest.importorskip("urdf_parser_py", reason="the URDF import needs urdf-parser-py")
 
-from modelgen.model.urdf import (  # noqa: E402
-    cmd_import_urdf,
-    import_urdf,
-    read_urdf,
-    write_arm_yaml,
-    x_onto,
-)
+from modelgen.model.urdf import import_urdf, read_urdf  # noqa: E402
+from modelgen.model.urdf_build import x_onto  # noqa: E402
 from modelgen.model.urdf_read import UrdfError  # noqa: E402
+from modelgen.model.urdf_write import write_arm_yaml  # noqa: E402
 
 URDF = catalogue.ARMS_DIR / "urdf" / "two_link_flex.urdf"
 FLEX = catalogue.ARMS_DIR / "urdf" / "two_link_flex.flex.yaml"
@@ -555,25 +552,31 @@ def test_mechanical_differences_name_the_field() -> None:
     assert [line.split(": ")[0] for line in lines] == ["chain[3].EI[0][1]", "chain[3].EI[1][1]"]
 
 
+def run_import_urdf(urdf: str, flex: str | None, output: str, force: bool) -> int:
+    """``modelgen import-urdf URDF [--flex FLEX] -o OUTPUT [--force]``, its errors raised."""
+    return cmd_import_urdf(argparse.Namespace(urdf=urdf, flex=flex, output=output, force=force,
+                                              tip=None, base=None))
+
+
 def test_cmd_import_urdf(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "sub" / "two_link_flex.yaml"
-    assert cmd_import_urdf(str(URDF), str(FLEX), str(out), False) == 0
+    assert run_import_urdf(str(URDF), str(FLEX), str(out), False) == 0
     printed = capsys.readouterr().out
     assert f"wrote {out}" in printed and "dy_upper" in printed
     # its own file (recorded with its hash) is rewritten without --force
-    assert cmd_import_urdf(str(URDF), str(FLEX), str(out), False) == 0
+    assert run_import_urdf(str(URDF), str(FLEX), str(out), False) == 0
     # a file the user edited since is theirs: refused without --force, replaced with it
     out.write_text(out.read_text() + "# my notes\n")
     before = out.read_text()
     with pytest.raises(UrdfError, match="did not generate.*--force"):
-        cmd_import_urdf(str(URDF), str(FLEX), str(out), False)
+        run_import_urdf(str(URDF), str(FLEX), str(out), False)
     with pytest.raises(UrdfError, match="did not generate"):
         write_arm_yaml(import_urdf(URDF, RIGID), out)
     assert out.read_text() == before
-    assert cmd_import_urdf(str(URDF), str(FLEX), str(out), True) == 0
+    assert run_import_urdf(str(URDF), str(FLEX), str(out), True) == 0
     write_arm_yaml(import_urdf(URDF, RIGID), out, force=True)
     assert modelgen.load_arm(out).deflection_names == ()
-    assert cmd_import_urdf(str(URDF), None, str(out), True) == 0   # no flex file: rigid
+    assert run_import_urdf(str(URDF), None, str(out), True) == 0   # no flex file: rigid
     assert modelgen.load_arm(out).deflection_names == ()
 
 
@@ -584,13 +587,13 @@ def test_import_urdf_never_writes_through_a_link(tmp_path: Path) -> None:
     link = tmp_path / "arm.yaml"
     link.symlink_to(dotfile)
     with pytest.raises(UrdfError, match="symbolic link"):
-        cmd_import_urdf(str(URDF), str(FLEX), str(link), False)
-    assert cmd_import_urdf(str(URDF), str(FLEX), str(link), True) == 0
+        run_import_urdf(str(URDF), str(FLEX), str(link), False)
+    assert run_import_urdf(str(URDF), str(FLEX), str(link), True) == 0
     assert dotfile.read_text() == "export KEEP=1\n" and not link.is_symlink()
     dangling = tmp_path / "other.yaml"
     dangling.symlink_to(tmp_path / "elsewhere" / "target.yaml")
     with pytest.raises(UrdfError, match="symbolic link"):
-        cmd_import_urdf(str(URDF), str(FLEX), str(dangling), False)
+        run_import_urdf(str(URDF), str(FLEX), str(dangling), False)
     assert not (tmp_path / "elsewhere").exists()
 
 

@@ -247,7 +247,8 @@ def _controller(value: Any, arm: Arm) -> ControllerSettings | None:
 
 
 def check_names(arm: Arm) -> None:
-    """Check an arm built in code (e.g. by :func:`elastic_link_in_field`) as a file is: every
+    """Check an arm built in code (e.g. by
+    :func:`~modelgen.model.elements.elastic_link_in_field`) as a file is: every
     name unique, a moving joint. Raises :class:`ArmError`."""
     check_chain(FieldReader(arm.source), arm.name, arm.chain)
 

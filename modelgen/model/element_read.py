@@ -140,6 +140,7 @@ def _joint(r: FieldReader, d: dict, path: str) -> Joint:
 
 
 def _elastic_link(r: FieldReader, d: dict, path: str, default_field: str) -> ElasticLink:
+    """An ``elastic_link`` element (:class:`~modelgen.model.elements.ElasticLink`)."""
     p = lambda key: join(path, key)  # noqa: E731
     name = r.name(d["name"], p("name"))
     length = r.number(d["length"], p("length"), positive=True)

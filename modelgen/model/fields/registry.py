@@ -73,7 +73,7 @@ def strain_energy(arm: Arm, b: Backend, q: Sequence[Scalar]) -> Scalar:
 def arm_with_field(arm: Arm, field: str) -> Arm:
     """A copy of ``arm`` with every elastic link in ``field`` (one of :data:`FIELDS`), for a
     tool that compares the fields of one description. A rod with mass in the beam field gets
-    its nodes' coordinates (:func:`~modelgen.model.arm.elastic_link_in_field`), and the
+    its nodes' coordinates (:func:`~modelgen.model.elements.elastic_link_in_field`), and the
     controller section is read again for them. Raises :class:`ArmError` for an unknown field;
     a chain the beam field does not cover is refused when derived."""
     if field not in FIELDS:

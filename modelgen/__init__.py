@@ -19,17 +19,9 @@ if TYPE_CHECKING:  # pragma: no cover - the names below, for type checkers and r
     from .analysis.decompose import decompose
     from .analysis.decomposition import Decomposition
     from .analysis.statics import static_deflection
-    from .model.arm import (
-        Arm,
-        ElasticLink,
-        Joint,
-        Offset,
-        PointMass,
-        RigidBody,
-        arm_from_dict,
-        load_arm,
-    )
+    from .model.arm import Arm, arm_from_dict, load_arm
     from .model.derive import derive
+    from .model.elements import ElasticLink, Joint, Offset, PointMass, RigidBody
     from .model.numeric import Model
     from .model.symbolic import SymbolicModel
 
@@ -38,8 +30,9 @@ if TYPE_CHECKING:  # pragma: no cover - the names below, for type checkers and r
 _HOMES = {
     "Constraint": "analysis.constraint", "Decomposition": "analysis.decomposition",
     "decompose": "analysis.decompose", "static_deflection": "analysis.statics",
-    **dict.fromkeys(("Arm", "ElasticLink", "Joint", "Offset", "PointMass", "RigidBody",
-                     "arm_from_dict", "load_arm"), "model.arm"),
+    **dict.fromkeys(("Arm", "arm_from_dict", "load_arm"), "model.arm"),
+    **dict.fromkeys(("ElasticLink", "Joint", "Offset", "PointMass", "RigidBody"),
+                    "model.elements"),
     "Model": "model.numeric", "SymbolicModel": "model.symbolic", "derive": "model.derive",
 }
 

@@ -16,7 +16,8 @@ import casadi as ca
 import numpy as np
 
 from ..errors import SingularMassMatrixError
-from .arm import MASS_ELEMENTS, Arm, ElasticLink
+from .arm import Arm
+from .elements import MASS_ELEMENTS, ElasticLink
 from .singular import PIVOT_TOLERANCE, singular_coordinates
 from .symbolic import SymbolicModel, result_shape
 

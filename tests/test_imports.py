@@ -127,3 +127,33 @@ def test_names_have_one_home() -> None:
         problems += [f"{where}: a module __getattr__" for n in tree.body
                      if isinstance(n, ast.FunctionDef) and n.name == "__getattr__"]
     assert not problems, "\n".join(problems)
+
+
+def test_every_import_inside_the_package_resolves() -> None:
+    """Every ``from X import y`` in the package's code, in functions too (where a broken one
+    would wait for its first call), names something X has."""
+    import importlib
+
+    broken = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        name = _module_name(path)
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, ast.ImportFrom) or node.module == "__future__":
+                continue
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                source = ".".join(base + ([node.module] if node.module else []))
+            elif (node.module or "").startswith("modelgen"):
+                source = node.module
+            else:
+                continue
+            module = importlib.import_module(source)
+            for alias in node.names:
+                if not hasattr(module, alias.name):
+                    try:
+                        importlib.import_module(f"{source}.{alias.name}")
+                    except ImportError:
+                        broken.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno}: "
+                                      f"{source} has no {alias.name}")
+    assert not broken, "\n".join(broken)

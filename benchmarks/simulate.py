@@ -71,7 +71,8 @@ import casadi as ca
 import numpy as np
 from _common import ARM_FILE, EXPERIMENTS_FILE, load_average, nproc, versions
 
-from modelgen.sim.plant import Drive, DriveKind, Plant
+from modelgen.sim.drive import Drive, DriveKind
+from modelgen.sim.plant import Plant
 from modelgen.sim.plant_library import DEFAULT_ATOL, DEFAULT_RTOL, STATISTICS
 from modelgen.sim.wall import Wall
 

@@ -601,8 +601,8 @@ def load_library_of(kind: str, tiny: Path, model: modelgen.Model) -> str:
         np.testing.assert_allclose(other.mass_matrix(q), model.functions["mass_matrix"](q),
                                    rtol=1e-12)
         return "*_model-*.json"
-    from modelgen.sim.plant import plant_equations
     from modelgen.sim.plant_library import compile_plant_library
+    from modelgen.sim.plant_rhs import plant_equations
 
     library, _ = compile_plant_library(plant_equations(model, False), "modelgen_plant",
                                        f"{model.arm.name}_modelgen_plant")

@@ -12,10 +12,10 @@ import yaml
 from modelgen import derive
 from modelgen.errors import ExperimentError, ModelgenError
 from modelgen.model.catalogue import ARMS_DIR, adam
+from modelgen.sim.drive import DriveKind
 from modelgen.sim.experiment_data import Change, Profile
 from modelgen.sim.experiment_file import experiments_from_dict, load_experiments
 from modelgen.sim.experiments import initial_state, run_experiment
-from modelgen.sim.plant import DriveKind
 
 ADAM_EXPERIMENTS = ARMS_DIR / "adam-experiments.yaml"
 

@@ -11,6 +11,7 @@ import pytest
 
 from modelgen.control import ReferenceController
 from modelgen.model.catalogue import ARMS_DIR
+from modelgen.sim.drive import Drive
 from modelgen.sim.linearize import (
     LinearizationError,
     controller_jacobians,
@@ -19,7 +20,7 @@ from modelgen.sim.linearize import (
     linearize_experiment,
 )
 from modelgen.sim.merit import envelope
-from modelgen.sim.plant import Drive, Plant
+from modelgen.sim.plant import Plant
 from modelgen.sim.simulate import ConstantReference, State, simulate
 
 ARM = ARMS_DIR / "adam.yaml"

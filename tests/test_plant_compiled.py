@@ -21,11 +21,12 @@ from modelgen.control import ReferenceController
 from modelgen.model.catalogue import ARMS_DIR
 from modelgen.sim import plant as plant_module
 from modelgen.sim import plant_library
+from modelgen.sim.drive import Drive
 from modelgen.sim.equilibrium import touching_posture
 from modelgen.sim.experiment_file import load_experiments
 from modelgen.sim.experiments import run_experiment
 from modelgen.sim.merit import figures_of_merit
-from modelgen.sim.plant import PLANT_ENV, Drive, Plant
+from modelgen.sim.plant import PLANT_ENV, Plant
 from modelgen.sim.simulate import State, simulate
 from modelgen.sim.wall import Wall, generalised_wall_force
 
@@ -196,7 +197,8 @@ import json, sys
 import numpy as np
 sys.path.insert(0, sys.argv[1])
 from test_plant_compiled import pusher
-from modelgen.sim.plant import Drive, Plant
+from modelgen.sim.drive import Drive
+from modelgen.sim.plant import Plant
 from modelgen.sim.wall import Wall
 plant = Plant(pusher(), Wall((0.0, 1.0, 0.0), 0.0, 1.0e4, friction=0.2),
               Drive.velocity_servo({"theta1": 10.0}), period=0.01, compiled=True)

@@ -20,7 +20,8 @@ from modelgen.native import (
     integrator_source,
     radau_coefficients,
 )
-from modelgen.sim.plant import Drive, Plant
+from modelgen.sim.drive import Drive
+from modelgen.sim.plant import Plant
 from modelgen.sim.plant_library import (
     CompiledIntegrator,
     PlantEquations,

@@ -10,9 +10,10 @@ from scipy import optimize
 
 from modelgen import arm_from_dict, derive
 from modelgen.model.catalogue import adam, flexible_chain, single_link
+from modelgen.sim.drive import Drive
 from modelgen.sim.equilibrium import static_deflections, static_equilibrium, touching_posture
 from modelgen.sim.merit import figures_of_merit
-from modelgen.sim.plant import Drive, Plant
+from modelgen.sim.plant import Plant
 from modelgen.sim.simulate import ConstantReference, State, energy, simulate
 from modelgen.sim.wall import Wall, generalised_wall_force
 

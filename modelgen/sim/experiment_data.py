@@ -13,8 +13,8 @@ import numpy as np
 
 from ..errors import ExperimentError
 from ..model.derive import Model
+from .drive import Drive, DriveKind
 from .merit import MeritWindows
-from .plant import Drive, DriveKind
 from .wall import Wall
 
 #: Gain names an experiment may override (the paper's Eq. 22 and Eq. 19 names).

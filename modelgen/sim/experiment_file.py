@@ -19,6 +19,7 @@ from ..model.arm import load_arm
 from ..model.reader import MAX_NAME_LENGTH, FieldReader
 from ..model.settings import AXES
 from ..model.yamlfile import load_yaml
+from .drive import Drive, DriveKind
 from .experiment_data import (
     GAIN_NAMES,
     MAX_FRICTION,
@@ -38,7 +39,6 @@ from .experiment_data import (
     Reference,
 )
 from .merit import MeritWindows
-from .plant import Drive, DriveKind
 from .wall import Wall
 
 _EXPERIMENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*\Z")

@@ -12,7 +12,7 @@ the wall in its rows), integrates one period ``T``. About a fixed point ``(x*, z
     z_{k+1} = Bc y_k + Ac z_k + Br r_k,    r = [p_d; f_d]
 
 with ``A, B, C`` the Jacobians of the plant's CasADi right-hand side and sensing
-(:func:`modelgen.sim.plant.plant_equations`), ``Phi`` and ``Gamma`` from one exponential of the
+(:func:`modelgen.sim.plant_rhs.plant_equations`), ``Phi`` and ``Gamma`` from one exponential of the
 augmented matrix ``[[A, B], [0, 0]] T``, and the controller's matrices the Jacobians of the
 law's step on CasADi scalars (:mod:`modelgen.control.casadi_step`). The closed loop over
 ``[x; z]`` is ``[[Phi + Gamma Dc C, Gamma Cc], [Bc C, Ac]]``; it is stable when its spectral
@@ -67,11 +67,12 @@ from ..model.arm import Arm, load_arm
 from ..model.derive import Model
 from ..output import OutputFolder
 from ..pipeline import Pipeline, build_pipeline
+from .drive import Drive, DriveKind
 from .equilibrium import static_residual
 from .experiment_data import Experiment
 from .experiment_file import load_experiments
 from .experiments import initial_state
-from .plant import Drive, DriveKind, plant_equations, plant_parameters
+from .plant_rhs import plant_equations, plant_parameters
 from .wall import Wall
 
 #: The files :meth:`Linearization.save` writes.

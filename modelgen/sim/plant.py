@@ -1,10 +1,10 @@
-"""The plant of the closed loop: the joint drives (paper Eq. 11) and the integrator of the
-full nonlinear model against the wall (see :mod:`modelgen.sim.simulate`).
+"""The plant of the closed loop: the integrator of the full nonlinear model against the wall
+(see :mod:`modelgen.sim.simulate`), its drives (paper Eq. 11) from :mod:`modelgen.sim.drive`.
 
-The right-hand side is one CasADi SX expression per (model, drive structure) whose numbers
-that vary from run to run are inputs, not constants: the held command, the servo gains, the
-wall's stiffness, friction, friction band, normal and offset (:func:`plant_parameters`). It is
-integrated in one of two ways:
+The right-hand side (:mod:`modelgen.sim.plant_rhs`) is one CasADi SX expression per (model,
+drive structure) whose numbers that vary from run to run are inputs, not constants: the held
+command, the servo gains, the wall's stiffness, friction, friction band, normal and offset
+(:func:`~modelgen.sim.plant_rhs.plant_parameters`). It is integrated in one of two ways:
 
 compiled (the default where a C compiler exists)
     The right-hand side, its Jacobian by the state (by the chain rule through M^-1) and the
@@ -28,14 +28,12 @@ experiments agree to 1e-4 relative (see the tests and ``benchmarks/simulate.py``
 
 from __future__ import annotations
 
-import enum
 import logging
 import math
 import os
 import time
 import weakref
 from collections import OrderedDict
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -45,6 +43,7 @@ import numpy as np
 from ..cache import safe_stem, warn_once
 from ..compile import CompileError, compiler
 from ..model.derive import Model
+from .drive import Drive, DriveKind
 from .plant_library import (
     DEFAULT_ATOL,
     DEFAULT_RTOL,
@@ -56,7 +55,8 @@ from .plant_library import (
     array_address,
     compile_plant_library,
 )
-from .wall import WALL_PARAMETERS, Wall, contact_terms, wall_parameters
+from .plant_rhs import plant_equations, plant_parameters
+from .wall import Wall
 
 log = logging.getLogger(__name__)
 
@@ -65,170 +65,6 @@ log = logging.getLogger(__name__)
 PLANT_ENV = "MODELGEN_PLANT"
 #: The most integrators kept for reuse (one per model, drive structure, grid and tolerances).
 MAX_INTEGRATORS = 32
-
-
-class DriveKind(enum.Enum):
-    """How the joint torques arise from the velocity command."""
-
-    VELOCITY_SERVO = "velocity_servo"
-    IDEAL = "ideal"
-    FREE = "free"
-
-
-@dataclass(frozen=True)
-class Drive:
-    """The joint drives.
-
-    ``gains`` are the velocity-feedback gains Lambda [N m s/rad] of paper Eq. 11, one per joint,
-    as ``(joint name, gain)`` pairs; used by :attr:`DriveKind.VELOCITY_SERVO` only. Build one
-    with :meth:`velocity_servo`, :meth:`ideal` or :meth:`free`.
-    """
-
-    kind: DriveKind = DriveKind.VELOCITY_SERVO
-    gains: tuple[tuple[str, float], ...] = ()
-
-    @classmethod
-    def velocity_servo(cls, gains: Mapping[str, float]) -> Drive:
-        """tau = Lambda (theta_dot_com - theta_dot), Lambda = diag(gains) [N m s/rad]."""
-        pairs = tuple((str(k), float(v)) for k, v in gains.items())
-        for name, value in pairs:
-            if not math.isfinite(value) or value < 0:
-                raise ValueError(f"servo gain of {name} must be a non-negative number, "
-                                 f"got {value}")
-        return cls(DriveKind.VELOCITY_SERVO, pairs)
-
-    @classmethod
-    def ideal(cls) -> Drive:
-        """theta_dot = theta_dot_com exactly."""
-        return cls(DriveKind.IDEAL)
-
-    @classmethod
-    def free(cls) -> Drive:
-        """No joint torque at all (for energy checks)."""
-        return cls(DriveKind.FREE)
-
-    def gain_vector(self, model: Model) -> np.ndarray:
-        """Lambda as a vector over ``model.joint_names``, shape (n_joints,) [N m s/rad]."""
-        if self.kind is not DriveKind.VELOCITY_SERVO:
-            return np.zeros(model.n_joints)
-        given = dict(self.gains)
-        missing = [j for j in model.joint_names if j not in given]
-        extra = [j for j in given if j not in model.joint_names]
-        if missing or extra:
-            raise ValueError(f"servo gains must name exactly the joints {model.joint_names}; "
-                             f"missing {missing}, unknown {extra}")
-        return np.array([given[j] for j in model.joint_names])
-
-
-def joint_torques(model: Model, drive: Drive, qd: Any, theta_dot_com: Any) -> np.ndarray:
-    """Drive torques, shape (n_joints,) [N m]: Lambda (theta_dot_com - theta_dot) (Eq. 11)."""
-    qd = np.asarray(qd, dtype=float).reshape(-1)
-    return drive.gain_vector(model) * (np.asarray(theta_dot_com, dtype=float)
-                                       - qd[:model.n_joints])
-
-
-# ---- the parametric right-hand side ------------------------------------------------------------
-
-
-def plant_parameters(model: Model, wall: Wall | None, drive: Drive) -> np.ndarray:
-    """The plant's parameter vector, shape (2 n_joints + 7,): ``[u (n_j), Lambda (n_j)
-    [N m s/rad], the wall's numbers (7, see :data:`~modelgen.sim.wall.WALL_PARAMETERS`)]``, the
-    command ``u`` [rad/s] left zero (it is set every sample)."""
-    nj = model.n_joints
-    return np.concatenate([np.zeros(nj), drive.gain_vector(model), wall_parameters(wall)])
-
-
-def plant_equations(model: Model, ideal: bool) -> PlantEquations:
-    """The SX right-hand side of the plant (paper Eqs. 2-3 with Eq. 11 and Eq. 25)::
-
-        M qdd = tau + J_ee^T (F + F_f) - h - g - dV_e/dq - D qd
-
-    ``D`` is the model's damping matrix where it has one (zero otherwise); for the ideal drive
-    only the deflection rows are integrated, the joint rates being the command."""
-    f = model.functions
-    n, nj = model.n, model.n_joints
-    u = ca.SX.sym("u", nj)
-    lam = ca.SX.sym("Lambda", nj)
-    wall_p = ca.SX.sym("wall", len(WALL_PARAMETERS))
-    p = ca.vertcat(u, lam, wall_p)
-    if ideal:
-        theta, e, ed = ca.SX.sym("theta", nj), ca.SX.sym("e", n - nj), ca.SX.sym("ed", n - nj)
-        q, qd, x = ca.vertcat(theta, e), ca.vertcat(u, ed), ca.vertcat(theta, e, ed)
-    else:
-        q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
-        x = ca.vertcat(q, qd)
-    M = f["mass_matrix"](q)
-    position = f["end_effector_position"](q)
-    J = f["end_effector_jacobian"](q)
-    force, normal_force = contact_terms(position, ca.mtimes(J, qd), wall_p)
-    # the generalised force sum (everything but M qdd)
-    rhs = ca.mtimes(J.T, force) - f["bias_vector"](q, qd) - f["gravity_vector"](q) \
-        - f["elastic_force"](q)
-    damping = f.get("damping_matrix")
-    if damping is not None:
-        D = damping(q)
-        if not D.is_zero():
-            rhs = rhs - ca.mtimes(D, qd)
-    if ideal:
-        rows = slice(nj, n)
-        M_e, r_e = M[rows, rows], rhs[rows]
-        edd = _spd_solve(M_e, r_e)
-        ode = ca.vertcat(u, ed, edd)
-        # d edd/dx = M_ee^-1 (dr_e/dx - d(M_ee a)/dx |a=edd)
-        nx = x.numel()
-        if n > nj:
-            a = ca.SX.sym("a", n - nj)
-            lhs = ca.mtimes(M_e, a)
-            sol = _spd_solve(M_e, ca.substitute(ca.jacobian(r_e, x) - ca.jacobian(lhs, x),
-                                                a, edd))
-        else:  # a rigid arm: nothing but the joints, which follow the command
-            sol = ca.SX(0, nx)
-        jac_x = ca.vertcat(ca.SX.zeros(nj, nx), ca.horzcat(ca.SX.zeros(n - nj, n),
-                                                          ca.SX.eye(n - nj)), sol)
-    else:
-        tau = ca.vertcat(lam * (u - qd[:nj]), ca.SX.zeros(n - nj))
-        r = tau + rhs
-        qdd = _spd_solve(M, r)
-        ode = ca.vertcat(qd, qdd)
-        a = ca.SX.sym("a", n)
-        lhs = ca.mtimes(M, a)
-        sol = _spd_solve(M, ca.substitute(ca.jacobian(r, x) - ca.jacobian(lhs, x), a, qdd))
-        jac_x = ca.vertcat(ca.horzcat(ca.SX.zeros(n, n), ca.SX.eye(n)), sol)
-    return PlantEquations(x, p, ode, jac_x, q, position, normal_force)
-
-
-def _spd_solve(M: ca.SX, B: ca.SX) -> ca.SX:
-    """``M^-1 B`` for a symmetric positive definite ``M`` (n, n) and ``B`` (n, k), by an
-    ``L D L^T`` factorisation written out in SX (a few hundred operations for n = 7, against
-    over a thousand for CasADi's general symbolic QR)."""
-    n = M.shape[0]
-    L: list[list[Any]] = [[None] * n for _ in range(n)]
-    d: list[Any] = []
-    inv_d: list[Any] = []
-    for j in range(n):
-        dj = M[j, j]
-        for k in range(j):
-            dj = dj - L[j][k] * L[j][k] * d[k]
-        d.append(dj)
-        inv_d.append(1 / dj)
-        for i in range(j + 1, n):
-            lij = M[i, j]
-            for k in range(j):
-                lij = lij - L[i][k] * L[j][k] * d[k]
-            L[i][j] = lij * inv_d[j]
-    y: list[Any] = []
-    for i in range(n):  # L y = B
-        row = B[i, :]
-        for k in range(i):
-            row = row - L[i][k] * y[k]
-        y.append(row)
-    x: list[Any] = [None] * n
-    for i in reversed(range(n)):  # D L^T x = y
-        row = y[i] * inv_d[i]
-        for k in range(i + 1, n):
-            row = row - L[k][i] * x[k]
-        x[i] = row
-    return ca.vertcat(*x)
 
 
 @dataclass(frozen=True)
@@ -602,6 +438,4 @@ def _integrator(dae: ca.Function, grid: tuple[float, ...], opts: dict[str, Any])
     return integrator
 
 
-__all__ = ["PLANT_ENV", "Drive", "DriveKind", "Plant", "PlantFunctions",
-           "joint_torques", "plant_equations", "plant_functions", "plant_parameters",
-           "use_compiled"]
+__all__ = ["PLANT_ENV", "Plant", "PlantFunctions", "plant_functions", "use_compiled"]

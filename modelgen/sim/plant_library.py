@@ -42,7 +42,7 @@ class PlantEquations:
     """The plant's SX expressions for one model and drive structure.
 
     ``x`` the state (``[q; qd]``, or ``[theta; e; e_dot]`` for the ideal drive), ``p`` the
-    parameters (:func:`modelgen.sim.plant.plant_parameters`), ``ode`` dx/dt, ``jac_x`` its
+    parameters (:func:`modelgen.sim.plant_rhs.plant_parameters`), ``ode`` dx/dt, ``jac_x`` its
     Jacobian with respect to ``x`` (by the chain rule through M^-1, not by differentiating a
     symbolic factorisation), ``q`` the coordinates, ``position`` the end-effector position (3,) and
     ``normal_force`` f_n, both functions of ``q`` and ``p``.

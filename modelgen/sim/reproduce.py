@@ -33,12 +33,12 @@ from .controllers import (
     check_c_against_python,
     make_controller,
 )
+from .drive import DriveKind
 from .equilibrium import static_equilibrium
 from .experiment_data import Experiment
 from .experiment_file import ExperimentSet, load_experiments
 from .experiments import initial_state, run_experiment
 from .merit import FiguresOfMerit, display_unit, figures_of_merit
-from .plant import DriveKind
 from .plant_library import DEFAULT_ATOL, DEFAULT_RTOL
 from .report import (
     coordinate_units,

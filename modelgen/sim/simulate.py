@@ -52,10 +52,10 @@ Integration
     both methods handle without step-size limits.
 
 Modules
-    The wall is :mod:`modelgen.sim.wall`, the drives and the integrator
-    :mod:`modelgen.sim.plant`, the plant at rest (static equilibrium, static deflections, the
-    touching posture) :mod:`modelgen.sim.equilibrium`; this module holds the sampled loop and
-    re-exports their names.
+    The wall is :mod:`modelgen.sim.wall`, the drives :mod:`modelgen.sim.drive`, the
+    integrator :mod:`modelgen.sim.plant`, the plant at rest (static equilibrium, static
+    deflections, the touching posture) :mod:`modelgen.sim.equilibrium`; this module holds the
+    sampled loop and re-exports their names.
 """
 
 from __future__ import annotations
@@ -70,7 +70,8 @@ import numpy as np
 
 from ..errors import SimulationError
 from ..model.derive import Model
-from .plant import Drive, DriveKind, Plant
+from .drive import Drive, DriveKind
+from .plant import Plant
 from .plant_library import DEFAULT_ATOL, DEFAULT_RTOL
 from .wall import Wall
 

@@ -193,7 +193,8 @@ def cmd_linearize(args: argparse.Namespace) -> int:
     from .model.arm import load_arm
     from .output import OutputFolder
     from .pipeline import build_pipeline
-    from .sim.linearize import LINEAR_FILES, experiment_named, linearize
+    from .sim.linearization import LINEAR_FILES
+    from .sim.linearize import experiment_named, linearize
 
     start = time.perf_counter()
     arm = load_arm(args.arm)

@@ -12,13 +12,9 @@ import pytest
 from modelgen.control import ReferenceController
 from modelgen.model.catalogue import ARMS_DIR
 from modelgen.sim.drive import Drive
-from modelgen.sim.linearize import (
-    LinearizationError,
-    controller_jacobians,
-    experiment_named,
-    linearize,
-    linearize_experiment,
-)
+from modelgen.sim.linear_controller import controller_jacobians
+from modelgen.sim.linearization import LinearizationError
+from modelgen.sim.linearize import experiment_named, linearize, linearize_experiment
 from modelgen.sim.merit import envelope
 from modelgen.sim.plant import Plant
 from modelgen.sim.simulate import ConstantReference, State, simulate
@@ -138,11 +134,8 @@ def test_an_integrator_against_a_proportional_loop_is_marginal(adam_pipeline, ex
     position loop's error, so the loop has an eigenvalue 1 (marginal, not asymptotically
     stable); the nonlinear loop started off the fixed point along that direction stays
     there (50 samples) instead of returning."""
-    from modelgen.sim.linearize import (
-        MARGINAL_TOLERANCE,
-        controller_state_names,
-        observable_basis,
-    )
+    from modelgen.sim.linear_controller import controller_state_names, observable_basis
+    from modelgen.sim.linearization import MARGINAL_TOLERANCE
 
     exp = experiments["z-suppressed"]
     lin = linearize_experiment(adam_pipeline, exp, overrides={"K_p": 40.0})

@@ -22,7 +22,8 @@ from ..errors import SimulationError
 from ..pipeline import Pipeline
 from ..sim.experiment_data import Experiment
 from ..sim.experiments import run_experiment
-from ..sim.linearize import Linearization, linearize_experiment
+from ..sim.linearization import Linearization
+from ..sim.linearize import linearize_experiment
 from ..sim.merit import figures_of_merit
 from ..sim.simulate import SimulationResult
 from ..sim.verdict import classify, deflection_bounds

@@ -357,12 +357,12 @@ def test_a_gain_the_law_lacks_fails_before_anything_is_emitted(capsys, tmp_path,
     """planar2's decomposition leaves nothing free: K_v fails right after decomposing."""
     from helpers import cli_error
 
-    import modelgen.sim.reproduce as reproduce
+    import modelgen.sim.experiment_runs as experiment_runs
 
     def no_emission(*args, **kwargs):
         raise AssertionError("emitted before the gains were checked")
 
-    monkeypatch.setattr(reproduce, "emit", no_emission)
+    monkeypatch.setattr(experiment_runs, "emit", no_emission)
     data = yaml.safe_load((ARMS_DIR / "planar2-experiments.yaml").read_text(encoding="utf-8"))
     data["arm"] = str(ARMS_DIR / "planar2.yaml")
     data["experiments"]["force"]["controller"] = {"K_v": 5.0}

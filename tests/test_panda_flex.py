@@ -22,7 +22,7 @@ from modelgen.pipeline import build_pipeline
 from modelgen.sim.experiment_file import load_experiments
 from modelgen.sim.experiments import run_experiment
 from modelgen.sim.plant import PLANT_ENV
-from modelgen.sim.reproduce import static_settled_force
+from modelgen.sim.settled_force import static_settled_force
 
 ARM = ARMS_DIR / "panda-flex.yaml"
 EXPERIMENTS = ARMS_DIR / "panda-flex-experiments.yaml"

@@ -337,7 +337,8 @@ def _beam_result(arm, t):
 
 def test_a_large_arm_shows_its_named_coordinates_with_units():
     from modelgen.sim.report import _experiment_figure, named_deflections
-    from modelgen.sim.reproduce import SettledForce, summary_table
+    from modelgen.sim.reproduce_report import summary_table
+    from modelgen.sim.settled_force import SettledForce
 
     arm = _beam_arm()
     t = np.round(np.arange(0.0, 3.0 + 1e-9, 0.01), 12)
@@ -371,7 +372,8 @@ def test_a_large_arm_shows_its_named_coordinates_with_units():
 
 
 def test_runs_of_different_lengths_state_their_own_windows():
-    from modelgen.sim.reproduce import SettledForce, summary_table
+    from modelgen.sim.reproduce_report import summary_table
+    from modelgen.sim.settled_force import SettledForce
 
     runs = {}
     for name, end in (("short", 1.5), ("long", 4.0)):

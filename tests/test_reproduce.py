@@ -17,7 +17,8 @@ from modelgen.sim.controllers import load_emitted_python, set_parameters
 from modelgen.sim.experiment_file import load_experiments
 from modelgen.sim.experiments import run_experiment
 from modelgen.sim.merit import figures_of_merit
-from modelgen.sim.reproduce import static_settled_force, summary_table
+from modelgen.sim.reproduce_report import summary_table
+from modelgen.sim.settled_force import static_settled_force
 
 ROOT = Path(__file__).resolve().parent.parent
 EMITTED = ROOT / "generated" / "adam" / "python" / "adam_controller.py"

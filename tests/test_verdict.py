@@ -179,13 +179,14 @@ def test_an_integrator_failure_is_one_line(capsys, tmp_path, monkeypatch):
 
 
 def test_the_k_fi_paragraph_only_for_runs_without_a_force_integral(adam_pipeline):
-    from modelgen.sim.reproduce import SettledForce, _notes
+    from modelgen.sim.reproduce_report import report_notes
+    from modelgen.sim.settled_force import SettledForce
 
     settled = {"y": SettledForce(10.0, 10.0, "f_d (the force integral K_fi removes the error)"),
                "z": SettledForce(1.8, 1.8, "static equilibrium with tau = Lambda ...")}
-    both = _notes(adam_pipeline, ("y", "z"), {}, settled, None, "python", {}, [])
+    both = report_notes(adam_pipeline, ("y", "z"), {}, settled, None, "python", {}, [])
     assert "In z the law runs with a velocity servo" in both and "In y" not in both
-    only_y = _notes(adam_pipeline, ("y",), {}, settled, None, "python", {}, [])
+    only_y = report_notes(adam_pipeline, ("y",), {}, settled, None, "python", {}, [])
     assert "K_fi = 0" not in only_y and "Set `K_fi`" not in only_y
 
 

@@ -1,0 +1,68 @@
+"""The settled contact force of a run checked against an independent static equilibrium of the
+plant under the control law at rest (what :func:`modelgen.sim.reproduce.reproduce` reports)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..control import ControllerState, ReferenceController
+from ..pipeline import Pipeline
+from .drive import DriveKind
+from .equilibrium import static_equilibrium
+from .experiment_data import Experiment
+from .experiments import initial_state
+
+
+@dataclass(frozen=True)
+class SettledForce:
+    """The settled contact force of a run against the static equilibrium of the plant under
+    the control law's steady state (or f_d, when an integral term removes the error)."""
+
+    simulated: float
+    static: float
+    how: str
+
+    @property
+    def relative_error(self) -> float:
+        return abs(self.simulated - self.static) / max(abs(self.static), 1e-12)
+
+
+def static_settled_force(pipe: Pipeline, experiment: Experiment) -> tuple[float, str]:
+    """Solve the static equations of the plant (q_dot = 0) with the joint torques of the
+    velocity servo driven by the control law at rest, ``tau = Lambda_servo theta_dot_com(q)``,
+    for the experiment's final references. Returns (f_n [N], how it was obtained)."""
+    law = pipe.law.with_overrides(experiment.resolved_gains(pipe.decomposition.free_deflections))
+    g = law.gains
+    end = experiment.duration
+    state0 = initial_state(pipe.model, experiment)
+    reference = experiment.reference.resolve(pipe.model.end_effector_position(state0.q))
+    f_d, p_d = reference.f_d(end), reference.p_d(end)
+    if g.K_fi > 0:
+        return float(f_d), "f_d (the force integral K_fi removes the error)"
+    if experiment.drive.kind is not DriveKind.VELOCITY_SERVO:
+        return float(f_d), "f_d (an ideal servo integrates the force error)"
+    controller = ReferenceController(law)
+    nj = pipe.model.n_joints
+    servo = experiment.drive.gain_vector(pipe.model)
+    wall = experiment.wall
+    zero = ControllerState(np.zeros(3), 0.0, np.zeros(len(law.free_deflection_index)))
+
+    def joint_torques(q: np.ndarray) -> np.ndarray:
+        f_n = wall.normal_force(pipe.model.end_effector_position(q))
+        step, _ = controller.compute(zero, end, q[:nj], q[nj:], f_n, p_d, f_d)
+        return servo * step.theta_dot_com
+
+    try:
+        eq = static_equilibrium(pipe.model, wall, state0.q[:nj], state0.q[nj:], joint_torques)
+    except RuntimeError:
+        # e.g. a redundant arm whose servo does not hold its self-motion against gravity:
+        # the law then has no rest state near the start posture.
+        return math.nan, ("none: no static equilibrium with tau = Lambda theta_dot_com(q) near "
+                          "the initial posture")
+    return float(eq.f_n), "static equilibrium with tau = Lambda theta_dot_com(q)"
+
+
+__all__ = ["SettledForce", "static_settled_force"]

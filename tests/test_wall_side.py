@@ -20,7 +20,8 @@ from modelgen.model import catalogue
 from modelgen.model.catalogue import ARMS_DIR
 from modelgen.model.settings import TaskConstraintError
 from modelgen.pipeline import build_pipeline
-from modelgen.sim.experiment_file import experiments_from_dict, load_experiments, wall_plane
+from modelgen.sim.experiment_file import experiments_from_dict, load_experiments
+from modelgen.sim.experiment_sections import wall_plane
 
 ADAM = ARMS_DIR / "adam.yaml"
 PLANAR2 = ARMS_DIR / "planar2.yaml"

@@ -5,6 +5,7 @@ at its end, and the contact and friction regime there in words (see
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -84,19 +85,7 @@ def operating_point(pipe: Pipeline, law: Any, experiment: Experiment, *,
         z_next = np.r_[nxt.I_p, nxt.I_f, nxt.I_e]
         return np.r_[res, V @ (z_next - z) / period, W @ z]
 
-    v, res, message = np.r_[q0, np.zeros(nz)], math.inf, ""
-    # hybr first; Levenberg-Marquardt where hybr stalls (a family of fixed points makes the
-    # equations' Jacobian singular)
-    for method in ("hybr", "lm"):
-        sol = optimize.root(residual, v if math.isfinite(res) else np.r_[q0, np.zeros(nz)],
-                            method=method, tol=1e-12)
-        if np.all(np.isfinite(sol.x)):
-            trial = float(np.linalg.norm(residual(sol.x)))
-            if trial < res:
-                v, res = sol.x, trial
-        message = " ".join(str(sol.message).split())
-        if res <= FIXED_POINT_TOLERANCE:
-            break
+    v, res, message = _solve(residual, np.r_[q0, np.zeros(nz)])
     if res > FIXED_POINT_TOLERANCE:
         raise LinearizationError(f"experiments.{experiment.name}: no fixed point of the loop "
                                  f"near the {'guess' if guess is not None else 'initial posture'}"
@@ -115,6 +104,26 @@ def operating_point(pipe: Pipeline, law: Any, experiment: Experiment, *,
     p, f_n = sense(q)
     return OperatingPoint(q=q, z=z, u=u, p=p, f_n=f_n, p_d=p_d, f_d=f_d, t=t_end,
                           residual=res, regime=_regime(wall, f_n))
+
+
+def _solve(residual: Callable[[np.ndarray], np.ndarray], start: np.ndarray
+           ) -> tuple[np.ndarray, float, str]:
+    """A root of ``residual`` from ``start``: the best point found, the norm of its residual
+    and the solver's last message (in one line)."""
+    v, res, message = start, math.inf, ""
+    # hybr first; Levenberg-Marquardt where hybr stalls (a family of fixed points makes the
+    # equations' Jacobian singular)
+    for method in ("hybr", "lm"):
+        sol = optimize.root(residual, v if math.isfinite(res) else start.copy(),
+                            method=method, tol=1e-12)
+        if np.all(np.isfinite(sol.x)):
+            trial = float(np.linalg.norm(residual(sol.x)))
+            if trial < res:
+                v, res = sol.x, trial
+        message = " ".join(str(sol.message).split())
+        if res <= FIXED_POINT_TOLERANCE:
+            break
+    return v, res, message
 
 
 def _regime(wall: Wall | None, f_n: float) -> str:

@@ -29,7 +29,14 @@ from ..pipeline import Pipeline, build_pipeline
 from . import fields
 from .controllers import CONTROLLERS
 from .experiment_file import ExperimentSet, load_experiments
-from .experiment_runs import Runs, Steps, check_gains, convergence_changes, emit_and_check
+from .experiment_runs import (
+    FieldRun,
+    Runs,
+    Steps,
+    check_gains,
+    convergence_changes,
+    emit_and_check,
+)
 from .merit import FiguresOfMerit
 from .report import output_names, suppression_statement, write_report
 from .reproduce_fields import in_other_field
@@ -156,13 +163,7 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     all_experiments, names = _select(exp_path, arm_data, tuple(dict.fromkeys(only)))
     out = Path(out) if out is not None else Path("modelgen-out") / arm_data.name
     comparisons = all_experiments.comparisons
-    # Every target is checked before anything is written or simulated: a refusal costs nothing.
-    OutputFolder(out, force=force).check(
-        output_names(names, comparisons=comparisons)
-        + ([fields.MODES_PLOT] if other_arm is not None else []))
-    if field is not None:
-        OutputFolder(out / field, force=force).check(
-            output_names(names, comparisons=comparisons, report=False))
+    _check_targets(out, names, comparisons, field, other_arm is not None, force)
     header = f"modelgen {command}: {arm}"
     progress(header + (f", experiment{'s' if len(names) > 1 else ''} {', '.join(names)}"
                        if command != "reproduce" else ""))
@@ -177,14 +178,8 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     runs = Runs(all_experiments, names, controller, force, steps, all_coordinates)
     first = runs.run(pipe, emitted, out)
 
-    changes: dict[str, tuple[float, str]] = {}
-    if convergence:
-        steps.begin()
-        changes = convergence_changes(all_experiments, names, first.run, first.figures, progress)
-        steps.done("convergence (tolerances halved)")
-        worst = max(changes.items(), key=lambda kv: kv[1][0])
-        progress(f"  halving the integrator tolerances changes every figure of merit by at "
-                 f"most {100 * worst[1][0]:.2g} % ({worst[0]}: {worst[1][1]})")
+    changes = (_convergence_study(all_experiments, names, first, steps) if convergence
+               else {})
 
     present = [g for g in comparisons if all(c in first.figures for c in g)]
     statements = [suppression_statement(first.figures, g, shown=first.shown) for g in present]
@@ -219,3 +214,29 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     return ReproduceResult(out, pipe, first.results, first.figures, first.settled, changes,
                            difference, report, steps.timings,
                            second.figures if second is not None else None, verdicts)
+
+
+def _check_targets(out: Path, names: tuple[str, ...], comparisons: tuple[tuple[str, ...], ...],
+                   field: str | None, modes_plot: bool, force: bool) -> None:
+    """Every target is checked before anything is written or simulated: a refusal costs
+    nothing (``out/<field>`` too with ``field``, the modes' plot with ``modes_plot``)."""
+    OutputFolder(out, force=force).check(
+        output_names(names, comparisons=comparisons)
+        + ([fields.MODES_PLOT] if modes_plot else []))
+    if field is not None:
+        OutputFolder(out / field, force=force).check(
+            output_names(names, comparisons=comparisons, report=False))
+
+
+def _convergence_study(experiments: ExperimentSet, names: tuple[str, ...], first: FieldRun,
+                       steps: Steps) -> dict[str, tuple[float, str]]:
+    """The experiments again with the integrator tolerances halved (timed), and the largest
+    change reported: the changes by experiment (see
+    :func:`~modelgen.sim.experiment_runs.convergence_changes`)."""
+    steps.begin()
+    changes = convergence_changes(experiments, names, first.run, first.figures, steps.progress)
+    steps.done("convergence (tolerances halved)")
+    worst = max(changes.items(), key=lambda kv: kv[1][0])
+    steps.progress(f"  halving the integrator tolerances changes every figure of merit by at "
+                   f"most {100 * worst[1][0]:.2g} % ({worst[0]}: {worst[1][1]})")
+    return changes

@@ -270,12 +270,8 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
     SimulationResult
     """
     wall_start = time.perf_counter()
-    if plant is None:
-        plant = Plant(model, wall, drive, period=period, rtol=rtol, atol=atol,
-                      output_substeps=output_substeps, max_step=max_step, compiled=compiled)
-    elif plant.model is not model or plant.wall != wall or plant.drive != drive \
-            or abs(plant.period - period) > 1e-15:
-        raise ValueError("the plant was built for another model, wall, drive or period")
+    plant = _plant_for(plant, model, wall, drive, period, rtol=rtol, atol=atol,
+                       output_substeps=output_substeps, max_step=max_step, compiled=compiled)
     q, qd = _start(model, initial_state)
     ts = _sample_times(start_time, duration, period)
     rows, n_steps = len(ts), len(ts) - 1
@@ -294,11 +290,7 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
         p, fn = plant.sense(q)
         p_d = np.asarray(reference.p_d(t), dtype=float).reshape(3)
         f_d = float(reference.f_d(t))
-        u = np.asarray(controller.step(t, q[:nj].copy(), q[nj:].copy(), fn, p_d.copy(), f_d),
-                       dtype=float).reshape(-1)
-        if u.shape != (nj,) or not np.all(np.isfinite(u)):
-            raise ValueError(f"the controller returned {u!r} at t = {t:.4f} s; expected "
-                             f"{nj} finite joint velocity commands {model.joint_names}")
+        u = _command(controller, model, t, q, fn, p_d, f_d)
         if drive.kind is DriveKind.IDEAL:
             qd = plant.command_jump(q, qd, u)
         Q[k], QD[k], FN[k], P[k], U[k], PD[k], FD[k] = q, qd, fn, p, u, p_d, f_d
@@ -306,12 +298,7 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
             fine.append((t, q, qd))
         if k == rows - 1:
             break
-        try:
-            qs, qds = plant.advance(q, qd, u)
-        except RuntimeError as exc:
-            raise SimulationError(f"simulation of {model.arm.name} failed in the sample at "
-                                  f"t = {t:.4f} s: {exc} (verdict: integrator failure)"
-                                  ) from None
+        qs, qds = _advance(plant, model, t, q, qd, u)
         if fine is not None:
             for i in range(substeps - 1):
                 fine.append((t + period * (i + 1) / substeps, qs[i], qds[i]))
@@ -325,10 +312,48 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
                             joint_names=tuple(model.joint_names),
                             deflection_names=tuple(model.deflection_names),
                             period=float(period), fine=fine_out, wall_seconds=seconds,
-                            info={"plant_build_seconds": plant.build_seconds,
-                                  "plant_compiled": plant.compiled,
-                                  "drive": drive.kind.value, "rtol": plant.rtol,
-                                  "atol": plant.atol})
+                            info=_run_info(plant, drive))
+
+
+def _plant_for(plant: Plant | None, model: Model, wall: Wall | None, drive: Drive,
+               period: float, **options: Any) -> Plant:
+    """The plant of a run: ``plant`` checked against the run's model, wall, drive and period,
+    or, when None, one built with ``options`` (see :class:`Plant`)."""
+    if plant is None:
+        return Plant(model, wall, drive, period=period, **options)
+    if plant.model is not model or plant.wall != wall or plant.drive != drive \
+            or abs(plant.period - period) > 1e-15:
+        raise ValueError("the plant was built for another model, wall, drive or period")
+    return plant
+
+
+def _command(controller: Controller, model: Model, t: float, q: np.ndarray, fn: float,
+             p_d: np.ndarray, f_d: float) -> np.ndarray:
+    """The controller's command (n_joints,) [rad/s] at the sample ``t`` [s], checked."""
+    nj = model.n_joints
+    u = np.asarray(controller.step(t, q[:nj].copy(), q[nj:].copy(), fn, p_d.copy(), f_d),
+                   dtype=float).reshape(-1)
+    if u.shape != (nj,) or not np.all(np.isfinite(u)):
+        raise ValueError(f"the controller returned {u!r} at t = {t:.4f} s; expected "
+                         f"{nj} finite joint velocity commands {model.joint_names}")
+    return u
+
+
+def _advance(plant: Plant, model: Model, t: float, q: np.ndarray, qd: np.ndarray,
+             u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """One period from the sample ``t`` [s] (see :meth:`Plant.advance`); an integrator that
+    gives up is a :class:`~modelgen.errors.SimulationError`."""
+    try:
+        return plant.advance(q, qd, u)
+    except RuntimeError as exc:
+        raise SimulationError(f"simulation of {model.arm.name} failed in the sample at "
+                              f"t = {t:.4f} s: {exc} (verdict: integrator failure)") from None
+
+
+def _run_info(plant: Plant, drive: Drive) -> dict[str, Any]:
+    """What a :class:`SimulationResult`'s ``info`` records of the plant."""
+    return {"plant_build_seconds": plant.build_seconds, "plant_compiled": plant.compiled,
+            "drive": drive.kind.value, "rtol": plant.rtol, "atol": plant.atol}
 
 
 def _start(model: Model, initial_state: State | Any) -> tuple[np.ndarray, np.ndarray]:

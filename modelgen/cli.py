@@ -47,13 +47,6 @@ def _integer(text: str | None, option: str, low: int, high: int) -> int | None:
     return value
 
 
-def _model(path: str):
-    from .model.arm import load_arm
-    from .model.derive import derive
-
-    return derive(load_arm(path))
-
-
 def cmd_derive(args: argparse.Namespace) -> int:
     from .model.arm import load_arm
     from .model.derive import derive
@@ -112,9 +105,15 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def cmd_decompose(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     from .analysis.decompose import decompose
+    from .errors import ConstraintError
+    from .model.arm import load_arm
+    from .model.derive import derive
     from .model.settings import MAX_RANGE_DEG, MAX_SAMPLES
     from .output import check_file
+    from .pipeline import task_constraint
 
     range_deg = _number(args.range, "--range", lambda v: 0.0 < v <= MAX_RANGE_DEG,
                         f"a positive angle in degrees, at most {MAX_RANGE_DEG:g}")
@@ -123,9 +122,15 @@ def cmd_decompose(args: argparse.Namespace) -> int:
                         "a number between 0 and 1 (exclusive)")
     if args.plot is not None:
         check_file(args.plot, force=args.force, suffix=".png", what="plot")
-    model = _model(args.arm)
-    dec = decompose(model, args.constraint, range_deg=range_deg, samples=samples,
-                    threshold=threshold)
+    arm = load_arm(args.arm)
+    model = derive(arm)
+    if args.constraint is None and arm.task.expression is None:
+        raise ConstraintError(f"arm {arm.name!r}: no constraint given and the arm file has no "
+                              "task.constraint (or task.plane)")
+    given = {"range_deg": range_deg, "samples": samples, "threshold": threshold}
+    options = replace(arm.task.decomposition, **{k: v for k, v in given.items() if v is not None})
+    dec = decompose(model, task_constraint(arm, args.constraint), nominal=arm.task.nominal,
+                    options=options)
     print(dec.report())
     if args.plot is not None:
         print(f"wrote {dec.plot(args.plot, force=args.force)}")
@@ -292,29 +297,9 @@ def _posture(text: str, joints: tuple[str, ...]) -> dict[str, float]:
     return out
 
 
-def _modes_task(arm: Any) -> Any:
-    """What ``modes`` needs of the task: the model, the constraint and the decomposition
-    (its nominal posture on the constraint, its path), never the control law (modes need
-    only the servo gains; gains naming the other elastic field's coordinates are refused
-    where the law is built)."""
-    from types import SimpleNamespace
-
-    from .analysis.constraint import Constraint
-    from .analysis.decompose import decompose
-    from .model.derive import derive
-
-    model = derive(arm)
-    constraint = Constraint.from_task(arm.task, arm.source)
-    return SimpleNamespace(model=model, constraint=constraint,
-                           decomposition=decompose(model, constraint))
-
-
 def cmd_modes(args: argparse.Namespace) -> int:
-    from .analysis.modes import deflection_modes, servo_gains, torsion_note
-    from .analysis.statics import static_deflection
+    from .analysis.modes_report import modes_report
     from .model.arm import load_arm
-    from .model.derive import derive
-    from .model.fields import arm_with_field
     from .output import check_file
 
     wall_k = _number(args.contact, "--contact", lambda v: 0.0 < v <= 1e9,
@@ -322,62 +307,18 @@ def cmd_modes(args: argparse.Namespace) -> int:
     arm = load_arm(args.arm)
     if args.compare_fields:
         return _compare_fields(args, arm)
-    if args.field is not None:
-        arm = arm_with_field(arm, args.field)
-    has_task = arm.task.expression is not None
     for option, given in (("--plot", args.plot), ("--contact", wall_k)):
-        if given is not None and not has_task:
+        if given is not None and arm.task.expression is None:
             raise ModelgenError(f"{option}: needs the task's constraint (the wall); "
                                 f"{args.arm} has no task constraint")
     if args.plot is not None:
         check_file(args.plot, force=args.force, suffix=".png", what="plot")
-    pipe = _modes_task(arm) if has_task else None
-    model = pipe.model if pipe is not None else derive(arm)
-    nj = model.n_joints
-    # without a task: the task section's nominal posture if any, else every joint at 0
-    theta = (np.array(pipe.decomposition.nominal, dtype=float)[:nj] if pipe is not None
-             else np.array([arm.task.nominal.get(n, 0.0) for n in model.joint_names]))
-    if args.posture is not None:
-        given = _posture(args.posture, model.joint_names)
-        theta = np.array([given.get(n, t) for n, t in zip(model.joint_names, theta,
-                                                           strict=True)])
-    q = np.concatenate([theta, static_deflection(model, theta)])
-    servo = servo_gains(model) if arm.controller is not None else None
-    angles = ", ".join(f"{n} {np.degrees(v):.2f}" for n, v in zip(model.joint_names, q[:nj],
-                                                                  strict=True))
-    field = args.field or "as in the file"
-    print(f"posture ({angles} deg), deflections static under gravity; elastic field {field}")
-    contact = None if wall_k is None else (pipe.constraint, wall_k)
-    where = ("of the free arm (touching nothing)" if contact is None else
-             f"against the wall phi = {pipe.constraint.canonical} (k_w = {wall_k:g} N/m, "
-             "contact kept, no friction)")
-    print(deflection_modes(model, q, contact=contact).table(where))
-    print()
-    if servo is None:
-        print("no controller: section, so no servo gains: the modes with the servo in the "
-              "loop are not computed")
-    else:
-        print(deflection_modes(model, q, servo=servo, contact=contact).table(where))
-    note = torsion_note(arm)
-    if note is not None:
-        print(note)
-    if args.plot is not None and pipe is not None:
-        print(f"wrote {_modes_plot(model, pipe, q, servo, args.plot, args.force)}")
+    posture = None if args.posture is None else _posture(args.posture, arm.joint_names)
+    report = modes_report(arm, posture=posture, field=args.field, contact=wall_k)
+    print(report.text())
+    if args.plot is not None:
+        print(f"wrote {report.plot(args.plot, force=args.force)}")
     return 0
-
-
-def _modes_plot(model: Any, pipe: Any, q: np.ndarray, servo: Any, path: str,
-                force: bool) -> Any:
-    """The free arm's modes along the decomposition's path on the constraint, numbered as
-    the table numbers them at the path's configuration nearest ``q``."""
-    from .analysis.modes_path import modes_along
-
-    path_q = np.asarray(pipe.decomposition.path_q, dtype=float)
-    nj = model.n_joints
-    start = int(np.argmin(np.linalg.norm(path_q[:, :nj] - q[:nj], axis=1)))
-    along = modes_along(model, path_q, servo=servo, s=pipe.decomposition.path_s,
-                        s_label=pipe.decomposition.path_label, start=start)
-    return along.plot(path, force=force)
 
 
 def cmd_import_urdf(args: argparse.Namespace) -> int:

@@ -18,6 +18,27 @@ GOLDEN = ROOT / "generated" / "adam"
 NEEDS_CC = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc/gcc) on PATH")
 
 
+def task_decompose(model: Any, constraint: Any = None, *, nominal: Any = None,
+                   **options: Any) -> Any:
+    """:func:`modelgen.decompose` of ``model`` with its arm file's task for what is not given,
+    as the pipeline passes it: the constraint (:func:`modelgen.pipeline.task_constraint`),
+    the nominal posture and the decomposition options, ``options`` (``samples=50`` ...) on
+    top of the task's; the path's arguments (``direction`` ...) passed on."""
+    from dataclasses import fields, replace
+
+    import modelgen
+    from modelgen.model.settings import DecompositionSettings
+    from modelgen.pipeline import task_constraint
+
+    task = model.arm.task
+    keys = {f.name for f in fields(DecompositionSettings)}
+    path = {k: v for k, v in options.items() if k not in keys}
+    given = {k: v for k, v in options.items() if k in keys}
+    return modelgen.decompose(model, task_constraint(model.arm, constraint),
+                              nominal=task.nominal if nominal is None else nominal,
+                              options=replace(task.decomposition, **given), **path)
+
+
 def cli_error(capsys: Any, *argv: Any) -> str:
     """Run ``modelgen ARGV``: it must return 2 with exactly one line on standard error,
     ``modelgen: error: ...``, and no traceback. Returns that line."""

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import scipy.integrate
 import scipy.optimize
-from helpers import NEEDS_CC
+from helpers import NEEDS_CC, task_decompose
 
 import modelgen
 from modelgen.control.gains import default_limits
@@ -464,7 +464,7 @@ def test_prismatic_joint_refused_where_angles_are_assumed():
     assert info.value.field == "task.nominal_posture_deg.s" and "prismatic" in info.value.problem
     model = derive(data)
     with pytest.raises(ArmError) as info:
-        modelgen.decompose(model)
+        task_decompose(model)
     assert "prismatic joint(s) s " in str(info.value)
 
 

@@ -10,10 +10,13 @@ import pytest
 from helpers import cli_error
 
 import modelgen.cli as cli
+from modelgen.analysis.constraint import Constraint
 from modelgen.analysis.decompose import decompose
 from modelgen.cli import main
 from modelgen.errors import ConstraintError
-from modelgen.model.settings import MAX_SAMPLES
+from modelgen.model.arm import load_arm
+from modelgen.model.derive import derive
+from modelgen.model.settings import MAX_SAMPLES, DecompositionSettings
 
 ROOT = Path(__file__).resolve().parent.parent
 ADAM = ROOT / "arms" / "adam.yaml"
@@ -50,11 +53,13 @@ def test_decompose_numbers_are_checked(capsys, option, value, expected):
 
 
 def test_decompose_bounds_hold_from_python_too():
-    model = cli._model(str(ADAM))
+    model = derive(load_arm(ADAM))
+    wall, nominal = Constraint.from_task(model.arm.task), model.arm.task.nominal
     with pytest.raises(ConstraintError, match="integer >= 1 and <= 100000"):
-        decompose(model, samples=MAX_SAMPLES + 1)
+        decompose(model, wall, nominal=nominal,
+                  options=DecompositionSettings(samples=MAX_SAMPLES + 1))
     with pytest.raises(ConstraintError, match="at most 180"):
-        decompose(model, range_deg=1e308)
+        decompose(model, wall, nominal=nominal, options=DecompositionSettings(range_deg=1e308))
 
 
 @pytest.mark.parametrize(("posture", "expected"), [

@@ -8,11 +8,14 @@ import time
 import numpy as np
 import pytest
 import yaml
+from helpers import task_decompose
 
 import modelgen
+from modelgen.analysis.constraint import Constraint
 from modelgen.analysis.decompose import DEFAULT_THRESHOLD
 from modelgen.errors import ConstraintError
 from modelgen.model import catalogue
+from modelgen.model.settings import DecompositionSettings, TaskSettings
 
 FREE = ("theta1", "dz3", "dz5")
 CONSTRAINED = ("theta2", "theta4", "dy3", "dy5")
@@ -25,7 +28,7 @@ def adam() -> modelgen.Model:
 
 @pytest.fixture(scope="module")
 def adam_split(adam: modelgen.Model) -> modelgen.Decomposition:
-    return modelgen.decompose(adam)  # constraint and nominal posture from arms/adam.yaml
+    return task_decompose(adam)  # constraint and nominal posture from arms/adam.yaml
 
 
 def _tilted_adam(angle_deg: float, toward: str) -> modelgen.Model:
@@ -102,7 +105,7 @@ def test_adam_inertia_coupling(adam: modelgen.Model, adam_split: modelgen.Decomp
     assert adam_split.inertia_coupling_pair is not None
     a, b = adam_split.inertia_coupling_pair
     assert a in CONSTRAINED and b in FREE
-    rigid = modelgen.decompose(adam, deflections="zero")
+    rigid = task_decompose(adam, deflections="zero")
     assert set(rigid.free) == set(FREE)
     assert rigid.inertia_coupling < 1e-12
     # within the free subsystem theta1 is strongly coupled to the z deflections
@@ -113,55 +116,65 @@ def test_adam_inertia_coupling(adam: modelgen.Model, adam_split: modelgen.Decomp
 def test_adam_is_fast_and_deterministic(adam: modelgen.Model,
                                         adam_split: modelgen.Decomposition) -> None:
     start = time.perf_counter()
-    again = modelgen.decompose(adam)
+    again = task_decompose(adam)
     assert time.perf_counter() - start < 1.0
     np.testing.assert_array_equal(again.samples_q, adam_split.samples_q)
-    other = modelgen.decompose(adam, seed=5, samples=60, range_deg=30)
+    other = task_decompose(adam, seed=5, samples=60, range_deg=30)
     assert set(other.free) == set(FREE)
     assert not np.array_equal(other.samples_q[1:], adam_split.samples_q[1:60])
 
 
 def test_explicit_constraint_and_nominal(adam: modelgen.Model) -> None:
-    d = modelgen.decompose(adam, modelgen.Constraint.plane([0, 1, 0], 0.375),
+    d = task_decompose(adam, modelgen.Constraint.plane([0, 1, 0], 0.375),
                            nominal={"theta2": math.radians(30), "theta4": math.radians(-30)})
     assert set(d.free) == set(FREE)
-    d = modelgen.decompose(adam, "y - 0.375", nominal=np.radians([0, 25, -20]), samples=30)
+    d = task_decompose(adam, "y - 0.375", nominal=np.radians([0, 25, -20]), samples=30)
     assert set(d.free) == set(FREE)
 
 
-def test_settings_argument_replaces_the_arm_files(adam: modelgen.Model,
-                                                  adam_split: modelgen.Decomposition) -> None:
-    """``settings`` is what the arguments left out fall back on; default: the arm file's."""
-    from modelgen.analysis.constraint import TaskSettings
-
-    same = modelgen.decompose(adam, settings=TaskSettings.from_arm(adam.arm))
+def test_the_task_is_given_as_arguments(adam: modelgen.Model,
+                                       adam_split: modelgen.Decomposition) -> None:
+    """The constraint, the nominal posture and the options are arguments; nothing is read
+    from the arm file (the pipeline passes the task's)."""
+    task = adam.arm.task
+    same = modelgen.decompose(adam, Constraint.from_task(task), nominal=task.nominal,
+                              options=task.decomposition)
     np.testing.assert_array_equal(same.samples_q, adam_split.samples_q)
     mine = TaskSettings.from_task(
         {"constraint": "y - 0.37", "nominal_posture_deg": {"theta2": 25, "theta4": -25},
          "decomposition": {"samples": 12, "range_deg": 10, "threshold": 0.1, "seed": 4}},
         joint_names=adam.joint_names)
-    d = modelgen.decompose(adam, settings=mine)
+    d = modelgen.decompose(adam, Constraint.from_task(mine), nominal=mine.nominal,
+                           options=mine.decomposition)
     assert (d.constraint, d.n_requested, d.range_deg, d.threshold, d.seed) == \
         ("y - 0.37", 12, 10.0, 0.1, 4)
     assert set(d.free) == set(FREE)
-    assert modelgen.decompose(adam, samples=5, threshold=0.2, settings=mine).n_requested == 5
+    fewer = DecompositionSettings(samples=5, threshold=0.2, range_deg=10, seed=4)
+    assert modelgen.decompose(adam, "y - 0.37", nominal=mine.nominal,
+                              options=fewer).n_requested == 5
+    defaults = modelgen.decompose(adam, "y - 0.375", nominal=task.nominal,
+                                  options=DecompositionSettings())
+    assert (defaults.n_requested, defaults.range_deg, defaults.threshold, defaults.seed) == \
+        (200, 20.0, DEFAULT_THRESHOLD, 0)
     with pytest.raises(ConstraintError, match="no constraint given"):
-        modelgen.decompose(adam, settings=TaskSettings())
+        modelgen.decompose(adam, None, nominal=task.nominal, options=DecompositionSettings())
+    with pytest.raises(TypeError):
+        modelgen.decompose(adam, "y - 0.375")  # type: ignore[call-arg]
 
 
 def test_the_arms_task_settings_are_the_settings(adam: modelgen.Model,
                                                  adam_split: modelgen.Decomposition) -> None:
     """Reproducer: ``decompose(model, wall, settings=arm.task)`` raised AttributeError: the
     arm's TaskSettings and the one decompose took were two classes of one name."""
-    from modelgen.analysis.constraint import TaskSettings
-    from modelgen.model.settings import TaskSettings as ModelTaskSettings
+    from modelgen.analysis.constraint import TaskSettings as AnalysisTaskSettings
 
-    assert TaskSettings is ModelTaskSettings and isinstance(adam.arm.task, TaskSettings)
+    assert AnalysisTaskSettings is TaskSettings and isinstance(adam.arm.task, TaskSettings)
     assert TaskSettings.from_arm(adam.arm) is adam.arm.task
-    d = modelgen.decompose(adam, "y - 0.375", settings=adam.arm.task)
+    d = modelgen.decompose(adam, "y - 0.375", nominal=adam.arm.task.nominal,
+                           options=adam.arm.task.decomposition)
     np.testing.assert_array_equal(d.samples_q, adam_split.samples_q)
-    with pytest.raises(ConstraintError, match="settings must be task settings.*dict"):
-        modelgen.decompose(adam, settings={"constraint": "y - 0.375"})
+    with pytest.raises(ConstraintError, match="options must be decomposition settings.*dict"):
+        modelgen.decompose(adam, "y - 0.375", nominal={}, options={"samples": 5})
 
 
 # ---- tilted joint axis: "close to zero" ------------------------------------------------------
@@ -170,34 +183,34 @@ def test_the_arms_task_settings_are_the_settings(adam: modelgen.Model,
 def test_tilted_axis_slightly_is_still_free() -> None:
     """Tilting joint 1's axis toward z by a gives j_phi_theta1 ~ sin(a) times the lever of
     joint 2: with the default threshold 0.05 it switches at asin(0.05) = 2.87 deg."""
-    d = modelgen.decompose(_tilted_adam(1.0, "z"), "y - 0.375")
+    d = task_decompose(_tilted_adam(1.0, "z"), "y - 0.375")
     assert set(d.free) == set(FREE)
     assert d.magnitudes["theta1"] == pytest.approx(math.sin(math.radians(1.0)), rel=0.05)
 
 
 def test_tilted_axis_far_is_constrained() -> None:
-    d = modelgen.decompose(_tilted_adam(30.0, "z"), "y - 0.375")
+    d = task_decompose(_tilted_adam(30.0, "z"), "y - 0.375")
     assert "theta1" in d.constrained_joints
     assert d.magnitudes["theta1"] == pytest.approx(0.5, rel=0.05)
     # the z deflections stay free, but no free joint is left to damp them
     assert d.free_deflections == ("dz3", "dz5")
     assert any("driven by no free joint" in note for note in d.notes)
     # a larger threshold, set by the user, takes joint 1 back into the free subsystem
-    assert "theta1" in modelgen.decompose(_tilted_adam(30.0, "z"), "y - 0.375",
+    assert "theta1" in task_decompose(_tilted_adam(30.0, "z"), "y - 0.375",
                                           threshold=0.6).free_joints
 
 
 @pytest.mark.parametrize("angle, free", [(2.5, True), (3.2, False)])
 def test_tilt_switches_at_asin_threshold(angle: float, free: bool) -> None:
-    d = modelgen.decompose(_tilted_adam(angle, "z"), "y - 0.375")
+    d = task_decompose(_tilted_adam(angle, "z"), "y - 0.375")
     assert ("theta1" in d.free_joints) is free
 
 
 def test_tilt_toward_vertical() -> None:
     """Tilting toward x matters only through theta1 != 0 (the tip's z): joint 1 stays free to
     about 9 deg, and at 30 deg nothing is free."""
-    assert set(modelgen.decompose(_tilted_adam(5.0, "x"), "y - 0.375").free) == set(FREE)
-    assert modelgen.decompose(_tilted_adam(30.0, "x"), "y - 0.375").free == ()
+    assert set(task_decompose(_tilted_adam(5.0, "x"), "y - 0.375").free) == set(FREE)
+    assert task_decompose(_tilted_adam(30.0, "x"), "y - 0.375").free == ()
 
 
 # ---- planar arms: no free subsystem ----------------------------------------------------------
@@ -208,7 +221,7 @@ def test_tilt_toward_vertical() -> None:
 ])
 def test_planar_arm_has_no_free_subsystem(expr: str, nominal: list | None) -> None:
     model = modelgen.derive(catalogue.planar_two_link())
-    d = modelgen.decompose(model, expr, nominal=nominal)
+    d = task_decompose(model, expr, nominal=nominal)
     assert d.free == ()
     assert d.constrained == model.coordinates
     assert d.inertia_coupling == 0.0 and d.inertia_coupling_pair is None
@@ -217,7 +230,7 @@ def test_planar_arm_has_no_free_subsystem(expr: str, nominal: list | None) -> No
 
 def test_spatial_chain_consistency_notes() -> None:
     model = modelgen.derive(catalogue.flexible_chain(3))
-    d = modelgen.decompose(model, "z - 0.3")
+    d = task_decompose(model, "z - 0.3")
     assert "theta1" in d.free_joints
     assert d.inertia_coupling > 0.1
     assert any("poor approximation" in note for note in d.notes)
@@ -271,14 +284,14 @@ def test_plot(adam_split: modelgen.Decomposition, tmp_path) -> None:
 ])
 def test_bad_settings(adam: modelgen.Model, kwargs: dict, problem: str) -> None:
     with pytest.raises(ConstraintError) as info:
-        modelgen.decompose(adam, "y - 0.375", **kwargs)
+        task_decompose(adam, "y - 0.375", **kwargs)
     assert problem in str(info.value)
 
 
 def test_unreachable_constraint(adam: modelgen.Model) -> None:
     with pytest.raises(ConstraintError, match="no sampled configuration reaches the "
                                               "constraint 'y - 5'"):
-        modelgen.decompose(adam, "y - 5", samples=20)
+        task_decompose(adam, "y - 5", samples=20)
 
 
 @pytest.mark.parametrize("expr, problem", [
@@ -287,19 +300,19 @@ def test_unreachable_constraint(adam: modelgen.Model) -> None:
 ])
 def test_bad_expression_strings(adam: modelgen.Model, expr: str, problem: str) -> None:
     with pytest.raises(ConstraintError, match="constraint") as info:
-        modelgen.decompose(adam, expr)
+        task_decompose(adam, expr)
     assert problem in str(info.value)
 
 
 def test_no_constraint_anywhere() -> None:
     model = modelgen.derive(catalogue.planar_two_link())
     with pytest.raises(ConstraintError, match="no constraint given"):
-        modelgen.decompose(model)
+        modelgen.decompose(model, None, nominal={}, options=DecompositionSettings())
 
 
 def test_path_falls_back_to_joint_space_when_the_line_is_out_of_reach(
         adam: modelgen.Model) -> None:
-    d = modelgen.decompose(adam, samples=5, direction=(0, 0, 1), path_length=50.0)
+    d = task_decompose(adam, samples=5, direction=(0, 0, 1), path_length=50.0)
     assert d.path_label.startswith("joint-space path parameter s [rad]")
     assert len(d.path_s) >= 5
     p = np.array([adam.end_effector_position(q) for q in d.path_q])

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 import yaml
+from helpers import task_decompose
 
 import modelgen
 from modelgen.analysis.modes import (
@@ -18,6 +19,7 @@ from modelgen.analysis.modes import (
     servo_gains,
 )
 from modelgen.analysis.modes_path import modes_along
+from modelgen.analysis.modes_report import FREE_ARM, modes_report
 from modelgen.errors import ArmError, SingularMassMatrixError
 from modelgen.model import catalogue
 
@@ -128,7 +130,8 @@ def test_adam_locked_closed_form(adam_model: modelgen.Model) -> None:
 
 
 def test_adam_servo_in_loop(adam_model: modelgen.Model, adam_nominal: np.ndarray) -> None:
-    np.testing.assert_array_equal(servo_gains(adam_model), ADAM_LAMBDA)
+    np.testing.assert_array_equal(servo_gains(adam_model, settings=adam_model.arm.controller),
+                                  ADAM_LAMBDA)
     modes = deflection_modes(adam_model, adam_nominal, servo=ADAM_LAMBDA)
     assert not modes.locked and modes.gravity_stiffness
     assert modes.n_modes >= 4
@@ -211,7 +214,7 @@ def test_bad_input(adam_model: modelgen.Model, adam_nominal: np.ndarray,
         deflection_modes(adam_model, np.zeros(3))
     bare = planar_model
     with pytest.raises(ArmError, match="controller.Lambda"):
-        servo_gains(bare)
+        servo_gains(bare, settings=bare.arm.controller)
 
 
 def test_no_modes_from_a_singular_mass_matrix() -> None:
@@ -300,16 +303,17 @@ def test_modes_in_the_other_field_need_only_the_servo_gains(tmp_path, capsys) ->
     arm = arm_with_field(modelgen.load_arm(beam), "cantilever")
     assert arm.controller is not None and "link3_ry1" not in arm.controller.deflections
     model = modelgen.derive(arm)
-    dec = modelgen.decompose(model, samples=12)
+    dec = task_decompose(model, samples=12)
     wall = modelgen.Constraint.from_task(arm.task)
     with pytest.raises(ArmError, match=r"controller\.deflection_limit\.link3_ry1: 'link3_ry1' "
                                        r"is a coordinate of this arm in its other elastic "
                                        r"field, not of this model \(its deflections: dy3"):
-        build_control_law(model, wall, dec)
+        build_control_law(model, wall, dec, settings=arm.controller)
     with pytest.raises(ArmError, match=r"controller\.K_v\.link3_ry1: .* other elastic field"):
-        build_control_law(model, wall, dec, overrides={"deflection_limit": {"dy3": 0.1}})
-    assert build_control_law(model, wall, dec, overrides={"K_v": 32.0,
-                                                          "deflection_limit": {}}) is not None
+        build_control_law(model, wall, dec, settings=arm.controller,
+                          overrides={"deflection_limit": {"dy3": 0.1}})
+    assert build_control_law(model, wall, dec, settings=arm.controller,
+                             overrides={"K_v": 32.0, "deflection_limit": {}}) is not None
     with pytest.raises(ArmError, match=r"controller\.K_v\.dz9: unknown deflection"):
         modelgen.load_arm(_adam_file(tmp_path, "typo.yaml", K_v={"dz9": 1.0}))
 
@@ -348,3 +352,46 @@ def test_modes_name_the_torsion_the_field_leaves_out(tmp_path, capsys) -> None:
     twisted.write_text(text)
     assert main(["modes", str(twisted)]) == 0
     assert capsys.readouterr().out.splitlines()[-1].startswith("note: link5 has GJ but no")
+
+
+# ---- the report modelgen modes prints ---------------------------------------------------------
+
+
+def test_modes_report_is_what_the_command_prints(tmp_path, capsys) -> None:
+    """:func:`modes_report` chains what ``modelgen modes`` runs: the task's decomposition for
+    the posture, the static deflections, both tables; the command prints its text."""
+    from modelgen.cli import main
+
+    adam = catalogue.ARMS_DIR / "adam.yaml"
+    report = modes_report(adam, contact=1e4)
+    dec = report.decomposition
+    assert dec is not None and report.constraint is not None
+    assert report.constraint.expression == "y - 0.375" and report.wall_stiffness == 1e4
+    np.testing.assert_array_equal(report.q[:3], dec.nominal)
+    np.testing.assert_allclose(report.q[3:], modelgen.static_deflection(report.model, dec.nominal))
+    np.testing.assert_array_equal(report.servo, ADAM_LAMBDA)
+    assert report.locked.locked and report.servoed is not None and not report.servoed.locked
+    assert report.where.startswith("against the wall phi = ")
+    assert main(["modes", str(adam), "--contact", "10000"]) == 0
+    assert capsys.readouterr().out == report.text() + "\n"
+    free = modes_report(modelgen.load_arm(adam), posture={"theta2": math.radians(40.0)})
+    assert free.where == FREE_ARM and free.q[1] == pytest.approx(math.radians(40.0))
+    assert free.q[2] == pytest.approx(dec.nominal[2])
+    assert main(["modes", str(adam), "--posture", "theta2=40"]) == 0
+    assert capsys.readouterr().out == free.text() + "\n"
+    assert free.plot(tmp_path / "m.png").read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(ModesError, match="posture: unknown joint"):
+        modes_report(adam, posture={"theta9": 0.0})
+
+
+def test_modes_report_without_task_or_controller() -> None:
+    bare = catalogue.planar_two_link()
+    report = modes_report(bare)
+    assert report.decomposition is None and report.servoed is None and report.servo is None
+    np.testing.assert_array_equal(report.q[:2], [bare.task.nominal.get(n, 0.0)
+                                                 for n in bare.joint_names])
+    assert "no controller: section, so no servo gains" in report.text()
+    with pytest.raises(ModesError, match="contact: needs the task's constraint"):
+        modes_report(bare, contact=1e4)
+    with pytest.raises(ModesError, match="needs the task's constraint"):
+        report.plot("never.png")

@@ -20,7 +20,7 @@ def python_blocks(text: str) -> list[str]:
 
 def test_readme_has_python() -> None:
     blocks = python_blocks(README.read_text())
-    assert blocks and "settings=arm.task" in blocks[0]
+    assert blocks and "nominal=task.nominal" in blocks[0]
 
 
 @pytest.mark.parametrize("index", range(len(python_blocks(README.read_text()))))

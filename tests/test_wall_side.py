@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from helpers import cli_error
+from helpers import cli_error, task_decompose
 
 import modelgen
 from modelgen import arm_from_dict, load_arm
@@ -50,7 +50,7 @@ def test_a_wrong_side_task_constraint_is_refused_with_the_corrected_sign(tmp_pat
     path = _arm_with_task(ADAM, tmp_path, 'constraint: "z + 0.3"')
     model = modelgen.derive(load_arm(path))
     with pytest.raises(TaskConstraintError) as info:
-        modelgen.decompose(model)
+        task_decompose(model)
     err = info.value
     assert err.source == str(path) and err.field == "task.constraint"
     assert "has the wrong sign" in str(err) and "phi = 0.3 > 0" in str(err)
@@ -69,7 +69,7 @@ def test_the_pipeline_refuses_the_restated_wrong_sign_of_adams_wall(tmp_path):
 def test_a_wrong_side_plane_gives_the_normal_and_offset_to_write(tmp_path):
     path = _arm_with_task(ADAM, tmp_path, "plane: {normal: [0, -1, 0], offset: -0.375}")
     with pytest.raises(TaskConstraintError) as info:
-        modelgen.decompose(modelgen.derive(load_arm(path)))
+        task_decompose(modelgen.derive(load_arm(path)))
     assert info.value.field == "task.plane"
     assert "Write 'plane: {normal: [0, 1, 0], offset: 0.375}' instead" in str(info.value)
 
@@ -77,7 +77,7 @@ def test_a_wrong_side_plane_gives_the_normal_and_offset_to_write(tmp_path):
 def test_a_wrong_side_constraint_argument_is_a_constraint_error(capsys, adam_model):
     model = adam_model
     with pytest.raises(ConstraintError) as info:
-        modelgen.decompose(model, "0.375 - y")
+        task_decompose(model, "0.375 - y")
     assert not isinstance(info.value, TaskConstraintError)
     assert "Write 'y - 0.375' instead" in str(info.value)
     line = cli_error(capsys, "decompose", str(ADAM), "--constraint", "0.375 - y")
@@ -103,7 +103,7 @@ def test_with_the_base_on_the_surface_the_farthest_point_decides():
 
 def test_a_hand_slightly_across_the_plane_does_not_decide(planar_model):
     model = planar_model
-    d = modelgen.decompose(model, "x - 0.6")  # a station lies just past x = 0.6 here
+    d = task_decompose(model, "x - 0.6")  # a station lies just past x = 0.6 here
     points = arm_points(model, d.nominal[:model.n_joints])
     assert max(p.position[0] for p in points) > 0.6
 
@@ -204,4 +204,4 @@ def test_arm_from_dict_arms_keep_working_with_a_task_plane():
     data["task"] = {"plane": {"normal": [2, 0, 0], "offset": 0.85},
                     "nominal_posture_deg": {"theta1": 30, "theta2": -60}}
     model = modelgen.derive(arm_from_dict(data))
-    assert modelgen.decompose(model).constrained == model.coordinates
+    assert task_decompose(model).constrained == model.coordinates

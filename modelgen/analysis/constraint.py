@@ -107,6 +107,11 @@ class Constraint:
         phi in ``x, y, z`` [m] (the base-frame end-effector position) and ``t`` [s], e.g.
         ``"y - 0.375"`` (ADAM's wall, paper Eq. 25). Write it so that the arm is on the side
         ``phi < 0``; see the module docstring for the sign convention.
+    task_field : str, optional
+        The arm-file field the expression came from (``task.constraint`` or ``task.plane``,
+        set by :meth:`from_task`), named by the errors about it (the wrong side of the wall,
+        :func:`modelgen.analysis.wall_side.check_side`); None for a constraint given
+        otherwise. Not part of equality.
 
     Raises
     ------
@@ -116,6 +121,7 @@ class Constraint:
     """
 
     expression: str
+    task_field: str | None = field(default=None, repr=False, compare=False)
     expr: sp.Expr = field(init=False, repr=False, compare=False)
     _value_fn: Any = field(init=False, repr=False, compare=False)
     _grad_fns: Any = field(init=False, repr=False, compare=False)
@@ -129,8 +135,8 @@ class Constraint:
         object.__setattr__(self, "_grad_fns",
                            tuple(sp.lambdify(args, g, modules="numpy") for g in grad))
 
-    def __reduce__(self) -> tuple[Any, tuple[str]]:
-        return (Constraint, (self.expression,))
+    def __reduce__(self) -> tuple[Any, tuple[str, str | None]]:
+        return (Constraint, (self.expression, self.task_field))
 
     # ---- construction ----
 
@@ -148,7 +154,8 @@ class Constraint:
     def from_task(cls, task: _settings.TaskSettings | Mapping[str, Any] | None,
                   source: str | None = None) -> Constraint:
         """The constraint of an arm file's task settings (``arm.task``; a plain ``task:``
-        mapping is read first): its ``constraint:`` or ``plane:``.
+        mapping is read first): its ``constraint:`` or ``plane:``, with the field it came
+        from (:attr:`task_field`).
 
         Raises :class:`TaskConstraintError` (an ArmError naming ``task.<key>``) when the
         section is invalid or names no constraint."""
@@ -159,7 +166,7 @@ class Constraint:
                                       "'plane: {normal: [..], offset: ..}'",
                                       source=source if source is not None else task.source,
                                       field="task.constraint")
-        return cls(task.expression)
+        return cls(task.expression, task_field=task.constraint_field)
 
     # ---- properties ----
 

@@ -10,9 +10,9 @@ constraint.
 Method
 ------
 1. *Sampling.* Joint angles are drawn uniformly (a seeded generator) within ``+-range_deg``
-   around the nominal posture (``nominal``, else the arm file's ``task.nominal_posture``, else
-   zeros), itself first brought onto the constraint. Each sample is projected onto
-   ``phi = 0`` by minimum-norm Gauss-Newton steps in joint space. The deflections are held at
+   around the nominal posture (``nominal``: the task's ``task.nominal_posture`` when the
+   pipeline decomposes), itself first brought onto the constraint. Each sample is projected
+   onto ``phi = 0`` by minimum-norm Gauss-Newton steps in joint space. The deflections are held at
    their static values under gravity (paper Eq. 10), updated by Newton steps in the same
    iteration (``deflections="static"``, the default: the arm as it rests on the surface), or
    at zero (``deflections="zero"``, the rigid-link geometry that Eqs. 7-8 assume). Samples that
@@ -50,7 +50,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ConstraintError
-from ..model.settings import DecompositionSettings, TaskSettings
+from ..model.settings import DecompositionSettings
 from .constraint import Constraint
 from .decomposition import Decomposition, constraint_path
 from .kernels import kernels
@@ -110,8 +110,8 @@ def _solve(model: Model, constraint: Constraint, Q: np.ndarray, t: float, *, sta
 
 @dataclass(frozen=True)
 class _Options:
-    """The resolved settings of one decomposition (arguments over the task's settings over
-    the library defaults)."""
+    """The resolved settings of one decomposition (the options over the library
+    defaults)."""
 
     constraint: Constraint
     task_field: str | None      # the arm-file field that gave the constraint, if it did
@@ -136,36 +136,28 @@ def _first(*values: Any) -> Any:
     return next(v for v in values if v is not None)
 
 
-def _options(model: Model, constraint: Constraint | str | None, settings: TaskSettings | None,
-             nominal: Any, range_deg: Any, samples: Any, threshold: Any, deflections: Any,
-             seed: Any) -> _Options:
-    """Resolve and check the settings; the one place the task's settings are read."""
+def _options(model: Model, constraint: Constraint | str, nominal: Any,
+             options: DecompositionSettings) -> _Options:
+    """Resolve and check the arguments (the options over the library defaults)."""
     model.arm.refuse_prismatic("the decomposition (joints sampled within +-range_deg)")
-    if settings is None:
-        settings = model.arm.task
-    elif not isinstance(settings, TaskSettings):
-        raise ConstraintError(f"decompose: settings must be task settings (arm.task, or "
-                              f"TaskSettings.from_task(...)), got {type(settings).__name__}")
-    task_constraint = (Constraint(settings.expression) if settings.expression is not None
-                       else None)
-    if constraint is None:
-        constraint = task_constraint
-        if constraint is None:
-            raise ConstraintError(f"arm {model.arm.name!r}: no constraint given and the arm "
-                                  "file has no task.constraint (or task.plane)")
-    elif isinstance(constraint, str):
+    if isinstance(constraint, str):
         constraint = Constraint(constraint)
-    range_deg = _first(range_deg, settings.range_deg, DEFAULT_RANGE_DEG)
-    samples = _first(samples, settings.samples, DEFAULT_SAMPLES)
-    threshold = _first(threshold, settings.threshold, DEFAULT_THRESHOLD)
-    deflections = deflections or settings.deflections or DEFAULT_DEFLECTIONS
-    seed = int(_first(seed, settings.seed, 0))
+    elif not isinstance(constraint, Constraint):
+        raise ConstraintError("decompose: no constraint given" if constraint is None else
+                              f"decompose: the constraint must be a Constraint or an "
+                              f"expression, got {type(constraint).__name__}")
+    if not isinstance(options, DecompositionSettings):
+        raise ConstraintError(f"decompose: options must be decomposition settings "
+                              f"(arm.task.decomposition, or DecompositionSettings(...)), got "
+                              f"{type(options).__name__}")
+    range_deg = _first(options.range_deg, DEFAULT_RANGE_DEG)
+    samples = _first(options.samples, DEFAULT_SAMPLES)
+    threshold = _first(options.threshold, DEFAULT_THRESHOLD)
+    deflections = options.deflections or DEFAULT_DEFLECTIONS
+    seed = int(_first(options.seed, 0))
     DecompositionSettings.checked(range_deg=range_deg, samples=samples, threshold=threshold,
                                   deflections=deflections, path="decompose")
-    from_task = task_constraint is not None \
-        and task_constraint.expression == constraint.expression
-    task_field = settings.constraint_field if from_task else None
-    return _Options(constraint, task_field, _nominal_vector(model, nominal, settings),
+    return _Options(constraint, constraint.task_field, _nominal_vector(model, nominal),
                     float(range_deg), int(samples), float(threshold), deflections, seed)
 
 
@@ -320,10 +312,8 @@ def _coupling(model: Model, Q: np.ndarray, split: _Split, joints: np.ndarray) ->
     return _Coupling(coupling, inertia, pair, drives)
 
 
-def _nominal_vector(model: Model, nominal: Any, settings: TaskSettings) -> np.ndarray:
+def _nominal_vector(model: Model, nominal: Any) -> np.ndarray:
     nj = model.n_joints
-    if nominal is None:
-        nominal = settings.nominal
     if isinstance(nominal, Mapping):
         unknown = [k for k in nominal if k not in model.joint_names]
         if unknown:
@@ -337,35 +327,37 @@ def _nominal_vector(model: Model, nominal: Any, settings: TaskSettings) -> np.nd
     return vec
 
 
-def decompose(model: Model, constraint: Constraint | str | None = None, *,
-              nominal: Mapping[str, float] | Sequence[float] | None = None,
-              range_deg: float | None = None, samples: int | None = None,
-              threshold: float | None = None, deflections: str | None = None,
-              seed: int | None = None, t: float = 0.0,
+def decompose(model: Model, constraint: Constraint | str, *,
+              nominal: Mapping[str, float] | Sequence[float],
+              options: DecompositionSettings, t: float = 0.0,
               direction: Sequence[float] | None = None, path_length: float | None = None,
-              path_points: int = 81, settings: TaskSettings | None = None) -> Decomposition:
+              path_points: int = 81) -> Decomposition:
     """Split the coordinates into the constrained and free subsystems (paper Section 3).
+
+    Every setting is an argument: nothing is read from the arm file (the pipeline passes the
+    task's, ``decompose(model, Constraint.from_task(arm.task), nominal=arm.task.nominal,
+    options=arm.task.decomposition)``).
 
     Parameters
     ----------
     model : Model
-    constraint : Constraint or str, optional
-        The constraint (an expression string is parsed); default: the arm file's
-        ``task.constraint`` / ``task.plane``.
-    nominal : mapping joint name -> angle [rad], or sequence (n_joints,), optional
-        Centre of the sampling; default ``task.nominal_posture`` (missing joints at 0).
-    range_deg : float, optional
-        Half-width of the uniform joint sampling [deg], > 0; default ``task.decomposition`` or
-        :data:`DEFAULT_RANGE_DEG`.
-    samples : int, optional
-        Number of samples (>= 1, the nominal posture first); default :data:`DEFAULT_SAMPLES`.
-    threshold : float, optional
-        In (0, 1); a coordinate whose normalised ``|j_phi|`` stays below it at every sample is
-        free. Default :data:`DEFAULT_THRESHOLD`.
-    deflections : {"static", "zero"}, optional
-        Deflections at the samples (see the module docstring); default "static".
-    seed : int, optional
-        Seed of the sampling (default 0); the result is deterministic.
+    constraint : Constraint or str
+        The constraint (an expression string is parsed). A constraint read from the arm file
+        (:meth:`Constraint.from_task`) has its errors name the file's field.
+    nominal : mapping joint name -> angle [rad], or sequence (n_joints,)
+        Centre of the sampling (a mapping leaves the joints it does not name at 0), e.g. the
+        task's ``arm.task.nominal``.
+    options : DecompositionSettings
+        ``range_deg`` (half-width of the uniform joint sampling [deg], > 0; default
+        :data:`DEFAULT_RANGE_DEG`), ``samples`` (>= 1, the nominal posture first; default
+        :data:`DEFAULT_SAMPLES`), ``threshold`` (in (0, 1): a coordinate whose normalised
+        ``|j_phi|`` stays below it at every sample is free; default :data:`DEFAULT_THRESHOLD`),
+        ``deflections`` ("static" or "zero", the deflections at the samples, see the module
+        docstring; default "static") and ``seed`` (of the sampling, default 0; the result is
+        deterministic); None where the library default applies, e.g. the task's
+        ``arm.task.decomposition`` or ``DecompositionSettings(samples=50)``
+        (:class:`modelgen.model.settings.DecompositionSettings`, checked here with the bounds
+        of the arm file).
     t : float
         Time [s] for rheonomous constraints.
     direction : 3 floats, optional
@@ -376,11 +368,6 @@ def decompose(model: Model, constraint: Constraint | str | None = None, *,
         Half-length of that path [m]; default 0.2 x the end-effector's distance from the base.
     path_points : int
         Points along the path.
-    settings : TaskSettings, optional
-        The task's settings (constraint, nominal posture, decomposition settings) that the
-        arguments left as None fall back on, e.g. ``arm.task`` or
-        ``TaskSettings.from_task({...})`` (:class:`modelgen.model.settings.TaskSettings`);
-        default: the arm's (``model.arm.task``).
 
     Returns
     -------
@@ -395,8 +382,7 @@ def decompose(model: Model, constraint: Constraint | str | None = None, *,
         (:func:`modelgen.analysis.wall_side.check_side`; a task constraint's error names
         ``task.constraint``).
     """
-    opts = _options(model, constraint, settings, nominal, range_deg, samples, threshold,
-                    deflections, seed)
+    opts = _options(model, constraint, nominal, options)
     kinds = coordinate_kinds(model)
     joints = np.array([k == "joint" for k in kinds])
     centre, Q, notes = _sample(model, opts, t)

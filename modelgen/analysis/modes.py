@@ -61,6 +61,7 @@ import scipy.linalg
 
 from ..errors import ArmError, ModelgenError, SingularMassMatrixError
 from ..model.derive import Model
+from ..model.settings import ControllerSettings
 from ..model.singular import PIVOT_TOLERANCE, singular_coordinates
 
 log = logging.getLogger(__name__)
@@ -178,10 +179,11 @@ def torsion_note(arm: Any) -> str | None:
 # ---- gains ------------------------------------------------------------------------------------
 
 
-def servo_gains(model: Model) -> np.ndarray:
-    """The velocity gains ``Lambda`` [N m s/rad] of the arm file's ``controller:`` section,
-    shape (n_joints,), in joint order. Raises :class:`ArmError` naming ``controller.Lambda``."""
-    settings = model.arm.controller
+def servo_gains(model: Model, *, settings: ControllerSettings | None) -> np.ndarray:
+    """The velocity gains ``Lambda`` [N m s/rad] of the controller ``settings`` (the arm
+    file's are ``arm.controller``), shape (n_joints,), in joint order. Raises
+    :class:`ArmError` naming ``controller.Lambda`` when there are none (None: an arm file
+    without a ``controller:`` section)."""
     if settings is None:
         raise ArmError("missing required field (the servo velocity gains)",
                        source=model.arm.source, field="controller.Lambda")
@@ -249,7 +251,7 @@ def deflection_modes(model: Model, q: Any, *, servo: Any = None,
         Configuration ``[theta; e]`` [rad, m], ordered as ``model.coordinates``.
     servo : array_like (n_joints,), float, Mapping[str, float] or Gains, optional
         Per-joint velocity-servo gains ``Lambda`` [N m s/rad] (a mapping by joint name, or a
-        :class:`modelgen.control.Gains`; :func:`servo_gains` reads the arm file's). None locks
+        :class:`modelgen.control.Gains`; :func:`servo_gains` reads a controller's). None locks
         the joints.
     gravity_stiffness : bool, optional
         Include ``dg/dq`` in the stiffness. Default: True with the servo, False when locked.

@@ -22,13 +22,15 @@ from .gains import Gains, default_limits
 @dataclass(frozen=True, eq=False)
 class ControlLaw:
     """The controller for one arm, task and decomposition; what emission and the reference
-    implementation are built from."""
+    implementation are built from. ``settings`` are the controller settings the gains were
+    built from (:func:`build_control_law`), which :meth:`with_overrides` starts from."""
 
     model: Model
     constraint: Constraint
     decomposition: Decomposition
     gains: Gains
     name: str = ""
+    settings: ControllerSettings | None = None
 
     @property
     def joints(self) -> tuple[str, ...]:
@@ -68,37 +70,33 @@ class ControlLaw:
         return self.model.stiffness_matrix(q)[np.ix_(idx, idx)]
 
     def with_gains(self, gains: Gains) -> ControlLaw:
-        return ControlLaw(self.model, self.constraint, self.decomposition, gains, self.name)
+        return ControlLaw(self.model, self.constraint, self.decomposition, gains, self.name,
+                          self.settings)
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> ControlLaw:
-        """The same law with the arm file's gains and ``overrides`` on top."""
+        """The same law from its settings with ``overrides`` on top."""
         return build_control_law(self.model, self.constraint, self.decomposition,
-                                 overrides=overrides)
+                                 settings=self.settings, overrides=overrides)
 
 
-def build_control_law(model: Model, constraint: Constraint, decomposition: Decomposition,
-                      gains: Gains | None = None, *, settings: ControllerSettings | None = None,
+def build_control_law(model: Model, constraint: Constraint, decomposition: Decomposition, *,
+                      settings: ControllerSettings | None,
                       overrides: Mapping[str, Any] | None = None) -> ControlLaw:
-    """The control law for ``model``: with ``gains``, or else from the typed controller
-    ``settings`` (default: the arm file's, ``model.arm.controller``) with ``overrides`` on top
-    (e.g. ``{"K_v": 32}``, validated like the file), ``K_v``/``K_p`` assigned to the
-    decomposition's free deflections and the limits left out derived from the arm
-    (:func:`default_limits`). Raises :class:`~modelgen.errors.ArmError` naming
-    ``controller.<key>``."""
-    if gains is None:
-        settings = model.arm.controller if settings is None else settings
-        if settings is None:
-            raise ArmError("missing: the arm file has no controller section (give at least "
-                           "'period' and 'Lambda')", source=model.arm.source, field="controller")
-        if settings.joints != model.joint_names or settings.deflections != \
-                model.deflection_names:
-            raise ValueError("the controller settings were read for another arm's joints or "
-                             "deflections")
-        gains = Gains.from_settings(settings.with_overrides(overrides),
-                                    free_deflections=decomposition.free_deflections,
-                                    defaults=default_limits(model.arm))
-    elif overrides or settings is not None:
-        raise ValueError("give gains, or settings and overrides, not both")
+    """The control law for ``model`` from the typed controller ``settings`` (the arm file's
+    are ``arm.controller``; None, an arm without a ``controller:`` section, is refused) with
+    ``overrides`` on top (e.g. ``{"K_v": 32}``, validated like the file), ``K_v``/``K_p``
+    assigned to the decomposition's free deflections and the limits left out derived from the
+    arm (:func:`default_limits`). Raises :class:`~modelgen.errors.ArmError` naming
+    ``controller.<key>``. A law with other gains: :meth:`ControlLaw.with_gains`."""
+    if settings is None:
+        raise ArmError("missing: the arm file has no controller section (give at least "
+                       "'period' and 'Lambda')", source=model.arm.source, field="controller")
+    if settings.joints != model.joint_names or settings.deflections != model.deflection_names:
+        raise ValueError("the controller settings were read for another arm's joints or "
+                         "deflections")
+    gains = Gains.from_settings(settings.with_overrides(overrides),
+                                free_deflections=decomposition.free_deflections,
+                                defaults=default_limits(model.arm))
     if len(gains.K_v) != len(decomposition.free_deflections):
         raise ValueError("K_v must have one entry per free deflection")
     if len(gains.deflection_limit) != model.n - model.n_joints:
@@ -106,4 +104,5 @@ def build_control_law(model: Model, constraint: Constraint, decomposition: Decom
     for name in ("Lambda", "theta_dot_limit", "theta_limit"):
         if len(getattr(gains, name)) != model.n_joints:
             raise ValueError(f"{name} must have one entry per joint")
-    return ControlLaw(model, constraint, decomposition, gains, name=model.arm.name)
+    return ControlLaw(model, constraint, decomposition, gains, name=model.arm.name,
+                      settings=settings)

@@ -216,9 +216,9 @@ def test_subprocess_unknown_option(tmp_path):
 
 def test_the_command_line_offers_the_package_s_fields_and_controllers():
     """The CLI keeps its own copies (help needs no model): they must be the package's."""
-    from modelgen import cli
+    from modelgen.cli import options
     from modelgen.model.fields import FIELDS
     from modelgen.sim.controllers import CONTROLLERS
 
-    assert cli.FIELDS == FIELDS
-    assert cli.CONTROLLERS == CONTROLLERS
+    assert options.FIELDS == FIELDS
+    assert options.CONTROLLERS == CONTROLLERS

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from helpers import cli_error
 
-import modelgen.cli as cli
+import modelgen.cli.equations as equations
 from modelgen.analysis.constraint import Constraint
 from modelgen.analysis.decompose import decompose
 from modelgen.cli import main
@@ -189,7 +189,7 @@ def test_unexpected_errors_become_one_line(capsys, monkeypatch, error, expected)
     def broken(args):
         raise error
 
-    monkeypatch.setattr(cli, "cmd_derive", broken)
+    monkeypatch.setattr(equations, "cmd_derive", broken)
     fails(capsys, ["derive", ADAM], expected)
 
 

@@ -16,7 +16,8 @@ import pytest
 import yaml
 
 import modelgen
-from modelgen.cli import cmd_import_urdf, main
+from modelgen.cli import main
+from modelgen.cli.urdf import cmd_import_urdf
 from modelgen.model import catalogue
 from modelgen.model.arm import mechanical_differences
 

@@ -14,12 +14,11 @@ import yaml
 
 import modelgen
 from modelgen.analysis import constraint
-from modelgen.analysis.constraint import TaskSettings
 from modelgen.analysis.statics import StaticDeflectionError
 from modelgen.errors import ArmError, ConstraintError
 from modelgen.model import catalogue
 from modelgen.model.expression import T
-from modelgen.model.settings import TaskConstraintError
+from modelgen.model.settings import TaskConstraintError, TaskSettings
 
 WALL = "y - 0.375"
 NOMINAL = np.radians([0.0, 30.0, -30.0])
@@ -322,7 +321,7 @@ def test_adam_jacobian_at_nominal(adam: modelgen.Model) -> None:
 def test_adam_task_section() -> None:
     arm = catalogue.adam()
     settings = TaskSettings.from_arm(arm)
-    assert settings.constraint == modelgen.Constraint(WALL)
+    assert modelgen.Constraint.from_task(settings) == modelgen.Constraint(WALL)
     assert dict(settings.nominal) == pytest.approx(
         {"theta1": 0.0, "theta2": math.radians(30), "theta4": math.radians(-30)})
     assert modelgen.Constraint.from_task(arm.task, arm.source) == modelgen.Constraint(WALL)
@@ -334,7 +333,7 @@ def test_task_plane_and_options() -> None:
             "decomposition": {"range_deg": 10, "samples": 50, "threshold": 0.1,
                               "deflections": "zero", "seed": 3}}
     s = TaskSettings.from_task(task, joint_names=("theta1", "theta2", "theta4"))
-    assert s.constraint == modelgen.Constraint(WALL)
+    assert modelgen.Constraint.from_task(s) == modelgen.Constraint(WALL)
     assert dict(s.nominal) == pytest.approx({"theta2": 0.5, "theta4": math.radians(-30)})
     assert (s.range_deg, s.samples, s.threshold, s.deflections, s.seed) == (
         10.0, 50, 0.1, "zero", 3)

@@ -166,9 +166,7 @@ def test_the_arms_task_settings_are_the_settings(adam: modelgen.Model,
                                                  adam_split: modelgen.Decomposition) -> None:
     """Reproducer: ``decompose(model, wall, settings=arm.task)`` raised AttributeError: the
     arm's TaskSettings and the one decompose took were two classes of one name."""
-    from modelgen.analysis.constraint import TaskSettings as AnalysisTaskSettings
-
-    assert AnalysisTaskSettings is TaskSettings and isinstance(adam.arm.task, TaskSettings)
+    assert isinstance(adam.arm.task, TaskSettings)
     assert TaskSettings.from_arm(adam.arm) is adam.arm.task
     d = modelgen.decompose(adam, "y - 0.375", nominal=adam.arm.task.nominal,
                            options=adam.arm.task.decomposition)

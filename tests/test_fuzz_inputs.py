@@ -27,12 +27,12 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from modelgen.analysis.constraint import TaskSettings  # noqa: E402
 from modelgen.cli import main  # noqa: E402
 from modelgen.control import Gains  # noqa: E402
 from modelgen.errors import FieldError, ModelgenError  # noqa: E402
 from modelgen.model import catalogue  # noqa: E402
 from modelgen.model.arm import load_arm  # noqa: E402
+from modelgen.model.settings import TaskSettings  # noqa: E402
 from modelgen.model.urdf import import_urdf  # noqa: E402
 from modelgen.sim.experiment_file import load_experiments  # noqa: E402
 

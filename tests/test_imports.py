@@ -157,3 +157,15 @@ def test_every_import_inside_the_package_resolves() -> None:
                         broken.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno}: "
                                       f"{source} has no {alias.name}")
     assert not broken, "\n".join(broken)
+
+
+def test_one_class_per_name_across_the_package() -> None:
+    """No two modules define a class of the same name (two ``TaskSettings`` made
+    ``decompose(model, wall, settings=arm.task)`` fail)."""
+    homes: dict[str, list[str]] = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.ClassDef):
+                homes.setdefault(node.name, []).append(_module_name(path))
+    twice = {name: where for name, where in homes.items() if len(where) > 1}
+    assert not twice, twice

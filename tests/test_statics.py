@@ -224,11 +224,7 @@ def _experiment(model, wall, deflections):
 
 
 def test_the_solver_is_the_one_behind_every_entry_point():
-    from modelgen.analysis import constraint
-
     assert modelgen.static_deflection is statics.static_deflection
-    assert constraint.static_deflection is statics.static_deflection
-    assert constraint.StaticDeflectionError is statics.StaticDeflectionError
     assert issubclass(statics.TouchingPostureError, ModelgenError)
 
 

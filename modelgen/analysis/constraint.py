@@ -290,7 +290,3 @@ class Constraint:
         jac = model.symbolic.end_effector_jacobian
         grad = self.symbolic_gradient.xreplace({X: p[0], Y: p[1], Z: p[2]})
         return grad * jac
-
-
-#: The task settings of an arm file, re-exported: the one class (``arm.task`` is one).
-TaskSettings = _settings.TaskSettings

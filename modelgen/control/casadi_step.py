@@ -42,7 +42,7 @@ STEP_INPUTS = ("theta", "e", "f_n", "p_d", "f_d", "t", "I_p", "I_f", "I_e", "sat
 STEP_OUTPUTS = ("theta_dot_com", "next_I_p", "next_I_f", "next_I_e")
 
 
-class CasadiBackend:
+class CasadiStepBackend:
     """The law's backend (:class:`~modelgen.control.step.StepBackend`) on CasADi SX scalars."""
 
     def __init__(self, law: ControlLaw):
@@ -174,7 +174,7 @@ def casadi_step(law: ControlLaw) -> CasadiStep:
     values = step.StepValues(items["theta"], items["e"], items["p_d"], sym["f_n"], sym["f_d"],
                              sym["t"], items["I_p"], sym["I_f"], items["I_e"],
                              sym["saturated"], params)
-    out = step.control_step(law, CasadiBackend(law), values)
+    out = step.control_step(law, CasadiStepBackend(law), values)
     nxt = out.next_state
     column = lambda xs: ca.vertcat(*[ca.SX(x) for x in xs]) if xs else ca.SX(0, 1)  # noqa: E731
     outputs = [column(out.outputs["theta_dot_com"]), column(nxt["I_p"]), column(nxt["I_f"]),
@@ -186,4 +186,4 @@ def casadi_step(law: ControlLaw) -> CasadiStep:
     return result
 
 
-__all__ = ["STEP_INPUTS", "STEP_OUTPUTS", "CasadiBackend", "CasadiStep", "casadi_step"]
+__all__ = ["STEP_INPUTS", "STEP_OUTPUTS", "CasadiStepBackend", "CasadiStep", "casadi_step"]

@@ -397,9 +397,18 @@ def decompose(model: Model, constraint: Constraint | str, *,
                     coupling.inertia, coupling.pair)
     for note in notes:
         log.info("decompose: %s", note)
-    path_s, path_q, path_jphi, label = constraint_path(
-        model, opts.constraint, centre, t, opts.static, opts.half, direction, path_length,
-        path_points)
+    path = constraint_path(model, opts.constraint, centre, t, opts.static, opts.half, direction,
+                           path_length, path_points)
+    return _result(model, opts, kinds, split, coupling, centre, Q, jphi, norm, notes, path)
+
+
+def _result(model: Model, opts: Any, kinds: tuple[str, ...], split: Any, coupling: Any,
+            centre: np.ndarray, Q: np.ndarray, jphi: np.ndarray, norm: np.ndarray,
+            notes: list[str], path: tuple) -> Decomposition:
+    """The :class:`Decomposition` of :func:`decompose`'s steps."""
+    names = model.coordinates
+    absj = np.abs(jphi)
+    path_s, path_q, path_jphi, label = path
     return Decomposition(
         constraint=opts.constraint.expression, coordinates=tuple(names), kinds=kinds,
         constrained_joints=tuple(names[i] for i in split.cj),

@@ -1,9 +1,22 @@
 """Test-session settings: the derivation cache and the key that authenticates it live in
-temporary folders of the session, never the user's."""
+temporary folders of the session, never the user's; the markers (pyproject.toml) that decide a
+skip: ``needs_cc`` where there is no C compiler. ``slow``, ``pinocchio`` and ``latex`` only
+select (``pytest -m "not slow"``); a test that needs Pinocchio or pdflatex skips itself where
+they are absent."""
 
 from __future__ import annotations
 
 import pytest
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    from modelgen.compile import compiler
+
+    if compiler() is None:
+        skip = pytest.mark.skip(reason="no C compiler (cc/gcc) on PATH")
+        for item in items:
+            if item.get_closest_marker("needs_cc"):
+                item.add_marker(skip)
 
 
 @pytest.fixture

@@ -8,14 +8,13 @@ from typing import Any
 import pytest
 
 from modelgen.cli import main
-from modelgen.compile import compiler
 
 #: The repository, ADAM's arm file and the golden emitted code.
 ROOT = Path(__file__).resolve().parent.parent
 ADAM = ROOT / "arms" / "adam.yaml"
 GOLDEN = ROOT / "generated" / "adam"
 #: Skip a test that compiles C where no compiler is installed.
-NEEDS_CC = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc/gcc) on PATH")
+NEEDS_CC = pytest.mark.needs_cc  # skipped where there is no C compiler (conftest)
 
 
 def task_decompose(model: Any, constraint: Any = None, *, nominal: Any = None,

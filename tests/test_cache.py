@@ -30,7 +30,7 @@ from modelgen.model.symbolic import SymbolicModel
 
 ROOT = Path(__file__).resolve().parent.parent
 ADAM_C = ROOT / "generated" / "adam" / "c"
-NEEDS_CC = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc/gcc) on PATH")
+NEEDS_CC = pytest.mark.needs_cc  # skipped where there is no C compiler (conftest)
 
 
 @pytest.fixture(autouse=True)
@@ -59,6 +59,7 @@ def float_bits(expr: sp.Basic) -> list:
     return [(f._mpf_, f._prec) for f in sp.preorder_traversal(expr) if isinstance(f, sp.Float)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("arm", [catalogue.adam(), catalogue.flexible_chain(2)],
                          ids=lambda a: a.name)
 def test_symbolic_model_round_trips_exactly(arm):
@@ -168,6 +169,7 @@ def test_cache_folder_is_created_private_and_entries_are_data(fresh):
     assert modelgen.derive(arm).from_cache
 
 
+@pytest.mark.slow
 def test_emitted_code_from_a_cached_model_is_identical(fresh, tmp_path):
     from modelgen.emit import Target, emit
     from modelgen.pipeline import build_pipeline
@@ -555,6 +557,7 @@ def test_planted_library_at_the_old_name_is_not_loaded(fresh, tiny, tmp_path):
     assert not marker.exists()
 
 
+@pytest.mark.slow
 @NEEDS_CC
 @pytest.mark.parametrize("spoil", ["content", "other-uid", "other-writable", "record-other-uid"])
 def test_planted_library_at_the_recorded_name_is_not_loaded(fresh, tiny, tmp_path, spoil):
@@ -610,6 +613,7 @@ def load_library_of(kind: str, tiny: Path, model: modelgen.Model) -> str:
     return "*_modelgen_plant-*.json"
 
 
+@pytest.mark.slow
 @NEEDS_CC
 @pytest.mark.parametrize("record_kind", ["unsealed", "sealed-with-another-key",
                                          "copied-from-another-library"])
@@ -685,6 +689,7 @@ def test_corrupt_library_is_rebuilt(fresh, tiny, recorded):
     check_tiny(tiny)
 
 
+@pytest.mark.slow
 @NEEDS_CC
 def test_cache_dir_naming_a_file_still_binds(fresh, tmp_path, caplog):
     fresh.write_text("not a folder")
@@ -724,6 +729,7 @@ sys.exit("\\n".join(errors) or None)
 """
 
 
+@pytest.mark.slow
 @NEEDS_CC
 def test_concurrent_bindings_all_succeed(tiny, tmp_path):
     """4 processes bind the same emitted C 5 times, each time into an empty cache together."""

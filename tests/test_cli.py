@@ -132,6 +132,7 @@ def test_good_arm_file_derives(capsys, tmp_path):
 # ---- show -----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_show_latex_compact_to_file(capsys, tmp_path):
     target = tmp_path / "adam.tex"
     assert main(["show", str(ADAM), "--latex", "--compact", "-o", str(target)]) == 0
@@ -180,6 +181,7 @@ def test_version(capsys):
 # ---- as a subprocess ------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_subprocess_derive_adam(tmp_path, cache_dir):
     result = run("derive", str(ADAM), cwd=tmp_path)
     assert result.returncode == 0, result.stderr
@@ -188,6 +190,7 @@ def test_subprocess_derive_adam(tmp_path, cache_dir):
     assert list(cache_dir.glob("adam-*.json")), "the subprocess cached into MODELGEN_CACHE_DIR"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["negative-EI", "key-twice", "missing"])
 def test_subprocess_bad_arm(tmp_path, case):
     if case == "missing":

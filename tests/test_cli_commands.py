@@ -143,6 +143,7 @@ def test_contact_stiffness_is_the_wall_forces_derivative(adam_pipeline):
                                rtol=1e-6, atol=1e-6 * k_w)
 
 
+@pytest.mark.slow
 def test_modes_against_the_wall_are_stiffer_and_say_so(capsys):
     assert cli.main(["modes", str(ADAM), "--contact", "10000"]) == 0
     out = capsys.readouterr().out
@@ -174,6 +175,7 @@ def test_plot_numbers_the_modes_as_the_table_does(adam_pipeline):
         modes_along(model, path, start=len(path))
 
 
+@pytest.mark.slow
 def test_a_closed_pipe_ends_quietly(tmp_path) -> None:
     """Reproducer: ``modelgen modes ... | head`` ended with "modelgen: error: Broken pipe".
     The reader gone, modelgen exits with 141 (128 + SIGPIPE) and says nothing."""

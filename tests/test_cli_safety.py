@@ -62,6 +62,7 @@ def test_decompose_bounds_hold_from_python_too():
         decompose(model, wall, nominal=nominal, options=DecompositionSettings(range_deg=1e308))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("posture", "expected"), [
     ("theta2=30,theta2=40", "theta2 is given twice"),
     (",,,", "empty item"),
@@ -95,6 +96,7 @@ def test_show_to_a_folder_is_refused(capsys, tmp_path):
     fails(capsys, ["show", ADAM, "--latex", "-o", tmp_path], str(tmp_path), "is a folder")
 
 
+@pytest.mark.slow
 def test_show_refuses_a_users_file_unless_forced(capsys, tmp_path):
     target = tmp_path / "paper.tex"
     target.write_text("my paper\n")
@@ -112,6 +114,7 @@ def test_decompose_plot_must_be_png(capsys, tmp_path):
     assert not (tmp_path / "x.txt").exists()
 
 
+@pytest.mark.slow
 def test_decompose_plot_refuses_a_users_file_unless_forced(capsys, tmp_path):
     target = tmp_path / "jphi.png"
     target.write_bytes(b"my figure")
@@ -130,6 +133,7 @@ def test_modes_plot_is_checked_before_computing(capsys, tmp_path):
     assert target.read_bytes() == b"my figure"
 
 
+@pytest.mark.slow
 def test_modes_plot_with_force(capsys, tmp_path):
     target = tmp_path / "modes.png"
     target.write_bytes(b"my figure")
@@ -137,6 +141,7 @@ def test_modes_plot_with_force(capsys, tmp_path):
     assert target.read_bytes()[:8] == PNG
 
 
+@pytest.mark.slow
 def test_emit_out_must_be_a_folder(capsys, tmp_path):
     afile = tmp_path / "afile"
     afile.write_text("x")
@@ -146,6 +151,7 @@ def test_emit_out_must_be_a_folder(capsys, tmp_path):
     assert afile.read_text() == "x"
 
 
+@pytest.mark.slow
 def test_emit_out_with_a_dangling_link(capsys, tmp_path):
     outside = tmp_path / "elsewhere.h"
     out = tmp_path / "out"

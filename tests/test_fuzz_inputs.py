@@ -180,6 +180,7 @@ def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 # ---- files --------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @fuzz(350)
 @given(data=st.data())
 def test_mutated_arm_files_load_or_fail_clearly(workdir: Path, data: st.DataObject) -> None:
@@ -195,6 +196,7 @@ def test_mutated_arm_files_load_or_fail_clearly(workdir: Path, data: st.DataObje
             _assert_names_the_problem(exc, path)
 
 
+@pytest.mark.slow
 @fuzz(250)
 @given(data=st.data())
 def test_mutated_experiment_files_load_or_fail_clearly(workdir: Path, adam_model: Any,
@@ -217,6 +219,7 @@ def test_mutated_experiment_files_load_or_fail_clearly(workdir: Path, adam_model
                 assert math.isfinite(experiment.period) and experiment.period > 0
 
 
+@pytest.mark.slow
 @fuzz(150)
 @given(data=st.data())
 def test_mutated_flex_files_import_or_fail_clearly(workdir: Path, data: st.DataObject) -> None:
@@ -280,6 +283,7 @@ def command_lines(draw: st.DrawFn, root: Path) -> list[str]:
     return argv
 
 
+@pytest.mark.slow
 @fuzz(250)
 @given(data=st.data())
 def test_hostile_command_lines_end_in_one_clear_line(workdir: Path, data: st.DataObject) -> None:

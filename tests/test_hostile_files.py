@@ -73,6 +73,7 @@ def test_a_lone_anchor_is_refused_too(tmp_path):
         load_arm(path)
 
 
+@pytest.mark.slow
 def test_3000_deep_yaml_is_refused_without_recursion_error(tmp_path, capsys):
     path = _write(tmp_path, "deep.yaml", DEEP_YAML)
     with pytest.raises(ArmError, match="nested more than 32 levels deep") as info:

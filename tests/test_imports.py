@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 import modelgen
 
 HEAVY = ("sympy", "scipy", "casadi", "matplotlib", "dask")
@@ -79,6 +81,7 @@ def _imports() -> dict[str, set[str]]:
     return edges
 
 
+@pytest.mark.slow
 def test_no_module_imports_itself_round_a_circle() -> None:
     """No import cycle between the package's modules, inside a folder either (depth-first
     search for a back edge)."""
@@ -101,6 +104,7 @@ def test_no_module_imports_itself_round_a_circle() -> None:
     assert not cycles, "\n".join(" -> ".join(c) for c in cycles)
 
 
+@pytest.mark.slow
 def test_names_have_one_home() -> None:
     """Outside a subpackage's ``__init__`` no module re-exports: its ``__all__`` lists only
     names it defines, no import is kept with ``noqa: F401``, and no module ``__getattr__``
@@ -129,6 +133,7 @@ def test_names_have_one_home() -> None:
     assert not problems, "\n".join(problems)
 
 
+@pytest.mark.slow
 def test_every_import_inside_the_package_resolves() -> None:
     """Every ``from X import y`` in the package's code, in functions too (where a broken one
     would wait for its first call), names something X has."""

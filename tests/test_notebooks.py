@@ -93,6 +93,7 @@ def shared_cache(tmp_path_factory):
     return tmp_path_factory.mktemp("notebook-cache")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", EXPECTED)
 def test_runs_top_to_bottom(name, kernel_manager_class, shared_cache, monkeypatch):
     import nbformat
@@ -127,6 +128,7 @@ def test_runs_top_to_bottom(name, kernel_manager_class, shared_cache, monkeypatc
     assert not _clean_helper().problems(json.loads(path.read_text(encoding="utf-8")))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", [n for n in EXPECTED if "find_repo_root" in
                                   (NOTEBOOK_DIR / n).read_text(encoding="utf-8")])
 def test_finds_the_repository_from_its_root(name, kernel_manager_class, shared_cache,

@@ -173,6 +173,7 @@ def test_single_file_targets(tmp_path):
 # ---- emit -----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_emit_does_not_follow_a_dangling_link(law, tmp_path):
     outside = tmp_path / "outside.py"
     out = tmp_path / "out"
@@ -210,6 +211,7 @@ def test_emit_refuses_an_edited_file_that_still_carries_the_marker(law, tmp_path
     assert path.read_text() == edited
 
 
+@pytest.mark.slow
 def test_emit_refuses_a_users_manifest(law, tmp_path):
     (tmp_path / "manifest.json").write_text('{"generator": "mine", "files": []}\n')
     with pytest.raises(EmissionError, match="manifest.json"):
@@ -241,6 +243,7 @@ def _result() -> SimulationResult:
         deflection_names=DEFLECTIONS, period=0.05)
 
 
+@pytest.mark.slow
 def test_report_csv_and_plots_refuse_a_users_files(tmp_path):
     runs = {"y": _result()}
     for name in ("y.csv", "report.md"):

@@ -28,6 +28,7 @@ def _found(config: dict, where: Path) -> set[str]:
                                                   exclude=find.get("exclude", ())))
 
 
+@pytest.mark.slow
 def test_every_subpackage_is_found(setuptools_config: dict) -> None:
     subpackages = {".".join(p.parent.relative_to(ROOT).parts)
                    for p in PACKAGE.rglob("__init__.py")}

@@ -23,6 +23,7 @@ def test_readme_has_python() -> None:
     assert blocks and "nominal=task.nominal" in blocks[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("index", range(len(python_blocks(README.read_text()))))
 def test_readme_python_runs(index: int, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
                             capsys: pytest.CaptureFixture) -> None:

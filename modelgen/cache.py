@@ -166,13 +166,6 @@ def write_atomic(path: Path, data: bytes) -> None:
         raise
 
 
-def sha256_file(path: Path, max_bytes: int) -> str | None:
-    """SHA-256 (hex) of the trusted cache file ``path`` (see :func:`read_trusted`), or None if
-    there is none."""
-    data = read_trusted(path, max_bytes)
-    return None if data is None else hashlib.sha256(data).hexdigest()
-
-
 # ---- the key that authenticates the cache ---------------------------------------------------
 
 _MAC_PREFIX = b'{"mac":"'

@@ -146,6 +146,16 @@ def test_missing_fields_are_named(tmp_path):
     assert "experiments.y.drive.gains: missing required field" in _error(tmp_path, data)
 
 
+def _with_y(where: tuple, value: object) -> dict:
+    """The bundled experiments with experiment y's entry at ``where`` (keys) set to ``value``."""
+    data = _data()
+    entry = data["experiments"]["y"]
+    for key in where[:-1]:
+        entry = entry.setdefault(key, {})
+    entry[where[-1]] = value
+    return data
+
+
 @pytest.mark.parametrize(("where", "value", "expected"), [
     (("wall", "stiffness"), -1.0, "experiments.y.wall.stiffness: must be positive"),
     (("wall", "friction"), "high", "experiments.y.wall.friction: must be a number"),
@@ -158,12 +168,7 @@ def test_missing_fields_are_named(tmp_path):
     (("output_substeps",), 0, "experiments.y.output_substeps: must be a whole number"),
 ])
 def test_bad_values_are_rejected_with_the_field_path(tmp_path, where, value, expected):
-    data = _data()
-    entry = data["experiments"]["y"]
-    for key in where[:-1]:
-        entry = entry.setdefault(key, {})
-    entry[where[-1]] = value
-    assert expected in _error(tmp_path, data)
+    assert expected in _error(tmp_path, _with_y(where, value))
 
 
 def test_bad_reference_changes_are_rejected(tmp_path):
@@ -273,12 +278,7 @@ def test_gain_overrides_per_axis_become_three_numbers():
                                           "range: at most 1e+06 N m s/rad"),
 ])
 def test_values_without_a_run_or_beyond_physics_fail_at_load(tmp_path, where, value, expected):
-    data = _data()
-    entry = data["experiments"]["y"]
-    for key in where[:-1]:
-        entry = entry.setdefault(key, {})
-    entry[where[-1]] = value
-    assert expected in _error(tmp_path, data)
+    assert expected in _error(tmp_path, _with_y(where, value))
 
 
 def test_output_points_are_bounded(tmp_path):

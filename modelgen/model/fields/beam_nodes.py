@@ -175,7 +175,7 @@ class BeamNodesField(LinkField):
         if len(link.deflections) != len(beam_dofs(link.elements, link.twist)):
             problems.append(f"5 coordinates per node (it has {len(link.deflections)} for "
                             f"{link.elements} element(s); a link built in code gets them from "
-                            "modelgen.model.arm.elastic_link_in_field)")
+                            "modelgen.model.elements.elastic_link_in_field)")
         if problems:
             raise ArmError(f"field: beam with rod mass needs {'; '.join(problems)}",
                            source=arm.source, field=path)

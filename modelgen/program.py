@@ -1,5 +1,7 @@
 """Straight-line programs: the intermediate form of everything modelgen emits (the controller
-step, the model functions), with hash-consing and common-subexpression elimination."""
+step, the model functions), with hash-consing and common-subexpression elimination, and the
+fixed-size LDL^T factorisation and solve unrolled into a program (the damped Gram matrices of
+the step, the mass matrix of the model-only forward dynamics)."""
 
 from __future__ import annotations
 
@@ -9,6 +11,8 @@ from typing import Any
 
 import sympy as sp
 from sympy.logic.boolalg import BooleanFunction
+
+from .errors import ModelgenError
 
 
 class Clamp(sp.Function):
@@ -218,3 +222,86 @@ def _labelled(program: Program, names: Mapping[sp.Symbol, str],
     return Program(program.assignments, program.outputs, program.shapes,
                    {s: names[s] for s in symbols if s in names},
                    {s: labels[s] or "" for s in symbols})
+
+
+# ---- the fixed-size LDL^T of emitted code ----------------------------------------------------
+
+
+#: The largest matrix emitted code factorises (k x k): Gram matrices of the damped
+#: pseudo-inverses, the mass matrix of the forward dynamics.
+MAX_SOLVE = 64
+
+
+def check_solve_size(k: int, what: str) -> None:
+    """Refuse (:class:`~modelgen.errors.ModelgenError`) a ``k`` x ``k`` solve beyond
+    :data:`MAX_SOLVE` in emitted code; ``what`` names the matrix."""
+    if not 1 <= k <= MAX_SOLVE:
+        raise ModelgenError(
+            f"{what} is {k}x{k}; emitted code factorises matrices of 1x1 up to "
+            f"{MAX_SOLVE}x{MAX_SOLVE}")
+
+
+@dataclass(frozen=True)
+class LDLT:
+    """``G = L D L^T`` as program values: ``L[(i, j)]`` (i > j, unit diagonal implied),
+    ``D[j]`` the pivots and ``inv_D[j]`` their reciprocals (or 0 where a guarded pivot was
+    not positive)."""
+
+    L: dict[tuple[int, int], Any]
+    D: list[Any]
+    inv_D: list[Any]
+
+    @property
+    def k(self) -> int:
+        return len(self.D)
+
+
+def ldlt(b: ProgramBuilder, G: sp.Matrix, *, guarded: bool = False) -> LDLT:
+    """The LDL^T factorisation of the symmetric ``G`` (k, k), unrolled into ``b`` (only the
+    lower triangle is read). Without pivoting: meant for positive (semi-)definite matrices.
+
+    ``guarded``: a pivot that is not positive (a singular positive semi-definite matrix, or
+    rounding) gets ``inv_D = 0`` and zeros below it in ``L`` -- exact for a singular PSD
+    matrix, whose Schur complement column is zero there -- and nothing is divided by it, so
+    the program never divides by zero. Unguarded (for matrices positive definite by
+    construction, such as a damped Gram matrix), a zero pivot would give inf in C, which the
+    emitted step reports as outputs that are not finite."""
+    k = G.shape[0]
+    L: dict[tuple[int, int], Any] = {}
+    W: dict[tuple[int, int], Any] = {}  # L[i, j] D[j], before the division
+    D: list[Any] = []
+    inv_D: list[Any] = []
+    for j in range(k):
+        d = b.let(G[j, j] - sp.Add(*[W[j, m] * L[j, m] for m in range(j)]))
+        if guarded:
+            positive = sp.StrictGreaterThan(d, 0)
+            safe = b.let(sp.Piecewise((d, positive), (1, True)))  # never divide by d <= 0
+            inv = b.let(sp.Piecewise((1 / safe, positive), (0, True)))
+        else:
+            inv = b.let(1 / d)
+        D.append(d)
+        inv_D.append(inv)
+        for i in range(j + 1, k):
+            W[i, j] = b.let(G[i, j] - sp.Add(*[W[i, m] * L[j, m] for m in range(j)]))
+            L[i, j] = b.let(W[i, j] * inv)
+    return LDLT(L, D, inv_D)
+
+
+def ldlt_solve(b: ProgramBuilder, f: LDLT, B: sp.Matrix) -> sp.Matrix:
+    """``G^-1 B`` (k, c) from the factorisation ``f`` of G: forward substitution with L, the
+    pivots, back substitution with L^T, one column of ``B`` at a time, unrolled into ``b``."""
+    k, c = B.shape
+    if k != f.k:
+        raise ValueError(f"a {f.k}x{f.k} factorisation cannot solve {k} rows")
+    X = sp.zeros(k, c)
+    for col in range(c):
+        y: list[Any] = []
+        for i in range(k):
+            y.append(b.let(B[i, col] - sp.Add(*[f.L[i, m] * y[m] for m in range(i)])))
+        x: list[Any] = [0] * k
+        for i in reversed(range(k)):
+            x[i] = b.let(y[i] * f.inv_D[i]
+                         - sp.Add(*[f.L[m, i] * x[m] for m in range(i + 1, k)]))
+        for i in range(k):
+            X[i, col] = x[i]
+    return X

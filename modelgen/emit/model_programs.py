@@ -2,7 +2,7 @@
 straight-line programs: M(q), h(q, qd), g(q), p(q), J(q) = dp/dq and the forward dynamics.
 
 The forward dynamics solves ``M qdd = tau - h - g - dV_e/dq - D qd`` by the emitted fixed-size
-LDL^T (:func:`modelgen.control.symbolic.ldlt`, guarded: it never divides by a pivot that is
+LDL^T (:func:`modelgen.program.ldlt`, guarded: it never divides by a pivot that is
 not positive) and reports, beside ``qdd``, whether every pivot passed the model's own test
 (:data:`modelgen.model.singular.PIVOT_TOLERANCE` times the largest diagonal entry of M), the
 rule by which :meth:`Model.forward_dynamics <modelgen.model.numeric.Model.forward_dynamics>`
@@ -17,10 +17,9 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from ..control.symbolic import check_solve_size, ldlt, ldlt_solve
 from ..model.numeric import Model
 from ..model.singular import PIVOT_TOLERANCE
-from ..program import Finite, Program, ProgramBuilder
+from ..program import Finite, Program, ProgramBuilder, check_solve_size, ldlt, ldlt_solve
 
 
 @dataclass(frozen=True)

@@ -19,19 +19,13 @@ from test_emit import load_module, step_scale
 from modelgen.compile import compiler
 from modelgen.control import ReferenceController
 from modelgen.control import step as law_step
-from modelgen.control.symbolic import (
-    MAX_SOLVE,
-    SymbolicBackend,
-    check_solve_size,
-    ldlt,
-    ldlt_solve,
-)
+from modelgen.control.symbolic import SymbolicBackend
 from modelgen.emit import Target, build_spec, emit
 from modelgen.emit.cbinding import STRICT_FLAGS, CController
 from modelgen.emit.targets import PYTHON, _program_lines
 from modelgen.errors import ModelgenError
 from modelgen.pipeline import build_pipeline
-from modelgen.program import Program, ProgramBuilder
+from modelgen.program import MAX_SOLVE, Program, ProgramBuilder, check_solve_size, ldlt, ldlt_solve
 
 SEVEN = Path(__file__).resolve().parents[1] / "data" / "seven_joint_flex.yaml"
 

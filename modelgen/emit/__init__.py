@@ -14,16 +14,20 @@ import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import jinja2
 import sympy as sp
 
 from .._version import __version__
-from ..control import ControlLaw
 from ..errors import ModelgenError
 from ..model.numeric import Model
-from .spec import EmissionSpec, build_model_spec, build_spec
+from .spec import EmissionSpec, build_model_spec
 from .targets import Target, render_context
+
+if TYPE_CHECKING:  # pragma: no cover - the law's spec imports the control package
+    from ..control import ControlLaw
+    from .law_spec import build_spec
 
 log = logging.getLogger(__name__)
 
@@ -90,6 +94,8 @@ def emit(law: ControlLaw, target: Target | str, out_dir: str | Path, *,
     replaces a link itself, never its target). Each file is written to a temporary file in the
     folder and moved into place. Returns the written paths.
     """
+    from .law_spec import build_spec
+
     return _write(build_spec(law), target, out_dir, force)
 
 
@@ -123,3 +129,13 @@ def _is_generated(path: Path) -> bool:
 
     path = Path(path)
     return not path.is_symlink() and OutputFolder(path.parent).is_own(path.name)
+
+
+def __getattr__(name: str) -> Any:
+    """``build_spec``, imported from :mod:`.law_spec` on first use, so that model-only emission
+    (:func:`emit_model`, :mod:`.spec`, :mod:`.targets`) never imports the control package."""
+    if name == "build_spec":
+        from .law_spec import build_spec
+
+        return build_spec
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

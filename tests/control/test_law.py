@@ -24,7 +24,7 @@ from modelgen.control import (
     symbolic_step,
 )
 from modelgen.emit import Target, build_spec, emit, render
-from modelgen.emit import spec as spec_module
+from modelgen.emit import law_spec as spec_module
 from modelgen.emit.cbinding import CController
 from modelgen.emit.spec import SpecError
 from modelgen.emit.targets import PYTHON, C

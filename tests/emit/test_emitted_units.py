@@ -1,4 +1,4 @@
-"""The units of the controller's gains: one table (:data:`modelgen.emit.spec.PARAM_UNITS`)
+"""The units of the controller's gains: one table (:data:`modelgen.emit.law_spec.PARAM_UNITS`)
 gives them to the emitted C header and the emitted Python, and docs/arm-format.md documents
 the same. The header used to give K_p in 1/s where the docs (and Eq. 14) say 1/s^2."""
 
@@ -10,7 +10,7 @@ import pytest
 from helpers import ADAM, GOLDEN, ROOT
 
 from modelgen.emit import Target, build_spec, render
-from modelgen.emit.spec import PARAM_UNITS
+from modelgen.emit.law_spec import PARAM_UNITS
 from modelgen.pipeline import build_pipeline
 
 

@@ -180,3 +180,19 @@ def test_forward_dynamics_refuses_non_finite_arguments_under_any_flags(bare, fla
     assert status == ref_status == 0
     assert np.abs(qdd - ref_qdd).max() <= 1e-9 * np.abs(ref_qdd).max(), flags
 
+
+
+def test_model_only_emission_never_imports_the_control_package(tmp_path):
+    """Deriving an arm and emitting its model functions (C and Python) loads nothing of
+    modelgen.control: the LDL^T lives with the program IR, the law's spec in emit.law_spec."""
+    import sys
+
+    code = ("import sys\nimport modelgen\nfrom modelgen.emit import Target, emit_model\n"
+            "from modelgen.model import catalogue\n"
+            "model = modelgen.derive(catalogue.planar_two_link(), use_cache=False)\n"
+            f"emit_model(model, Target.C, {str(tmp_path / 'c')!r})\n"
+            f"emit_model(model, Target.PYTHON, {str(tmp_path / 'py')!r})\n"
+            "print('control:', sorted(m for m in sys.modules if m.startswith('modelgen.control')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=300).stdout.splitlines()[-1]
+    assert out == "control: []", out

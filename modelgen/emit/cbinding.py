@@ -14,14 +14,17 @@ from __future__ import annotations
 
 import ctypes
 import json
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..compile import CompileError, compile_library, load_library
+from ..native import EntryPoint, NativeLibrary
 
-__all__ = ["STRICT_FLAGS", "CController", "CModel", "compile_shared", "load_shared"]
+__all__ = ["STRICT_FLAGS", "CController", "CModel", "compile_shared", "load_shared",
+           "manifest_entries"]
 
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2")
 
@@ -68,11 +71,31 @@ def compile_shared(c_dir: str | Path, *, flags: tuple[str, ...] = STRICT_FLAGS) 
     return _locate(Path(c_dir), flags, rebuild=False)
 
 
-def load_shared(c_dir: str | Path, *, flags: tuple[str, ...] = STRICT_FLAGS) -> ctypes.CDLL:
-    """:func:`compile_shared` and load the library; a library that fails to load (a corrupt
-    file) is rebuilt once."""
+def load_shared(c_dir: str | Path, *, flags: tuple[str, ...] = STRICT_FLAGS,
+                entries: Iterable[EntryPoint] = ()) -> NativeLibrary:
+    """:func:`compile_shared` and load the library with ``entries`` bound (see
+    :class:`~modelgen.native.NativeLibrary`); a library that fails to load (a corrupt file) is
+    rebuilt once."""
+    wanted = tuple(entries)
     return load_library(lambda rebuild: _locate(Path(c_dir), flags, rebuild),
-                        lambda library: ctypes.CDLL(str(library)))
+                        lambda library: NativeLibrary(library, wanted))
+
+
+def manifest_entries(manifest: dict[str, Any], records: dict[str, type] | None = None
+                     ) -> tuple[EntryPoint, ...]:
+    """The entry points an emitted folder's ``manifest.json`` promises: its model functions
+    (``<prefix>_<name>``, returning int), and for a controller, given its ``records`` (the
+    ctypes structures ``State``, ``Inputs``, ``Outputs``), ``<prefix>_controller_step`` and
+    ``<prefix>_controller_init``."""
+    prefix = manifest["arm"]
+    out = [EntryPoint(f"{prefix}_{name}") for name, *_ in manifest["layout"]["functions"]]
+    if records is not None:
+        state = ctypes.POINTER(records["State"])
+        out.append(EntryPoint(f"{prefix}_controller_step",
+                              (state, ctypes.POINTER(records["Inputs"]),
+                               ctypes.POINTER(records["Outputs"]))))
+        out.append(EntryPoint(f"{prefix}_controller_init", (state,)))
+    return tuple(out)
 
 
 def _record(name: str, members: list[list[Any]], extra: list[tuple[str, Any]] = ()) -> type:
@@ -94,27 +117,21 @@ class CController:
         layout = manifest["layout"]
         self.prefix = prefix = manifest["arm"]
         self.layout = layout
-        self.lib = load_shared(c_dir)
         self.Params = _record("Params", layout["params"])
         self.State = _record("State", layout["state"], [("params", self.Params)])
         self.Inputs = _record("Inputs", layout["inputs"])
         self.Outputs = _record("Outputs", layout["outputs"])
-        self._step = getattr(self.lib, f"{prefix}_controller_step")
-        self._step.restype = ctypes.c_int
-        self._step.argtypes = [ctypes.POINTER(self.State), ctypes.POINTER(self.Inputs),
-                               ctypes.POINTER(self.Outputs)]
-        self._init = getattr(self.lib, f"{prefix}_controller_init")
-        self._init.argtypes = [ctypes.POINTER(self.State)]
+        records = {"State": self.State, "Inputs": self.Inputs, "Outputs": self.Outputs}
+        self.lib = load_shared(c_dir, entries=manifest_entries(manifest, records))
+        self._step = self.lib[f"{prefix}_controller_step"]
+        self._init = self.lib[f"{prefix}_controller_init"]
         self.state = self.State()
         self._init(ctypes.byref(self.state))
         self.inputs = self.Inputs()
         self.outputs = self.Outputs()
         self.status = 0
-        self._functions = {}
-        for name, args, size, shape in layout["functions"]:
-            fn = getattr(self.lib, f"{prefix}_{name}")
-            fn.restype = ctypes.c_int
-            self._functions[name] = (fn, args, size, tuple(shape))
+        self._functions = {name: (self.lib[f"{prefix}_{name}"], args, size, tuple(shape))
+                           for name, args, size, shape in layout["functions"]}
 
     def reset(self, theta: Any = None, e: Any = None) -> None:
         """Zero the integrators, keeping the parameters."""
@@ -174,13 +191,10 @@ class CModel:
             raise CompileError(f"{c_dir}: not a model-only emission (use CController)")
         self.prefix = prefix = manifest["arm"]
         self.layout = manifest["layout"]
-        self.lib = load_shared(c_dir)
+        self.lib = load_shared(c_dir, entries=manifest_entries(manifest))
         self.last_status = 0
-        self._functions = {}
-        for name, args, size, shape in self.layout["functions"]:
-            fn = getattr(self.lib, f"{prefix}_{name}")
-            fn.restype = ctypes.c_int
-            self._functions[name] = (fn, args, size, tuple(shape))
+        self._functions = {name: (self.lib[f"{prefix}_{name}"], args, size, tuple(shape))
+                           for name, args, size, shape in self.layout["functions"]}
 
     def function(self, name: str, *args: Any) -> np.ndarray:
         """Call a model function with its array arguments in order, e.g.

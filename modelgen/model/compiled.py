@@ -34,13 +34,13 @@ import ctypes
 import threading
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from ..cache import warn_once
 from ..compile import CompileError, compile_library, load_library
+from ..native import EntryPoint, NativeLibrary
 from .symbolic import result_shape
 
 #: The model functions given a compiled path (every one takes vectors of the n coordinates).
@@ -161,21 +161,28 @@ def generate_source(functions: Mapping[str, ca.Function], n: int
     return source, tuple(specs)
 
 
-def _single_call(name: str, library: ctypes.CDLL, holding_gil: ctypes.PyDLL,
-                 spec: CompiledFunction, n: int, lock: threading.Lock
-                 ) -> Callable[..., np.ndarray]:
+def library_entries(specs: Sequence[CompiledFunction]) -> tuple[EntryPoint, ...]:
+    """The entry points of a compiled model library: per function ``modelgen_<name>_batch``
+    (count, the arguments' and the result's addresses), ``modelgen_<name>_bind`` (the single
+    call's buffers) and ``modelgen_<name>_bound`` (the single call, holding the GIL)."""
+    out: list[EntryPoint] = []
+    for spec in specs:
+        pointers = (ctypes.c_void_p,) * (len(spec.inputs) + 1)
+        out += [EntryPoint(f"modelgen_{spec.name}_batch", (ctypes.c_longlong, *pointers)),
+                EntryPoint(f"modelgen_{spec.name}_bind", pointers, restype=None),
+                EntryPoint(f"modelgen_{spec.name}_bound", (), holds_gil=True)]
+    return tuple(out)
+
+
+def _single_call(name: str, library: NativeLibrary, spec: CompiledFunction, n: int,
+                 lock: threading.Lock) -> Callable[..., np.ndarray]:
     """The single call of one function: copy the arguments into preallocated buffers, call
     the bound C entry point, copy the result out (all under ``lock``); a new array of the
     function's shape. The buffers are bound to the library's static pointers once, here."""
     inputs = tuple(np.zeros(n) for _ in spec.inputs)
     out = np.zeros(spec.shape)
-    bind = getattr(library, f"modelgen_{name}_bind")
-    bind.restype = None
-    bind.argtypes = [ctypes.c_void_p] * (len(inputs) + 1)
-    bind(*(b.ctypes.data for b in (*inputs, out)))
-    fn = getattr(holding_gil, f"modelgen_{name}_bound")
-    fn.restype = ctypes.c_int
-    fn.argtypes = []
+    library[f"modelgen_{name}_bind"](*(b.ctypes.data for b in (*inputs, out)))
+    fn = library[f"modelgen_{name}_bound"]
 
     def failed(status: int) -> RuntimeError:  # pragma: no cover - SX functions cannot fail
         return RuntimeError(f"the compiled {name} returned status {status}")
@@ -229,10 +236,9 @@ class CompiledModel:
     caller (:class:`modelgen.model.numeric.Model`): float64 vectors of shape ``(n,)``, or
     C-contiguous float64 arrays of shape ``(N, n)``."""
 
-    def __init__(self, library: ctypes.CDLL, specs: Sequence[CompiledFunction], n: int,
-                 path: Path):
+    def __init__(self, library: NativeLibrary, specs: Sequence[CompiledFunction], n: int):
         self.library = library
-        self.path = path
+        self.path = library.path
         self.n = n
         #: the shape of one configuration's arguments, (n,)
         self.point_shape = (n,)
@@ -240,16 +246,9 @@ class CompiledModel:
         lock = threading.Lock()
         #: name -> the single call (arguments of shape (n,), already checked)
         self.single_calls: dict[str, Callable[..., np.ndarray]] = {}
-        self._batch: dict[str, ctypes._CFuncPtr] = {}
-        # the same handle, called without releasing the GIL (for calls of a microsecond)
-        holding_gil = ctypes.PyDLL(str(path), handle=library._handle)
+        self._batch = {spec.name: library[f"modelgen_{spec.name}_batch"] for spec in specs}
         for spec in specs:
-            batch = getattr(library, f"modelgen_{spec.name}_batch")
-            batch.restype = ctypes.c_int
-            batch.argtypes = [ctypes.c_longlong] + [ctypes.c_void_p] * (len(spec.inputs) + 1)
-            self._batch[spec.name] = batch
-            self.single_calls[spec.name] = _single_call(spec.name, library, holding_gil, spec,
-                                                        n, lock)
+            self.single_calls[spec.name] = _single_call(spec.name, library, spec, n, lock)
 
     def __contains__(self, name: str) -> bool:
         return name in self.specs
@@ -293,15 +292,16 @@ def _compile_and_load(name: str, source: str, specs: tuple[CompiledFunction, ...
     """The loaded library of ``source``: one :class:`CompiledModel` per library in a process,
     because the bound entry points keep their buffers in the library's static pointers (and a
     library loaded twice is the same library)."""
-    path, library = load_library(
+    library = load_library(
         lambda rebuild: compile_library(source, f"{name}_model", flags=COMPILE_FLAGS,
                                         rebuild=rebuild),
-        lambda path: (path, ctypes.CDLL(str(path))))
-    loaded = _LOADED.get(str(path))  # the path names the source's hash: the same functions
+        lambda path: NativeLibrary(path, library_entries(specs)))
+    key = str(library.path)  # the path names the source's hash: the same functions
+    loaded = _LOADED.get(key)
     if loaded is None:
-        loaded = _LOADED[str(path)] = CompiledModel(library, specs, n, path)
+        loaded = _LOADED[key] = CompiledModel(library, specs, n)
     return loaded
 
 
 __all__ = ["COMPILED_FUNCTIONS", "COMPILE_FLAGS", "WORK_MAX_BYTES", "CompiledFunction",
-           "CompiledModel", "compile_functions", "generate_source"]
+           "CompiledModel", "compile_functions", "generate_source", "library_entries"]

@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from ..compile import compile_library, load_library
-from ..native import integrator_source
+from ..native import EntryPoint, NativeLibrary, integrator_source
 
 #: Default relative and absolute tolerances of the integrator (halving them changes the
 #: figures of merit of the ADAM experiments by far less than 1 %; see the tests).
@@ -138,23 +138,19 @@ class PlantLibrary:
     def __init__(self, path: Path, prefix: str, nx: int, nq: int, n_parameters: int):
         self.path, self.prefix = Path(path), prefix
         self.nx, self.nq, self.n_parameters = nx, nq, n_parameters
-        self._dll = ctypes.CDLL(str(path))
         ptr, dbl, i32 = ctypes.c_void_p, ctypes.c_double, ctypes.c_int
         signatures = {
-            "memory_bytes": ([], ctypes.c_size_t),
-            "setup": ([ptr, dbl, dbl, dbl, ctypes.c_longlong], i32),
-            "advance": ([ptr, ptr, ptr, dbl, i32, ptr, ptr], i32),
-            "rhs_at": ([ptr, ptr, ptr, ptr], i32),
-            "jacobian_at": ([ptr, ptr, ptr, ptr], i32),
-            "sense_rows": ([ptr, ptr, i32, ptr, ptr, ptr], i32),
+            "memory_bytes": ((), ctypes.c_size_t),
+            "setup": ((ptr, dbl, dbl, dbl, ctypes.c_longlong), i32),
+            "advance": ((ptr, ptr, ptr, dbl, i32, ptr, ptr), i32),
+            "rhs_at": ((ptr, ptr, ptr, ptr), i32),
+            "jacobian_at": ((ptr, ptr, ptr, ptr), i32),
+            "sense_rows": ((ptr, ptr, i32, ptr, ptr, ptr), i32),
         }
-        for entry, (argtypes, restype) in signatures.items():
-            try:
-                function = getattr(self._dll, f"{prefix}_{entry}")
-            except AttributeError:
-                raise RuntimeError(f"{path} has no {prefix}_{entry}") from None
-            function.argtypes, function.restype = argtypes, restype
-            setattr(self, entry, function)
+        self._library = NativeLibrary(path, (EntryPoint(f"{prefix}_{entry}", argtypes, restype)
+                                             for entry, (argtypes, restype) in signatures.items()))
+        for entry in signatures:
+            setattr(self, entry, self._library[f"{prefix}_{entry}"])
         self.memory_bytes_value = int(self.memory_bytes())
 
 

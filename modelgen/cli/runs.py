@@ -48,7 +48,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     result = simulate_experiments(args.arm, tuple(args.experiment), out=args.out or None,
                                   experiments=args.experiments, controller=args.controller,
-                                  force=args.force, all_coordinates=args.all_coordinates)
+                                  force=args.force, all_coordinates=args.all_coordinates,
+                                  plant=args.plant, plant_field=args.plant_field,
+                                  plant_elements=args.plant_elements)
     for name in dict.fromkeys(args.experiment):
         print(f"{name}: {result.verdicts[name].line()}: {result.out / (name + '.csv')}")
     bad = [n for n, v in result.verdicts.items() if not v.stable]
@@ -136,6 +138,15 @@ def add_commands(sub: Any) -> list[argparse.ArgumentParser]:
                                        "simulate, write CSV, plots and report.md", cmd_simulate)
     sim.add_argument("--experiment", action="append", required=True, metavar="NAME",
                      help="experiment to run (repeatable; checked before any work)")
+    sim.add_argument("--plant", metavar="ARM2.yaml",
+                     help="the plant from another description of the same arm (same joints; "
+                          "other or more elastic coordinates); the controller from ARM")
+    sim.add_argument("--plant-field", choices=FIELDS,
+                     help="the plant with every elastic link in this field (the controller "
+                          "stays in the arm file's)")
+    sim.add_argument("--plant-elements", type=int, metavar="N",
+                     help="the plant's beam elements per rod with mass (only with "
+                          "--plant-field beam)")
     add_run_options(sim)
     lin = add_command(sub, "linearize", "the sampled closed loop of an experiment linearized "
                                         "about its fixed point: poles, spectral radius, verdict; "

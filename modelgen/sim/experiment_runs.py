@@ -13,6 +13,7 @@ from pathlib import Path
 
 from ..emit import Target, emit
 from ..errors import ModelgenError
+from ..model.numeric import Model
 from ..pipeline import Pipeline
 from .controllers import check_c_against_python, make_controller
 from .experiment_data import Experiment
@@ -20,6 +21,7 @@ from .experiment_file import ExperimentSet
 from .experiments import run_experiment
 from .merit import FiguresOfMerit, figures_of_merit
 from .plant_library import DEFAULT_ATOL, DEFAULT_RTOL
+from .plant_model import MappedController, SensorMap
 from .report import coordinate_units, named_deflections, write_outputs
 from .settled_force import SettledForce, static_settled_force
 from .simulate import SimulationResult
@@ -166,30 +168,35 @@ class Runs:
     steps: Steps
     all_coordinates: bool = False
 
-    def run(self, pipe: Pipeline, emitted: Mapping[str, Path], out: Path) -> FieldRun:
-        """Run the experiments on ``pipe`` with the emitted controller; their figures of
-        merit (each experiment's windows) and verdicts; write the CSV files and plots into
-        ``out``; the settled forces against the static equilibrium."""
+    def run(self, pipe: Pipeline, emitted: Mapping[str, Path], out: Path,
+            plant: tuple[Model, SensorMap] | None = None) -> FieldRun:
+        """Run the experiments on ``pipe`` with the emitted controller (on ``plant``, another
+        model sensed through its map, when given; else on ``pipe``'s model); their figures
+        of merit (each experiment's windows) and verdicts; write the CSV files and plots into
+        ``out``; the settled forces against the controller model's static equilibrium."""
         steps, names = self.steps, self.names
         free = pipe.decomposition.free_deflections
+        model = pipe.model if plant is None else plant[0]
 
         def run(exp: Experiment, **tolerances: float) -> SimulationResult:
             ctl = make_controller(self.controller, pipe, emitted, exp.resolved_gains(free))
-            return run_experiment(pipe.model, ctl, exp, **tolerances)
+            if plant is not None:
+                ctl = MappedController(ctl, plant[1])
+            return run_experiment(model, ctl, exp, **tolerances)
 
         results = run_all(self.experiments, names, run, steps)
         steps.begin()
         steps.progress("  settled forces from the static equilibrium ...")
         static = {name: static_settled_force(pipe, self.experiments[name]) for name in names}
         steps.progress("  figures of merit, verdicts, plots and CSV ...")
-        units = coordinate_units(pipe.arm)
-        bounds = deflection_bounds(pipe.arm)
+        units = coordinate_units(model.arm)
+        bounds = deflection_bounds(model.arm)
         figures = {n: figures_of_merit(r, name=n, units=units,
                                        **self.experiments[n].merit_arguments())
                    for n, r in results.items()}
         verdicts = {n: classify(r, figures[n], bounds=bounds) for n, r in results.items()}
-        named = named_deflections(pipe.arm)
-        shown = None if self.all_coordinates or len(named) == len(pipe.model.deflection_names) \
+        named = named_deflections(model.arm)
+        shown = None if self.all_coordinates or len(named) == len(model.deflection_names) \
             else named
         figures, plots, csvs = write_outputs(
             results, out, comparisons=self.experiments.comparisons, force=self.force,

@@ -24,6 +24,8 @@ from ..analysis.constraint import Constraint
 from ..errors import ModelgenError
 from ..model.arm import Arm, load_arm
 from ..model.catalogue import ARMS_DIR
+from ..model.derive import derive
+from ..model.numeric import Model
 from ..output import OutputFolder
 from ..pipeline import Pipeline, build_pipeline
 from . import fields
@@ -38,6 +40,7 @@ from .experiment_runs import (
     emit_and_check,
 )
 from .merit import FiguresOfMerit
+from .plant_model import SensorMap, models_text, plant_arm, sensor_map
 from .report import output_names, suppression_statement, write_report
 from .reproduce_fields import in_other_field
 from .reproduce_report import report_notes, summary_table
@@ -133,24 +136,33 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
 def simulate_experiments(arm: str | Path, names: tuple[str, ...], *,
                          out: str | Path | None = None, experiments: str | Path | None = None,
                          controller: str = "python", progress: Callable[[str], None] = print,
-                         force: bool = False, all_coordinates: bool = False
-                         ) -> ReproduceResult:
+                         force: bool = False, all_coordinates: bool = False,
+                         plant: str | Path | None = None, plant_field: str | None = None,
+                         plant_elements: int | None = None) -> ReproduceResult:
     """Run the experiments ``names`` of ``arm`` (what ``modelgen simulate`` runs): the names
     are checked before any work; the arm is derived and decomposed, only the controller in
     the loop is emitted (none for the reference implementation), and each experiment's CSV
     and plot, the comparison plots among them and ``report.md`` are written into ``out``. No
-    C-against-Python check and no convergence study (see :func:`reproduce`)."""
+    C-against-Python check and no convergence study (see :func:`reproduce`).
+
+    With ``plant`` (another description of the arm), ``plant_field`` (the plant's links in
+    that field) or ``plant_elements`` (its beam elements per rod with mass) the plant is
+    another model than the controller's (:mod:`modelgen.sim.plant_model`): derived from that
+    description, sensed through a map by name, printed at the start and named in the report."""
     if not names:
         raise ModelgenError("simulate: name at least one experiment")
     return _run(arm, out=out, experiments=experiments, controller=controller, only=names,
                 progress=progress, force=force, check=False, convergence=False,
-                command="simulate", all_coordinates=all_coordinates)
+                command="simulate", all_coordinates=all_coordinates,
+                plant=(plant, plant_field, plant_elements))
 
 
 def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | None,
          controller: str, only: tuple[str, ...], progress: Callable[[str], None], force: bool,
          check: bool, convergence: bool, command: str, field: str | None = None,
-         all_coordinates: bool = False) -> ReproduceResult:
+         all_coordinates: bool = False,
+         plant: tuple[str | Path | None, str | None, int | None] = (None, None, None)
+         ) -> ReproduceResult:
     """The steps of :func:`reproduce` and :func:`simulate_experiments`."""
     if controller not in CONTROLLERS:
         raise ModelgenError(f"unknown controller {controller!r}; choose from "
@@ -161,6 +173,12 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     other_arm = fields.arm_in_field(arm_data, field) if field is not None else None
     exp_path = Path(experiments) if experiments is not None else experiments_file(arm)
     all_experiments, names = _select(exp_path, arm_data, tuple(dict.fromkeys(only)))
+    plant_data = plant_arm(arm_data, plant=plant[0], field=plant[1], elements=plant[2])
+    sensors = sensor_map(arm_data, plant_data) if plant_data is not None else None
+    if plant_data is not None:
+        for name in names:
+            all_experiments[name].check_names(plant_data.name, plant_data.joint_names,
+                                              plant_data.deflection_names)
     out = Path(out) if out is not None else Path("modelgen-out") / arm_data.name
     comparisons = all_experiments.comparisons
     _check_targets(out, names, comparisons, field, other_arm is not None, force)
@@ -174,9 +192,12 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     progress("")
     progress(pipe.decomposition.report())
     progress("")
+    plant_side = None
+    if plant_data is not None and sensors is not None:
+        plant_side = _plant_model(plant_data, sensors, steps)
     emitted, difference = emit_and_check(pipe, out, controller, force, steps, check=check)
     runs = Runs(all_experiments, names, controller, force, steps, all_coordinates)
-    first = runs.run(pipe, emitted, out)
+    first = runs.run(pipe, emitted, out, plant=plant_side)
 
     changes = (_convergence_study(all_experiments, names, first, steps) if convergence
                else {})
@@ -184,6 +205,9 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     present = [g for g in comparisons if all(c in first.figures for c in g)]
     statements = [suppression_statement(first.figures, g, shown=first.shown) for g in present]
     sections: list[tuple[str, str]] = []
+    if plant_data is not None and sensors is not None:
+        sections.append(("Controller and plant", models_text(arm_data, arm, plant_data,
+                                                             plant[0], sensors)))
     second = None
     if other_arm is not None and field is not None:
         second, text = in_other_field(arm_data, other_arm, field, runs, first, out, present)
@@ -214,6 +238,18 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     return ReproduceResult(out, pipe, first.results, first.figures, first.settled, changes,
                            difference, report, steps.timings,
                            second.figures if second is not None else None, verdicts)
+
+
+def _plant_model(plant: Arm, sensors: SensorMap, steps: Steps) -> tuple[Model, SensorMap]:
+    """The plant's model derived (timed), the map of what the controller senses printed."""
+    steps.progress(f"  the plant: {plant.name}, field {fields.field_label(plant)}, "
+                   f"{len(plant.coordinates)} coordinates; the controller senses:")
+    for line in sensors.lines:
+        steps.progress(f"    {line}")
+    steps.begin()
+    model = derive(plant)
+    steps.done("derive the plant")
+    return model, sensors
 
 
 def _check_targets(out: Path, names: tuple[str, ...], comparisons: tuple[tuple[str, ...], ...],

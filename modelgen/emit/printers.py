@@ -109,12 +109,6 @@ class CPrinter(_StoragePrinter, C99CodePrinter):
     def _print_Finite(self, expr: sp.Expr) -> str:
         return self.finite(self._print(expr.args[0]))
 
-    def _print_Infinity(self, expr: sp.Expr) -> str:
-        return "HUGE_VAL"
-
-    def _print_NegativeInfinity(self, expr: sp.Expr) -> str:
-        return "(-HUGE_VAL)"
-
     def _print_Pow(self, expr: sp.Pow) -> str:
         base, exp = expr.args
         if exp.is_Integer and 2 <= int(exp) <= 6:
@@ -180,12 +174,6 @@ class PythonPrinter(_StoragePrinter, PythonCodePrinter):
 
     def _print_Finite(self, expr: sp.Expr) -> str:
         return self.finite(self._print(expr.args[0]))
-
-    def _print_Infinity(self, expr: sp.Expr) -> str:
-        return "inf"
-
-    def _print_NegativeInfinity(self, expr: sp.Expr) -> str:
-        return "(-inf)"
 
     def _print_Clamp(self, expr: sp.Expr) -> str:
         x, lo, hi = (self._print(a) for a in expr.args)

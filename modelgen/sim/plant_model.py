@@ -26,7 +26,7 @@ from ..model.elements import (
     ElasticLink,
     beam_coordinate_names,
 )
-from ..model.fields.registry import FIELDS, arm_with_field
+from ..model.fields.registry import arm_with_field
 from .fields import field_label
 from .report import coordinate_units
 from .simulate import Controller
@@ -37,14 +37,11 @@ def plant_arm(arm: Arm, *, plant: str | Path | None = None, field: str | None = 
     """The plant's description: ``plant`` (a file; else ``arm``) in ``field`` (None: its own)
     with ``elements`` beam elements per rod with mass (only with ``field="beam"``); None when
     no option is given (the plant is the controller's model). Raises :class:`ModelgenError`
-    (one line) for a bad option."""
+    (one line) for a bad option (an unknown field: :func:`arm_with_field`'s ArmError)."""
     if plant is None and field is None and elements is None:
         return None
     if elements is not None and field != "beam":
         raise ModelgenError("--plant-elements: only with --plant-field beam")
-    if field is not None and field not in FIELDS:
-        raise ModelgenError(f"--plant-field: unknown elastic field {field!r}; known: "
-                            f"{', '.join(FIELDS)}")
     out = load_arm(plant) if plant is not None else arm
     if field is not None:
         out = arm_with_field(out, field)
@@ -144,6 +141,8 @@ class MappedController:
         self.controller = controller
         self.sensors = sensors
         self.order = np.argsort(np.asarray(sensors.joints))  # plant joint -> controller's
+        self._joints = np.asarray(sensors.joints, dtype=int)
+        self._deflections = np.asarray(sensors.deflections, dtype=int)
 
     def reset(self, theta: np.ndarray, e: np.ndarray) -> None:
         self.controller.reset(*self._sensed(theta, e))
@@ -155,8 +154,7 @@ class MappedController:
         return u[self.order]
 
     def _sensed(self, theta: np.ndarray, e: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        s = self.sensors
-        return theta[list(s.joints)].copy(), e[list(s.deflections)].copy()
+        return theta[self._joints], e[self._deflections]  # fancy indexing copies
 
 
 def models_text(controller: Arm, controller_path: str | Path, plant: Arm,

@@ -20,6 +20,7 @@
 #include <string.h>
 
 #include "adam_controller.h"
+#include "nan_guard_bits.h"
 
 #define N_IN (sizeof(adam_inputs) / sizeof(double))
 #define N_OUT (sizeof(adam_outputs) / sizeof(double))
@@ -28,20 +29,6 @@
 
 static int cases = 0;
 static int failures = 0;
-
-static uint64_t bits(double x)
-{
-    uint64_t b;
-    memcpy(&b, &x, sizeof b);
-    return b;
-}
-
-static double from_bits(uint64_t b)
-{
-    double x;
-    memcpy(&x, &b, sizeof x);
-    return x;
-}
 
 static int finite(double x)
 {

@@ -11,22 +11,9 @@
 #include <string.h>
 
 #include "planar2_model.h"
+#include "nan_guard_bits.h"
 
 #define N PLANAR2_NQ
-
-static uint64_t bits(double x)
-{
-    uint64_t b;
-    memcpy(&b, &x, sizeof b);
-    return b;
-}
-
-static double from_bits(uint64_t b)
-{
-    double x;
-    memcpy(&x, &b, sizeof x);
-    return x;
-}
 
 int main(void)
 {

@@ -15,9 +15,10 @@ what they store (:class:`ElasticField`):
   damping matrix is ``beta`` times the link's own stiffness);
 * :meth:`~ElasticField.check`: refuse, naming the link, what the field does not cover.
 
-A field whose energy couples links (the condensed beam of massless rods) has one more method,
-``chain_energy(arm, b, q)``: the energy of all its links at once, which then takes the place
-of their own energies in the model (their own energies still carry the structural damping).
+A field whose energy couples links (the condensed beam of massless rods) has two more
+methods: ``chain_energy(arm, b, q)``, the energy of all its links at once, which then takes
+the place of their own energies in the model (their own energies still carry the structural
+damping), and ``check_chain(arm)``, its checks of the chain, run once per arm.
 
 :class:`LinkField` gives the methods that follow from the others: the link's own mass and
 stiffness matrices at zero deflection, its first frequency and the damping coefficient.

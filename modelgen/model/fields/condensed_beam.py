@@ -29,9 +29,9 @@ class CondensedBeamField(CantileverField):
         :func:`beam_strain_energy`."""
         return beam_strain_energy(arm, b, q)
 
-    def check(self, arm: Any, link: ElasticLink, path: str) -> None:
+    def check_chain(self, arm: Any) -> None:
         """Refuse, naming the link or element, a chain the condensed field does not cover
-        (:func:`_check_beam_chain`)."""
+        (:func:`_check_beam_chain`; once per arm, the links are checked there)."""
         _check_beam_chain(arm)
 
 

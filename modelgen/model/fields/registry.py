@@ -43,12 +43,26 @@ def field_of(link: ElasticLink) -> ElasticField:
     return REGISTRY[link.field](link)
 
 
+def _chain_fields(arm: Arm, hook: str) -> list[Any]:
+    """The fields of ``arm``'s elastic links that have the arm-wide method ``hook``
+    (``chain_energy``, ``check_chain``), each once, in the order of their first link."""
+    out: list[Any] = []
+    for link in arm.elastic_links:
+        field = field_of(link)
+        if hasattr(field, hook) and field not in out:
+            out.append(field)
+    return out
+
+
 def check_fields(arm: Arm) -> None:
     """Refuse, with an :class:`ArmError` naming the link or element, what the fields of an
-    arm's elastic links do not cover."""
+    arm's elastic links do not cover: each link by its field, then once per field whose
+    links are covered together (``check_chain``)."""
     for i, element in enumerate(arm.chain):
         if isinstance(element, ElasticLink):
             field_of(element).check(arm, element, f"chain[{i}]")
+    for field in _chain_fields(arm, "check_chain"):
+        field.check_chain(arm)
 
 
 def strain_energy(arm: Arm, b: Backend, q: Sequence[Scalar]) -> Scalar:
@@ -57,15 +71,12 @@ def strain_energy(arm: Arm, b: Backend, q: Sequence[Scalar]) -> Scalar:
     couples links (``chain_energy``) that energy once, in place of its links' own."""
     index = {name: i for i, name in enumerate(arm.coordinates)}
     total: Scalar = 0
-    coupled: list[Any] = []
     for link in arm.elastic_links:
         field = field_of(link)
-        if hasattr(field, "chain_energy"):
-            if field not in coupled:
-                coupled.append(field)
-            continue
-        total = add(b, total, field.strain_energy(link, [q[index[n]] for n in link.deflections]))
-    for field in coupled:
+        if not hasattr(field, "chain_energy"):
+            e = [q[index[n]] for n in link.deflections]
+            total = add(b, total, field.strain_energy(link, e))
+    for field in _chain_fields(arm, "chain_energy"):
         total = add(b, total, field.chain_energy(arm, b, q))
     return total
 

@@ -135,6 +135,20 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
     add_strict_option(p)
 
 
+def add_plant_options(p: argparse.ArgumentParser, role: str) -> None:
+    """``--plant``, ``--plant-field`` and ``--plant-elements``: the plant another model than
+    the controller's (``role`` says what it is for, in the help)."""
+    p.add_argument("--plant", metavar="ARM2.yaml",
+                   help=f"{role} from another description of the same arm (same joints; "
+                        "other or more elastic coordinates); the controller from ARM")
+    p.add_argument("--plant-field", choices=FIELDS,
+                   help=f"{role} with every elastic link in this field (the controller stays "
+                        "in the arm file's)")
+    p.add_argument("--plant-elements", type=int, metavar="N",
+                   help="the plant's beam elements per rod with mass (only with "
+                        "--plant-field beam)")
+
+
 STRICT_HELP = ("exit 1 when a run is not stable (its verdict: not settled, contact lost, "
                "diverged, large deflection, integrator failure)")
 

@@ -10,7 +10,14 @@ from typing import Any
 import numpy as np
 
 from ..errors import ModelgenError
-from .options import FIELDS, add_command, add_run_options, parse_key_value, strict_status
+from .options import (
+    FIELDS,
+    add_command,
+    add_plant_options,
+    add_run_options,
+    parse_key_value,
+    strict_status,
+)
 
 
 def cmd_emit(args: argparse.Namespace) -> int:
@@ -38,7 +45,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     result = reproduce(args.arm or DEFAULT_ARM, out=args.out, experiments=args.experiments,
                        controller=args.controller, force=args.force,
                        convergence=not args.no_convergence, field=args.field,
-                       all_coordinates=args.all_coordinates)
+                       all_coordinates=args.all_coordinates, plant=args.plant,
+                       plant_field=args.plant_field, plant_elements=args.plant_elements,
+                       plant_check=not args.no_plant_check)
     bad = [n for n, v in result.verdicts.items() if not v.stable]
     return strict_status(args, not bad, f"{', '.join(bad)} {'is' if len(bad) == 1 else 'are'}")
 
@@ -132,21 +141,18 @@ def add_commands(sub: Any) -> list[argparse.ArgumentParser]:
                      help="also run the experiments with every elastic link in this field "
                           "(into OUT/FIELD) and compare both in the report: figures of merit "
                           "side by side, locked-joint frequencies over a joint sweep")
+    add_plant_options(rep, "the paper's check: the experiments again against the plant")
+    rep.add_argument("--no-plant-check", action="store_true",
+                     help="skip the paper's check against the arm's precise plant "
+                          "(<arm>-plant.yaml beside the arm file, run by default where it "
+                          "exists)")
     add_run_options(rep)
     sim = add_command(sub, "simulate", "run named experiments of an arm's experiments file: "
                                        "derive, decompose, emit the controller in the loop, "
                                        "simulate, write CSV, plots and report.md", cmd_simulate)
     sim.add_argument("--experiment", action="append", required=True, metavar="NAME",
                      help="experiment to run (repeatable; checked before any work)")
-    sim.add_argument("--plant", metavar="ARM2.yaml",
-                     help="the plant from another description of the same arm (same joints; "
-                          "other or more elastic coordinates); the controller from ARM")
-    sim.add_argument("--plant-field", choices=FIELDS,
-                     help="the plant with every elastic link in this field (the controller "
-                          "stays in the arm file's)")
-    sim.add_argument("--plant-elements", type=int, metavar="N",
-                     help="the plant's beam elements per rod with mass (only with "
-                          "--plant-field beam)")
+    add_plant_options(sim, "the plant")
     add_run_options(sim)
     lin = add_command(sub, "linearize", "the sampled closed loop of an experiment linearized "
                                         "about its fixed point: poles, spectral radius, verdict; "

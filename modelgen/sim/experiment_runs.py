@@ -173,7 +173,7 @@ class Runs:
         """Run the experiments on ``pipe`` with the emitted controller (on ``plant``, another
         model sensed through its map, when given; else on ``pipe``'s model); their figures
         of merit (each experiment's windows) and verdicts; write the CSV files and plots into
-        ``out``; the settled forces against the controller model's static equilibrium."""
+        ``out``; the settled forces against the plant's static equilibrium under the law."""
         steps, names = self.steps, self.names
         free = pipe.decomposition.free_deflections
         model = pipe.model if plant is None else plant[0]
@@ -187,7 +187,8 @@ class Runs:
         results = run_all(self.experiments, names, run, steps)
         steps.begin()
         steps.progress("  settled forces from the static equilibrium ...")
-        static = {name: static_settled_force(pipe, self.experiments[name]) for name in names}
+        static = {name: static_settled_force(pipe, self.experiments[name], plant)
+                  for name in names}
         steps.progress("  figures of merit, verdicts, plots and CSV ...")
         units = coordinate_units(model.arm)
         bounds = deflection_bounds(model.arm)

@@ -167,8 +167,8 @@ def models_text(controller: Arm, controller_path: str | Path, plant: Arm,
         f"{field_label(plant)}, {len(plant.coordinates)} coordinates "
         f"({len(plant.deflection_names)} elastic)",
         "", "The runs' CSV, figures and plots are the plant's coordinates; the static "
-        "settled force is the controller model's equilibrium. What the controller senses of "
-        "the plant (the contact force as it is):", "",
+        "settled force is the plant's equilibrium under the law. What the controller senses "
+        "of the plant (the contact force as it is):", "",
         "```", sensors.text(), "```"])
 
 

@@ -43,6 +43,7 @@ from .merit import FiguresOfMerit
 from .plant_model import SensorMap, models_text, plant_arm, sensor_map
 from .report import output_names, suppression_statement, write_report
 from .reproduce_fields import in_other_field
+from .reproduce_plant import PLANT_FOLDER, against_plant, plant_file
 from .reproduce_report import report_notes, summary_table
 from .settled_force import SettledForce
 from .simulate import SimulationResult
@@ -77,6 +78,8 @@ class ReproduceResult:
     #: The verdict of each run (:mod:`modelgen.sim.verdict`), by experiment; with ``field``
     #: the other field's too, as ``<field>/<name>``.
     verdicts: dict[str, Verdict] = dataclasses.field(default_factory=dict)
+    #: With the plant check: the figures of merit against the plant, by experiment.
+    plant_figures: dict[str, FiguresOfMerit] | None = None
 
     @property
     def stable(self) -> bool:
@@ -105,7 +108,9 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
               experiments: str | Path | None = None, controller: str = "python",
               only: tuple[str, ...] = (), progress: Callable[[str], None] = print,
               force: bool = False, convergence: bool = True,
-              field: str | None = None, all_coordinates: bool = False) -> ReproduceResult:
+              field: str | None = None, all_coordinates: bool = False,
+              plant: str | Path | None = None, plant_field: str | None = None,
+              plant_elements: int | None = None, plant_check: bool = True) -> ReproduceResult:
     """Run the whole pipeline and the experiments; write everything into ``out``
     (default ``./modelgen-out/<arm name>/``): the emitted C and Python (the C compiled and
     checked against the Python), one CSV and plot per experiment, the comparison plots the
@@ -127,10 +132,19 @@ def reproduce(arm: str | Path = DEFAULT_ARM, *, out: str | Path | None = None,
     Every run gets a verdict (:mod:`modelgen.sim.verdict`), leading its summary line, its row
     of the report and its plot's title. Summaries and plots show the deflections the arm file
     names (each link's tip deflections and twist); ``all_coordinates`` shows every one (a
-    beam-field link with rod mass has many node coordinates)."""
+    beam-field link with rod mass has many node coordinates).
+
+    The paper's check: with ``plant`` (another description of the arm), ``plant_field`` or
+    ``plant_elements`` (as for :func:`simulate_experiments`), or else the arm file's precise
+    plant ``<stem>-plant.yaml`` where it exists (:func:`~.reproduce_plant.plant_file`; ADAM's
+    is the beam field with the steel rods' mass, five elements per link and structural
+    damping), the experiments run a second time with the same controller against that plant,
+    into ``out/plant``, and the report sets both sets of figures side by side
+    (:mod:`.reproduce_plant`). ``plant_check=False`` leaves the check out."""
     return _run(arm, out=out, experiments=experiments, controller=controller, only=only,
                 progress=progress, force=force, check=True, convergence=convergence,
-                command="reproduce", field=field, all_coordinates=all_coordinates)
+                command="reproduce", field=field, all_coordinates=all_coordinates,
+                plant=(plant, plant_field, plant_elements), plant_check=plant_check)
 
 
 def simulate_experiments(arm: str | Path, names: tuple[str, ...], *,
@@ -161,8 +175,8 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
          controller: str, only: tuple[str, ...], progress: Callable[[str], None], force: bool,
          check: bool, convergence: bool, command: str, field: str | None = None,
          all_coordinates: bool = False,
-         plant: tuple[str | Path | None, str | None, int | None] = (None, None, None)
-         ) -> ReproduceResult:
+         plant: tuple[str | Path | None, str | None, int | None] = (None, None, None),
+         plant_check: bool = False) -> ReproduceResult:
     """The steps of :func:`reproduce` and :func:`simulate_experiments`."""
     if controller not in CONTROLLERS:
         raise ModelgenError(f"unknown controller {controller!r}; choose from "
@@ -173,7 +187,10 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     other_arm = fields.arm_in_field(arm_data, field) if field is not None else None
     exp_path = Path(experiments) if experiments is not None else experiments_file(arm)
     all_experiments, names = _select(exp_path, arm_data, tuple(dict.fromkeys(only)))
+    if plant_check and plant == (None, None, None) and plant_file(arm).is_file():
+        plant = (plant_file(arm), None, None)
     plant_data = plant_arm(arm_data, plant=plant[0], field=plant[1], elements=plant[2])
+    checking = plant_data is not None and command == "reproduce"  # else the plant replaces
     sensors = sensor_map(arm_data, plant_data) if plant_data is not None else None
     if plant_data is not None:
         for name in names:
@@ -181,7 +198,7 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
                                               plant_data.deflection_names)
     out = Path(out) if out is not None else Path("modelgen-out") / arm_data.name
     comparisons = all_experiments.comparisons
-    _check_targets(out, names, comparisons, field, other_arm is not None, force)
+    _check_targets(out, names, comparisons, field, other_arm is not None, force, checking)
     header = f"modelgen {command}: {arm}"
     progress(header + (f", experiment{'s' if len(names) > 1 else ''} {', '.join(names)}"
                        if command != "reproduce" else ""))
@@ -193,7 +210,7 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     progress(pipe.decomposition.report())
     progress("")
     plant_side = None
-    if plant_data is not None and sensors is not None:
+    if plant_data is not None and sensors is not None and not checking:
         plant_side = _plant_model(plant_data, sensors, steps)
     emitted, difference = emit_and_check(pipe, out, controller, force, steps, check=check)
     runs = Runs(all_experiments, names, controller, force, steps, all_coordinates)
@@ -205,10 +222,14 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     present = [g for g in comparisons if all(c in first.figures for c in g)]
     statements = [suppression_statement(first.figures, g, shown=first.shown) for g in present]
     sections: list[tuple[str, str]] = []
-    if plant_data is not None and sensors is not None:
+    if plant_side is not None and sensors is not None and plant_data is not None:
         sections.append(("Controller and plant", models_text(arm_data, arm, plant_data,
                                                              plant[0], sensors)))
-    second = None
+    second = checked = None
+    if checking and sensors is not None and plant_data is not None:
+        checked, text = against_plant(pipe, arm, plant_data, plant[0], sensors, runs, first,
+                                      emitted, out, present)
+        sections.append(("The controller against the precise plant", text))
     if other_arm is not None and field is not None:
         second, text = in_other_field(arm_data, other_arm, field, runs, first, out, present)
         sections.append(("Elastic fields compared", text))
@@ -225,6 +246,14 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     for sentence in statements:
         progress(sentence)
     verdicts = dict(first.verdicts)
+    if checked is not None and plant_data is not None:
+        progress("")
+        progress(f"the same controller against the plant {plant_data.name}:")
+        progress(summary_table(checked.figures, checked.settled, checked.verdicts,
+                               shown=checked.shown))
+        for g in present:
+            progress(suppression_statement(checked.figures, g, shown=checked.shown))
+        verdicts.update({f"{PLANT_FOLDER}/{n}": v for n, v in checked.verdicts.items()})
     if second is not None:
         progress("")
         progress(f"with every elastic link in the {field} field:")
@@ -237,7 +266,8 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
              f"{out} ({steps.timings['total']:.1f} s)")
     return ReproduceResult(out, pipe, first.results, first.figures, first.settled, changes,
                            difference, report, steps.timings,
-                           second.figures if second is not None else None, verdicts)
+                           second.figures if second is not None else None, verdicts,
+                           checked.figures if checked is not None else None)
 
 
 def _plant_model(plant: Arm, sensors: SensorMap, steps: Steps) -> tuple[Model, SensorMap]:
@@ -253,14 +283,15 @@ def _plant_model(plant: Arm, sensors: SensorMap, steps: Steps) -> tuple[Model, S
 
 
 def _check_targets(out: Path, names: tuple[str, ...], comparisons: tuple[tuple[str, ...], ...],
-                   field: str | None, modes_plot: bool, force: bool) -> None:
+                   field: str | None, modes_plot: bool, force: bool, plant: bool) -> None:
     """Every target is checked before anything is written or simulated: a refusal costs
-    nothing (``out/<field>`` too with ``field``, the modes' plot with ``modes_plot``)."""
+    nothing (``out/<field>`` too with ``field``, the modes' plot with ``modes_plot``,
+    ``out/plant`` with ``plant``)."""
     OutputFolder(out, force=force).check(
         output_names(names, comparisons=comparisons)
         + ([fields.MODES_PLOT] if modes_plot else []))
-    if field is not None:
-        OutputFolder(out / field, force=force).check(
+    for folder in ([field] if field is not None else []) + ([PLANT_FOLDER] if plant else []):
+        OutputFolder(out / folder, force=force).check(
             output_names(names, comparisons=comparisons, report=False))
 
 

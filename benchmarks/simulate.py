@@ -390,7 +390,8 @@ def run_reproduce(out: Path, cache: Path) -> tuple[float, dict[str, float]]:
     """One ``modelgen reproduce`` in a subprocess: wall time [s] and the stage times it
     prints."""
     env = {**os.environ, "MODELGEN_CACHE_DIR": str(cache), "MPLBACKEND": "Agg"}
-    cmd = [sys.executable, "-m", "modelgen.cli", "reproduce", "--out", str(out)]
+    cmd = [sys.executable, "-m", "modelgen.cli", "reproduce", "--out", str(out),
+           "--no-plant-check"]   # the lumped runs, as the earlier rows (the check: README)
     start = time.perf_counter()
     result = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=out.parent,
                             check=False)

@@ -150,7 +150,8 @@ class Experiment:
     controller gain overrides (name, then a number, a tuple of numbers, or for ``K_v``/``K_p``
     a tuple of (deflection, gain) pairs), ``arm_path`` the arm file named in the experiments
     file (resolved), ``source`` that file, ``merit`` the windows of the figures of merit as
-    given (:attr:`merit_windows` resolves them for the duration).
+    given (:attr:`merit_windows` resolves them for the duration), ``sensing_delay`` the
+    samples by which what the controller senses lags the plant.
     """
 
     name: str
@@ -167,6 +168,8 @@ class Experiment:
     arm_path: Path | None = None
     source: str | None = None
     merit: MeritWindows = field(default_factory=MeritWindows)
+    #: The samples by which the controller's readings lag the plant (0: none).
+    sensing_delay: int = 0
 
     @property
     def gain_overrides(self) -> dict[str, Any]:

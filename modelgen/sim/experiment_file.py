@@ -34,6 +34,7 @@ from .experiment_sections import (
     read_reference,
     read_wall,
 )
+from .simulate import MAX_SENSING_DELAY
 
 _EXPERIMENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*\Z")
 
@@ -51,7 +52,8 @@ class ExperimentSet(dict):
     declares (``compare:``): each a tuple of two or more experiment names."""
 
     comparisons: tuple[tuple[str, ...], ...] = ()
-_EXPERIMENT_KEYS = {"description", "duration", "period", "settle", "output_substeps", "wall",
+_EXPERIMENT_KEYS = {"description", "duration", "period", "settle", "output_substeps",
+                    "sensing_delay", "wall",
                     "drive", "initial", "reference", "controller", "merit"}
 _REQUIRED = {"duration", "period", "wall", "drive", "initial"}
 
@@ -226,7 +228,17 @@ def _experiment(r: FieldReader, name: str, d: dict, path: str,
         reference=read_reference(r, d.get("reference", {}), p("reference")),
         gains=read_gains(r, d.get("controller", {}) or {}, p("controller")),
         arm_path=arm_path, source=r.source,
-        merit=read_merit(r, d.get("merit", {}) or {}, p("merit"), duration))
+        merit=read_merit(r, d.get("merit", {}) or {}, p("merit"), duration),
+        sensing_delay=_sensing_delay(r, d.get("sensing_delay", 0), p("sensing_delay")))
+
+
+def _sensing_delay(r: FieldReader, value: Any, path: str) -> int:
+    """``sensing_delay``: a whole number of samples, 0 to :data:`MAX_SENSING_DELAY`."""
+    if isinstance(value, bool) or not isinstance(value, int) or not \
+            0 <= value <= MAX_SENSING_DELAY:
+        raise r.fail(path, f"must be a whole number of samples from 0 to "
+                           f"{MAX_SENSING_DELAY}, got {value!r}")
+    return value
 
 
 __all__ = ["KEYS", "experiments_from_dict", "load_experiments"]

@@ -69,7 +69,7 @@ def run_experiment(model: Model, controller: Controller, experiment: Experiment,
                     duration=experiment.duration, period=experiment.period,
                     reference=reference, initial_state=state, start_time=-experiment.settle,
                     rtol=rtol, atol=atol, output_substeps=experiment.output_substeps,
-                    max_step=max_step, plant=plant)
+                    max_step=max_step, plant=plant, sensing_delay=experiment.sensing_delay)
 
 
 __all__ = ["initial_state", "run_experiment"]

@@ -50,7 +50,7 @@ def merit_table(labels: tuple[str, str], first: Mapping[str, FiguresOfMerit],
     """A Markdown table of both fields' figures of merit, experiment by experiment: the
     settled contact force [N] (with the static prediction where given), and per deflection
     its RMS over RMS window ``window`` (default 0.5-1 s) [mm, rotations mrad] and its 10 %
-    decay time [s];
+    decay time [s], for the deflections of the first that the second has (by name);
     the last column is the second field's change against the first."""
     a_name, b_name = labels
     lines = [f"| experiment | quantity | {a_name} | {b_name} | {b_name} / {a_name} |",
@@ -63,7 +63,9 @@ def merit_table(labels: tuple[str, str], first: Mapping[str, FiguresOfMerit],
             rows.append(("static f_n [N]", sa, sb, "{:.4f}"))
         k = min(window, len(fa.windows) - 1)
         w0, w1 = fa.windows[k]
-        for da, db in zip(fa.deflections, fb.deflections, strict=True):
+        names = {d.name for d in fb.deflections}
+        shared = [d for d in fa.deflections if d.name in names]
+        for da, db in ((d, fb.deflection(d.name)) for d in shared):
             rows.append((f"{da.name} RMS {w0:g}-{w1:g} s [{display_unit(da.unit)}]",
                          1e3 * da.rms[k], 1e3 * db.rms[min(k, len(db.rms) - 1)], "{:.4g}"))
             rows.append((f"{da.name} t10 [s]", da.decay_time, db.decay_time, "{:.3g}"))

@@ -107,27 +107,54 @@ def linearize_experiment(pipe: Pipeline, experiment: Experiment, *,
     V, kept, inert = observable_basis(jac.Dz_z, jac.Du_z, names)
     Ac, Bc, Br = V @ jac.Dz_z @ V.T, V @ jac.Dz_y, V @ jac.Dz_r
     Cc, Dc, Dr = jac.Du_z @ V.T, jac.Du_y, jac.Du_r
-    nr = len(kept)
-    N = 2 * n + nr
-    cl = np.zeros((N, N))
-    cl[:2 * n, :2 * n] = Phi + Gamma @ Dc @ C
-    cl[:2 * n, 2 * n:] = Gamma @ Cc
-    cl[2 * n:, :2 * n] = Bc @ C
-    cl[2 * n:, 2 * n:] = Ac
-    cl_in = np.vstack([Gamma @ Dr, Br])
-    cl_out = np.hstack([C, np.zeros((C.shape[0], nr))])
+    cl, cl_in, cl_out = closed_loop(Phi, Gamma, C, (Ac, Bc, Br, Cc, Dc, Dr),
+                                    experiment.sensing_delay)
     coords = tuple(model.coordinates)
     state_names = coords + tuple(f"{c}_dot" for c in coords)
+    outputs = coords + ("f_n",)
+    delayed = tuple(f"{y}[k-{i}]" for i in range(1, experiment.sensing_delay + 1)
+                    for y in outputs)
     gains_used = {k: getattr(law.gains, k) for k in ("period", "K_tp", "K_ti", "K_fp", "K_fi",
                                                       "K_v", "K_p")}
     return Linearization(
         arm=model.arm.name, experiment=experiment.name, period=T, state_names=state_names,
         input_names=tuple(f"{j}_com" for j in model.joint_names),
-        output_names=coords + ("f_n",), A=A, B=B, C=C, D=D, Phi=Phi, Gamma=Gamma,
+        output_names=outputs, A=A, B=B, C=C, D=D, Phi=Phi, Gamma=Gamma,
         controller_state_names=kept, inert_states=inert, Ac=Ac, Bc=Bc, Br=Br, Cc=Cc, Dc=Dc,
         Dr=Dr, closed_loop=cl, closed_loop_input=cl_in, closed_loop_output=cl_out,
-        closed_loop_names=state_names + kept, eigenvalues=np.linalg.eigvals(cl),
+        closed_loop_names=state_names + kept + delayed, eigenvalues=np.linalg.eigvals(cl),
         operating_point=op, gains=gains_used, seconds=time.perf_counter() - start)
+
+
+def closed_loop(Phi: np.ndarray, Gamma: np.ndarray, C: np.ndarray,
+                controller: tuple[np.ndarray, ...], delay: int = 0
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The sampled closed loop's matrices (state ``[x; z; y[k-1]; ...; y[k-delay]]``): the
+    plant ``x+ = Phi x + Gamma u``, ``y = C x`` (nx, ny), the controller ``z+ = Ac z + Bc s +
+    Br r``, ``u = Cc z + Dc s + Dr r`` (``controller = (Ac, Bc, Br, Cc, Dc, Dr)``), which
+    senses ``s = y[k - delay]``. Returns the closed-loop matrix, its input (of r) and output
+    (y) matrices."""
+    Ac, Bc, Br, Cc, Dc, Dr = controller
+    nx, ny, nr = Phi.shape[0], C.shape[0], Ac.shape[0]
+    N = nx + nr + delay * ny
+    cl = np.zeros((N, N))
+    sensed = np.zeros((ny, N))      # s as a row block over the closed-loop state
+    if delay:
+        sensed[:, N - ny:] = np.eye(ny)
+        cl[nx + nr:nx + nr + ny, :nx] = C                      # y[k-1]+ = y[k]
+        for i in range(1, delay):                              # y[k-i-1]+ = y[k-i]
+            rows = slice(nx + nr + i * ny, nx + nr + (i + 1) * ny)
+            cl[rows, nx + nr + (i - 1) * ny:nx + nr + i * ny] = np.eye(ny)
+    else:
+        sensed[:, :nx] = C
+    cl[:nx] += Gamma @ Dc @ sensed
+    cl[:nx, :nx] += Phi
+    cl[:nx, nx:nx + nr] += Gamma @ Cc
+    cl[nx:nx + nr] += Bc @ sensed
+    cl[nx:nx + nr, nx:nx + nr] += Ac
+    cl_in = np.vstack([Gamma @ Dr, Br, np.zeros((delay * ny, Dr.shape[1]))])
+    cl_out = np.hstack([C, np.zeros((ny, N - nx))])
+    return cl, cl_in, cl_out
 
 
 def experiment_named(arm: Arm, name: str, experiments: str | Path | None = None
@@ -172,4 +199,4 @@ def linearize(arm: Pipeline | Arm | str | Path, experiment: str | Experiment, *,
     return linearize_experiment(pipe, experiment, overrides=overrides, guess=guess)
 
 
-__all__ = ["experiment_named", "linearize", "linearize_experiment"]
+__all__ = ["closed_loop", "experiment_named", "linearize", "linearize_experiment"]

@@ -15,19 +15,56 @@ from .drive import Drive
 from .plant_library import PlantEquations
 from .wall import WALL_PARAMETERS, Wall, contact_terms, wall_parameters
 
+#: A joint without an effort limit saturates at this torque [N m] (or force [N]): never
+#: reached; the plant's parameters must be finite numbers.
+NO_EFFORT_LIMIT = 1e30
+#: The joint speed [rad/s or m/s] below which a joint's Coulomb friction is linear in the
+#: speed (as the wall's friction band: the paper's +-0.001 m/s).
+JOINT_FRICTION_BAND = 1e-3
+
+
+def joint_parameters(model: Model) -> np.ndarray:
+    """The joints' numbers of the plant, shape (3 n_joints + 1,): the viscous damping b
+    [N m s/rad or N s/m], the Coulomb friction torque tau_c [N m or N] and the drive's effort
+    limit [N m or N] of each moving joint (``model.joint_names`` order; from the description
+    or URDF, 0, 0 and :data:`NO_EFFORT_LIMIT` where not given), then
+    :data:`JOINT_FRICTION_BAND`."""
+    joints = {j.name: j for j in model.arm.joints}
+    chosen = [joints[name] for name in model.joint_names]
+    return np.array([j.damping for j in chosen] + [j.friction for j in chosen]
+                    + [NO_EFFORT_LIMIT if j.effort_limit is None else j.effort_limit
+                       for j in chosen] + [JOINT_FRICTION_BAND])
+
 
 def plant_parameters(model: Model, wall: Wall | None, drive: Drive) -> np.ndarray:
-    """The plant's parameter vector, shape (2 n_joints + 7,): ``[u (n_j), Lambda (n_j)
-    [N m s/rad], the wall's numbers (7, see :data:`~modelgen.sim.wall.WALL_PARAMETERS`)]``, the
-    command ``u`` [rad/s] left zero (it is set every sample)."""
+    """The plant's parameter vector, shape (5 n_joints + 8,): ``[u (n_j), Lambda (n_j)
+    [N m s/rad], the wall's numbers (7, see :data:`~modelgen.sim.wall.WALL_PARAMETERS`), the
+    joints' numbers (3 n_j + 1, see :func:`joint_parameters`)]``, the command ``u`` [rad/s]
+    left zero (it is set every sample)."""
     nj = model.n_joints
-    return np.concatenate([np.zeros(nj), drive.gain_vector(model), wall_parameters(wall)])
+    return np.concatenate([np.zeros(nj), drive.gain_vector(model), wall_parameters(wall),
+                           joint_parameters(model)])
+
+
+def drive_torques(u: ca.SX, lam: ca.SX, rates: ca.SX, joints: ca.SX) -> ca.SX:
+    """The torques [N m, or N] on the joints, shape (n_j,): the velocity servo's
+    ``Lambda (u - theta_dot)`` (paper Eq. 11) held within the effort limit, less the joint's
+    viscous damping ``b theta_dot`` and its Coulomb friction
+    ``tau_c theta_dot / max(|theta_dot|, band)``; ``joints`` as :func:`joint_parameters`."""
+    nj = u.numel()
+    b, tau_c, limit, band = joints[:nj], joints[nj:2 * nj], joints[2 * nj:3 * nj], joints[-1]
+    servo = ca.fmin(ca.fmax(lam * (u - rates), -limit), limit)
+    speed = ca.sqrt(ca.fmax(rates * rates, band ** 2))
+    return servo - b * rates - tau_c * rates / speed
 
 
 def plant_equations(model: Model, ideal: bool) -> PlantEquations:
     """The SX right-hand side of the plant (paper Eqs. 2-3 with Eq. 11 and Eq. 25)::
 
         M qdd = tau + J_ee^T (F + F_f) - h - g - dV_e/dq - D qd
+
+    ``tau`` the servo's torques within the effort limits, less the joints' damping and
+    friction (:func:`drive_torques`; the ideal drive has none: its joints follow the command).
 
     ``D`` is the model's damping matrix where it has one (zero otherwise); for the ideal drive
     only the deflection rows are integrated, the joint rates being the command."""
@@ -36,7 +73,8 @@ def plant_equations(model: Model, ideal: bool) -> PlantEquations:
     u = ca.SX.sym("u", nj)
     lam = ca.SX.sym("Lambda", nj)
     wall_p = ca.SX.sym("wall", len(WALL_PARAMETERS))
-    p = ca.vertcat(u, lam, wall_p)
+    joints_p = ca.SX.sym("joints", 3 * nj + 1)
+    p = ca.vertcat(u, lam, wall_p, joints_p)
     if ideal:
         theta, e, ed = ca.SX.sym("theta", nj), ca.SX.sym("e", n - nj), ca.SX.sym("ed", n - nj)
         q, qd, x = ca.vertcat(theta, e), ca.vertcat(u, ed), ca.vertcat(theta, e, ed)
@@ -72,7 +110,7 @@ def plant_equations(model: Model, ideal: bool) -> PlantEquations:
         jac_x = ca.vertcat(ca.SX.zeros(nj, nx), ca.horzcat(ca.SX.zeros(n - nj, n),
                                                           ca.SX.eye(n - nj)), sol)
     else:
-        tau = ca.vertcat(lam * (u - qd[:nj]), ca.SX.zeros(n - nj))
+        tau = ca.vertcat(drive_torques(u, lam, qd[:nj], joints_p), ca.SX.zeros(n - nj))
         r = tau + rhs
         qdd = _spd_solve(M, r)
         ode = ca.vertcat(qd, qdd)
@@ -117,4 +155,5 @@ def _spd_solve(M: ca.SX, B: ca.SX) -> ca.SX:
     return ca.vertcat(*x)
 
 
-__all__ = ["plant_equations", "plant_parameters"]
+__all__ = ["JOINT_FRICTION_BAND", "NO_EFFORT_LIMIT", "joint_parameters", "drive_torques",
+           "plant_equations", "plant_parameters"]

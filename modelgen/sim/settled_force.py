@@ -16,6 +16,7 @@ from .equilibrium import static_equilibrium
 from .experiment_data import Experiment
 from .experiments import initial_state
 from .plant_model import SensorMap
+from .plant_rhs import joint_parameters
 
 
 @dataclass(frozen=True)
@@ -35,9 +36,12 @@ class SettledForce:
 def static_settled_force(pipe: Pipeline, experiment: Experiment,
                          plant: tuple[Model, SensorMap] | None = None) -> tuple[float, str]:
     """Solve the static equations of the plant (q_dot = 0) with the joint torques of the
-    velocity servo driven by the control law at rest, ``tau = Lambda_servo theta_dot_com(q)``,
-    for the experiment's final references. The plant is ``pipe``'s model, or ``plant`` (another
-    model, which the law senses through its map: see :mod:`modelgen.sim.plant_model`).
+    velocity servo driven by the control law at rest, ``tau = Lambda_servo theta_dot_com(q)``
+    within the drives' effort limits, for the experiment's final references (the joints at
+    rest: their viscous damping does nothing, and their Coulomb friction is left out, the
+    joints' rest within its band not being unique). The plant is ``pipe``'s model, or
+    ``plant`` (another model, which the law senses through its map: see
+    :mod:`modelgen.sim.plant_model`).
     Returns (f_n [N], how it was obtained)."""
     law = pipe.law.with_overrides(experiment.resolved_gains(pipe.decomposition.free_deflections))
     g = law.gains
@@ -59,12 +63,14 @@ def static_settled_force(pipe: Pipeline, experiment: Experiment,
     deflections = (np.arange(model.n - nj) if plant is None
                    else np.asarray(plant[1].deflections, dtype=int))
     order = np.argsort(joints)  # the law's joint order -> the plant's
+    limit = joint_parameters(model)[2 * nj:3 * nj]   # the drives' effort limits
 
     def joint_torques(q: np.ndarray) -> np.ndarray:
         f_n = wall.normal_force(model.end_effector_position(q))
         theta, e = q[:nj], q[nj:]
         step, _ = controller.compute(zero, end, theta[joints], e[deflections], f_n, p_d, f_d)
-        return servo * np.asarray(step.theta_dot_com, dtype=float)[order]
+        return np.clip(servo * np.asarray(step.theta_dot_com, dtype=float)[order], -limit,
+                       limit)
 
     try:
         eq = static_equilibrium(model, wall, state0.q[:nj], state0.q[nj:], joint_torques)

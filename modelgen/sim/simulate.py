@@ -240,7 +240,8 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
              initial_state: State | Any, start_time: float = 0.0,
              rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL,
              output_substeps: int = 1, max_step: float | None = None,
-             plant: Plant | None = None, compiled: bool | None = None) -> SimulationResult:
+             plant: Plant | None = None, compiled: bool | None = None,
+             sensing_delay: int = 0) -> SimulationResult:
     """Run the sampled closed loop from ``start_time`` to ``duration`` [s].
 
     Parameters
@@ -264,6 +265,9 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
         are used for it.
     compiled : the plant's evaluation when it is built here (see :class:`Plant`; None: compiled
         where possible).
+    sensing_delay : the controller at sample k is given the plant's joints, deflections and
+        contact force of sample k - ``sensing_delay`` (those of the first sample before
+        that); 0 (default) senses the present. The results record the plant's own state.
 
     Returns
     -------
@@ -285,12 +289,20 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
     U, PD, FD = np.empty((rows, nj)), np.empty((rows, 3)), np.empty(rows)
     substeps = plant.output_substeps
     fine = [] if substeps > 1 else None
+    if not 0 <= sensing_delay <= MAX_SENSING_DELAY:
+        raise ValueError(f"sensing_delay must be 0 to {MAX_SENSING_DELAY} samples, got "
+                         f"{sensing_delay}")
     for k in range(rows):
         t = float(ts[k])
         p, fn = plant.sense(q)
         p_d = np.asarray(reference.p_d(t), dtype=float).reshape(3)
         f_d = float(reference.f_d(t))
-        u = _command(controller, model, t, q, fn, p_d, f_d)
+        if sensing_delay:
+            seen = max(k - sensing_delay, 0)
+            u = _command(controller, model, t, Q[seen] if seen < k else q,
+                         FN[seen] if seen < k else fn, p_d, f_d)
+        else:
+            u = _command(controller, model, t, q, fn, p_d, f_d)
         if drive.kind is DriveKind.IDEAL:
             qd = plant.command_jump(q, qd, u)
         Q[k], QD[k], FN[k], P[k], U[k], PD[k], FD[k] = q, qd, fn, p, u, p_d, f_d
@@ -313,6 +325,10 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
                             deflection_names=tuple(model.deflection_names),
                             period=float(period), fine=fine_out, wall_seconds=seconds,
                             info=_run_info(plant, drive))
+
+
+#: The longest sensing delay a run takes [samples].
+MAX_SENSING_DELAY = 10
 
 
 def _plant_for(plant: Plant | None, model: Model, wall: Wall | None, drive: Drive,
@@ -398,5 +414,5 @@ def energy(model: Model, q: Any, qd: Any, wall: Wall | None = None) -> float:
     return float(total)
 
 
-__all__ = ["ConstantReference", "Controller", "FineOutput", "ReferenceProfile", "SimulationResult",
-           "State", "energy", "simulate"]
+__all__ = ["MAX_SENSING_DELAY", "ConstantReference", "Controller", "FineOutput",
+           "ReferenceProfile", "SimulationResult", "State", "energy", "simulate"]

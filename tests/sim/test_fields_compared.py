@@ -23,7 +23,7 @@ ADAM = ROOT / "arms" / "adam.yaml"
 @pytest.fixture(scope="module")
 def compared(tmp_path_factory):
     out = tmp_path_factory.mktemp("fields") / "out"
-    return reproduce(ADAM, out=out, only=("z", "z-suppressed"), field="beam",
+    return reproduce(ADAM, out=out, only=("z", "z-suppressed"), field="beam", plant_check=False,
                      controller="reference", convergence=False, progress=lambda _: None)
 
 

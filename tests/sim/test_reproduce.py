@@ -100,8 +100,11 @@ def test_modelgen_reproduce_writes_the_paper_outputs(tmp_path):
     out.mkdir()
     (out / "z.png").write_text("a user's file: replaced with --force\n")
     (out / "notes.txt").write_text("a user's file reproduce does not write\n")
+    # the check against the precise plant has its own test (test_reproduce_plant.py); it
+    # runs in the installed wheel's reproduce of CI
     result = subprocess.run([sys.executable, "-m", "modelgen.cli", "reproduce", "--out",
-                             str(out), "--force"], capture_output=True, text=True, cwd=tmp_path)
+                             str(out), "--force", "--no-plant-check"], capture_output=True,
+                            text=True, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert (out / "z.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (out / "notes.txt").read_text() == "a user's file reproduce does not write\n"

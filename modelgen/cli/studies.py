@@ -7,7 +7,14 @@ import argparse
 from typing import Any
 
 from ..errors import ModelgenError
-from .options import add_command, add_strict_option, parse_integer, parse_key_value, strict_status
+from .options import (
+    add_command,
+    add_plant_options,
+    add_strict_option,
+    parse_integer,
+    parse_key_value,
+    strict_status,
+)
 
 
 def _plot_spec(text: str | None) -> tuple[str, str, str] | None:
@@ -31,7 +38,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     result = sweep(args.arm, args.experiment, grid=grid, random=random, samples=samples,
                    seed=seed or 0, out=args.out, experiments=args.experiments,
                    scheduler=args.scheduler, workers=workers, plot=_plot_spec(args.plot),
-                   force=args.force)
+                   force=args.force, plant=args.plant, plant_field=args.plant_field,
+                   plant_elements=args.plant_elements, linear=args.linear)
     bad = sum(1 for r in result.rows if not r.get("stable"))
     return strict_status(args, result.stable, f"{bad} of {len(result.rows)} cases are")
 
@@ -89,6 +97,11 @@ def add_commands(sub: Any) -> list[argparse.ArgumentParser]:
     sw.add_argument("--plot", metavar="XKEY,YKEY,MERIT",
                     help="also draw a heat map of MERIT (a column of the table; checked "
                          "before any case runs)")
+    add_plant_options(sw, "every case's plant")
+    sw.add_argument("--linear", action="store_true",
+                    help="add each case's linear prediction (linear_status, spectral_radius "
+                         "of the sampled loop linearized at its fixed point); sweep-plot "
+                         "marks the cells where it disagrees with the simulation")
     add_strict_option(sw)
     plot = add_command(sub, "sweep-plot", "heat map of a figure of merit over two keys of a "
                                           "sweep, the cases that are not stable marked",

@@ -4,12 +4,14 @@
 description, the experiment and the controller overrides as plain data), derives the arm once
 per process (memoised by the arm data; the derivation cache on disk makes the first time
 cheap too), builds the plant once per process and (arm, wall, drive, period), runs the
-experiment with the reference controller and returns a flat row: the figures of merit (over
+experiment with the reference controller (on another plant, through its map, when the case
+has one: ``inputs["plant"]``) and returns a flat row: the figures of merit (over
 the experiment's windows, :attr:`~modelgen.sim.experiment_data.Experiment.merit_windows`, as
 ``simulate`` takes them), the settled force and the verdict (``status``, ``reason``: the one
 classifier of :mod:`modelgen.sim.verdict`, as ``simulate`` and ``reproduce`` give it). Nothing
 raises: a case that fails is a row with its reason (``failed``; ``integrator failure`` when
-the plant's integrator gave up).
+the plant's integrator gave up). With ``inputs["linear"]`` (``sweep --linear``) the row also
+has the linearized loop's prediction: ``linear_status``, ``spectral_radius``.
 
 :data:`RESULT_VERSION` is part of every case's hash: raise it when what a case computes
 changes, so that a sweep started again does not reuse rows computed by other rules.
@@ -25,7 +27,7 @@ from collections.abc import Mapping
 from typing import Any
 
 #: The version of the rules of a case's row (part of the case's hash).
-RESULT_VERSION = 3
+RESULT_VERSION = 4
 #: The most arms and plants a worker keeps in memory.
 MAX_ARMS = 8
 MAX_PLANTS = 32
@@ -64,14 +66,44 @@ def pipeline_for(arm_data: Mapping[str, Any], source: str) -> Any:
     return _remember(_PIPELINES, key, build, MAX_ARMS)
 
 
-def _plant(pipe: Any, experiment: Any) -> Any:
+def _plant(model: Any, experiment: Any) -> Any:
     from ..sim.plant import Plant
 
-    key = (id(pipe.model), experiment.wall, experiment.drive, experiment.period,
+    key = (id(model), experiment.wall, experiment.drive, experiment.period,
            experiment.output_substeps)
     return _remember(_PLANTS, key, lambda: Plant(
-        pipe.model, experiment.wall, experiment.drive, period=experiment.period,
+        model, experiment.wall, experiment.drive, period=experiment.period,
         output_substeps=experiment.output_substeps), MAX_PLANTS)
+
+
+def plant_model_for(pipe: Any, plant: Mapping[str, Any]) -> tuple[Any, Any]:
+    """The plant of a case that is another model than its controller's (``inputs["plant"]``,
+    see :func:`modelgen.study.keys.plant_case`): its derived model, once per process and
+    description, and the map of what the controller senses."""
+    from ..model.derive import derive
+    from ..sim.plant_model import sensor_map
+    from .keys import plant_case
+
+    key = "plant:" + hashlib.sha256(json.dumps(plant, sort_keys=True, default=str).encode()
+                                    ).hexdigest()
+    model = _remember(_PIPELINES, key, lambda: derive(plant_case(pipe.arm, plant)), MAX_ARMS)
+    return model, sensor_map(pipe.arm, model.arm)
+
+
+def _linear(pipe: Any, experiment: Any, overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """The linear prediction of a case (``sweep --linear``): ``linear_status`` (stable,
+    unstable, marginal, or failed with ``linear_reason``) and ``spectral_radius``."""
+    from ..sim.linearize import linearize_experiment
+
+    try:
+        lin = linearize_experiment(pipe, experiment, overrides=overrides)
+    except Exception as exc:  # noqa: BLE001 - a prediction that fails is said in the row
+        text = " ".join(f"{type(exc).__name__}: {exc}".split())[:MAX_MESSAGE]
+        return {"linear_status": "failed", "linear_reason": text,
+                "spectral_radius": float("nan")}
+    status = "stable" if lin.stable else "marginal" if lin.marginal else "unstable"
+    return {"linear_status": status, "linear_reason": "",
+            "spectral_radius": float(lin.spectral_radius)}
 
 
 def worker_derivations() -> int:
@@ -96,6 +128,7 @@ def run_case(inputs: Mapping[str, Any]) -> dict[str, Any]:
     from ..sim.experiment_file import experiments_from_dict
     from ..sim.experiments import run_experiment
     from ..sim.merit import figures_of_merit
+    from ..sim.plant_model import MappedController
     from ..sim.report import coordinate_units
     from ..sim.verdict import INTEGRATOR_FAILURE, classify, deflection_bounds
 
@@ -108,21 +141,26 @@ def run_case(inputs: Mapping[str, Any]) -> dict[str, Any]:
                                            constraint=pipe.constraint)[name]
         gains = experiment.resolved_gains(pipe.decomposition.free_deflections)
         law = pipe.law.with_overrides({**gains, **inputs["controller"]})
-        plant = _plant(pipe, experiment)
+        controller: Any = ReferenceController(law)
+        model = pipe.model
+        if inputs.get("plant") is not None:
+            model, sensors = plant_model_for(pipe, inputs["plant"])
+            controller = MappedController(controller, sensors)
+        plant = _plant(model, experiment)
     except Exception as exc:  # noqa: BLE001 - a case that cannot be set up is a row
         return _failure(inputs, "failed", f"{type(exc).__name__}: {exc}",
                         time.perf_counter() - start)
     try:
-        result = run_experiment(pipe.model, ReferenceController(law), experiment, plant=plant)
+        result = run_experiment(model, controller, experiment, plant=plant)
     except SimulationError as exc:
         return _failure(inputs, INTEGRATOR_FAILURE, str(exc), time.perf_counter() - start)
     except Exception as exc:  # noqa: BLE001 - a case that fails is a row
         return _failure(inputs, "failed", f"{type(exc).__name__}: {exc}",
                         time.perf_counter() - start)
     try:
-        figures = figures_of_merit(result, name=name, units=coordinate_units(pipe.arm),
+        figures = figures_of_merit(result, name=name, units=coordinate_units(model.arm),
                                    **experiment.merit_arguments())
-        verdict = classify(result, figures, bounds=deflection_bounds(pipe.arm))
+        verdict = classify(result, figures, bounds=deflection_bounds(model.arm))
     except Exception as exc:  # noqa: BLE001
         return _failure(inputs, "failed", f"figures of merit: {type(exc).__name__}: {exc}",
                         time.perf_counter() - start)
@@ -134,7 +172,9 @@ def run_case(inputs: Mapping[str, Any]) -> dict[str, Any]:
     row.update({k: float(v) for k, v in figures.as_dict().items()})
     row["f_n_final"] = float(result.f_n[-1])
     row["plant_compiled"] = bool(result.info.get("plant_compiled", False))
+    if inputs.get("linear"):
+        row.update(_linear(pipe, experiment, inputs["controller"]))
     return row
 
 
-__all__ = ["RESULT_VERSION", "pipeline_for", "run_case", "worker_derivations"]
+__all__ = ["RESULT_VERSION", "pipeline_for", "plant_model_for", "run_case", "worker_derivations"]

@@ -19,7 +19,11 @@ Keys (:data:`KEY_HELP`):
 * the arm: ``<element>.<field>`` for a number of a named chain element (``link3.tip_mass``
   [kg], ``link3.EI`` [N m^2] (every bending direction; ``link3.EI.y`` one), ``link5.length``,
   ``theta1.drive_inertia``, damping where the arm format has it: ``theta1.damping``,
-  ``link3.damping_ratio`` ...); a case with another arm is derived once per distinct arm.
+  ``link3.damping_ratio`` ...); a case with another arm is derived once per distinct arm;
+* the plant alone: ``plant.<element>.<field>`` (``plant.link3.EI``, ``plant.link5.tip_mass``,
+  ``plant.link3.damping_ratio``, ``plant.theta1.friction``) changes the plant's description
+  (``--plant``, else the arm file's), not the controller's model: the plant is then another
+  model than the controller's (:mod:`modelgen.sim.plant_model`).
 
 Values are finite numbers; a grid is ``KEY=V1,V2,...`` or ``KEY=LO:HI:N`` (N values, ends
 included); a random key ``KEY=LO..HI`` draws uniformly (seeded).
@@ -63,9 +67,9 @@ RUN_KEYS = ("duration", "settle")
 KEY_HELP = ("K_tp, K_ti, K_fp, K_fi, K_v, K_p, period, Lambda.<joint> (controller); "
             "servo.<joint>, stiffness, mu, friction_band (plant); duration, settle (run); "
             "<joint> [deg] (initial posture); <element>.<field> (arm, e.g. link3.tip_mass, "
-            "theta1.damping)")
+            "theta1.damping); plant.<element>.<field> (the plant alone, e.g. plant.link3.EI)")
 
-_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*){0,2}\Z")
+_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*){0,3}\Z")
 _NUMBER = re.compile(r"\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*\Z")
 
 
@@ -205,6 +209,18 @@ class StudySetup:
     experiments_source: str
     arm: Any                             # modelgen.model.arm.Arm
     constraint: Any                      # modelgen.analysis.constraint.Constraint
+    #: The plant as another model than the controller's: its description as plain data
+    #: (``--plant``; None: the arm file's), its field and beam elements (None: its own), and
+    #: whether one is asked for at all (else only ``plant.`` keys make one).
+    plant_data: Mapping[str, Any] | None = None
+    plant_source: str | None = None
+    plant_field: str | None = None
+    plant_elements: int | None = None
+
+    @property
+    def has_plant(self) -> bool:
+        return (self.plant_data is not None or self.plant_field is not None
+                or self.plant_elements is not None)
 
 
 def _merge(base: Mapping, over: Mapping) -> dict:
@@ -218,9 +234,13 @@ def _merge(base: Mapping, over: Mapping) -> dict:
 
 
 def load_setup(arm_path: str | Path, experiment: str,
-               experiments_path: str | Path | None = None) -> StudySetup:
+               experiments_path: str | Path | None = None, *,
+               plant: str | Path | None = None, plant_field: str | None = None,
+               plant_elements: int | None = None) -> StudySetup:
     """Read and validate the arm file and the experiments file (default
-    ``<arm>-experiments.yaml`` beside the arm); ``experiment`` must be one of its names."""
+    ``<arm>-experiments.yaml`` beside the arm); ``experiment`` must be one of its names.
+    ``plant``, ``plant_field``, ``plant_elements``: the plant another model than the
+    controller's (as ``simulate --plant``), validated here too."""
     from ..analysis.constraint import Constraint
     from ..model.arm import arm_from_dict
     from ..model.yamlfile import load_yaml
@@ -240,9 +260,35 @@ def load_setup(arm_path: str | Path, experiment: str,
         raise SweepError(f"--experiment: {exp_path} has no experiment {experiment!r}; known: "
                          f"{', '.join(known)}")
     entry = _merge(data.get("defaults") or {}, data["experiments"][experiment] or {})
-    return StudySetup(arm_data=arm_data, arm_source=str(arm_path),
-                      experiment_name=experiment, experiment_data=entry,
-                      experiments_source=str(exp_path), arm=arm, constraint=constraint)
+    plant_data = load_yaml(Path(plant), ArmError) if plant is not None else None
+    setup = StudySetup(arm_data=arm_data, arm_source=str(arm_path),
+                       experiment_name=experiment, experiment_data=entry,
+                       experiments_source=str(exp_path), arm=arm, constraint=constraint,
+                       plant_data=plant_data, plant_source=str(plant) if plant else None,
+                       plant_field=plant_field, plant_elements=plant_elements)
+    if setup.has_plant:
+        plant_case(setup, _plant_inputs(setup, copy.deepcopy(dict(plant_data or arm_data))))
+    return setup
+
+
+def _plant_inputs(setup: StudySetup, data: dict[str, Any]) -> dict[str, Any]:
+    return {"arm": data, "source": setup.plant_source or setup.arm_source,
+            "field": setup.plant_field, "elements": setup.plant_elements}
+
+
+def plant_case(setup: Any, plant: Mapping[str, Any]) -> Any:
+    """The plant of a case (``inputs["plant"]``: its description as plain data, field and
+    elements) validated: returns the plant's ``Arm``. Raises a one-line
+    :class:`~modelgen.errors.ModelgenError`. ``setup`` is a :class:`StudySetup` or the
+    controller's ``Arm``."""
+    from ..model.arm import arm_from_dict
+    from ..sim.plant_model import plant_arm, sensor_map
+
+    controller = setup.arm if isinstance(setup, StudySetup) else setup
+    arm = arm_from_dict(plant["arm"], source=str(plant["source"]))
+    out = plant_arm(arm, field=plant["field"], elements=plant["elements"]) or arm
+    sensor_map(controller, out)
+    return out
 
 
 def known_keys(setup: StudySetup) -> list[str]:
@@ -250,10 +296,11 @@ def known_keys(setup: StudySetup) -> list[str]:
     arm = setup.arm
     keys = [*GAIN_KEYS, "period", *WALL_KEYS, *RUN_KEYS, *arm.joint_names]
     keys += [f"Lambda.{j}" for j in arm.joint_names] + [f"servo.{j}" for j in arm.joint_names]
-    for element in setup.arm_data.get("chain", []):
-        if isinstance(element, Mapping) and isinstance(element.get("name"), str):
-            keys += [f"{element['name']}.{f}" for f, v in element.items()
-                     if isinstance(v, (int, float, Mapping)) and not isinstance(v, bool)]
+    for prefix, data in (("", setup.arm_data), ("plant.", setup.plant_data or setup.arm_data)):
+        for element in data.get("chain", []):
+            if isinstance(element, Mapping) and isinstance(element.get("name"), str):
+                keys += [f"{prefix}{element['name']}.{f}" for f, v in element.items()
+                         if isinstance(v, (int, float, Mapping)) and not isinstance(v, bool)]
     return keys
 
 
@@ -271,11 +318,17 @@ def _joint(setup: StudySetup, key: str, name: str) -> str:
 
 
 def _apply(setup: StudySetup, key: str, value: float, arm: dict, exp: dict,
-           controller: dict) -> None:
-    """Set ``key`` to ``value`` in the case's arm data, experiment entry or controller
-    overrides (all plain data, modified in place)."""
+           controller: dict, plant: dict) -> None:
+    """Set ``key`` to ``value`` in the case's arm data, experiment entry, controller
+    overrides or plant data (all plain data, modified in place)."""
     head, _, rest = key.partition(".")
-    if key in GAIN_KEYS:
+    if head == "plant":
+        name, _, field = rest.partition(".")
+        if not field:
+            raise SweepError(f"sweep key {key!r}: expected plant.<element>.<field> (e.g. "
+                             "plant.link3.EI)")
+        _apply_arm(setup, key, name, field, value, plant)
+    elif key in GAIN_KEYS:
         exp["controller"] = dict(exp.get("controller") or {}, **{key: value})
     elif key == "period":
         exp["period"] = controller["period"] = value
@@ -368,23 +421,29 @@ def code_fingerprint() -> str:
     return digest.hexdigest()
 
 
-def case_inputs(setup: StudySetup, parameters: Mapping[str, float]) -> dict[str, Any]:
+def case_inputs(setup: StudySetup, parameters: Mapping[str, float], *,
+                linear: bool = False) -> dict[str, Any]:
     """The plain-data inputs of one case (what a worker receives): the arm data, the
     experiment entry and the controller overrides with ``parameters`` applied, and ``hash``,
     the SHA-256 of all of it, modelgen's version, the code that computes a row
     (:func:`code_fingerprint`) and the rules of a case's row
-    (:data:`modelgen.study.cases.RESULT_VERSION`). Not validated yet: see
-    :func:`validate_case`."""
+    (:data:`modelgen.study.cases.RESULT_VERSION`); with ``linear`` the case also asks for the
+    linear prediction (``sweep --linear``). Not validated yet: see :func:`validate_case`."""
     from .._version import __version__
     from .cases import RESULT_VERSION
 
     arm = copy.deepcopy(dict(setup.arm_data))
     exp = copy.deepcopy(dict(setup.experiment_data))
+    plant = copy.deepcopy(dict(setup.plant_data or setup.arm_data))
     controller: dict[str, Any] = {}
     for key, value in parameters.items():
-        _apply(setup, key, float(value), arm, exp, controller)
+        _apply(setup, key, float(value), arm, exp, controller, plant)
     inputs = {"arm": arm, "arm_source": setup.arm_source, "experiment_name":
               setup.experiment_name, "experiment": exp, "controller": controller}
+    if setup.has_plant or any(k.startswith("plant.") for k in parameters):
+        inputs["plant"] = _plant_inputs(setup, plant)
+    if linear:
+        inputs["linear"] = True
     digest = hashlib.sha256(_canonical({"modelgen": __version__, "rules": RESULT_VERSION,
                                         "code": code_fingerprint(), **inputs}).encode())
     return {**inputs, "parameters": dict(parameters), "hash": digest.hexdigest()}
@@ -423,6 +482,9 @@ def validate_case(inputs: Mapping[str, Any], *, arms: dict[str, Any] | None = No
                            source=arm.source, field="controller")
         settings = arm.controller.with_overrides(inputs["controller"])
         settings.with_overrides(dict(experiment.gain_overrides))
+        if inputs.get("plant") is not None:
+            plant = plant_case(arm, inputs["plant"])
+            experiment.check_names(plant.name, plant.joint_names, plant.deflection_names)
     except ModelgenError as exc:
         raise SweepError(f"{where}: {exc}") from None
     return arm, experiment, settings
@@ -430,4 +492,4 @@ def validate_case(inputs: Mapping[str, Any], *, arms: dict[str, Any] | None = No
 
 __all__ = ["GAIN_KEYS", "KEY_HELP", "MAX_CASES", "GridAxis", "RandomAxis", "StudySetup",
            "SweepError", "case_inputs", "describe", "known_keys", "load_setup", "make_cases",
-           "parse_grid", "parse_random", "validate_case"]
+           "parse_grid", "parse_random", "plant_case", "validate_case"]

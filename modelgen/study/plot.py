@@ -9,8 +9,9 @@ Every other swept key must take one value among the rows drawn (``where`` fixes 
 the suppression ratio ``dz5_rms_0.5_1`` at ``K_v = 0`` over that at ``K_v = 32``; when KEY is
 an axis, each cell is divided into the cell with ``KEY = BASE`` in its row or column (the
 ``K_v = 0`` column: the suppression ratio of every K_v). A cell is marked when either run is
-not stable. Keys with more than :data:`MAX_CELLS` values (random
-sweeps) are drawn as a scatter plot instead.
+not stable. A sweep run with ``--linear`` rings the cells whose linear prediction
+(:func:`disagrees`) says otherwise than the simulation. Keys with more than :data:`MAX_CELLS`
+values (random sweeps) are drawn as a scatter plot instead.
 """
 
 from __future__ import annotations
@@ -133,10 +134,19 @@ def _cells(rows: Sequence[Mapping[str, Any]], x: str, y: str, merit: str,
                 runs.append(other)
             value = _value(other, merit) / value if value else math.nan
         bad = [str(run.get("status")) for run in runs if not run.get("stable")]
-        out.append((float(cell[0]), float(cell[1]), value, bad[0] if bad else "stable"))
+        out.append((float(cell[0]), float(cell[1]), value, bad[0] if bad else "stable",
+                    any(disagrees(run) for run in runs)))
     if not out:
         raise SweepError("no case to draw (check --where)")
     return out
+
+
+def disagrees(row: Mapping[str, Any]) -> bool:
+    """Whether a row's linear prediction (``sweep --linear``: ``linear_status`` stable or
+    unstable) says otherwise than its simulated verdict."""
+    predicted = row.get("linear_status")
+    return predicted in ("stable", "unstable") and \
+        (predicted == "stable") != bool(row.get("stable"))
 
 
 def heat_map(rows: Sequence[Mapping[str, Any]], x: str, y: str, merit: str,
@@ -172,20 +182,27 @@ def heat_map(rows: Sequence[Mapping[str, Any]], x: str, y: str, merit: str,
         bad = [c for c in cells if c[3] != "stable"]
         ax.scatter([c[0] for c in bad], [c[1] for c in bad], marker="x", color="red", s=30,
                    label="not stable")
+        odd = [c for c in cells if c[4]]
+        if odd:
+            ax.scatter([c[0] for c in odd], [c[1] for c in odd], marker="o", s=120,
+                       facecolors="none", edgecolors="black",
+                       label="linear prediction disagrees")
         ax.set_xlabel(x)
         ax.set_ylabel(y)
-        if bad:
+        if bad or odd:
             ax.legend(fontsize=8)
         fig.colorbar(pts, ax=ax, label=bar)
     else:
         grid = np.full((len(ys), len(xs)), np.nan)
-        for cx, cy, v, status in cells:
+        for cx, cy, v, status, _ in cells:
             if status == "stable":
                 grid[ys.index(cy), xs.index(cx)] = v
         image = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis", norm=norm)
         annotate = len(xs) * len(ys) <= MAX_ANNOTATED
-        for cx, cy, v, status in cells:
+        for cx, cy, v, status, disagree in cells:
             i, j = ys.index(cy), xs.index(cx)
+            if disagree:
+                ax.add_patch(_ring(j, i))
             if status != "stable":
                 ax.add_patch(_hatch(j, i))
                 ax.text(j, i, LETTERS.get(status, "?"), ha="center", va="center",
@@ -206,9 +223,17 @@ def heat_map(rows: Sequence[Mapping[str, Any]], x: str, y: str, merit: str,
     import textwrap
 
     text = title or (f"{label}; not stable (uncoloured, out of the colour scale): "
-                     + ", ".join(f"{letter} {status}" for status, letter in LETTERS.items()))
+                     + ", ".join(f"{letter} {status}" for status, letter in LETTERS.items())
+                     + ("; ringed: the linear prediction disagrees with the simulation"
+                        if any(c[4] for c in cells) else ""))
     ax.set_title("\n".join(textwrap.wrap(text, TITLE_WIDTH)), fontsize=8)
     return write_plot(path, fig, force=force)
+
+
+def _ring(j: int, i: int) -> Any:
+    from matplotlib.patches import Circle
+
+    return Circle((j, i), 0.42, fill=False, edgecolor="black", linewidth=2.0)
 
 
 def _hatch(j: int, i: int) -> Any:
@@ -218,4 +243,4 @@ def _hatch(j: int, i: int) -> Any:
                      edgecolor="red", linewidth=0.0)
 
 
-__all__ = ["LETTERS", "check_plot_keys", "heat_map", "merit_unit", "plot_file_name"]
+__all__ = ["LETTERS", "check_plot_keys", "disagrees", "heat_map", "merit_unit", "plot_file_name"]

@@ -64,7 +64,9 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
           out: str | Path, experiments: str | Path | None = None,
           scheduler: str | None = None, workers: int | None = None,
           plot: tuple[str, str, str] | None = None, force: bool = False,
-          limit: int | None = None, progress: Callable[[str], None] = print) -> SweepResult:
+          limit: int | None = None, progress: Callable[[str], None] = print,
+          plant: str | Path | None = None, plant_field: str | None = None,
+          plant_elements: int | None = None, linear: bool = False) -> SweepResult:
     """Run ``experiment`` of ``arm``'s experiments file over the cases of ``grid`` and
     ``random`` (:func:`~modelgen.study.keys.make_cases`) and write ``out/results.parquet``,
     ``out/results.csv`` and the cases in ``out/cases``.
@@ -72,17 +74,26 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
     ``scheduler``: an existing cluster's ``tcp://HOST:PORT`` (default: a local cluster of
     ``workers`` processes, one per core). ``plot``: ``(x key, y key, merit)`` for a heat map
     ``out/<merit>-<x>-<y>.png``. ``limit``: run at most that many new cases and stop (as if
-    killed: the table is then written with the finished cases only). Errors in the keys, the
+    killed: the table is then written with the finished cases only). ``plant``,
+    ``plant_field``, ``plant_elements`` and the ``plant.`` keys make the plant another model
+    than the controller's (:func:`~modelgen.study.keys.plant_case`). ``linear`` adds to each
+    row the linearized loop's prediction (``linear_status``, ``spectral_radius``; the plant
+    then must be the controller's model). Errors in the keys, the
     values or any case's inputs raise :class:`~modelgen.study.keys.SweepError` (one line)
     before any work; an output file modelgen did not write is refused unless ``force``."""
     from .cluster import check_cluster
 
     start = time.perf_counter()
     check_cluster(scheduler, workers)
-    setup = load_setup(arm, experiment, experiments)
+    setup = load_setup(arm, experiment, experiments, plant=plant, plant_field=plant_field,
+                       plant_elements=plant_elements)
     keys = tuple([a.key for a in grid] + [a.key for a in random])
+    if linear and (setup.has_plant or any(k.startswith("plant.") for k in keys)):
+        raise SweepError("--linear: the linearized loop's plant is the controller's model; "
+                         "with --plant, --plant-field, --plant-elements or plant. keys it "
+                         "would predict another loop than the one simulated")
     parameters = make_cases(grid, random, samples=samples, seed=seed)
-    inputs = [case_inputs(setup, p) for p in parameters]
+    inputs = [case_inputs(setup, p, linear=linear) for p in parameters]
     arms: dict[str, Any] = {}
     checked = [validate_case(item, arms=arms) for item in inputs]
     _check_names(checked, parameters)
@@ -111,7 +122,9 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
     store.check(digests[i] for i in todo)
     progress(f"modelgen sweep: {setup.arm.name}, experiment {experiment}, {len(inputs)} cases "
              f"({len(done)} finished before, {len(todo)} to run) over {', '.join(keys)}; "
-             f"{len(arms)} distinct arm{'s' if len(arms) != 1 else ''}")
+             f"{len(arms)} distinct arm{'s' if len(arms) != 1 else ''}"
+             + ("; the plant another model than the controller's" if "plant" in inputs[0]
+                else "") + ("; with the linear prediction" if linear else ""))
     results = dict(done)
     ran = _run(todo, inputs, parameters, results, store, scheduler, workers, limit)
     rows = []
@@ -129,6 +142,11 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
         files.append(heat_map(rows, *plot, out / str(plot_name), force=force))
     seconds = time.perf_counter() - start
     not_stable = sum(1 for r in rows if not r.get("stable"))
+    if linear:
+        disagree = sum(1 for r in rows if r.get("linear_status") in ("stable", "unstable")
+                       and (r.get("linear_status") == "stable") != bool(r.get("stable")))
+        progress(f"the linear prediction disagrees with the simulation in {disagree} of "
+                 f"{len(rows)} cases")
     progress(f"{len(rows)} of {len(inputs)} cases in the table, {not_stable} not stable; "
              f"ran {ran}, reused {len(done)}; wrote {', '.join(str(f) for f in files)} "
              f"({seconds:.1f} s)")

@@ -448,3 +448,83 @@ def test_joint_names_are_checked_before_any_case_runs(tmp_path):
         sweep(ADAM, "y", grid=[parse_grid("K_v=1")], out=tmp_path / "out", experiments=path,
               workers=1, progress=lambda _: None)
     assert not (tmp_path / "out").exists()
+
+
+def _plant_row(pipe, params, tip_mass):
+    """A case of experiment y run by hand on a plant whose hand weighs ``tip_mass`` [kg],
+    the controller derived from ADAM as it is, sensing through the map by name."""
+    from modelgen.control import ReferenceController
+    from modelgen.model.arm import arm_from_dict, load_arm
+    from modelgen.model.derive import derive
+    from modelgen.model.yamlfile import load_yaml
+    from modelgen.sim.experiment_file import load_experiments
+    from modelgen.sim.experiments import run_experiment
+    from modelgen.sim.merit import figures_of_merit
+    from modelgen.sim.plant_model import MappedController, sensor_map
+
+    data = load_yaml(ADAM)
+    next(e for e in data["chain"] if e.get("name") == "link5")["tip_mass"] = tip_mass
+    model = derive(arm_from_dict(data, source=str(ADAM)))
+    exp = load_experiments(ADAM.with_name("adam-experiments.yaml"),
+                           constraint=pipe.constraint)["y"]
+    exp = dataclasses.replace(exp, duration=params["duration"])
+    ctl = MappedController(ReferenceController(pipe.law.with_overrides(exp.gain_overrides)),
+                           sensor_map(load_arm(ADAM), model.arm))
+    result = run_experiment(model, ctl, exp)
+    windows = ((0.0, 0.05), (0.05, 0.1), (0.2, 0.3))  # the paper's, scaled to 0.3 s
+    return figures_of_merit(result, windows=windows, settled_window=windows[-1]).as_dict()
+
+
+def test_plant_keys_change_the_plant_alone(cluster, tmp_path, adam_pipeline):
+    """plant.link5.tip_mass: the plant's hand changes (each row as a run built by hand on that
+    plant), the controller's model does not (one arm derived for the controller)."""
+    grid = ["duration=0.3", "plant.link5.tip_mass=0.5,0.8"]
+    said = []
+    result = sweep(ADAM, "y", grid=[parse_grid(g) for g in grid], out=tmp_path / "plant",
+                   scheduler=cluster[0], progress=said.append)
+    assert "1 distinct arm; the plant another model than the controller's" in said[0]
+    rows = {r["plant.link5.tip_mass"]: r for r in result.rows}
+    for mass in (0.5, 0.8):
+        direct = _plant_row(adam_pipeline, {"duration": 0.3}, mass)
+        assert rows[mass]["f_n_settled"] == pytest.approx(direct["f_n_settled"], rel=1e-6)
+        assert rows[mass]["dy5_rms_0_0.05"] == pytest.approx(direct["dy5_rms_0_0.05"],
+                                                             rel=1e-5)
+    assert rows[0.8]["f_n_settled"] < 0.95 * rows[0.5]["f_n_settled"]
+
+
+def test_linear_predictions_in_the_rows(cluster, tmp_path):
+    """sweep --linear: each row has the linear verdict and spectral radius of its loop; here
+    they agree with the simulation (K_fp = 50 diverges, 0.4 holds); a plant other than the
+    controller's model is refused with it."""
+    from modelgen.study.plot import disagrees
+
+    result = sweep(ADAM, "y", grid=[parse_grid(g) for g in ("duration=0.1", "K_fp=0.4,50")],
+                   out=tmp_path / "lin", scheduler=cluster[0], progress=lambda _: None,
+                   linear=True)
+    rows = {r["K_fp"]: r for r in result.rows}
+    assert rows[0.4]["linear_status"] == "stable" and rows[0.4]["spectral_radius"] < 1
+    assert rows[50.0]["linear_status"] == "unstable" and rows[50.0]["spectral_radius"] > 1
+    assert not any(disagrees(r) for r in result.rows)
+    assert disagrees({"linear_status": "stable", "stable": False})
+    assert not disagrees({"linear_status": "failed", "stable": False})
+    with pytest.raises(SweepError, match="--linear: the linearized loop's plant"):
+        sweep(ADAM, "y", grid=[parse_grid("plant.link5.tip_mass=0.8")],
+              out=tmp_path / "no", scheduler=cluster[0], linear=True)
+
+
+def test_the_heat_map_rings_where_the_prediction_disagrees(tmp_path):
+    from modelgen.study.plot import heat_map
+
+    rows = [{"case": i, "K_v": kv, "period": T, "status": "stable" if i != 3 else "diverged",
+             "stable": i != 3, "dz5_rms_0.5_1": 1e-4 * (i + 1),
+             "linear_status": "stable" if i != 2 else "unstable", "hash": str(i)}
+            for i, (kv, T) in enumerate([(0, 0.01), (0, 0.02), (32, 0.01), (32, 0.02)])]
+    import matplotlib
+
+    matplotlib.use("Agg")
+    path = heat_map(rows, "K_v", "period", "dz5_rms_0.5_1", tmp_path / "map.png")
+    assert path.read_bytes()[:4] == b"\x89PNG"
+    from modelgen.study.plot import _cells
+
+    cells = _cells(rows, "K_v", "period", "dz5_rms_0.5_1", {}, None)
+    assert [c[4] for c in cells] == [False, False, True, True]

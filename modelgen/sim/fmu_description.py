@@ -65,18 +65,14 @@ class FmuVariable:
 
 @dataclass(frozen=True)
 class FmuLayout:
-    """The offsets of the variable blocks (value references): ``u`` the commands (``nj``),
-    ``q`` and ``qd`` the coordinates and rates (``n`` each), ``f_n``, ``position`` (3),
+    """The offsets of the variable blocks (value references): the commands first (``nj``,
+    from 0), ``q`` and ``qd`` the coordinates and rates (``n`` each), ``f_n``, ``position`` (3),
     ``q0`` and ``qd0`` the start state (``n`` each), ``gains`` the servo gains (``nj``; -1
     when the drive has none), ``wall`` its 7 numbers; ``size`` the number of variables."""
 
     n: int
     nj: int
     has_gains: bool
-
-    @property
-    def u(self) -> int:
-        return 0
 
     @property
     def q(self) -> int:

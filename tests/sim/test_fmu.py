@@ -8,6 +8,7 @@ figures of merit of the simulator's own loop (``modelgen simulate``) of the same
 from __future__ import annotations
 
 import dataclasses
+import subprocess
 import zipfile
 from pathlib import Path
 
@@ -119,9 +120,11 @@ def fmu_loop(path: Path, model, controller, experiment):
 
 @pytest.mark.needs_cc
 @pytest.mark.slow
-def test_fmpy_finds_no_problem_in_adam_s_fmu(fmu_file):
+def test_fmpy_finds_no_problem_in_adam_s_fmu(fmu_file, tmp_path):
     from fmpy import read_model_description
     from fmpy.validation import validate_fmu
+
+    from modelgen.compile import compiler
 
     assert validate_fmu(str(fmu_file)) == []
     md = read_model_description(str(fmu_file))
@@ -135,8 +138,17 @@ def test_fmpy_finds_no_problem_in_adam_s_fmu(fmu_file):
         n for n, c in causality.items() if c == "parameter"}
     with zipfile.ZipFile(fmu_file) as archive:
         names = set(archive.namelist())
+        archive.extractall(tmp_path)
     assert {"binaries/linux64/adam_plant.so", "sources/adam_plant.c", "sources/plant.c",
             "sources/fmu_plant.c", "sources/fmu_config.h", "sources/fmi2Functions.h"} <= names
+    # the sources are complete, and the interface is warning-free on its own
+    cc, sources = compiler(), tmp_path / "sources"
+    for flags, source in ((["-std=c99"], "adam_plant.c"),
+                          (["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"],
+                           "fmu_plant.c")):
+        done = subprocess.run([cc, *flags, "-fsyntax-only", source], cwd=sources,
+                              capture_output=True, text=True, timeout=120, check=False)
+        assert done.returncode == 0, done.stderr
 
 
 @pytest.mark.needs_cc

@@ -30,6 +30,14 @@
 #include "fmi2Functions.h"
 #include "fmu_config.h"
 
+/* The plant's entry points (modelgen/native/radau_iia.c, in plant.c). */
+size_t MG_FMU_MEMORY_BYTES(void);
+int MG_FMU_SETUP(void* memory, double rtol, double atol, double h_max, long long max_steps);
+int MG_FMU_ADVANCE(void* memory, const double* x0, const double* p, double period, int n_out,
+                   double* x_out, double* stats);
+int MG_FMU_SENSE(void* memory, const double* q, int rows, const double* p, double* positions,
+                 double* forces);
+
 #define MG_FMU_WALL_SIZE 7
 #define MG_FMU_NP (2 * MG_FMU_NJ + MG_FMU_WALL_SIZE) /* the plant's parameter vector */
 
@@ -50,8 +58,10 @@ typedef struct {
 
 static const double fmu_start_values[MG_FMU_NV] = MG_FMU_START;
 
-static void fmu_log(fmu_instance* c, fmi2Status status, const char* category, const char* message,
-                   double a, double b)
+/* Report to the master's logger: ``message`` is a printf format of at most two doubles
+ * (a, b); fmi2OK messages only with debug logging on. */
+static void fmu_log(fmu_instance* c, fmi2Status status, const char* category,
+                    const char* message, double a, double b)
 {
     if (!c->callbacks.logger) return;
     if (status == fmi2OK && !c->logging) return;
@@ -133,7 +143,7 @@ static int fmu_is_parameter(fmi2ValueReference vr)
 
 static int fmu_is_input(fmi2ValueReference vr)
 {
-    return vr >= MG_FMU_U && vr < MG_FMU_U + MG_FMU_NJ;
+    return vr < MG_FMU_NJ; /* the inputs come first (MG_FMU_U is 0) */
 }
 
 const char* fmi2GetTypesPlatform(void)

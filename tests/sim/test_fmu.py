@@ -235,3 +235,20 @@ def test_the_command_is_in_the_help(capsys):
     with pytest.raises(SystemExit):
         cli.main(["export-fmu", "--help"])
     assert "--experiment" in capsys.readouterr().out
+
+
+@pytest.mark.needs_cc
+@pytest.mark.slow
+def test_export_fmu_writes_the_same_fmu_again_over_its_own(capsys, tmp_path):
+    from fmpy import read_model_description
+
+    out = tmp_path / "plant.fmu"
+    assert cli.main(["export-fmu", str(ADAM), "--experiment", "z", "-o", str(out)]) == 0
+    assert f"wrote {out} (FMI 2.0 co-simulation, model identifier adam_plant: 3 inputs, " \
+           "18 outputs, 24 parameters" in capsys.readouterr().out
+    first = out.read_bytes()
+    md = read_model_description(str(out))
+    default = md.defaultExperiment
+    assert (float(default.startTime), float(default.stopTime)) == (-3.0, 3.0)
+    assert cli.main(["export-fmu", str(ADAM), "--experiment", "z", "-o", str(out)]) == 0
+    assert out.read_bytes() == first  # its own file replaced, by the same bytes

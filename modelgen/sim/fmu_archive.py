@@ -14,6 +14,9 @@ Every communication step (``fmi2DoStep``) is one call of the integrator over the
 the commands held (zero-order hold), continuing from the last step (its step size and
 Jacobian carried over), then the sensing of the new state: a master stepping at the
 controller's period with the controller's commands runs the loop of ``modelgen simulate``.
+With the ideal drive the state is ``[q; e_dot]`` and a change of the commands first makes the
+deflection rates jump (:func:`jump_function`, generated with the plant), as at a sample
+instant of that loop.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ import re
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+
+import casadi as ca
 
 from .._version import __version__
 from ..compile import compile_library, compiler
@@ -62,8 +67,8 @@ _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
 class FmuError(ModelgenError):
-    """The plant cannot be exported as an FMU (a drive it does not cover, no compiler, a
-    platform without FMI 2.0 binaries)."""
+    """The plant cannot be exported as an FMU (no compiler, a platform without FMI 2.0
+    binaries, an arm name that makes no model identifier)."""
 
 
 @dataclass(frozen=True)
@@ -98,10 +103,6 @@ def model_identifier(arm_name: str) -> str:
 
 def _variables(model: Model, experiment: Experiment) -> tuple[FmuLayout, list[FmuVariable]]:
     """The layout and variables of ``experiment``'s plant, start values from it."""
-    if experiment.drive.kind is DriveKind.IDEAL:
-        raise FmuError(f"experiment {experiment.name}: the ideal drive's velocity jump at each "
-                       "sample instant is not in the FMU; export an experiment with the "
-                       "velocity_servo or the free drive")
     has_gains = experiment.drive.kind is DriveKind.VELOCITY_SERVO
     layout = FmuLayout(model.n, model.n_joints, has_gains)
     state = initial_state(model, experiment)
@@ -117,9 +118,25 @@ def _c_number(value: float) -> str:
     return text if any(ch in text for ch in ".en") else text + ".0"
 
 
-def config_header(layout: FmuLayout, variables: list[FmuVariable], guid: str) -> str:
+def jump_function(model: Model) -> ca.Function:
+    """The ideal drive's jump of the deflection rates when the commands change by ``du``
+    (n_joints,) at the coordinates ``q`` (n,): ``-M_ee^-1 M_etheta du`` (the impulse form of
+    the elastic rows, as :meth:`~modelgen.sim.plant.Plant.command_jump`), C name
+    ``<PLANT_PREFIX>_jump``."""
+    n, nj = model.n, model.n_joints
+    q, du = ca.SX.sym("q", n), ca.SX.sym("du", nj)
+    M = model.functions["mass_matrix"](q)
+    jump = -ca.solve(M[nj:, nj:], ca.mtimes(M[nj:, :nj], du))
+    return ca.Function(f"{PLANT_PREFIX}_jump", [q, du], [jump], ["q", "du"], ["de_dot"],
+                       {"cse": True})
+
+
+def config_header(layout: FmuLayout, variables: list[FmuVariable], guid: str, *,
+                  ideal: bool = False, jump: ca.Function | None = None) -> str:
     """``fmu_config.h``: the GUID, sizes, block offsets, start values, the plant's entry
-    points and the integrator's settings of the interface (numbers and fixed names only)."""
+    points and the integrator's settings of the interface (numbers and fixed names only);
+    ``ideal``: the ideal drive's state ``[q; e_dot]``, ``jump`` its generated jump (None for
+    a rigid arm)."""
     if not re.fullmatch(r"\{[0-9a-f-]{36}\}", guid):
         raise FmuError("bad GUID")  # pragma: no cover - made by guid_of
     starts = [0.0 if v.start is None else v.start for v in variables]
@@ -129,7 +146,10 @@ def config_header(layout: FmuLayout, variables: list[FmuVariable], guid: str) ->
              "#define MG_FMU_U 0            /* the inputs first */",
              f"#define MG_FMU_N {layout.n}            /* coordinates */",
              f"#define MG_FMU_NJ {layout.nj}           /* joints */",
-             f"#define MG_FMU_NX {2 * layout.n}           /* states [q; qd] */",
+             f"#define MG_FMU_NE {layout.n - layout.nj}           /* deflections */",
+             f"#define MG_FMU_IDEAL {int(ideal)}        /* the ideal drive: states [q; e_dot] */",
+             f"#define MG_FMU_NX {2 * layout.n - (layout.nj if ideal else 0)}"
+             "          /* states */",
              f"#define MG_FMU_NV {layout.size}           /* variables */",
              f"#define MG_FMU_HAS_LAMBDA {int(layout.has_gains)}",
              *(f"#define MG_FMU_{key} {value}" for key, value in (
@@ -146,6 +166,11 @@ def config_header(layout: FmuLayout, variables: list[FmuVariable], guid: str) ->
              *(f"#define MG_FMU_{entry.upper()} {PLANT_PREFIX}_{entry}"
                for entry in ("memory_bytes", "setup", "advance", "sense_rows")),
              "#define MG_FMU_SENSE MG_FMU_SENSE_ROWS"]
+    if jump is not None:
+        lines += [f"#define MG_FMU_JUMP {jump.name()}",
+                  *(f"#define MG_FMU_JUMP_SZ_{key} {int(size)}" for key, size in (
+                      ("ARG", jump.sz_arg()), ("RES", jump.sz_res()), ("IW", jump.sz_iw()),
+                      ("W", jump.sz_w())))]
     return "\n".join(lines) + "\n"
 
 
@@ -159,7 +184,7 @@ def _unit_source(identifier: str) -> str:
 
 def plant_fmu(model: Model, experiment: Experiment) -> PlantFmu:
     """The FMU of ``experiment``'s plant on ``model`` (see the module notes). Raises
-    :class:`FmuError` (an ideal drive, no compiler, another platform) or
+    :class:`FmuError` (no compiler, another platform) or
     :class:`~modelgen.compile.CompileError`."""
     folder = platform_folder()
     identifier = model_identifier(model.arm.name)
@@ -167,7 +192,10 @@ def plant_fmu(model: Model, experiment: Experiment) -> PlantFmu:
     if compiler() is None:
         raise FmuError("export-fmu builds the FMU's binary with the C compiler: no cc or gcc "
                        "on PATH")
-    plant = equations_source(plant_equations(model, False), PLANT_PREFIX)
+    ideal = experiment.drive.kind is DriveKind.IDEAL
+    jump = jump_function(model) if ideal and model.n > model.n_joints else None
+    plant = equations_source(plant_equations(model, ideal), PLANT_PREFIX,
+                             () if jump is None else (jump,))
     interface = (FMU_TEMPLATES / INTERFACE_SOURCE).read_text()
     headers = {name: (FMU_TEMPLATES / name).read_text() for name in FMI_HEADERS}
     start, stop = -experiment.settle, experiment.duration
@@ -176,7 +204,8 @@ def plant_fmu(model: Model, experiment: Experiment) -> PlantFmu:
                          "experiment": default.__dict__}, sort_keys=True)
     guid = guid_of(plant.encode(), interface.encode(), record.encode())
     sources = {PLANT_SOURCE: plant, INTERFACE_SOURCE: interface,
-               CONFIG_HEADER: config_header(layout, variables, guid), **headers}
+               CONFIG_HEADER: config_header(layout, variables, guid, ideal=ideal, jump=jump),
+               **headers}
     unit = _unit_source(identifier)
     library = compile_library(unit, identifier, headers=sources, flags=plant_flags(plant))
     description = model_description(
@@ -208,5 +237,5 @@ def _zip(files: dict[str, bytes]) -> bytes:
 
 
 __all__ = ["CONFIG_HEADER", "FMI_HEADERS", "FMU_TEMPLATES", "INTERFACE_SOURCE", "MAX_STEPS",
-           "PLANT_PREFIX", "PLANT_SOURCE", "FmuError", "PlantFmu", "config_header",
+           "PLANT_PREFIX", "PLANT_SOURCE", "FmuError", "PlantFmu", "config_header", "jump_function",
            "model_identifier", "plant_fmu", "platform_folder"]

@@ -76,14 +76,16 @@ INTEGRATOR_STATUS = {
 }
 
 
-def equations_source(eq: PlantEquations, name: str) -> str:
+def equations_source(eq: PlantEquations, name: str,
+                     extra: tuple[ca.Function, ...] = ()) -> str:
     """The C source of a plant library: the generated ``<name>_rhs`` (x, p) -> dx/dt,
     ``<name>_jac`` (x, p) -> df/dx (dense) and ``<name>_sense`` (q, p) -> (position, f_n) of
-    ``eq``, followed by the integrator calling them (entry points ``<name>_advance`` and the
-    others of :func:`integrator_source`)."""
+    ``eq`` (and the ``extra`` functions, generated with them), followed by the integrator
+    calling them (entry points ``<name>_advance`` and the others of
+    :func:`integrator_source`)."""
     functions = _generated_functions(eq, name)
     generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-    for function in functions.values():
+    for function in (*functions.values(), *extra):
         generator.add(function)
     return generator.dump() + "\n" + integrator_source(
         name, nx=eq.x.numel(), nq=eq.q.numel(), n_parameters=eq.p.numel(), functions=functions,

@@ -32,11 +32,14 @@ def experiment():
 
 
 @pytest.fixture(scope="module")
-def fmu_file(adam_pipeline, experiment, tmp_path_factory) -> Path:
+def fmu_file(adam_pipeline, tmp_path_factory) -> Path:
+    """ADAM's FMU of experiment y (its whole duration: the FMU ``export-fmu`` writes by
+    default, so that the command's test finds its library built)."""
     from modelgen.sim.fmu_archive import plant_fmu
+    from modelgen.sim.fmu_export import select_experiment
 
     path = tmp_path_factory.mktemp("fmu") / "adam_plant.fmu"
-    path.write_bytes(plant_fmu(adam_pipeline.model, experiment).data)
+    path.write_bytes(plant_fmu(adam_pipeline.model, select_experiment(ADAM, EXPERIMENT)).data)
     return path
 
 
@@ -223,12 +226,36 @@ def test_export_fmu_checks_the_experiment_and_the_output_before_any_work(
     assert sorted(p.name for p in tmp_path.iterdir()) == ["adam.fmu"]
 
 
-def test_export_fmu_refuses_the_ideal_drive(adam_model, experiment):
+@pytest.mark.needs_cc
+@pytest.mark.slow
+def test_the_ideal_drive_s_fmu_in_the_loop_matches_simulate(adam_pipeline, experiment,
+                                                            tmp_path):
+    """The ideal servo (joint rates the held commands, the deflection rates jumping at every
+    change of the commands): the FMU loop against the simulator's, 0.5 s of ``y``."""
+    from modelgen.emit import Target, emit
+    from modelgen.sim.controllers import make_controller
     from modelgen.sim.drive import Drive
-    from modelgen.sim.fmu_archive import FmuError, plant_fmu
+    from modelgen.sim.experiment_runs import merit_change
+    from modelgen.sim.experiments import run_experiment
+    from modelgen.sim.fmu_archive import plant_fmu
+    from modelgen.sim.merit import figures_of_merit
 
-    with pytest.raises(FmuError, match="ideal drive"):
-        plant_fmu(adam_model, dataclasses.replace(experiment, drive=Drive.ideal()))
+    ideal = dataclasses.replace(experiment, drive=Drive.ideal(), duration=0.5)
+    path = tmp_path / "ideal.fmu"
+    path.write_bytes(plant_fmu(adam_pipeline.model, ideal).data)
+    emitted = {"python": tmp_path / "python"}
+    emit(adam_pipeline.law, Target.PYTHON, emitted["python"])
+    gains = ideal.resolved_gains(adam_pipeline.decomposition.free_deflections)
+    model = adam_pipeline.model
+    ours = run_experiment(model, make_controller("python", adam_pipeline, emitted, gains), ideal)
+    theirs = fmu_loop(path, model, make_controller("python", adam_pipeline, emitted, gains),
+                      ideal)
+    arguments = ideal.merit_arguments()
+    base = figures_of_merit(ours, name=EXPERIMENT, **arguments)
+    change, where = merit_change(base, figures_of_merit(theirs, name=EXPERIMENT, **arguments))
+    assert change < 0.01, where
+    assert base.as_dict()["dy5_peak"] > 1e-5  # the jumps shook the links
+    assert np.abs(theirs.q - ours.q).max() < 1e-4
 
 
 def test_the_command_is_in_the_help(capsys):
@@ -239,16 +266,14 @@ def test_the_command_is_in_the_help(capsys):
 
 @pytest.mark.needs_cc
 @pytest.mark.slow
-def test_export_fmu_writes_the_same_fmu_again_over_its_own(capsys, tmp_path):
-    from fmpy import read_model_description
-
+def test_export_fmu_writes_the_same_fmu_again_over_its_own(capsys, fmu_file, tmp_path):
+    """Without --experiment the file's first (y): the fixture's FMU, byte for byte."""
     out = tmp_path / "plant.fmu"
-    assert cli.main(["export-fmu", str(ADAM), "--experiment", "z", "-o", str(out)]) == 0
+    assert cli.main(["export-fmu", str(ADAM), "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "experiment y (velocity_servo drive, wall k_e 10000 N/m, mu 0.2)" in printed
     assert f"wrote {out} (FMI 2.0 co-simulation, model identifier adam_plant: 3 inputs, " \
-           "18 outputs, 24 parameters" in capsys.readouterr().out
-    first = out.read_bytes()
-    md = read_model_description(str(out))
-    default = md.defaultExperiment
-    assert (float(default.startTime), float(default.stopTime)) == (-3.0, 3.0)
-    assert cli.main(["export-fmu", str(ADAM), "--experiment", "z", "-o", str(out)]) == 0
-    assert out.read_bytes() == first  # its own file replaced, by the same bytes
+           "18 outputs, 24 parameters" in printed
+    assert out.read_bytes() == fmu_file.read_bytes()
+    assert cli.main(["export-fmu", str(ADAM), "--experiment", "y", "-o", str(out)]) == 0
+    assert out.read_bytes() == fmu_file.read_bytes()  # its own file replaced

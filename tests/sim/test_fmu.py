@@ -143,12 +143,12 @@ def test_fmpy_finds_no_problem_in_adam_s_fmu(fmu_file, tmp_path):
         names = set(archive.namelist())
         archive.extractall(tmp_path)
     assert {"binaries/linux64/adam_plant.so", "sources/adam_plant.c", "sources/plant.c",
-            "sources/fmu_plant.c", "sources/fmu_config.h", "sources/fmi2Functions.h"} <= names
+            "sources/fmu_interface.c", "sources/fmu_config.h", "sources/fmi2Functions.h"} <= names
     # the sources are complete, and the interface is warning-free on its own
     cc, sources = compiler(), tmp_path / "sources"
     for flags, source in ((["-std=c99"], "adam_plant.c"),
                           (["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"],
-                           "fmu_plant.c")):
+                           "fmu_interface.c")):
         done = subprocess.run([cc, *flags, "-fsyntax-only", source], cwd=sources,
                               capture_output=True, text=True, timeout=120, check=False)
         assert done.returncode == 0, done.stderr
@@ -256,6 +256,29 @@ def test_the_ideal_drive_s_fmu_in_the_loop_matches_simulate(adam_pipeline, exper
     assert change < 0.01, where
     assert base.as_dict()["dy5_peak"] > 1e-5  # the jumps shook the links
     assert np.abs(theirs.q - ours.q).max() < 1e-4
+
+
+def test_names_that_make_no_fmu_are_refused():
+    from modelgen.errors import ModelgenError
+    from modelgen.sim.fmu_archive import FmuError, model_identifier
+    from modelgen.sim.fmu_description import FmuLayout, plant_variables
+
+    assert model_identifier("adam") == "adam_plant"
+    for name in ("a-b", "9arm", "x" * 43):
+        with pytest.raises(FmuError, match="model identifier"):
+            model_identifier(name)
+    layout = FmuLayout(2, 1, True)
+    arguments = dict(joints=("t1",), units={"t1": "rad", "x": "m"}, start_q=(0.0, 0.0),
+                     start_qd=(0.0, 0.0), gains=(1.0,), wall=(1e4, 0, 1e-3, 0, 1, 0, 0.3))
+    with pytest.raises(ModelgenError, match="two FMU variables would be named x: rename"):
+        plant_variables(layout, coordinates=("t1", "x"), **arguments)
+    arguments["units"] = {"t1": "rad", "dx": "m"}
+    variables = plant_variables(layout, coordinates=("t1", "dx"), **arguments)
+    assert [v.reference for v in variables] == list(range(layout.size))
+    assert [v.name for v in variables][:8] == ["t1_com", "t1", "dx", "t1_dot", "dx_dot", "f_n",
+                                               "x", "y"]
+    assert variables[layout.wall].name == "wall_stiffness"
+    assert variables[layout.gains].name == "Lambda_t1"
 
 
 def test_the_command_is_in_the_help(capsys):

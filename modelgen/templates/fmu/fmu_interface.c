@@ -1,5 +1,5 @@
 /* The FMI 2.0 co-simulation interface of a modelgen plant (do not edit the copy in an FMU;
- * this file is modelgen/templates/fmu/fmu_plant.c).
+ * this file is modelgen/templates/fmu/fmu_interface.c).
  *
  * The plant (the arm's equations of motion, its drives, the wall with friction) and its
  * Radau IIA integrator come before this file in the same translation unit (plant.c: CasADi's

@@ -223,7 +223,13 @@ def test_export_fmu_checks_the_experiment_and_the_output_before_any_work(
     out.write_text("mine")
     line = cli_error(capsys, "export-fmu", ADAM, "-o", out)
     assert "adam.fmu" in line and out.read_text() == "mine"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["adam.fmu"]
+    link = tmp_path / "link.fmu"
+    link.symlink_to(out)
+    line = cli_error(capsys, "export-fmu", ADAM, "-o", link)
+    assert "link.fmu" in line and out.read_text() == "mine"
+    line = cli_error(capsys, "export-fmu", tmp_path / "none.yaml", "-o", tmp_path / "n.fmu")
+    assert "none.yaml: file not found" in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adam.fmu", "link.fmu"]
 
 
 @pytest.mark.needs_cc

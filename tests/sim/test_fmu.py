@@ -43,6 +43,16 @@ def fmu_file(adam_pipeline, tmp_path_factory) -> Path:
     return path
 
 
+@pytest.fixture(scope="module")
+def emitted(adam_pipeline, tmp_path_factory) -> dict[str, Path]:
+    """ADAM's emitted Python controller (what ``modelgen emit --lang python`` writes)."""
+    from modelgen.emit import Target, emit
+
+    folder = tmp_path_factory.mktemp("emitted") / "python"
+    emit(adam_pipeline.law, Target.PYTHON, folder)
+    return {"python": folder}
+
+
 class FmuPlant:
     """The FMU stepped by fmpy's FMU2Slave: ``outputs()`` reads the sensed variables,
     ``step(u, h)`` holds the commands ``u`` over ``h`` [s]."""
@@ -157,7 +167,7 @@ def test_fmpy_finds_no_problem_in_adam_s_fmu(fmu_file, tmp_path):
 @pytest.mark.needs_cc
 @pytest.mark.slow
 def test_the_fmu_in_a_loop_with_the_emitted_controller_matches_simulate(
-        adam_pipeline, experiment, fmu_file, tmp_path):
+        adam_pipeline, experiment, fmu_file, emitted):
     """The figures of merit (RMS and peak deflections, decay times, settled force, over the
     experiment's windows) of the FMU loop stepped by fmpy against those of the simulator's
     run of the same experiment (1.5 s of ``y``: the force steps to 10 N at t = 0), within
@@ -167,10 +177,6 @@ def test_the_fmu_in_a_loop_with_the_emitted_controller_matches_simulate(
     from modelgen.sim.experiments import run_experiment
     from modelgen.sim.merit import figures_of_merit
 
-    emitted = {"python": tmp_path / "python"}
-    from modelgen.emit import Target, emit
-
-    emit(adam_pipeline.law, Target.PYTHON, emitted["python"])
     gains = experiment.resolved_gains(adam_pipeline.decomposition.free_deflections)
     model = adam_pipeline.model
     ours = run_experiment(model, make_controller("python", adam_pipeline, emitted, gains),
@@ -235,10 +241,9 @@ def test_export_fmu_checks_the_experiment_and_the_output_before_any_work(
 @pytest.mark.needs_cc
 @pytest.mark.slow
 def test_the_ideal_drive_s_fmu_in_the_loop_matches_simulate(adam_pipeline, experiment,
-                                                            tmp_path):
+                                                            emitted, tmp_path):
     """The ideal servo (joint rates the held commands, the deflection rates jumping at every
     change of the commands): the FMU loop against the simulator's, 0.5 s of ``y``."""
-    from modelgen.emit import Target, emit
     from modelgen.sim.controllers import make_controller
     from modelgen.sim.drive import Drive
     from modelgen.sim.experiment_runs import merit_change
@@ -249,8 +254,6 @@ def test_the_ideal_drive_s_fmu_in_the_loop_matches_simulate(adam_pipeline, exper
     ideal = dataclasses.replace(experiment, drive=Drive.ideal(), duration=0.5)
     path = tmp_path / "ideal.fmu"
     path.write_bytes(plant_fmu(adam_pipeline.model, ideal).data)
-    emitted = {"python": tmp_path / "python"}
-    emit(adam_pipeline.law, Target.PYTHON, emitted["python"])
     gains = ideal.resolved_gains(adam_pipeline.decomposition.free_deflections)
     model = adam_pipeline.model
     ours = run_experiment(model, make_controller("python", adam_pipeline, emitted, gains), ideal)

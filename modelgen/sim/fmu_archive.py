@@ -117,7 +117,7 @@ def _variables(model: Model, experiment: Experiment) -> tuple[FmuLayout, list[Fm
 
 def _c_number(value: float) -> str:
     text = repr(rounded(value))
-    return text if any(ch in text for ch in ".en") else text + ".0"
+    return text if any(ch in text for ch in ".e") else text + ".0"
 
 
 def jump_function(model: Model) -> ca.Function:

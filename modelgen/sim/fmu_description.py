@@ -11,6 +11,7 @@ columns of a simulation's CSV (``theta1``, ``dy3_dot``, ``f_n``, ``x``, ``theta1
 
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 import uuid
@@ -255,8 +256,6 @@ def model_description(identifier: str, variables: Sequence[FmuVariable], *, guid
 def guid_of(*parts: bytes) -> str:
     """The FMU's GUID: a UUID made of the SHA-256 of ``parts`` (its description with the
     GUID left out, its sources), so that the same plant gets the same GUID."""
-    import hashlib
-
     digest = hashlib.sha256(b"\0".join(parts)).digest()
     return "{" + str(uuid.UUID(bytes=digest[:16])) + "}"
 

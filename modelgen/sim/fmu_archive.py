@@ -25,6 +25,7 @@ import json
 import platform
 import re
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,7 +48,7 @@ from .fmu_description import (
     rounded,
 )
 from .plant_library import DEFAULT_ATOL, DEFAULT_RTOL, equations_source, plant_flags
-from .plant_rhs import plant_equations
+from .plant_rhs import joint_parameters, plant_equations
 from .report import coordinate_units
 from .wall import wall_parameters
 
@@ -134,11 +135,13 @@ def jump_function(model: Model) -> ca.Function:
 
 
 def config_header(layout: FmuLayout, variables: list[FmuVariable], guid: str, *,
-                  ideal: bool = False, jump: ca.Function | None = None) -> str:
+                  ideal: bool = False, jump: ca.Function | None = None,
+                  joints: Sequence[float] = ()) -> str:
     """``fmu_config.h``: the GUID, sizes, block offsets, start values, the plant's entry
     points and the integrator's settings of the interface (numbers and fixed names only);
     ``ideal``: the ideal drive's state ``[q; e_dot]``, ``jump`` its generated jump (None for
-    a rigid arm)."""
+    a rigid arm); ``joints`` the joints' numbers of the plant
+    (:func:`~modelgen.sim.plant_rhs.joint_parameters`), compiled in."""
     if not re.fullmatch(r"\{[0-9a-f-]{36}\}", guid):
         raise FmuError("bad GUID")  # pragma: no cover - made by guid_of
     starts = [0.0 if v.start is None else v.start for v in variables]
@@ -158,6 +161,10 @@ def config_header(layout: FmuLayout, variables: list[FmuVariable], guid: str, *,
                  ("Q", layout.q), ("QD", layout.qd), ("FN", layout.f_n),
                  ("POS", layout.position), ("Q0", layout.q0), ("QD0", layout.qd0),
                  ("LAMBDA", max(layout.gains, 0)), ("WALL", layout.wall))),
+             "#define MG_FMU_JOINTS { \\",
+             *(f"    {', '.join(_c_number(s) for s in joints[i:i + 4])}, \\"
+               for i in range(0, len(joints), 4)),
+             "}",
              "#define MG_FMU_START { \\",
              *(f"    {', '.join(_c_number(s) for s in starts[i:i + 4])}, \\"
                for i in range(0, len(starts), 4)),
@@ -206,7 +213,8 @@ def plant_fmu(model: Model, experiment: Experiment) -> PlantFmu:
                          "experiment": default.__dict__}, sort_keys=True)
     guid = guid_of(plant.encode(), interface.encode(), record.encode())
     sources = {PLANT_SOURCE: plant, INTERFACE_SOURCE: interface,
-               CONFIG_HEADER: config_header(layout, variables, guid, ideal=ideal, jump=jump),
+               CONFIG_HEADER: config_header(layout, variables, guid, ideal=ideal, jump=jump,
+                                            joints=joint_parameters(model).tolist()),
                **headers}
     unit = _unit_source(identifier)
     library = compile_library(unit, identifier, headers=sources, flags=plant_flags(plant))

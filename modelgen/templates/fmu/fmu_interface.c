@@ -48,7 +48,9 @@ int MG_FMU_JUMP(const double** arg, double** res, long long int* iw, double* w, 
 #endif
 
 #define MG_FMU_WALL_SIZE 7
-#define MG_FMU_NP (2 * MG_FMU_NJ + MG_FMU_WALL_SIZE) /* the plant's parameter vector */
+#define MG_FMU_JOINT_SIZE (3 * MG_FMU_NJ + 1) /* damping, friction, effort limit, band */
+#define MG_FMU_NP (2 * MG_FMU_NJ + MG_FMU_WALL_SIZE + MG_FMU_JOINT_SIZE) /* the plant's
+                                                                        parameters */
 
 typedef enum { FMU_INSTANTIATED, FMU_INITIALISING, FMU_STEPPING, FMU_TERMINATED, FMU_FAILED }
 fmu_mode;
@@ -92,14 +94,18 @@ static fmi2Status fmu_fail(fmu_instance* c, const char* message, double a, doubl
     return fmi2Error;
 }
 
-/* The plant's parameter vector [u, Lambda, wall] from the variables; 0 when they are valid
- * (finite, gains and stiffness and friction not negative, a positive band, a nonzero
- * normal, normalised here). */
+/* The plant's parameter vector [u, Lambda, wall, joints] from the variables and the
+ * joints' numbers of the description (MG_FMU_JOINTS); 0 when they are valid (finite, gains
+ * and stiffness and friction not negative, a positive band, a nonzero normal, normalised
+ * here). */
 static int fmu_parameters(fmu_instance* c)
 {
+    static const double joints[MG_FMU_JOINT_SIZE] = MG_FMU_JOINTS;
     const double* v = c->values;
     double* p = c->p;
     double norm;
+    for (int i = 0; i < MG_FMU_JOINT_SIZE; ++i)
+        p[2 * MG_FMU_NJ + MG_FMU_WALL_SIZE + i] = joints[i];
     for (int i = 0; i < MG_FMU_NJ; ++i) {
         p[i] = v[MG_FMU_U + i];
         p[MG_FMU_NJ + i] = MG_FMU_HAS_LAMBDA ? v[MG_FMU_LAMBDA + i] : 0.0;

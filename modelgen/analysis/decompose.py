@@ -25,7 +25,11 @@ Method
    are divided by the joint scale. Normalising per sample makes the measure the coordinate's
    share of the contact force *at that configuration*, independent of how the overall
    magnitude of ``j_phi`` varies across the workspace (it would otherwise let a large share at
-   a configuration where all columns are small go unnoticed) and of the scaling of phi.
+   a configuration where all columns are small go unnoticed) and of the scaling of phi. A
+   prismatic joint's column (m/m) is multiplied by the arm's reach R (:attr:`Arm.reach
+   <modelgen.model.arm.Arm.reach>`, m) and normalised with the revolute joints: a slide of
+   one reach weighs as a turn of one radian. Prismatic joints are sampled within
+   ``+-``:data:`PRISMATIC_RANGE` of the nominal posture, inside their limits where given.
 3. *Classification.* A coordinate is free when its normalised ``|j_phi|`` stays below
    ``threshold`` (default :data:`DEFAULT_THRESHOLD` = 0.05: the contact force reaches it with
    less than 5 % of the share of the most loaded coordinate of its kind) at every sample;
@@ -52,7 +56,7 @@ import numpy as np
 from ..errors import ConstraintError
 from ..model.settings import DecompositionSettings
 from .constraint import Constraint
-from .decomposition import Decomposition, constraint_path
+from .decomposition import JOINT_KINDS, PRISMATIC_RANGE, Decomposition, constraint_path
 from .kernels import kernels
 from .statics import postures_on_constraint
 from .wall_side import check_side
@@ -64,6 +68,7 @@ log = logging.getLogger(__name__)
 
 #: Half-width of the sampled joint range around the nominal posture [deg].
 DEFAULT_RANGE_DEG = 20.0
+
 #: Number of sampled configurations (the nominal posture is the first).
 DEFAULT_SAMPLES = 200
 #: A coordinate is free when its normalised |j_phi| stays below this at every sample.
@@ -81,11 +86,12 @@ COUPLING_WARNING = 0.1
 
 
 def coordinate_kinds(model: Model) -> tuple[str, ...]:
-    """Each coordinate's kind, ordered as ``model.coordinates``: ``"joint"``, ``"bending"``
-    (a deflection along a bending direction, or a beam node's displacement [m]), ``"twist"``
-    (a twist about the link [rad]) or ``"rotation"`` (a beam node's rotation about the link's
-    y or z axis [rad])."""
-    kinds = {name: "joint" for name in model.joint_names}
+    """Each coordinate's kind, ordered as ``model.coordinates``: ``"joint"`` (revolute),
+    ``"slide"`` (a prismatic joint [m]), ``"bending"`` (a deflection along a bending
+    direction, or a beam node's displacement [m]), ``"twist"`` (a twist about the link
+    [rad]) or ``"rotation"`` (a beam node's rotation about the link's y or z axis [rad])."""
+    prismatic = set(model.arm.prismatic_joint_names)
+    kinds = {name: "slide" if name in prismatic else "joint" for name in model.joint_names}
     for link in model.arm.elastic_links:
         dofs = dict(zip(link.deflections, (dof for _, dof in link.beam_dofs()), strict=False))
         for name, unit in zip(link.deflections, link.coordinate_units, strict=True):
@@ -139,7 +145,6 @@ def _first(*values: Any) -> Any:
 def _options(model: Model, constraint: Constraint | str, nominal: Any,
              options: DecompositionSettings) -> _Options:
     """Resolve and check the arguments (the options over the library defaults)."""
-    model.arm.refuse_prismatic("the decomposition (joints sampled within +-range_deg)")
     if isinstance(constraint, str):
         constraint = Constraint(constraint)
     elif not isinstance(constraint, Constraint):
@@ -179,8 +184,30 @@ def _sample(model: Model, opts: _Options, t: float) -> tuple[np.ndarray, np.ndar
     rng = np.random.default_rng(opts.seed)
     Q = np.tile(centre, (opts.samples, 1))
     if opts.samples > 1:
-        Q[1:, :nj] += rng.uniform(-opts.half, opts.half, size=(opts.samples - 1, nj))
+        half = _half_widths(model, opts)
+        Q[1:, :nj] += rng.uniform(-1.0, 1.0, size=(opts.samples - 1, nj)) * half
+        low, high = _joint_limits(model)
+        Q[1:, :nj] = np.clip(Q[1:, :nj], low, high)
     return centre, Q, notes
+
+
+def _half_widths(model: Model, opts: _Options) -> np.ndarray:
+    """The sampled half-width of each joint (n_joints,): ``range_deg`` [rad] for a revolute
+    joint, :data:`PRISMATIC_RANGE` [m] for a prismatic one."""
+    prismatic = set(model.arm.prismatic_joint_names)
+    return np.array([PRISMATIC_RANGE if name in prismatic else opts.half
+                     for name in model.joint_names])
+
+
+def _joint_limits(model: Model) -> tuple[np.ndarray, np.ndarray]:
+    """A prismatic joint's limits (n_joints,) [m] where given (else unbounded); revolute
+    joints are sampled around the nominal posture unbounded, as before."""
+    joints = {j.name: j for j in model.arm.joints}
+    low = [joints[n].lower if joints[n].is_prismatic and joints[n].lower is not None
+           else -np.inf for n in model.joint_names]
+    high = [joints[n].upper if joints[n].is_prismatic and joints[n].upper is not None
+            else np.inf for n in model.joint_names]
+    return np.array(low, dtype=float), np.array(high, dtype=float)
 
 
 def _on_constraint(model: Model, opts: _Options, centre: np.ndarray, Q: np.ndarray, t: float,
@@ -190,7 +217,10 @@ def _on_constraint(model: Model, opts: _Options, centre: np.ndarray, Q: np.ndarr
     surface are kept. Returns their configurations (K, n) and ``j_phi`` there (K, n)."""
     nj = model.n_joints
     Q, conv, dist = _solve(model, opts.constraint, Q, t, static=opts.static)
-    within = np.all(np.abs(_wrap(Q[:, :nj] - centre[:nj])) <= 2 * opts.half + 1e-12, axis=1)
+    prismatic = np.array([n in model.arm.prismatic_joint_names for n in model.joint_names])
+    change = Q[:, :nj] - centre[:nj]
+    change = np.where(prismatic, change, _wrap(change))
+    within = np.all(np.abs(change) <= 2 * _half_widths(model, opts) + 1e-12, axis=1)
     jphi = opts.constraint.jacobian_many(model, Q, t)
     joint_scale = np.abs(jphi)[:, joints].max(axis=1)
     singular = ~(joint_scale > 1e-9 * max(float(np.nanmax(joint_scale, initial=0.0)), 1e-300))
@@ -226,11 +256,13 @@ def _unreached(opts: _Options, conv: np.ndarray, within: np.ndarray, singular: n
         "(task.nominal_posture_deg) or widen the range.")
 
 
-def normalised_magnitudes(absj: np.ndarray, kinds: Sequence[str]) -> np.ndarray:
+def normalised_magnitudes(absj: np.ndarray, kinds: Sequence[str],
+                          reach: float = 1.0) -> np.ndarray:
     """Step 2 of the decomposition: ``|j_phi|`` (K, n) normalised per sample and group:
-    joints, twists and node rotations by the largest joint entry, bending deflections by the
-    largest bending entry."""
-    joints = np.array([k == "joint" for k in kinds])
+    joints (a prismatic joint's entry times ``reach`` [m]), twists and node rotations by the
+    largest joint entry, bending deflections by the largest bending entry."""
+    absj = np.where(np.array([k == "slide" for k in kinds])[None, :], absj * reach, absj)
+    joints = np.array([k in JOINT_KINDS for k in kinds])
     bending = np.array([k == "bending" for k in kinds])
     twist = np.array([k in ("twist", "rotation") for k in kinds])
     norm = np.zeros_like(absj)
@@ -384,11 +416,11 @@ def decompose(model: Model, constraint: Constraint | str, *,
     """
     opts = _options(model, constraint, nominal, options)
     kinds = coordinate_kinds(model)
-    joints = np.array([k == "joint" for k in kinds])
+    joints = np.array([k in JOINT_KINDS for k in kinds])
     centre, Q, notes = _sample(model, opts, t)
     Q, jphi = _on_constraint(model, opts, centre, Q, t, joints)
     absj = np.abs(jphi)
-    norm = normalised_magnitudes(absj, kinds)
+    norm = normalised_magnitudes(absj, kinds, model.arm.reach)
     split = _classify(norm, opts.threshold, joints)
     coupling = _coupling(model, Q, split, joints)
     names = model.coordinates

@@ -22,6 +22,13 @@ if TYPE_CHECKING:  # pragma: no cover
     from .constraint import Constraint
 
 
+#: The kinds of the joint coordinates (revolute, prismatic; see
+#: :func:`modelgen.analysis.decompose.coordinate_kinds`).
+JOINT_KINDS = ("joint", "slide")
+#: Half-width of a prismatic joint's sampled range around the nominal posture [m].
+PRISMATIC_RANGE = 0.05
+
+
 @dataclass(frozen=True, eq=False)
 class Decomposition:
     """The constrained/free split of one arm under one constraint (paper Eqs. 7-8, 26).
@@ -120,10 +127,13 @@ class Decomposition:
         lines = [
             f"constraint    phi = {self.constraint} = 0",
             f"samples       {self.n_samples} of {self.n_requested} on the constraint, "
-            f"deflections {self.deflections}, joints within +-{self.range_deg:g} deg of",
+            f"deflections {self.deflections}, joints within +-{self.range_deg:g} deg"
+            + (f" (prismatic +-{PRISMATIC_RANGE:g} m)" if "slide" in self.kinds else "")
+            + " of",
             "              the nominal posture ("
-            + ", ".join(f"{n} {math.degrees(a):.1f}"
-                        for n, a in zip(self.coordinates, self.nominal, strict=False))
+            + ", ".join(f"{n} {a:.3f} m" if k == "slide" else f"{n} {math.degrees(a):.1f}"
+                        for n, a, k in zip(self.coordinates, self.nominal, self.kinds,
+                                           strict=False))
             + " deg)",
             f"threshold     {self.threshold:g} (free: normalised |j_phi| below it at every "
             "sample)",
@@ -162,8 +172,10 @@ class Decomposition:
         check_plot(path, force=force)
         if len(self.path_s) == 0:
             raise ConstraintError("no path on the constraint to plot")
-        groups = [("joints", [i for i, k in enumerate(self.kinds) if k == "joint"], "m/rad"),
-                  ("deflections", [i for i, k in enumerate(self.kinds) if k != "joint"],
+        joint_units = "m/rad" if "slide" not in self.kinds else "m/rad, prismatic m/m"
+        groups = [("joints", [i for i, k in enumerate(self.kinds) if k in JOINT_KINDS],
+                   joint_units),
+                  ("deflections", [i for i, k in enumerate(self.kinds) if k not in JOINT_KINDS],
                    "m/m")]
         groups = [g for g in groups if g[1]]
         fig, axes = new_figure(len(groups), 1, (7.0, 6.0))
@@ -183,7 +195,8 @@ class Decomposition:
         return write_plot(path, fig, force=force)
 
 
-_UNITS = {"joint": "m/rad", "bending": "m/m", "twist": "m/rad", "rotation": "m/rad"}
+_UNITS = {"joint": "m/rad", "slide": "m/m", "bending": "m/m", "twist": "m/rad",
+          "rotation": "m/rad"}
 
 
 def constraint_path(model: Model, constraint: Constraint, centre: np.ndarray, t: float,

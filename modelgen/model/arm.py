@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -103,6 +104,23 @@ class Arm:
     def prismatic_joint_names(self) -> tuple[str, ...]:
         """The moving prismatic joints (coordinates in m), in chain order."""
         return tuple(j.name for j in self.joints if j.is_prismatic)
+
+    @property
+    def reach(self) -> float:
+        """The arm's reach [m]: the lengths of its offsets and elastic links, the end-effector
+        point's distance from the last frame, and each prismatic joint's travel
+        ``max(|lower|, |upper|)`` (or ``|fixed_position|``; 0 without limits); at least 1 mm."""
+        total = math.hypot(*self.end_effector)
+        for element in self.chain:
+            if isinstance(element, Joint) and element.is_prismatic:
+                total += max((abs(v) for v in (element.lower, element.upper,
+                                                element.fixed_position) if v is not None),
+                             default=0.0)
+            elif isinstance(element, Offset):
+                total += math.hypot(*element.translation)
+            elif isinstance(element, ElasticLink):
+                total += float(element.length)
+        return max(total, 1e-3)
 
     def refuse_prismatic(self, what: str) -> None:
         """Raise :class:`ArmError` when the arm has a moving prismatic joint, for ``what`` (a
@@ -227,7 +245,8 @@ def arm_from_dict(data: Any, *, source: str | None = None) -> Arm:
               base_axis=base_axis, base_angle=base_angle, chain=chain,
               end_effector=end_effector, description=description, source=source)
     check_chain(r, arm.name, arm.chain)
-    task = read_task(top.get("task"), source=source, joint_names=arm.joint_names)
+    task = read_task(top.get("task"), source=source, joint_names=arm.joint_names,
+                     prismatic=arm.prismatic_joint_names)
     posture_deg = task.given.get("nominal_posture_deg")
     if isinstance(posture_deg, Mapping):
         for joint in arm.prismatic_joint_names:

@@ -160,7 +160,8 @@ class TaskSettings(_SectionView):
 
 
 def read_task(value: Any, *, source: str | None = None,
-              joint_names: Sequence[str] | None = None) -> TaskSettings:
+              joint_names: Sequence[str] | None = None,
+              prismatic: Sequence[str] = ()) -> TaskSettings:
     """Validate a ``task:`` mapping (None: no task); joint names are checked against
     ``joint_names`` when given. Raises :class:`TaskConstraintError` naming ``task.<key>``."""
     r = FieldReader(source, TaskConstraintError)
@@ -179,7 +180,8 @@ def read_task(value: Any, *, source: str | None = None,
     if "decomposition" in data:
         decomposition = _decomposition(r, data["decomposition"], "task.decomposition")
     return TaskSettings(expression=expression, plane=plane,
-                        nominal=_nominal(r, data, joint_names), decomposition=decomposition,
+                        nominal=_nominal(r, data, joint_names, prismatic),
+                        decomposition=decomposition,
                         source=source, given=data)
 
 
@@ -191,8 +193,8 @@ def _expression(r: FieldReader, text: Any, path: str) -> str:
     return text
 
 
-def _nominal(r: FieldReader, data: Mapping, joint_names: Sequence[str] | None
-             ) -> dict[str, float]:
+def _nominal(r: FieldReader, data: Mapping, joint_names: Sequence[str] | None,
+             prismatic: Sequence[str] = ()) -> dict[str, float]:
     nominal: dict[str, float] = {}
     for key, scale in (("nominal_posture", 1.0), ("nominal_posture_deg", None)):
         if key not in data:
@@ -207,6 +209,10 @@ def _nominal(r: FieldReader, data: Mapping, joint_names: Sequence[str] | None
                 raise r.fail(f"{path}.{name}", "given in both 'nominal_posture' and "
                                                "'nominal_posture_deg'")
         angles = r.per_name(posture, path, names, what="joint", complete=False)
+        for name in angles:
+            if scale is None and name in prismatic:
+                raise r.fail(f"{path}.{name}", f"{name} is a prismatic joint (m): give it in "
+                                               "task.nominal_posture")
         for name, angle in angles.items():
             nominal[name] = angle * scale if scale is not None else math.radians(angle)
     return nominal

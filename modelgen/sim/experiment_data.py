@@ -139,6 +139,8 @@ class InitialPosture:
     joints: tuple[tuple[str, float], ...]
     deflections: tuple[tuple[str, float], ...] | None = None
     touch: bool = True
+    #: Whether the joints were given in degrees (``joints_deg``: no prismatic joint then).
+    in_degrees: bool = False
 
 
 @dataclass(frozen=True)

@@ -242,7 +242,8 @@ def read_initial(r: FieldReader, value: Any, path: str) -> InitialPosture:
     contact = d.get("contact", "touch")
     if contact not in ("touch", "none"):
         raise r.fail(f"{path}.contact", f"must be 'touch' or 'none', got {contact!r}")
-    return InitialPosture(joints=joints, deflections=defl, touch=contact == "touch")
+    return InitialPosture(joints=joints, deflections=defl, touch=contact == "touch",
+                          in_degrees="joints_deg" in d)
 
 
 def read_reference(r: FieldReader, value: Any, path: str) -> Reference:

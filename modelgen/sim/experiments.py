@@ -23,6 +23,7 @@ import logging
 
 import numpy as np
 
+from ..errors import ExperimentError
 from ..model.numeric import Model
 from .equilibrium import static_deflections, touching_posture
 from .experiment_data import (
@@ -42,6 +43,12 @@ def initial_state(model: Model, experiment: Experiment) -> State:
     the given deflections held; a wall out of reach raises
     :class:`~modelgen.analysis.statics.TouchingPostureError`)."""
     experiment.check(model)
+    slides = [j for j in model.arm.prismatic_joint_names if j in dict(experiment.initial.joints)]
+    if experiment.initial.in_degrees and slides:
+        raise ExperimentError(f"{slides[0]} is a prismatic joint (m): give it in "
+                              "initial.joints", source=experiment.source,
+                              field=f"experiments.{experiment.name}.initial.joints_deg."
+                                    f"{slides[0]}")
     given = dict(experiment.initial.joints)
     theta = np.array([given[j] for j in model.joint_names])
     e = None

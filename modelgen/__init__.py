@@ -24,6 +24,7 @@ if TYPE_CHECKING:  # pragma: no cover - the names below, for type checkers and r
     from .model.elements import ElasticLink, Joint, Offset, PointMass, RigidBody
     from .model.numeric import Model
     from .model.symbolic import SymbolicModel
+    from .study.fit import fit
 
 #: Where each public name is defined: imported on first use, so that ``import modelgen`` and
 #: the command line's help do not load SymPy, SciPy and CasADi.
@@ -34,13 +35,14 @@ _HOMES = {
     **dict.fromkeys(("ElasticLink", "Joint", "Offset", "PointMass", "RigidBody"),
                     "model.elements"),
     "Model": "model.numeric", "SymbolicModel": "model.symbolic", "derive": "model.derive",
+    "fit": "study.fit",
 }
 
 __all__ = [
     "Arm", "ArmError", "Constraint", "Decomposition", "ElasticLink", "Joint", "Model",
     "ModelgenError", "Offset", "PointMass", "RigidBody", "SingularMassMatrixError",
     "SymbolicModel", "__version__", "arm_from_dict",
-    "decompose", "derive", "load_arm", "static_deflection",
+    "decompose", "derive", "fit", "load_arm", "static_deflection",
 ]
 
 

@@ -325,3 +325,16 @@ def _decode(data: Any, arm: Arm, symbolic_parameters: bool = False) -> SymbolicM
             or [s.name for s in symbolic.qd] != [f"{c}_dot" for c in arm.coordinates]):
         raise ValueError("the entry's coordinates are not the arm's")
     return symbolic
+
+
+def numeric_model(arm: Arm, *, max_coordinates: int | None = None) -> Model:
+    """The numeric :class:`Model` of ``arm`` from the CasADi construction alone (no SymPy
+    program: its :attr:`Model.symbolic` is empty), for a tool that evaluates many variants of
+    one arm (a fit's parameter steps) and never reads or prints the equations; a fraction of
+    :func:`derive`'s time on a cache miss, and nothing written to the cache."""
+    check_coordinate_count(arm, max_coordinates)
+    start = time.perf_counter()
+    with _cyclic_gc_paused():
+        functions = derive_casadi(arm)
+    empty = SymbolicModel(q=(), qd=(), definitions=(), compact={})
+    return Model(arm, empty, functions, time.perf_counter() - start, from_cache=False)

@@ -124,7 +124,7 @@ class FitResult:
         return "\n".join(lines)
 
 
-class _Problem:
+class _ModalProblem:
     """The residuals and their Jacobian as functions of the scaled keys ``x = p / scale``."""
 
     def __init__(self, arm_data: Mapping[str, Any], source: str, keys: Sequence[FitKey],
@@ -291,7 +291,7 @@ def fit(arm: Any, data: Any, keys: Sequence[str] | str, *, field: str | None = N
     if any(p.condition == "servo" for p in points) and first.controller is None:
         raise FitError(f"{source}: the data have servo modes but the arm file has no "
                        "controller section (its Lambda)")
-    problem = _Problem(arm_data, source, fit_keys, points, field)
+    problem = _ModalProblem(arm_data, source, fit_keys, points, field)
     x0 = np.ones(len(fit_keys)) * np.array([k.initial for k in fit_keys]) / problem.scale
     check_identifiable(problem.jacobian(x0, weighted=False), names, "at the initial values")
     n_res = len(points) + int(problem.has_zeta.sum())
@@ -326,13 +326,13 @@ def fit(arm: Any, data: Any, keys: Sequence[str] | str, *, field: str | None = N
         seconds=time.perf_counter() - start, fit_keys=fit_keys)
 
 
-def _solve(problem: _Problem, x0: np.ndarray) -> np.ndarray:
+def _solve(problem: _ModalProblem, x0: np.ndarray) -> np.ndarray:
     from scipy.optimize import least_squares
 
     lower, upper = problem.bounds()
     x0 = np.clip(x0, lower, upper)
     out = least_squares(problem.residuals, x0, jac=problem.jacobian, bounds=(lower, upper),
-                        method="trf", x_scale=1.0, xtol=1e-8, ftol=1e-10, gtol=1e-10,
+                        method="trf", x_scale=1.0, xtol=1e-6, ftol=1e-8, gtol=1e-8,
                         max_nfev=MAX_EVALUATIONS)
     if out.status <= 0:
         raise FitError(f"the least-squares fit did not converge in {MAX_EVALUATIONS} "

@@ -218,6 +218,7 @@ def test_a_quoted_number_is_refused_rather_than_rewritten():
         rewrite(text, keys, [160.0], [])
 
 
+@pytest.mark.slow
 def test_the_command_writes_the_fitted_file_report_and_plot(tmp_path, capsys):
     """planar2 (cantilever) with link1's EI 10 % higher: its two locked modes at three
     postures give the EI back; the command refuses then to overwrite its outputs' user
@@ -245,3 +246,24 @@ def test_the_command_writes_the_fitted_file_report_and_plot(tmp_path, capsys):
     assert cli.main(["fit", str(arm), "--data", str(csv), "--fit", "link1.EI",
                      "-o", str(out)]) == 2
     assert "fitted.yaml" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_fit_finds_a_rods_ei_from_its_closed_form_cantilever_frequencies(tmp_path):
+    """A uniform clamped-free rod (aluminium, 10 mm, 0.8 m, EI = 50 N m^2): its first three
+    bending frequencies from the Euler-Bernoulli closed form, (beta_n L)^2 sqrt(EI / (mu
+    L^4)) / 2 pi with beta_n L = 1.8751, 4.6941, 7.8548, fit the beam field's EI (6 elements)
+    from a start 20 % low to 0.2 % (the elements' discretisation)."""
+    length, mu = 0.8, 2700.0 * math.pi * 0.01**2 / 4
+    rows = ["mode,f [Hz]"]
+    for rank, beta_l in ((1, 1.8751041), (3, 4.6940911), (5, 7.8547574)):  # in-plane ranks
+        rows.append(f"{rank},{beta_l**2 * math.sqrt(50.0 / (mu * length**4)) / (2 * math.pi)}")
+    (tmp_path / "rod.csv").write_text("\n".join(rows) + "\n")
+    arm = {"name": "rod", "gravity": [0, 0, 0], "end_effector": {"point": [0, 0, 0]},
+           "chain": [{"type": "joint", "name": "theta1", "axis": [0, 0, 1]},
+                     {"type": "elastic_link", "name": "link1", "length": length,
+                      "elastic_length": length, "EI": 40.0, "GJ": 40.0, "tip_mass": 0.0,
+                      "density": 2700.0, "diameter": 0.01, "elements": 6, "field": "beam"}]}
+    result = fit(arm, tmp_path / "rod.csv", "link1.EI")
+    assert result.estimates["link1.EI"] == pytest.approx(50.0, rel=2e-3)
+    assert result.residual_rms < 2e-3

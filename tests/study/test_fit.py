@@ -267,3 +267,61 @@ def test_fit_finds_a_rods_ei_from_its_closed_form_cantilever_frequencies(tmp_pat
     result = fit(arm, tmp_path / "rod.csv", "link1.EI")
     assert result.estimates["link1.EI"] == pytest.approx(50.0, rel=2e-3)
     assert result.residual_rms < 2e-3
+
+
+# ---- time series ---------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_a_replayed_push_into_the_wall_gives_the_servo_gain_and_wall_stiffness(tmp_path):
+    """ADAM touching the wall: joint rates that push the hand into it at 5 cm/s for 0.1 s,
+    then zero, replayed through the plant of a servo gain theta4 of 90 (file: 75) and a wall
+    of 12000 N/m (file: 10000); the force and deflections with noise of 0.5 % of each
+    channel's spread (seeded). The fit from the file's values finds both within 3 % and
+    3 sigma."""
+    import csv
+    import io
+    import shutil
+
+    import yaml
+
+    from modelgen.model.derive import numeric_model
+    from modelgen.sim.experiments import initial_state
+    from modelgen.sim.report import csv_text
+    from modelgen.sim.simulate import simulate
+    from modelgen.study.fit_series import _Replay, fit_series
+    from modelgen.study.keys import case_inputs, load_setup, validate_case
+
+    shutil.copy(Path(ARMS_DIR) / "adam.yaml", tmp_path / "adam.yaml")
+    defaults = load_yaml(Path(ARMS_DIR) / "adam-experiments.yaml")["defaults"]
+    (tmp_path / "adam-experiments.yaml").write_text(yaml.safe_dump(
+        {"arm": "adam.yaml", "defaults": defaults,
+         "experiments": {"push": {"duration": 0.8, "output_substeps": 1}}}))
+    setup = load_setup(tmp_path / "adam.yaml", "push")
+    truth = {"servo.theta4": 90.0, "stiffness": 12000.0}
+    arm, exp, _ = validate_case(case_inputs(setup, truth))
+    model = numeric_model(arm)
+    start = initial_state(model, exp)
+    jac = model.end_effector_jacobian(start.q)[1:2, :model.n_joints]   # the wall normal, y
+    push = np.linalg.pinv(jac) @ np.array([0.05])
+    t = np.arange(0.0, 0.8 + 1e-9, exp.period)
+    commands = np.array([push if tk < 0.1 else np.zeros(model.n_joints) for tk in t])
+    run = simulate(model, _Replay(t, commands, exp.period), wall=exp.wall, drive=exp.drive,
+                   duration=0.8, period=exp.period, initial_state=start, start_time=0.0)
+    assert run.f_n.max() > 2.0    # it pushed
+    rows = list(csv.reader(io.StringIO(csv_text(run))))
+    values = np.array(rows[1:], dtype=float)
+    rng = np.random.default_rng(7)
+    for j, head in enumerate(rows[0]):
+        if head.split(" [")[0] in ("f_n", *model.deflection_names):
+            values[:, j] += 0.005 * np.std(values[:, j]) * rng.standard_normal(len(values))
+    buf = io.StringIO()
+    csv.writer(buf).writerows([rows[0], *[[f"{v:.10g}" for v in row] for row in values]])
+    (tmp_path / "push.csv").write_text(buf.getvalue())
+    result = fit_series(tmp_path / "adam.yaml", "push", tmp_path / "push.csv",
+                        "servo.theta4,stiffness")
+    for key, true in truth.items():
+        est, se = result.estimates[key], result.standard_errors[key]
+        assert abs(est - true) <= 0.03 * true, (key, est)
+        assert abs(est - true) <= 3 * se, (key, est, se)
+    assert result.initial == {"servo.theta4": 75.0, "stiffness": 10000.0}

@@ -120,8 +120,9 @@ def _columns(header: Sequence[str], joints: Sequence[str], source: str
         elif match and match.group(1) in joints:
             role = f"joint:{match.group(1)}"
         elif plain in ("t[s]", "time[s]", "time"):
-            raise _fail(source, 1, name, "a time series: the fit takes modal data (one row "
-                        "per measured mode); time-series fits are not implemented")
+            raise _fail(source, 1, name, "a time series: give --experiment NAME (the run it "
+                        "records) to fit it; without it the fit takes modal data (one row per "
+                        "measured mode)")
         elif match:
             raise _fail(source, 1, name, f"{match.group(1)!r} is not a joint of the arm "
                         f"({', '.join(joints)})")

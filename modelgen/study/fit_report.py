@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .fit import FitResult
+from .fit_series import SeriesFitResult
 
 
 def header_lines(result: FitResult) -> list[str]:
@@ -111,4 +112,67 @@ def plot(result: FitResult, path: str | Path, *, force: bool = False) -> Path:
     return write_plot(path, fig, force=force)
 
 
-__all__ = ["header_lines", "plot", "report_text"]
+def series_header_lines(result: SeriesFitResult) -> list[str]:
+    """The comment lines the fitted experiments file starts with (without ``#``)."""
+    lines = [f"modelgen fit: {', '.join(result.keys)} of experiment {result.experiment} fitted "
+             f"to a recorded run ({len(result.data.t)} samples), output error rms "
+             f"{result.residual_rms:.4f} of each channel's spread",
+             f"  data {Path(result.data.source).name} sha256 {result.data.sha256}"]
+    for k in result.keys:
+        lines.append(f"  {k} = {result.estimates[k]:.6g} +- {result.standard_errors[k]:.3g} "
+                     f"(was {result.initial[k]:.6g})")
+    return lines
+
+
+def series_report_text(result: SeriesFitResult, plot_name: str | None = None) -> str:
+    """``fit.md`` of a time-series fit."""
+    out = ["# Fit of the plant's parameters to a recorded run", "",
+           f"- data {Path(result.data.source).name} sha256 {result.data.sha256}",
+           f"- experiment {result.experiment} of {Path(result.experiments_source).name}; "
+           f"the recorded commands replayed through its plant; {result.evaluations} replays "
+           f"in {result.seconds:.1f} s",
+           f"- output error rms {result.residual_rms:.4f} of each channel's spread (channels: "
+           f"{', '.join(result.data.channels)})", "",
+           "| key | initial | fitted | ± σ | σ / fitted |", "|---|---:|---:|---:|---:|"]
+    for k in result.keys:
+        est, se = result.estimates[k], result.standard_errors[k]
+        out.append(f"| `{k}` | {result.initial[k]:.6g} | {est:.6g} | {se:.3g} | "
+                   f"{100 * se / abs(est):.2f} % |")
+    out += ["", "Correlations of the estimates:", "",
+            "| | " + " | ".join(f"`{k}`" for k in result.keys) + " |",
+            "|---|" + "---:|" * len(result.keys)]
+    for i, k in enumerate(result.keys):
+        out.append(f"| `{k}` | " + " | ".join(f"{result.correlation[i, j]:+.3f}"
+                                              for j in range(len(result.keys))) + " |")
+    out += ["", "| channel | rms error before | rms error after | spread |", "|---|---:|---:|---:|"]
+    for name, measured in result.data.channels.items():
+        before = np.sqrt(np.mean((result.initial_outputs[name] - measured) ** 2))
+        after = np.sqrt(np.mean((result.fitted_outputs[name] - measured) ** 2))
+        out.append(f"| {name} | {before:.4g} | {after:.4g} | {np.std(measured):.4g} |")
+    if plot_name is not None:
+        out += ["", f"![measured and replayed channels]({plot_name})"]
+    return "\n".join(out) + "\n"
+
+
+def series_plot(result: SeriesFitResult, path: str | Path, *, force: bool = False) -> Path:
+    """Each measured channel over time with the replays before (faint) and after the fit."""
+    from ..figures import check_plot, new_figure, write_plot
+
+    check_plot(path, force=force)
+    names = list(result.data.channels)
+    fig, axes = new_figure(len(names), 1, (7.5, 1.8 * len(names) + 0.8))
+    t = result.data.t
+    for ax, name in zip(axes[:, 0], names, strict=True):
+        ax.plot(t, result.data.channels[name], ".", color="k", markersize=2, label="measured")
+        ax.plot(t, result.initial_outputs[name], "-", color="C0", alpha=0.4, label="initial")
+        ax.plot(t, result.fitted_outputs[name], "-", color="C3", label="fitted")
+        ax.set_ylabel(name, fontsize=8)
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="best")
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[0, 0].set_title(f"{', '.join(result.keys)}: recorded run and replays", fontsize=9)
+    return write_plot(path, fig, force=force)
+
+
+__all__ = ["header_lines", "plot", "report_text", "series_header_lines", "series_plot",
+           "series_report_text"]

@@ -7,15 +7,17 @@ experiment's period. The fit replays the recorded commands through the experimen
 (the compiled plant of :mod:`modelgen.sim.plant`: the arm, its velocity servo, the wall with
 friction) from the experiment's initial state and minimises the output error: the simulated
 contact force and deflections against the measured ones, each channel scaled by its own
-spread over the record. The keys are the plant's sweep keys (:mod:`modelgen.study.keys`):
-``servo.<joint>`` (the servo's gain Lambda [N m s/rad]), ``stiffness`` [N/m], ``mu`` and
-``friction_band`` of the wall. The Jacobian is a forward difference of whole replays
-(:data:`RELATIVE_STEP`); standard errors and correlations as in :mod:`modelgen.study.fit`.
+spread over the record (a constant channel is left out). The keys are the plant's sweep keys
+(:mod:`modelgen.study.keys`): ``servo.<joint>`` (the servo's gain Lambda [N m s/rad]),
+``stiffness`` [N/m], ``mu`` and ``friction_band`` of the wall. The Jacobian is a forward
+difference of whole replays (:data:`RELATIVE_STEP`); standard errors and correlations as in
+:mod:`modelgen.study.fit`.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import math
 import time
@@ -29,7 +31,7 @@ import numpy as np
 from ..errors import read_user_file
 from .fit import MAX_EVALUATIONS, check_identifiable
 from .fit_data import FitDataError
-from .fit_keys import MAX_FIT_KEYS, FitError
+from .fit_keys import MAX_FIT_KEYS, FitError, FitKey, get_path
 
 #: The keys a time-series fit takes, and their lower bounds' factor of the initial value.
 PLANT_KEYS = ("stiffness", "mu", "friction", "friction_band")
@@ -42,9 +44,10 @@ MAX_SAMPLES = 100_000
 @dataclass(frozen=True)
 class SeriesData:
     """A recorded run: sample times [s] (N,), the commands [rad/s] (N, n_joints) and the
-    measured channels by name (each (N,)), with the file's name."""
+    measured channels by name (each (N,)), with the file's name and SHA-256."""
 
     source: str
+    sha256: str
     t: np.ndarray
     commands: np.ndarray
     channels: dict[str, np.ndarray]
@@ -91,7 +94,8 @@ def read_series_csv(path: str | Path, joints: Sequence[str], outputs: Sequence[s
                 raise FitDataError(f"{cell[:40]!r} is not a finite number", source=source,
                                    field=f"row {i + 2}, column {rows[0][j].strip()!r}")
     col = {n: data[:, names.index(n)] for n in (*wanted, *found)}
-    return SeriesData(source=source, t=col["t"],
+    digest = hashlib.sha256(text.encode()).hexdigest()
+    return SeriesData(source=source, sha256=digest, t=col["t"],
                       commands=np.column_stack([col[f"{j}_com"] for j in joints]),
                       channels={o: col[o] for o in found})
 
@@ -117,8 +121,8 @@ class SeriesFitResult:
     ``standard_errors`` (dicts key -> value [SI]), ``correlation`` (p, p), the record
     (``data``), the replayed channels before and after (``initial_outputs``,
     ``fitted_outputs``: name -> (N,)), the RMS of the scaled output error after the fit
-    (``residual_rms``, in units of each channel's spread), ``evaluations`` (replays) and
-    ``seconds``."""
+    (``residual_rms``, in units of each channel's spread), ``evaluations`` (replays),
+    ``seconds``, the experiment's name and its file."""
 
     keys: tuple[str, ...]
     initial: dict[str, float]
@@ -131,6 +135,8 @@ class SeriesFitResult:
     residual_rms: float
     evaluations: int
     seconds: float
+    experiment: str
+    experiments_source: str
 
 
 def _initial(setup: Any, key: str) -> float:
@@ -146,6 +152,30 @@ def _initial(setup: Any, key: str) -> float:
     return float(value)
 
 
+def file_keys(experiments_data: Any, experiment: str, result: SeriesFitResult
+              ) -> tuple[FitKey, ...]:
+    """Where each fitted key's number sits in the experiments file's data: the experiment's
+    own entry when it gives it, else ``defaults`` (:class:`FitError` when neither does)."""
+    out = []
+    for key in result.keys:
+        tail = (("drive", "gains", key.split(".", 1)[1]) if key.startswith("servo.") else
+                ("wall", {"mu": "friction"}.get(key, key)))
+        for head in (("experiments", experiment), ("defaults",)):
+            try:
+                value = get_path(experiments_data, (*head, *tail))
+            except (KeyError, TypeError, IndexError):
+                continue
+            path = (*head, *tail)
+            break
+        else:
+            raise FitError(f"the fitted file: the experiments file gives {key} neither in "
+                           f"experiments.{experiment} nor in defaults")
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise FitError(f"the fitted file: {'.'.join(map(str, path))} is not a number")
+        out.append(FitKey(key, (path,), float(value), 0.0, math.inf, abs(float(value)) or 1.0))
+    return tuple(out)
+
+
 class _SeriesProblem:
     """Replays of the record as a function of the scaled keys ``x = p / p0``."""
 
@@ -157,10 +187,12 @@ class _SeriesProblem:
         self.p0 = np.array([_initial(setup, k) for k in keys])
         arm, _, _ = validate_case(self._inputs(self.p0))
         self.model = numeric_model(arm)
-        self.names = tuple(data.channels)
+        self.names = tuple(n for n, v in data.channels.items() if np.ptp(v) > 0)
+        if not self.names:
+            raise FitError(f"{data.source}: every output channel is constant: nothing to fit")
         self.measured = np.concatenate([data.channels[n] for n in self.names])
-        self.spread = np.concatenate([np.full(len(data.t), max(float(np.std(
-            data.channels[n])), 1e-12)) for n in self.names])
+        self.spread = np.concatenate([np.full(len(data.t), float(np.std(
+            data.channels[n]))) for n in self.names])
         self.evaluations = 0
         self._memo: dict[tuple[float, ...], np.ndarray] = {}
 
@@ -246,13 +278,18 @@ def fit_series(arm: str | Path, experiment: str, data: str | Path, keys: Sequenc
     def split(v: np.ndarray) -> dict[str, np.ndarray]:
         return {c: v[i * n:(i + 1) * n] for i, c in enumerate(problem.names)}
 
+    record = SeriesData(record.source, record.sha256, record.t, record.commands,
+                        {c: record.channels[c] for c in problem.names})
+
     return SeriesFitResult(
         keys=tuple(names), initial=dict(zip(names, map(float, problem.p0), strict=True)),
         estimates=dict(zip(names, map(float, x * problem.p0), strict=True)),
         standard_errors=dict(zip(names, map(float, sd), strict=True)),
         correlation=cov / np.outer(sd, sd), data=record, initial_outputs=split(initial_out),
         fitted_outputs=split(fitted_out), residual_rms=float(np.sqrt(np.mean(r**2))),
-        evaluations=problem.evaluations, seconds=time.perf_counter() - start)
+        evaluations=problem.evaluations, seconds=time.perf_counter() - start,
+        experiment=experiment, experiments_source=setup.experiments_source)
 
 
-__all__ = ["PLANT_KEYS", "SeriesData", "SeriesFitResult", "fit_series", "read_series_csv"]
+__all__ = ["PLANT_KEYS", "SeriesData", "SeriesFitResult", "file_keys", "fit_series",
+           "read_series_csv"]

@@ -325,3 +325,17 @@ def test_a_replayed_push_into_the_wall_gives_the_servo_gain_and_wall_stiffness(t
         assert abs(est - true) <= 0.03 * true, (key, est)
         assert abs(est - true) <= 3 * se, (key, est, se)
     assert result.initial == {"servo.theta4": 75.0, "stiffness": 10000.0}
+    from modelgen import cli
+
+    out = tmp_path / "out" / "fitted-experiments.yaml"
+    assert cli.main(["fit", str(tmp_path / "adam.yaml"), "--experiment", "push", "--data",
+                     str(tmp_path / "push.csv"), "--fit", "servo.theta4,stiffness",
+                     "-o", str(out)]) == 0
+    fitted = load_yaml(out)
+    assert fitted["defaults"]["wall"]["stiffness"] == pytest.approx(
+        result.estimates["stiffness"], rel=1e-5)
+    assert fitted["defaults"]["drive"]["gains"] == {
+        "theta1": 300.0, "theta2": 300.0,
+        "theta4": pytest.approx(result.estimates["servo.theta4"], rel=1e-5)}
+    assert "push.csv sha256" in out.read_text()
+    assert "| `stiffness` | 10000 |" in (tmp_path / "out" / "fit.md").read_text()

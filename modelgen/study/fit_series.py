@@ -185,7 +185,13 @@ class _SeriesProblem:
 
         self.setup, self.keys, self.data = setup, tuple(keys), data
         self.p0 = np.array([_initial(setup, k) for k in keys])
-        arm, _, _ = validate_case(self._inputs(self.p0))
+        arm, exp, _ = validate_case(self._inputs(self.p0))
+        steps = np.diff(data.t)
+        if not np.allclose(steps, exp.period, rtol=1e-6, atol=1e-9):
+            bad = int(np.argmax(np.abs(steps - exp.period)))
+            raise FitDataError(f"the samples must be {exp.period:g} s apart (the experiment's "
+                               f"period), got {steps[bad]:g} s", source=data.source,
+                               field=f"row {bad + 3}, column 't [s]'")
         self.model = numeric_model(arm)
         self.names = tuple(n for n, v in data.channels.items() if np.ptp(v) > 0)
         if not self.names:

@@ -187,6 +187,22 @@ def test_keys_that_are_not_arm_numbers_are_refused():
             resolve_keys(data, keys)
 
 
+@pytest.mark.parametrize("text, match", [
+    ("t [s],theta1_com [rad/s],f_n [N]\n0,0,0\n0.01,0,1\n",
+     r"run\.csv: row 1: no column 'theta2_com'"),
+    ("t [s],theta1_com [rad/s],theta2_com [rad/s]\n0,0,0\n0.01,0,1\n", r"none of the outputs"),
+    ("t [s],theta1_com,theta2_com,f_n\n0,0,0,0\n0.01,0,nan,1\n",
+     r"row 3, column 'theta2_com': 'nan' is not a finite number"),
+    ("t [s],theta1_com,theta2_com,f_n\n0,0,0,0\n", r"expected a header and 2 to"),
+])
+def test_bad_records_are_refused_naming_file_row_and_column(tmp_path, text, match):
+    from modelgen.study.fit_series import read_series_csv
+
+    (tmp_path / "run.csv").write_text(text)
+    with pytest.raises(FitDataError, match=match):
+        read_series_csv(tmp_path / "run.csv", ("theta1", "theta2"), ("f_n", "dy1"))
+
+
 # ---- the fitted file -----------------------------------------------------------------------
 
 

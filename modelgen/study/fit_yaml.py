@@ -52,6 +52,12 @@ def _node_at(root: yaml.Node, path: Sequence[Any], where: str) -> yaml.ScalarNod
     return node
 
 
+def _printable(line: str) -> str:
+    """``line`` with every character that is not printable (a line break in a file's name)
+    as ``?``, so that a header comment stays one comment line."""
+    return "".join(c if c.isprintable() else "?" for c in line)
+
+
 def _where(path: Sequence[Any]) -> str:
     out = ""
     for part in path:
@@ -102,7 +108,7 @@ def rewrite(text: str, keys: Sequence[FitKey], values: Sequence[float],
     out = text
     for start, end, new in reversed(edits):
         out = out[:start] + new + _keep_comment_column(out[end:], len(new) - (end - start))
-    lines = "".join(f"# {line}\n" for line in header)
+    lines = "".join(f"# {_printable(line)}\n" for line in header)
     return lines + out
 
 

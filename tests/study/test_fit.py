@@ -227,6 +227,20 @@ def test_the_fitted_file_changes_only_the_numbers_and_keeps_comments():
     assert yaml.safe_load(out) == fitted
 
 
+def test_a_header_line_cannot_break_out_of_its_comment():
+    text = PLANAR2.read_text()
+    keys = resolve_keys(load_yaml(PLANAR2), "link1.EI")
+    out = rewrite(text, keys, [160.0], ["data evil\nname: injected.csv"])
+    assert out.splitlines()[0] == "# data evil?name: injected.csv"
+    assert load_yaml_text(out)["name"] == "planar2"
+
+
+def load_yaml_text(text: str) -> dict:
+    import yaml
+
+    return yaml.safe_load(text)
+
+
 def test_a_quoted_number_is_refused_rather_than_rewritten():
     text = PLANAR2.read_text().replace("EI: 150.0  ", "EI: '150'  ")
     keys = resolve_keys(load_yaml(PLANAR2), "link1.EI")

@@ -34,6 +34,7 @@ from .fit_modal import (
     arm_of,
     group_states,
     groups_of,
+    pair_by_shape,
     predictions,
     sensitivities,
 )
@@ -68,6 +69,8 @@ class FitResult:
         The measured modes, all files together.
     ranks : tuple of int
         Each point's mode rank (1: the lowest at its posture and condition).
+    macs : tuple of float
+        The MAC of each point paired by its shape (NaN for the others).
     thetas : numpy.ndarray, shape (N, n_joints)
         Each point's posture [rad].
     initial_hz, fitted_hz : numpy.ndarray, shape (N,)
@@ -98,6 +101,7 @@ class FitResult:
     arm_data: dict[str, Any]
     points: tuple[ModalPoint, ...]
     ranks: tuple[int, ...]
+    macs: tuple[float, ...]
     thetas: np.ndarray
     initial_hz: np.ndarray
     fitted_hz: np.ndarray
@@ -135,12 +139,17 @@ class _ModalProblem:
         self.joints = first.joint_names
         self.groups, self.index, self.ranks = groups_of(points, self.joints, first.task.nominal)
         self.scale = np.array([k.scale for k in keys])
+        self.evaluations = 0
+        self._states: dict[tuple[float, ...], list] = {}
+        self.macs: tuple[float, ...] = (math.nan,) * len(points)
+        if min(self.ranks, default=0) < 0:
+            self.ranks, self.macs = pair_by_shape(self.states([k.initial for k in keys]),
+                                                  points, self.index, self.ranks,
+                                                  first.coordinates)
         self.f_meas = np.array([p.f_hz for p in points])
         self.has_zeta = np.array([p.zeta is not None for p in points])
         self.zeta_meas = np.array([p.zeta for p in points if p.zeta is not None], dtype=float)
         self.weights = np.ones(2)  # frequency, damping
-        self.evaluations = 0
-        self._states: dict[tuple[float, ...], list] = {}
 
     def values(self, x: np.ndarray) -> np.ndarray:
         return np.asarray(x, dtype=float) * self.scale
@@ -234,11 +243,13 @@ def _correlation(cov: np.ndarray) -> np.ndarray:
     return cov / np.outer(d, d)
 
 
-def _data(data: Any, joints: Sequence[str]) -> tuple[ModalData, ...]:
+def _data(data: Any, joints: Sequence[str], coordinates: Sequence[str]
+          ) -> tuple[ModalData, ...]:
     items = data if isinstance(data, (list, tuple)) else [data]
     if not items:
         raise FitError("no data: give at least one data file")
-    out = tuple(d if isinstance(d, ModalData) else read_modal_csv(d, joints) for d in items)
+    out = tuple(d if isinstance(d, ModalData) else read_modal_csv(d, joints, coordinates)
+                for d in items)
     if sum(len(d.points) for d in out) > MAX_POINTS:
         raise FitError(f"the data files hold more than {MAX_POINTS} modes together")
     return out
@@ -286,7 +297,7 @@ def fit(arm: Any, data: Any, keys: Sequence[str] | str, *, field: str | None = N
     fit_keys = resolve_keys(arm_data, keys)
     names = [k.key for k in fit_keys]
     first = arm_of(arm_data, fit_keys, [k.initial for k in fit_keys], source, field)
-    datasets = _data(data, first.joint_names)
+    datasets = _data(data, first.joint_names, first.coordinates)
     points = tuple(p for d in datasets for p in d.points)
     if any(p.condition == "servo" for p in points) and first.controller is None:
         raise FitError(f"{source}: the data have servo modes but the arm file has no "
@@ -319,8 +330,9 @@ def fit(arm: Any, data: Any, keys: Sequence[str] | str, *, field: str | None = N
         standard_errors=dict(zip(names, map(float, np.sqrt(np.diag(cov))), strict=True)),
         correlation=_correlation(cov), arm=arm_fitted,
         arm_data=with_values(arm_data, fit_keys, values), points=points,
-        ranks=tuple(r + 1 for r in problem.ranks), thetas=thetas, initial_hz=initial_hz,
-        fitted_hz=fitted_hz, initial_zeta=initial_zeta, fitted_zeta=fitted_zeta,
+        ranks=tuple(r + 1 for r in problem.ranks), macs=problem.macs, thetas=thetas,
+        initial_hz=initial_hz, fitted_hz=fitted_hz, initial_zeta=initial_zeta,
+        fitted_zeta=fitted_zeta,
         residual_rms=float(np.sqrt(np.mean(rel**2))), data=datasets, field=field,
         joints=tuple(first.joint_names), evaluations=problem.evaluations,
         seconds=time.perf_counter() - start, fit_keys=fit_keys)

@@ -7,8 +7,11 @@ Columns (docs/fit.md), in any order, each at most once:
 * ``f [Hz]``: the measured natural frequency (required, above 0);
 * ``zeta``: its damping ratio (optional, 0 < zeta < 1; an empty cell: not measured);
 * ``mode``: its rank in ascending frequency at that posture and condition (1 is the lowest);
-  without it the rows of one posture and condition take the ranks no row names, in the order
-  of their frequencies;
+  without it a row with a measured shape is paired with the model's mode of the largest modal
+  assurance criterion (MAC), and the other rows of one posture and condition take the ranks no
+  row names, in the order of their frequencies;
+* ``shape <coordinate>`` (``shape dy3``): the measured mode shape's component along a
+  coordinate of the model (any scale; the cells of one row together are the shape);
 * ``condition``: ``locked`` (joints held, the default) or ``servo`` (the velocity servo of the
   arm file's controller in the loop).
 
@@ -41,6 +44,7 @@ MAX_ANGLE_DEG = 720.0
 #: The conditions a mode may be measured in.
 CONDITIONS = ("locked", "servo")
 
+_SHAPE_COLUMN = re.compile(r"\s*shape\s+([A-Za-z_][A-Za-z0-9_]*)\s*\Z")
 _JOINT_COLUMN = re.compile(r"\s*([A-Za-z_][A-Za-z0-9_]*)\s*\[\s*(deg|rad)\s*\]\s*\Z")
 _NUMBER = re.compile(r"\s*[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*\Z")
 
@@ -69,6 +73,8 @@ class ModalPoint:
         Rank in ascending frequency at its posture and condition (1: the lowest), or None.
     condition : str
         ``locked`` or ``servo``.
+    shape : Mapping[str, float] or None
+        The measured shape's components by coordinate name, None when not measured.
     """
 
     source: str
@@ -78,6 +84,7 @@ class ModalPoint:
     zeta: float | None
     mode: int | None
     condition: str
+    shape: Mapping[str, float] | None = None
 
     @property
     def where(self) -> str:
@@ -100,10 +107,10 @@ def _fail(source: str, line: int | None, column: str | None, problem: str) -> Fi
     return FitDataError(problem, source=source, field=where or None)
 
 
-def _columns(header: Sequence[str], joints: Sequence[str], source: str
-             ) -> dict[str, tuple[int, str]]:
-    """Column role -> (index, header text); roles ``f``, ``zeta``, ``mode``, ``condition``
-    and ``joint:<name>:<unit>``."""
+def _columns(header: Sequence[str], joints: Sequence[str], source: str,
+             coordinates: Sequence[str] | None) -> dict[str, tuple[int, str]]:
+    """Column role -> (index, header text); roles ``f``, ``zeta``, ``mode``, ``condition``,
+    ``joint:<name>`` and ``shape:<coordinate>``."""
     if len(header) > MAX_COLUMNS:
         raise _fail(source, 1, None, f"{len(header)} columns; at most {MAX_COLUMNS}")
     roles: dict[str, tuple[int, str]] = {}
@@ -113,7 +120,13 @@ def _columns(header: Sequence[str], joints: Sequence[str], source: str
             raise _fail(source, 1, name[:40] + "...", "the column name is too long")
         plain = name.lower().replace(" ", "")
         match = _JOINT_COLUMN.match(name)
-        if plain == "f[hz]":
+        shape = _SHAPE_COLUMN.match(name)
+        if shape and coordinates is not None and shape.group(1) not in coordinates:
+            raise _fail(source, 1, name, f"{shape.group(1)!r} is not a coordinate of the "
+                        f"model ({', '.join(coordinates)})")
+        if shape:
+            role = f"shape:{shape.group(1)}"
+        elif plain == "f[hz]":
             role = "f"
         elif plain in ("zeta", "mode", "condition"):
             role = plain
@@ -128,7 +141,8 @@ def _columns(header: Sequence[str], joints: Sequence[str], source: str
                         f"({', '.join(joints)})")
         else:
             raise _fail(source, 1, name, "unknown column; expected 'f [Hz]', 'zeta', 'mode', "
-                        "'condition' or a joint angle such as 'theta2 [deg]'")
+                        "'condition', 'shape <coordinate>' or a joint angle such as "
+                        "'theta2 [deg]'")
         if role in roles:
             raise _fail(source, 1, name, f"given twice (also column {roles[role][0] + 1})")
         roles[role] = (i, name)
@@ -190,12 +204,18 @@ def _point(cells: Sequence[str], roles: Mapping[str, tuple[int, str]], source: s
         if condition not in CONDITIONS:
             raise _fail(source, line, got[1], f"expected one of {', '.join(CONDITIONS)}, got "
                         f"{got[0].strip()[:40]!r}")
+    shape = {role.split(":")[1]: _number(got[0], source, line, got[1]) for role in roles
+             if role.startswith("shape:") and (got := cell(role)) is not None}
+    if shape and not any(shape.values()):
+        raise _fail(source, line, None, "the measured shape is zero")
     return ModalPoint(source=source, line=line, posture=posture, f_hz=f_hz, zeta=zeta,
-                      mode=mode, condition=condition)
+                      mode=mode, condition=condition, shape=shape or None)
 
 
-def read_modal_csv(path: str | Path, joints: Sequence[str]) -> ModalData:
-    """Read and validate a modal data file for an arm with the joints ``joints``.
+def read_modal_csv(path: str | Path, joints: Sequence[str],
+                   coordinates: Sequence[str] | None = None) -> ModalData:
+    """Read and validate a modal data file for an arm with the joints ``joints`` (and the
+    coordinates ``coordinates`` that shapes may name; None: not checked).
 
     Raises :class:`FitDataError` naming the file, the row and the column of the problem."""
     source = str(path)
@@ -210,7 +230,7 @@ def read_modal_csv(path: str | Path, joints: Sequence[str]) -> ModalData:
         raise _fail(source, None, None, "empty: expected a header and one row per mode")
     if len(rows) - 1 > MAX_ROWS:
         raise _fail(source, None, None, f"{len(rows) - 1} rows; at most {MAX_ROWS}")
-    roles = _columns(rows[0], joints, source)
+    roles = _columns(rows[0], joints, source, coordinates)
     lines = _data_lines(text)
     points = []
     for k, cells in enumerate(rows[1:]):

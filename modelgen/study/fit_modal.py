@@ -65,8 +65,9 @@ def groups_of(points: Sequence[ModalPoint], joints: Sequence[str],
               nominal: Mapping[str, float]) -> tuple[tuple[Group, ...], tuple[int, ...],
                                                        tuple[int, ...]]:
     """The distinct postures and conditions of ``points``, each point's group index and its
-    mode's rank (0-based): the rank the file gives, else the ranks no row of its group names,
-    in the order of the measured frequencies."""
+    mode's rank (0-based): the rank the file gives; -1 for a point with a measured shape (to
+    be paired by :func:`pair_by_shape`); else the ranks no row of its group names, in the
+    order of the measured frequencies."""
     groups: list[Group] = []
     index: list[int] = []
     for p in points:
@@ -83,10 +84,46 @@ def groups_of(points: Sequence[ModalPoint], joints: Sequence[str],
         for i in members:
             if points[i].mode is not None:
                 ranks[i] = points[i].mode - 1
-        for i in sorted((i for i in members if points[i].mode is None),
-                        key=lambda i: points[i].f_hz):
+        for i in sorted((i for i in members if points[i].mode is None
+                         and points[i].shape is None), key=lambda i: points[i].f_hz):
             ranks[i] = next(free)
     return tuple(groups), tuple(index), tuple(ranks)
+
+
+def mac(model_shape: np.ndarray, measured: np.ndarray) -> float:
+    """The modal assurance criterion |a^H b|^2 / (|a|^2 |b|^2) of two shapes (same length)."""
+    top = abs(np.vdot(measured, model_shape)) ** 2
+    bottom = float(np.vdot(model_shape, model_shape).real * np.vdot(measured, measured).real)
+    return float(top / bottom) if bottom > 0 else 0.0
+
+
+def pair_by_shape(states: Sequence[GroupState], points: Sequence[ModalPoint],
+                  index: Sequence[int], ranks: Sequence[int], coordinates: Sequence[str]
+                  ) -> tuple[tuple[int, ...], tuple[float, ...]]:
+    """The ranks with each -1 (a point with a shape) replaced by the model mode of its group
+    (at ``states``, the initial values) with the largest MAC over the coordinates it gives,
+    greedily by MAC, each mode at most once per group; and each point's MAC (NaN when not
+    paired by shape)."""
+    out, macs = list(ranks), [math.nan] * len(points)
+    for g, st in enumerate(states):
+        taken = {out[i] for i in range(len(points)) if index[i] == g and out[i] >= 0}
+        pending = [i for i in range(len(points)) if index[i] == g and out[i] < 0]
+        shapes = st.modes.shape_matrix()
+        scores = []
+        for i in pending:
+            shape = points[i].shape or {}
+            rows = [coordinates.index(c) for c in shape]
+            measured = np.array(list(shape.values()), dtype=complex)
+            scores += [(mac(shapes[rows, r], measured), i, r) for r in range(st.modes.n_modes)]
+        for score, i, r in sorted(scores, reverse=True):
+            if out[i] < 0 and r not in taken:
+                out[i], macs[i] = r, score
+                taken.add(r)
+        for i in pending:
+            if out[i] < 0:
+                raise FitError(f"{points[i].where}: no model mode is left to pair with its "
+                               "shape (more measured modes than the model has)")
+    return tuple(out), tuple(macs)
 
 
 def arm_of(arm_data: Mapping[str, Any], keys: Sequence[FitKey], values: Sequence[float],
@@ -187,5 +224,5 @@ def sensitivities(base: Sequence[GroupState], stepped: Sequence[Sequence[GroupSt
 
 
 __all__ = ["RELATIVE_STEP", "Group", "GroupState", "arm_of", "eigenvalue_derivative",
-           "frequency_damping_derivatives", "group_states", "groups_of", "predictions",
-           "sensitivities"]
+           "frequency_damping_derivatives", "group_states", "groups_of", "mac",
+           "pair_by_shape", "predictions", "sensitivities"]

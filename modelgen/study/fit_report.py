@@ -54,14 +54,16 @@ def report_text(result: FitResult, plot_name: str | None = None) -> str:
         out.append(f"| `{k}` | " + " | ".join(f"{result.correlation[i, j]:+.3f}"
                                               for j in range(len(result.keys))) + " |")
     out += ["", "Residuals (model − measured, relative to measured):", "",
-            "| data row | posture [deg] | condition | mode | f measured [Hz] | initial | "
-            "fitted | residual | ζ measured | ζ fitted |",
-            "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+            "| data row | posture [deg] | condition | mode | paired by | f measured [Hz] | "
+            "initial | fitted | residual | ζ measured | ζ fitted |",
+            "|---|---|---|---:|---|---:|---:|---:|---:|---:|---:|"]
     for i, p in enumerate(result.points):
         res = (result.fitted_hz[i] - p.f_hz) / p.f_hz
         zeta = "" if p.zeta is None else f"{p.zeta:.5f}"
+        paired = ("the file" if p.mode is not None else f"MAC {result.macs[i]:.3f}"
+                  if p.shape is not None else "frequency order")
         out.append(f"| {Path(p.source).name}:{p.line} | {_posture_label(result, i)} | "
-                   f"{p.condition} | {result.ranks[i]} | {p.f_hz:.5g} | "
+                   f"{p.condition} | {result.ranks[i]} | {paired} | {p.f_hz:.5g} | "
                    f"{result.initial_hz[i]:.5g} | {result.fitted_hz[i]:.5g} | "
                    f"{100 * res:+.3f} % | {zeta} | {result.fitted_zeta[i]:.5f} |")
     if plot_name is not None:

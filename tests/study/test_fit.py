@@ -369,3 +369,35 @@ def test_a_replayed_push_into_the_wall_gives_the_servo_gain_and_wall_stiffness(t
         "theta4": pytest.approx(result.estimates["servo.theta4"], rel=1e-5)}
     assert "push.csv sha256" in out.read_text()
     assert "| `stiffness` | 10000 |" in (tmp_path / "out" / "fit.md").read_text()
+
+
+def test_a_row_with_a_measured_shape_is_paired_by_mac(tmp_path):
+    """Only planar2's second mode measured, with its shape (dy1, dy2), at three postures and
+    no rank: frequency order would pair it with the first mode; the MAC pairs it with the
+    second, and the fit finds link1's EI."""
+    from modelgen.study.fit_modal import mac
+
+    assert mac(np.array([1.0, 2.0]), np.array([-2.0, -4.0])) == pytest.approx(1.0)
+    assert mac(np.array([1.0, 0.0]), np.array([0.0, 3.0])) == 0.0
+    truth = _planar2(link1={"EI": 165.0})
+    arm = arm_of(truth, (), (), "truth", None)
+    postures = [(30.0, -60.0), (30.0, 0.0), (0.0, 45.0)]
+    groups = [Group((math.radians(a), math.radians(b)), False) for a, b in postures]
+    rows = ["theta1 [deg],theta2 [deg],f [Hz],shape dy1,shape dy2"]
+    for (a, b), st in zip(postures, group_states(arm, groups), strict=True):
+        shape = st.modes.shapes
+        rows.append(f"{a},{b},{st.modes.frequencies_hz[1]:.6f},{shape['dy1'][1].real:.5f},"
+                    f"{shape['dy2'][1].real:.5f}")
+    (tmp_path / "second.csv").write_text("\n".join(rows) + "\n")
+    result = fit(_planar2(), tmp_path / "second.csv", "link1.EI")
+    assert result.ranks == (2, 2, 2)
+    assert all(m > 0.9 for m in result.macs)
+    assert result.estimates["link1.EI"] == pytest.approx(165.0, rel=1e-4)
+    with pytest.raises(FitDataError, match=r"column 'shape dq': 'dq' is not a coordinate"):
+        read_modal_csv(_write(tmp_path / "q.csv", "f [Hz],shape dq\n2,1\n"),
+                       ("theta1", "theta2"), ("theta1", "theta2", "dy1", "dy2"))
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path

@@ -11,9 +11,10 @@ Jacobian of :mod:`modelgen.study.fit_modal` (eigenvector sensitivities).
 weighted residuals' sum of squares over ``N - p``; the correlations are those of that
 covariance. Before the fit and at its end the keys are checked to be identifiable from the
 data: with the Jacobian's columns scaled to unit length, a (near) null direction (singular
-value below :data:`SINGULAR_TOLERANCE` of the largest) or a correlation above
-:data:`MAX_CORRELATION` in magnitude means the data cannot separate two keys, and the fit
-refuses, naming the two that the null direction or the correlation involves most.
+value below :data:`~modelgen.study.fit_stats.SINGULAR_TOLERANCE` of the largest) or a
+correlation above :data:`~modelgen.study.fit_stats.MAX_CORRELATION` in magnitude means the
+data cannot separate two keys, and the fit refuses, naming the two that the null direction or
+the correlation involves most.
 """
 
 from __future__ import annotations
@@ -38,13 +39,8 @@ from .fit_modal import (
     predictions,
     sensitivities,
 )
+from .fit_stats import MAX_EVALUATIONS, check_identifiable, correlation
 
-#: A scaled Jacobian's singular value below this fraction of the largest is a null direction.
-SINGULAR_TOLERANCE = 1e-6
-#: Two keys correlated beyond this in magnitude cannot be told apart by the data.
-MAX_CORRELATION = 0.999
-#: The most model evaluations (residuals and Jacobians) one least-squares run may take.
-MAX_EVALUATIONS = 60
 #: The most data points a fit takes (all files together).
 MAX_POINTS = 10_000
 
@@ -209,40 +205,6 @@ class _ModalProblem:
                 self.weights[i] = 1.0 / max(sigma, 1e-12)
 
 
-def check_identifiable(jac: np.ndarray, names: Sequence[str], where: str) -> None:
-    """Refuse (:class:`FitError` naming two keys) when the columns of ``jac`` (N, p) are
-    dependent or correlated beyond :data:`MAX_CORRELATION`; a key that moves nothing is
-    named alone."""
-    norms = np.linalg.norm(jac, axis=0)
-    for name, norm in zip(names, norms, strict=True):
-        if not norm > 0:
-            raise FitError(f"{where}: {name} does not change any fitted frequency or damping "
-                           "ratio: the data cannot identify it")
-    scaled = jac / norms
-    _, sv, vt = np.linalg.svd(scaled, full_matrices=True)
-    sv = np.concatenate([sv, np.zeros(len(names) - len(sv))])
-    if sv[-1] < SINGULAR_TOLERANCE * sv[0]:
-        null = np.abs(vt[-1])
-        a, b = sorted(np.argsort(null)[-2:])
-        raise FitError(f"{where}: the data cannot separate {names[a]} and {names[b]} (they "
-                       "change the measured modes only together: singular value "
-                       f"{sv[-1] / sv[0]:.1e} of the largest); fit one of them, or add "
-                       "modes or postures that tell them apart")
-    corr = _correlation(np.linalg.inv(scaled.T @ scaled))
-    np.fill_diagonal(corr, 0.0)
-    a, b = np.unravel_index(int(np.argmax(np.abs(corr))), corr.shape)
-    if abs(corr[a, b]) > MAX_CORRELATION:
-        a, b = sorted((int(a), int(b)))
-        raise FitError(f"{where}: the data cannot separate {names[a]} and {names[b]} "
-                       f"(correlation {corr[a, b]:+.5f}); fit one of them, or add modes or "
-                       "postures that tell them apart")
-
-
-def _correlation(cov: np.ndarray) -> np.ndarray:
-    d = np.sqrt(np.diag(cov))
-    return cov / np.outer(d, d)
-
-
 def _data(data: Any, joints: Sequence[str], coordinates: Sequence[str]
           ) -> tuple[ModalData, ...]:
     items = data if isinstance(data, (list, tuple)) else [data]
@@ -270,9 +232,11 @@ def _arm_data(arm: Any) -> tuple[dict[str, Any], str]:
                    f"{type(arm).__name__}")
 
 
-def fit(arm: Any, data: Any, keys: Sequence[str] | str, *, field: str | None = None
-        ) -> FitResult:
-    """Identify the ``keys`` of ``arm`` from the measured modes ``data``.
+def fit(arm: Any, data: Any, keys: Sequence[str] | str, *, field: str | None = None,
+        experiment: str | None = None, experiments: str | Path | None = None) -> Any:
+    """Identify the ``keys`` of ``arm`` from the measured modes ``data`` (a
+    :class:`FitResult`); with ``experiment``, the plant keys from a recorded run of it
+    (:func:`modelgen.study.fit_series.fit_series`, a ``SeriesFitResult``).
 
     Parameters
     ----------
@@ -285,6 +249,11 @@ def fit(arm: Any, data: Any, keys: Sequence[str] | str, *, field: str | None = N
         ``link3.damping_ratio``, ``Lambda.theta2`` ...
     field : str, optional
         The elastic field of every link (default: the file's).
+    experiment : str, optional
+        ``data`` is a recorded run of this experiment (one CSV file in the columns of the
+        experiment CSVs); ``keys`` are then plant keys (``servo.<joint>``, ``stiffness`` ...).
+    experiments : path, optional
+        The experiments file (default: ``<arm>-experiments.yaml`` beside the arm file).
 
     Raises
     ------
@@ -292,6 +261,13 @@ def fit(arm: Any, data: Any, keys: Sequence[str] | str, *, field: str | None = N
         A key that is not an arm number, data the model cannot pair, keys the data cannot
         separate, too few data for the keys.
     """
+    if experiment is not None:
+        from .fit_series import fit_series
+
+        if field is not None or not isinstance(arm, (str, Path)):
+            raise FitError("fit: a recorded run is fitted in the arm file's own field (give "
+                           "the arm file's path and no field)")
+        return fit_series(arm, experiment, data, keys, experiments=experiments)
     start = time.perf_counter()
     arm_data, source = _arm_data(arm)
     fit_keys = resolve_keys(arm_data, keys)
@@ -328,7 +304,7 @@ def fit(arm: Any, data: Any, keys: Sequence[str] | str, *, field: str | None = N
         keys=tuple(names), initial={k.key: k.initial for k in fit_keys},
         estimates=dict(zip(names, map(float, values), strict=True)),
         standard_errors=dict(zip(names, map(float, np.sqrt(np.diag(cov))), strict=True)),
-        correlation=_correlation(cov), arm=arm_fitted,
+        correlation=correlation(cov), arm=arm_fitted,
         arm_data=with_values(arm_data, fit_keys, values), points=points,
         ranks=tuple(r + 1 for r in problem.ranks), macs=problem.macs, thetas=thetas,
         initial_hz=initial_hz, fitted_hz=fitted_hz, initial_zeta=initial_zeta,
@@ -352,4 +328,4 @@ def _solve(problem: _ModalProblem, x0: np.ndarray) -> np.ndarray:
     return np.asarray(out.x, dtype=float)
 
 
-__all__ = ["MAX_CORRELATION", "SINGULAR_TOLERANCE", "FitResult", "check_identifiable", "fit"]
+__all__ = ["MAX_POINTS", "FitResult", "fit"]

@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import read_user_file
-from .fit import MAX_EVALUATIONS, check_identifiable
 from .fit_data import FitDataError
 from .fit_keys import MAX_FIT_KEYS, FitError, FitKey, get_path
+from .fit_stats import MAX_EVALUATIONS, check_identifiable
 
 #: The keys a time-series fit takes, and their lower bounds' factor of the initial value.
 PLANT_KEYS = ("stiffness", "mu", "friction", "friction_band")

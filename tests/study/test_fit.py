@@ -319,7 +319,7 @@ def test_a_replayed_push_into_the_wall_gives_the_servo_gain_and_wall_stiffness(t
     from modelgen.sim.experiments import initial_state
     from modelgen.sim.report import csv_text
     from modelgen.sim.simulate import simulate
-    from modelgen.study.fit_series import _Replay, fit_series
+    from modelgen.study.fit_series import _Replay
     from modelgen.study.keys import case_inputs, load_setup, validate_case
 
     shutil.copy(Path(ARMS_DIR) / "adam.yaml", tmp_path / "adam.yaml")
@@ -348,8 +348,8 @@ def test_a_replayed_push_into_the_wall_gives_the_servo_gain_and_wall_stiffness(t
     buf = io.StringIO()
     csv.writer(buf).writerows([rows[0], *[[f"{v:.10g}" for v in row] for row in values]])
     (tmp_path / "push.csv").write_text(buf.getvalue())
-    result = fit_series(tmp_path / "adam.yaml", "push", tmp_path / "push.csv",
-                        "servo.theta4,stiffness")
+    result = fit(tmp_path / "adam.yaml", tmp_path / "push.csv", "servo.theta4,stiffness",
+                 experiment="push")
     for key, true in truth.items():
         est, se = result.estimates[key], result.standard_errors[key]
         assert abs(est - true) <= 0.03 * true, (key, est)

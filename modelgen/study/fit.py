@@ -41,6 +41,8 @@ from .fit_modal import (
 )
 from .fit_stats import MAX_EVALUATIONS, check_identifiable, correlation
 
+#: A frequency residual rms above this [-] is reported as a poor fit.
+POOR_FIT = 0.05
 #: The most data points a fit takes (all files together).
 MAX_POINTS = 10_000
 
@@ -121,6 +123,11 @@ class FitResult:
         lines.append(f"{len(self.points)} modes, frequency residual rms "
                      f"{100 * self.residual_rms:.3f} %, {self.evaluations} model evaluations, "
                      f"{self.seconds:.1f} s")
+        if self.residual_rms > POOR_FIT:
+            lines.append(f"note: the model does not fit the data well (frequency residual rms "
+                         f"{100 * self.residual_rms:.1f} % > {100 * POOR_FIT:g} %): check the "
+                         "pairing of the modes (the 'mode' column), the postures and the keys; "
+                         "the standard errors assume the model is right")
         return "\n".join(lines)
 
 
@@ -328,4 +335,4 @@ def _solve(problem: _ModalProblem, x0: np.ndarray) -> np.ndarray:
     return np.asarray(out.x, dtype=float)
 
 
-__all__ = ["MAX_POINTS", "FitResult", "fit"]
+__all__ = ["MAX_POINTS", "POOR_FIT", "FitResult", "fit"]

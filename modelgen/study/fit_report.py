@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .fit import FitResult
+from .fit import POOR_FIT, FitResult
 from .fit_series import SeriesFitResult
 
 
@@ -41,7 +41,8 @@ def report_text(result: FitResult, plot_name: str | None = None) -> str:
     out += [f"- elastic field: {result.field or 'as in the arm file'}",
             f"- {len(result.points)} measured modes; frequency residual rms "
             f"{100 * result.residual_rms:.3f} %; {result.evaluations} model evaluations in "
-            f"{result.seconds:.1f} s", "",
+            f"{result.seconds:.1f} s", *([f"- {result.table().splitlines()[-1]}"]
+                                          if result.residual_rms > POOR_FIT else []), "",
             "| key | initial | fitted | ± σ | σ / fitted |", "|---|---:|---:|---:|---:|"]
     for k in result.keys:
         est, se = result.estimates[k], result.standard_errors[k]

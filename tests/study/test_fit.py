@@ -401,3 +401,16 @@ def test_a_row_with_a_measured_shape_is_paired_by_mac(tmp_path):
 def _write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
+
+
+def test_a_poor_fit_says_so(tmp_path):
+    """Frequencies the model cannot reach with link1's EI alone (both modes 30 % above the
+    file's, the second 3 times): the table and fit.md carry the note."""
+    from modelgen.study.fit_report import report_text
+
+    (tmp_path / "far.csv").write_text("theta2 [deg],mode,f [Hz]\n-60,1,8.0\n-60,2,120\n"
+                                      "0,1,8.2\n0,2,125\n")
+    result = fit(_planar2(), tmp_path / "far.csv", "link1.EI")
+    assert result.residual_rms > 0.05
+    assert "does not fit the data well" in result.table()
+    assert "does not fit the data well" in report_text(result)

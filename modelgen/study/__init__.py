@@ -11,7 +11,12 @@ a task on Dask (a :class:`distributed.LocalCluster` on this machine, or an exist
   so that an interrupted sweep resumes; :mod:`.table` writes the table of every case as
   Parquet and CSV; :mod:`.plot` draws heat maps;
 * :mod:`.cluster` is the one Dask path (progress line with an ETA); :mod:`.sweep` and
-  :mod:`.posture_map` are the ``modelgen sweep`` and ``modelgen map`` commands.
+  :mod:`.posture_map` are the ``modelgen sweep`` and ``modelgen map`` commands;
+* :mod:`.fit` (``modelgen fit``) identifies an arm's numbers from measured modes
+  (:mod:`.fit_data` reads them, :mod:`.fit_keys` places the keys in the arm file,
+  :mod:`.fit_modal` computes the modes and their sensitivities, :mod:`.fit_stats` checks
+  identifiability, :mod:`.fit_yaml` writes the fitted file, :mod:`.fit_report` the report),
+  and :mod:`.fit_series` the plant's numbers from a recorded run.
 
 Nothing here is imported by ``modelgen`` itself: Dask and pyarrow are imported inside the
 functions that need them.

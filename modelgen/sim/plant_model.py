@@ -14,8 +14,10 @@ controller through the map and returns its commands in the plant's joint order.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -47,6 +49,19 @@ def plant_arm(arm: Arm, *, plant: str | Path | None = None, field: str | None = 
         out = arm_with_field(out, field)
     if elements is not None:
         out = with_elements(out, elements)
+    return out
+
+
+def plant_from_data(controller: Arm, plant: Mapping[str, Any]) -> Arm:
+    """A plant given as plain data (a sweep case's: ``{"arm": description, "source": its
+    file, "field": None or a field, "elements": None or a count}``) read and put in its field
+    (:func:`plant_arm`), checked to have the joints ``controller`` senses
+    (:func:`sensor_map`). Raises a one-line :class:`ModelgenError`."""
+    from ..model.arm import arm_from_dict
+
+    arm = arm_from_dict(plant["arm"], source=str(plant["source"]))
+    out = plant_arm(arm, field=plant["field"], elements=plant["elements"]) or arm
+    sensor_map(controller, out)
     return out
 
 
@@ -172,5 +187,5 @@ def models_text(controller: Arm, controller_path: str | Path, plant: Arm,
         "```", sensors.text(), "```"])
 
 
-__all__ = ["MappedController", "SensorMap", "models_text", "plant_arm", "sensor_map",
-           "with_elements"]
+__all__ = ["MappedController", "SensorMap", "models_text", "plant_arm", "plant_from_data",
+           "sensor_map", "with_elements"]

@@ -78,15 +78,14 @@ def _plant(model: Any, experiment: Any) -> Any:
 
 def plant_model_for(pipe: Any, plant: Mapping[str, Any]) -> tuple[Any, Any]:
     """The plant of a case that is another model than its controller's (``inputs["plant"]``,
-    see :func:`modelgen.study.keys.plant_case`): its derived model, once per process and
+    see :func:`modelgen.sim.plant_model.plant_from_data`): its derived model, once per process and
     description, and the map of what the controller senses."""
     from ..model.derive import derive
-    from ..sim.plant_model import sensor_map
-    from .keys import plant_case
+    from ..sim.plant_model import plant_from_data, sensor_map
 
     key = "plant:" + hashlib.sha256(json.dumps(plant, sort_keys=True, default=str).encode()
                                     ).hexdigest()
-    model = _remember(_PIPELINES, key, lambda: derive(plant_case(pipe.arm, plant)), MAX_ARMS)
+    model = _remember(_PIPELINES, key, lambda: derive(plant_from_data(pipe.arm, plant)), MAX_ARMS)
     return model, sensor_map(pipe.arm, model.arm)
 
 

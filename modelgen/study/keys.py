@@ -267,28 +267,15 @@ def load_setup(arm_path: str | Path, experiment: str,
                        plant_data=plant_data, plant_source=str(plant) if plant else None,
                        plant_field=plant_field, plant_elements=plant_elements)
     if setup.has_plant:
-        plant_case(setup, _plant_inputs(setup, copy.deepcopy(dict(plant_data or arm_data))))
+        from ..sim.plant_model import plant_from_data
+
+        plant_from_data(arm, _plant_inputs(setup, copy.deepcopy(dict(plant_data or arm_data))))
     return setup
 
 
 def _plant_inputs(setup: StudySetup, data: dict[str, Any]) -> dict[str, Any]:
     return {"arm": data, "source": setup.plant_source or setup.arm_source,
             "field": setup.plant_field, "elements": setup.plant_elements}
-
-
-def plant_case(setup: Any, plant: Mapping[str, Any]) -> Any:
-    """The plant of a case (``inputs["plant"]``: its description as plain data, field and
-    elements) validated: returns the plant's ``Arm``. Raises a one-line
-    :class:`~modelgen.errors.ModelgenError`. ``setup`` is a :class:`StudySetup` or the
-    controller's ``Arm``."""
-    from ..model.arm import arm_from_dict
-    from ..sim.plant_model import plant_arm, sensor_map
-
-    controller = setup.arm if isinstance(setup, StudySetup) else setup
-    arm = arm_from_dict(plant["arm"], source=str(plant["source"]))
-    out = plant_arm(arm, field=plant["field"], elements=plant["elements"]) or arm
-    sensor_map(controller, out)
-    return out
 
 
 def known_keys(setup: StudySetup) -> list[str]:
@@ -483,7 +470,9 @@ def validate_case(inputs: Mapping[str, Any], *, arms: dict[str, Any] | None = No
         settings = arm.controller.with_overrides(inputs["controller"])
         settings.with_overrides(dict(experiment.gain_overrides))
         if inputs.get("plant") is not None:
-            plant = plant_case(arm, inputs["plant"])
+            from ..sim.plant_model import plant_from_data
+
+            plant = plant_from_data(arm, inputs["plant"])
             experiment.check_names(plant.name, plant.joint_names, plant.deflection_names)
     except ModelgenError as exc:
         raise SweepError(f"{where}: {exc}") from None
@@ -492,4 +481,4 @@ def validate_case(inputs: Mapping[str, Any], *, arms: dict[str, Any] | None = No
 
 __all__ = ["GAIN_KEYS", "KEY_HELP", "MAX_CASES", "GridAxis", "RandomAxis", "StudySetup",
            "SweepError", "case_inputs", "describe", "known_keys", "load_setup", "make_cases",
-           "parse_grid", "parse_random", "plant_case", "validate_case"]
+           "parse_grid", "parse_random", "validate_case"]

@@ -76,7 +76,7 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
     ``out/<merit>-<x>-<y>.png``. ``limit``: run at most that many new cases and stop (as if
     killed: the table is then written with the finished cases only). ``plant``,
     ``plant_field``, ``plant_elements`` and the ``plant.`` keys make the plant another model
-    than the controller's (:func:`~modelgen.study.keys.plant_case`). ``linear`` adds to each
+    than the controller's (:func:`~modelgen.sim.plant_model.plant_from_data`). ``linear`` adds to each
     row the linearized loop's prediction (``linear_status``, ``spectral_radius``; the plant
     then must be the controller's model). Errors in the keys, the
     values or any case's inputs raise :class:`~modelgen.study.keys.SweepError` (one line)

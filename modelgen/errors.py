@@ -28,8 +28,10 @@ class FieldError(ModelgenError):
 MAX_FILE_BYTES = 1024 * 1024
 
 
-def read_user_file(path: str | Path, error: type[FieldError]) -> str:
-    """The text (UTF-8) of a file the user named, at most :data:`MAX_FILE_BYTES` bytes.
+def read_user_file(path: str | Path, error: type[FieldError], *,
+                   max_bytes: int = MAX_FILE_BYTES) -> str:
+    """The text (UTF-8) of a file the user named, at most ``max_bytes`` bytes (default
+    :data:`MAX_FILE_BYTES`, for descriptions).
 
     Only a regular file is read: a FIFO, a device or a directory is refused without blocking
     (opened non-blocking, checked on the open descriptor). A missing, unreadable, too large or
@@ -58,8 +60,8 @@ def read_user_file(path: str | Path, error: type[FieldError]) -> str:
                         source=source)
         chunks: list[bytes] = []
         size = 0
-        while size <= MAX_FILE_BYTES:
-            chunk = os.read(fd, MAX_FILE_BYTES + 1 - size)
+        while size <= max_bytes:
+            chunk = os.read(fd, max_bytes + 1 - size)
             if not chunk:
                 break
             chunks.append(chunk)
@@ -68,9 +70,10 @@ def read_user_file(path: str | Path, error: type[FieldError]) -> str:
         raise error(f"cannot read the file ({exc})", source=source) from None
     finally:
         os.close(fd)
-    if size > MAX_FILE_BYTES:
-        raise error(f"file too large (more than {MAX_FILE_BYTES // 1024} KiB); a description "
-                    "is a few kilobytes", source=source)
+    if size > max_bytes:
+        what = "; a description is a few kilobytes" if max_bytes == MAX_FILE_BYTES else ""
+        raise error(f"file too large (more than {max_bytes // 1024} KiB){what}",
+                    source=source)
     try:
         return b"".join(chunks).decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -114,12 +114,15 @@ class ChainKinematics:
     drive_inertia: dict[int, float] = field(default_factory=dict)
 
 
-def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar]
-               ) -> ChainKinematics:
+def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
+               trace: list[tuple[object, Frame]] | None = None) -> ChainKinematics:
     """Walk ``arm``'s chain with coordinates ``q`` and rates ``qd`` (ordered as
     ``arm.coordinates``) and collect the stations, the rods and the end-effector frame; each
     elastic link moves as its field says (:func:`~modelgen.model.fields.field_of`). The
-    fields' checks (:func:`~modelgen.model.fields.check_fields`) come first, in the caller."""
+    fields' checks (:func:`~modelgen.model.fields.check_fields`) come first, in the caller.
+    ``trace``, when given, receives ``("base", frame)`` and then ``(element, frame)`` with the
+    frame past each chain element (at a body or point mass: the frame at its position), for
+    drawing the arm (:mod:`modelgen.model.frames`)."""
     index = {name: i for i, name in enumerate(arm.coordinates)}
     out = ChainKinematics()
     frame = Frame(R=[[1.0 if i == j else 0.0 for j in range(3)] for i in range(3)],
@@ -127,6 +130,8 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar]
                   alpha_bias=[0, 0, 0])
     frame = _translate(b, frame, list(arm.base_translation), {}, qd, "base")
     frame = _rotate(b, frame, arm.base_axis, arm.base_angle, {}, qd, "base")
+    if trace is not None:
+        trace.append(("base", frame))
 
     for element in arm.chain:
         if isinstance(element, Joint):
@@ -137,10 +142,14 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar]
         elif isinstance(element, PointMass):
             at = _translate(b, frame, list(element.position), {}, qd, element.name)
             out.stations.append(Station(element.name, element.mass, at))
+            if trace is not None:
+                trace.append((element, at))
         elif isinstance(element, RigidBody):
             at = _translate(b, frame, list(element.com), {}, qd, element.name)
             inertia = element.inertia if element.has_rotary_inertia else None
             out.stations.append(Station(element.name, element.mass, at, inertia))
+            if trace is not None:
+                trace.append((element, at))
         elif isinstance(element, ElasticLink):
             ids = [index[n] for n in element.deflections]
             e = [q[i] for i in ids]
@@ -157,6 +166,8 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar]
                                         element.tip_inertia))
         else:  # pragma: no cover - the description layer admits no other element
             raise TypeError(f"unknown chain element {element!r}")
+        if trace is not None and isinstance(element, (Joint, Offset, ElasticLink)):
+            trace.append((element, frame))
 
     out.end_effector = _translate(b, frame, list(arm.end_effector), {}, qd, "ee")
     return out

@@ -3,7 +3,8 @@
 The pipeline, one subpackage per stage: :mod:`modelgen.model` (descriptions, derivation) ->
 :mod:`modelgen.analysis` (constraints, decomposition, modes) -> :mod:`modelgen.control` (the
 control law) -> :mod:`modelgen.emit` (C and Python code) -> :mod:`modelgen.sim` (plant,
-experiments, reports), with :mod:`modelgen.pipeline` and :mod:`modelgen.cli` on top.
+experiments, reports) -> :mod:`modelgen.viewer` (the 3-D view), with :mod:`modelgen.pipeline`
+and :mod:`modelgen.cli` on top.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ if TYPE_CHECKING:  # pragma: no cover - the names below, for type checkers and r
     from .model.elements import ElasticLink, Joint, Offset, PointMass, RigidBody
     from .model.numeric import Model
     from .model.symbolic import SymbolicModel
+    from .viewer.build import view
 
 #: Where each public name is defined: imported on first use, so that ``import modelgen`` and
 #: the command line's help do not load SymPy, SciPy and CasADi.
@@ -34,13 +36,14 @@ _HOMES = {
     **dict.fromkeys(("ElasticLink", "Joint", "Offset", "PointMass", "RigidBody"),
                     "model.elements"),
     "Model": "model.numeric", "SymbolicModel": "model.symbolic", "derive": "model.derive",
+    "view": "viewer.build",
 }
 
 __all__ = [
     "Arm", "ArmError", "Constraint", "Decomposition", "ElasticLink", "Joint", "Model",
     "ModelgenError", "Offset", "PointMass", "RigidBody", "SingularMassMatrixError",
     "SymbolicModel", "__version__", "arm_from_dict",
-    "decompose", "derive", "load_arm", "static_deflection",
+    "decompose", "derive", "load_arm", "static_deflection", "view",
 ]
 
 

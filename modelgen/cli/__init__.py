@@ -3,9 +3,9 @@
 One module per group of commands, each with its commands' functions and an ``add_commands``
 that adds their subcommands: :mod:`~modelgen.cli.equations` (derive, show, decompose),
 :mod:`~modelgen.cli.runs` (emit, reproduce, simulate, linearize), :mod:`~modelgen.cli.modes`,
-:mod:`~modelgen.cli.urdf` (import-urdf) and :mod:`~modelgen.cli.studies` (sweep, sweep-plot,
-map); :mod:`~modelgen.cli.options` holds what they share. The heavy libraries are imported
-inside the commands, so that the help stays fast."""
+:mod:`~modelgen.cli.urdf` (import-urdf), :mod:`~modelgen.cli.studies` (sweep, sweep-plot,
+map) and :mod:`~modelgen.cli.view` (view); :mod:`~modelgen.cli.options` holds what they
+share. The heavy libraries are imported inside the commands, so that the help stays fast."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 
 from ..errors import ModelgenError
-from . import equations, modes, runs, studies, urdf
+from . import equations, modes, runs, studies, urdf, view
 from .options import add_force
 
 
@@ -27,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Equations of motion and controller code for flexible robot arms.")
     parser.add_argument("--version", action="version", version=f"modelgen {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for group in (equations, runs, modes, urdf, studies):
+    for group in (equations, runs, modes, urdf, studies, view):
         for p in group.add_commands(sub):
             add_force(p)
     return parser

@@ -29,7 +29,8 @@ class ViewError(ModelgenError):
     """The view cannot be drawn (plotly absent)."""
 
 
-def _plotly() -> Any:
+def require_plotly() -> Any:
+    """plotly.graph_objects, or a one-line :class:`ViewError` saying how to install it."""
     try:
         import plotly.graph_objects as go
     except ImportError:
@@ -187,7 +188,7 @@ def _controls(scene: Scene) -> tuple[list[dict], list[dict]]:
 
 def figure(scene: Scene) -> Any:
     """The plotly figure of ``scene``."""
-    go = _plotly()
+    go = require_plotly()
     undeformed = _polyline([line.points for line in scene.undeformed.links])
     traces = [go.Scatter3d(**undeformed, mode="lines", name="undeformed",
                            line={"color": "#adb5bd", "width": 2, "dash": "dot"},
@@ -232,4 +233,4 @@ def html(scene: Scene, *, plotlyjs: bool | str = True) -> str:
     return page.replace("</body>", tag + "</body>", 1)
 
 
-__all__ = ["CAMERA_EYE", "ViewError", "figure", "html"]
+__all__ = ["CAMERA_EYE", "ViewError", "figure", "html", "require_plotly"]

@@ -40,7 +40,7 @@ class Arrow:
 
 
 @dataclass(frozen=True)
-class Wall:
+class WallSurface:
     """The task's constraint surface phi(p) = 0 (at t = 0): a plane as the ``corners`` (4, 3)
     [m] of a patch, or a curved surface as phi sampled on a grid (``grid`` (3, g) [m]: the x,
     y and z of the grid lines; ``values`` (g, g, g), phi at each point); ``side`` the arrow
@@ -84,7 +84,7 @@ class Scene:
     static: Pose
     static_factor: float
     static_label: str
-    wall: Wall | None
+    wall: WallSurface | None
     gravity: Arrow | None
     animations: tuple[Animation, ...] = ()
 
@@ -116,8 +116,8 @@ def magnification(arm: Arm, q: np.ndarray, reach: float) -> tuple[float, float]:
     return nice_factor(SHOWN_FRACTION * reach / moved), moved
 
 
-def wall_of(constraint: Constraint, near: np.ndarray, reach: float, box: np.ndarray) -> Wall:
-    """The :class:`Wall` of ``constraint`` near the point ``near`` (3,) [m] (the
+def wall_of(constraint: Constraint, near: np.ndarray, reach: float, box: np.ndarray) -> WallSurface:
+    """The :class:`WallSurface` of ``constraint`` near the point ``near`` (3,) [m] (the
     end-effector); ``box`` (2, 3) [m] the corners of the region a curved surface is sampled
     in."""
     grad = np.asarray(constraint.gradient(near, 0.0), dtype=float)
@@ -137,12 +137,12 @@ def wall_of(constraint: Constraint, near: np.ndarray, reach: float, box: np.ndar
         h = 0.5 * WALL_SIZE * reach
         corners = np.array([foot + h * (a * u + b * v)
                             for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
-        return Wall(label, side, corners=corners)
+        return WallSurface(label, side, corners=corners)
     grid = np.array([np.linspace(box[0, i], box[1, i], WALL_GRID) for i in range(3)])
     X, Y, Z = np.meshgrid(*grid, indexing="ij")
     points = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
     values = np.array([float(constraint.value(p, 0.0)) for p in points])
-    return Wall(label, side, grid=grid, values=values.reshape(X.shape))
+    return WallSurface(label, side, grid=grid, values=values.reshape(X.shape))
 
 
 def gravity_arrow(arm: Arm, base: np.ndarray, reach: float) -> Arrow | None:
@@ -199,5 +199,5 @@ def mode_animation(arm: Arm, q: Sequence[float], shape: Sequence[complex], *, na
                      end_effector=np.array([p.end_effector for p in poses]))
 
 
-__all__ = ["Animation", "Arrow", "Scene", "Wall", "build_scene", "gravity_arrow",
+__all__ = ["Animation", "Arrow", "Scene", "WallSurface", "build_scene", "gravity_arrow",
            "magnification", "mode_animation", "reach_of", "wall_of"]

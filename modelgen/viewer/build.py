@@ -26,7 +26,7 @@ from ..model.arm import Arm, load_arm
 from ..model.derive import derive
 from ..model.fields import arm_with_field
 from ..model.numeric import Model
-from .run import read_run, run_animation
+from .run import MAX_RUN_FRAMES, read_run, run_animation
 from .scene import Scene, build_scene, mode_animation
 
 #: The most modes ``--modes`` animates (of each kind: joints locked, servo in the loop).
@@ -127,13 +127,13 @@ def _desired(model: Model, run_name: str, experiments: str | Path | None) -> Any
 def view_scene(arm: Arm | str | Path, *, posture: Mapping[str, float] | None = None,
                field: str | None = None, modes: int = 0, contact: float | None = None,
                run: str | Path | None = None, experiments: str | Path | None = None,
-               model: Model | None = None) -> Scene:
+               model: Model | None = None, max_frames: int = MAX_RUN_FRAMES) -> Scene:
     """The scene of ``arm`` (an :class:`Arm` or its file; ``model`` its derived model when at
     hand): at ``posture`` (joint name -> angle [rad] over the default, module docstring), in
     the elastic ``field`` (default the file's), with the ``modes`` lowest modes animated (of
     the free arm, or against the task's wall of normal stiffness ``contact`` [N/m]) and the
     run CSV ``run`` replayed (its desired position from the experiment of its name in
-    ``experiments``, default the arm's experiments file)."""
+    ``experiments``, default the arm's experiments file; at most ``max_frames`` frames)."""
     if not isinstance(arm, Arm):
         arm = load_arm(arm)
     if field is not None:
@@ -163,8 +163,9 @@ def view_scene(arm: Arm | str | Path, *, posture: Mapping[str, float] | None = N
         animations += _mode_animations(model, q, modes, wall, scene, field)
     if replay is not None:
         desired = _desired(model, replay.name, experiments)
-        animations.append(run_animation(arm, replay, constraint=constraint, reach=scene.reach,
-                                        desired=desired))
+        animations.append(run_animation(model, replay, constraint=constraint,
+                                        reach=scene.reach, desired=desired,
+                                        max_frames=max_frames))
     return Scene(**{**scene.__dict__, "animations": tuple(animations)})
 
 

@@ -29,13 +29,12 @@ class ViewError(ModelgenError):
     """The view cannot be drawn (plotly absent)."""
 
 
-def require_plotly() -> Any:
-    """plotly.graph_objects, or a one-line :class:`ViewError` saying how to install it."""
-    try:
-        import plotly.graph_objects as go
-    except ImportError:
-        raise ViewError("the view needs plotly: pip install 'modelgen[view]'") from None
-    return go
+def require_plotly() -> None:
+    """A one-line :class:`ViewError` saying how to install plotly when it is absent."""
+    import importlib.util
+
+    if importlib.util.find_spec("plotly") is None:
+        raise ViewError("the view needs plotly: pip install 'modelgen[view]'")
 
 
 def _r(values: Any) -> list:
@@ -73,88 +72,90 @@ def _pose_data(pose: Pose, reach: float) -> list[dict[str, Any]]:
     return out
 
 
-def _pose_traces(go: Any, pose: Pose, reach: float) -> list[Any]:
+def _pose_traces(pose: Pose, reach: float) -> list[Any]:
     """The arm's traces (links, beam nodes, joints, joint axes, centres of mass,
     end-effector) at ``pose``: what the animations move."""
     data = _pose_data(pose, reach)
-    traces = []
+    traces: list[dict[str, Any]] = []
     for line, xyz in zip(pose.links, data, strict=False):
         elastic = line.kind == "elastic"
-        traces.append(go.Scatter3d(
-            **xyz, mode="lines", name=f"{line.name} ({line.kind})", legendgroup=line.kind,
+        traces.append(dict(
+            type="scatter3d", **xyz, mode="lines", name=f"{line.name} ({line.kind})",
+            legendgroup=line.kind,
             line={"color": ELASTIC if elastic else RIGID, "width": 9 if elastic else 6},
             meta={"kind": "link", "link": line.name, "type": line.kind}))
     rest = data[len(pose.links):]
-    traces.append(go.Scatter3d(**rest[0], mode="markers", name="beam nodes",
-                               marker={"size": 3, "color": ELASTIC}, meta={"kind": "nodes"}))
+    traces.append(dict(type="scatter3d", **rest[0], mode="markers", name="beam nodes",
+                       marker={"size": 3, "color": ELASTIC}, meta={"kind": "nodes"}))
     names = [f"{j.name} ({'prismatic' if j.prismatic else 'revolute'}"
              f"{'' if j.moving else ', held'})" for j in pose.joints]
-    traces.append(go.Scatter3d(**rest[1], mode="markers", name="joints", text=names,
-                               hoverinfo="text", marker={"size": 5, "color": JOINT},
-                               meta={"kind": "joints", "names": [j.name for j in pose.joints]}))
-    traces.append(go.Scatter3d(**rest[2], mode="lines", name="joint axes",
-                               line={"color": JOINT, "width": 4}, meta={"kind": "joint_axes"}))
-    traces.append(go.Scatter3d(**rest[3], mode="markers", name="centres of mass",
-                               text=[f"{m.name}: {m.mass:g} kg" for m in pose.masses],
-                               hoverinfo="text", marker={"size": 6, "color": MASS,
-                                                         "symbol": "circle-open"},
-                               meta={"kind": "masses"}))
-    traces.append(go.Scatter3d(**rest[4], mode="markers", name="end-effector",
-                               marker={"size": 6, "color": "black", "symbol": "diamond"},
-                               meta={"kind": "end_effector"}))
+    traces.append(dict(type="scatter3d", **rest[1], mode="markers", name="joints", text=names,
+                       hoverinfo="text", marker={"size": 5, "color": JOINT},
+                       meta={"kind": "joints", "names": [j.name for j in pose.joints]}))
+    traces.append(dict(type="scatter3d", **rest[2], mode="lines", name="joint axes",
+                       line={"color": JOINT, "width": 4}, meta={"kind": "joint_axes"}))
+    traces.append(dict(type="scatter3d", **rest[3], mode="markers", name="centres of mass",
+                       text=[f"{m.name}: {m.mass:g} kg" for m in pose.masses],
+                       hoverinfo="text", marker={"size": 6, "color": MASS,
+                                                 "symbol": "circle-open"},
+                       meta={"kind": "masses"}))
+    traces.append(dict(type="scatter3d", **rest[4], mode="markers", name="end-effector",
+                       marker={"size": 6, "color": "black", "symbol": "diamond"},
+                       meta={"kind": "end_effector"}))
     return traces
 
 
-def _arrow(go: Any, arrow: Arrow | None, color: str, kind: str) -> list[Any]:
+def _arrow(arrow: Arrow | None, color: str, kind: str) -> list[Any]:
     """An arrow as a line and a cone at its head (empty traces for None)."""
     if arrow is None:
-        return [go.Scatter3d(x=[], y=[], z=[], mode="lines", name=kind, meta={"kind": kind}),
-                go.Cone(x=[], y=[], z=[], u=[], v=[], w=[], showscale=False)]
+        return [dict(type="scatter3d", x=[], y=[], z=[], mode="lines", name=kind,
+                     meta={"kind": kind}),
+                dict(type="cone", x=[], y=[], z=[], u=[], v=[], w=[], showscale=False)]
     tip = arrow.origin + arrow.vector
-    return [go.Scatter3d(**_points(np.array([arrow.origin, tip])), mode="lines",
+    return [dict(type="scatter3d", **_points(np.array([arrow.origin, tip])), mode="lines",
                          name=arrow.label, line={"color": color, "width": 5},
                          meta={"kind": kind}),
-            go.Cone(**_points(tip), u=_r([arrow.vector[0]]), v=_r([arrow.vector[1]]),
+            dict(type="cone", **_points(tip), u=_r([arrow.vector[0]]), v=_r([arrow.vector[1]]),
                     w=_r([arrow.vector[2]]), sizemode="absolute",
                     sizeref=float(np.linalg.norm(arrow.vector)) * 0.3, anchor="tip",
                     showscale=False, colorscale=[[0, color], [1, color]], hoverinfo="skip",
                     name=arrow.label, meta={"kind": f"{kind}_head"})]
 
 
-def _wall(go: Any, scene: Scene) -> list[Any]:
+def _wall(scene: Scene) -> list[Any]:
     wall = scene.wall
     if wall is None:
         return []
     if wall.corners is not None:
-        surface = go.Mesh3d(**_points(wall.corners), i=[0, 0], j=[1, 2], k=[2, 3],
+        surface = dict(type="mesh3d", **_points(wall.corners), i=[0, 0], j=[1, 2], k=[2, 3],
                             color=WALL, opacity=0.3, name=wall.label, showlegend=True,
                             meta={"kind": "wall"})
     else:
         assert wall.grid is not None and wall.values is not None
         X, Y, Z = np.meshgrid(*wall.grid, indexing="ij")
-        surface = go.Isosurface(x=_r(X.ravel()), y=_r(Y.ravel()), z=_r(Z.ravel()),
-                                value=np.round(wall.values.ravel(), 9).tolist(),
-                                isomin=0.0, isomax=0.0, surface_count=1, opacity=0.3,
-                                colorscale=[[0, WALL], [1, WALL]], showscale=False,
-                                name=wall.label, showlegend=True, meta={"kind": "wall"})
-    return [surface, *_arrow(go, wall.side, WALL, "wall_side")]
+        surface = dict(type="isosurface", x=_r(X.ravel()), y=_r(Y.ravel()), z=_r(Z.ravel()),
+                        value=np.round(wall.values.ravel(), 9).tolist(),
+                        isomin=0.0, isomax=0.0, surface_count=1, opacity=0.3,
+                        colorscale=[[0, WALL], [1, WALL]], showscale=False,
+                        name=wall.label, showlegend=True, meta={"kind": "wall"})
+    return [surface, *_arrow(wall.side, WALL, "wall_side")]
 
 
-def _frames(go: Any, scene: Scene, animated: list[int], first: int) -> list[Any]:
+def _frames(scene: Scene, animated: list[int], first: int) -> list[Any]:
     """Every animation's frames (named ``<animation>:<i>``): the arm's traces, the force
     arrow and the desired position (traces from ``first``) and the title."""
     frames = []
     for anim in scene.animations:
         for i, pose in enumerate(anim.poses):
-            data = [go.Scatter3d(**xyz) for xyz in _pose_data(pose, scene.reach)]
-            extra = [go.Scatter3d(x=[], y=[], z=[]), go.Scatter3d(x=[], y=[], z=[])]
+            data = [dict(type="scatter3d", **xyz) for xyz in _pose_data(pose, scene.reach)]
+            extra = [dict(type="scatter3d", x=[], y=[], z=[]) for _ in range(2)]
             if anim.force is not None:
                 a = anim.force[i]
-                extra[0] = go.Scatter3d(**_points(np.array([a.origin, a.origin + a.vector])),
-                                        name=a.label)
+                ends = np.array([a.origin, a.origin + a.vector])
+                extra[0] = dict(type="scatter3d", **_points(ends), name=a.label)
             if anim.desired is not None:
-                extra[1] = go.Scatter3d(**_points(anim.desired[i]))
-            frames.append(go.Frame(
+                extra[1] = dict(type="scatter3d", **_points(anim.desired[i]))
+            frames.append(dict(
                 name=f"{anim.name}:{i}", data=data + extra,
                 traces=animated + [first, first + 1],
                 layout={"title": {"text": f"{anim.label}<br>t = {anim.times[i]:.4g} s"}}))
@@ -172,62 +173,65 @@ def _controls(scene: Scene) -> tuple[list[dict], list[dict]]:
         menus.append({"type": "buttons", "x": 0.0, "y": y, "xanchor": "left",
                       "yanchor": "top", "showactive": False, "direction": "left",
                       "buttons": [{"label": f"play {anim.name}", "method": "animate",
-                                   "args": [names, fast]},
-                                  {"label": "pause", "method": "animate",
-                                   "args": [[None], {"mode": "immediate",
-                                                     "frame": {"duration": 0}}]}]})
+                           "args": [names, fast]},
+                          {"label": "pause", "method": "animate",
+                           "args": [[None], {"mode": "immediate",
+                                             "frame": {"duration": 0}}]}]})
         sliders.append({"x": 0.25, "y": y, "len": 0.75, "yanchor": "top",
                         "currentvalue": {"prefix": f"{anim.name}: t = ", "suffix": " s"},
                         "steps": [{"label": f"{t:.3g}", "method": "animate",
-                                   "args": [[name], {"mode": "immediate",
-                                                     "frame": {"duration": 0, "redraw": True},
-                                                     "transition": {"duration": 0}}]}
-                                  for name, t in zip(names, anim.times, strict=True)]})
+                           "args": [[name], {"mode": "immediate",
+                                             "frame": {"duration": 0, "redraw": True},
+                                             "transition": {"duration": 0}}]}
+                          for name, t in zip(names, anim.times, strict=True)]})
     return menus, sliders
 
 
-def figure(scene: Scene) -> Any:
-    """The plotly figure of ``scene``."""
-    go = require_plotly()
+def figure(scene: Scene) -> dict[str, Any]:
+    """The plotly figure of ``scene``, as plain data (``data``, ``layout``, ``frames``)."""
     undeformed = _polyline([line.points for line in scene.undeformed.links])
-    traces = [go.Scatter3d(**undeformed, mode="lines", name="undeformed",
-                           line={"color": "#adb5bd", "width": 2, "dash": "dot"},
-                           meta={"kind": "undeformed"})]
+    traces = [dict(type="scatter3d", **undeformed, mode="lines", name="undeformed",
+                   line={"color": "#adb5bd", "width": 2, "dash": "dot"},
+                   meta={"kind": "undeformed"})]
     first_arm = len(traces)
-    traces += _pose_traces(go, scene.static, scene.reach)
+    traces += _pose_traces(scene.static, scene.reach)
     animated = list(range(first_arm, len(traces)))
     extras = len(traces)
-    traces += [go.Scatter3d(x=[], y=[], z=[], mode="lines", name="contact force",
-                            line={"color": "#c92a2a", "width": 7}, meta={"kind": "force"}),
-               go.Scatter3d(x=[], y=[], z=[], mode="markers", name="desired position",
-                            marker={"size": 7, "color": "#c92a2a", "symbol": "cross"},
-                            meta={"kind": "desired"})]
+    traces += [dict(type="scatter3d", x=[], y=[], z=[], mode="lines", name="contact force",
+                    line={"color": "#c92a2a", "width": 7}, meta={"kind": "force"}),
+               dict(type="scatter3d", x=[], y=[], z=[], mode="markers",
+                    name="desired position",
+                    marker={"size": 7, "color": "#c92a2a", "symbol": "cross"},
+                    meta={"kind": "desired"})]
     for anim in scene.animations:
         if anim.force is not None:
-            traces.append(go.Scatter3d(**_points(anim.end_effector), mode="lines",
-                                       name=f"{anim.name}: end-effector path",
-                                       line={"color": "black", "width": 2},
-                                       meta={"kind": "path"}))
-    traces += _wall(go, scene) + _arrow(go, scene.gravity, "#7048e8", "gravity")
-    fig = go.Figure(data=traces, frames=_frames(go, scene, animated, extras))
+            traces.append(dict(type="scatter3d", **_points(anim.end_effector), mode="lines",
+                       name=f"{anim.name}: end-effector path",
+                       line={"color": "black", "width": 2}, meta={"kind": "path"}))
+    traces += _wall(scene) + _arrow(scene.gravity, "#7048e8", "gravity")
     menus, sliders = _controls(scene)
-    fig.update_layout(
-        title={"text": f"{scene.title}<br>{scene.posture_label}<br>{scene.static_label}",
-               "font": {"size": 12}},
-        scene={"aspectmode": "data", "camera": {"eye": dict(zip("xyz", CAMERA_EYE, strict=True))},
-               "xaxis_title": "x [m]", "yaxis_title": "y [m]", "zaxis_title": "z [m]"},
-        margin={"l": 0, "r": 0, "t": 90, "b": 40 + 70 * len(scene.animations)},
-        height=720 + 70 * len(scene.animations), updatemenus=menus, sliders=sliders,
-        legend={"font": {"size": 10}})
-    return fig
+    axes = {f"{a}axis": {"title": {"text": f"{a} [m]"}} for a in "xyz"}
+    layout = {
+        "title": {"text": f"{scene.title}<br>{scene.posture_label}<br>{scene.static_label}",
+                  "font": {"size": 12}},
+        "scene": {"aspectmode": "data",
+                  "camera": {"eye": dict(zip("xyz", CAMERA_EYE, strict=True))}, **axes},
+        "margin": {"l": 0, "r": 0, "t": 90, "b": 40 + 70 * len(scene.animations)},
+        "height": 720 + 70 * len(scene.animations), "updatemenus": menus, "sliders": sliders,
+        "legend": {"font": {"size": 10}}}
+    return {"data": traces, "layout": layout,
+            "frames": _frames(scene, animated, extras)}
 
 
 def html(scene: Scene, *, plotlyjs: bool | str = True) -> str:
     """The page of ``scene``: self-contained (plotly's JavaScript inline) unless ``plotlyjs``
     says otherwise (``"directory"``: a ``plotly.min.js`` beside the page)."""
-    page = figure(scene).to_html(include_plotlyjs=plotlyjs, full_html=True,
-                                 div_id="modelgen-view", auto_play=False,
-                                 config={"displaylogo": False})
+    require_plotly()
+    import plotly.io
+
+    page = plotly.io.to_html(figure(scene), include_plotlyjs=plotlyjs, full_html=True,
+                             div_id="modelgen-view", auto_play=False, validate=False,
+                             config={"displaylogo": False})
     data = json.dumps(scene.summary(), sort_keys=True).replace("</", "<\\/")
     tag = f'<script type="application/json" id="modelgen-scene">{data}</script>\n'
     return page.replace("</body>", tag + "</body>", 1)

@@ -19,6 +19,7 @@ import numpy as np
 from ..analysis.constraint import Constraint
 from ..errors import FieldError, read_user_file
 from ..model.arm import Arm
+from ..model.numeric import Model
 from .pose import magnified, nice_factor, pose_at
 from .scene import SHOWN_FRACTION, Animation, Arrow
 
@@ -89,19 +90,22 @@ def read_run(path: str | Path, arm: Arm) -> Run:
                f_n=a[:, 1])
 
 
-def run_animation(arm: Arm, run: Run, *, constraint: Constraint | None, reach: float,
-                  desired: Callable[[float], np.ndarray] | None = None) -> Animation:
-    """The replay of ``run`` (module docstring). The arm is drawn with its deflections times
-    a factor that shows the largest at :data:`SHOWN_FRACTION` of ``reach``; the end-effector
-    (its path) is the model's at the unmagnified configuration; the force arrow (along the
+def run_animation(model: Model, run: Run, *, constraint: Constraint | None, reach: float,
+                  desired: Callable[[float], np.ndarray] | None = None,
+                  max_frames: int = MAX_RUN_FRAMES) -> Animation:
+    """The replay of ``run`` (module docstring) on ``model``, at most ``max_frames`` frames.
+    The arm is drawn with its deflections times a factor that shows the largest at
+    :data:`SHOWN_FRACTION` of ``reach``; the end-effector (its path) is the model's
+    (``end_effector_position``) at the unmagnified configuration; the force arrow (along the
     wall's ``-n``, from ``constraint``) is scaled so that the largest is 0.2 ``reach`` long;
     ``desired(t)`` (3,) [m] the desired position."""
+    arm = model.arm
     k = run.t.shape[0]
-    stride = max(1, math.ceil(k / MAX_RUN_FRAMES))
+    stride = max(1, math.ceil(k / max(1, max_frames)))
     index = np.arange(0, k, stride)
     factor = _run_factor(arm, run, index, reach)
     poses = tuple(pose_at(arm, magnified(arm, run.q[i], factor)) for i in index)
-    truth = np.array([pose_at(arm, run.q[i]).end_effector for i in index])
+    truth = np.asarray(model.end_effector_position(run.q[index]), dtype=float).reshape(-1, 3)
     force = None
     peak = float(np.max(np.abs(run.f_n[index])))
     newton = 0.2 * reach / peak if peak > 0.0 else 0.0

@@ -45,7 +45,7 @@ class DevTools:
         self.proc = subprocess.Popen(
             [BROWSER, "--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
              "--enable-unsafe-swiftshader", "--remote-debugging-pipe", "--no-first-run",
-             f"--user-data-dir={profile}", "--window-size=1200,900", "about:blank"],
+             f"--user-data-dir={profile}", "--window-size=800,600", "about:blank"],
             preexec_fn=fds, close_fds=False, stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL)
         os.close(to_child_r)

@@ -137,7 +137,7 @@ def test_a_replayed_run_has_a_frame_per_sample_and_the_csvs_path(
     ee = _write_run(csv, adam, Q)
     run = read_run(csv, adam.arm)
     constraint = modelgen.Constraint("y - 0.375")
-    anim = run_animation(adam.arm, run, constraint=constraint, reach=1.0)
+    anim = run_animation(adam, run, constraint=constraint, reach=1.0)
     assert len(anim.poses) == k and anim.name == "run z-suppressed"
     np.testing.assert_allclose(anim.times, 0.01 * np.arange(k))
     np.testing.assert_allclose(anim.end_effector, ee, atol=1e-9)

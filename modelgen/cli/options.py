@@ -132,6 +132,9 @@ def add_run_options(p: argparse.ArgumentParser) -> None:
                    help="summaries, report rows and plots for every deflection coordinate "
                         "(default: those the arm file names, each link's tip deflections "
                         "and twist; a beam-field link with rod mass has many more)")
+    p.add_argument("--no-view", action="store_true",
+                   help="do not write <experiment>.html (each run replayed in the 3-D view, "
+                        "with plotly.min.js beside them) next to each plot")
     add_strict_option(p)
 
 

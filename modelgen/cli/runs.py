@@ -39,6 +39,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                        controller=args.controller, force=args.force,
                        convergence=not args.no_convergence, field=args.field,
                        all_coordinates=args.all_coordinates)
+    if not args.no_view:
+        from .view import write_run_views
+
+        write_run_views(result.pipeline.model, result.out, list(result.results),
+                        experiments=args.experiments, force=args.force)
     bad = [n for n, v in result.verdicts.items() if not v.stable]
     return strict_status(args, not bad, f"{', '.join(bad)} {'is' if len(bad) == 1 else 'are'}")
 
@@ -53,6 +58,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                                   plant_elements=args.plant_elements)
     for name in dict.fromkeys(args.experiment):
         print(f"{name}: {result.verdicts[name].line()}: {result.out / (name + '.csv')}")
+    plant = args.plant or args.plant_field or args.plant_elements
+    if not args.no_view and plant:
+        print("views not written: the runs are of another plant model than the arm file's")
+    elif not args.no_view:
+        from .view import write_run_views
+
+        write_run_views(result.pipeline.model, result.out, list(dict.fromkeys(args.experiment)),
+                        experiments=args.experiments, force=args.force)
     bad = [n for n, v in result.verdicts.items() if not v.stable]
     return strict_status(args, not bad, f"{', '.join(bad)} {'is' if len(bad) == 1 else 'are'}")
 

@@ -4,6 +4,8 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from ..errors import ModelgenError
@@ -46,6 +48,46 @@ def cmd_view(args: argparse.Namespace) -> int:
 
         print(f"wrote {still(page, args.png, force=args.force)}")
     return 0
+
+
+#: The most frames of each run's view that reproduce and simulate write (a stated decimation).
+RUN_VIEW_FRAMES = 150
+
+
+def write_run_views(model: Any, out: Path, names: Sequence[str], *,
+                    experiments: str | None, force: bool) -> list[Path]:
+    """``<name>.html`` beside each run's CSV in ``out`` (the replay of :mod:`modelgen.viewer`,
+    at most :data:`RUN_VIEW_FRAMES` frames) and one ``plotly.min.js`` they share (so the
+    pages open offline); nothing, with a note, without plotly. A run that cannot be replayed
+    is named in a note and skipped."""
+    import importlib.util
+
+    from ..output import OutputFolder
+    from ..viewer.build import view_scene
+    from ..viewer.render import html
+
+    if importlib.util.find_spec("plotly") is None:
+        print("views not written: they need plotly (pip install 'modelgen[view]'); "
+              "--no-view leaves them out")
+        return []
+    files: dict[str, str] = {}
+    for name in names:
+        try:
+            scene = view_scene(model.arm, run=out / f"{name}.csv", experiments=experiments,
+                               model=model, max_frames=RUN_VIEW_FRAMES)
+        except ModelgenError as exc:
+            print(f"view of {name} not written: {exc}")
+            continue
+        files[f"{name}.html"] = html(scene, plotlyjs="directory")
+    if not files:
+        return []
+    from plotly.offline import get_plotlyjs
+
+    files["plotly.min.js"] = get_plotlyjs()
+    written = OutputFolder(out, force=force).write(files)
+    print(f"wrote {len(files) - 1} view{'s' if len(files) > 2 else ''} "
+          f"({', '.join(n for n in files if n.endswith('.html'))}) and plotly.min.js in {out}")
+    return written
 
 
 def add_commands(sub: Any) -> list[argparse.ArgumentParser]:

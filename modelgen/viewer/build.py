@@ -106,21 +106,28 @@ def _mode_animations(model: Model, q: np.ndarray, count: int, contact: Any, scen
 
 def _desired(model: Model, run_name: str, experiments: str | Path | None) -> Any:
     """p_d(t) of the experiment named ``run_name`` in ``experiments`` (default: the arm's
-    experiments file beside it), None when there is no such file or experiment."""
+    experiments file beside it), None when there is no such file or experiment (or the
+    default file cannot be read or run; a file given that cannot is an error)."""
     from ..sim.experiment_file import load_experiments
     from ..sim.experiments import initial_state
 
     arm = model.arm
+    given = experiments is not None
     if experiments is None:
         if arm.source is None:
             return None
         experiments = Path(arm.source).with_name(f"{Path(arm.source).stem}-experiments.yaml")
         if not experiments.is_file():
             return None
-    found = load_experiments(experiments).get(run_name)
-    if found is None:
+    try:
+        found = load_experiments(experiments).get(run_name)
+        if found is None:
+            return None
+        start = model.end_effector_position(initial_state(model, found).q)
+    except ModelgenError:  # a run is replayed without its desired position rather than not
+        if given:
+            raise
         return None
-    start = model.end_effector_position(initial_state(model, found).q)
     return found.reference.resolve(start).p_d
 
 

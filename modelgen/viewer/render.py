@@ -80,7 +80,8 @@ def _pose_traces(pose: Pose, reach: float) -> list[Any]:
     for line, xyz in zip(pose.links, data, strict=False):
         elastic = line.kind == "elastic"
         traces.append(dict(
-            type="scatter3d", **xyz, mode="lines", name=f"{line.name} ({line.kind})",
+            type="scatter3d", **xyz, mode="lines",
+            name=line.name if "rigid" in line.name else f"{line.name} ({line.kind})",
             legendgroup=line.kind,
             line={"color": ELASTIC if elastic else RIGID, "width": 9 if elastic else 6},
             meta={"kind": "link", "link": line.name, "type": line.kind}))
@@ -203,6 +204,13 @@ def figure(scene: Scene) -> dict[str, Any]:
                     name="desired position",
                     marker={"size": 7, "color": "#c92a2a", "symbol": "cross"},
                     meta={"kind": "desired"})]
+    replay = next((a for a in scene.animations if a.force is not None), None)
+    if replay is not None:  # the force and desired position shown from the replay's start
+        first_frame = _frames(Scene(**{**scene.__dict__, "animations": (replay,)}),
+                              animated, extras)[0]["data"]
+        traces[extras].update({k: first_frame[-2][k] for k in "xyz"})
+        if replay.desired is not None:
+            traces[extras + 1].update({k: first_frame[-1][k] for k in "xyz"})
     for anim in scene.animations:
         if anim.force is not None:
             traces.append(dict(type="scatter3d", **_points(anim.end_effector), mode="lines",

@@ -171,7 +171,7 @@ def build_scene(arm: Arm, q: Sequence[float], *, constraint: Constraint | None,
     if constraint is not None:
         points = undeformed.points()
         box = np.array([points.min(axis=0) - 0.2 * reach, points.max(axis=0) + 0.2 * reach])
-        wall = wall_of(constraint, undeformed.end_effector, reach, box)
+        wall = wall_of(constraint, pose_at(arm, q).end_effector, reach, box)
     return Scene(title=title, posture_label=posture_label, reach=reach,
                  undeformed=undeformed, static=static, static_factor=factor,
                  static_label=label, wall=wall, gravity=gravity_arrow(arm, base, reach))

@@ -18,6 +18,8 @@ from modelgen.viewer.pose import pose_at
 from modelgen.viewer.run import RunFileError, read_run, run_animation
 from modelgen.viewer.scene import SHOWN_FRACTION
 
+ADAM = catalogue.ARMS_DIR / "adam.yaml"
+
 PLANAR = {
     "name": "planar", "gravity": [0.0, -9.81, 0.0],
     "chain": [
@@ -62,7 +64,7 @@ def test_a_planar_arm_is_where_the_hand_computation_puts_it() -> None:
 
 @pytest.fixture(scope="module")
 def adam() -> modelgen.Model:
-    return modelgen.derive(modelgen.load_arm(catalogue.ARMS_DIR / "adam.yaml"))
+    return modelgen.derive(modelgen.load_arm(ADAM))
 
 
 def test_every_drawn_station_is_the_models(adam: modelgen.Model) -> None:
@@ -164,3 +166,68 @@ def test_bad_run_files_are_refused_in_one_line(adam: modelgen.Model, tmp_path: P
         read_run(bad, adam.arm)
     with pytest.raises(RunFileError, match="file not found"):
         read_run(tmp_path / "none.csv", adam.arm)
+
+
+@pytest.mark.slow
+def test_beam_nodes_lie_on_the_drawn_centre_line(tmp_path: Path) -> None:
+    """ADAM with steel rods in the beam field, 2 elements per link, every node displaced: each
+    drawn node is the link root plus (x_i, u_y, u_z) of that node in the root frame; the tip
+    node is the model's (CasADi) station; an element's midpoint is the cubic Hermite of its
+    nodes' displacements and slopes, by hand."""
+    import yaml
+
+    data = yaml.safe_load(ADAM.read_text())
+    data["field"] = "beam"
+    for element in data["chain"]:
+        if element.get("type") == "elastic_link":
+            element.update(density=7850.0, diameter=0.02, elements=2)
+    arm = modelgen.arm_from_dict(data)
+    model = modelgen.derive(arm)
+    rng = np.random.default_rng(5)
+    q = np.concatenate([np.radians([10.0, 30.0, -40.0]), rng.normal(0.0, 3e-3, model.n - 3)])
+    pose = pose_at(arm, q)
+    from modelgen.model.frames import arm_frames
+
+    frames = {e.name: e for e in arm_frames(arm, q).elements if e.kind == "elastic"}
+    values = dict(zip(model.coordinates, q, strict=True))
+    drawn = iter(pose.nodes)
+    for link in arm.elastic_links:
+        dofs = dict(zip(link.beam_dofs(), link.deflections, strict=True))
+        root = frames[link.name]
+        h = link.elastic_length / link.elements
+        rigid = link.length - link.elastic_length
+        for node in range(1, link.elements + 1):
+            local = [rigid + h * node, values[dofs[(node, "uy")]], values[dofs[(node, "uz")]]]
+            np.testing.assert_allclose(next(drawn), root.p0 + root.R0 @ local, atol=1e-14)
+        line = next(x.points for x in pose.links if x.name == link.name)
+        w_b, t_b = values[dofs[(1, "uy")]], values[dofs[(1, "rz")]]  # element 1: root clamped
+        mid = [rigid + h / 2, 0.5 * w_b - h / 8 * t_b, None]
+        w_b, t_b = values[dofs[(1, "uz")]], -values[dofs[(1, "ry")]]  # r_y = -du_z/dx
+        mid[2] = 0.5 * w_b - h / 8 * t_b
+        np.testing.assert_allclose(line[2], root.p0 + root.R0 @ mid, atol=1e-14)
+        tip = model.station_positions(q)[link.name]
+        np.testing.assert_allclose(line[-1], tip, atol=1e-14)
+
+
+def test_the_wall_and_its_side(adam: modelgen.Model) -> None:
+    """ADAM's plane: the patch's corners on phi = 0, centred where the end-effector meets it,
+    the side arrow into phi < 0; a curved surface sampled on a grid that straddles it."""
+    from modelgen.viewer.scene import wall_of
+
+    scene = view_scene(adam.arm, model=adam)
+    wall = scene.wall
+    assert wall is not None and wall.corners is not None and wall.label.startswith("phi = y")
+    np.testing.assert_allclose(wall.corners[:, 1], 0.375, atol=1e-12)
+    q = scene.static.q.copy()
+    q[adam.n_joints:] /= scene.static_factor  # the true static deflections
+    np.testing.assert_allclose(wall.corners.mean(axis=0), adam.end_effector_position(q),
+                               atol=1e-6)
+    assert (wall.side.origin + wall.side.vector)[1] < 0.375
+    sphere = modelgen.Constraint("x**2 + y**2 + z**2 - 1")
+    box = np.array([[-1.5, -1.5, -1.5], [1.5, 1.5, 1.5]])
+    curved = wall_of(sphere, np.array([0.0, 0.8, 0.0]), 1.0, box)
+    assert curved.corners is None and curved.values is not None
+    assert curved.values.min() < 0.0 < curved.values.max()
+    tip = curved.side.origin + curved.side.vector
+    assert float(sphere.value(tip)) < 0.0
+    np.testing.assert_allclose(curved.side.origin, [0.0, 0.8 + 0.36 / 1.6, 0.0])

@@ -109,7 +109,8 @@ def test_modelgen_reproduce_writes_the_paper_outputs(tmp_path):
     assert {"report.md", "y.csv", "z.png", "z-vs-z-suppressed.png"} <= set(recorded)
     assert "notes.txt" not in recorded
     for name in ("report.md", "y.png", "z.png", "z-suppressed.png", "z-vs-z-suppressed.png",
-                 "generated/c/adam_controller.c", "generated/python/adam_controller.py"):
+                 "generated/c/adam_controller.c", "generated/python/adam_controller.py",
+                 "y.html", "z.html", "z-suppressed.html", "plotly.min.js"):
         assert (out / name).is_file(), name
     for name in ("y", "z", "z-suppressed"):
         with (out / f"{name}.csv").open() as fh:
@@ -126,3 +127,6 @@ def test_modelgen_reproduce_writes_the_paper_outputs(tmp_path):
     assert "convergence: experiment z again with the integrator tolerances halved" in \
         result.stdout
     assert "emitted C vs Python" in result.stdout and "experiment z-suppressed" in result.stdout
+    assert "wrote 3 views (y.html, z.html, z-suppressed.html) and plotly.min.js" in \
+        result.stdout
+    assert 'src="plotly.min.js"' in (out / "z.html").read_text()

@@ -36,7 +36,7 @@ def cmd_view(args: argparse.Namespace) -> int:
     arm = load_arm(args.arm)
     posture = None if args.posture is None else parse_posture(args.posture, arm.joint_names)
     scene = view_scene(arm, posture=posture, field=args.field, modes=modes, contact=wall_k,
-                       run=args.run, experiments=args.experiments)
+                       run=args.run, experiments=args.experiments, frames=args.frames)
     page = html(scene)
     print(scene.posture_label)
     print(scene.static_label)
@@ -114,6 +114,9 @@ def add_commands(sub: Any) -> list[argparse.ArgumentParser]:
     p.add_argument("--experiments", metavar="FILE",
                    help="the experiments file whose experiment named as the run gives the "
                         "desired position (default: <arm>-experiments.yaml beside the arm)")
+    p.add_argument("--frames", action="store_true",
+                   help="also the frames (x, y, z axes) of the base, every joint and every "
+                        "elastic-link tip")
     p.add_argument("--png", metavar="VIEW.png",
                    help="also a still of the view (needs chromium)")
     return [p]

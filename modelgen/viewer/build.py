@@ -134,13 +134,15 @@ def _desired(model: Model, run_name: str, experiments: str | Path | None) -> Any
 def view_scene(arm: Arm | str | Path, *, posture: Mapping[str, float] | None = None,
                field: str | None = None, modes: int = 0, contact: float | None = None,
                run: str | Path | None = None, experiments: str | Path | None = None,
-               model: Model | None = None, max_frames: int = MAX_RUN_FRAMES) -> Scene:
+               model: Model | None = None, max_frames: int = MAX_RUN_FRAMES,
+               frames: bool = False) -> Scene:
     """The scene of ``arm`` (an :class:`Arm` or its file; ``model`` its derived model when at
     hand): at ``posture`` (joint name -> angle [rad] over the default, module docstring), in
     the elastic ``field`` (default the file's), with the ``modes`` lowest modes animated (of
     the free arm, or against the task's wall of normal stiffness ``contact`` [N/m]) and the
     run CSV ``run`` replayed (its desired position from the experiment of its name in
-    ``experiments``, default the arm's experiments file; at most ``max_frames`` frames)."""
+    ``experiments``, default the arm's experiments file; at most ``max_frames`` frames);
+    ``frames``: the frames of the base, the joints and the elastic-link tips drawn."""
     if not isinstance(arm, Arm):
         arm = load_arm(arm)
     if field is not None:
@@ -173,12 +175,13 @@ def view_scene(arm: Arm | str | Path, *, posture: Mapping[str, float] | None = N
         animations.append(run_animation(model, replay, constraint=constraint,
                                         reach=scene.reach, desired=desired,
                                         max_frames=max_frames))
-    return Scene(**{**scene.__dict__, "animations": tuple(animations)})
+    return Scene(**{**scene.__dict__, "animations": tuple(animations), "show_frames": frames})
 
 
 def view(model: Model | Arm | str | Path, *, posture: Mapping[str, float] | None = None,
          field: str | None = None, modes: int = 0, contact: float | None = None,
-         run: str | Path | None = None, experiments: str | Path | None = None) -> ViewHTML:
+         run: str | Path | None = None, experiments: str | Path | None = None,
+         frames: bool = False) -> ViewHTML:
     """The self-contained HTML page of the 3-D view of an arm (a derived :class:`Model`, an
     :class:`Arm` or its file), as :func:`view_scene` builds it; shown inline in Jupyter."""
     from .render import html
@@ -186,7 +189,7 @@ def view(model: Model | Arm | str | Path, *, posture: Mapping[str, float] | None
     derived = model if isinstance(model, Model) else None
     arm = derived.arm if derived is not None else model
     scene = view_scene(arm, posture=posture, field=field, modes=modes, contact=contact,
-                       run=run, experiments=experiments, model=derived)
+                       run=run, experiments=experiments, model=derived, frames=frames)
     return ViewHTML(html(scene))
 
 

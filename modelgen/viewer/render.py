@@ -41,6 +41,13 @@ def _r(values: Any) -> list:
     return np.round(np.asarray(values, dtype=float), DECIMALS).tolist()
 
 
+def _wrapped(text: str, width: int = 140) -> str:
+    """``text`` broken into lines of at most ``width`` characters for a plot title (HTML)."""
+    import textwrap
+
+    return "<br>".join(textwrap.wrap(text, width)) or text
+
+
 def _polyline(lines: list[np.ndarray]) -> dict[str, list]:
     """x, y, z of polylines joined with gaps (None) between them."""
     xs: list = []
@@ -142,6 +149,24 @@ def _wall(scene: Scene) -> list[Any]:
     return [surface, *_arrow(wall.side, WALL, "wall_side")]
 
 
+def _frame_traces(scene: Scene) -> list[dict[str, Any]]:
+    """The frames of the static pose: each frame's x, y and z axes (red, green, blue), 0.08
+    of the reach long, the frame's name at its origin."""
+    size = 0.08 * scene.reach
+    out = []
+    for k, (axis, color) in enumerate(zip("xyz", ("#e03131", "#2f9e44", "#1971c2"),
+                                          strict=True)):
+        lines = [np.array([p, p + size * R[:, k]]) for _, p, R in scene.static.frames]
+        out.append(dict(type="scatter3d", **_polyline(lines), mode="lines",
+                        name=f"frames: {axis} axes", line={"color": color, "width": 3},
+                        meta={"kind": "frames", "axis": axis}))
+    origins = np.array([p for _, p, _ in scene.static.frames])
+    out.append(dict(type="scatter3d", **_points(origins), mode="text",
+                    text=[name for name, _, _ in scene.static.frames], name="frame names",
+                    textfont={"size": 9}, meta={"kind": "frame_names"}))
+    return out
+
+
 def _frames(scene: Scene, animated: list[int], first: int) -> list[Any]:
     """Every animation's frames (named ``<animation>:<i>``): the arm's traces, the force
     arrow and the desired position (traces from ``first``) and the title."""
@@ -159,7 +184,7 @@ def _frames(scene: Scene, animated: list[int], first: int) -> list[Any]:
             frames.append(dict(
                 name=f"{anim.name}:{i}", data=data + extra,
                 traces=animated + [first, first + 1],
-                layout={"title": {"text": f"{anim.label}<br>t = {anim.times[i]:.4g} s"}}))
+                layout={"title": {"text": f"{_wrapped(anim.label)}<br>t = {anim.times[i]:.4g} s"}}))
     return frames
 
 
@@ -217,10 +242,13 @@ def figure(scene: Scene) -> dict[str, Any]:
                        name=f"{anim.name}: end-effector path",
                        line={"color": "black", "width": 2}, meta={"kind": "path"}))
     traces += _wall(scene) + _arrow(scene.gravity, "#7048e8", "gravity")
+    if scene.show_frames:
+        traces += _frame_traces(scene)
     menus, sliders = _controls(scene)
     axes = {f"{a}axis": {"title": {"text": f"{a} [m]"}} for a in "xyz"}
     layout = {
-        "title": {"text": f"{scene.title}<br>{scene.posture_label}<br>{scene.static_label}",
+        "title": {"text": "<br>".join(_wrapped(t) for t in
+                                      (scene.title, scene.posture_label, scene.static_label)),
                   "font": {"size": 12}},
         "scene": {"aspectmode": "data",
                   "camera": {"eye": dict(zip("xyz", CAMERA_EYE, strict=True))}, **axes},

@@ -75,7 +75,8 @@ class Animation:
 class Scene:
     """Everything ``modelgen view`` draws (module docstring). ``undeformed`` is the arm at the
     posture with the deflections zero, ``static`` with its static deflections times
-    ``static_factor`` (``static_label`` says so), ``reach`` [m] the size scale."""
+    ``static_factor`` (``static_label`` says so), ``reach`` [m] the size scale;
+    ``show_frames``: draw the frames of ``static`` (base, joints, elastic-link tips)."""
 
     title: str
     posture_label: str
@@ -87,6 +88,7 @@ class Scene:
     wall: WallSurface | None
     gravity: Arrow | None
     animations: tuple[Animation, ...] = ()
+    show_frames: bool = False
 
     def summary(self) -> dict[str, object]:
         """Counts of what is drawn, for a page to carry and a test to check."""

@@ -231,3 +231,25 @@ def test_the_wall_and_its_side(adam: modelgen.Model) -> None:
     tip = curved.side.origin + curved.side.vector
     assert float(sphere.value(tip)) < 0.0
     np.testing.assert_allclose(curved.side.origin, [0.0, 0.8 + 0.36 / 1.6, 0.0])
+
+
+def test_frames_on_request(adam: modelgen.Model) -> None:
+    """With ``frames`` the figure carries each frame's x, y, z axes of the stated length: the
+    base and ADAM's 7 joints and 2 elastic-link tips, each axis a unit column of the frame's
+    rotation (orthonormal); without, none."""
+    from modelgen.viewer.render import figure
+
+    scene = view_scene(adam.arm, model=adam, frames=True)
+    traces = [t for t in figure(scene)["data"] if t["meta"]["kind"] == "frames"]
+    assert [t["meta"]["axis"] for t in traces] == ["x", "y", "z"]
+    count = 1 + 7 + 2
+    axes = []
+    for t in traces:
+        xyz = np.array([t["x"], t["y"], t["z"]], dtype=float).T  # (3 per frame, 3), gaps NaN
+        assert xyz.shape == (3 * count, 3)
+        axes.append((xyz[1::3] - xyz[0::3]) / (0.08 * scene.reach))
+    for k in range(count):
+        R = np.column_stack([a[k] for a in axes])
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-4)  # rounded to 1 um
+    plain = figure(view_scene(adam.arm, model=adam))["data"]
+    assert not [t for t in plain if t["meta"]["kind"] == "frames"]

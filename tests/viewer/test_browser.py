@@ -185,3 +185,20 @@ def test_the_pages_open_offline_and_hold_the_arm(tmp_path: Path) -> None:
     finally:
         browser.close()
     assert all((tmp_path / f"{name}.png").stat().st_size > 10_000 for name in pages)
+
+
+def test_the_still_is_a_png_of_the_view(tmp_path: Path, capsys) -> None:
+    """``modelgen view --png``: a PNG of the window's size, not blank (the plot drawn: many
+    colours), kept at ``<tmp_path>/adam.png``."""
+    import struct
+
+    from modelgen.cli import main
+    from modelgen.viewer.still import WINDOW
+
+    png = tmp_path / "adam.png"
+    assert main(["view", str(catalogue.ARMS_DIR / "adam.yaml"), "-o",
+                 str(tmp_path / "adam.html"), "--png", str(png)]) == 0
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert struct.unpack(">II", data[16:24]) == WINDOW
+    assert len(data) > 30_000 and f"wrote {png}" in capsys.readouterr().out

@@ -42,10 +42,12 @@ def _r(values: Any) -> list:
 
 
 def _wrapped(text: str, width: int = 140) -> str:
-    """``text`` broken into lines of at most ``width`` characters for a plot title (HTML)."""
+    """``text`` broken into lines of at most ``width`` characters for a plot title, its ``<``,
+    ``>`` and ``&`` escaped (plotly reads titles as HTML)."""
+    import html as markup
     import textwrap
 
-    return "<br>".join(textwrap.wrap(text, width)) or text
+    return "<br>".join(markup.escape(line, quote=False) for line in textwrap.wrap(text, width))
 
 
 def _polyline(lines: list[np.ndarray]) -> dict[str, list]:

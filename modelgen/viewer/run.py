@@ -1,6 +1,7 @@
 """A run replayed in the view: the CSV ``simulate`` and ``reproduce`` write (one header row of
 ``name [unit]`` cells: ``t, f_n, x, y, z``, the deflections, the joints, the commands; SI
-units) read back (:func:`read_run`), and its animation (:func:`run_animation`): one frame per
+units) read back (:func:`read_run`; the run's name is the file's, letters, digits and ``._-``
+kept), and its animation (:func:`run_animation`): one frame per
 sample (every ``stride``-th when there are more than :data:`MAX_RUN_FRAMES`), the
 deflections magnified by a stated factor, the contact force as an arrow at the end-effector,
 the desired position marked."""
@@ -10,6 +11,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -86,7 +88,8 @@ def read_run(path: str | Path, arm: Arm) -> Run:
     a = np.array(data)
     if np.any(np.diff(a[:, 0]) <= 0.0):
         raise RunFileError("the times do not increase", source=source, field="t")
-    return Run(name=Path(path).stem, t=a[:, 0], q=a[:, 5:], end_effector=a[:, 2:5],
+    name = re.sub(r"[^A-Za-z0-9._-]", "_", Path(path).stem)[:80]  # shown in the page
+    return Run(name=name, t=a[:, 0], q=a[:, 5:], end_effector=a[:, 2:5],
                f_n=a[:, 1])
 
 

@@ -5,6 +5,7 @@ frames and end-effector path against its CSV, and bad run files refused in one l
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -253,3 +254,19 @@ def test_frames_on_request(adam: modelgen.Model) -> None:
         np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-4)  # rounded to 1 um
     plain = figure(view_scene(adam.arm, model=adam))["data"]
     assert not [t for t in plain if t["meta"]["kind"] == "frames"]
+
+
+def test_names_from_files_reach_the_page_as_text(adam: modelgen.Model, tmp_path: Path) -> None:
+    """A run file named with markup: its name in the page keeps only letters, digits and
+    ``._-``; the titles escape what they quote."""
+    from modelgen.viewer.render import figure
+
+    Q = np.zeros((3, adam.n))
+    Q[:, :3] = np.radians([0.0, 30.0, -30.0])
+    csv = tmp_path / "<img src=x onerror=alert(1)>.csv"
+    _write_run(csv, adam, Q)
+    run = read_run(csv, adam.arm)
+    assert run.name == "_img_src_x_onerror_alert_1__"
+    scene = view_scene(adam.arm, model=adam, run=csv)
+    text = json.dumps(figure(scene))
+    assert "<img" not in text and "onerror=alert(1)>" not in text

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..analysis.constraint import Constraint
 from ..analysis.modes import Modes, deflection_modes, servo_gains
-from ..analysis.statics import postures_on_constraint, static_deflection
+from ..analysis.statics import StaticsError, postures_on_constraint, static_deflection
 from ..errors import ArmError, ModelgenError
 from ..model.arm import Arm, load_arm
 from ..model.derive import derive
@@ -162,7 +162,12 @@ def view_scene(arm: Arm | str | Path, *, posture: Mapping[str, float] | None = N
         theta, how = replay.q[0, :model.n_joints], f"the first sample of run {replay.name}"
     else:
         theta, how = _posture(model, constraint, posture)
-    q = np.concatenate([theta, static_deflection(model, theta)])
+    try:
+        e = static_deflection(model, theta)
+    except StaticsError as exc:  # drawn undeformed: the view is for finding such mistakes
+        e = np.zeros(model.n - model.n_joints)
+        how += f" (no static deflection: {exc}; drawn undeformed)"
+    q = np.concatenate([theta, e])
     title = f"{arm.name}: {arm.description}" if arm.description else arm.name
     scene = build_scene(arm, q, constraint=constraint, title=title,
                         posture_label=_posture_label(model, theta, how, field))

@@ -188,8 +188,8 @@ def test_the_pages_open_offline_and_hold_the_arm(tmp_path: Path) -> None:
 
 
 def test_the_still_is_a_png_of_the_view(tmp_path: Path, capsys) -> None:
-    """``modelgen view --png``: a PNG of the window's size, not blank (the plot drawn: many
-    colours), kept at ``<tmp_path>/adam.png``."""
+    """``modelgen view --png``: a PNG of the window's size, larger than a blank window's
+    (over 30 kB: the plot drawn), kept at ``<tmp_path>/adam.png``."""
     import struct
 
     from modelgen.cli import main

@@ -110,7 +110,8 @@ def cmd_linearize(args: argparse.Namespace) -> int:
         overrides[key] = value
     folder = OutputFolder(out, force=args.force)
     folder.check(LINEAR_FILES)
-    lin = linearize(build_pipeline(arm), experiment, overrides=overrides)
+    plant = _linear_plant(arm, args)
+    lin = linearize(build_pipeline(arm), experiment, overrides=overrides, plant=plant)
     op = lin.operating_point
     nj = len(lin.input_names)
     print(f"{arm.name}, experiment {args.experiment}: the sampled loop linearized at T = "
@@ -134,6 +135,24 @@ def cmd_linearize(args: argparse.Namespace) -> int:
         print(f"wrote {path}")
     print(f"time          {time.perf_counter() - start:.2f} s")
     return 0
+
+
+def _linear_plant(arm: Any, args: argparse.Namespace) -> Any:
+    """``linearize``'s plant when ``--plant*`` make it another model: (model, sensor map),
+    the map printed; else None."""
+    from ..model.derive import derive
+    from ..sim.plant_model import plant_arm, sensor_map
+
+    plant = plant_arm(arm, plant=args.plant, field=args.plant_field,
+                      elements=args.plant_elements)
+    if plant is None:
+        return None
+    sensors = sensor_map(arm, plant)
+    print(f"the plant: {plant.name}, {len(plant.coordinates)} coordinates; the controller "
+          "senses:")
+    for line in sensors.lines:
+        print(f"  {line}")
+    return derive(plant), sensors
 
 
 def add_commands(sub: Any) -> list[argparse.ArgumentParser]:
@@ -181,4 +200,5 @@ def add_commands(sub: Any) -> list[argparse.ArgumentParser]:
     lin.add_argument("--out", metavar="DIR",
                      help="output folder for linear.npz and linear.mat (default "
                           "./modelgen-out/<arm>/)")
+    add_plant_options(lin, "the linearized plant")
     return [emit, rep, sim, lin]

@@ -12,6 +12,7 @@ import numpy as np
 from scipy import optimize
 
 from ..control import ControllerState, ReferenceController
+from ..model.numeric import Model
 from ..pipeline import Pipeline
 from .equilibrium import static_residual
 from .experiment_data import Experiment
@@ -24,6 +25,7 @@ from .linear_controller import (
 )
 from .linear_plant import check_drive
 from .linearization import LinearizationError, OperatingPoint
+from .plant_model import SensorMap
 from .wall import Wall
 
 #: The fixed point's residual must fall below this (scaled: torques [N m], deflection rows
@@ -37,12 +39,14 @@ def _split_state(z: np.ndarray) -> ControllerState:
 
 
 def operating_point(pipe: Pipeline, law: Any, experiment: Experiment, *,
-                    guess: Any = None) -> OperatingPoint:
+                    guess: Any = None, plant: tuple[Model, SensorMap] | None = None
+                    ) -> OperatingPoint:
     """The loop's fixed point under the references at ``t = experiment.duration`` (see
     :mod:`modelgen.sim.linearize`), from ``guess`` (q (n,)) or the experiment's initial
-    posture. Raises :class:`LinearizationError` when none is found or the controller
-    saturates there."""
-    model, wall = pipe.model, experiment.wall
+    posture; on ``plant`` (another model, which the law senses through its map) when given.
+    Raises :class:`LinearizationError` when none is found or the controller saturates
+    there."""
+    model, wall = (pipe.model if plant is None else plant[0]), experiment.wall
     if law.constraint.is_rheonomous:
         raise LinearizationError("task.constraint: a moving constraint (it depends on t) has "
                                  "no fixed point to linearize about")
@@ -59,12 +63,14 @@ def operating_point(pipe: Pipeline, law: Any, experiment: Experiment, *,
     nz = len(names)
     controller = ReferenceController(law)
 
+    joints, deflections, order = sensed_indices(model, plant)
+
     def sense(q: np.ndarray) -> tuple[np.ndarray, float]:
         p = model.end_effector_position(q)
         return p, (wall.normal_force(p) if wall is not None else 0.0)
 
     def y_of(q: np.ndarray) -> np.ndarray:
-        return np.r_[q, sense(q)[1]]
+        return np.r_[q[:nj][joints], q[nj:][deflections], sense(q)[1]]
 
     jac0 = controller_jacobians(law, y_of(q0), np.zeros(nz), r, t_end)
     V, _, _ = observable_basis(jac0.Dz_z, jac0.Du_z, names)
@@ -76,12 +82,14 @@ def operating_point(pipe: Pipeline, law: Any, experiment: Experiment, *,
 
     def step(q: np.ndarray, z: np.ndarray) -> tuple[Any, ControllerState]:
         _, f_n = sense(q)
-        return controller.compute(_split_state(z), t_end, q[:nj], q[nj:], f_n, p_d, f_d)
+        return controller.compute(_split_state(z), t_end, q[:nj][joints], q[nj:][deflections],
+                                  f_n, p_d, f_d)
 
     def residual(v: np.ndarray) -> np.ndarray:
         q, z = v[:n], v[n:]
         result, nxt = step(q, z)
-        res = static_residual(model, wall, q, lambda _q: servo * result.theta_dot_com) * scale
+        torque = servo * np.asarray(result.theta_dot_com, dtype=float)[order]
+        res = static_residual(model, wall, q, lambda _q: torque) * scale
         z_next = np.r_[nxt.I_p, nxt.I_f, nxt.I_e]
         return np.r_[res, V @ (z_next - z) / period, W @ z]
 
@@ -95,15 +103,30 @@ def operating_point(pipe: Pipeline, law: Any, experiment: Experiment, *,
     if result.status < 0:
         raise LinearizationError(f"experiments.{experiment.name}: the controller refuses the "
                                  f"fixed point (status {result.status})")
-    u = result.theta_dot_com
+    u = np.asarray(result.theta_dot_com, dtype=float)
     limit = np.asarray(law.gains.theta_dot_limit, dtype=float)
-    if np.any(np.abs(u) >= limit):
+    u, saturated = u[order], bool(np.any(np.abs(u) >= limit))
+    if saturated:
         raise LinearizationError(f"experiments.{experiment.name}: the command saturates at "
                                  "the fixed point (theta_dot_limit); the loop is not linear "
                                  "there")
     p, f_n = sense(q)
     return OperatingPoint(q=q, z=z, u=u, p=p, f_n=f_n, p_d=p_d, f_d=f_d, t=t_end,
                           residual=res, regime=_regime(wall, f_n))
+
+
+def sensed_indices(model: Model, plant: tuple[Model, SensorMap] | None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the law's joints and deflections are in ``model``'s (the plant's) joint and
+    deflection vectors, and the order that puts the law's commands in the plant's joint order
+    (identities without ``plant``)."""
+    nj = model.n_joints
+    if plant is None:
+        joints, deflections = np.arange(nj), np.arange(model.n - nj)
+    else:
+        joints = np.asarray(plant[1].joints, dtype=int)
+        deflections = np.asarray(plant[1].deflections, dtype=int)
+    return joints, deflections, np.argsort(joints)
 
 
 def _solve(residual: Callable[[np.ndarray], np.ndarray], start: np.ndarray
@@ -139,4 +162,4 @@ def _regime(wall: Wall | None, f_n: float) -> str:
     return text
 
 
-__all__ = ["FIXED_POINT_TOLERANCE", "operating_point"]
+__all__ = ["FIXED_POINT_TOLERANCE", "operating_point", "sensed_indices"]

@@ -63,13 +63,15 @@ import numpy as np
 from ..analysis.constraint import Constraint
 from ..errors import ModelgenError
 from ..model.arm import Arm, load_arm
+from ..model.numeric import Model
 from ..pipeline import Pipeline, build_pipeline
 from .experiment_data import Experiment
 from .experiment_file import load_experiments
-from .fixed_point import operating_point
+from .fixed_point import operating_point, sensed_indices
 from .linear_controller import controller_jacobians, controller_state_names, observable_basis
 from .linear_plant import discretize, plant_linearization
 from .linearization import Linearization, LinearizationError
+from .plant_model import SensorMap
 
 
 def _experiment_with(experiment: Experiment, period: float | None) -> Experiment:
@@ -81,32 +83,38 @@ def _experiment_with(experiment: Experiment, period: float | None) -> Experiment
 
 def linearize_experiment(pipe: Pipeline, experiment: Experiment, *,
                          overrides: Mapping[str, Any] | None = None,
-                         guess: Any = None) -> Linearization:
+                         guess: Any = None, plant: tuple[Model, SensorMap] | None = None
+                         ) -> Linearization:
     """Linearize the sampled loop of ``experiment`` on ``pipe`` (see the module docstring),
     with the experiment's gain overrides and ``overrides`` on top (``period`` [s] sets the
-    controller's period and the sample period together, as a sweep does)."""
+    controller's period and the sample period together, as a sweep does). With ``plant``
+    (another model and the map of what the law senses of it,
+    :mod:`modelgen.sim.plant_model`) the loop's plant is that model: the law reads
+    ``S y`` (``S`` selecting its joints, deflections and f_n from the plant's outputs) and its
+    commands reach the plant's joints through ``P`` (a permutation)."""
     start = time.perf_counter()
     gains = {**experiment.resolved_gains(pipe.decomposition.free_deflections),
              **dict(overrides or {})}
     period = gains.get("period")
     experiment = _experiment_with(experiment, None if period is None else float(period))
     law = pipe.law.with_overrides(gains)
-    model = pipe.model
+    model = pipe.model if plant is None else plant[0]
     n = model.n
-    op = operating_point(pipe, law, experiment, guess=guess)
+    op = operating_point(pipe, law, experiment, guess=guess, plant=plant)
     x = np.r_[op.q, np.zeros(n)]
     A, B, C, D = plant_linearization(model, experiment.wall, experiment.drive, x, op.u)
     T = float(experiment.period)
     Phi, Gamma = discretize(A, B, T)
     names = controller_state_names(law)
     r = np.r_[op.p_d, op.f_d]
-    jac = controller_jacobians(law, np.r_[op.q, op.f_n], op.z, r, op.t)
-    if np.max(np.abs(jac.u - op.u)) > 1e-9 * max(1.0, float(np.max(np.abs(op.u)))):
+    S, P = _sensing_maps(model, plant)
+    jac = controller_jacobians(law, S @ np.r_[op.q, op.f_n], op.z, r, op.t)
+    if np.max(np.abs(P @ jac.u - op.u)) > 1e-9 * max(1.0, float(np.max(np.abs(op.u)))):
         raise LinearizationError("the CasADi form of the control step disagrees with the "
                                  "reference implementation at the fixed point")
     V, kept, inert = observable_basis(jac.Dz_z, jac.Du_z, names)
-    Ac, Bc, Br = V @ jac.Dz_z @ V.T, V @ jac.Dz_y, V @ jac.Dz_r
-    Cc, Dc, Dr = jac.Du_z @ V.T, jac.Du_y, jac.Du_r
+    Ac, Bc, Br = V @ jac.Dz_z @ V.T, V @ jac.Dz_y @ S, V @ jac.Dz_r
+    Cc, Dc, Dr = P @ jac.Du_z @ V.T, P @ jac.Du_y @ S, P @ jac.Du_r
     cl, cl_in, cl_out = closed_loop(Phi, Gamma, C, (Ac, Bc, Br, Cc, Dc, Dr),
                                     experiment.sensing_delay)
     coords = tuple(model.coordinates)
@@ -124,6 +132,20 @@ def linearize_experiment(pipe: Pipeline, experiment: Experiment, *,
         Dr=Dr, closed_loop=cl, closed_loop_input=cl_in, closed_loop_output=cl_out,
         closed_loop_names=state_names + kept + delayed, eigenvalues=np.linalg.eigvals(cl),
         operating_point=op, gains=gains_used, seconds=time.perf_counter() - start)
+
+
+def _sensing_maps(model: Model, plant: tuple[Model, SensorMap] | None
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """``S`` (the law's inputs [theta; e; f_n] from the plant's outputs [q; f_n]) and ``P``
+    (the plant's joint commands from the law's), identities without ``plant``."""
+    nj, n = model.n_joints, model.n
+    joints, deflections, _ = sensed_indices(model, plant)
+    rows = np.r_[joints, nj + deflections, n]
+    S = np.zeros((rows.size, n + 1))
+    S[np.arange(rows.size), rows] = 1.0
+    P = np.zeros((nj, nj))
+    P[joints, np.arange(nj)] = 1.0
+    return S, P
 
 
 def closed_loop(Phi: np.ndarray, Gamma: np.ndarray, C: np.ndarray,
@@ -179,8 +201,8 @@ def experiment_named(arm: Arm, name: str, experiments: str | Path | None = None
 
 def linearize(arm: Pipeline | Arm | str | Path, experiment: str | Experiment, *,
               experiments: str | Path | None = None,
-              overrides: Mapping[str, Any] | None = None, guess: Any = None
-              ) -> Linearization:
+              overrides: Mapping[str, Any] | None = None, guess: Any = None,
+              plant: tuple[Model, SensorMap] | None = None) -> Linearization:
     """Linearize the sampled closed loop of an experiment about its fixed point.
 
     ``arm`` is an arm file or :class:`~modelgen.model.arm.Arm` (derived and decomposed here)
@@ -188,7 +210,8 @@ def linearize(arm: Pipeline | Arm | str | Path, experiment: str | Experiment, *,
     ``<arm>-experiments.yaml`` beside the arm file, see :func:`experiment_named`) or an
     :class:`Experiment`; ``overrides`` gains on top of the experiment's (``K_v``, ``period``
     ...); ``guess`` a starting q (n,) for the fixed point (default: the experiment's initial
-    posture). Returns a :class:`Linearization`."""
+    posture); ``plant`` another plant model and its sensor map (see
+    :func:`linearize_experiment`). Returns a :class:`Linearization`."""
     if isinstance(arm, Pipeline):
         arm_data = arm.arm
     else:
@@ -196,7 +219,8 @@ def linearize(arm: Pipeline | Arm | str | Path, experiment: str | Experiment, *,
     if not isinstance(experiment, Experiment):
         experiment = experiment_named(arm_data, experiment, experiments)
     pipe = arm if isinstance(arm, Pipeline) else build_pipeline(arm_data)
-    return linearize_experiment(pipe, experiment, overrides=overrides, guess=guess)
+    return linearize_experiment(pipe, experiment, overrides=overrides, guess=guess,
+                                plant=plant)
 
 
 __all__ = ["closed_loop", "experiment_named", "linearize", "linearize_experiment"]

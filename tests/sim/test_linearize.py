@@ -290,3 +290,43 @@ def test_cli_linearize(tmp_path, capsys):
         assert main(["linearize", str(ARM), "--experiment", "z", "--set", item, "--out",
                      str(tmp_path / "bad")]) == 2
         assert message in capsys.readouterr().err
+
+
+def test_the_loop_on_another_plant_predicts_its_run(adam_pipeline, experiments):
+    """linearize with a plant other than the controller's model (ADAM in the beam field,
+    sensed by name): the same model as plant gives the same poles as none; the beam plant's
+    closed loop predicts a short nonlinear run of the mapped controller on that plant."""
+    from modelgen.model.derive import derive
+    from modelgen.model.fields.registry import arm_with_field
+    from modelgen.sim.plant_model import MappedController, sensor_map
+
+    exp = experiments["z-suppressed"]
+    same = linearize_experiment(adam_pipeline, exp, plant=(adam_pipeline.model, sensor_map(
+        adam_pipeline.arm, adam_pipeline.arm)))
+    plain = linearize_experiment(adam_pipeline, exp)
+    np.testing.assert_allclose(np.sort_complex(same.eigenvalues),
+                               np.sort_complex(plain.eigenvalues), atol=1e-9)
+    beam = derive(arm_with_field(adam_pipeline.arm, "beam"))
+    sensors = sensor_map(adam_pipeline.arm, beam.arm)
+    lin = linearize_experiment(adam_pipeline, exp, plant=(beam, sensors))
+    assert lin.stable and lin.state_names[:beam.n] == tuple(beam.coordinates)
+    op = lin.operating_point
+    law = adam_pipeline.law.with_overrides(exp.gain_overrides)
+    dq = np.zeros(beam.n)
+    dq[beam.coordinates.index("dz5")] = 2e-7
+    dq[beam.coordinates.index("theta2")] = 2e-6
+    steps = 30
+    result = simulate(beam, MappedController(ReferenceController(law), sensors),
+                      wall=exp.wall, drive=exp.drive, duration=op.t + steps * exp.period,
+                      period=exp.period, reference=ConstantReference(tuple(op.p_d), op.f_d),
+                      initial_state=State(op.q + dq, np.zeros(beam.n)), start_time=op.t,
+                      rtol=1e-10, atol=1e-14)
+    x = np.r_[dq, np.zeros(beam.n)]
+    predicted = [x]
+    for _ in range(steps):
+        x = lin.closed_loop @ x
+        predicted.append(x)
+    predicted = np.array(predicted)[:, :beam.n]
+    simulated = result.q - op.q
+    err = np.abs(predicted - simulated).max(axis=0) / np.abs(predicted).max(axis=0)
+    assert err.max() < 0.02, dict(zip(beam.coordinates, err, strict=True))

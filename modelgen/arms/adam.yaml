@@ -56,3 +56,16 @@ controller:                            # paper Section 6 and the ADAM reference,
   Lambda: {theta1: 300.0, theta2: 300.0, theta4: 75.0}   # N m s/rad, servo velocity gains (assumed)
   singular_jacobian: 0.02              # m/rad, damping threshold of the j_theta inverse
   singular_coupling: 0.01              # kg m, damping threshold of the M21f pseudo-inverse
+sensors:                               # paper Section 6: root strain gauges, wrist force sensor
+  estimator: kalman                    # the emitted estimator; 'static' for the paper's way
+  rate_cutoff: 10.0                    # Hz, the static estimator's filtered difference (assumed)
+  strain_gauges:                       # half bridges at the elastic parts' roots; fibre: the steel rods' radii (13 and 10 mm diameters, assumed)
+    - {name: sg3y, link: link3, at: 0.0, direction: y, fibre: 0.0065, bridge_factor: 2.0, noise: 2.0e-6, range: 2.0e-3}  # noise (assumed)
+    - {name: sg3z, link: link3, at: 0.0, direction: z, fibre: 0.0065, bridge_factor: 2.0, noise: 2.0e-6, range: 2.0e-3}  # noise (assumed)
+    - {name: sg5y, link: link5, at: 0.0, direction: y, fibre: 0.005, bridge_factor: 2.0, noise: 2.0e-6, range: 2.0e-3}  # noise (assumed)
+    - {name: sg5z, link: link5, at: 0.0, direction: z, fibre: 0.005, bridge_factor: 2.0, noise: 2.0e-6, range: 2.0e-3}  # noise (assumed)
+  encoders:                            # at the joint side of the drives (assumed)
+    - {joint: theta1, counts_per_turn: 65536}
+    - {joint: theta2, counts_per_turn: 65536}
+    - {joint: theta4, counts_per_turn: 65536}
+  force: {axes: [x, y, z], noise: 0.05, cutoff: 20.0}   # N, Hz (assumed)

@@ -48,6 +48,7 @@ def cmd_show(args: argparse.Namespace) -> int:
     from ..model.arm import load_arm
     from ..model.derive import derive
     from ..model.latex import equations_latex
+    from ..model.measurement import measurement_text
     from ..model.readable import build_view, text_summary
     from ..output import check_file, write_file
 
@@ -58,11 +59,12 @@ def cmd_show(args: argparse.Namespace) -> int:
     what = "LaTeX file" if args.latex else "text file"
     if args.output is not None:
         check_file(args.output, force=args.force, what=what)
-    model = derive(load_arm(args.arm), symbolic_parameters=args.parameters)
+    arm = load_arm(args.arm)
+    model = derive(arm, symbolic_parameters=args.parameters)
     compact = True if args.compact else (False if args.full else None)
     view = build_view(model, compact=compact, simplify=args.parameters)
     text = (equations_latex(model, standalone=args.standalone, view=view) if args.latex
-            else text_summary(model, view))
+            else text_summary(model, view) + measurement_text(arm))
     if args.output is not None:
         out = write_file(args.output, text, force=args.force, what=what)
         print(f"wrote {out} ({len(text)} characters)")

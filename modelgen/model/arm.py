@@ -46,6 +46,7 @@ from .elements import (
 )
 from .reader import FieldReader, Vector3, join
 from .reader import kind as _kind
+from .sensors import Sensors, read_sensors
 from .settings import (
     ControllerSettings,
     TaskConstraintError,
@@ -61,7 +62,8 @@ class Arm:
     """A validated arm description. Build one with :func:`load_arm` or :func:`arm_from_dict`.
 
     ``task`` and ``controller`` are the typed, validated ``task:`` and ``controller:``
-    sections (:mod:`modelgen.model.settings`; ``controller`` None when the file gives none).
+    sections (:mod:`modelgen.model.settings`; ``controller`` None when the file gives none);
+    ``sensors`` the ``sensors:`` section (:mod:`modelgen.model.sensors`, empty when none).
     """
 
     name: str
@@ -75,6 +77,7 @@ class Arm:
     controller: ControllerSettings | None = None
     description: str = ""
     source: str | None = None
+    sensors: Sensors = field(default_factory=Sensors)
 
     @property
     def joints(self) -> tuple[Joint, ...]:
@@ -121,13 +124,14 @@ class Arm:
         data["chain"] = [{"type": _TYPE_OF[type(e)], **asdict(e)} for e in self.chain]
         data["task"] = self.task.to_dict()
         data["controller"] = self.controller.to_dict() if self.controller else None
+        data["sensors"] = self.sensors.to_dict()
         return data
 
     def mechanics(self) -> dict[str, Any]:
         """The mechanical description as plain data: :meth:`to_dict` without the description
-        text and the task and controller sections (what :meth:`fingerprint` hashes)."""
+        text and the task, controller and sensors sections (what :meth:`fingerprint` hashes)."""
         data = self.to_dict()
-        for key in ("description", "task", "controller"):
+        for key in ("description", "task", "controller", "sensors"):
             data.pop(key)
         return data
 
@@ -190,7 +194,7 @@ def load_arm(path: str | Path) -> Arm:
 
 
 _TOP_KEYS = {"name", "description", "gravity", "base", "chain", "end_effector", "task",
-             "controller", "field"}
+             "controller", "field", "sensors"}
 
 
 def arm_from_dict(data: Any, *, source: str | None = None) -> Arm:
@@ -235,7 +239,10 @@ def arm_from_dict(data: Any, *, source: str | None = None) -> Arm:
                 raise TaskConstraintError(
                     f"{joint} is a prismatic joint (a position in m, not an angle): give it in "
                     "'nominal_posture'", source=source, field=f"task.nominal_posture_deg.{joint}")
-    return replace(arm, task=task, controller=_controller(top.get("controller"), arm))
+    controller = _controller(top.get("controller"), arm)
+    sensors = read_sensors(r, top.get("sensors"), arm.chain,
+                           controller.period if controller else None)
+    return replace(arm, task=task, controller=controller, sensors=sensors)
 
 
 def _controller(value: Any, arm: Arm) -> ControllerSettings | None:

@@ -1,0 +1,123 @@
+"""Sensors in the loop: the controller fed what the arm's sensors would read, through the
+estimator, instead of the plant's state (:class:`SensedController`), as an experiment's
+``sensors:`` section asks (:class:`SensedOptions`, :func:`read_sensed`).
+
+Every sample the plant's joint angles, deflections and contact force become readings: the
+gauges' ``h(q)`` (:mod:`modelgen.model.measurement`) plus an offset the estimator does not know
+(``gauge_offset``) and seeded Gaussian noise of the description's standard deviations times
+``noise``; the encoders quantised to their counts (or with their noise); the force sensor's
+``f_n (R_ee^T n)`` with noise, through its first-order filter (discretised at the period,
+``y <- b y + (1 - b) raw``, ``b = exp(-2 pi f_c T)``); with ``delay`` every reading a sample
+late. The estimator (:class:`~modelgen.control.estimator.ReferenceEstimator`, ``estimator``
+static or kalman) turns them into the angles, deflections and force the controller steps on.
+Without the section an experiment runs today's full-state loop.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..control.estimator import ReferenceEstimator, design_estimator, force_coefficients
+from ..control.law import ControlLaw
+from ..model.reader import FieldReader, join
+from ..model.sensors import ESTIMATORS
+
+SENSED_KEYS = frozenset({"estimator", "noise", "gauge_offset", "delay", "seed"})
+
+
+@dataclass(frozen=True)
+class SensedOptions:
+    """An experiment's ``sensors:`` section: the ``estimator`` (None: the arm's), the noise
+    scale ``noise`` (0: off, 1: the description's), an unknown ``gauge_offset`` [strain]
+    added to every gauge, a one-sample ``delay`` and the noise ``seed``."""
+
+    estimator: str | None = None
+    noise: float = 1.0
+    gauge_offset: float = 0.0
+    delay: bool = False
+    seed: int = 0
+
+    def text(self) -> str:
+        """One line for reports."""
+        return (f"estimator {self.estimator or 'of the arm'}, noise x{self.noise:g}, gauge "
+                f"offset {self.gauge_offset:g}, delay {'1 sample' if self.delay else 'none'}, "
+                f"seed {self.seed}")
+
+
+def read_sensed(r: FieldReader, value: Any, path: str) -> SensedOptions:
+    """The experiment's ``sensors:`` section at ``path`` (``r``'s error names the field)."""
+    d = r.mapping(value, path, SENSED_KEYS)
+    p = lambda key: join(path, key)  # noqa: E731 - a local path builder
+    return SensedOptions(
+        estimator=r.choice(d["estimator"], p("estimator"), ESTIMATORS) if "estimator" in d
+        else None,
+        noise=r.number(d.get("noise", 1.0), p("noise"), non_negative=True),
+        gauge_offset=r.number(d.get("gauge_offset", 0.0), p("gauge_offset")),
+        delay=r.boolean(d.get("delay", False), p("delay")),
+        seed=r.integer(d.get("seed", 0), p("seed"), 0, 2**31 - 1))
+
+
+class SensedController:
+    """``controller`` stepping on the estimator's output (module docstring). ``name`` seeds
+    the noise with ``options.seed``."""
+
+    def __init__(self, controller: Any, law: ControlLaw, options: SensedOptions,
+                 name: str = "") -> None:
+        from ..model.measurement import measurement_model
+
+        self.controller = controller
+        self.options = options
+        self.design = design_estimator(law, options.estimator)
+        self.coefficients = force_coefficients(law, self.design)
+        self.estimator = ReferenceEstimator(self.design, self.coefficients)
+        self.mm = measurement_model(law.model.arm)
+        self.nj = law.model.n_joints
+        force = law.model.arm.sensors.force
+        self.force_b = math.exp(-2.0 * math.pi * force.cutoff * self.design.period) \
+            if force else 0.0
+        self.seed = (zlib.crc32(name.encode()) + options.seed) % 2**32
+        self.last: Any = None
+        self.reset()
+
+    def reset(self, theta: Any = None, e: Any = None) -> None:
+        self.rng = np.random.default_rng(self.seed)
+        self.estimator.reset()
+        self.filtered: np.ndarray | None = None
+        self.pending: tuple | None = None
+        self.controller.reset(theta, e)
+
+    def readings(self, theta: np.ndarray, e: np.ndarray, f_n: float) -> tuple:
+        """The sensors' readings at the plant's state: (gauges, encoders, force)."""
+        mm, opt = self.mm, self.options
+        q = np.concatenate([theta, e])
+        G, nenc = mm.n_gauges, len(mm.encoder_index)
+        noise = opt.noise * mm.noise * self.rng.standard_normal(mm.n_readings)
+        gauges = mm.gauge_readings(q) + opt.gauge_offset + noise[:G]
+        enc = q[list(mm.encoder_index)]
+        res = mm.encoder_resolution
+        quantised = np.where(res > 0, np.round(enc / np.where(res > 0, res, 1.0)) * res,
+                             enc + noise[G:G + nenc])
+        raw = f_n * self.coefficients(q) + noise[G + nenc:]
+        self.filtered = raw if self.filtered is None else \
+            self.force_b * self.filtered + (1.0 - self.force_b) * raw
+        return gauges, quantised, self.filtered.copy()
+
+    def step(self, t: float, theta: np.ndarray, e: np.ndarray, f_n: float, p_d: np.ndarray,
+             f_d: float) -> np.ndarray:
+        now = self.readings(np.asarray(theta, float), np.asarray(e, float), float(f_n))
+        used = now
+        if self.options.delay:
+            used, self.pending = (self.pending or now), now
+        est = self.estimator.step(*used)
+        self.last = est
+        if est.status < 0:     # a reading that is not finite: hold still
+            return np.zeros(self.nj)
+        return self.controller.step(t, est.theta, est.e, est.f_n, p_d, f_d)
+
+
+__all__ = ["SENSED_KEYS", "SensedController", "SensedOptions", "read_sensed"]

@@ -156,10 +156,35 @@ def design_estimator(law: ControlLaw, kind: str | None = None) -> EstimatorDesig
         kind=kind, period=T, joints=model.joint_names, deflections=model.deflection_names,
         gauges=tuple(g.name for g in s.strain_gauges), force_axes=mm.force_axes,
         encoder_order=tuple(by_joint[j] for j in model.joint_names),
-        offset=mm.gauge_offset, range=mm.gauge_range, E=np.linalg.pinv(Ge), Ge=Ge,
-        rate_alpha=math.exp(-2.0 * math.pi * s.rate_cutoff * T), grid_joints=grid_joints,
-        centre=centre, half=half, exponents=exponents, phi=phi @ Vinv.T,
-        gain=gain @ Vinv.T, sigma=sigma @ Vinv.T, force_normal=normal / np.linalg.norm(normal))
+        offset=mm.gauge_offset, range=mm.gauge_range, E=_rounded(np.linalg.pinv(Ge)), Ge=Ge,
+        rate_alpha=float(_rounded(math.exp(-2.0 * math.pi * s.rate_cutoff * T))),
+        grid_joints=grid_joints, centre=centre, half=half, exponents=exponents,
+        phi=_polynomial(phi @ Vinv.T), gain=_polynomial(gain @ Vinv.T),
+        sigma=_polynomial(sigma @ Vinv.T), force_normal=_rounded(normal / np.linalg.norm(normal)))
+
+
+#: Significant digits of the numbers the design computes (a factorisation's last bits differ
+#: between CPUs; rounded, the emitted numbers do not).
+DIGITS = 10
+
+
+def _rounded(a: Any) -> np.ndarray:
+    """``a`` rounded to :data:`DIGITS` significant digits, entries below 1e-13 of its largest
+    set to zero."""
+    a = np.asarray(a, dtype=float)
+    top = np.abs(a).max() if a.size else 0.0
+    out = np.array([float(f"{v:.{DIGITS}g}") for v in a.ravel()]).reshape(a.shape)
+    out[np.abs(a) < 1e-13 * top] = 0.0
+    return out
+
+
+def _polynomial(coeffs: np.ndarray) -> np.ndarray:
+    """Interpolation coefficients (..., P) cleaned: in each entry those below 1e-11 of its
+    largest (a constant entry's fitting noise) zero, then :func:`_rounded`."""
+    out = coeffs.copy()
+    top = np.abs(out).max(axis=-1, keepdims=True)
+    out[np.abs(out) < 1e-11 * top] = 0.0
+    return _rounded(out)
 
 
 def _nominal_q(law: ControlLaw) -> np.ndarray:

@@ -58,14 +58,17 @@ def _environment(target: Target) -> jinja2.Environment:
         keep_trailing_newline=True, autoescape=False)
 
 
-def render(spec: EmissionSpec, target: Target) -> list[EmittedFile]:
-    """Render every template of ``target`` for ``spec`` (plus the manifest)."""
+def render(spec: EmissionSpec, target: Target,
+           extra: tuple[EmittedFile, ...] = ()) -> list[EmittedFile]:
+    """Render every template of ``target`` for ``spec`` (plus ``extra`` files, e.g. the
+    estimator's, and the manifest)."""
     env = _environment(target)
     context = render_context(spec, target)
     files = []
     for template, pattern in target.config.files:
         text = env.get_template(template).render(**context)
         files.append(EmittedFile(pattern.format(prefix=spec.prefix, unit=spec.unit), text))
+    files.extend(extra)
     manifest = {
         "generator": {"modelgen": __version__, "sympy": sp.__version__},
         "arm": spec.arm, "target": target.value, "unit": spec.unit,
@@ -92,11 +95,15 @@ def emit(law: ControlLaw, target: Target | str, out_dir: str | Path, *,
     hash (see :mod:`modelgen.output`). Refuses (``EmissionError``, before writing anything) to
     overwrite any other file, or to write through a symbolic link, unless ``force`` (which
     replaces a link itself, never its target). Each file is written to a temporary file in the
-    folder and moved into place. Returns the written paths.
+    folder and moved into place. Returns the written paths. An arm whose ``sensors:`` list
+    strain gauges also gets its estimator (:mod:`.estimator_spec`).
     """
+    from .estimator_spec import estimator_files
     from .law_spec import build_spec
 
-    return _write(build_spec(law), target, out_dir, force)
+    target = Target(target) if isinstance(target, str) else target
+    extra = tuple(EmittedFile(name, text) for name, text in estimator_files(law, target))
+    return _write(build_spec(law), target, out_dir, force, extra)
 
 
 def emit_model(model: Model, target: Target | str, out_dir: str | Path, *,
@@ -109,12 +116,12 @@ def emit_model(model: Model, target: Target | str, out_dir: str | Path, *,
 
 
 def _write(spec: EmissionSpec, target: Target | str, out_dir: str | Path,
-           force: bool) -> list[Path]:
+           force: bool, extra: tuple[EmittedFile, ...] = ()) -> list[Path]:
     from ..output import OutputFolder
 
     target = Target(target) if isinstance(target, str) else target
     out = Path(out_dir)
-    files = render(spec, target)
+    files = render(spec, target, extra)
     folder = OutputFolder(out, force=force, manifest=None, error=EmissionError)
     written = folder.write({f.name: f.text for f in files})
     for path in written:

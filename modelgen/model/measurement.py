@@ -140,6 +140,29 @@ def measurement_symbolic(arm: Arm) -> tuple[tuple[Any, ...], Any, tuple[Any, ...
     return q, f_n, n, y.xreplace(sub)
 
 
+def force_program(arm: Arm, normal: Any) -> tuple[tuple[Any, ...], list, list]:
+    """The force sensor's coefficients ``(R_ee^T n)`` on its axes, for the unit normal
+    ``normal`` (3 numbers), as a SymPy straight-line program: ``(q, definitions, exprs)``,
+    ``definitions`` the walk's ``(symbol, expression)`` pairs in order, ``exprs`` (NF) in
+    them and the coordinates' symbols ``q``; none without a force sensor."""
+    import sympy as sp
+
+    from .backends import SympyBackend
+    from .fields import check_fields
+    from .kinematics import walk_chain
+
+    q = tuple(sp.Symbol(name) for name in arm.coordinates)
+    mm = measurement_model(arm)
+    if not mm.force_axes:
+        return q, [], []
+    check_fields(arm)
+    b = SympyBackend()
+    R = walk_chain(arm, b, list(q), [0] * len(q)).end_effector.R
+    exprs = [sum(sp.sympify(R[k][axis]) * float(normal[k]) for k in range(3))
+             for axis in mm.force_axes]
+    return q, list(b.definitions), exprs
+
+
 def measurement_casadi(arm: Arm) -> Any:
     """``h`` as a CasADi Function ``h(q[n], f_n, n[3]) -> y[readings]``."""
     import casadi as ca

@@ -42,12 +42,14 @@ def test_simulate_checks_the_experiment_name_before_deriving(capsys, monkeypatch
 
     monkeypatch.setattr(pipeline, "derive", no_derivation)
     line = cli_error(capsys, "simulate", ADAM, "--experiment", "nope", "--out", tmp_path)
-    assert "no experiment named nope; known: y, z, z-suppressed" in line
+    assert ("no experiment named nope; known: y, z, z-suppressed, z-suppressed-sensed, "
+            "z-suppressed-static") in line
     assert not any(tmp_path.iterdir())
 
 
 def test_the_adam_file_declares_its_comparison():
-    assert load_experiments(EXPERIMENTS).comparisons == (("z", "z-suppressed"),)
+    assert load_experiments(EXPERIMENTS).comparisons == (
+        ("z", "z-suppressed"), ("z", "z-suppressed", "z-suppressed-sensed", "z-suppressed-static"))
 
 
 def _data() -> dict:
@@ -71,7 +73,8 @@ def test_comparisons_are_read(compare, expected):
 
 @pytest.mark.parametrize(("compare", "message"), [
     (["z"], "compare: a comparison needs 2 to 6 experiments, got 1"),
-    (["z", "w"], "compare[1]: 'w' is not an experiment of this file (y, z, z-suppressed)"),
+    (["z", "w"], "compare[1]: 'w' is not an experiment of this file (y, z, z-suppressed, "
+                 "z-suppressed-sensed, z-suppressed-static)"),
     (["z", "z"], "compare: names an experiment twice"),
     ("z", "compare: must be a list of experiment names"),
     ([["y", "z"]] * 9, "compare: at most 8 comparison plots, got 9"),

@@ -12,7 +12,9 @@
 # second, settled over the last second); `compare:` declares comparison plots.
 
 arm: adam.yaml
-compare: [z, z-suppressed]        # paper Figs. 6 and 7
+compare:
+  - [z, z-suppressed]             # paper Figs. 6 and 7
+  - [z, z-suppressed, z-suppressed-sensed, z-suppressed-static]   # full state against the sensors
 
 defaults:
   duration: 3.0
@@ -65,3 +67,28 @@ experiments:
       position: {origin: start, initial: [0.0, 0.0, 0.0],
                  changes: [{time: 0.0, offset: [0.0, 0.0, 0.1]}]}
     controller: {K_v: 32.0}
+
+  z-suppressed-sensed:
+    description: >-
+      z-suppressed with the controller fed by ADAM's sensors (adam.yaml, sensors: root strain
+      gauges on links 3 and 5, encoders, the wrist force sensor; noise assumed) through the
+      Kalman estimator.
+    settle: 3.0
+    reference:
+      force: {initial: 10.0, changes: []}
+      position: {origin: start, initial: [0.0, 0.0, 0.0],
+                 changes: [{time: 0.0, offset: [0.0, 0.0, 0.1]}]}
+    controller: {K_v: 32.0}
+    sensors: {estimator: kalman, noise: 1.0}
+
+  z-suppressed-static:
+    description: >-
+      The same with the paper's static estimator (the deflections from the static strain
+      relation, rates by a filtered difference).
+    settle: 3.0
+    reference:
+      force: {initial: 10.0, changes: []}
+      position: {origin: start, initial: [0.0, 0.0, 0.0],
+                 changes: [{time: 0.0, offset: [0.0, 0.0, 0.1]}]}
+    controller: {K_v: 32.0}
+    sensors: {estimator: static, noise: 1.0}

@@ -15,6 +15,7 @@ from ..errors import ExperimentError
 from ..model.numeric import Model
 from .drive import Drive, DriveKind
 from .merit import MeritWindows
+from .sensed_options import SensedOptions
 from .wall import Wall
 
 #: Gain names an experiment may override (the paper's Eq. 22 and Eq. 19 names).
@@ -150,7 +151,8 @@ class Experiment:
     controller gain overrides (name, then a number, a tuple of numbers, or for ``K_v``/``K_p``
     a tuple of (deflection, gain) pairs), ``arm_path`` the arm file named in the experiments
     file (resolved), ``source`` that file, ``merit`` the windows of the figures of merit as
-    given (:attr:`merit_windows` resolves them for the duration).
+    given (:attr:`merit_windows` resolves them for the duration), ``sensors`` the sensors
+    and estimator the controller steps on (None: the plant's state, the full-state loop).
     """
 
     name: str
@@ -167,6 +169,7 @@ class Experiment:
     arm_path: Path | None = None
     source: str | None = None
     merit: MeritWindows = field(default_factory=MeritWindows)
+    sensors: SensedOptions | None = None
 
     @property
     def gain_overrides(self) -> dict[str, Any]:

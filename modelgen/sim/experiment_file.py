@@ -34,6 +34,7 @@ from .experiment_sections import (
     read_reference,
     read_wall,
 )
+from .sensed_options import SENSED_KEYS, read_sensed
 
 _EXPERIMENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*\Z")
 
@@ -52,7 +53,7 @@ class ExperimentSet(dict):
 
     comparisons: tuple[tuple[str, ...], ...] = ()
 _EXPERIMENT_KEYS = {"description", "duration", "period", "settle", "output_substeps", "wall",
-                    "drive", "initial", "reference", "controller", "merit"}
+                    "drive", "initial", "reference", "controller", "merit", "sensors"}
 _REQUIRED = {"duration", "period", "wall", "drive", "initial"}
 
 
@@ -150,6 +151,7 @@ _SECTION_KEYS = {
     "wall": WALL_KEYS, "drive": {"type", "gains"},
     "initial": {"joints", "joints_deg", "deflections", "contact"},
     "reference": {"force", "position"}, "controller": set(GAIN_NAMES), "merit": MERIT_KEYS,
+    "sensors": SENSED_KEYS,
 }
 
 #: Every key an experiments file may hold, by where it is written (``experiments.<name>``
@@ -226,7 +228,8 @@ def _experiment(r: FieldReader, name: str, d: dict, path: str,
         reference=read_reference(r, d.get("reference", {}), p("reference")),
         gains=read_gains(r, d.get("controller", {}) or {}, p("controller")),
         arm_path=arm_path, source=r.source,
-        merit=read_merit(r, d.get("merit", {}) or {}, p("merit"), duration))
+        merit=read_merit(r, d.get("merit", {}) or {}, p("merit"), duration),
+        sensors=read_sensed(r, d["sensors"], p("sensors")) if d.get("sensors") else None)
 
 
 __all__ = ["KEYS", "experiments_from_dict", "load_experiments"]

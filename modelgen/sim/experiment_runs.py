@@ -180,6 +180,10 @@ class Runs:
 
         def run(exp: Experiment, **tolerances: float) -> SimulationResult:
             ctl = make_controller(self.controller, pipe, emitted, exp.resolved_gains(free))
+            if exp.sensors is not None:
+                from .sensed import SensedController
+
+                ctl = SensedController(ctl, pipe.law, exp.sensors, exp.name)
             if plant is not None:
                 ctl = MappedController(ctl, plant[1])
             return run_experiment(model, ctl, exp, **tolerances)

@@ -44,6 +44,7 @@ from .plant_model import SensorMap, models_text, plant_arm, sensor_map
 from .report import output_names, suppression_statement, write_report
 from .reproduce_fields import in_other_field
 from .reproduce_report import report_notes, summary_table
+from .sensed_report import sensed_statements
 from .settled_force import SettledForce
 from .simulate import SimulationResult
 from .verdict import Verdict
@@ -204,6 +205,8 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
 
     present = [g for g in comparisons if all(c in first.figures for c in g)]
     statements = [suppression_statement(first.figures, g, shown=first.shown) for g in present]
+    statements += sensed_statements(first.figures, all_experiments, present, pipe.arm,
+                                    shown=first.shown)
     sections: list[tuple[str, str]] = []
     if plant_data is not None and sensors is not None:
         sections.append(("Controller and plant", models_text(arm_data, arm, plant_data,

@@ -30,7 +30,8 @@ def summary_table(figures: Mapping[str, FiguresOfMerit],
     defl = [d for d in first if shown is None or d.name in shown]
     width = max([len("verdict")] + [len(v.status) for v in verdicts.values()])
     lead = f"{'verdict':<{width}}  " if verdicts else ""
-    head = (f"{lead}{'experiment':<14}{'f_n [N]':>9}{'static':>9}{'err':>9}  "
+    column = max([14] + [len(name) + 1 for name in figures])
+    head = (f"{lead}{'experiment':<{column}}{'f_n [N]':>9}{'static':>9}{'err':>9}  "
             + "  ".join(f"{d.name + ' rms':>12}" for d in defl)
             + "  " + "  ".join(f"{d.name + ' t10':>8}" for d in defl))
     lines = [head, "-" * len(head)]
@@ -50,7 +51,7 @@ def summary_table(figures: Mapping[str, FiguresOfMerit],
         verdict = verdicts.get(name)
         cell = f"{verdict.status:<{width}}  " if verdict is not None else \
             (" " * (width + 2) if verdicts else "")
-        lines.append(f"{cell}{name:<14}{s.simulated:>9.3f}{s.static:>9.3f}"
+        lines.append(f"{cell}{name:<{column}}{s.simulated:>9.3f}{s.static:>9.3f}"
                      f"{100 * s.relative_error:>8.2f}%  " + "  ".join(rms) + "  "
                      + "  ".join(decay))
         if verdict is not None and not verdict.stable:

@@ -1,6 +1,6 @@
 """Sensors in the loop: the controller fed what the arm's sensors would read, through the
 estimator, instead of the plant's state (:class:`SensedController`), as an experiment's
-``sensors:`` section asks (:class:`SensedOptions`, :func:`read_sensed`).
+``sensors:`` section asks (:mod:`modelgen.sim.sensed_options`).
 
 Every sample the plant's joint angles, deflections and contact force become readings: the
 gauges' ``h(q)`` (:mod:`modelgen.model.measurement`) plus an offset the estimator does not know
@@ -17,49 +17,13 @@ from __future__ import annotations
 
 import math
 import zlib
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from ..control.estimator import ReferenceEstimator, design_estimator, force_coefficients
 from ..control.law import ControlLaw
-from ..model.reader import FieldReader, join
-from ..model.sensors import ESTIMATORS
-
-SENSED_KEYS = frozenset({"estimator", "noise", "gauge_offset", "delay", "seed"})
-
-
-@dataclass(frozen=True)
-class SensedOptions:
-    """An experiment's ``sensors:`` section: the ``estimator`` (None: the arm's), the noise
-    scale ``noise`` (0: off, 1: the description's), an unknown ``gauge_offset`` [strain]
-    added to every gauge, a one-sample ``delay`` and the noise ``seed``."""
-
-    estimator: str | None = None
-    noise: float = 1.0
-    gauge_offset: float = 0.0
-    delay: bool = False
-    seed: int = 0
-
-    def text(self) -> str:
-        """One line for reports."""
-        return (f"estimator {self.estimator or 'of the arm'}, noise x{self.noise:g}, gauge "
-                f"offset {self.gauge_offset:g}, delay {'1 sample' if self.delay else 'none'}, "
-                f"seed {self.seed}")
-
-
-def read_sensed(r: FieldReader, value: Any, path: str) -> SensedOptions:
-    """The experiment's ``sensors:`` section at ``path`` (``r``'s error names the field)."""
-    d = r.mapping(value, path, SENSED_KEYS)
-    p = lambda key: join(path, key)  # noqa: E731 - a local path builder
-    return SensedOptions(
-        estimator=r.choice(d["estimator"], p("estimator"), ESTIMATORS) if "estimator" in d
-        else None,
-        noise=r.number(d.get("noise", 1.0), p("noise"), non_negative=True),
-        gauge_offset=r.number(d.get("gauge_offset", 0.0), p("gauge_offset")),
-        delay=r.boolean(d.get("delay", False), p("delay")),
-        seed=r.integer(d.get("seed", 0), p("seed"), 0, 2**31 - 1))
+from .sensed_options import SensedOptions
 
 
 class SensedController:
@@ -82,13 +46,18 @@ class SensedController:
             if force else 0.0
         self.seed = (zlib.crc32(name.encode()) + options.seed) % 2**32
         self.last: Any = None
-        self.reset()
+        self._restart()
 
-    def reset(self, theta: Any = None, e: Any = None) -> None:
+    def _restart(self) -> None:
         self.rng = np.random.default_rng(self.seed)
         self.estimator.reset()
         self.filtered: np.ndarray | None = None
         self.pending: tuple | None = None
+
+    def reset(self, theta: Any = None, e: Any = None) -> None:
+        """Restart the sensors (the noise from its seed) and the estimator, and reset the
+        controller."""
+        self._restart()
         self.controller.reset(theta, e)
 
     def readings(self, theta: np.ndarray, e: np.ndarray, f_n: float) -> tuple:
@@ -120,4 +89,4 @@ class SensedController:
         return self.controller.step(t, est.theta, est.e, est.f_n, p_d, f_d)
 
 
-__all__ = ["SENSED_KEYS", "SensedController", "SensedOptions", "read_sensed"]
+__all__ = ["SensedController"]

@@ -48,7 +48,8 @@ def _write(tmp_path: Path, data) -> Path:
 
 
 def test_adam_file_holds_the_three_experiments_of_the_paper(experiments):
-    assert list(experiments) == ["y", "z", "z-suppressed"]
+    assert list(experiments) == ["y", "z", "z-suppressed", "z-suppressed-sensed",
+                                 "z-suppressed-static"]
     for exp in experiments.values():
         assert exp.duration == 3.0 and exp.period == 0.01
         assert exp.wall.normal == (0.0, 1.0, 0.0)
@@ -64,6 +65,13 @@ def test_adam_file_holds_the_three_experiments_of_the_paper(experiments):
         assert exp.arm_path is not None and exp.arm_path.resolve() == ARMS_DIR / "adam.yaml"
     y, z, zs = experiments["y"], experiments["z"], experiments["z-suppressed"]
     assert y.settle == 0.0 and z.settle >= 2.0 and zs.settle == z.settle
+    assert y.sensors is None and z.sensors is None and zs.sensors is None
+    for name, estimator in (("z-suppressed-sensed", "kalman"), ("z-suppressed-static", "static")):
+        sensed = experiments[name]
+        assert sensed.sensors is not None and sensed.sensors.estimator == estimator
+        assert sensed.sensors.noise == 1.0 and not sensed.sensors.delay
+        assert (sensed.reference, sensed.gains, sensed.settle) == (zs.reference, zs.gains,
+                                                                   zs.settle)
     assert y.gain_overrides == {"K_v": 0.0}
     assert z.gain_overrides == {"K_v": 0.0}
     assert zs.gain_overrides == {"K_v": 32.0}

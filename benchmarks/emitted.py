@@ -22,7 +22,10 @@ the ratio to the emitted C controller step. Measured:
   live, at the nominal posture with small deflections, f_n = 5 N, f_d = 10 N. Two more C rows
   show where the step's time goes: its libm calls alone, the sine and cosine of its 7 angles
   (one ``sincos`` call each) and its 20 ``fmin``/``fmax``, which gcc leaves as library calls
-  at -O2 (their NaN and signed-zero rules differ from the minsd/maxsd instructions).
+  at -O2 (their NaN and signed-zero rules differ from the minsd/maxsd instructions). The
+  estimator (``generated/adam/c/adam_estimator.c``, Kalman) runs alone on changing readings
+  (the gauges' noise-free readings at the operating point, the encoders, 5 N on the force
+  sensor) and then as one sensed sample: the estimator, its estimate into the step.
 * Python, ``time.perf_counter_ns`` around a loop calibrated to about ``--target`` seconds per
   repeat, cycling over 64 precomputed slightly different inputs: the CasADi Functions of M(q)
   and of the forward kinematics p(q) (``model.functions[...](q)``, returning a DM); SymPy
@@ -159,6 +162,14 @@ def c_compiler() -> str:
     return cc
 
 
+def gauge_readings(model: Any, point: Point) -> np.ndarray:
+    """The strain gauges' noise-free readings at the operating point (the estimator's
+    input)."""
+    from modelgen.model.measurement import measurement_model
+
+    return measurement_model(model.arm).gauge_readings(point.q)
+
+
 def run_c(model: Any, point: Point, work: Path, iterations: int, repeat: int
           ) -> tuple[dict[str, list[float]], dict[str, np.ndarray], str]:
     """Write, compile and run the C driver; per-repeat ns/call by name, the check outputs and
@@ -170,7 +181,8 @@ def run_c(model: Any, point: Point, work: Path, iterations: int, repeat: int
     gen.generate(str(work) + os.sep)
     values = {"THETA": _c_array(point.theta), "E": _c_array(point.e), "PD": _c_array(point.p_d),
               "FN": f"{point.f_n:.17g}", "FD": f"{point.f_d:.17g}",
-              "KV": f"{GAINS['K_v']:.17g}", "DELTA": f"{DELTA:.17g}"}
+              "KV": f"{GAINS['K_v']:.17g}", "DELTA": f"{DELTA:.17g}",
+              "GAUGES": _c_array(gauge_readings(model, point))}
     source = DRIVER_FILE.read_text()
     for name, value in values.items():
         source = source.replace(f"@{name}@", value)
@@ -178,6 +190,7 @@ def run_c(model: Any, point: Point, work: Path, iterations: int, repeat: int
     exe = work / "bench"
     cmd = [c_compiler(), "-O2", "-std=c99", "-I", str(C_DIR), "-I", str(work), "-o", str(exe),
            str(work / "driver.c"), str(C_DIR / "adam_controller.c"),
+           str(C_DIR / "adam_estimator.c"),
            str(work / "casadi_mass_matrix.c"), "-lm"]
     result = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if result.returncode != 0:
@@ -437,6 +450,9 @@ def result_rows(c_times: dict[str, list[float]], py_times: dict[str, list[float]
     ops = operation_counts()
     rows = [
         Row(f"emitted C `adam_controller_step` ({ops['step']})", "C loop", c_times["c_step"]),
+        Row("emitted C `adam_estimator_step` (Kalman, readings changing)", "C loop",
+            c_times["c_estimator"]),
+        Row("emitted C estimator + step (one sensed sample)", "C loop", c_times["c_sensed"]),
         Row(f"emitted C `adam_mass_matrix` M(q) ({ops['mass_matrix']})", "C loop",
             c_times["c_mass_matrix"]),
         Row("CasADi codegen M(q) (`CodeGenerator`, -O2)", "C loop",

@@ -8,6 +8,7 @@
 #include <time.h>
 
 #include "adam_controller.h"
+#include "adam_estimator.h"
 #include "casadi_mass_matrix.h"
 
 static volatile double sink;
@@ -19,6 +20,7 @@ static const double F_N0 = @FN@;
 static const double F_D0 = @FD@;
 static const double K_V = @KV@;
 #define DELTA @DELTA@
+static const double GAUGES0[ADAM_ESTIMATOR_NG] = @GAUGES@;
 
 static double now_ns(void)
 {
@@ -123,6 +125,68 @@ static double time_step(long n)
         in.p_d[2] = PD0[2] + d;
         in.f_n = F_N0 + d;
         status = adam_controller_step(&st, &in, &out);
+        sink += out.theta_dot_com[0] + out.theta_dot_com[1] + out.theta_dot_com[2]
+            + (double)status;
+    }
+    return (now_ns() - t0) / (double)n;
+}
+
+static void set_readings(adam_estimator_inputs *r, double d)
+{
+    int k;
+    for (k = 0; k < ADAM_ESTIMATOR_NG; ++k) r->gauges[k] = GAUGES0[k] + 0.001 * d;
+    r->encoders[0] = THETA0[0] + d;
+    r->encoders[1] = THETA0[1] - d;
+    r->encoders[2] = THETA0[2] + d;
+    r->force[0] = 0.1 * d;
+    r->force[1] = F_N0 + d;
+    r->force[2] = -0.1 * d;
+}
+
+/* the estimator alone, on changing readings */
+static double time_estimator(long n)
+{
+    adam_estimator_state es;
+    adam_estimator_inputs r;
+    adam_estimator_outputs eo;
+    long i;
+    double t0;
+    adam_estimator_init(&es);
+    t0 = now_ns();
+    for (i = 0; i < n; ++i) {
+        int status;
+        set_readings(&r, DELTA * (double)(i & 1023));
+        status = adam_estimator_step(&es, &r, &eo);
+        sink += eo.e[0] + eo.e[3] + eo.f_n + (double)status;
+    }
+    return (now_ns() - t0) / (double)n;
+}
+
+/* one sensed sample: the estimator, its estimate into the step */
+static double time_sensed(long n)
+{
+    adam_estimator_state es;
+    adam_estimator_inputs r;
+    adam_estimator_outputs eo;
+    adam_controller_state st;
+    adam_inputs in;
+    adam_outputs out;
+    long i;
+    int k;
+    double t0;
+    adam_estimator_init(&es);
+    fresh(&st, &in);
+    t0 = now_ns();
+    for (i = 0; i < n; ++i) {
+        const double d = DELTA * (double)(i & 1023);
+        int status;
+        set_readings(&r, d);
+        status = adam_estimator_step(&es, &r, &eo);
+        for (k = 0; k < 3; ++k) in.theta[k] = eo.theta[k];
+        for (k = 0; k < 4; ++k) in.e[k] = eo.e[k];
+        in.f_n = eo.f_n;
+        in.p_d[0] = PD0[0] + d;
+        status += adam_controller_step(&st, &in, &out);
         sink += out.theta_dot_com[0] + out.theta_dot_com[1] + out.theta_dot_com[2]
             + (double)status;
     }
@@ -251,6 +315,8 @@ int main(int argc, char **argv)
     for (r = 0; r < repeat; ++r) {
         printf("overhead %.4f\n", time_overhead(n));
         printf("c_step %.4f\n", time_step(n));
+        printf("c_estimator %.4f\n", time_estimator(n));
+        printf("c_sensed %.4f\n", time_sensed(n));
         printf("trig %.4f\n", time_trig(n));
         printf("minmax %.4f\n", time_minmax(n));
         printf("c_mass_matrix %.4f\n", time_mass_matrix(n));

@@ -6,6 +6,7 @@ out by the target's ``estimator.*`` templates (:func:`estimator_files`). An arm 
 
 from __future__ import annotations
 
+import logging
 from typing import TYPE_CHECKING, Any
 
 import jinja2
@@ -13,12 +14,15 @@ import sympy as sp
 
 from ..control.estimator import ESTIMATOR_STATUS, EstimatorDesign, design_estimator
 from ..control.estimator_program import EstimatorProgram, estimator_program
+from ..model.fields.strain import uncovered_gauges
 from ..model.measurement import force_program
 from ..program import Program
 from .targets import Target, TargetConfig
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..control.law import ControlLaw
+
+log = logging.getLogger(__name__)
 
 #: The templates of each target and the files they become (``{prefix}``: the arm's name).
 ESTIMATOR_FILES = {
@@ -31,8 +35,18 @@ _LET = {"c": "const double {name} = {code};", "python": "{name} = {code}"}
 
 
 def has_estimator(law: ControlLaw) -> bool:
-    """Whether ``law``'s arm gets an emitted estimator (its sensors list a strain gauge)."""
-    return bool(law.model.arm.sensors.strain_gauges)
+    """Whether ``law``'s arm gets an emitted estimator: its sensors list a strain gauge and
+    the links' fields give every gauge's strain (a gauge on a massless rod in the beam field
+    is not covered: then no estimator, and a warning)."""
+    arm = law.model.arm
+    if not arm.sensors.strain_gauges:
+        return False
+    uncovered = uncovered_gauges(arm)
+    if uncovered:
+        log.warning("no estimator emitted: the gauges %s are on massless rods in the beam "
+                    "field, whose strain the measurement model does not cover",
+                    ", ".join(uncovered))
+    return not uncovered
 
 
 #: The last estimators built, by what they are built from (emitting C and then Python builds

@@ -234,7 +234,8 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
         progress(summary_table(second.figures, second.settled, second.verdicts,
                                shown=second.shown))
         for g in present:
-            progress(suppression_statement(second.figures, g, shown=second.shown))
+            if all(n in second.figures for n in g):   # the sensed runs may not be repeated
+                progress(suppression_statement(second.figures, g, shown=second.shown))
         verdicts.update({f"{field}/{n}": v for n, v in second.verdicts.items()})
     progress(f"wrote {report} and {len(first.plots)} plots, {len(first.csvs)} CSV files in "
              f"{out} ({steps.timings['total']:.1f} s)")

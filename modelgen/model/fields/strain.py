@@ -19,6 +19,8 @@ curvature depends on the posture; its gauges are refused (:func:`check_gauge`).
 
 from __future__ import annotations
 
+from typing import Any
+
 from ...errors import ArmError
 from ..elements import ElasticLink
 from ..sensors import StrainGauge
@@ -30,6 +32,14 @@ def check_gauge(link: ElasticLink, gauge: StrainGauge, path: str) -> None:
         raise ArmError("a strain gauge on a massless rod in the beam field is not covered (its "
                        "curvature is condensed over the chain); use the cantilever field or "
                        "give the rod its mass", field=path)
+
+
+def uncovered_gauges(arm: Any) -> list[str]:
+    """The names of ``arm``'s strain gauges whose link's field gives no strain here (see
+    :func:`check_gauge`); empty when every gauge is covered."""
+    links = {link.name: link for link in arm.elastic_links}
+    return [g.name for g in arm.sensors.strain_gauges
+            if links[g.link].field == "beam" and not links[g.link].has_beam_nodes]
 
 
 def gauge_coefficients(link: ElasticLink, gauge: StrainGauge) -> dict[int, float]:

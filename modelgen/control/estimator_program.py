@@ -79,35 +79,7 @@ def estimator_program(design: EstimatorDesign, force: tuple[tuple[sp.Symbol, ...
             (a * x0[ne + k] + (1 - a) * (e_static[k] - x0[k]) / T, on), (0.0, True)),
             f"e_dot_{k}") for k in range(ne)]
     else:
-        b.section("Kalman: the gains' interpolation in the posture")
-        u = [b.let(Clamp((theta[j] - float(d.centre[g])) / float(d.half[g]), -1.0, 1.0),
-                   f"u_{g}") for g, j in enumerate(d.grid_joints)]
-        powers = [[sp.Float(1.0)] + [b.let(u[g] ** k) for k in range(1, 1 + max(
-            (ks[g] for ks in d.exponents), default=0))] for g in range(len(u))]
-        mono = [b.let(sp.Mul(*[powers[g][k] for g, k in enumerate(ks)]))
-                for ks in d.exponents]
-
-        def interpolate(coeffs: np.ndarray) -> sp.Expr:
-            return b.let(_sum(float(c) * m for c, m in zip(coeffs, mono, strict=True)
-                              if c != 0.0))
-
-        b.section("Kalman: prediction, innovation, update")
-        xp = [b.let(_sum(interpolate(d.phi[r, c]) * x0[c] for c in range(ns)
-                         if np.any(d.phi[r, c])), f"x_pred_{r}")
-              for r in range(ns)]
-        nu = [b.let(strain[i] - _sum(float(d.Ge[i, k]) * xp[k] for k in range(ne)
-                                     if d.Ge[i, k] != 0.0), f"innovation_{i}")
-              for i in range(ng)]
-        sigma = [interpolate(d.sigma[i]) for i in range(ng)]
-        innovation_flag = _flag(b, [sp.Gt(sp.Abs(nu[i]), INNOVATION_LIMIT * sigma[i])
-                                    for i in range(ng)], "innovation_large")
-        updated = [b.let(xp[r] + _sum(interpolate(d.gain[r, i]) * nu[i] for i in range(ng)
-                                      if np.any(d.gain[r, i])))
-                   for r in range(ns)]
-        first = e_static + [sp.Float(0.0)] * ne + e_static
-        new = [b.let(sp.Piecewise((updated[r], on), (first[r], True)), f"x_next_{r}")
-               for r in range(ns)]
-        innovation_flag = b.let(sp.Piecewise((innovation_flag, on), (0.0, True)))
+        new, innovation_flag = _kalman(b, d, theta, strain, e_static, x0, on)
 
     b.section("the contact force along the wall's normal, from the force sensor")
     f_n: sp.Expr = sp.Float(0.0)
@@ -126,3 +98,42 @@ def estimator_program(design: EstimatorDesign, force: tuple[tuple[sp.Symbol, ...
     return EstimatorProgram(program, {"gauges": y, "encoders": enc, "force": yf},
                             {"started": [started], "theta": theta0, "theta_dot": w0,
                              "x": x0})
+
+
+def _kalman(b: ProgramBuilder, d: EstimatorDesign, theta: list, strain: list, e_static: list,
+            x0: list[sp.Symbol], on: Any) -> tuple[list, sp.Expr]:
+    """The Kalman filter's part of the program: the next state (3 NE) and the innovation
+    flag."""
+    ne, ng = len(d.deflections), len(d.gauges)
+    ns = 3 * ne
+    b.section("Kalman: the gains' interpolation in the posture")
+    u = [b.let(Clamp((theta[j] - float(d.centre[g])) / float(d.half[g]), -1.0, 1.0),
+               f"u_{g}") for g, j in enumerate(d.grid_joints)]
+    powers = [[sp.Float(1.0)] + [b.let(u[g] ** k) for k in range(1, 1 + max(
+        (ks[g] for ks in d.exponents), default=0))] for g in range(len(u))]
+    mono = [b.let(sp.Mul(*[powers[g][k] for g, k in enumerate(ks)]))
+            for ks in d.exponents]
+
+    def interpolate(coeffs: np.ndarray) -> sp.Expr:
+        return b.let(_sum(float(c) * m for c, m in zip(coeffs, mono, strict=True)
+                          if c != 0.0))
+
+    b.section("Kalman: prediction, innovation, update")
+    xp = [b.let(_sum(interpolate(d.phi[r, c]) * x0[c] for c in range(ns)
+                     if np.any(d.phi[r, c])), f"x_pred_{r}")
+          for r in range(ns)]
+    nu = [b.let(strain[i] - _sum(float(d.Ge[i, k]) * xp[k] for k in range(ne)
+                                 if d.Ge[i, k] != 0.0), f"innovation_{i}")
+          for i in range(ng)]
+    sigma = [interpolate(d.sigma[i]) for i in range(ng)]
+    innovation_flag = _flag(b, [sp.Gt(sp.Abs(nu[i]), INNOVATION_LIMIT * sigma[i])
+                                for i in range(ng)], "innovation_large")
+    updated = [b.let(xp[r] + _sum(interpolate(d.gain[r, i]) * nu[i] for i in range(ng)
+                                  if np.any(d.gain[r, i])))
+               for r in range(ns)]
+    first = e_static + [sp.Float(0.0)] * ne + e_static
+    new = [b.let(sp.Piecewise((updated[r], on), (first[r], True)), f"x_next_{r}")
+           for r in range(ns)]
+    innovation_flag = b.let(sp.Piecewise((innovation_flag, on), (0.0, True)))
+
+    return new, innovation_flag

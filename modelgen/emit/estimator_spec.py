@@ -7,6 +7,7 @@ out by the target's ``estimator.*`` templates (:func:`estimator_files`). An arm 
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import jinja2
@@ -24,6 +25,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 log = logging.getLogger(__name__)
 
+#: The templates' folder (the package's, as :mod:`modelgen.emit` uses).
+TEMPLATES = Path(__file__).resolve().parent.parent / "templates"
 #: The templates of each target and the files they become (``{prefix}``: the arm's name).
 ESTIMATOR_FILES = {
     "c": (("estimator.h.jinja", "{prefix}_estimator.h"),
@@ -146,8 +149,6 @@ def estimator_files(law: ControlLaw, target: Target) -> list[tuple[str, str]]:
     """``(name, text)`` of each estimator file for ``target`` (none without gauges)."""
     if not has_estimator(law):
         return []
-    from . import TEMPLATES
-
     env = jinja2.Environment(
         loader=jinja2.FileSystemLoader(TEMPLATES / target.config.template_dir),
         undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,

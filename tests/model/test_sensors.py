@@ -201,3 +201,12 @@ def test_show_prints_the_measurement_model(capsys: pytest.CaptureFixture[str],
     coefficient = 2.0 * 3 * C * (LE - 0.1) / LE**3
     assert f"g0 [-] = {coefficient:.12g}"[:20] in out
     assert measurement_text(modelgen.arm_from_dict(one_link())) == ""
+
+
+def test_the_urdf_import_writes_no_sensors() -> None:
+    from modelgen.model.urdf import import_urdf
+
+    urdf = catalogue.ARMS_DIR / "urdf"
+    data = import_urdf(urdf / "two_link_flex.urdf", urdf / "two_link_flex.flex.yaml")
+    assert "sensors" not in data
+    assert modelgen.arm_from_dict(data).sensors.empty

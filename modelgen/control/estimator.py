@@ -22,7 +22,7 @@ Every sample (period T of the controller):
   interpolated by the polynomial through them (in the joint clamped to the grid);
 * the contact force: ``f_n = (a . y_f) / (a . a)``, ``a = (R_ee^T n)`` on the sensor's axes
   at the estimated ``q``, ``n`` the wall's unit normal at the nominal posture (exact for a
-  plane wall); 0 without a force sensor.
+  plane wall), ``a . a`` at least :data:`MIN_FORCE_PROJECTION`; 0 without a force sensor.
 
 Status bits (warnings, the outputs still valid): :data:`ESTIMATOR_GAUGE_RANGE` (a reading
 beyond its gauge's range), :data:`ESTIMATOR_INNOVATION` (a Kalman innovation beyond
@@ -59,6 +59,9 @@ EQUILIBRIUM_NOISE = 0.02
 MIN_GAUGE_NOISE = 1e-8
 #: An innovation beyond this many of its standard deviations sets ESTIMATOR_INNOVATION.
 INNOVATION_LIMIT = 6.0
+#: The least ``a . a`` the force estimate divides by (axes nearly along the wall give a
+#: small force, never a division by zero).
+MIN_FORCE_PROJECTION = 1e-6
 #: The gain grid: half its width about the nominal posture [rad] and its points per joint.
 GRID_HALF_WIDTH = math.radians(30.0)
 GRID_POINTS = 7
@@ -320,7 +323,7 @@ class ReferenceEstimator:
         if d.force_axes:
             c = np.asarray(self.force_coefficients(np.concatenate([theta, x[:ne]])),
                            dtype=float).ravel()
-            f_n = float(c @ yf / (c @ c))
+            f_n = float(c @ yf / max(c @ c, MIN_FORCE_PROJECTION))
         self.state = EstimatorState(True, theta, theta_dot, x)
         return Estimate(theta, theta_dot, x[:ne].copy(), x[ne:2 * ne].copy(), f_n, status)
 

@@ -18,7 +18,7 @@ import numpy as np
 import sympy as sp
 
 from ..program import Clamp, Finite, Program, ProgramBuilder
-from .estimator import INNOVATION_LIMIT, EstimatorDesign
+from .estimator import INNOVATION_LIMIT, MIN_FORCE_PROJECTION, EstimatorDesign
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,8 @@ def estimator_program(design: EstimatorDesign, force: tuple[tuple[sp.Symbol, ...
         c = [b.let(sp.sympify(expr).xreplace(sub), f"force_axis_{i}")
              for i, expr in enumerate(exprs)]
         f_n = b.let(_sum(c[i] * yf[i] for i in range(nf))
-                    / _sum(c[i] * c[i] for i in range(nf)), "f_n")
+                    / sp.Max(_sum(c[i] * c[i] for i in range(nf)), MIN_FORCE_PROJECTION),
+                    "f_n")
     ok = sp.And(*[Finite(s) for s in y + enc + yf])
     program = b.build({"theta": theta, "theta_dot": rate, "e": new[:ne],
                        "e_dot": new[ne:2 * ne], "f_n": [f_n], "x_next": new,

@@ -8,8 +8,10 @@ gauges' ``h(q)`` (:mod:`modelgen.model.measurement`) plus an offset the estimato
 ``noise``; the encoders quantised to their counts (or with their noise); the force sensor's
 ``f_n (R_ee^T n)`` with noise, through its first-order filter (discretised at the period,
 ``y <- b y + (1 - b) raw``, ``b = exp(-2 pi f_c T)``); with ``delay`` every reading a sample
-late. The estimator (:class:`~modelgen.control.estimator.ReferenceEstimator`, ``estimator``
-static or kalman) turns them into the angles, deflections and force the controller steps on.
+late. The estimator (the emitted Python one when the emitted Python controller is in the loop
+and the arm's estimator is asked for, else :class:`~modelgen.control.estimator.
+ReferenceEstimator`, equal to it to 1e-12) turns them into the angles, deflections and force
+the controller steps on.
 Without the section an experiment runs today's full-state loop.
 """
 
@@ -17,28 +19,60 @@ from __future__ import annotations
 
 import math
 import zlib
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..control.estimator import ReferenceEstimator, design_estimator, force_coefficients
+from ..control.estimator import (
+    Estimate,
+    ReferenceEstimator,
+    design_estimator,
+    force_coefficients,
+)
 from ..control.law import ControlLaw
 from .sensed_options import SensedOptions
 
 
+class EmittedPythonEstimator:
+    """The emitted Python estimator (``<arm>_estimator.py``) behind the reference's
+    interface (``reset()``, ``step(gauges, encoders, force) -> Estimate``)."""
+
+    def __init__(self, path: Path) -> None:
+        from .controllers import load_emitted_python
+
+        self.estimator = load_emitted_python(path).Estimator()
+
+    def reset(self) -> None:
+        self.estimator.reset()
+
+    def step(self, gauges: Any, encoders: Any, force: Any) -> Estimate:
+        status = int(self.estimator.step(gauges, encoders, force))
+        o = self.estimator.outputs
+        return Estimate(np.array(o.theta, dtype=float), np.array(o.theta_dot, dtype=float),
+                        np.array(o.e, dtype=float), np.array(o.e_dot, dtype=float),
+                        float(o.f_n), status)
+
+
 class SensedController:
     """``controller`` stepping on the estimator's output (module docstring). ``name`` seeds
-    the noise with ``options.seed``."""
+    the noise with ``options.seed``. With ``emitted`` (the folder of the emitted Python) the
+    emitted estimator runs when it is the one asked for (the arm's), else the reference."""
 
     def __init__(self, controller: Any, law: ControlLaw, options: SensedOptions,
-                 name: str = "") -> None:
+                 name: str = "", emitted: Path | None = None) -> None:
         from ..model.measurement import measurement_model
 
         self.controller = controller
         self.options = options
         self.design = design_estimator(law, options.estimator)
         self.coefficients = force_coefficients(law, self.design)
-        self.estimator = ReferenceEstimator(self.design, self.coefficients)
+        path = None if emitted is None else emitted / f"{law.model.arm.name}_estimator.py"
+        if path is not None and path.is_file() and \
+                self.design.kind == law.model.arm.sensors.estimator:
+            self.estimator: Any = EmittedPythonEstimator(path)
+        else:
+            self.estimator = ReferenceEstimator(self.design, self.coefficients)
         self.mm = measurement_model(law.model.arm)
         self.nj = law.model.n_joints
         force = law.model.arm.sensors.force
@@ -89,4 +123,4 @@ class SensedController:
         return self.controller.step(t, est.theta, est.e, est.f_n, p_d, f_d)
 
 
-__all__ = ["SensedController"]
+__all__ = ["EmittedPythonEstimator", "SensedController"]

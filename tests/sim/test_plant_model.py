@@ -32,8 +32,10 @@ def _short_experiments(tmp_path: Path) -> Path:
 
 
 def _adam_variant(tmp_path: Path, name: str, edit) -> Path:
-    """arms/adam.yaml with ``edit`` applied to its data, written as ``name``."""
+    """arms/adam.yaml with ``edit`` applied to its data, written as ``name`` (without its
+    sensors section: a plant's description needs none)."""
     data = yaml.safe_load(ADAM.read_text())
+    data.pop("sensors")
     edit(data)
     path = tmp_path / name
     path.write_text(yaml.safe_dump(data, sort_keys=False))

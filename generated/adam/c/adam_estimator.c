@@ -236,7 +236,7 @@ int adam_estimator_step(adam_estimator_state *state,
         const double force_axis_0 = 1.0*v197;
         const double force_axis_1 = -1.0*v196;
         const double force_axis_2 = 1.0*v189;
-        const double f_n = (inputs->force[0]*force_axis_0 + inputs->force[1]*force_axis_1 + inputs->force[2]*force_axis_2)/((force_axis_0*force_axis_0) + (force_axis_1*force_axis_1) + (force_axis_2*force_axis_2));
+        const double f_n = (inputs->force[0]*force_axis_0 + inputs->force[1]*force_axis_1 + inputs->force[2]*force_axis_2)/((1e-06) > ((force_axis_0*force_axis_0) + (force_axis_1*force_axis_1) + (force_axis_2*force_axis_2)) ? (1e-06) : ((force_axis_0*force_axis_0) + (force_axis_1*force_axis_1) + (force_axis_2*force_axis_2)));
         const double out_0 = theta_0;
         const double out_1 = theta_1;
         const double out_2 = theta_2;

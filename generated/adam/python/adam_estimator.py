@@ -256,7 +256,7 @@ def step(state, inputs, outputs):
     force_axis_0 = 1.0*v197
     force_axis_1 = -1.0*v196
     force_axis_2 = 1.0*v189
-    f_n = (inputs.force[0]*force_axis_0 + inputs.force[1]*force_axis_1 + inputs.force[2]*force_axis_2)/(force_axis_0**2 + force_axis_1**2 + force_axis_2**2)
+    f_n = (inputs.force[0]*force_axis_0 + inputs.force[1]*force_axis_1 + inputs.force[2]*force_axis_2)/max(1e-06, force_axis_0**2 + force_axis_1**2 + force_axis_2**2)
     out_0 = theta_0
     out_1 = theta_1
     out_2 = theta_2

@@ -183,7 +183,8 @@ class Runs:
             if exp.sensors is not None:
                 from .sensed import SensedController
 
-                ctl = SensedController(ctl, pipe.law, exp.sensors, exp.name,
+                ctl = SensedController(ctl, pipe.law.with_overrides(exp.resolved_gains(free)),
+                                       exp.sensors, exp.name,
                                        emitted.get("python") if self.controller == "python"
                                        else None)
             if plant is not None:

@@ -84,7 +84,12 @@ def linearize_experiment(pipe: Pipeline, experiment: Experiment, *,
                          guess: Any = None) -> Linearization:
     """Linearize the sampled loop of ``experiment`` on ``pipe`` (see the module docstring),
     with the experiment's gain overrides and ``overrides`` on top (``period`` [s] sets the
-    controller's period and the sample period together, as a sweep does)."""
+    controller's period and the sample period together, as a sweep does). An experiment
+    with sensors in the loop is refused: the linearization is the full-state loop's."""
+    if experiment.sensors is not None:
+        raise ModelgenError(f"experiment {experiment.name} feeds the controller through its "
+                            "sensors and estimator; the linearization covers the full-state "
+                            "loop only (linearize the experiment without its sensors section)")
     start = time.perf_counter()
     gains = {**experiment.resolved_gains(pipe.decomposition.free_deflections),
              **dict(overrides or {})}

@@ -57,7 +57,8 @@ class EmittedPythonEstimator:
 class SensedController:
     """``controller`` stepping on the estimator's output (module docstring). ``name`` seeds
     the noise with ``options.seed``. With ``emitted`` (the folder of the emitted Python) the
-    emitted estimator runs when it is the one asked for (the arm's), else the reference."""
+    emitted estimator runs when it is the one asked for (the arm's, at the arm's period),
+    else the reference."""
 
     def __init__(self, controller: Any, law: ControlLaw, options: SensedOptions,
                  name: str = "", emitted: Path | None = None) -> None:
@@ -68,7 +69,8 @@ class SensedController:
         self.design = design_estimator(law, options.estimator)
         self.coefficients = force_coefficients(law, self.design)
         path = None if emitted is None else emitted / f"{law.model.arm.name}_estimator.py"
-        if path is not None and path.is_file() and \
+        same_period = law.settings is None or float(law.gains.period) == law.settings.period
+        if path is not None and path.is_file() and same_period and \
                 self.design.kind == law.model.arm.sensors.estimator:
             self.estimator: Any = EmittedPythonEstimator(path)
         else:

@@ -113,7 +113,12 @@ def run_case(inputs: Mapping[str, Any]) -> dict[str, Any]:
         return _failure(inputs, "failed", f"{type(exc).__name__}: {exc}",
                         time.perf_counter() - start)
     try:
-        result = run_experiment(pipe.model, ReferenceController(law), experiment, plant=plant)
+        controller: Any = ReferenceController(law)
+        if experiment.sensors is not None:    # the sensors and estimator in the loop
+            from ..sim.sensed import SensedController
+
+            controller = SensedController(controller, law, experiment.sensors, name)
+        result = run_experiment(pipe.model, controller, experiment, plant=plant)
     except SimulationError as exc:
         return _failure(inputs, INTEGRATOR_FAILURE, str(exc), time.perf_counter() - start)
     except Exception as exc:  # noqa: BLE001 - a case that fails is a row

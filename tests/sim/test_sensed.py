@@ -132,3 +132,12 @@ def test_noise_free_estimates_settle_on_the_plant_in_the_loop(adam_pipeline: Any
     assert scale > 1e-4                                    # the arm does deflect
     for e, est in late:
         assert np.abs(est - e).max() <= 0.01 * scale
+
+
+def test_linearize_refuses_a_sensed_experiment(adam_pipeline: Any) -> None:
+    from modelgen.errors import ModelgenError
+    from modelgen.sim.linearize import linearize_experiment
+
+    exps = load_experiments(catalogue.ARMS_DIR / "adam-experiments.yaml")
+    with pytest.raises(ModelgenError, match="covers the full-state loop only"):
+        linearize_experiment(adam_pipeline, exps["z-suppressed-sensed"])

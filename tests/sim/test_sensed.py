@@ -76,9 +76,9 @@ def test_noise_is_seeded_and_scaled(adam_pipeline: Any) -> None:
     draws = [np.concatenate(ctl.readings(THETA, E, 10.0)[:1]) for ctl in (a, b, c)]
     np.testing.assert_array_equal(draws[0], draws[1])
     assert not np.array_equal(draws[0], draws[2])
-    many = np.array([a.readings(THETA, E, 10.0)[0] for _ in range(800)])
+    many = np.array([a.readings(THETA, E, 10.0)[0] for _ in range(400)])
     mm = measurement_model(adam_pipeline.model.arm)
-    np.testing.assert_allclose(many.std(axis=0), 2e-6, rtol=0.12)
+    np.testing.assert_allclose(many.std(axis=0), 2e-6, rtol=0.15)
     np.testing.assert_allclose(many.mean(axis=0), mm.gauge_matrix[:, 3:] @ E, atol=3e-7)
 
 

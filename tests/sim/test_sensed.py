@@ -141,3 +141,25 @@ def test_linearize_refuses_a_sensed_experiment(adam_pipeline: Any) -> None:
     exps = load_experiments(catalogue.ARMS_DIR / "adam-experiments.yaml")
     with pytest.raises(ModelgenError, match="covers the full-state loop only"):
         linearize_experiment(adam_pipeline, exps["z-suppressed-sensed"])
+
+
+@pytest.mark.slow
+def test_the_kalman_loop_keeps_most_of_the_full_state_suppression(adam_pipeline: Any) -> None:
+    from modelgen.sim.merit import figures_of_merit
+
+    exps = load_experiments(catalogue.ARMS_DIR / "adam-experiments.yaml")
+    free = adam_pipeline.decomposition.free_deflections
+    rms = {}
+    for name in ("z", "z-suppressed", "z-suppressed-sensed"):
+        exp = exps[name]
+        law = adam_pipeline.law.with_overrides(exp.resolved_gains(free))
+        ctl: Any = ReferenceController(law)
+        if exp.sensors is not None:
+            ctl = SensedController(ctl, law, exp.sensors, name)
+        fig = figures_of_merit(run_experiment(adam_pipeline.model, ctl, exp), name=name,
+                               **exp.merit_arguments())
+        rms[name] = {d.name: d.rms[1] for d in fig.deflections}       # 0.5-1 s
+    for d in ("dz3", "dz5"):
+        full = rms["z"][d] / rms["z-suppressed"][d]
+        sensed = rms["z"][d] / rms["z-suppressed-sensed"][d]
+        assert full > 5.0 and sensed >= 0.8 * full, (d, full, sensed)

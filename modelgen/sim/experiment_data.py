@@ -15,6 +15,7 @@ from ..errors import ExperimentError
 from ..model.numeric import Model
 from .drive import Drive, DriveKind
 from .merit import MeritWindows
+from .sensed_options import SensedOptions
 from .wall import Wall
 
 #: Gain names an experiment may override (the paper's Eq. 22 and Eq. 19 names).
@@ -153,7 +154,9 @@ class Experiment:
     a tuple of (deflection, gain) pairs), ``arm_path`` the arm file named in the experiments
     file (resolved), ``source`` that file, ``merit`` the windows of the figures of merit as
     given (:attr:`merit_windows` resolves them for the duration), ``sensing_delay`` the
-    samples by which what the controller senses lags the plant.
+    samples by which what the controller senses lags the plant (the full-state loop's),
+    ``sensors`` the sensors and estimator the controller steps on (None: the plant's state,
+    the full-state loop).
     """
 
     name: str
@@ -172,6 +175,7 @@ class Experiment:
     merit: MeritWindows = field(default_factory=MeritWindows)
     #: The samples by which the controller's readings lag the plant (0: none).
     sensing_delay: int = 0
+    sensors: SensedOptions | None = None
 
     @property
     def gain_overrides(self) -> dict[str, Any]:

@@ -35,6 +35,7 @@ from .experiment_sections import (
     read_wall,
 )
 from .simulate import MAX_SENSING_DELAY
+from .sensed_options import SENSED_KEYS, read_sensed
 
 _EXPERIMENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*\Z")
 
@@ -53,8 +54,8 @@ class ExperimentSet(dict):
 
     comparisons: tuple[tuple[str, ...], ...] = ()
 _EXPERIMENT_KEYS = {"description", "duration", "period", "settle", "output_substeps",
-                    "sensing_delay", "wall",
-                    "drive", "initial", "reference", "controller", "merit"}
+                    "sensing_delay", "wall", "drive", "initial", "reference", "controller",
+                    "merit", "sensors"}
 _REQUIRED = {"duration", "period", "wall", "drive", "initial"}
 
 
@@ -152,6 +153,7 @@ _SECTION_KEYS = {
     "wall": WALL_KEYS, "drive": {"type", "gains"},
     "initial": {"joints", "joints_deg", "deflections", "contact"},
     "reference": {"force", "position"}, "controller": set(GAIN_NAMES), "merit": MERIT_KEYS,
+    "sensors": SENSED_KEYS,
 }
 
 #: Every key an experiments file may hold, by where it is written (``experiments.<name>``
@@ -229,7 +231,8 @@ def _experiment(r: FieldReader, name: str, d: dict, path: str,
         gains=read_gains(r, d.get("controller", {}) or {}, p("controller")),
         arm_path=arm_path, source=r.source,
         merit=read_merit(r, d.get("merit", {}) or {}, p("merit"), duration),
-        sensing_delay=_sensing_delay(r, d.get("sensing_delay", 0), p("sensing_delay")))
+        sensing_delay=_sensing_delay(r, d.get("sensing_delay", 0), p("sensing_delay")),
+        sensors=read_sensed(r, d["sensors"], p("sensors")) if d.get("sensors") else None)
 
 
 def _sensing_delay(r: FieldReader, value: Any, path: str) -> int:

@@ -180,6 +180,13 @@ class Runs:
 
         def run(exp: Experiment, **tolerances: float) -> SimulationResult:
             ctl = make_controller(self.controller, pipe, emitted, exp.resolved_gains(free))
+            if exp.sensors is not None:
+                from .sensed import SensedController
+
+                ctl = SensedController(ctl, pipe.law.with_overrides(exp.resolved_gains(free)),
+                                       exp.sensors, exp.name,
+                                       emitted.get("python") if self.controller == "python"
+                                       else None)
             if plant is not None:
                 ctl = MappedController(ctl, plant[1])
             return run_experiment(model, ctl, exp, **tolerances)

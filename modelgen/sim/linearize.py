@@ -91,7 +91,13 @@ def linearize_experiment(pipe: Pipeline, experiment: Experiment, *,
     (another model and the map of what the law senses of it,
     :mod:`modelgen.sim.plant_model`) the loop's plant is that model: the law reads
     ``S y`` (``S`` selecting its joints, deflections and f_n from the plant's outputs) and its
-    commands reach the plant's joints through ``P`` (a permutation)."""
+    commands reach the plant's joints through ``P`` (a permutation). An experiment with
+    sensors in the loop is refused: the linearization is the full-state loop's (a
+    ``sensing_delay`` is covered)."""
+    if experiment.sensors is not None:
+        raise ModelgenError(f"experiment {experiment.name} feeds the controller through its "
+                            "sensors and estimator; the linearization covers the full-state "
+                            "loop only (linearize the experiment without its sensors section)")
     start = time.perf_counter()
     gains = {**experiment.resolved_gains(pipe.decomposition.free_deflections),
              **dict(overrides or {})}

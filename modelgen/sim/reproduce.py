@@ -45,6 +45,7 @@ from .report import output_names, suppression_statement, write_report
 from .reproduce_fields import in_other_field
 from .reproduce_plant import PLANT_FOLDER, against_plant, plant_file
 from .reproduce_report import report_notes, summary_table
+from .sensed_report import sensed_statements
 from .settled_force import SettledForce
 from .simulate import SimulationResult
 from .verdict import Verdict
@@ -221,6 +222,8 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
 
     present = [g for g in comparisons if all(c in first.figures for c in g)]
     statements = [suppression_statement(first.figures, g, shown=first.shown) for g in present]
+    statements += sensed_statements(first.figures, all_experiments, present, pipe.arm,
+                                    shown=first.shown)
     sections: list[tuple[str, str]] = []
     if plant_side is not None and sensors is not None and plant_data is not None:
         sections.append(("Controller and plant", models_text(arm_data, arm, plant_data,
@@ -260,7 +263,8 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
         progress(summary_table(second.figures, second.settled, second.verdicts,
                                shown=second.shown))
         for g in present:
-            progress(suppression_statement(second.figures, g, shown=second.shown))
+            if all(n in second.figures for n in g):   # the sensed runs may not be repeated
+                progress(suppression_statement(second.figures, g, shown=second.shown))
         verdicts.update({f"{field}/{n}": v for n, v in second.verdicts.items()})
     progress(f"wrote {report} and {len(first.plots)} plots, {len(first.csvs)} CSV files in "
              f"{out} ({steps.timings['total']:.1f} s)")

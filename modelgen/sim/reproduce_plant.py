@@ -6,6 +6,7 @@ with both sets of figures of merit side by side."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from ..model.arm import Arm
@@ -34,8 +35,19 @@ def against_plant(pipe: Pipeline, arm_path: Path, plant: Arm, plant_path: str | 
     plant ``plant`` (sensed through ``sensors``), into ``out/plant``; returns those runs and
     the report section: both models, the figures of merit of the controller's own model and
     of the plant side by side (the settled force against each one's static equilibrium under
-    the law) and the suppression statements of both."""
+    the law) and the suppression statements of both. Runs with sensors in the loop are not
+    repeated (their readings come from the controller's model), which the section says."""
     steps = runs.steps
+    names = tuple(n for n in runs.names if runs.experiments[n].sensors is None)
+    skipped = [n for n in runs.names if n not in names]
+    note = (f"The runs with sensors in the loop ({', '.join(skipped)}) are not repeated on "
+            "the plant: their readings come from the controller's model." if skipped else "")
+    if skipped:
+        runs = dataclasses.replace(runs, names=names)
+        first = dataclasses.replace(
+            first, figures={n: f for n, f in first.figures.items() if n in names},
+            settled={n: v for n, v in first.settled.items() if n in names})
+        comparisons = [g for g in comparisons if all(n in names for n in g)]
     steps.progress("")
     steps.progress(f"  the experiments again, the same controller against the plant "
                    f"{plant.name} (field {fields.field_label(plant)}, "
@@ -61,7 +73,7 @@ def against_plant(pipe: Pipeline, arm_path: Path, plant: Arm, plant_path: str | 
         f"plant; CSV and plots in `{PLANT_FOLDER}/`. The paper checks its law the same way, "
         "on a precise model of the arm (ADAMS: beam elements, the rods' mass, friction).", "",
         models_text(pipe.arm, arm_path, plant, plant_path, sensors), "",
-        f"Verdicts against the plant: {verdicts}.", "", table, "",
+        f"Verdicts against the plant: {verdicts}.", *([note] if note else []), "", table, "",
         *[s for s in statements if s], "",
         *[f"![{p.rsplit('/', 1)[-1].rsplit('.', 1)[0]}]({p})" for p in plots]])
     return second, text

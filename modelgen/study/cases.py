@@ -141,6 +141,13 @@ def run_case(inputs: Mapping[str, Any]) -> dict[str, Any]:
         gains = experiment.resolved_gains(pipe.decomposition.free_deflections)
         law = pipe.law.with_overrides({**gains, **inputs["controller"]})
         controller: Any = ReferenceController(law)
+        if experiment.sensors is not None:    # the sensors and estimator in the loop
+            if inputs.get("plant") is not None:
+                raise ValueError("an experiment with sensors reads them from the controller's "
+                                 "model; it does not run on another plant")
+            from ..sim.sensed import SensedController
+
+            controller = SensedController(controller, law, experiment.sensors, name)
         model = pipe.model
         if inputs.get("plant") is not None:
             model, sensors = plant_model_for(pipe, inputs["plant"])

@@ -34,8 +34,8 @@ from .experiment_sections import (
     read_reference,
     read_wall,
 )
-from .simulate import MAX_SENSING_DELAY
 from .sensed_options import SENSED_KEYS, read_sensed
+from .simulate import MAX_SENSING_DELAY
 
 _EXPERIMENT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*\Z")
 

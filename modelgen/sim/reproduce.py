@@ -43,7 +43,7 @@ from .merit import FiguresOfMerit
 from .plant_model import SensorMap, models_text, plant_arm, sensor_map
 from .report import output_names, suppression_statement, write_report
 from .reproduce_fields import in_other_field
-from .reproduce_plant import PLANT_FOLDER, against_plant, plant_file
+from .reproduce_plant import PLANT_FOLDER, against_plant, kept_groups, plant_file
 from .reproduce_report import report_notes, summary_table
 from .sensed_report import sensed_statements
 from .settled_force import SettledForce
@@ -254,7 +254,7 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
         progress(f"the same controller against the plant {plant_data.name}:")
         progress(summary_table(checked.figures, checked.settled, checked.verdicts,
                                shown=checked.shown))
-        for g in present:
+        for g in kept_groups(present, list(checked.figures)):
             progress(suppression_statement(checked.figures, g, shown=checked.shown))
         verdicts.update({f"{PLANT_FOLDER}/{n}": v for n, v in checked.verdicts.items()})
     if second is not None:

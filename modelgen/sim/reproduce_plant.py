@@ -28,6 +28,13 @@ def plant_file(arm_path: str | Path) -> Path:
     return arm_path.with_name(f"{arm_path.stem}-plant.yaml")
 
 
+def kept_groups(groups: list[tuple[str, ...]], names: tuple[str, ...] | list[str]
+                ) -> list[tuple[str, ...]]:
+    """The comparison groups with only the runs of ``names``, those left with two or more."""
+    kept = [tuple(n for n in g if n in names) for g in groups]
+    return [g for g in kept if len(g) > 1]
+
+
 def against_plant(pipe: Pipeline, arm_path: Path, plant: Arm, plant_path: str | Path | None,
                   sensors: SensorMap, runs: Runs, first: FieldRun, emitted: dict[str, Path],
                   out: Path, comparisons: list[tuple[str, ...]]) -> tuple[FieldRun, str]:
@@ -47,7 +54,7 @@ def against_plant(pipe: Pipeline, arm_path: Path, plant: Arm, plant_path: str | 
         first = dataclasses.replace(
             first, figures={n: f for n, f in first.figures.items() if n in names},
             settled={n: v for n, v in first.settled.items() if n in names})
-        comparisons = [g for g in comparisons if all(n in names for n in g)]
+        comparisons = kept_groups(comparisons, names)
     steps.progress("")
     steps.progress(f"  the experiments again, the same controller against the plant "
                    f"{plant.name} (field {fields.field_label(plant)}, "
@@ -79,4 +86,4 @@ def against_plant(pipe: Pipeline, arm_path: Path, plant: Arm, plant_path: str | 
     return second, text
 
 
-__all__ = ["PLANT_FOLDER", "against_plant", "plant_file"]
+__all__ = ["PLANT_FOLDER", "against_plant", "kept_groups", "plant_file"]

@@ -455,7 +455,7 @@ def test_default_limits_use_the_joint_limits():
     assert limits["reach_limit"] == pytest.approx(2 * reach)
 
 
-def test_prismatic_joint_refused_where_angles_are_assumed():
+def test_prismatic_joint_refused_in_degrees_and_decomposed():
     data = {"name": "arm1", "chain": [
         {"type": "joint", "name": "a", "axis": [0, 0, 1]},
         {"type": "joint", "name": "s", "kind": "prismatic", "axis": [1, 0, 0]},
@@ -465,9 +465,9 @@ def test_prismatic_joint_refused_where_angles_are_assumed():
         arm_from_dict({**data, "task": {"constraint": "x - 2", "nominal_posture_deg": {"s": 5}}})
     assert info.value.field == "task.nominal_posture_deg.s" and "prismatic" in info.value.problem
     model = derive(data)
-    with pytest.raises(ArmError) as info:
-        task_decompose(model)
-    assert "prismatic joint(s) s " in str(info.value)
+    # the decomposition takes it (sampled in m; tests/sim/test_prismatic.py runs a whole arm):
+    # the slide along the wall's normal carries the contact force
+    assert "s" in task_decompose(model).constrained_joints
 
 
 # ---- a singular mass matrix ---------------------------------------------------------------------

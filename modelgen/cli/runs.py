@@ -23,10 +23,12 @@ def cmd_emit(args: argparse.Namespace) -> int:
     if arm.task.expression is None and args.constraint is None:  # no task: the model alone
         print(f"{arm.name} has no task: emitting the model functions only (M, h, g, p, J, "
               "forward dynamics)")
-        written = emit_model(derive(arm), args.lang, args.out, force=args.force)
+        written = emit_model(derive(arm), args.lang, args.out, force=args.force,
+                             precision=args.precision)
     else:
         pipe = build_pipeline(arm, constraint=args.constraint)
-        written = emit(pipe.law, args.lang, args.out, force=args.force)
+        written = emit(pipe.law, args.lang, args.out, force=args.force,
+                       precision=args.precision)
     for path in written:
         print(f"wrote {path}")
     return 0
@@ -121,6 +123,9 @@ def add_commands(sub: Any) -> list[argparse.ArgumentParser]:
     emit.add_argument("--lang", required=True, choices=["c", "python"], help="target language")
     emit.add_argument("--out", required=True, metavar="DIR", help="output folder")
     emit.add_argument("--constraint", help="phi(x, y, z, t) = 0 (default: the arm file's task)")
+    emit.add_argument("--precision", choices=["double", "single"], default="double",
+                      help="C only: every real a double (default) or a float (sinf, cosf, "
+                           "f-suffixed literals, for single-precision FPUs)")
     rep = add_command(sub, "reproduce", "the paper end to end: derive, decompose, emit, compile, "
                                         "check and run the three experiments", cmd_reproduce,
                       arm=False)

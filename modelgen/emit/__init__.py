@@ -22,8 +22,10 @@ import sympy as sp
 from .._version import __version__
 from ..errors import ModelgenError
 from ..model.numeric import Model
+from .ccheck import check_context
 from .spec import EmissionSpec, build_model_spec
-from .targets import Target, render_context
+from .targets import Target, check_precision, render_context
+from .vectors import Vectors, controller_vectors, model_vectors
 
 if TYPE_CHECKING:  # pragma: no cover - the law's spec imports the control package
     from ..control import ControlLaw
@@ -58,17 +60,25 @@ def _environment(target: Target) -> jinja2.Environment:
         keep_trailing_newline=True, autoescape=False)
 
 
-def render(spec: EmissionSpec, target: Target) -> list[EmittedFile]:
-    """Render every template of ``target`` for ``spec`` (plus the manifest)."""
+def render(spec: EmissionSpec, target: Target, precision: str = "double",
+           vectors: Vectors | None = None) -> list[EmittedFile]:
+    """Render every template of ``target`` for ``spec`` in ``precision`` (``double``, or
+    ``single``: C only), plus the manifest; with ``vectors`` (C), also the test vectors and
+    their check (``make check``)."""
     env = _environment(target)
-    context = render_context(spec, target)
+    context = render_context(spec, target, precision)
+    templates = list(target.config.files)
+    context["check"] = vectors is not None and bool(target.config.check_files)
+    if context["check"]:
+        context.update(check_context(spec, vectors, spec.prefix))
+        templates += target.config.check_files
     files = []
-    for template, pattern in target.config.files:
+    for template, pattern in templates:
         text = env.get_template(template).render(**context)
         files.append(EmittedFile(pattern.format(prefix=spec.prefix, unit=spec.unit), text))
     manifest = {
         "generator": {"modelgen": __version__, "sympy": sp.__version__},
-        "arm": spec.arm, "target": target.value, "unit": spec.unit,
+        "arm": spec.arm, "target": target.value, "unit": spec.unit, "precision": precision,
         "files": {f.name: hashlib.sha256(f.text.encode()).hexdigest() for f in files},
         "layout": {
             "sizes": spec.sizes,
@@ -85,8 +95,10 @@ def render(spec: EmissionSpec, target: Target) -> list[EmittedFile]:
 
 
 def emit(law: ControlLaw, target: Target | str, out_dir: str | Path, *,
-         force: bool = False) -> list[Path]:
-    """Write ``target``'s files for ``law`` into ``out_dir`` (created if missing).
+         force: bool = False, precision: str = "double") -> list[Path]:
+    """Write ``target``'s files for ``law`` into ``out_dir`` (created if missing), every real
+    in ``precision`` (``double``, or ``single``: C only); C gets the test vectors of the
+    reference controller and their check (:mod:`modelgen.emit.vectors`).
 
     A file there counts as modelgen's when the folder's ``manifest.json`` records its current
     hash (see :mod:`modelgen.output`). Refuses (``EmissionError``, before writing anything) to
@@ -96,25 +108,40 @@ def emit(law: ControlLaw, target: Target | str, out_dir: str | Path, *,
     """
     from .law_spec import build_spec
 
-    return _write(build_spec(law), target, out_dir, force)
+    target = Target(target) if isinstance(target, str) else target
+    check_precision(precision, target)
+    spec = build_spec(law)
+    vectors = None
+    if target is Target.C:
+        vectors = controller_vectors(law, tuple(m.name for m in spec.inputs),
+                                     tuple(m.name for m in spec.outputs),
+                                     tuple(m.name for m in spec.state))
+    return _write(spec, target, out_dir, force, precision, vectors)
 
 
 def emit_model(model: Model, target: Target | str, out_dir: str | Path, *,
-               force: bool = False) -> list[Path]:
+               force: bool = False, precision: str = "double") -> list[Path]:
     """Write ``target``'s files of ``model``'s functions alone (an arm without a task):
     ``<arm>_model.h``/``.c`` and a Makefile, or ``<arm>_model.py``, with M(q), h(q, qd), g(q),
-    p(q), J(q) and the forward dynamics (:func:`~modelgen.emit.spec.build_model_spec`). The
-    same rules for existing files as :func:`emit`."""
-    return _write(build_model_spec(model), target, out_dir, force)
+    p(q), J(q) and the forward dynamics (:func:`~modelgen.emit.spec.build_model_spec`); C
+    also gets test vectors of the model's functions and their check. The same rules for
+    existing files and ``precision`` as :func:`emit`."""
+    target = Target(target) if isinstance(target, str) else target
+    single = check_precision(precision, target)
+    spec = build_model_spec(model, single)
+    vectors = None
+    if target is Target.C:
+        vectors = model_vectors(model, tuple((f.name, tuple(a for a, _ in f.args))
+                                             for f in spec.functions))
+    return _write(spec, target, out_dir, force, precision, vectors)
 
 
-def _write(spec: EmissionSpec, target: Target | str, out_dir: str | Path,
-           force: bool) -> list[Path]:
+def _write(spec: EmissionSpec, target: Target, out_dir: str | Path, force: bool,
+           precision: str, vectors: Vectors | None) -> list[Path]:
     from ..output import OutputFolder
 
-    target = Target(target) if isinstance(target, str) else target
     out = Path(out_dir)
-    files = render(spec, target)
+    files = render(spec, target, precision, vectors)
     folder = OutputFolder(out, force=force, manifest=None, error=EmissionError)
     written = folder.write({f.name: f.text for f in files})
     for path in written:

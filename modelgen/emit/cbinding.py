@@ -23,10 +23,12 @@ import numpy as np
 from ..compile import CompileError, compile_library, load_library
 from ..native import EntryPoint, NativeLibrary
 
-__all__ = ["STRICT_FLAGS", "CController", "CModel", "compile_shared", "load_shared",
-           "manifest_entries"]
+__all__ = ["SINGLE_FLAGS", "STRICT_FLAGS", "CController", "CModel", "compile_shared",
+           "load_shared", "manifest_entries", "real_type"]
 
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2")
+#: The strict flags and the two warnings about float and double mixing, for single precision.
+SINGLE_FLAGS = STRICT_FLAGS[:-1] + ("-Wdouble-promotion", "-Wfloat-conversion", "-O2")
 
 
 def _read_manifest(c_dir: Path) -> dict[str, Any]:
@@ -47,6 +49,22 @@ def _unit(manifest: dict[str, Any]) -> str:
     if unit not in ("controller", "model"):
         raise CompileError(f"manifest.json: unknown unit {unit!r} (controller or model)")
     return unit
+
+
+#: The ctypes type of a real by the manifest's ``precision`` (a manifest without it: double).
+_REALS = {"double": ctypes.c_double, "single": ctypes.c_float}
+
+
+def real_type(manifest: dict[str, Any]) -> type:
+    """The ctypes type of every real of an emitted folder (``c_double`` or ``c_float``)."""
+    precision = manifest.get("precision", "double")
+    if precision not in _REALS:
+        raise CompileError(f"manifest.json: unknown precision {precision!r} (double or single)")
+    return _REALS[precision]
+
+
+def _flags(real: type) -> tuple[str, ...]:
+    return SINGLE_FLAGS if real is ctypes.c_float else STRICT_FLAGS
 
 
 def _locate(c_dir: Path, flags: tuple[str, ...], rebuild: bool) -> Path:
@@ -98,9 +116,9 @@ def manifest_entries(manifest: dict[str, Any], records: dict[str, type] | None =
     return tuple(out)
 
 
-def _record(name: str, members: list[list[Any]], extra: list[tuple[str, Any]] = ()) -> type:
-    fields = [(m, ctypes.c_double if size is None else ctypes.c_double * size)
-              for m, size in members]
+def _record(name: str, members: list[list[Any]], extra: list[tuple[str, Any]] = (),
+            real: type = ctypes.c_double) -> type:
+    fields = [(m, real if size is None else real * size) for m, size in members]
     return type(name, (ctypes.Structure,), {"_fields_": fields + list(extra)})
 
 
@@ -117,12 +135,14 @@ class CController:
         layout = manifest["layout"]
         self.prefix = prefix = manifest["arm"]
         self.layout = layout
-        self.Params = _record("Params", layout["params"])
-        self.State = _record("State", layout["state"], [("params", self.Params)])
-        self.Inputs = _record("Inputs", layout["inputs"])
-        self.Outputs = _record("Outputs", layout["outputs"])
+        self.real = real = real_type(manifest)
+        self.Params = _record("Params", layout["params"], real=real)
+        self.State = _record("State", layout["state"], [("params", self.Params)], real=real)
+        self.Inputs = _record("Inputs", layout["inputs"], real=real)
+        self.Outputs = _record("Outputs", layout["outputs"], real=real)
         records = {"State": self.State, "Inputs": self.Inputs, "Outputs": self.Outputs}
-        self.lib = load_shared(c_dir, entries=manifest_entries(manifest, records))
+        self.lib = load_shared(c_dir, flags=_flags(real),
+                               entries=manifest_entries(manifest, records))
         self._step = self.lib[f"{prefix}_controller_step"]
         self._init = self.lib[f"{prefix}_controller_init"]
         self.state = self.State()
@@ -166,7 +186,7 @@ class CController:
     def function(self, name: str, *args: Any) -> np.ndarray:
         """Call an emitted model function, e.g. ``function("mass_matrix", q)``."""
         fn, spec_args, size, shape = self._functions[name]
-        out = (ctypes.c_double * size)()
+        out = (self.real * size)()
         c_args = []
         it = iter(args)
         for arg_name, n in spec_args:
@@ -174,7 +194,7 @@ class CController:
                 c_args.append(ctypes.byref(self.state.params))
             else:
                 values = np.ravel(next(it)).astype(float)
-                c_args.append((ctypes.c_double * n)(*values))
+                c_args.append((self.real * n)(*values))
         fn(*c_args, out)
         return np.array(out[:]).reshape(shape)
 
@@ -191,7 +211,9 @@ class CModel:
             raise CompileError(f"{c_dir}: not a model-only emission (use CController)")
         self.prefix = prefix = manifest["arm"]
         self.layout = manifest["layout"]
-        self.lib = load_shared(c_dir, entries=manifest_entries(manifest))
+        self.real = real_type(manifest)
+        self.lib = load_shared(c_dir, flags=_flags(self.real),
+                               entries=manifest_entries(manifest))
         self.last_status = 0
         self._functions = {name: (self.lib[f"{prefix}_{name}"], args, size, tuple(shape))
                            for name, args, size, shape in self.layout["functions"]}
@@ -207,7 +229,7 @@ class CModel:
             values = np.ravel(np.asarray(value, dtype=float))
             if values.shape != (n,):
                 raise ValueError(f"{name}: {arg_name} must have {n} entries, got {values.size}")
-            c_args.append((ctypes.c_double * n)(*values))
-        out = (ctypes.c_double * size)()
+            c_args.append((self.real * n)(*values))
+        out = (self.real * size)()
         self.last_status = int(fn(*c_args, out))
         return np.array(out[:]).reshape(shape)

@@ -38,10 +38,18 @@ def _vector(prefix: str, n: int) -> list[sp.Symbol]:
     return [sp.Symbol(f"{prefix}[{i}]", real=True) for i in range(n)]
 
 
-def model_functions(model: Model) -> tuple[dict[str, ModelFunction], dict[str, list[sp.Symbol]]]:
+#: The pivot test's tolerance for code computing in single precision: the model's
+#: (:data:`~modelgen.model.singular.PIVOT_TOLERANCE`, for doubles) scaled by the ratio of the
+#: two machine epsilons, 2^29 (about 5.4e-6).
+SINGLE_PIVOT_TOLERANCE = PIVOT_TOLERANCE * 2.0 ** 29
+
+
+def model_functions(model: Model, single: bool = False
+                    ) -> tuple[dict[str, ModelFunction], dict[str, list[sp.Symbol]]]:
     """The model functions of ``model`` (name -> :class:`ModelFunction`) and the symbols of
     their array arguments (``q``, ``qd``, ``tau``: n each); named parameters are substituted
-    by their values."""
+    by their values. ``single``: the forward dynamics' pivot test for code computing in
+    single precision (:data:`SINGLE_PIVOT_TOLERANCE`)."""
     S = model.symbolic.with_values()
     n = model.n
     args = {"q": _vector("q", n), "qd": _vector("qd", n), "tau": _vector("tau", n)}
@@ -58,14 +66,16 @@ def model_functions(model: Model) -> tuple[dict[str, ModelFunction], dict[str, l
         sub = b.import_model(S.used_definitions((key,)), coords)
         out[name] = ModelFunction(inputs, symbol, b.build({symbol: b.let_matrix(
             S.compact[key].xreplace(sub))}))
-    out["forward_dynamics"] = _forward_dynamics(model, args, coords)
+    out["forward_dynamics"] = _forward_dynamics(
+        model, args, coords, SINGLE_PIVOT_TOLERANCE if single else PIVOT_TOLERANCE)
     return dict(sorted(out.items())), args
 
 
 def _forward_dynamics(model: Model, args: dict[str, list[sp.Symbol]],
-                      coords: dict[sp.Symbol, sp.Symbol]) -> ModelFunction:
+                      coords: dict[sp.Symbol, sp.Symbol], tolerance: float) -> ModelFunction:
     """qdd (n,) from ``M qdd = tau - h - g - dV_e/dq - D qd`` and the condition 'the
-    arguments are finite, M passed the pivot test and qdd is finite'."""
+    arguments are finite, M passed the pivot test (every pivot above ``tolerance`` times the
+    largest diagonal entry) and qdd is finite'."""
     S = model.symbolic
     n = model.n
     check_solve_size(n, "the mass matrix of the forward dynamics")
@@ -84,7 +94,7 @@ def _forward_dynamics(model: Model, args: dict[str, list[sp.Symbol]],
     factor = ldlt(b, M, guarded=True)
     qdd = b.let_matrix(ldlt_solve(b, factor, rhs))
     largest = sp.Max(*[M[i, i] for i in range(n)], evaluate=False) if n > 1 else M[0, 0]
-    bound = b.let(sp.Float(PIVOT_TOLERANCE) * largest)
+    bound = b.let(sp.Float(tolerance) * largest)
     finite = [Finite(x) for name in ("q", "qd", "tau") for x in args[name]]
     finite += [Finite(d) for d in factor.D] + [Finite(x) for x in qdd]
     ok = sp.And(*finite, *[sp.StrictGreaterThan(d, bound) for d in factor.D])

@@ -12,6 +12,7 @@ import unicodedata
 from collections.abc import Mapping
 
 import sympy as sp
+from sympy.codegen.ast import float32, real
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
 
@@ -20,6 +21,23 @@ def _float_literal(value: float) -> str:
     """The shortest text that reads back as the same double."""
     text = repr(float(value))
     return text if any(c in text for c in ".eEn") else text + ".0"
+
+
+def single_literal(value: float) -> str:
+    """``value`` rounded to the nearest single-precision float, as the shortest C literal
+    that reads back as that float (``f``-suffixed). Raises ValueError where the rounding
+    overflows (beyond about 3.4e38)."""
+    import numpy as np
+
+    with np.errstate(over="ignore"):
+        single = np.float32(value)
+    if not np.isfinite(single):
+        raise ValueError(f"cannot emit {value!r} in single precision (beyond its range)")
+    text = np.format_float_positional(single, unique=True, trim="0") \
+        if 1e-4 <= abs(float(single)) < 1e16 or single == 0 else \
+        np.format_float_scientific(single, unique=True, trim="0")
+    text = text.replace("e+", "e")
+    return (text if any(c in text for c in ".e") else text + ".0") + "f"
 
 
 def plain_line(text: str) -> str:
@@ -89,11 +107,25 @@ class _StoragePrinter:
 
 
 class CPrinter(_StoragePrinter, C99CodePrinter):
-    """C99 with storage names, exact double literals and multiplications for small powers."""
+    """C99 with storage names, exact double literals and multiplications for small powers;
+    ``single``: every real a ``float``, literals rounded to float and ``f``-suffixed, the
+    library functions' float versions (``sqrtf``, ``fabsf``)."""
 
-    def __init__(self, storage: Mapping[sp.Symbol, str]):
-        super().__init__()
+    def __init__(self, storage: Mapping[sp.Symbol, str], single: bool = False):
+        super().__init__({"type_aliases": {real: float32}} if single else {})
         self.storage = dict(storage)
+        self.single = single
+
+    def literal(self, value: float) -> str:
+        """The C literal of ``value`` in this printer's precision."""
+        return single_literal(value) if self.single else _float_literal(value)
+
+    def _print_Float(self, expr: sp.Float) -> str:
+        return self.literal(float(expr))
+
+    def _print_Rational(self, expr: sp.Rational) -> str:
+        one = "f" if self.single else ""
+        return f"{int(expr.p)}.0{one}/{int(expr.q)}.0{one}"
 
     @staticmethod
     def text(value: str) -> str:
@@ -116,7 +148,7 @@ class CPrinter(_StoragePrinter, C99CodePrinter):
             return "(" + "*".join([b] * int(exp)) + ")"
         if exp.is_Integer and -6 <= int(exp) <= -2:
             b = self.parenthesize(base, 100)
-            return "(1.0/(" + "*".join([b] * -int(exp)) + "))"
+            return f"({self.literal(1.0)}/(" + "*".join([b] * -int(exp)) + "))"
         return super()._print_Pow(expr)
 
     # sin and cos go through the source's small-angle helpers (deflection slopes are small

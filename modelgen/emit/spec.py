@@ -141,12 +141,13 @@ def check_symbols(expr: sp.Expr, defined: set[sp.Symbol], where: str) -> None:
                         "nor assigned before it")
 
 
-def build_model_spec(model: Model) -> EmissionSpec:
+def build_model_spec(model: Model, single: bool = False) -> EmissionSpec:
     """The emission spec of ``model``'s functions alone (an arm without a task or
     controller): M(q), h(q, qd), g(q), p(q), J(q) and the forward dynamics (see
-    :mod:`modelgen.emit.model_programs`); no records, no step."""
+    :mod:`modelgen.emit.model_programs`; ``single``: its pivot test for single precision);
+    no records, no step."""
     n, nj = model.n, model.n_joints
-    programs, arrays = model_functions(model)
+    programs, arrays = model_functions(model, single)
     docs = {"q": "coordinates", "qd": "coordinate rates", "tau": "generalised forces"}
     members = {a: Member(a, n, docs[a], symbols=tuple(s), shape=(n,))
                for a, s in arrays.items()}

@@ -17,7 +17,7 @@ import sympy as sp
 
 from ..errors import ModelgenError
 from ..program import Program
-from .printers import CPrinter, PythonPrinter, _float_literal
+from .printers import CPrinter, PythonPrinter, _float_literal, single_literal
 from .spec import EmissionSpec, FunctionSpec, Member, SpecError
 
 
@@ -38,6 +38,7 @@ class TargetConfig:
     param_check: str                            # a parameter finite and {op} 0
     status_macro: str                           # a status bit by name: {P}, {name}
     heading: tuple[str, str, str]               # section comment: first, further lines, end
+    check_files: tuple[tuple[str, str], ...] = ()  # the test vectors and their check
 
     def section(self, text: str, width: int = 88) -> list[str]:
         """The comment lines of a section heading ``text`` (wrapped, then escaped)."""
@@ -62,17 +63,35 @@ C = TargetConfig(
            ("source.c.jinja", "{prefix}_{unit}.c"),
            ("Makefile.jinja", "Makefile")),
     access="{record}->{member}", params_in_state="state->params.{member}",
-    let="const double {name} = {code};", store="{target} = {code};", comment="/*", inf="HUGE_VAL",
-    param_check="mg_finite({x}) && {x} {op} 0.0", status_macro="{P}_STATUS_{name}",
-    heading=("/* ---- ", " *      ", " */"))
+    let="const {real} {name} = {code};", store="{target} = {code};", comment="/*",
+    inf="HUGE_VAL", param_check="mg_finite({x}) && {x} {op} {zero}",
+    status_macro="{P}_STATUS_{name}",
+    heading=("/* ---- ", " *      ", " */"),
+    check_files=(("test_vectors.h.jinja", "{prefix}_test_vectors.h"),
+                 ("check.c.jinja", "{prefix}_check.c")))
 
 PYTHON = TargetConfig(
     name="python", printer=PythonPrinter, template_dir="python",
     files=(("module.py.jinja", "{prefix}_{unit}.py"),),
     access="{record}.{member}", params_in_state="state.params.{member}",
     let="{name} = {code}", store="{target} = {code}", comment="#", inf="inf",
-    param_check="{x} {op} 0.0 and {x} < inf", status_macro="STATUS_{name}",
+    param_check="{x} {op} {zero} and {x} < inf", status_macro="STATUS_{name}",
     heading=("# ---- ", "#      ", ""))
+
+
+#: The precisions of emitted C: the C type of every real and the printer's ``single`` flag.
+PRECISIONS = {"double": "double", "single": "float"}
+
+
+def check_precision(precision: str, target: Target) -> bool:
+    """Whether ``precision`` is single (raises :class:`ModelgenError` for an unknown one, or
+    single precision for a target other than C)."""
+    if precision not in PRECISIONS:
+        raise ModelgenError(f"precision: unknown {precision!r} (double or single)")
+    if precision == "single" and target is not Target.C:
+        raise ModelgenError("precision: single precision is for --lang c only (the emitted "
+                            "Python computes in NumPy's double)")
+    return precision == "single"
 
 
 class Target(enum.Enum):
@@ -100,11 +119,11 @@ def _storage(members: tuple[Member, ...], record: Callable[[str], str]
 
 
 def _program_lines(program: Program, storage: dict[sp.Symbol, str], cfg: TargetConfig,
-                   headings: bool = True) -> tuple[list[str], Any]:
+                   single: bool, headings: bool = True) -> tuple[list[str], Any]:
     """The assignments of ``program`` as lines (with their section headings) and the printer
     (which prints an assigned symbol by its name, a landmark's readable one if it has it)."""
     storage = {**storage, **{s: program.names.get(s, s.name) for s, _ in program.assignments}}
-    printer = cfg.printer(storage)
+    printer = _printer(cfg, storage, single)
     lines: list[str] = []
     current = ""
     for symbol, expr in program.assignments:
@@ -112,14 +131,23 @@ def _program_lines(program: Program, storage: dict[sp.Symbol, str], cfg: TargetC
         if headings and section and section != current:
             lines.extend(cfg.section(section))
         current = section
-        lines.append(cfg.let.format(name=storage[symbol], code=printer.doprint(expr)))
+        lines.append(cfg.let.format(name=storage[symbol], code=printer.doprint(expr),
+                                    real=_real(single)))
     return lines, printer
 
 
-def _literal(value: float, cfg: TargetConfig) -> str:
+def _printer(cfg: TargetConfig, storage: dict[sp.Symbol, str], single: bool) -> Any:
+    return cfg.printer(storage, single=True) if single else cfg.printer(storage)
+
+
+def _real(single: bool) -> str:
+    return PRECISIONS["single" if single else "double"]
+
+
+def _literal(value: float, cfg: TargetConfig, single: bool = False) -> str:
     if value == float("inf"):
         return cfg.inf
-    return _float_literal(value)
+    return single_literal(value) if single else _float_literal(value)
 
 
 _IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
@@ -147,18 +175,22 @@ def escaped_texts(spec: EmissionSpec, cfg: TargetConfig) -> EmissionSpec:
         status=tuple((name, value, t(doc)) for name, value, doc in spec.status))
 
 
-def render_context(spec: EmissionSpec, target: Target) -> dict[str, Any]:
-    """The printed lines and names the templates of ``target`` lay out."""
+def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
+                   ) -> dict[str, Any]:
+    """The printed lines and names the templates of ``target`` lay out, every real in
+    ``precision`` (``double``, or ``single``: C only)."""
     cfg = target.config
+    single = check_precision(precision, target)
     if not _IDENTIFIER.match(spec.prefix):
         raise ModelgenError(f"the emitted names' prefix {spec.prefix!r} is not an identifier")
     storage: dict[sp.Symbol, str] = {}
     storage.update(_storage(spec.inputs, lambda g: cfg.member("inputs", g)))
     storage.update(_storage(spec.state, lambda g: cfg.member("state", g)))
     storage.update(_storage(spec.params, lambda g: cfg.params_in_state.format(member=g)))
-    step_lines, printer = _program_lines(spec.step, storage, cfg)
+    step_lines, printer = _program_lines(spec.step, storage, cfg, single)
     step_lines.extend(cfg.section("outputs and the next state"))
-    locals_, output_writes, state_writes = _output_lines(spec, cfg, printer, step_lines)
+    locals_, output_writes, state_writes = _output_lines(spec, cfg, printer, step_lines,
+                                                         _real(single))
     macros = {value: cfg.status_macro.format(P=spec.prefix.upper(), name=name)
               for name, value, _ in spec.status}
     flags = [(macros[int(name[5:])], printer.doprint(exprs[0]))
@@ -166,12 +198,14 @@ def render_context(spec: EmissionSpec, target: Target) -> dict[str, Any]:
     finite = cfg.printer.finite
     input_checks = [finite(storage[s]) for m in spec.inputs for s in m.symbols]
     output_checks = [finite(local) for local in locals_]
-    param_checks = [cfg.param_check.format(x=storage[s], op=spec.param_rules[m.name])
+    zero = _literal(0.0, cfg, single)
+    param_checks = [cfg.param_check.format(x=storage[s], op=spec.param_rules[m.name],
+                                           zero=zero)
                     for m in spec.params for s in m.symbols]
     bound_checks = [printer.doprint(b) for b in spec.input_bounds]
-    functions = [_function_context(f, cfg) for f in spec.functions]
+    functions = [_function_context(f, cfg, single) for f in spec.functions]
     texts = escaped_texts(spec, cfg)
-    defaults = [(m, [_literal(v, cfg) for v in m.defaults]) for m in texts.params]
+    defaults = [(m, [_literal(v, cfg, single) for v in m.defaults]) for m in texts.params]
     return {
         "spec": texts, "P": spec.prefix.upper(), "prefix": spec.prefix,
         "step_lines": step_lines, "step_ops": spec.step.operation_count(),
@@ -180,11 +214,12 @@ def render_context(spec: EmissionSpec, target: Target) -> dict[str, Any]:
         "param_checks": param_checks, "bound_checks": bound_checks,
         "functions": functions, "param_defaults": defaults,
         "comment": cfg.comment, "controller": spec.controller, "unit": spec.unit,
+        "real": _real(single), "single": single, "zero": zero, "precision": precision,
     }
 
 
-def _output_lines(spec: EmissionSpec, cfg: TargetConfig, printer: Any, lines: list[str]
-                  ) -> tuple[list[str], list[tuple[str, str]], list[tuple[str, str]]]:
+def _output_lines(spec: EmissionSpec, cfg: TargetConfig, printer: Any, lines: list[str],
+                  real: str) -> tuple[list[str], list[tuple[str, str]], list[tuple[str, str]]]:
     """Append a local per output and next-state value to ``lines`` (none where the step
     already computes it under that name); the locals and their writes to outputs and state."""
     named = set(spec.step.names.values())
@@ -201,7 +236,7 @@ def _output_lines(spec: EmissionSpec, cfg: TargetConfig, printer: Any, lines: li
             if code != local:
                 if local in named:
                     raise SpecError(f"the step names another value {local!r}")
-                lines.append(cfg.let.format(name=local, code=code))
+                lines.append(cfg.let.format(name=local, code=code, real=real))
             locals_.append(local)
             if name.startswith("next_"):
                 group = name[5:]
@@ -212,14 +247,14 @@ def _output_lines(spec: EmissionSpec, cfg: TargetConfig, printer: Any, lines: li
     return locals_, output_writes, state_writes
 
 
-def _function_context(f: FunctionSpec, cfg: TargetConfig) -> dict[str, Any]:
+def _function_context(f: FunctionSpec, cfg: TargetConfig, single: bool) -> dict[str, Any]:
     storage: dict[sp.Symbol, str] = {}
     for arg, members in f.arg_members.items():
         if arg == "params":
             storage.update(_storage(members, lambda g: cfg.member("params", g)))
         else:
             storage.update(_storage(members, lambda g, arg=arg: arg))
-    lines, printer = _program_lines(f.program, storage, cfg, headings=False)
+    lines, printer = _program_lines(f.program, storage, cfg, single, headings=False)
     writes = [(f"{f.output}[{i}]", printer.doprint(e))
               for i, e in enumerate(f.program.outputs[f.output])]
     check = None if f.check is None else printer.doprint(f.program.outputs[f.check][0])

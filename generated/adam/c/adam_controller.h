@@ -5,9 +5,10 @@
  * Coordinates q = (theta1, theta2, theta4, dy3, dz3, dy5, dz5).
  * Constraint phi = y - 0.375; free joints: theta1;
  * free deflections: dz3, dz5; law: simplified.
- * C99, no allocation, no I/O, no global state; link with -lm. Finiteness is tested on the bits
- * of each double, so the NaN and infinity guards hold under any compiler flags, -ffast-math,
- * -ffinite-math-only and -Ofast included.
+ * C99, no allocation, no I/O, no global state; link with -lm. Every real is a double
+ * (double precision). Finiteness is tested on the bits of each double, so the NaN and
+ * infinity guards hold under any compiler flags, -ffast-math, -ffinite-math-only and -Ofast
+ * included.
  */
 #ifndef ADAM_CONTROLLER_H
 #define ADAM_CONTROLLER_H

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,14 +25,31 @@ def cmd_emit(args: argparse.Namespace) -> int:
         print(f"{arm.name} has no task: emitting the model functions only (M, h, g, p, J, "
               "forward dynamics)")
         written = emit_model(derive(arm), args.lang, args.out, force=args.force,
-                             precision=args.precision)
+                             precision=args.precision, mcu=True)
     else:
         pipe = build_pipeline(arm, constraint=args.constraint)
         written = emit(pipe.law, args.lang, args.out, force=args.force,
-                       precision=args.precision)
+                       precision=args.precision, mcu=True)
     for path in written:
         print(f"wrote {path}")
+    if args.lang == "c":
+        print(_mcu_summary(Path(args.out) / "manifest.json"))
     return 0
+
+
+def _mcu_summary(manifest: Path) -> str:
+    """One line on the Cortex-M4F build the manifest records (or why there is none)."""
+    import json
+
+    report = json.loads(manifest.read_text(encoding="utf-8")).get("cortex_m4f")
+    if report is None:
+        return "cortex-m4f   arm-none-eabi-gcc not on PATH: no microcontroller build recorded"
+    if "error" in report:
+        return f"cortex-m4f   build failed: {report['error']}"
+    stack = report.get("stack_bytes", {})
+    worst = max(stack, key=stack.get) if stack else "?"
+    return (f"cortex-m4f   text {report.get('text_bytes', '?')} bytes, worst stack "
+            f"{stack.get(worst, '?')} bytes ({worst}); recorded in manifest.json")
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -24,7 +24,7 @@ from ..errors import ModelgenError
 from ..model.numeric import Model
 from .ccheck import check_context
 from .spec import EmissionSpec, build_model_spec
-from .targets import Target, check_precision, render_context
+from .targets import C_NAME_LIMIT, Target, c_prefix, check_precision, render_context
 from .vectors import Vectors, controller_vectors, model_vectors
 
 if TYPE_CHECKING:  # pragma: no cover - the law's spec imports the control package
@@ -61,11 +61,19 @@ def _environment(target: Target) -> jinja2.Environment:
 
 
 def render(spec: EmissionSpec, target: Target, precision: str = "double",
-           vectors: Vectors | None = None) -> list[EmittedFile]:
+           vectors: Vectors | None = None, mcu: bool = False) -> list[EmittedFile]:
     """Render every template of ``target`` for ``spec`` in ``precision`` (``double``, or
     ``single``: C only), plus the manifest; with ``vectors`` (C), also the test vectors and
-    their check (``make check``)."""
+    their check (``make check``); ``mcu`` (C): the manifest records the Cortex-M4F build
+    (:mod:`modelgen.emit.mcu`) where its toolchain is on PATH."""
     env = _environment(target)
+    if target is Target.C:
+        prefix = c_prefix(spec)
+        if prefix != spec.prefix:
+            log.warning("the arm name %r makes C names that C99 may confuse (the same first "
+                        "%d characters): the emitted names start with %r", spec.prefix,
+                        C_NAME_LIMIT, prefix)
+            spec = replace(spec, prefix=prefix)
     context = render_context(spec, target, precision)
     templates = list(target.config.files)
     context["check"] = vectors is not None and bool(target.config.check_files)
@@ -78,7 +86,8 @@ def render(spec: EmissionSpec, target: Target, precision: str = "double",
         files.append(EmittedFile(pattern.format(prefix=spec.prefix, unit=spec.unit), text))
     manifest = {
         "generator": {"modelgen": __version__, "sympy": sp.__version__},
-        "arm": spec.arm, "target": target.value, "unit": spec.unit, "precision": precision,
+        "arm": spec.arm, "prefix": spec.prefix, "target": target.value, "unit": spec.unit,
+        "precision": precision,
         "files": {f.name: hashlib.sha256(f.text.encode()).hexdigest() for f in files},
         "layout": {
             "sizes": spec.sizes,
@@ -90,15 +99,26 @@ def render(spec: EmissionSpec, target: Target, precision: str = "double",
                           for f in spec.functions],
         },
     }
+    if mcu and target is Target.C:
+        from .mcu import cortex_m4f_report
+
+        unit = f"{spec.prefix}_{spec.unit}"
+        texts = {f.name: f.text for f in files}
+        report = cortex_m4f_report(texts[f"{unit}.c"], {f"{unit}.h": texts[f"{unit}.h"]},
+                                   precision == "single")
+        if report is not None:
+            manifest["cortex_m4f"] = report
     files.append(EmittedFile(MANIFEST, json.dumps(manifest, indent=2, sort_keys=True) + "\n"))
     return files
 
 
 def emit(law: ControlLaw, target: Target | str, out_dir: str | Path, *,
-         force: bool = False, precision: str = "double") -> list[Path]:
+         force: bool = False, precision: str = "double", mcu: bool = False) -> list[Path]:
     """Write ``target``'s files for ``law`` into ``out_dir`` (created if missing), every real
     in ``precision`` (``double``, or ``single``: C only); C gets the test vectors of the
-    reference controller and their check (:mod:`modelgen.emit.vectors`).
+    reference controller and their check (:mod:`modelgen.emit.vectors`), and with ``mcu``
+    the manifest records the code's Cortex-M4F build where ``arm-none-eabi-gcc`` is on PATH
+    (:mod:`modelgen.emit.mcu`: code size, stack use per function).
 
     A file there counts as modelgen's when the folder's ``manifest.json`` records its current
     hash (see :mod:`modelgen.output`). Refuses (``EmissionError``, before writing anything) to
@@ -116,16 +136,17 @@ def emit(law: ControlLaw, target: Target | str, out_dir: str | Path, *,
         vectors = controller_vectors(law, tuple(m.name for m in spec.inputs),
                                      tuple(m.name for m in spec.outputs),
                                      tuple(m.name for m in spec.state))
-    return _write(spec, target, out_dir, force, precision, vectors)
+    return _write(spec, target, out_dir, force, precision, vectors, mcu)
 
 
 def emit_model(model: Model, target: Target | str, out_dir: str | Path, *,
-               force: bool = False, precision: str = "double") -> list[Path]:
+               force: bool = False, precision: str = "double", mcu: bool = False
+               ) -> list[Path]:
     """Write ``target``'s files of ``model``'s functions alone (an arm without a task):
     ``<arm>_model.h``/``.c`` and a Makefile, or ``<arm>_model.py``, with M(q), h(q, qd), g(q),
     p(q), J(q) and the forward dynamics (:func:`~modelgen.emit.spec.build_model_spec`); C
     also gets test vectors of the model's functions and their check. The same rules for
-    existing files and ``precision`` as :func:`emit`."""
+    existing files, ``precision`` and ``mcu`` as :func:`emit`."""
     target = Target(target) if isinstance(target, str) else target
     single = check_precision(precision, target)
     spec = build_model_spec(model, single)
@@ -133,15 +154,15 @@ def emit_model(model: Model, target: Target | str, out_dir: str | Path, *,
     if target is Target.C:
         vectors = model_vectors(model, tuple((f.name, tuple(a for a, _ in f.args))
                                              for f in spec.functions))
-    return _write(spec, target, out_dir, force, precision, vectors)
+    return _write(spec, target, out_dir, force, precision, vectors, mcu)
 
 
 def _write(spec: EmissionSpec, target: Target, out_dir: str | Path, force: bool,
-           precision: str, vectors: Vectors | None) -> list[Path]:
+           precision: str, vectors: Vectors | None, mcu: bool) -> list[Path]:
     from ..output import OutputFolder
 
     out = Path(out_dir)
-    files = render(spec, target, precision, vectors)
+    files = render(spec, target, precision, vectors, mcu)
     folder = OutputFolder(out, force=force, manifest=None, error=EmissionError)
     written = folder.write({f.name: f.text for f in files})
     for path in written:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import re
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -31,6 +32,9 @@ STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2")
 SINGLE_FLAGS = STRICT_FLAGS[:-1] + ("-Wdouble-promotion", "-Wfloat-conversion", "-O2")
 
 
+_IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+
+
 def _read_manifest(c_dir: Path) -> dict[str, Any]:
     path = c_dir / "manifest.json"
     try:
@@ -40,6 +44,15 @@ def _read_manifest(c_dir: Path) -> dict[str, Any]:
     except (OSError, ValueError) as exc:
         raise CompileError(f"{path}: not an emitted C folder's manifest ({exc})") from None
     return manifest
+
+
+def _prefix(manifest: dict[str, Any]) -> str:
+    """The emitted names' prefix: the manifest's ``prefix`` (the arm name, or a shortening of
+    it), or its arm name where the manifest predates the key."""
+    prefix = manifest.get("prefix", manifest["arm"])
+    if not isinstance(prefix, str) or not _IDENTIFIER.match(prefix):
+        raise CompileError(f"manifest.json: the prefix {prefix!r} is not a C identifier")
+    return prefix
 
 
 def _unit(manifest: dict[str, Any]) -> str:
@@ -69,7 +82,7 @@ def _flags(real: type) -> tuple[str, ...]:
 
 def _locate(c_dir: Path, flags: tuple[str, ...], rebuild: bool) -> Path:
     manifest = _read_manifest(c_dir)
-    prefix, unit = manifest["arm"], _unit(manifest)
+    prefix, unit = _prefix(manifest), _unit(manifest)
     source = c_dir / f"{prefix}_{unit}.c"
     header = c_dir / f"{prefix}_{unit}.h"
     try:
@@ -105,7 +118,7 @@ def manifest_entries(manifest: dict[str, Any], records: dict[str, type] | None =
     (``<prefix>_<name>``, returning int), and for a controller, given its ``records`` (the
     ctypes structures ``State``, ``Inputs``, ``Outputs``), ``<prefix>_controller_step`` and
     ``<prefix>_controller_init``."""
-    prefix = manifest["arm"]
+    prefix = _prefix(manifest)
     out = [EntryPoint(f"{prefix}_{name}") for name, *_ in manifest["layout"]["functions"]]
     if records is not None:
         state = ctypes.POINTER(records["State"])
@@ -133,7 +146,7 @@ class CController:
         c_dir = Path(c_dir)
         manifest = _read_manifest(c_dir)
         layout = manifest["layout"]
-        self.prefix = prefix = manifest["arm"]
+        self.prefix = prefix = _prefix(manifest)
         self.layout = layout
         self.real = real = real_type(manifest)
         self.Params = _record("Params", layout["params"], real=real)
@@ -209,7 +222,7 @@ class CModel:
         manifest = _read_manifest(c_dir)
         if _unit(manifest) != "model":
             raise CompileError(f"{c_dir}: not a model-only emission (use CController)")
-        self.prefix = prefix = manifest["arm"]
+        self.prefix = prefix = _prefix(manifest)
         self.layout = manifest["layout"]
         self.real = real_type(manifest)
         self.lib = load_shared(c_dir, flags=_flags(self.real),

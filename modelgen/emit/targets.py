@@ -151,6 +151,33 @@ def _literal(value: float, cfg: TargetConfig, single: bool = False) -> str:
 
 
 _IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+#: C99 guarantees 31 significant initial characters of an external name (5.2.4.1).
+C_NAME_LIMIT = 31
+
+
+def external_names(spec: EmissionSpec, prefix: str | None = None) -> list[str]:
+    """The names of the emitted C's functions with external linkage, with ``prefix`` (by
+    default the spec's)."""
+    p = spec.prefix if prefix is None else prefix
+    names = [f"{p}_controller_init", f"{p}_controller_step"] if spec.controller else []
+    return names + [f"{p}_{f.name}" for f in spec.functions]
+
+
+def c_prefix(spec: EmissionSpec) -> str:
+    """The prefix of the emitted C's names: the spec's where its external names are distinct
+    in their first :data:`C_NAME_LIMIT` characters, else shortened until every external name
+    fits in them (its trailing underscores dropped). Raises :class:`ModelgenError` where no
+    prefix of one letter or more fits."""
+    names = external_names(spec)
+    if len({n[:C_NAME_LIMIT] for n in names}) == len(names):
+        return spec.prefix
+    longest = max(len(n) for n in names) - len(spec.prefix)
+    prefix = spec.prefix[:max(0, C_NAME_LIMIT - longest)].rstrip("_")
+    if not prefix:
+        raise ModelgenError(f"the emitted C's names cannot be made distinct in "
+                            f"{C_NAME_LIMIT} characters (the longest function name leaves "
+                            "no room for a prefix)")
+    return prefix
 
 
 def escaped_texts(spec: EmissionSpec, cfg: TargetConfig) -> EmissionSpec:

@@ -56,7 +56,7 @@ def controller_vectors(law: ControlLaw, inputs: tuple[str, ...], outputs: tuple[
                        state: tuple[str, ...]) -> Vectors:
     """The step's test vectors (see the module notes); ``inputs``, ``outputs`` and ``state``
     are the emitted records' members, in order."""
-    from ..control import STATUS_COUPLING_DAMPED, STATUS_JACOBIAN_DAMPED, ReferenceController
+    from ..control import ReferenceController
     from ..control.reference import ControllerState
     from ..control.step import parameter_values
 
@@ -93,20 +93,8 @@ def controller_vectors(law: ControlLaw, inputs: tuple[str, ...], outputs: tuple[
         cases.append((f"random posture {k}", inputs_at(
             theta, rng.uniform(-1, 1, m) * e_scale, rng.uniform(-0.02, 0.02, 3),
             rng.uniform(0.5, 1.5) * f_d, 0.01 * k), random_state()))
-    found = {STATUS_JACOBIAN_DAMPED: 0, STATUS_COUPLING_DAMPED: 0}
-    for j in range(nj):
-        for value in (0.0, np.pi / 2, -np.pi / 2):
-            theta = nominal.copy()
-            theta[j] = value
-            case = inputs_at(theta, np.zeros(m), np.zeros(3), f_d, 0.0)
-            status = _compute(ref, zero, case).status
-            for bit in found:
-                if status >= 0 and status & bit and found[bit] < 2:
-                    found[bit] += 1
-                    what = "j_theta" if bit == STATUS_JACOBIAN_DAMPED else "M21f"
-                    cases.append((f"singular posture ({what} damped): joint {j} at "
-                                  f"{value:.4f} rad", case, zero))
-                    break
+    cases += _singular_cases(ref, nominal, zero, lambda theta: inputs_at(
+        theta, np.zeros(m), np.zeros(3), f_d, 0.0))
     direction = rng.normal(size=3)
     cases.append(("large position error (saturation)", inputs_at(
         nominal, np.zeros(m), 0.3 * direction / np.linalg.norm(direction), f_d, 0.0), zero))
@@ -114,7 +102,7 @@ def controller_vectors(law: ControlLaw, inputs: tuple[str, ...], outputs: tuple[
     cases.append(("integrators at their bound", inputs_at(nominal, np.zeros(m), [0.02] * 3,
                                                          0.2 * f_d, 0.0),
                   ControllerState(_round(lim[0] * np.ones(3)), float(_round([lim[1]])[0]),
-                                  _round(lim[2] * np.ones(mf)), True)))
+                                  _round(lim[2] * np.ones(mf)), False)))
     bad = inputs_at(nominal, np.zeros(m), np.zeros(3), f_d, 0.0)
     for what, key, value in (("a NaN joint angle", "theta", np.nan),
                              ("an infinite contact force", "f_n", np.inf),
@@ -124,6 +112,46 @@ def controller_vectors(law: ControlLaw, inputs: tuple[str, ...], outputs: tuple[
         case[key][0] = value
         cases.append((f"refused: {what}", case, random_state()))
     return _controller_arrays(ref, cases, inputs, outputs, state)
+
+
+#: At most this many postures are tried in the search for singular ones.
+SINGULAR_CANDIDATES = 200
+
+
+def _singular_cases(ref: Any, nominal: np.ndarray, state: Any, inputs_at: Any
+                    ) -> list[tuple[str, dict[str, np.ndarray], Any]]:
+    """Up to two postures where the reference damps the j_theta inverse and two where it
+    damps the M21f pseudo-inverse: the nominal posture with one joint, then two, set to 0 or
+    +-pi/2 (stretched or aligned links), in order, at most :data:`SINGULAR_CANDIDATES`."""
+    from itertools import combinations, product
+
+    from ..control import STATUS_COUPLING_DAMPED, STATUS_JACOBIAN_DAMPED
+
+    values = (0.0, np.pi / 2, -np.pi / 2)
+    nj = len(nominal)
+    candidates = [((j,), (v,)) for j in range(nj) for v in values]
+    candidates += [(pair, vs) for pair in combinations(range(nj), 2)
+                   for vs in product(values, repeat=2)]
+    found = {STATUS_JACOBIAN_DAMPED: 0, STATUS_COUPLING_DAMPED: 0}
+    out = []
+    for joints, vs in candidates[:SINGULAR_CANDIDATES]:
+        theta = nominal.copy()
+        theta[list(joints)] = vs
+        case = inputs_at(theta)
+        status = _compute(ref, state, case).status
+        new = [bit for bit in found if status >= 0 and status & bit and found[bit] < 2]
+        if new:
+            for bit in new:
+                found[bit] += 1
+            what = " and ".join(name for bit, name in ((STATUS_JACOBIAN_DAMPED, "j_theta"),
+                                                        (STATUS_COUPLING_DAMPED, "M21f"))
+                                if status & bit)
+            where = ", ".join(f"joint {j} at {v:.4f} rad" for j, v in zip(joints, vs,
+                                                                            strict=True))
+            out.append((f"singular posture ({what} damped): {where}", case, state))
+        if all(n == 2 for n in found.values()):
+            break
+    return out
 
 
 def _compute(ref: Any, state: Any, case: dict[str, np.ndarray]) -> Any:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import difflib
 import importlib.util
+import json
 import os
 import shutil
 import subprocess
@@ -49,18 +50,33 @@ def busy(tmp_path_factory):
     return pipe, out
 
 
+def _without_other_mcu_build(now: bytes, kept: bytes) -> tuple[bytes, bytes]:
+    """Two manifests without their Cortex-M4F record where this machine cannot reproduce the
+    golden one (no arm-none-eabi-gcc on PATH, or another version of it): the record is the
+    toolchain's output, the rest must still agree byte for byte."""
+    fresh, golden = json.loads(now), json.loads(kept)
+    mine, theirs = fresh.get("cortex_m4f"), golden.get("cortex_m4f")
+    if mine is None or theirs is None or mine.get("compiler") != theirs.get("compiler"):
+        fresh.pop("cortex_m4f", None)
+        golden.pop("cortex_m4f", None)
+    return (json.dumps(fresh, indent=2, sort_keys=True).encode(),
+            json.dumps(golden, indent=2, sort_keys=True).encode())
+
+
 @pytest.mark.slow
 def test_generated_adam_is_what_the_generator_emits_today(tmp_path):
     pipe = build_pipeline(ADAM)
     for target in Target:
-        emit(pipe.law, target, tmp_path / target.value)
+        emit(pipe.law, target, tmp_path / target.value, mcu=True)
         fresh = sorted(p.name for p in (tmp_path / target.value).iterdir())
         golden = sorted(p.name for p in (GOLDEN / target.value).iterdir()
-                        if p.suffix not in (".o", ".a"))
+                        if p.suffix not in (".o", ".a") and p.name != "adam_check")
         assert fresh == golden
         for name in fresh:
             now = (tmp_path / target.value / name).read_bytes()
             kept = (GOLDEN / target.value / name).read_bytes()
+            if name == "manifest.json" and target is Target.C:
+                now, kept = _without_other_mcu_build(now, kept)
             if now != kept:
                 diff = "".join(difflib.unified_diff(
                     kept.decode(errors="replace").splitlines(keepends=True),

@@ -6,7 +6,9 @@
  * emitted source to check the code on a target.
  */
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
+#include <string.h>
 
 #include "adam_controller.h"
 #include "adam_test_vectors.h"
@@ -16,6 +18,14 @@
 static double worst = 0.0;
 static int failures = 0;
 
+/* 1 if x is NaN, on the bits (the check may be built with -ffast-math too). */
+static int is_nan(double x)
+{
+    uint64_t bits;
+    memcpy(&bits, &x, sizeof bits);
+    return (bits & UINT64_C(0x7fffffffffffffff)) > UINT64_C(0x7ff0000000000000);
+}
+
 /* Compare n values against the reference row (NaN in the reference: not compared); the
  * difference relative to max(1, the row's largest |value|, the case's scale). */
 static void compare(int k, const char *what, const double *got, const double *want, int n,
@@ -24,14 +34,14 @@ static void compare(int k, const char *what, const double *got, const double *wa
     int i;
     for (i = 0; i < n; ++i) {
         double d;
-        if (want[i] != want[i]) continue;
+        if (is_nan(want[i])) continue;
         d = fabs((double)got[i] - want[i]) / scale;
-        if (!(d <= TOLERANCE)) {
+        if (is_nan(d) || !(d <= TOLERANCE)) {
             if (failures < 20) printf("case %d: %s[%d] = %.9g, reference %.9g\n", k, what, i,
                                       (double)got[i], want[i]);
             ++failures;
         }
-        if (d > worst || d != d) worst = d != d ? HUGE_VAL : d;
+        if (is_nan(d) || d > worst) worst = is_nan(d) ? HUGE_VAL : d;
     }
 }
 

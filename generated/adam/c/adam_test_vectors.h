@@ -2,7 +2,7 @@
  *
  * Test vectors of the controller of the arm "adam": inputs and the reference outputs
  * (the reference controller's step, each case from its own integrator state),
- * 30 cases. adam_check.c (make check) runs them; the worst difference is taken
+ * 32 cases. adam_check.c (make check) runs them; the worst difference is taken
  * relative to max(1, the largest reference value of the case) and must stay below the
  * tolerance of the emitted precision. Inputs carry 6 significant digits, references 10.
  * Cases:
@@ -31,18 +31,20 @@
  *   22: random posture 21
  *   23: random posture 22
  *   24: random posture 23
- *   25: large position error (saturation)
- *   26: integrators at their bound
- *   27: refused: a NaN joint angle
- *   28: refused: an infinite contact force
- *   29: refused: a joint angle beyond theta_limit
+ *   25: singular posture (j_theta and M21f damped): joint 1 at 1.5708 rad, joint 2 at 0.0000 rad
+ *   26: singular posture (j_theta and M21f damped): joint 1 at -1.5708 rad, joint 2 at 0.0000 rad
+ *   27: large position error (saturation)
+ *   28: integrators at their bound
+ *   29: refused: a NaN joint angle
+ *   30: refused: an infinite contact force
+ *   31: refused: a joint angle beyond theta_limit
  */
 #ifndef ADAM_TEST_VECTORS_H
 #define ADAM_TEST_VECTORS_H
 
 #include <math.h>
 
-#define ADAM_TV_CASES 30
+#define ADAM_TV_CASES 32
 #define ADAM_TV_TOLERANCE_DOUBLE 1e-08
 #define ADAM_TV_TOLERANCE_SINGLE 0.002
 
@@ -72,6 +74,8 @@ static const double adam_tv_in_theta[ADAM_TV_CASES][3] = {
     {-0.249378, 0.620064, -0.888199},
     {0.274289, 0.340169, -0.188901},
     {0.281112, 0.125753, -0.870512},
+    {0.0, 1.5708, 0.0},
+    {0.0, -1.5708, 0.0},
     {0.0, 0.524375, -0.523183},
     {0.0, 0.524375, -0.523183},
     {NAN, 0.524375, -0.523183},
@@ -108,6 +112,8 @@ static const double adam_tv_in_e[ADAM_TV_CASES][4] = {
     {0.0, 0.0, 0.0, 0.0},
     {0.0, 0.0, 0.0, 0.0},
     {0.0, 0.0, 0.0, 0.0},
+    {0.0, 0.0, 0.0, 0.0},
+    {0.0, 0.0, 0.0, 0.0},
     {0.0, 0.0, 0.0, 0.0}
 };
 static const double adam_tv_in_p_d[ADAM_TV_CASES][3] = {
@@ -136,6 +142,8 @@ static const double adam_tv_in_p_d[ADAM_TV_CASES][3] = {
     {-0.895636, 0.294557, -0.23768},
     {-0.90152, 0.374267, 0.286745},
     {-0.90762, -0.185611, 0.272161},
+    {0.125004, 1.0, 0.0},
+    {-0.124996, -1.0, 0.0},
     {-0.755869, 0.413011, 0.239514},
     {-0.912669, 0.395932, 0.02},
     {-0.932669, 0.375932, 0.0},
@@ -169,12 +177,16 @@ static const double adam_tv_in_f_n[ADAM_TV_CASES][1] = {
     {6.95259},
     {5.92009},
     {10.0},
+    {10.0},
+    {10.0},
     {2.0},
     {10.0},
     {HUGE_VAL},
     {10.0}
 };
 static const double adam_tv_in_f_d[ADAM_TV_CASES][1] = {
+    {10.0},
+    {10.0},
     {10.0},
     {10.0},
     {10.0},
@@ -233,6 +245,8 @@ static const double adam_tv_state_I_p[ADAM_TV_CASES][3] = {
     {-1.85749, 0.343335, 4.13226},
     {-3.9158, -1.88777, -2.43598},
     {0.0, 0.0, 0.0},
+    {0.0, 0.0, 0.0},
+    {0.0, 0.0, 0.0},
     {22.5, 22.5, 22.5},
     {1.34836, -1.81935, -4.1393},
     {1.3305, -1.13732, 0.811198},
@@ -264,6 +278,8 @@ static const double adam_tv_next_I_p[ADAM_TV_CASES][3] = {
     {0.6995629907, 2.911456057, -1.337159484},
     {-1.857583937, 0.3431566527, 4.132367941},
     {-3.915727441, -1.887935355, -2.435929037},
+    {3.267957399e-09, 4.591573842e-09, 0.0},
+    {3.267940534e-09, 4.591438916e-09, 0.0},
     {0.001768001602, 0.0003707904927, 0.00239514},
     {22.5, 22.5, 22.5},
     {1.34836, -1.81935, -4.1393},
@@ -297,6 +313,8 @@ static const double adam_tv_state_I_f[ADAM_TV_CASES][1] = {
     {-3228.24},
     {1840.26},
     {0.0},
+    {0.0},
+    {0.0},
     {19500.0},
     {-2967.9},
     {-1952.68},
@@ -328,6 +346,8 @@ static const double adam_tv_next_I_f[ADAM_TV_CASES][1] = {
     {3843.140594},
     {-3228.209526},
     {1840.300799},
+    {0.0},
+    {0.0},
     {0.0},
     {19500.0},
     {-2967.9},
@@ -361,6 +381,8 @@ static const double adam_tv_state_I_e[ADAM_TV_CASES][2] = {
     {0.675692, 0.015871},
     {-0.219827, 0.0143733},
     {0.0, 0.0},
+    {0.0, 0.0},
+    {0.0, 0.0},
     {3.94, 3.94},
     {0.0632038, 0.141312},
     {0.64507, 0.564603},
@@ -392,6 +414,8 @@ static const double adam_tv_next_I_e[ADAM_TV_CASES][2] = {
     {0.4883335535, -0.1466598725},
     {0.6756264584, 0.01582331713},
     {-0.2198216814, 0.01432038034},
+    {0.0, 0.0},
+    {0.0, 0.0},
     {0.0, 0.0},
     {3.94, 3.94},
     {0.0632038, 0.141312},
@@ -425,12 +449,16 @@ static const double adam_tv_state_saturated[ADAM_TV_CASES][1] = {
     {0.0},
     {0.0},
     {0.0},
-    {1.0},
+    {0.0},
+    {0.0},
+    {0.0},
     {0.0},
     {0.0},
     {0.0}
 };
 static const double adam_tv_next_saturated[ADAM_TV_CASES][1] = {
+    {0.0},
+    {0.0},
     {0.0},
     {0.0},
     {0.0},
@@ -488,6 +516,8 @@ static const double adam_tv_want_theta_dot_com[ADAM_TV_CASES][3] = {
     {0.003134050195, -0.09419400657, 0.1431353822},
     {0.03069573888, 1.016372286, -2.026685769},
     {0.02885124982, 0.07364342476, -0.1326284741},
+    {0.0, 2.576936463e-06, -2.541009095e-06},
+    {0.0, -2.576829484e-06, 2.540809307e-06},
     {1.027219555, 2.0, -3.6},
     {0.08577532464, 0.5749922552, -1.032985797},
     {0.0, 0.0, 0.0},
@@ -520,6 +550,8 @@ static const double adam_tv_want_theta_dot_t[ADAM_TV_CASES][3] = {
     {0.003134050195, -0.08813380451, 0.1567637536},
     {0.03069573888, 1.012579188, -2.034238104},
     {0.02885124982, 0.06845892031, -0.1425853347},
+    {0.0, 2.576936463e-06, -2.541009095e-06},
+    {0.0, -2.576829484e-06, 2.540809307e-06},
     {1.027219555, 4.994951573, -9.320058575},
     {0.08577532464, 0.5650437841, -1.054312757},
     {0.0, 0.0, 0.0},
@@ -552,6 +584,8 @@ static const double adam_tv_want_theta_dot_f[ADAM_TV_CASES][3] = {
     {0.0, -0.006060202057, -0.01362837139},
     {0.0, 0.003793097473, 0.007552334315},
     {0.0, 0.005184504446, 0.009956860641},
+    {0.0, -0.0, -0.0},
+    {0.0, 0.0, 0.0},
     {0.0, 0.0, 0.0},
     {0.0, 0.009948471042, 0.02132696085},
     {0.0, 0.0, 0.0},
@@ -559,6 +593,8 @@ static const double adam_tv_want_theta_dot_f[ADAM_TV_CASES][3] = {
     {0.0, 0.0, 0.0}
 };
 static const double adam_tv_want_theta_dot_e[ADAM_TV_CASES][3] = {
+    {0.0, 0.0, 0.0},
+    {0.0, 0.0, 0.0},
     {0.0, 0.0, 0.0},
     {0.0, 0.0, 0.0},
     {0.0, 0.0, 0.0},
@@ -616,8 +652,10 @@ static const double adam_tv_status[ADAM_TV_CASES][1] = {
     {0.0},
     {0.0},
     {0.0},
+    {3.0},
+    {3.0},
     {4.0},
-    {0.0},
+    {8.0},
     {-1.0},
     {-1.0},
     {-3.0}

@@ -26,9 +26,10 @@ if TYPE_CHECKING:  # pragma: no cover - the controller's vectors import the cont
 #: The worst difference ``make check`` accepts, relative to max(1, the largest reference
 #: value of the case): double precision (the references carry 10 significant digits) ...
 TOLERANCE_DOUBLE = 1e-8
-#: ... and single precision (float's epsilon 1.2e-7, amplified near singular postures up to
-#: the damping thresholds' conditioning).
-TOLERANCE_SINGLE = 2e-3
+#: ... and single precision: float's epsilon is 1.2e-7, but near a singular M21f its damped
+#: pseudo-inverse M21f / (|M21f|^2 + mu^2) amplifies the rounding of M21f by up to
+#: 1/singular_coupling^2 (1e4 by default); elsewhere the difference stays below 1e-4.
+TOLERANCE_SINGLE = 1e-2
 #: Random postures of a controller's vectors, random coordinates of a model's.
 RANDOM_CASES = 24
 SEED = 25

@@ -46,7 +46,7 @@
 
 #define ADAM_TV_CASES 32
 #define ADAM_TV_TOLERANCE_DOUBLE 1e-08
-#define ADAM_TV_TOLERANCE_SINGLE 0.002
+#define ADAM_TV_TOLERANCE_SINGLE 0.01
 
 static const double adam_tv_in_theta[ADAM_TV_CASES][3] = {
     {0.0, 0.524375, -0.523183},

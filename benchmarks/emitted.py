@@ -86,11 +86,13 @@ from _common import (
     tool_version,
     versions,
 )
+from _law import run_law
 from _pinocchio import rigid_spec, run_pinocchio, worker
 
 C_DIR = REPO / "generated" / "adam" / "c"
 PY_DIR = REPO / "generated" / "adam" / "python"
 TARGET_C_STEP_NS = 150.0
+TARGET_LAW_RATIO = 0.6  # the emitted double step against CasADi's codegen of the same law
 #: Gains of the operating point: experiment z-suppressed (vibration suppression on).
 GAINS = {"K_v": 32.0}
 DELTA = 1e-7  # input change per iteration step (C loop): x0 + DELTA * (i mod 1024)
@@ -195,6 +197,30 @@ def run_c(model: Any, point: Point, work: Path, iterations: int, repeat: int
     shown = " ".join(Path(c).name if i == 0 else c for i, c in enumerate(cmd))
     shown = shown.replace(str(work), "TMP").replace(str(REPO) + os.sep, "")
     return times, checks, shown
+
+
+def law_rows(pipe: Any, point: Point, work: Path, args: argparse.Namespace
+             ) -> tuple[list[Row], list[str], str]:
+    """The control law's rows (emitted step in double and single, CasADi's codegen of the
+    same law), their check lines and the compile command shown."""
+    from modelgen.pipeline import build_pipeline
+
+    law = build_pipeline(ARM_FILE, overrides=GAINS).law
+    values = {"THETA": _c_array(point.theta), "E": _c_array(point.e), "PD": _c_array(point.p_d),
+              "FN": f"{point.f_n:.17g}", "FD": f"{point.f_d:.17g}",
+              "KV": f"{GAINS['K_v']:.17g}", "DELTA": f"{DELTA:.17g}"}
+    times, checks, shown = run_law(law, values, C_DIR, work, c_compiler(), args.iterations,
+                                   args.repeat, _c_array)
+    rows = [Row("emitted C step, double (law driver)", "C loop", times["double_step"]),
+            Row("emitted C step, single (`--precision single`)", "C loop",
+                times["single_step"]),
+            Row("CasADi codegen of the same law (`casadi_step`, gains constant)", "C loop",
+                times["casadi_law"])]
+    d, f, c = (checks[f"check_{k}"] for k in ("double_step", "single_step", "casadi_law"))
+    lines = [f"- law: emitted double step vs CasADi's codegen: max |diff| "
+             f"{np.abs(d - c).max():.1e} rad/s; single vs double {np.abs(f - d).max():.1e} "
+             "rad/s"]
+    return rows, lines, shown
 
 
 # ---- the Panda -------------------------------------------------------------------------------
@@ -442,7 +468,8 @@ def result_rows(c_times: dict[str, list[float]], py_times: dict[str, list[float]
         Row("CasADi codegen M(q) (`CodeGenerator`, -O2)", "C loop",
             c_times["casadi_c_mass_matrix"]),
         Row("the step's 7 sin+cos alone (libm `sincos`)", "C loop", c_times["trig"]),
-        Row("the step's 20 fmin/fmax alone (libm calls at -O2)", "C loop", c_times["minmax"]),
+        Row("20 fmin/fmax alone (libm calls at -O2; the emitted step compares inline, "
+            "CasADi's law calls them)", "C loop", c_times["minmax"]),
         Row("C loop overhead (input changes + sink, no call)", "C loop", c_times["overhead"]),
         Row("CasADi Function M(q) `functions['mass_matrix'](q)`", "Python",
             py_times["casadi_mass_matrix"]),
@@ -535,6 +562,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         work = Path(tmp)
         c_times, c_checks, compile_cmd = run_c(model, point, work, args.iterations,
                                                args.repeat)
+        law_table = law_rows(pipe, point, work, args)
         benches, setup = python_benches(pipe, point)
         py_times = time_python(benches, args.repeat, args.target)
 
@@ -570,6 +598,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
 
     print_checks(pipe, point, c_checks, pin_result, check_theta)
+    law_rows_, law_checks, law_cmd = law_table
+    print("\n## The control law in C: emitted step (double, single) and CasADi's codegen\n")
+    print(f"- {args.repeat} repeats, {args.iterations:,} calls per repeat, `{law_cmd}` "
+          "(the single step alike, `-DMG_REAL=float`)\n")
+    casadi_ns = law_rows_[2].median
+    print(table(law_rows_, casadi_ns).replace("x C step", "x CasADi law"))
+    ratio = law_rows_[0].median / casadi_ns
+    verdict = "met" if ratio <= TARGET_LAW_RATIO else "NOT met"
+    print(f"\nTarget: emitted double step <= {TARGET_LAW_RATIO} x CasADi's codegen of the law: "
+          f"{verdict} ({ratio:.2f}; single {law_rows_[1].median / casadi_ns:.2f})")
+    print("\n".join(law_checks))
     for name, seconds in setup.items():
         print(f"- setup, not timed above: {name} {seconds:.2f} s")
     if panda is not None:

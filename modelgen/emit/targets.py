@@ -39,6 +39,9 @@ class TargetConfig:
     status_macro: str                           # a status bit by name: {P}, {name}
     heading: tuple[str, str, str]               # section comment: first, further lines, end
     check_files: tuple[tuple[str, str], ...] = ()  # the test vectors and their check
+    #: a sine and cosine of one argument computed together: the pair ({name}, {code}) and
+    #: each part ({pair}); None where the language has no such helper
+    sincos: tuple[str, str, str] | None = None
 
     def section(self, text: str, width: int = 88) -> list[str]:
         """The comment lines of a section heading ``text`` (wrapped, then escaped)."""
@@ -68,7 +71,8 @@ C = TargetConfig(
     status_macro="{P}_STATUS_{name}",
     heading=("/* ---- ", " *      ", " */"),
     check_files=(("test_vectors.h.jinja", "{prefix}_test_vectors.h"),
-                 ("check.c.jinja", "{prefix}_check.c")))
+                 ("check.c.jinja", "{prefix}_check.c")),
+    sincos=("const mg_sincos_pair {name} = mg_sincos({code});", "{pair}.s", "{pair}.c"))
 
 PYTHON = TargetConfig(
     name="python", printer=PythonPrinter, template_dir="python",
@@ -124,6 +128,9 @@ def _program_lines(program: Program, storage: dict[sp.Symbol, str], cfg: TargetC
     (which prints an assigned symbol by its name, a landmark's readable one if it has it)."""
     storage = {**storage, **{s: program.names.get(s, s.name) for s, _ in program.assignments}}
     printer = _printer(cfg, storage, single)
+    pairs = _sincos_arguments(program) if cfg.sincos else {}
+    taken = set(storage.values())
+    pair_names: dict[sp.Expr, str] = {}
     lines: list[str] = []
     current = ""
     for symbol, expr in program.assignments:
@@ -131,9 +138,34 @@ def _program_lines(program: Program, storage: dict[sp.Symbol, str], cfg: TargetC
         if headings and section and section != current:
             lines.extend(cfg.section(section))
         current = section
-        lines.append(cfg.let.format(name=storage[symbol], code=printer.doprint(expr),
+        code = None
+        if isinstance(expr, (sp.sin, sp.cos)) and expr.args[0] in pairs:
+            arg = expr.args[0]
+            if arg not in pair_names:  # the pair where its first part is assigned
+                name = _fresh(f"mg_sc{len(pair_names)}", taken)
+                pair_names[arg] = name
+                lines.append(cfg.sincos[0].format(name=name, code=printer.doprint(arg)))
+            part = cfg.sincos[1] if isinstance(expr, sp.sin) else cfg.sincos[2]
+            code = part.format(pair=pair_names[arg])
+        lines.append(cfg.let.format(name=storage[symbol], code=code or printer.doprint(expr),
                                     real=_real(single)))
     return lines, printer
+
+
+def _sincos_arguments(program: Program) -> set[sp.Expr]:
+    """The arguments whose sine and cosine are both whole assignments of ``program``: each
+    pair is computed by one call (the small-angle polynomials or one ``sincos``), where
+    separate calls of the two cost twice the library's argument reduction."""
+    sines = {e.args[0] for _, e in program.assignments if isinstance(e, sp.sin)}
+    cosines = {e.args[0] for _, e in program.assignments if isinstance(e, sp.cos)}
+    return sines & cosines
+
+
+def _fresh(name: str, taken: set[str]) -> str:
+    while name in taken:
+        name += "_"
+    taken.add(name)
+    return name
 
 
 def _printer(cfg: TargetConfig, storage: dict[sp.Symbol, str], single: bool) -> Any:

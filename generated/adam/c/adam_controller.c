@@ -5,6 +5,15 @@
 
 #include "adam_controller.h"
 
+/* The helpers below are small and called in every step: GCC and Clang are told to inline
+ * them always (at -O2 they would keep the sine and cosine as calls), except when optimising
+ * for size (-Os, as for a microcontroller); other compilers get plain static inline. */
+#if defined(__GNUC__) && !defined(__OPTIMIZE_SIZE__)
+#define MG_INLINE static inline __attribute__((always_inline))
+#else
+#define MG_INLINE static inline
+#endif
+
 /* Finiteness and NaN are tested on the bits of the IEEE 754 double (the exponent field all
  * ones: infinite or NaN; and a non-zero fraction: NaN), never with isfinite, isnan or x != x,
  * which -ffast-math and -ffinite-math-only let the compiler fold to a constant: the guards
@@ -13,7 +22,7 @@ typedef char mg_double_has_64_bits[sizeof(double) == sizeof(uint64_t) ? 1 : -1];
 #define MG_EXPONENT UINT64_C(0x7ff0000000000000)
 #define MG_MAGNITUDE UINT64_C(0x7fffffffffffffff)
 
-static inline uint64_t mg_bits(double x)
+MG_INLINE uint64_t mg_bits(double x)
 {
     uint64_t bits;
     memcpy(&bits, &x, sizeof bits);
@@ -21,14 +30,14 @@ static inline uint64_t mg_bits(double x)
 }
 
 /* 1 if x is finite (neither infinite nor NaN), else 0. */
-static inline int mg_finite(double x)
+MG_INLINE int mg_finite(double x)
 {
     return (mg_bits(x) & MG_EXPONENT) != MG_EXPONENT;
 }
 
 /* sin and cos: below 0.1 rad (deflection slopes) a Taylor polynomial, exact to double
  * precision there (relative error < 3e-16); elsewhere the C library. */
-static inline double mg_sin(double x)
+MG_INLINE double mg_sin(double x)
 {
     if (fabs(x) < 0.1) {
         const double x2 = x * x;
@@ -38,7 +47,7 @@ static inline double mg_sin(double x)
     return sin(x);
 }
 
-static inline double mg_cos(double x)
+MG_INLINE double mg_cos(double x)
 {
     if (fabs(x) < 0.1) {
         const double x2 = x * x;
@@ -48,8 +57,25 @@ static inline double mg_cos(double x)
     return cos(x);
 }
 
+/* sin and cos of one argument together (as mg_sin and mg_cos; the library branch computes
+ * both next to each other, which the compiler may merge into one sincos). */
+typedef struct { double s, c; } mg_sincos_pair;
+
+MG_INLINE mg_sincos_pair mg_sincos(double x)
+{
+    mg_sincos_pair r;
+    if (fabs(x) < 0.1) {
+        r.s = mg_sin(x);
+        r.c = mg_cos(x);
+    } else {
+        r.s = sin(x);
+        r.c = cos(x);
+    }
+    return r;
+}
+
 /* 1 if x is NaN (exponent field all ones, fraction not zero), else 0. */
-static inline int mg_nan(double x)
+MG_INLINE int mg_nan(double x)
 {
     return (mg_bits(x) & MG_MAGNITUDE) > MG_EXPONENT;
 }
@@ -57,7 +83,7 @@ static inline int mg_nan(double x)
 /* x limited to [lo, hi] (lo <= hi): max(x, lo), then min with hi. A NaN x stays NaN (as in
  * the reference and the emitted Python), so that the step's check of its outputs refuses it
  * instead of commanding a limit. */
-static inline double mg_clamp(double x, double lo, double hi)
+MG_INLINE double mg_clamp(double x, double lo, double hi)
 {
     double y;
     if (mg_nan(x)) return x;
@@ -190,10 +216,12 @@ int adam_controller_step(adam_controller_state *state,
     {
         /* ---- Eq. 22: the end-effector position p(theta, e) and j_theta = dp/dtheta, with the measured
          *      deflections */
-        const double w0 = mg_cos(inputs->theta[0]);
-        const double w1 = mg_sin(inputs->theta[0]);
-        const double w2 = mg_cos(inputs->theta[1]);
-        const double w3 = mg_sin(inputs->theta[1]);
+        const mg_sincos_pair mg_sc0 = mg_sincos(inputs->theta[0]);
+        const double w0 = mg_sc0.c;
+        const double w1 = mg_sc0.s;
+        const mg_sincos_pair mg_sc1 = mg_sincos(inputs->theta[1]);
+        const double w2 = mg_sc1.c;
+        const double w3 = mg_sc1.s;
         const double w4 = -w0*w2;
         const double w5 = w0*w3;
         const double w6 = w1*w2;
@@ -207,8 +235,9 @@ int adam_controller_step(adam_controller_state *state,
         const double w12 = -w0*w8 + w1*w10;
         const double w13 = -w1*w9;
         const double wc2 = 4.178272980501393*inputs->e[1];
-        const double w14 = mg_cos(wc2);
-        const double w15 = mg_sin(wc2);
+        const mg_sincos_pair mg_sc2 = mg_sincos(wc2);
+        const double w14 = mg_sc2.c;
+        const double w15 = mg_sc2.s;
         const double w16 = -w1*w15 + w14*w4;
         const double w17 = -w1*w14 - w15*w4;
         const double w18 = w14*w3;
@@ -216,16 +245,18 @@ int adam_controller_step(adam_controller_state *state,
         const double w20 = -w0*w15 + w14*w6;
         const double w21 = -w0*w14 - w15*w6;
         const double wc3 = 4.178272980501393*inputs->e[0];
-        const double w22 = mg_cos(wc3);
-        const double w23 = mg_sin(wc3);
+        const mg_sincos_pair mg_sc3 = mg_sincos(wc3);
+        const double w22 = mg_sc3.c;
+        const double w23 = mg_sc3.s;
         const double w24 = w16*w22 + w23*w5;
         const double w25 = -w16*w23 + w22*w5;
         const double w26 = w18*w22 + w2*w23;
         const double w27 = -w18*w23 + w2*w22;
         const double w28 = w20*w22 + w23*w7;
         const double w29 = -w20*w23 + w22*w7;
-        const double w30 = mg_cos(inputs->theta[2]);
-        const double w31 = mg_sin(inputs->theta[2]);
+        const mg_sincos_pair mg_sc4 = mg_sincos(inputs->theta[2]);
+        const double w30 = mg_sc4.c;
+        const double w31 = mg_sc4.s;
         const double w32 = w24*w30 + w25*w31;
         const double w33 = -w24*w31 + w25*w30;
         const double w34 = w26*w30 + w27*w31;
@@ -247,14 +278,16 @@ int adam_controller_step(adam_controller_state *state,
         const double w55 = -w17*w40 + w21*w38;
         const double w56 = w17*w39 - w19*w38;
         const double wc5 = 3.807106598984771*inputs->e[3];
-        const double w57 = mg_cos(wc5);
-        const double w58 = mg_sin(wc5);
+        const mg_sincos_pair mg_sc5 = mg_sincos(wc5);
+        const double w57 = mg_sc5.c;
+        const double w58 = mg_sc5.s;
         const double w59 = w17*w58 + w32*w57;
         const double w61 = w19*w58 + w34*w57;
         const double w63 = w21*w58 + w36*w57;
         const double wc6 = 3.807106598984771*inputs->e[2];
-        const double w65 = mg_cos(wc6);
-        const double w66 = mg_sin(wc6);
+        const mg_sincos_pair mg_sc6 = mg_sincos(wc6);
+        const double w65 = mg_sc6.c;
+        const double w66 = mg_sc6.s;
         const double w67 = w33*w65 - w59*w66;
         const double w68 = w35*w65 - w61*w66;
         const double w69 = w37*w65 - w63*w66;
@@ -494,10 +527,12 @@ refuse:
 int adam_end_effector_position(const double q[7], double p[3])
 {
     (void)q;
-    const double w0 = mg_cos(q[0]);
-    const double w1 = mg_sin(q[0]);
-    const double w2 = mg_cos(q[1]);
-    const double w3 = mg_sin(q[1]);
+    const mg_sincos_pair mg_sc0 = mg_sincos(q[0]);
+    const double w0 = mg_sc0.c;
+    const double w1 = mg_sc0.s;
+    const mg_sincos_pair mg_sc1 = mg_sincos(q[1]);
+    const double w2 = mg_sc1.c;
+    const double w3 = mg_sc1.s;
     const double w4 = -w0*w2;
     const double w5 = w0*w3;
     const double w6 = w1*w2;
@@ -506,8 +541,9 @@ int adam_end_effector_position(const double q[7], double p[3])
     const double w9 = q[3]*w2 + 0.5*w3;
     const double w10 = q[3]*w7 - q[4]*w0 + 0.5*w6;
     const double wc0 = 4.178272980501393*q[4];
-    const double w11 = mg_cos(wc0);
-    const double w12 = mg_sin(wc0);
+    const mg_sincos_pair mg_sc2 = mg_sincos(wc0);
+    const double w11 = mg_sc2.c;
+    const double w12 = mg_sc2.s;
     const double w13 = -w1*w12 + w11*w4;
     const double w14 = -w1*w11 - w12*w4;
     const double w15 = w11*w3;
@@ -515,16 +551,18 @@ int adam_end_effector_position(const double q[7], double p[3])
     const double w17 = -w0*w12 + w11*w6;
     const double w18 = -w0*w11 - w12*w6;
     const double wc1 = 4.178272980501393*q[3];
-    const double w19 = mg_cos(wc1);
-    const double w20 = mg_sin(wc1);
+    const mg_sincos_pair mg_sc3 = mg_sincos(wc1);
+    const double w19 = mg_sc3.c;
+    const double w20 = mg_sc3.s;
     const double w21 = w13*w19 + w20*w5;
     const double w22 = -w13*w20 + w19*w5;
     const double w23 = w15*w19 + w2*w20;
     const double w24 = -w15*w20 + w19*w2;
     const double w25 = w17*w19 + w20*w7;
     const double w26 = -w17*w20 + w19*w7;
-    const double w27 = mg_cos(q[2]);
-    const double w28 = mg_sin(q[2]);
+    const mg_sincos_pair mg_sc4 = mg_sincos(q[2]);
+    const double w27 = mg_sc4.c;
+    const double w28 = mg_sc4.s;
     const double w29 = w21*w27 + w22*w28;
     const double w30 = -w21*w28 + w22*w27;
     const double w31 = w23*w27 + w24*w28;
@@ -538,14 +576,16 @@ int adam_end_effector_position(const double q[7], double p[3])
     const double w39 = w36 + w9;
     const double w40 = w10 + w37;
     const double wc2 = 3.807106598984771*q[6];
-    const double w41 = mg_cos(wc2);
-    const double w42 = mg_sin(wc2);
+    const mg_sincos_pair mg_sc5 = mg_sincos(wc2);
+    const double w41 = mg_sc5.c;
+    const double w42 = mg_sc5.s;
     const double w43 = w14*w42 + w29*w41;
     const double w44 = w16*w42 + w31*w41;
     const double w45 = w18*w42 + w33*w41;
     const double wc3 = 3.807106598984771*q[5];
-    const double w46 = mg_cos(wc3);
-    const double w47 = mg_sin(wc3);
+    const mg_sincos_pair mg_sc6 = mg_sincos(wc3);
+    const double w46 = mg_sc6.c;
+    const double w47 = mg_sc6.s;
     const double w48 = w30*w46 - w43*w47;
     const double w49 = w32*w46 - w44*w47;
     const double w50 = w34*w46 - w45*w47;
@@ -562,10 +602,12 @@ int adam_end_effector_position(const double q[7], double p[3])
 int adam_gravity_vector(const double q[7], double g[7])
 {
     (void)q;
-    const double w0 = mg_cos(q[0]);
-    const double w1 = mg_sin(q[0]);
-    const double w2 = mg_cos(q[1]);
-    const double w3 = mg_sin(q[1]);
+    const mg_sincos_pair mg_sc0 = mg_sincos(q[0]);
+    const double w0 = mg_sc0.c;
+    const double w1 = mg_sc0.s;
+    const mg_sincos_pair mg_sc1 = mg_sincos(q[1]);
+    const double w2 = mg_sc1.c;
+    const double w3 = mg_sc1.s;
     const double w4 = -w0*w2;
     const double w5 = w0*w3;
     const double w6 = w1*w2;
@@ -574,8 +616,9 @@ int adam_gravity_vector(const double q[7], double g[7])
     const double w9 = q[3]*w7 - q[4]*w0 + 0.5*w6;
     const double w10 = w0*w8;
     const double wc0 = 4.178272980501393*q[4];
-    const double w11 = mg_cos(wc0);
-    const double w12 = mg_sin(wc0);
+    const mg_sincos_pair mg_sc2 = mg_sincos(wc0);
+    const double w11 = mg_sc2.c;
+    const double w12 = mg_sc2.s;
     const double w13 = -w1*w12 + w11*w4;
     const double w14 = -w1*w11 - w12*w4;
     const double w15 = w11*w3;
@@ -583,16 +626,18 @@ int adam_gravity_vector(const double q[7], double g[7])
     const double w17 = -w0*w12 + w11*w6;
     const double w18 = -w0*w11 - w12*w6;
     const double wc1 = 4.178272980501393*q[3];
-    const double w19 = mg_cos(wc1);
-    const double w20 = mg_sin(wc1);
+    const mg_sincos_pair mg_sc3 = mg_sincos(wc1);
+    const double w19 = mg_sc3.c;
+    const double w20 = mg_sc3.s;
     const double w21 = w13*w19 + w20*w5;
     const double w22 = -w13*w20 + w19*w5;
     const double w23 = w15*w19 + w2*w20;
     const double w24 = -w15*w20 + w19*w2;
     const double w25 = w17*w19 + w20*w7;
     const double w26 = -w17*w20 + w19*w7;
-    const double w27 = mg_cos(q[2]);
-    const double w28 = mg_sin(q[2]);
+    const mg_sincos_pair mg_sc4 = mg_sincos(q[2]);
+    const double w27 = mg_sc4.c;
+    const double w28 = mg_sc4.s;
     const double w29 = -w21*w28 + w22*w27;
     const double w30 = w23*w27 + w24*w28;
     const double w31 = -w23*w28 + w24*w27;
@@ -628,10 +673,12 @@ int adam_gravity_vector(const double q[7], double g[7])
 int adam_joint_jacobian(const double q[7], double J[9])
 {
     (void)q;
-    const double w0 = mg_cos(q[0]);
-    const double w1 = mg_sin(q[0]);
-    const double w2 = mg_cos(q[1]);
-    const double w3 = mg_sin(q[1]);
+    const mg_sincos_pair mg_sc0 = mg_sincos(q[0]);
+    const double w0 = mg_sc0.c;
+    const double w1 = mg_sc0.s;
+    const mg_sincos_pair mg_sc1 = mg_sincos(q[1]);
+    const double w2 = mg_sc1.c;
+    const double w3 = mg_sc1.s;
     const double w4 = -w0*w2;
     const double w5 = w0*w3;
     const double w6 = w1*w2;
@@ -643,8 +690,9 @@ int adam_joint_jacobian(const double q[7], double J[9])
     const double w12 = -w0*w8 + w1*w10;
     const double w13 = -w1*w9;
     const double wc0 = 4.178272980501393*q[4];
-    const double w14 = mg_cos(wc0);
-    const double w15 = mg_sin(wc0);
+    const mg_sincos_pair mg_sc2 = mg_sincos(wc0);
+    const double w14 = mg_sc2.c;
+    const double w15 = mg_sc2.s;
     const double w16 = -w1*w15 + w14*w4;
     const double w17 = -w1*w14 - w15*w4;
     const double w18 = w14*w3;
@@ -652,16 +700,18 @@ int adam_joint_jacobian(const double q[7], double J[9])
     const double w20 = -w0*w15 + w14*w6;
     const double w21 = -w0*w14 - w15*w6;
     const double wc1 = 4.178272980501393*q[3];
-    const double w22 = mg_cos(wc1);
-    const double w23 = mg_sin(wc1);
+    const mg_sincos_pair mg_sc3 = mg_sincos(wc1);
+    const double w22 = mg_sc3.c;
+    const double w23 = mg_sc3.s;
     const double w24 = w16*w22 + w23*w5;
     const double w25 = -w16*w23 + w22*w5;
     const double w26 = w18*w22 + w2*w23;
     const double w27 = -w18*w23 + w2*w22;
     const double w28 = w20*w22 + w23*w7;
     const double w29 = -w20*w23 + w22*w7;
-    const double w30 = mg_cos(q[2]);
-    const double w31 = mg_sin(q[2]);
+    const mg_sincos_pair mg_sc4 = mg_sincos(q[2]);
+    const double w30 = mg_sc4.c;
+    const double w31 = mg_sc4.s;
     const double w32 = w24*w30 + w25*w31;
     const double w33 = -w24*w31 + w25*w30;
     const double w34 = w26*w30 + w27*w31;
@@ -680,14 +730,16 @@ int adam_joint_jacobian(const double q[7], double J[9])
     const double w53 = -w17*w40 + w21*w38;
     const double w54 = w17*w39 - w19*w38;
     const double wc2 = 3.807106598984771*q[6];
-    const double w55 = mg_cos(wc2);
-    const double w56 = mg_sin(wc2);
+    const mg_sincos_pair mg_sc5 = mg_sincos(wc2);
+    const double w55 = mg_sc5.c;
+    const double w56 = mg_sc5.s;
     const double w57 = w17*w56 + w32*w55;
     const double w59 = w19*w56 + w34*w55;
     const double w61 = w21*w56 + w36*w55;
     const double wc3 = 3.807106598984771*q[5];
-    const double w63 = mg_cos(wc3);
-    const double w64 = mg_sin(wc3);
+    const mg_sincos_pair mg_sc6 = mg_sincos(wc3);
+    const double w63 = mg_sc6.c;
+    const double w64 = mg_sc6.s;
     const double w65 = w33*w63 - w57*w64;
     const double w66 = w35*w63 - w59*w64;
     const double w67 = w37*w63 - w61*w64;
@@ -718,10 +770,12 @@ int adam_joint_jacobian(const double q[7], double J[9])
 int adam_mass_matrix(const double q[7], double M[49])
 {
     (void)q;
-    const double w0 = mg_cos(q[0]);
-    const double w1 = mg_sin(q[0]);
-    const double w2 = mg_cos(q[1]);
-    const double w3 = mg_sin(q[1]);
+    const mg_sincos_pair mg_sc0 = mg_sincos(q[0]);
+    const double w0 = mg_sc0.c;
+    const double w1 = mg_sc0.s;
+    const mg_sincos_pair mg_sc1 = mg_sincos(q[1]);
+    const double w2 = mg_sc1.c;
+    const double w3 = mg_sc1.s;
     const double w4 = -w0*w2;
     const double w5 = w0*w3;
     const double w6 = w1*w2;
@@ -734,8 +788,9 @@ int adam_mass_matrix(const double q[7], double M[49])
     const double w12 = w1*w10 - wc0;
     const double w13 = -w1*w9;
     const double wc1 = 4.178272980501393*q[4];
-    const double w14 = mg_cos(wc1);
-    const double w15 = mg_sin(wc1);
+    const mg_sincos_pair mg_sc2 = mg_sincos(wc1);
+    const double w14 = mg_sc2.c;
+    const double w15 = mg_sc2.s;
     const double w16 = -w1*w15 + w14*w4;
     const double w17 = -w1*w14 - w15*w4;
     const double w18 = w14*w3;
@@ -743,16 +798,18 @@ int adam_mass_matrix(const double q[7], double M[49])
     const double w20 = -w0*w15 + w14*w6;
     const double w21 = -w0*w14 - w15*w6;
     const double wc2 = 4.178272980501393*q[3];
-    const double w22 = mg_cos(wc2);
-    const double w23 = mg_sin(wc2);
+    const mg_sincos_pair mg_sc3 = mg_sincos(wc2);
+    const double w22 = mg_sc3.c;
+    const double w23 = mg_sc3.s;
     const double w24 = w16*w22 + w23*w5;
     const double w25 = -w16*w23 + w22*w5;
     const double w26 = w18*w22 + w2*w23;
     const double w27 = -w18*w23 + w2*w22;
     const double w28 = w20*w22 + w23*w7;
     const double w29 = -w20*w23 + w22*w7;
-    const double w30 = mg_cos(q[2]);
-    const double w31 = mg_sin(q[2]);
+    const mg_sincos_pair mg_sc4 = mg_sincos(q[2]);
+    const double w30 = mg_sc4.c;
+    const double w31 = mg_sc4.s;
     const double w32 = w24*w30 + w25*w31;
     const double w33 = -w24*w31 + w25*w30;
     const double w34 = w26*w30 + w27*w31;
@@ -884,16 +941,19 @@ int adam_vibration_gain(const double theta[3], const adam_params *params, double
 {
     (void)theta;
     (void)params;
-    const double w0 = mg_cos(theta[0]);
-    const double w1 = mg_sin(theta[0]);
-    const double w2 = mg_cos(theta[1]);
-    const double w3 = mg_sin(theta[1]);
+    const mg_sincos_pair mg_sc0 = mg_sincos(theta[0]);
+    const double w0 = mg_sc0.c;
+    const double w1 = mg_sc0.s;
+    const mg_sincos_pair mg_sc1 = mg_sincos(theta[1]);
+    const double w2 = mg_sc1.c;
+    const double w3 = mg_sc1.s;
     const double w4 = -w0*w2;
     const double w5 = w0*w3;
     const double w6 = w1*w2;
     const double w7 = -w1*w3;
-    const double w30 = mg_cos(theta[2]);
-    const double w31 = mg_sin(theta[2]);
+    const mg_sincos_pair mg_sc2 = mg_sincos(theta[2]);
+    const double w30 = mg_sc2.c;
+    const double w31 = mg_sc2.s;
     const double w163 = 0.5*w4;
     const double w165 = 0.5*w6;
     const double w169 = w30*w4 + w31*w5;

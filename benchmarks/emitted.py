@@ -20,9 +20,17 @@ the ratio to the emitted C controller step. Measured:
   input changes and sink but no call is reported as the loop overhead (not subtracted). The
   step runs with the gains of experiment ``z-suppressed`` (K_v = 32), so the vibration part is
   live, at the nominal posture with small deflections, f_n = 5 N, f_d = 10 N. Two more C rows
-  show where the step's time goes: its libm calls alone, the sine and cosine of its 7 angles
-  (one ``sincos`` call each) and its 20 ``fmin``/``fmax``, which gcc leaves as library calls
-  at -O2 (their NaN and signed-zero rules differ from the minsd/maxsd instructions).
+  time library calls alone: the sine and cosine of the step's 7 angles (one ``sincos`` call
+  each; the emitted step evaluates the 4 small slope angles by polynomials instead) and 20
+  ``fmin``/``fmax``, which gcc leaves as library calls at -O2 (their NaN and signed-zero
+  rules differ from the minsd/maxsd instructions): the emitted step compares inline,
+  CasADi's code of the law calls them.
+* The control law (benchmarks/_law.py, ``emitted_law_driver.c``): the emitted step in double
+  (``generated/adam/c``) and in single precision (``emit(..., precision="single")`` into the
+  temporary folder) beside CasADi's code generation of the same law
+  (``modelgen.control.casadi_step``, gains as constants, no input or parameter checks), in a
+  second table with the ratio to CasADi's; the target is the double step at most 0.6 times
+  CasADi's.
 * Python, ``time.perf_counter_ns`` around a loop calibrated to about ``--target`` seconds per
   repeat, cycling over 64 precomputed slightly different inputs: the CasADi Functions of M(q)
   and of the forward kinematics p(q) (``model.functions[...](q)``, returning a DM); SymPy
@@ -221,6 +229,21 @@ def law_rows(pipe: Any, point: Point, work: Path, args: argparse.Namespace
              f"{np.abs(d - c).max():.1e} rad/s; single vs double {np.abs(f - d).max():.1e} "
              "rad/s"]
     return rows, lines, shown
+
+
+def print_law(law_table: tuple[list[Row], list[str], str], args: argparse.Namespace) -> None:
+    """The law's table (ratios to CasADi's codegen of the law), its target and checks."""
+    rows, checks, cmd = law_table
+    print("\n## The control law in C: emitted step (double, single) and CasADi's codegen\n")
+    print(f"- {args.repeat} repeats, {args.iterations:,} calls per repeat, `{cmd}` "
+          "(the single step alike, `-DMG_REAL=float`)\n")
+    casadi_ns = rows[2].median
+    print(table(rows, casadi_ns).replace("x C step", "x CasADi law"))
+    ratio = rows[0].median / casadi_ns
+    verdict = "met" if ratio <= TARGET_LAW_RATIO else "NOT met"
+    print(f"\nTarget: emitted double step <= {TARGET_LAW_RATIO} x CasADi's codegen of the law: "
+          f"{verdict} ({ratio:.2f}; single {rows[1].median / casadi_ns:.2f})")
+    print("\n".join(checks))
 
 
 # ---- the Panda -------------------------------------------------------------------------------
@@ -598,17 +621,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
 
     print_checks(pipe, point, c_checks, pin_result, check_theta)
-    law_rows_, law_checks, law_cmd = law_table
-    print("\n## The control law in C: emitted step (double, single) and CasADi's codegen\n")
-    print(f"- {args.repeat} repeats, {args.iterations:,} calls per repeat, `{law_cmd}` "
-          "(the single step alike, `-DMG_REAL=float`)\n")
-    casadi_ns = law_rows_[2].median
-    print(table(law_rows_, casadi_ns).replace("x C step", "x CasADi law"))
-    ratio = law_rows_[0].median / casadi_ns
-    verdict = "met" if ratio <= TARGET_LAW_RATIO else "NOT met"
-    print(f"\nTarget: emitted double step <= {TARGET_LAW_RATIO} x CasADi's codegen of the law: "
-          f"{verdict} ({ratio:.2f}; single {law_rows_[1].median / casadi_ns:.2f})")
-    print("\n".join(law_checks))
+    print_law(law_table, args)
     for name, seconds in setup.items():
         print(f"- setup, not timed above: {name} {seconds:.2f} s")
     if panda is not None:

@@ -123,7 +123,7 @@ def _storage(members: tuple[Member, ...], record: Callable[[str], str]
 
 
 def _program_lines(program: Program, storage: dict[sp.Symbol, str], cfg: TargetConfig,
-                   single: bool, headings: bool = True) -> tuple[list[str], Any]:
+                   single: bool = False, headings: bool = True) -> tuple[list[str], Any]:
     """The assignments of ``program`` as lines (with their section headings) and the printer
     (which prints an assigned symbol by its name, a landmark's readable one if it has it)."""
     storage = {**storage, **{s: program.names.get(s, s.name) for s, _ in program.assignments}}
@@ -246,7 +246,7 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
     storage.update(_storage(spec.inputs, lambda g: cfg.member("inputs", g)))
     storage.update(_storage(spec.state, lambda g: cfg.member("state", g)))
     storage.update(_storage(spec.params, lambda g: cfg.params_in_state.format(member=g)))
-    step_lines, printer = _program_lines(spec.step, storage, cfg, single)
+    step_lines, printer = _program_lines(spec.step, storage, cfg, single=single)
     step_lines.extend(cfg.section("outputs and the next state"))
     locals_, output_writes, state_writes = _output_lines(spec, cfg, printer, step_lines,
                                                          _real(single))
@@ -313,7 +313,7 @@ def _function_context(f: FunctionSpec, cfg: TargetConfig, single: bool) -> dict[
             storage.update(_storage(members, lambda g: cfg.member("params", g)))
         else:
             storage.update(_storage(members, lambda g, arg=arg: arg))
-    lines, printer = _program_lines(f.program, storage, cfg, single, headings=False)
+    lines, printer = _program_lines(f.program, storage, cfg, single=single, headings=False)
     writes = [(f"{f.output}[{i}]", printer.doprint(e))
               for i, e in enumerate(f.program.outputs[f.output])]
     check = None if f.check is None else printer.doprint(f.program.outputs[f.check][0])

@@ -4,6 +4,7 @@ Python, which agree with the derived model."""
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -47,7 +48,8 @@ def bare(tmp_path_factory):
 def test_emit_without_a_task_writes_the_model_functions_only(bare, capsys):
     _, model, folder = bare
     assert sorted(p.name for p in (folder / "c").iterdir()) == [
-        "Makefile", "manifest.json", "planar2_model.c", "planar2_model.h"]
+        "Makefile", "manifest.json", "planar2_check.c", "planar2_model.c", "planar2_model.h",
+        "planar2_test_vectors.h"]
     assert sorted(p.name for p in (folder / "python").iterdir()) == [
         "manifest.json", "planar2_model.py"]
     source = (folder / "c" / "planar2_model.c").read_text()
@@ -58,6 +60,26 @@ def test_emit_without_a_task_writes_the_model_functions_only(bare, capsys):
                  "end_effector_jacobian", "forward_dynamics"):
         assert callable(getattr(module, name)), name
         assert f"int planar2_{name}(" in source, name
+
+
+@pytest.mark.slow
+@NEEDS_CC
+@pytest.mark.skipif(shutil.which("make") is None, reason="no make on PATH")
+def test_model_only_make_check_passes_in_both_precisions(bare, tmp_path):
+    """The model's functions (CasADi) as shipped test vectors: random coordinates and a NaN
+    one the forward dynamics must refuse, run by make check in double and single."""
+    path, _, folder = bare
+    header = (folder / "c" / "planar2_test_vectors.h").read_text()
+    assert "refused: a NaN coordinate" in header and "planar2_tv_want_forward_dynamics" in header
+    assert main(["emit", str(path), "--lang", "c", "--out", str(tmp_path / "single"),
+                 "--precision", "single"]) == 0
+    for sub, label in ((folder / "c", "(double)"), (tmp_path / "single", "(single)")):
+        work = tmp_path / f"check_{label[1:-1]}"
+        shutil.copytree(sub, work)
+        result = subprocess.run(["make", "-s", "check"], cwd=work, capture_output=True,
+                                text=True)
+        assert result.returncode == 0, result.stdout + result.stderr
+        assert label in result.stdout and result.stdout.strip().endswith(": pass")
 
 
 @NEEDS_CC

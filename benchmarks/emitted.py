@@ -20,12 +20,20 @@ the ratio to the emitted C controller step. Measured:
   input changes and sink but no call is reported as the loop overhead (not subtracted). The
   step runs with the gains of experiment ``z-suppressed`` (K_v = 32), so the vibration part is
   live, at the nominal posture with small deflections, f_n = 5 N, f_d = 10 N. Two more C rows
-  show where the step's time goes: its libm calls alone, the sine and cosine of its 7 angles
-  (one ``sincos`` call each) and its 20 ``fmin``/``fmax``, which gcc leaves as library calls
-  at -O2 (their NaN and signed-zero rules differ from the minsd/maxsd instructions). The
-  estimator (``generated/adam/c/adam_estimator.c``, Kalman) runs alone on changing readings
-  (the gauges' noise-free readings at the operating point, the encoders, 5 N on the force
-  sensor) and then as one sensed sample: the estimator, its estimate into the step.
+  time library calls alone: the sine and cosine of the step's 7 angles (one ``sincos`` call
+  each; the emitted step evaluates the 4 small slope angles by polynomials instead) and 20
+  ``fmin``/``fmax``, which gcc leaves as library calls at -O2 (their NaN and signed-zero
+  rules differ from the minsd/maxsd instructions): the emitted step compares inline,
+  CasADi's code of the law calls them. The estimator
+  (``generated/adam/c/adam_estimator.c``, Kalman) runs alone on changing readings (the
+  gauges' noise-free readings at the operating point, the encoders, 5 N on the force sensor)
+  and then as one sensed sample: the estimator, its estimate into the step.
+* The control law (benchmarks/_law.py, ``emitted_law_driver.c``): the emitted step in double
+  (``generated/adam/c``) and in single precision (``emit(..., precision="single")`` into the
+  temporary folder) beside CasADi's code generation of the same law
+  (``modelgen.control.casadi_step``, gains as constants, no input or parameter checks), in a
+  second table with the ratio to CasADi's; the target is the double step at most 0.6 times
+  CasADi's.
 * Python, ``time.perf_counter_ns`` around a loop calibrated to about ``--target`` seconds per
   repeat, cycling over 64 precomputed slightly different inputs: the CasADi Functions of M(q)
   and of the forward kinematics p(q) (``model.functions[...](q)``, returning a DM); SymPy
@@ -89,11 +97,13 @@ from _common import (
     tool_version,
     versions,
 )
+from _law import run_law
 from _pinocchio import rigid_spec, run_pinocchio, worker
 
 C_DIR = REPO / "generated" / "adam" / "c"
 PY_DIR = REPO / "generated" / "adam" / "python"
 TARGET_C_STEP_NS = 150.0
+TARGET_LAW_RATIO = 0.6  # the emitted double step against CasADi's codegen of the same law
 #: Gains of the operating point: experiment z-suppressed (vibration suppression on).
 GAINS = {"K_v": 32.0}
 DELTA = 1e-7  # input change per iteration step (C loop): x0 + DELTA * (i mod 1024)
@@ -208,6 +218,45 @@ def run_c(model: Any, point: Point, work: Path, iterations: int, repeat: int
     shown = " ".join(Path(c).name if i == 0 else c for i, c in enumerate(cmd))
     shown = shown.replace(str(work), "TMP").replace(str(REPO) + os.sep, "")
     return times, checks, shown
+
+
+def law_rows(pipe: Any, point: Point, work: Path, args: argparse.Namespace
+             ) -> tuple[list[Row], list[str], str]:
+    """The control law's rows (emitted step in double and single, CasADi's codegen of the
+    same law), their check lines and the compile command shown."""
+    from modelgen.pipeline import build_pipeline
+
+    law = build_pipeline(ARM_FILE, overrides=GAINS).law
+    values = {"THETA": _c_array(point.theta), "E": _c_array(point.e), "PD": _c_array(point.p_d),
+              "FN": f"{point.f_n:.17g}", "FD": f"{point.f_d:.17g}",
+              "KV": f"{GAINS['K_v']:.17g}", "DELTA": f"{DELTA:.17g}"}
+    times, checks, shown = run_law(law, values, C_DIR, work, c_compiler(), args.iterations,
+                                   args.repeat, _c_array)
+    rows = [Row("emitted C step, double (law driver)", "C loop", times["double_step"]),
+            Row("emitted C step, single (`--precision single`)", "C loop",
+                times["single_step"]),
+            Row("CasADi codegen of the same law (`casadi_step`, gains constant)", "C loop",
+                times["casadi_law"])]
+    d, f, c = (checks[f"check_{k}"] for k in ("double_step", "single_step", "casadi_law"))
+    lines = [f"- law: emitted double step vs CasADi's codegen: max |diff| "
+             f"{np.abs(d - c).max():.1e} rad/s; single vs double {np.abs(f - d).max():.1e} "
+             "rad/s"]
+    return rows, lines, shown
+
+
+def print_law(law_table: tuple[list[Row], list[str], str], args: argparse.Namespace) -> None:
+    """The law's table (ratios to CasADi's codegen of the law), its target and checks."""
+    rows, checks, cmd = law_table
+    print("\n## The control law in C: emitted step (double, single) and CasADi's codegen\n")
+    print(f"- {args.repeat} repeats, {args.iterations:,} calls per repeat, `{cmd}` "
+          "(the single step alike, `-DMG_REAL=float`)\n")
+    casadi_ns = rows[2].median
+    print(table(rows, casadi_ns).replace("x C step", "x CasADi law"))
+    ratio = rows[0].median / casadi_ns
+    verdict = "met" if ratio <= TARGET_LAW_RATIO else "NOT met"
+    print(f"\nTarget: emitted double step <= {TARGET_LAW_RATIO} x CasADi's codegen of the law: "
+          f"{verdict} ({ratio:.2f}; single {rows[1].median / casadi_ns:.2f})")
+    print("\n".join(checks))
 
 
 # ---- the Panda -------------------------------------------------------------------------------
@@ -458,7 +507,8 @@ def result_rows(c_times: dict[str, list[float]], py_times: dict[str, list[float]
         Row("CasADi codegen M(q) (`CodeGenerator`, -O2)", "C loop",
             c_times["casadi_c_mass_matrix"]),
         Row("the step's 7 sin+cos alone (libm `sincos`)", "C loop", c_times["trig"]),
-        Row("the step's 20 fmin/fmax alone (libm calls at -O2)", "C loop", c_times["minmax"]),
+        Row("20 fmin/fmax alone (libm calls at -O2; the emitted step compares inline, "
+            "CasADi's law calls them)", "C loop", c_times["minmax"]),
         Row("C loop overhead (input changes + sink, no call)", "C loop", c_times["overhead"]),
         Row("CasADi Function M(q) `functions['mass_matrix'](q)`", "Python",
             py_times["casadi_mass_matrix"]),
@@ -551,6 +601,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         work = Path(tmp)
         c_times, c_checks, compile_cmd = run_c(model, point, work, args.iterations,
                                                args.repeat)
+        law_table = law_rows(pipe, point, work, args)
         benches, setup = python_benches(pipe, point)
         py_times = time_python(benches, args.repeat, args.target)
 
@@ -586,6 +637,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
 
     print_checks(pipe, point, c_checks, pin_result, check_theta)
+    print_law(law_table, args)
     for name, seconds in setup.items():
         print(f"- setup, not timed above: {name} {seconds:.2f} s")
     if panda is not None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -22,8 +22,10 @@ import sympy as sp
 from .._version import __version__
 from ..errors import ModelgenError
 from ..model.numeric import Model
+from .ccheck import check_context
 from .spec import EmissionSpec, build_model_spec
-from .targets import Target, render_context
+from .targets import C_NAME_LIMIT, Target, c_prefix, check_precision, render_context
+from .vectors import Vectors, controller_vectors, model_vectors
 
 if TYPE_CHECKING:  # pragma: no cover - the law's spec imports the control package
     from ..control import ControlLaw
@@ -58,20 +60,37 @@ def _environment(target: Target) -> jinja2.Environment:
         keep_trailing_newline=True, autoescape=False)
 
 
-def render(spec: EmissionSpec, target: Target,
+def render(spec: EmissionSpec, target: Target, precision: str = "double",
+           vectors: Vectors | None = None, mcu: bool = False,
            extra: tuple[EmittedFile, ...] = ()) -> list[EmittedFile]:
-    """Render every template of ``target`` for ``spec`` (plus ``extra`` files, e.g. the
-    estimator's, and the manifest)."""
+    """Render every template of ``target`` for ``spec`` in ``precision`` (``double``, or
+    ``single``: C only), plus ``extra`` files (e.g. the estimator's) and the manifest; with
+    ``vectors`` (C), also the test vectors and their check (``make check``); ``mcu`` (C): the
+    manifest records the Cortex-M4F build (:mod:`modelgen.emit.mcu`) where its toolchain is
+    on PATH."""
     env = _environment(target)
-    context = render_context(spec, target)
+    if target is Target.C:
+        prefix = c_prefix(spec)
+        if prefix != spec.prefix:
+            log.warning("the arm name %r makes C names that C99 may confuse (the same first "
+                        "%d characters): the emitted names start with %r", spec.prefix,
+                        C_NAME_LIMIT, prefix)
+            spec = replace(spec, prefix=prefix)
+    context = render_context(spec, target, precision)
+    templates = list(target.config.files)
+    context["check"] = vectors is not None and bool(target.config.check_files)
+    if context["check"]:
+        context.update(check_context(spec, vectors, spec.prefix))
+        templates += target.config.check_files
     files = []
-    for template, pattern in target.config.files:
+    for template, pattern in templates:
         text = env.get_template(template).render(**context)
         files.append(EmittedFile(pattern.format(prefix=spec.prefix, unit=spec.unit), text))
     files.extend(extra)
     manifest = {
         "generator": {"modelgen": __version__, "sympy": sp.__version__},
-        "arm": spec.arm, "target": target.value, "unit": spec.unit,
+        "arm": spec.arm, "prefix": spec.prefix, "target": target.value, "unit": spec.unit,
+        "precision": precision,
         "files": {f.name: hashlib.sha256(f.text.encode()).hexdigest() for f in files},
         "layout": {
             "sizes": spec.sizes,
@@ -83,13 +102,26 @@ def render(spec: EmissionSpec, target: Target,
                           for f in spec.functions],
         },
     }
+    if mcu and target is Target.C:
+        from .mcu import cortex_m4f_report
+
+        unit = f"{spec.prefix}_{spec.unit}"
+        texts = {f.name: f.text for f in files}
+        report = cortex_m4f_report(texts[f"{unit}.c"], {f"{unit}.h": texts[f"{unit}.h"]},
+                                   precision == "single")
+        if report is not None:
+            manifest["cortex_m4f"] = report
     files.append(EmittedFile(MANIFEST, json.dumps(manifest, indent=2, sort_keys=True) + "\n"))
     return files
 
 
 def emit(law: ControlLaw, target: Target | str, out_dir: str | Path, *,
-         force: bool = False) -> list[Path]:
-    """Write ``target``'s files for ``law`` into ``out_dir`` (created if missing).
+         force: bool = False, precision: str = "double", mcu: bool = False) -> list[Path]:
+    """Write ``target``'s files for ``law`` into ``out_dir`` (created if missing), every real
+    in ``precision`` (``double``, or ``single``: C only); C gets the test vectors of the
+    reference controller and their check (:mod:`modelgen.emit.vectors`), and with ``mcu``
+    the manifest records the code's Cortex-M4F build where ``arm-none-eabi-gcc`` is on PATH
+    (:mod:`modelgen.emit.mcu`: code size, stack use per function).
 
     A file there counts as modelgen's when the folder's ``manifest.json`` records its current
     hash (see :mod:`modelgen.output`). Refuses (``EmissionError``, before writing anything) to
@@ -102,26 +134,47 @@ def emit(law: ControlLaw, target: Target | str, out_dir: str | Path, *,
     from .law_spec import build_spec
 
     target = Target(target) if isinstance(target, str) else target
-    extra = tuple(EmittedFile(name, text) for name, text in estimator_files(law, target))
-    return _write(build_spec(law), target, out_dir, force, extra)
+    check_precision(precision, target)
+    spec = build_spec(law)
+    vectors = None
+    if target is Target.C:
+        vectors = controller_vectors(law, tuple(m.name for m in spec.inputs),
+                                     tuple(m.name for m in spec.outputs),
+                                     tuple(m.name for m in spec.state))
+    # the estimator is emitted in double precision only (its design's numbers and printers)
+    extra = (tuple(EmittedFile(name, text) for name, text in estimator_files(law, target))
+             if precision == "double" else ())
+    if precision != "double" and law.model.arm.sensors.strain_gauges:
+        log.warning("the estimator is emitted in double precision only: left out of the "
+                    "%s-precision files", precision)
+    return _write(spec, target, out_dir, force, precision, vectors, mcu, extra)
 
 
 def emit_model(model: Model, target: Target | str, out_dir: str | Path, *,
-               force: bool = False) -> list[Path]:
+               force: bool = False, precision: str = "double", mcu: bool = False
+               ) -> list[Path]:
     """Write ``target``'s files of ``model``'s functions alone (an arm without a task):
     ``<arm>_model.h``/``.c`` and a Makefile, or ``<arm>_model.py``, with M(q), h(q, qd), g(q),
-    p(q), J(q) and the forward dynamics (:func:`~modelgen.emit.spec.build_model_spec`). The
-    same rules for existing files as :func:`emit`."""
-    return _write(build_model_spec(model), target, out_dir, force)
+    p(q), J(q) and the forward dynamics (:func:`~modelgen.emit.spec.build_model_spec`); C
+    also gets test vectors of the model's functions and their check. The same rules for
+    existing files, ``precision`` and ``mcu`` as :func:`emit`."""
+    target = Target(target) if isinstance(target, str) else target
+    single = check_precision(precision, target)
+    spec = build_model_spec(model, single)
+    vectors = None
+    if target is Target.C:
+        vectors = model_vectors(model, tuple((f.name, tuple(a for a, _ in f.args))
+                                             for f in spec.functions))
+    return _write(spec, target, out_dir, force, precision, vectors, mcu)
 
 
-def _write(spec: EmissionSpec, target: Target | str, out_dir: str | Path,
-           force: bool, extra: tuple[EmittedFile, ...] = ()) -> list[Path]:
+def _write(spec: EmissionSpec, target: Target, out_dir: str | Path, force: bool,
+           precision: str, vectors: Vectors | None, mcu: bool,
+           extra: tuple[EmittedFile, ...] = ()) -> list[Path]:
     from ..output import OutputFolder
 
-    target = Target(target) if isinstance(target, str) else target
     out = Path(out_dir)
-    files = render(spec, target, extra)
+    files = render(spec, target, precision, vectors, mcu, extra)
     folder = OutputFolder(out, force=force, manifest=None, error=EmissionError)
     written = folder.write({f.name: f.text for f in files})
     for path in written:

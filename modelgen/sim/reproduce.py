@@ -28,6 +28,7 @@ from ..model.derive import derive
 from ..model.numeric import Model
 from ..output import OutputFolder
 from ..pipeline import Pipeline, build_pipeline
+from ..viewer.picture import ARM_PICTURE
 from . import fields
 from .controllers import CONTROLLERS
 from .experiment_file import ExperimentSet, load_experiments
@@ -41,7 +42,7 @@ from .experiment_runs import (
 )
 from .merit import FiguresOfMerit
 from .plant_model import SensorMap, models_text, plant_arm, sensor_map
-from .report import output_names, suppression_statement, write_report
+from .report import coordinate_units, output_names, suppression_statement, write_report
 from .reproduce_fields import in_other_field
 from .reproduce_plant import PLANT_FOLDER, against_plant, kept_groups, plant_file
 from .reproduce_report import report_notes, summary_table
@@ -225,6 +226,8 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     statements += sensed_statements(first.figures, all_experiments, present, pipe.arm,
                                     shown=first.shown)
     sections: list[tuple[str, str]] = []
+    if command == "reproduce":
+        sections.append(("The arm", _arm_picture(pipe, out, force, steps)))
     if plant_side is not None and sensors is not None and plant_data is not None:
         sections.append(("Controller and plant", models_text(arm_data, arm, plant_data,
                                                              plant[0], sensors)))
@@ -274,6 +277,37 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
                            checked.figures if checked is not None else None)
 
 
+def _arm_picture(pipe: Pipeline, out: Path, force: bool, steps: Steps) -> str:
+    """The arm at its nominal posture drawn into ``out/arm.png`` (the view's scene of the
+    model, drawn with Matplotlib: :mod:`modelgen.viewer.scene`, :mod:`modelgen.viewer.picture`,
+    which read the model only); the report's text for it."""
+    import numpy as np
+
+    from ..analysis.statics import StaticsError, static_deflection
+    from ..viewer.picture import write_picture
+    from ..viewer.scene import build_scene
+
+    steps.begin()
+    model, theta = pipe.model, np.asarray(pipe.decomposition.nominal, dtype=float)
+    how = "the task's nominal posture on the constraint, deflections static under gravity"
+    try:
+        e = static_deflection(model, theta)
+    except StaticsError:
+        e, how = np.zeros(model.n - model.n_joints), how.replace("static under gravity",
+                                                                 "zero (no static solution)")
+    units = coordinate_units(pipe.arm)
+    posture = ", ".join(f"{n} {v:.3f} m" if units[n] == "m" else f"{n} {np.degrees(v):.1f} deg"
+                        for n, v in zip(model.joint_names, theta, strict=True))
+    scene = build_scene(pipe.arm, np.r_[theta, e], constraint=pipe.constraint,
+                        title=pipe.arm.name, posture_label=f"{posture}: {how}")
+    write_picture(scene, out / ARM_PICTURE, force=force)
+    steps.done("the arm's picture")
+    return (f"![the arm]({ARM_PICTURE})\n\n{pipe.arm.name} at {scene.posture_label}; "
+            f"{scene.static_label}. Grey: rigid parts (dotted: undeformed), orange: elastic "
+            "parts, blue: the moving joints and their axes, green: the wall and the side the "
+            "arm is on, red star: the end-effector. `modelgen view` draws it in 3-D.")
+
+
 def _plant_model(plant: Arm, sensors: SensorMap, steps: Steps) -> tuple[Model, SensorMap]:
     """The plant's model derived (timed), the map of what the controller senses printed."""
     steps.progress(f"  the plant: {plant.name}, field {fields.field_label(plant)}, "
@@ -293,7 +327,7 @@ def _check_targets(out: Path, names: tuple[str, ...], comparisons: tuple[tuple[s
     ``out/plant`` with ``plant``)."""
     OutputFolder(out, force=force).check(
         output_names(names, comparisons=comparisons)
-        + ([fields.MODES_PLOT] if modes_plot else []))
+        + ([fields.MODES_PLOT] if modes_plot else []) + [ARM_PICTURE])
     for folder in ([field] if field is not None else []) + ([PLANT_FOLDER] if plant else []):
         OutputFolder(out / folder, force=force).check(
             output_names(names, comparisons=comparisons, report=False))

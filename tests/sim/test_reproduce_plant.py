@@ -58,6 +58,9 @@ def test_reproduce_runs_the_controller_against_the_plant_beside_its_own_model(tm
         assert (out / "plant" / f"{name}.csv").is_file()
     report = (out / "report.md").read_text()
     assert "## The controller against the precise plant" in report
+    # the report shows the arm at its nominal posture (issue: a picture for reports)
+    assert (out / "arm.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "![the arm](arm.png)" in report and "theta2 30.0 deg" in report
     assert "plant: adam_heavy_hand (adam-heavy.yaml)" in report
     # The heavier hand settles at a smaller force (1.54 N against 1.81 N): the plant's
     # settled force is its own static equilibrium's, not the controller model's.

@@ -194,6 +194,8 @@ def measurement_text(arm: Arm) -> str:
         rows.append(f_n * sum(sp.Symbol(f"R_ee[{k},{axis}]") * n[k] for k in range(3)))
     lines = ["", "measurement model y = h(q, f_n, n) (n: the wall's unit normal, world frame; "
                  "R_ee: the end-effector frame's orientation)"]
+    from .readable import rounded
+
     for name, unit, expr in zip(mm.names, mm.units, rows, strict=True):
-        lines.append(f"  {name} [{unit}] = {expr}")
+        lines.append(f"  {name} [{unit}] = {rounded(expr)}")  # in the data's precision
     return "\n".join(lines) + "\n"

@@ -130,6 +130,6 @@ def test_modelgen_reproduce_writes_the_paper_outputs(tmp_path):
     assert "convergence: experiment z again with the integrator tolerances halved" in \
         result.stdout
     assert "emitted C vs Python" in result.stdout and "experiment z-suppressed" in result.stdout
-    assert "wrote 3 views (y.html, z.html, z-suppressed.html) and plotly.min.js" in \
-        result.stdout
+    assert ("wrote 5 views (y.html, z.html, z-suppressed.html, z-suppressed-sensed.html, "
+            "z-suppressed-static.html) and plotly.min.js") in result.stdout
     assert 'src="plotly.min.js"' in (out / "z.html").read_text()

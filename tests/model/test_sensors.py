@@ -199,7 +199,7 @@ def test_show_prints_the_measurement_model(capsys: pytest.CaptureFixture[str],
     assert main(["show", str(path)]) == 0
     out = capsys.readouterr().out
     coefficient = 2.0 * 3 * C * (LE - 0.1) / LE**3
-    assert f"g0 [-] = {coefficient:.12g}"[:20] in out
+    assert f"g0 [-] = {coefficient:.6g}*dz + 1.0e-5" in out   # in the data's precision
     assert measurement_text(modelgen.arm_from_dict(one_link())) == ""
 
 

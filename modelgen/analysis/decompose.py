@@ -200,14 +200,11 @@ def _half_widths(model: Model, opts: _Options) -> np.ndarray:
 
 
 def _joint_limits(model: Model) -> tuple[np.ndarray, np.ndarray]:
-    """A prismatic joint's limits (n_joints,) [m] where given (else unbounded); revolute
-    joints are sampled around the nominal posture unbounded, as before."""
-    joints = {j.name: j for j in model.arm.joints}
-    low = [joints[n].lower if joints[n].is_prismatic and joints[n].lower is not None
-           else -np.inf for n in model.joint_names]
-    high = [joints[n].upper if joints[n].is_prismatic and joints[n].upper is not None
-            else np.inf for n in model.joint_names]
-    return np.array(low, dtype=float), np.array(high, dtype=float)
+    """A prismatic joint's limits (n_joints,) [m] where given, else unbounded (revolute)."""
+    joints = [{j.name: j for j in model.arm.joints}[n] for n in model.joint_names]
+    bound = [(j.lower, j.upper) if j.is_prismatic else (None, None) for j in joints]
+    return (np.array([-np.inf if a is None else a for a, _ in bound], dtype=float),
+            np.array([np.inf if b is None else b for _, b in bound], dtype=float))
 
 
 def _on_constraint(model: Model, opts: _Options, centre: np.ndarray, Q: np.ndarray, t: float,

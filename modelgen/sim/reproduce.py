@@ -180,9 +180,7 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
          plant: tuple[str | Path | None, str | None, int | None] = (None, None, None),
          plant_check: bool = False) -> ReproduceResult:
     """The steps of :func:`reproduce` and :func:`simulate_experiments`."""
-    if controller not in CONTROLLERS:
-        raise ModelgenError(f"unknown controller {controller!r}; choose from "
-                            f"{', '.join(CONTROLLERS)}")
+    _check_controller(controller)
     steps = Steps(progress)
     arm = Path(arm)
     arm_data = load_arm(arm)
@@ -191,36 +189,27 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     all_experiments, names = _select(exp_path, arm_data, tuple(dict.fromkeys(only)))
     if plant_check and plant == (None, None, None) and plant_file(arm).is_file():
         plant = (plant_file(arm), None, None)
-    plant_data = plant_arm(arm_data, plant=plant[0], field=plant[1], elements=plant[2])
+    plant_data, sensors = _plant_setup(arm_data, plant, all_experiments, names)
     checking = plant_data is not None and command == "reproduce"  # else the plant replaces
-    sensors = sensor_map(arm_data, plant_data) if plant_data is not None else None
-    if plant_data is not None:
-        for name in names:
-            all_experiments[name].check_names(plant_data.name, plant_data.joint_names,
-                                              plant_data.deflection_names)
     out = Path(out) if out is not None else Path("modelgen-out") / arm_data.name
     comparisons = all_experiments.comparisons
     _check_targets(out, names, comparisons, field, other_arm is not None, force, checking)
-    header = f"modelgen {command}: {arm}"
-    progress(header + (f", experiment{'s' if len(names) > 1 else ''} {', '.join(names)}"
-                       if command != "reproduce" else ""))
+    progress(f"modelgen {command}: {arm}" + (f", experiment{'s' if len(names) > 1 else ''} "
+                                             f"{', '.join(names)}" if command != "reproduce"
+                                             else ""))
     progress("  deriving the equations of motion and decomposing ...")
     pipe = build_pipeline(arm_data)
     steps.done("derive and decompose")
     check_gains(pipe, all_experiments, names)
-    progress("")
-    progress(pipe.decomposition.report())
-    progress("")
+    progress(f"\n{pipe.decomposition.report()}\n")
     plant_side = None
     if plant_data is not None and sensors is not None and not checking:
         plant_side = _plant_model(plant_data, sensors, steps)
     emitted, difference = emit_and_check(pipe, out, controller, force, steps, check=check)
     runs = Runs(all_experiments, names, controller, force, steps, all_coordinates)
     first = runs.run(pipe, emitted, out, plant=plant_side)
-
     changes = (_convergence_study(all_experiments, names, first, steps) if convergence
                else {})
-
     present = [g for g in comparisons if all(c in first.figures for c in g)]
     statements = [suppression_statement(first.figures, g, shown=first.shown) for g in present]
     statements += sensed_statements(first.figures, all_experiments, present, pipe.arm,
@@ -247,34 +236,54 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
                           sections=sections, force=force, verdicts=first.verdicts,
                           shown=first.shown)
     steps.timings["total"] = time.perf_counter() - steps.start
-    progress("")
-    progress(summary_table(first.figures, first.settled, first.verdicts, shown=first.shown))
-    for sentence in statements:
-        progress(sentence)
+    progress("\n" + "\n".join([summary_table(first.figures, first.settled, first.verdicts,
+                                             shown=first.shown), *statements]))
     verdicts = dict(first.verdicts)
     if checked is not None and plant_data is not None:
-        progress("")
-        progress(f"the same controller against the plant {plant_data.name}:")
-        progress(summary_table(checked.figures, checked.settled, checked.verdicts,
-                               shown=checked.shown))
-        for g in kept_groups(present, list(checked.figures)):
-            progress(suppression_statement(checked.figures, g, shown=checked.shown))
-        verdicts.update({f"{PLANT_FOLDER}/{n}": v for n, v in checked.verdicts.items()})
-    if second is not None:
-        progress("")
-        progress(f"with every elastic link in the {field} field:")
-        progress(summary_table(second.figures, second.settled, second.verdicts,
-                               shown=second.shown))
-        for g in present:
-            if all(n in second.figures for n in g):   # the sensed runs may not be repeated
-                progress(suppression_statement(second.figures, g, shown=second.shown))
-        verdicts.update({f"{field}/{n}": v for n, v in second.verdicts.items()})
-    progress(f"wrote {report} and {len(first.plots)} plots, {len(first.csvs)} CSV files in "
-             f"{out} ({steps.timings['total']:.1f} s)")
+        verdicts.update(_summary(progress, f"the same controller against the plant "
+                                           f"{plant_data.name}:", checked, present,
+                                 PLANT_FOLDER))
+    if second is not None and field is not None:
+        verdicts.update(_summary(progress, f"with every elastic link in the {field} field:",
+                                 second, present, field))
+    progress(f"wrote {report} and {len(first.plots)} plots, {len(first.csvs)} CSV files in {out}"
+             f" ({steps.timings['total']:.1f} s)")
     return ReproduceResult(out, pipe, first.results, first.figures, first.settled, changes,
                            difference, report, steps.timings,
                            second.figures if second is not None else None, verdicts,
                            checked.figures if checked is not None else None)
+
+
+def _check_controller(controller: str) -> None:
+    if controller not in CONTROLLERS:
+        raise ModelgenError(f"unknown controller {controller!r}; choose from "
+                            f"{', '.join(CONTROLLERS)}")
+
+
+def _plant_setup(arm: Arm, plant: tuple[str | Path | None, str | None, int | None],
+                 experiments: ExperimentSet, names: tuple[str, ...]
+                 ) -> tuple[Arm | None, SensorMap | None]:
+    """The plant's description from the options (None: the controller's model) and the map
+    of what the controller senses of it, the experiments' names checked against it."""
+    plant_data = plant_arm(arm, plant=plant[0], field=plant[1], elements=plant[2])
+    if plant_data is None:
+        return None, None
+    for name in names:
+        experiments[name].check_names(plant_data.name, plant_data.joint_names,
+                                      plant_data.deflection_names)
+    return plant_data, sensor_map(arm, plant_data)
+
+
+def _summary(progress: Callable[[str], None], title: str, run: FieldRun,
+             groups: list[tuple[str, ...]], prefix: str) -> dict[str, Verdict]:
+    """Print another set of runs' summary (the plant check's, the other field's) with the
+    suppression of the comparison groups' runs it has; its verdicts, named ``prefix/run``."""
+    progress("")
+    progress(title)
+    progress(summary_table(run.figures, run.settled, run.verdicts, shown=run.shown))
+    for g in kept_groups(groups, list(run.figures)):   # the sensed runs may not be repeated
+        progress(suppression_statement(run.figures, g, shown=run.shown))
+    return {f"{prefix}/{n}": v for n, v in run.verdicts.items()}
 
 
 def _arm_picture(pipe: Pipeline, out: Path, force: bool, steps: Steps) -> str:

@@ -246,25 +246,19 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
 
     Parameters
     ----------
-    model : the derived arm.
+    model, wall, drive : the derived arm, the wall (or ``None``), the joint drives (Eq. 11).
     controller : see :class:`Controller`; ``reset`` is called with the initial state.
-    wall : the wall, or ``None``.
-    drive : the joint drives (paper Eq. 11 or the ideal servo).
-    duration : end time [s]; samples at ``start_time + k period`` up to it, inclusive.
-    period : controller sample period [s].
-    reference : p_d(t), f_d(t) given to the controller (default: hold the start position,
-        zero force).
+    duration, period : end time [s] (samples at ``start_time + k period`` up to it,
+        inclusive) and the controller's sample period [s].
+    reference : p_d(t), f_d(t) (default: hold the start position, zero force).
     initial_state : a :class:`State` or a coordinate vector q (n,) (at rest).
-    start_time : first sample time [s]; negative for a settling phase before the start event
-        at t = 0.
+    start_time : first sample time [s]; negative for a settling phase before t = 0.
     rtol, atol : integrator tolerances.
     output_substeps : if > 1, also return the state on a grid ``period / output_substeps``.
     max_step : bound on the integrator's internal step [s] (None: none).
-    plant : a prebuilt :class:`Plant` (must match model, wall, drive, period); built if None,
-        in which case ``rtol``, ``atol``, ``output_substeps``, ``max_step`` and ``compiled``
-        are used for it.
-    compiled : the plant's evaluation when it is built here (see :class:`Plant`; None: compiled
-        where possible).
+    plant : a prebuilt :class:`Plant` (matching model, wall, drive, period); built if None,
+        with ``rtol``, ``atol``, ``output_substeps``, ``max_step`` and ``compiled``.
+    compiled : the plant's evaluation when built here (:class:`Plant`; None: where possible).
     sensing_delay : the controller at sample k is given the plant's joints, deflections and
         contact force of sample k - ``sensing_delay`` (those of the first sample before
         that); 0 (default) senses the present. The results record the plant's own state.
@@ -289,20 +283,15 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
     U, PD, FD = np.empty((rows, nj)), np.empty((rows, 3)), np.empty(rows)
     substeps = plant.output_substeps
     fine = [] if substeps > 1 else None
-    if not 0 <= sensing_delay <= MAX_SENSING_DELAY:
-        raise ValueError(f"sensing_delay must be 0 to {MAX_SENSING_DELAY} samples, got "
-                         f"{sensing_delay}")
+    _check_delay(sensing_delay)
     for k in range(rows):
         t = float(ts[k])
         p, fn = plant.sense(q)
         p_d = np.asarray(reference.p_d(t), dtype=float).reshape(3)
         f_d = float(reference.f_d(t))
-        if sensing_delay:
-            seen = max(k - sensing_delay, 0)
-            u = _command(controller, model, t, Q[seen] if seen < k else q,
-                         FN[seen] if seen < k else fn, p_d, f_d)
-        else:
-            u = _command(controller, model, t, q, fn, p_d, f_d)
+        seen = max(k - sensing_delay, 0)   # the sample whose readings the controller gets
+        u = _command(controller, model, t, Q[seen] if seen < k else q,
+                     FN[seen] if seen < k else fn, p_d, f_d)
         if drive.kind is DriveKind.IDEAL:
             qd = plant.command_jump(q, qd, u)
         Q[k], QD[k], FN[k], P[k], U[k], PD[k], FD[k] = q, qd, fn, p, u, p_d, f_d
@@ -329,6 +318,11 @@ def simulate(model: Model, controller: Controller, *, wall: Wall | None, drive: 
 
 #: The longest sensing delay a run takes [samples].
 MAX_SENSING_DELAY = 10
+
+
+def _check_delay(delay: int) -> None:
+    if not 0 <= delay <= MAX_SENSING_DELAY:
+        raise ValueError(f"sensing_delay must be 0 to {MAX_SENSING_DELAY} samples, got {delay}")
 
 
 def _plant_for(plant: Plant | None, model: Model, wall: Wall | None, drive: Drive,

@@ -89,10 +89,7 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
     setup = load_setup(arm, experiment, experiments, plant=plant, plant_field=plant_field,
                        plant_elements=plant_elements)
     keys = tuple([a.key for a in grid] + [a.key for a in random])
-    if linear and (setup.has_plant or any(k.startswith("plant.") for k in keys)):
-        raise SweepError("--linear: the linearized loop's plant is the controller's model; "
-                         "with --plant, --plant-field, --plant-elements or plant. keys it "
-                         "would predict another loop than the one simulated")
+    _check_linear(linear, setup.has_plant or any(k.startswith("plant.") for k in keys))
     parameters = make_cases(grid, random, samples=samples, seed=seed)
     inputs = [case_inputs(setup, p, linear=linear) for p in parameters]
     arms: dict[str, Any] = {}
@@ -102,18 +99,7 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
     if len(set(digests)) != len(digests):
         raise SweepError("two cases have the same inputs (a value repeats after rounding?)")
     out = Path(out)
-    plot_name = None
-    if plot is not None:
-        from .plot import check_plot_keys, plot_file_name
-
-        check_plot_keys(plot, keys)
-        _check_merit(plot[2], checked)
-        varied = [k for k in keys if k not in plot[:2] and len({p[k] for p in parameters}) > 1]
-        if varied:
-            raise SweepError(f"--plot: the sweep varies {', '.join(varied)} too; draw it "
-                             f"afterwards with modelgen sweep-plot {out} --where "
-                             f"{varied[0]}=VALUE ...")
-        plot_name = plot_file_name(*plot)
+    plot_name = _plot_name(plot, keys, checked, parameters, out)
     from ..output import OutputFolder
 
     OutputFolder(out, force=force).check([PARQUET, CSV] + ([plot_name] if plot_name else []))
@@ -144,14 +130,40 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
     seconds = time.perf_counter() - start
     not_stable = sum(1 for r in rows if not r.get("stable"))
     if linear:
-        disagree = sum(1 for r in rows if r.get("linear_status") in ("stable", "unstable")
-                       and (r.get("linear_status") == "stable") != bool(r.get("stable")))
-        progress(f"the linear prediction disagrees with the simulation in {disagree} of "
-                 f"{len(rows)} cases")
+        from .plot import disagrees
+
+        progress(f"the linear prediction disagrees with the simulation in "
+                 f"{sum(1 for r in rows if disagrees(r))} of {len(rows)} cases")
     progress(f"{len(rows)} of {len(inputs)} cases in the table, {not_stable} not stable; "
              f"ran {ran}, reused {len(done)}; wrote {', '.join(str(f) for f in files)} "
              f"({seconds:.1f} s)")
     return SweepResult(keys, rows, len(inputs), ran, len(done), files, seconds)
+
+
+def _plot_name(plot: tuple[str, str, str] | None, keys: tuple[str, ...],
+               checked: Sequence[tuple[Any, Any, Any]], parameters: Sequence[dict[str, float]],
+               out: Path) -> str | None:
+    """The heat map's file name, its keys and merit checked before any case runs (None
+    without ``plot``)."""
+    if plot is None:
+        return None
+    from .plot import check_plot_keys, plot_file_name
+
+    check_plot_keys(plot, keys)
+    _check_merit(plot[2], checked)
+    varied = [k for k in keys if k not in plot[:2] and len({p[k] for p in parameters}) > 1]
+    if varied:
+        raise SweepError(f"--plot: the sweep varies {', '.join(varied)} too; draw it "
+                         f"afterwards with modelgen sweep-plot {out} --where "
+                         f"{varied[0]}=VALUE ...")
+    return plot_file_name(*plot)
+
+
+def _check_linear(linear: bool, other_plant: bool) -> None:
+    if linear and other_plant:
+        raise SweepError("--linear: the linearized loop's plant is the controller's model; "
+                         "with --plant, --plant-field, --plant-elements or plant. keys it "
+                         "would predict another loop than the one simulated")
 
 
 def _check_names(checked: Sequence[tuple[Any, Any, Any]],

@@ -268,10 +268,11 @@ def _plant_setup(arm: Arm, plant: tuple[str | Path | None, str | None, int | Non
     plant_data = plant_arm(arm, plant=plant[0], field=plant[1], elements=plant[2])
     if plant_data is None:
         return None, None
+    sensors = sensor_map(arm, plant_data)   # the joints first: a missing one named as such
     for name in names:
         experiments[name].check_names(plant_data.name, plant_data.joint_names,
                                       plant_data.deflection_names)
-    return plant_data, sensor_map(arm, plant_data)
+    return plant_data, sensors
 
 
 def _summary(progress: Callable[[str], None], title: str, run: FieldRun,

@@ -39,7 +39,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                    seed=seed or 0, out=args.out, experiments=args.experiments,
                    scheduler=args.scheduler, workers=workers, plot=_plot_spec(args.plot),
                    force=args.force, plant=args.plant, plant_field=args.plant_field,
-                   plant_elements=args.plant_elements, linear=args.linear)
+                   plant_elements=args.plant_elements, linear=args.linear,
+                   controller=args.controller)
     bad = sum(1 for r in result.rows if not r.get("stable"))
     return strict_status(args, result.stable, f"{bad} of {len(result.rows)} cases are")
 
@@ -98,6 +99,10 @@ def add_commands(sub: Any) -> list[argparse.ArgumentParser]:
                     help="also draw a heat map of MERIT (a column of the table; checked "
                          "before any case runs)")
     add_plant_options(sw, "every case's plant")
+    sw.add_argument("--controller", choices=("c", "reference"), default="c",
+                    help="the controller each case runs: the emitted C (default, built once "
+                         "per worker and arm: the code the user compiles) or the reference "
+                         "implementation")
     sw.add_argument("--linear", action="store_true",
                     help="add each case's linear prediction (linear_status, spectral_radius "
                          "of the sampled loop linearized at its fixed point); sweep-plot "

@@ -4,10 +4,12 @@
 description, the experiment and the controller overrides as plain data), derives the arm once
 per process (memoised by the arm data; the derivation cache on disk makes the first time
 cheap too), builds the plant once per process and (arm, wall, drive, period), runs the
-experiment with the reference controller (on another plant, through its map, when the case
-has one: ``inputs["plant"]``) and returns a flat row: the figures of merit (over
-the experiment's windows, :attr:`~modelgen.sim.experiment_data.Experiment.merit_windows`, as
-``simulate`` takes them), the settled force and the verdict (``status``, ``reason``: the one
+experiment with the emitted C controller, built once per process and arm (the reference
+controller with ``inputs["reference"]``: ``sweep --controller reference``; on another plant,
+through its map, when the case has one: ``inputs["plant"]``) and returns a flat row: the
+figures of merit (over the experiment's windows,
+:attr:`~modelgen.sim.experiment_data.Experiment.merit_windows`, as ``simulate`` takes them),
+the settled force and the verdict (``status``, ``reason``: the one
 classifier of :mod:`modelgen.sim.verdict`, as ``simulate`` and ``reproduce`` give it). Nothing
 raises: a case that fails is a row with its reason (``failed``; ``integrator failure`` when
 the plant's integrator gave up). With ``inputs["linear"]`` (``sweep --linear``) the row also
@@ -24,10 +26,11 @@ import json
 import time
 from collections import OrderedDict
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 #: The version of the rules of a case's row (part of the case's hash).
-RESULT_VERSION = 4
+RESULT_VERSION = 5
 #: The most arms and plants a worker keeps in memory.
 MAX_ARMS = 8
 MAX_PLANTS = 32
@@ -36,6 +39,7 @@ MAX_MESSAGE = 400
 
 _PIPELINES: OrderedDict[str, Any] = OrderedDict()
 _PLANTS: OrderedDict[tuple, Any] = OrderedDict()
+_CONTROLLERS: OrderedDict[tuple, Any] = OrderedDict()
 #: How many times this process derived an arm (memo misses), for tests and benchmarks.
 DERIVATIONS = {"count": 0}
 
@@ -51,13 +55,17 @@ def _remember(memo: OrderedDict, key: Any, build: Any, size: int) -> Any:
     return value
 
 
+def _arm_key(arm_data: Mapping[str, Any]) -> str:
+    return hashlib.sha256(json.dumps(arm_data, sort_keys=True, default=str).encode()).hexdigest()
+
+
 def pipeline_for(arm_data: Mapping[str, Any], source: str) -> Any:
     """The pipeline (model, decomposition, law) of an arm given as plain data, built once per
     process and arm (memoised by the data's SHA-256)."""
     from ..model.arm import arm_from_dict
     from ..pipeline import build_pipeline
 
-    key = hashlib.sha256(json.dumps(arm_data, sort_keys=True, default=str).encode()).hexdigest()
+    key = _arm_key(arm_data)
 
     def build() -> Any:
         DERIVATIONS["count"] += 1
@@ -74,6 +82,34 @@ def _plant(model: Any, experiment: Any) -> Any:
     return _remember(_PLANTS, key, lambda: Plant(
         model, experiment.wall, experiment.drive, period=experiment.period,
         output_substeps=experiment.output_substeps), MAX_PLANTS)
+
+
+def emitted_controller(pipe: Any, law: Any, arm_key: str) -> Any:
+    """The emitted C controller of ``pipe``'s arm (what a user compiles) with ``law``'s gains:
+    emitted into a private temporary folder and built (the library cached by its source's
+    hash) once per process, thread and arm, its parameters set from ``law`` for each case."""
+    import atexit
+    import shutil
+    import tempfile
+    import threading
+
+    from ..control.step import parameter_values
+    from ..emit import emit
+    from ..emit.cbinding import CController
+    from ..sim.controllers import set_parameters
+
+    def build() -> Any:
+        folder = Path(tempfile.mkdtemp(prefix="modelgen-case-c-"))
+        atexit.register(shutil.rmtree, folder, True)
+        emit(pipe.law, "c", folder)
+        return CController(folder)
+
+    ctl = _remember(_CONTROLLERS, (arm_key, threading.get_ident()), build, MAX_ARMS)
+    ctl.reset()
+    values = parameter_values(law.gains)
+    set_parameters(ctl.state.params, {k: v[0] if isinstance(getattr(ctl.state.params, k), float)
+                                      else v for k, v in values.items()})
+    return ctl
 
 
 def plant_model_for(pipe: Any, plant: Mapping[str, Any]) -> tuple[Any, Any]:
@@ -140,7 +176,10 @@ def run_case(inputs: Mapping[str, Any]) -> dict[str, Any]:
                                            constraint=pipe.constraint)[name]
         gains = experiment.resolved_gains(pipe.decomposition.free_deflections)
         law = pipe.law.with_overrides({**gains, **inputs["controller"]})
-        controller: Any = ReferenceController(law)
+        if inputs.get("reference"):
+            controller: Any = ReferenceController(law)
+        else:   # the emitted C, as the user will compile it
+            controller = emitted_controller(pipe, law, _arm_key(inputs["arm"]))
         if experiment.sensors is not None:    # the sensors and estimator in the loop
             if inputs.get("plant") is not None:
                 raise ValueError("an experiment with sensors reads them from the controller's "
@@ -178,9 +217,11 @@ def run_case(inputs: Mapping[str, Any]) -> dict[str, Any]:
     row.update({k: float(v) for k, v in figures.as_dict().items()})
     row["f_n_final"] = float(result.f_n[-1])
     row["plant_compiled"] = bool(result.info.get("plant_compiled", False))
+    row["controller"] = "reference" if inputs.get("reference") else "c"
     if inputs.get("linear"):
         row.update(_linear(pipe, experiment, inputs["controller"]))
     return row
 
 
-__all__ = ["RESULT_VERSION", "pipeline_for", "plant_model_for", "run_case", "worker_derivations"]
+__all__ = ["RESULT_VERSION", "emitted_controller", "pipeline_for", "plant_model_for",
+           "run_case", "worker_derivations"]

@@ -409,13 +409,14 @@ def code_fingerprint() -> str:
 
 
 def case_inputs(setup: StudySetup, parameters: Mapping[str, float], *,
-                linear: bool = False) -> dict[str, Any]:
+                linear: bool = False, reference: bool = False) -> dict[str, Any]:
     """The plain-data inputs of one case (what a worker receives): the arm data, the
     experiment entry and the controller overrides with ``parameters`` applied, and ``hash``,
     the SHA-256 of all of it, modelgen's version, the code that computes a row
     (:func:`code_fingerprint`) and the rules of a case's row
     (:data:`modelgen.study.cases.RESULT_VERSION`); with ``linear`` the case also asks for the
-    linear prediction (``sweep --linear``). Not validated yet: see :func:`validate_case`."""
+    linear prediction (``sweep --linear``), with ``reference`` the reference controller
+    instead of the emitted C. Not validated yet: see :func:`validate_case`."""
     from .._version import __version__
     from .cases import RESULT_VERSION
 
@@ -431,6 +432,8 @@ def case_inputs(setup: StudySetup, parameters: Mapping[str, float], *,
         inputs["plant"] = _plant_inputs(setup, plant)
     if linear:
         inputs["linear"] = True
+    if reference:
+        inputs["reference"] = True
     digest = hashlib.sha256(_canonical({"modelgen": __version__, "rules": RESULT_VERSION,
                                         "code": code_fingerprint(), **inputs}).encode())
     return {**inputs, "parameters": dict(parameters), "hash": digest.hexdigest()}

@@ -66,7 +66,8 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
           plot: tuple[str, str, str] | None = None, force: bool = False,
           limit: int | None = None, progress: Callable[[str], None] = print,
           plant: str | Path | None = None, plant_field: str | None = None,
-          plant_elements: int | None = None, linear: bool = False) -> SweepResult:
+          plant_elements: int | None = None, linear: bool = False,
+          controller: str = "c") -> SweepResult:
     """Run ``experiment`` of ``arm``'s experiments file over the cases of ``grid`` and
     ``random`` (:func:`~modelgen.study.keys.make_cases`) and write ``out/results.parquet``,
     ``out/results.csv`` and the cases in ``out/cases``.
@@ -78,7 +79,9 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
     ``plant_field``, ``plant_elements`` and the ``plant.`` keys make the plant another model
     than the controller's (:func:`~modelgen.sim.plant_model.plant_from_data`). ``linear``
     adds to each row the linearized loop's prediction (``linear_status``,
-    ``spectral_radius``; the plant then must be the controller's model). Errors in the keys,
+    ``spectral_radius``; the plant then must be the controller's model). ``controller``:
+    ``c``, the emitted C controller (built once per worker and arm), or ``reference``, the
+    reference implementation. Errors in the keys,
     the
     values or any case's inputs raise :class:`~modelgen.study.keys.SweepError` (one line)
     before any work; an output file modelgen did not write is refused unless ``force``."""
@@ -91,7 +94,10 @@ def sweep(arm: str | Path, experiment: str, *, grid: Sequence[GridAxis] = (),
     keys = tuple([a.key for a in grid] + [a.key for a in random])
     _check_linear(linear, setup.has_plant or any(k.startswith("plant.") for k in keys))
     parameters = make_cases(grid, random, samples=samples, seed=seed)
-    inputs = [case_inputs(setup, p, linear=linear) for p in parameters]
+    if controller not in ("c", "reference"):
+        raise SweepError(f"--controller: expected c or reference, got {controller!r}")
+    inputs = [case_inputs(setup, p, linear=linear, reference=controller == "reference")
+              for p in parameters]
     arms: dict[str, Any] = {}
     checked = [validate_case(item, arms=arms) for item in inputs]
     _check_names(checked, parameters)

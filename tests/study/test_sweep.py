@@ -528,3 +528,21 @@ def test_the_heat_map_rings_where_the_prediction_disagrees(tmp_path):
 
     cells = _cells(rows, "K_v", "period", "dz5_rms_0.5_1", {}, None)
     assert [c[4] for c in cells] == [False, False, True, True]
+
+
+def test_cases_run_the_emitted_c_controller(cluster, tmp_path):
+    """A sweep runs the emitted C (what ships) and, by option, the reference; the two agree
+    (the emitted C equals the reference to rounding) and are different cases."""
+    grid = [parse_grid(g) for g in ("duration=0.2", "K_fp=0.4,2")]
+    c = sweep(ADAM, "y", grid=grid, out=tmp_path / "c", scheduler=cluster[0],
+              progress=lambda _: None)
+    ref = sweep(ADAM, "y", grid=grid, out=tmp_path / "ref", scheduler=cluster[0],
+                progress=lambda _: None, controller="reference")
+    assert {r["controller"] for r in c.rows} == {"c"}
+    assert {r["controller"] for r in ref.rows} == {"reference"}
+    for a, b in zip(c.rows, ref.rows, strict=True):
+        assert a["hash"] != b["hash"]
+        assert a["f_n_settled"] == pytest.approx(b["f_n_settled"], rel=1e-9)
+        assert a["dy5_rms_0_0.0333"] == pytest.approx(b["dy5_rms_0_0.0333"], rel=1e-7)
+    with pytest.raises(SweepError, match="--controller: expected c or reference"):
+        sweep(ADAM, "y", grid=grid, out=tmp_path / "x", controller="python")

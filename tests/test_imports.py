@@ -1,5 +1,5 @@
 """What importing modelgen costs and how its modules import each other: ``import modelgen``
-and the command line's help load none of SymPy, SciPy, CasADi or Matplotlib (they are
+and the command line's help load none of SymPy, SciPy, CasADi, Matplotlib or NumPy (they are
 imported where a name needs them), every public name of the package still resolves, no
 import circle, and every name has one home."""
 
@@ -14,7 +14,7 @@ import pytest
 
 import modelgen
 
-HEAVY = ("sympy", "scipy", "casadi", "matplotlib", "dask")
+HEAVY = ("sympy", "scipy", "casadi", "matplotlib", "dask", "numpy")
 
 
 def _loaded_after(code: str) -> set[str]:

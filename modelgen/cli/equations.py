@@ -8,13 +8,13 @@ import sys
 import time
 from typing import Any
 
-import numpy as np
-
 from ..errors import ModelgenError
 from .options import add_command, parse_integer, parse_number
 
 
 def cmd_derive(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from ..model.arm import load_arm
     from ..model.derive import derive
 

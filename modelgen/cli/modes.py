@@ -6,14 +6,14 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-import numpy as np
-
 from ..errors import ModelgenError
 from .options import FIELDS, add_command, parse_number, parse_posture
 
 
 def _compare_fields(args: argparse.Namespace, arm: Any) -> int:
     """``modes --compare-fields``: both fields' locked-joint frequencies over the elbow."""
+    import numpy as np
+
     from ..analysis.modes_path import compare_fields, sweep_angles, sweep_joint
     from ..output import check_file
 

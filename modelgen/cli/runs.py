@@ -8,8 +8,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ..errors import ModelgenError
 from .options import (
     FIELDS,
@@ -106,6 +104,8 @@ LINEAR_KEYS = ("K_tp", "K_ti", "K_fp", "K_fi", "K_v", "K_p", "period")
 
 def cmd_linearize(args: argparse.Namespace) -> int:
     from pathlib import Path
+
+    import numpy as np
 
     from ..model.arm import load_arm
     from ..output import OutputFolder

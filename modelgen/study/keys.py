@@ -44,8 +44,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from ..errors import ArmError, ExperimentError, ModelgenError
 
 #: The most cases a sweep may have.
@@ -137,6 +135,8 @@ def parse_grid(text: str) -> GridAxis:
             raise SweepError(f"{option}: N must be from 1 to {MAX_VALUES}, got {count}")
         if count > 1 and not high > low:
             raise SweepError(f"{option}: HI must be above LO")
+        import numpy as np  # lazily: the help text reads this module's KEY_HELP
+
         grid = tuple(float(v) for v in np.linspace(low, high, count))
     else:
         items = values.split(",")
@@ -184,6 +184,8 @@ def make_cases(grid: Sequence[GridAxis], random: Sequence[RandomAxis] = (), *,
     total = math.prod(len(a.values) for a in grid) * draws
     if total > MAX_CASES:
         raise SweepError(f"the sweep has {total} cases; at most {MAX_CASES} are allowed")
+    import numpy as np
+
     rng = np.random.default_rng(seed)
     cases = []
     for combo in itertools.product(*(a.values for a in grid)):

@@ -25,7 +25,7 @@ from .linear_controller import (
 )
 from .linear_plant import check_drive
 from .linearization import LinearizationError, OperatingPoint
-from .plant_model import SensorMap
+from .plant_model import SensorMap, sensed_indices
 from .wall import Wall
 
 #: The fixed point's residual must fall below this (scaled: torques [N m], deflection rows
@@ -63,7 +63,7 @@ def operating_point(pipe: Pipeline, law: Any, experiment: Experiment, *,
     nz = len(names)
     controller = ReferenceController(law)
 
-    joints, deflections, order = sensed_indices(model, plant)
+    joints, deflections, order = sensed_indices(nj, n, None if plant is None else plant[1])
 
     def sense(q: np.ndarray) -> tuple[np.ndarray, float]:
         p = model.end_effector_position(q)
@@ -115,20 +115,6 @@ def operating_point(pipe: Pipeline, law: Any, experiment: Experiment, *,
                           residual=res, regime=_regime(wall, f_n))
 
 
-def sensed_indices(model: Model, plant: tuple[Model, SensorMap] | None
-                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Where the law's joints and deflections are in ``model``'s (the plant's) joint and
-    deflection vectors, and the order that puts the law's commands in the plant's joint order
-    (identities without ``plant``)."""
-    nj = model.n_joints
-    if plant is None:
-        joints, deflections = np.arange(nj), np.arange(model.n - nj)
-    else:
-        joints = np.asarray(plant[1].joints, dtype=int)
-        deflections = np.asarray(plant[1].deflections, dtype=int)
-    return joints, deflections, np.argsort(joints)
-
-
 def _solve(residual: Callable[[np.ndarray], np.ndarray], start: np.ndarray
            ) -> tuple[np.ndarray, float, str]:
     """A root of ``residual`` from ``start``: the best point found, the norm of its residual
@@ -162,4 +148,4 @@ def _regime(wall: Wall | None, f_n: float) -> str:
     return text
 
 
-__all__ = ["FIXED_POINT_TOLERANCE", "operating_point", "sensed_indices"]
+__all__ = ["FIXED_POINT_TOLERANCE", "operating_point"]

@@ -67,11 +67,11 @@ from ..model.numeric import Model
 from ..pipeline import Pipeline, build_pipeline
 from .experiment_data import Experiment
 from .experiment_file import load_experiments
-from .fixed_point import operating_point, sensed_indices
+from .fixed_point import operating_point
 from .linear_controller import controller_jacobians, controller_state_names, observable_basis
 from .linear_plant import discretize, plant_linearization
 from .linearization import Linearization, LinearizationError
-from .plant_model import SensorMap
+from .plant_model import SensorMap, sensed_indices
 
 
 def _experiment_with(experiment: Experiment, period: float | None) -> Experiment:
@@ -145,7 +145,7 @@ def _sensing_maps(model: Model, plant: tuple[Model, SensorMap] | None
     """``S`` (the law's inputs [theta; e; f_n] from the plant's outputs [q; f_n]) and ``P``
     (the plant's joint commands from the law's), identities without ``plant``."""
     nj, n = model.n_joints, model.n
-    joints, deflections, _ = sensed_indices(model, plant)
+    joints, deflections, _ = sensed_indices(nj, n, None if plant is None else plant[1])
     rows = np.r_[joints, nj + deflections, n]
     S = np.zeros((rows.size, n + 1))
     S[np.arange(rows.size), rows] = 1.0

@@ -147,6 +147,20 @@ def _source(controller: Arm, plant: Arm, name: str) -> tuple[str, str]:
     return source, f" ({link.name} tip node {meaning})"
 
 
+def sensed_indices(n_joints: int, n: int, sensors: SensorMap | None
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the controller's joints and deflections are in a plant's joint and deflection
+    vectors (``n_joints`` joints, ``n`` coordinates), and the order that puts the controller's
+    commands in the plant's joint order: identities without ``sensors`` (the plant is the
+    controller's model)."""
+    if sensors is None:
+        joints, deflections = np.arange(n_joints), np.arange(n - n_joints)
+    else:
+        joints = np.asarray(sensors.joints, dtype=int)
+        deflections = np.asarray(sensors.deflections, dtype=int)
+    return joints, deflections, np.argsort(joints)
+
+
 class MappedController:
     """``controller`` (derived from another model) fed the plant's sensed joint angles and
     deflections through ``sensors``; its commands [rad/s] returned in the plant's joint
@@ -155,9 +169,9 @@ class MappedController:
     def __init__(self, controller: Controller, sensors: SensorMap) -> None:
         self.controller = controller
         self.sensors = sensors
-        self.order = np.argsort(np.asarray(sensors.joints))  # plant joint -> controller's
-        self._joints = np.asarray(sensors.joints, dtype=int)
-        self._deflections = np.asarray(sensors.deflections, dtype=int)
+        n_joints = len(sensors.joints)
+        self._joints, self._deflections, self.order = sensed_indices(
+            n_joints, n_joints + len(sensors.deflections), sensors)
 
     def reset(self, theta: np.ndarray, e: np.ndarray) -> None:
         self.controller.reset(*self._sensed(theta, e))
@@ -188,4 +202,4 @@ def models_text(controller: Arm, controller_path: str | Path, plant: Arm,
 
 
 __all__ = ["MappedController", "SensorMap", "models_text", "plant_arm", "plant_from_data",
-           "sensor_map", "with_elements"]
+           "sensed_indices", "sensor_map", "with_elements"]

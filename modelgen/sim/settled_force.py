@@ -15,7 +15,7 @@ from .drive import DriveKind
 from .equilibrium import static_equilibrium
 from .experiment_data import Experiment
 from .experiments import initial_state
-from .plant_model import SensorMap
+from .plant_model import SensorMap, sensed_indices
 from .plant_rhs import joint_parameters
 
 
@@ -59,10 +59,7 @@ def static_settled_force(pipe: Pipeline, experiment: Experiment,
     servo = experiment.drive.gain_vector(model)
     wall = experiment.wall
     zero = ControllerState(np.zeros(3), 0.0, np.zeros(len(law.free_deflection_index)))
-    joints = np.arange(nj) if plant is None else np.asarray(plant[1].joints, dtype=int)
-    deflections = (np.arange(model.n - nj) if plant is None
-                   else np.asarray(plant[1].deflections, dtype=int))
-    order = np.argsort(joints)  # the law's joint order -> the plant's
+    joints, deflections, order = sensed_indices(nj, model.n, None if plant is None else plant[1])
     limit = joint_parameters(model)[2 * nj:3 * nj]   # the drives' effort limits
 
     def joint_torques(q: np.ndarray) -> np.ndarray:

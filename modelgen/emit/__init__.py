@@ -116,7 +116,8 @@ def render(spec: EmissionSpec, target: Target, precision: str = "double",
 
 
 def emit(law: ControlLaw, target: Target | str, out_dir: str | Path, *,
-         force: bool = False, precision: str = "double", mcu: bool = False) -> list[Path]:
+         force: bool = False, precision: str = "double", mcu: bool = False,
+         reuse: bool = False) -> list[Path]:
     """Write ``target``'s files for ``law`` into ``out_dir`` (created if missing), every real
     in ``precision`` (``double``, or ``single``: C only); C gets the test vectors of the
     reference controller and their check (:mod:`modelgen.emit.vectors`), and with ``mcu``
@@ -129,12 +130,29 @@ def emit(law: ControlLaw, target: Target | str, out_dir: str | Path, *,
     replaces a link itself, never its target). Each file is written to a temporary file in the
     folder and moved into place. Returns the written paths. An arm whose ``sensors:`` list
     strain gauges also gets its estimator (:mod:`.estimator_spec`).
+
+    With ``reuse`` the files of an earlier emission of the same law, target and precision by
+    the same generator come from the cache folder instead of being rendered again
+    (:mod:`.reuse`: keyed by a hash of all of it, sealed like every cache file); the files
+    written are the same.
     """
+    target = Target(target) if isinstance(target, str) else target
+    check_precision(precision, target)
+    if not reuse:
+        return _write_files(_law_files(law, target, precision, mcu), out_dir, force)
+    from .reuse import emitted_files
+
+    named, _ = emitted_files(law, target.value, precision, mcu, lambda: [
+        (f.name, f.text) for f in _law_files(law, target, precision, mcu)])
+    return _write_files([EmittedFile(name, text) for name, text in named], out_dir, force)
+
+
+def _law_files(law: ControlLaw, target: Target, precision: str, mcu: bool
+               ) -> list[EmittedFile]:
+    """The rendered files of :func:`emit`."""
     from .estimator_spec import estimator_files
     from .law_spec import build_spec
 
-    target = Target(target) if isinstance(target, str) else target
-    check_precision(precision, target)
     spec = build_spec(law)
     vectors = None
     if target is Target.C:
@@ -147,7 +165,7 @@ def emit(law: ControlLaw, target: Target | str, out_dir: str | Path, *,
     if precision != "double" and law.model.arm.sensors.strain_gauges:
         log.warning("the estimator is emitted in double precision only: left out of the "
                     "%s-precision files", precision)
-    return _write(spec, target, out_dir, force, precision, vectors, mcu, extra)
+    return render(spec, target, precision, vectors, mcu, extra)
 
 
 def emit_model(model: Model, target: Target | str, out_dir: str | Path, *,
@@ -165,16 +183,13 @@ def emit_model(model: Model, target: Target | str, out_dir: str | Path, *,
     if target is Target.C:
         vectors = model_vectors(model, tuple((f.name, tuple(a for a, _ in f.args))
                                              for f in spec.functions))
-    return _write(spec, target, out_dir, force, precision, vectors, mcu)
+    return _write_files(render(spec, target, precision, vectors, mcu), out_dir, force)
 
 
-def _write(spec: EmissionSpec, target: Target, out_dir: str | Path, force: bool,
-           precision: str, vectors: Vectors | None, mcu: bool,
-           extra: tuple[EmittedFile, ...] = ()) -> list[Path]:
+def _write_files(files: list[EmittedFile], out_dir: str | Path, force: bool) -> list[Path]:
     from ..output import OutputFolder
 
     out = Path(out_dir)
-    files = render(spec, target, precision, vectors, mcu, extra)
     folder = OutputFolder(out, force=force, manifest=None, error=EmissionError)
     written = folder.write({f.name: f.text for f in files})
     for path in written:

@@ -42,6 +42,22 @@ class FloatBackend:
         return x
 
 
+class ArrayBackend(FloatBackend):
+    """NumPy arrays of one value per configuration as the walk's scalars: the walk of many
+    configurations at once (:func:`arm_frames_many`). A value is dropped as zero only where it
+    is zero at every configuration, so each configuration's frames are those of its own
+    walk."""
+
+    sin = staticmethod(np.sin)
+    cos = staticmethod(np.cos)
+
+    @staticmethod
+    def is_zero(x: Any) -> bool:
+        if isinstance(x, np.ndarray):
+            return not x.any()
+        return x == 0
+
+
 @dataclass(frozen=True)
 class ElementFrame:
     """One chain element at a configuration: ``kind`` (``joint``, ``offset``, ``body``,
@@ -119,14 +135,51 @@ def arm_frames(arm: Arm, q: Sequence[float]) -> ArmFrames:
     if len(q) != len(arm.coordinates):
         raise ValueError(f"expected {len(arm.coordinates)} coordinates {arm.coordinates}, "
                          f"got {len(q)}")
-    index = {name: i for i, name in enumerate(arm.coordinates)}
     trace: list[tuple[object, Frame]] = []
     kin = walk_chain(arm, FloatBackend(), q, [0.0] * len(q), trace)
-    base_R, base_p = _array(trace[0][1])
+    assert kin.end_effector is not None
+    frames = [(element, *_array(frame)) for element, frame in trace]
+    return _assemble(arm, np.array(q), frames, _array(kin.end_effector)[1])
+
+
+def arm_frames_many(arm: Arm, qs: np.ndarray) -> list[ArmFrames]:
+    """:func:`arm_frames` at each row of ``qs`` (k, n) [rad, m]: one walk of every row at once
+    (:class:`ArrayBackend`), the same frames as k walks."""
+    qs = np.asarray(qs, dtype=float)
+    if qs.ndim != 2 or qs.shape[1] != len(arm.coordinates):
+        raise ValueError(f"expected rows of {len(arm.coordinates)} coordinates "
+                         f"{arm.coordinates}, got shape {qs.shape}")
+    k = qs.shape[0]
+    if k == 0:
+        return []
+    trace: list[tuple[object, Frame]] = []
+    columns = [qs[:, i].copy() for i in range(qs.shape[1])]
+    kin = walk_chain(arm, ArrayBackend(), columns, [0.0] * qs.shape[1], trace)
+    assert kin.end_effector is not None
+    stacked = [(element, *_stacked(frame, k)) for element, frame in trace]
+    ends = _stacked(kin.end_effector, k)[1]
+    return [_assemble(arm, qs[i], [(el, R[i], p[i]) for el, R, p in stacked], ends[i])
+            for i in range(k)]
+
+
+def _stacked(frame: Frame, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """A frame of the array walk as ``R`` (k, 3, 3) and ``p`` (k, 3): every entry, an array or
+    a constant, broadcast over the k configurations."""
+    R = np.array([[np.broadcast_to(np.asarray(x, dtype=float), (k,)) for x in row]
+                  for row in frame.R])
+    p = np.array([np.broadcast_to(np.asarray(x, dtype=float), (k,)) for x in frame.p])
+    return np.moveaxis(R, -1, 0), np.moveaxis(p, -1, 0)
+
+
+def _assemble(arm: Arm, q: np.ndarray, frames: list[tuple[object, np.ndarray, np.ndarray]],
+              end_effector: np.ndarray) -> ArmFrames:
+    """The :class:`ArmFrames` at ``q`` (n,) from the traced frames (element, ``R`` (3, 3),
+    ``p`` (3,)) past the base and every element, and the end-effector position (3,)."""
+    index = {name: i for i, name in enumerate(arm.coordinates)}
+    base_R, base_p = frames[0][1], frames[0][2]
     before = (base_R, base_p)
     out = []
-    for element, frame in trace[1:]:
-        R, p = _array(frame)
+    for element, R, p in frames[1:]:
         if isinstance(element, Joint):
             out.append(ElementFrame("joint", element.name, *before, R, p,
                                     axis=R @ np.asarray(element.axis, dtype=float),
@@ -143,9 +196,9 @@ def arm_frames(arm: Arm, q: Sequence[float]) -> ArmFrames:
             out.append(ElementFrame("elastic", element.name, *before, R, p,
                                     mass=element.tip_mass, centre=line, nodes=nodes))
         before = (R, p)
-    assert kin.end_effector is not None
-    return ArmFrames(q=np.array(q), base_R=base_R, base_p=base_p, elements=tuple(out),
-                     end_effector=_array(kin.end_effector)[1])
+    return ArmFrames(q=np.array(q, dtype=float), base_R=base_R, base_p=base_p,
+                     elements=tuple(out), end_effector=np.array(end_effector, dtype=float))
 
 
-__all__ = ["ArmFrames", "ElementFrame", "FloatBackend", "arm_frames", "centre_line"]
+__all__ = ["ArrayBackend", "ArmFrames", "ElementFrame", "FloatBackend", "arm_frames",
+           "arm_frames_many", "centre_line"]

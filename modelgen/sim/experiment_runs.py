@@ -72,7 +72,8 @@ def emit_and_check(pipe: Pipeline, out: Path, controller: str, force: bool, step
     """Emit the controller into ``out/generated``: with ``check``, both C and Python, the C
     compiled and compared with the Python (a failure is only reported, unless the C is the
     controller in the loop); without, only the language of ``controller`` (nothing for the
-    reference implementation)."""
+    reference implementation). An unchanged law's files come from the cache folder
+    (:mod:`modelgen.emit.reuse`)."""
     emitted = {"c": out / "generated" / "c", "python": out / "generated" / "python"}
     languages = ("c", "python") if check else (() if controller == "reference"
                                                 else (controller,))
@@ -81,7 +82,8 @@ def emit_and_check(pipe: Pipeline, out: Path, controller: str, force: bool, step
     steps.begin()
     steps.progress(f"  emitting the controller ({' and '.join(languages)}) ...")
     for lang in languages:
-        emit(pipe.law, Target.C if lang == "c" else Target.PYTHON, emitted[lang], force=force)
+        emit(pipe.law, Target.C if lang == "c" else Target.PYTHON, emitted[lang], force=force,
+             reuse=True)
     steps.done(f"emit {' and '.join(languages)}")
     if not check:
         return emitted, None

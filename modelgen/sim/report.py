@@ -126,6 +126,9 @@ def _finish(fig: Any, axes: Any, title: str, dpi: int) -> bytes:
         a.set_xlabel("time [s]")
     if title:
         fig.suptitle(title)
+        if fig.get_layout_engine() is None:  # a fixed grid: room for the title's lines
+            lines = title.count("\n") + 1
+            fig.subplots_adjust(top=1.0 - (0.15 + 0.24 * lines) / fig.get_figheight())
     return png_bytes(fig, dpi)
 
 
@@ -174,7 +177,7 @@ def _experiment_figure(result: SimulationResult, start: float,
     names = tuple(n for n in result.deflection_names if shown is None or n in shown)
     n_panels = 2 + len(names)
     rows, cols, width = _grid(n_panels)
-    fig, axes = new_figure(rows, cols, (width, 2.3 * rows))
+    fig, axes = new_figure(rows, cols, (width, 2.3 * rows + 0.4), fixed=True)
     ax = axes.flat
     ax[0].plot(t, f_n, color="k", lw=1.0, label="f_n")
     keep = result.t >= start - 1e-12
@@ -226,7 +229,7 @@ def _comparison_figure(results: Mapping[str, SimulationResult], names: Sequence[
     names = tuple(names) if names is not None else first.deflection_names
     units = units or {}
     rows, cols, width = _grid(len(names))
-    fig, axes = new_figure(rows, cols, (width, 2.5 * rows))
+    fig, axes = new_figure(rows, cols, (width, 2.5 * rows + 0.4), fixed=True)
     for k, dname in enumerate(names):
         a = axes.flat[k]
         scale, unit = _scaled(dname, units)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..model.arm import Arm
-from ..model.frames import ArmFrames, arm_frames
+from ..model.frames import ArmFrames, arm_frames, arm_frames_many
 
 
 @dataclass(frozen=True)
@@ -109,6 +109,12 @@ def pose_at(arm: Arm, q: Sequence[float]) -> Pose:
     return pose_from_frames(arm, arm_frames(arm, q))
 
 
+def poses_at(arm: Arm, qs: np.ndarray) -> list[Pose]:
+    """The :class:`Pose` of ``arm`` at each row of ``qs`` (k, n) [rad, m]: one walk of them
+    all (:func:`~modelgen.model.frames.arm_frames_many`)."""
+    return [pose_from_frames(arm, frames) for frames in arm_frames_many(arm, qs)]
+
+
 def magnified(arm: Arm, q: Sequence[float], factor: float) -> np.ndarray:
     """``q`` (n,) with its deflections (the coordinates past the joints) times ``factor``."""
     out = np.array(q, dtype=float)
@@ -135,4 +141,4 @@ def largest_displacement(a: Pose, b: Pose) -> float:
 
 
 __all__ = ["JointMark", "LinkLine", "MassMark", "Pose", "largest_displacement", "magnified",
-           "nice_factor", "pose_at", "pose_from_frames"]
+           "nice_factor", "pose_at", "pose_from_frames", "poses_at"]

@@ -22,7 +22,7 @@ from ..analysis.constraint import Constraint
 from ..errors import FieldError, read_user_file
 from ..model.arm import Arm
 from ..model.numeric import Model
-from .pose import magnified, nice_factor, pose_at
+from .pose import magnified, nice_factor, pose_at, poses_at
 from .scene import SHOWN_FRACTION, Animation, Arrow
 
 #: The most frames a replay holds (a longer run is decimated, the label says by how much).
@@ -107,7 +107,7 @@ def run_animation(model: Model, run: Run, *, constraint: Constraint | None, reac
     stride = max(1, math.ceil(k / max(1, max_frames)))
     index = np.arange(0, k, stride)
     factor = _run_factor(arm, run, index, reach)
-    poses = tuple(pose_at(arm, magnified(arm, run.q[i], factor)) for i in index)
+    poses = tuple(poses_at(arm, np.array([magnified(arm, run.q[i], factor) for i in index])))
     truth = np.asarray(model.end_effector_position(run.q[index]), dtype=float).reshape(-1, 3)
     force = None
     peak = float(np.max(np.abs(run.f_n[index])))

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..analysis.constraint import Constraint
 from ..model.arm import Arm
-from .pose import Pose, largest_displacement, magnified, nice_factor, pose_at
+from .pose import Pose, largest_displacement, magnified, nice_factor, pose_at, poses_at
 
 #: The largest displacement a magnified deflection or a mode shape shows, per unit reach.
 SHOWN_FRACTION = 0.08
@@ -194,7 +194,7 @@ def mode_animation(arm: Arm, q: Sequence[float], shape: Sequence[complex], *, na
     period = 1.0 / frequency_hz if frequency_hz > 0.0 else 1.0
     phases = 2.0 * math.pi * np.arange(frames) / frames
     configurations = [q + amplitude * (shape * np.exp(1j * a)).real for a in phases]
-    poses = tuple(pose_at(arm, c) for c in configurations)
+    poses = tuple(poses_at(arm, np.array(configurations)))
     return Animation(name=name, label=label + f"; shape drawn {100 * SHOWN_FRACTION:g} % of "
                      "the reach at its largest (a mode's amplitude is arbitrary)",
                      times=phases / (2.0 * math.pi) * period, poses=poses,

@@ -270,3 +270,33 @@ def test_names_from_files_reach_the_page_as_text(adam: modelgen.Model, tmp_path:
     scene = view_scene(adam.arm, model=adam, run=csv)
     text = json.dumps(figure(scene))
     assert "<img" not in text and "onerror=alert(1)>" not in text
+
+
+@pytest.mark.parametrize("arm_file", ["arms/adam.yaml", "modelgen/arms/adam-plant.yaml",
+                                      "tests/data/slider/slider.yaml"])
+def test_the_walk_of_many_configurations_at_once_is_each_ones_walk(arm_file: str) -> None:
+    """arm_frames_many (one walk over arrays, what replays and mode animations draw) gives
+    every configuration's frames, centre lines and beam nodes as its own float walk does:
+    the cantilever, the beam field with rod mass and a prismatic joint; a zero column (the
+    first configuration at the zero posture) is not dropped from the others."""
+    from modelgen.model.frames import arm_frames, arm_frames_many
+
+    arm = modelgen.load_arm(Path(__file__).resolve().parents[2] / arm_file)
+    rng = np.random.default_rng(7)
+    qs = 0.3 * rng.standard_normal((4, len(arm.coordinates)))
+    qs[0] = 0.0
+    many = arm_frames_many(arm, qs)
+    assert len(many) == len(qs)
+    for batch, q in zip(many, qs, strict=True):
+        one = arm_frames(arm, q)
+        assert [e.name for e in batch.elements] == [e.name for e in one.elements]
+        np.testing.assert_allclose(batch.end_effector, one.end_effector, atol=1e-14)
+        for a, b in zip(batch.elements, one.elements, strict=True):
+            for attr in ("R0", "p0", "R", "p", "axis", "centre", "nodes"):
+                x, y = getattr(a, attr), getattr(b, attr)
+                assert (x is None) == (y is None)
+                if x is not None:
+                    np.testing.assert_allclose(x, y, atol=1e-14, err_msg=f"{a.name}.{attr}")
+    assert arm_frames_many(arm, np.zeros((0, len(arm.coordinates)))) == []
+    with pytest.raises(ValueError, match="coordinates"):
+        arm_frames_many(arm, np.zeros((2, len(arm.coordinates) + 1)))

@@ -1,0 +1,194 @@
+"""Emitted files kept in the cache folder, so that an unchanged controller is not emitted again.
+
+Emitting ADAM's controller (the symbolic step, its printing, the estimator's design and the
+templates) takes about a second; ``modelgen simulate`` and ``reproduce`` emit the same files
+on every run of an unchanged arm. :func:`emitted_files` returns the files of an earlier
+emission when its key matches, else renders them and stores them.
+
+The key (:func:`emission_key`) is a SHA-256 over everything the files are made from: the whole
+arm description (its task, controller and sensor sections among it), the constraint, the
+decomposition, the gains and the controller settings, the target, the precision, whether the
+Cortex-M4F build is recorded (and the toolchain found for it), the versions of the libraries
+that print and render (SymPy, CasADi, NumPy, Jinja2) and the text of every module and template
+of this package (:func:`package_fingerprint`), so a changed generator never reuses what the
+old one wrote.
+
+A record is one sealed JSON object in the cache's ``emitted`` folder (the rules of
+:mod:`modelgen.cache`: a file that is not the current user's, is writable by others, is larger
+than :data:`RECORD_MAX_BYTES` or whose MAC does not verify is refused and the files are emitted
+afresh). The record holds text only; the files are written into the output folder by the
+caller exactly as a fresh emission writes them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import math
+import shutil
+from collections.abc import Callable, Mapping
+from functools import cache
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from .._version import __version__
+from ..cache import (
+    UntrustedError,
+    cache_secret,
+    read_trusted,
+    safe_stem,
+    seal,
+    trusted_dir,
+    unseal,
+    warn_once,
+    write_atomic,
+)
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..control import ControlLaw
+
+log = logging.getLogger(__name__)
+
+#: What the MAC of a record names it (see :func:`modelgen.cache.seal`).
+RECORD_KIND = "emitted"
+#: Version of the record's layout.
+RECORD_FORMAT = 1
+#: Largest record read [bytes].
+RECORD_MAX_BYTES = 32 * 2**20
+#: Most files a record may hold.
+MAX_FILES = 64
+#: Largest package file hashed into the key [bytes] (the package's own sources).
+_SOURCE_MAX_BYTES = 4 * 2**20
+
+
+@cache
+def package_fingerprint() -> str:
+    """SHA-256 over the names and contents of every file of this package (``modelgen/``: its
+    modules, templates and bundled data, sorted by path; byte code left out)."""
+    root = Path(__file__).resolve().parent.parent
+    digest = hashlib.sha256()
+    paths = sorted(p for p in root.rglob("*") if "__pycache__" not in p.parts
+                   and p.suffix != ".pyc" and p.is_file() and not p.is_symlink())
+    for path in paths:
+        with path.open("rb") as fh:
+            data = fh.read(_SOURCE_MAX_BYTES + 1)
+        digest.update(str(path.relative_to(root)).encode() + b"\0")
+        digest.update(hashlib.sha256(data).digest())
+    return digest.hexdigest()
+
+
+def _plain(value: Any, depth: int = 0) -> Any:
+    """``value`` as JSON data with every number exact (floats by ``repr``), for the key:
+    dataclasses by their fields, arrays by dtype, shape and entries, mappings by sorted key."""
+    if depth > 20:
+        raise ValueError("nested too deeply for an emission key")
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {"__type__": type(value).__name__,
+                **{f.name: _plain(getattr(value, f.name), depth + 1)
+                   for f in dataclasses.fields(value)}}
+    if isinstance(value, bool) or value is None or isinstance(value, (int, str)):
+        return value
+    if isinstance(value, float):
+        return repr(value) if math.isfinite(value) else str(value)
+    if isinstance(value, Mapping):
+        return {"__map__": sorted(([str(k), _plain(v, depth + 1)] for k, v in value.items()))}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v, depth + 1) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    tolist = getattr(value, "tolist", None)
+    if callable(tolist):  # a NumPy array or scalar
+        return {"__array__": str(getattr(value, "dtype", "")),
+                "shape": list(getattr(value, "shape", ())),
+                "data": _plain(tolist(), depth + 1)}
+    return {"__repr__": f"{type(value).__module__}.{type(value).__qualname__}",
+            "text": repr(value)}
+
+
+def emission_key(law: ControlLaw, target: str, precision: str, mcu: bool) -> str:
+    """The key of ``law``'s files for ``target`` (``c`` or ``python``) in ``precision`` (module
+    docstring)."""
+    import casadi as ca
+    import jinja2
+    import numpy as np
+    import sympy as sp
+
+    toolchain = shutil.which("arm-none-eabi-gcc") if mcu else None
+    data = {
+        "format": RECORD_FORMAT, "modelgen": __version__, "package": package_fingerprint(),
+        "libraries": [sp.__version__, ca.__version__, np.__version__, jinja2.__version__],
+        "target": target, "precision": precision, "mcu": mcu, "toolchain": toolchain,
+        "arm": _plain(law.model.arm), "constraint": law.constraint.canonical,
+        "decomposition": _plain(law.decomposition), "gains": _plain(law.gains),
+        "settings": _plain(law.settings), "name": law.name,
+    }
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _record_path(folder: Path, law: ControlLaw, key: str) -> Path:
+    return folder / f"{safe_stem(law.model.arm.name)}-{key[:24]}.json"
+
+
+#: A file as the record holds it: its name (relative to the output folder) and its text.
+NamedText = tuple[str, str]
+
+
+def _load(path: Path, key: str, secret: bytes) -> list[NamedText] | None:
+    try:
+        data = read_trusted(path, RECORD_MAX_BYTES)
+        if data is None:
+            return None
+        record = json.loads(unseal(path, RECORD_KIND, data, secret))
+        files = record.get("files") if isinstance(record, dict) else None
+        if record.get("format") != RECORD_FORMAT or record.get("key") != key:
+            raise ValueError("not a record of this key and format")
+        if not (isinstance(files, list) and 0 < len(files) <= MAX_FILES and all(
+                isinstance(f, list) and len(f) == 2 and all(isinstance(s, str) for s in f)
+                for f in files)):
+            raise ValueError("not a list of (name, text) pairs")
+        return [(name, text) for name, text in files]
+    except UntrustedError as exc:
+        log.warning("refusing the emitted-files record %s; emitting afresh", exc)
+    except Exception as exc:  # noqa: BLE001 - a broken record is rebuilt, never fatal
+        log.warning("ignoring the unreadable emitted-files record %s (%s); emitting afresh",
+                    path, str(exc)[:200])
+    return None
+
+
+def _store(path: Path, key: str, files: list[NamedText], secret: bytes) -> None:
+    record = {"format": RECORD_FORMAT, "key": key, "files": [list(f) for f in files]}
+    payload = json.dumps(record, separators=(",", ":")).encode()
+    if len(payload) > RECORD_MAX_BYTES - 200:
+        log.info("not keeping the emitted files of %s (%d bytes)", path.name, len(payload))
+        return
+    try:
+        write_atomic(path, seal(path, RECORD_KIND, payload, secret))
+    except OSError as exc:
+        warn_once(f"could not keep the emitted files in the cache ({exc}); emitting each time")
+
+
+def emitted_files(law: ControlLaw, target: str, precision: str, mcu: bool,
+                  render: Callable[[], list[NamedText]]) -> tuple[list[NamedText], bool]:
+    """The files (name, text) of ``law`` for ``target`` in ``precision``: an earlier
+    emission's from the cache when its key matches (:func:`emission_key`), else ``render()``'s,
+    kept for the next time. Returns the files and whether they came from the cache. Without
+    a usable cache folder or key it renders every time."""
+    secret = cache_secret()
+    folder = trusted_dir("emitted") if secret is not None else None
+    if secret is None or folder is None:
+        return render(), False
+    key = emission_key(law, target, precision, mcu)
+    path = _record_path(folder, law, key)
+    files = _load(path, key, secret)
+    if files is not None:
+        return files, True
+    files = render()
+    _store(path, key, files, secret)
+    return files, False
+
+
+__all__ = ["MAX_FILES", "NamedText", "RECORD_FORMAT", "RECORD_KIND", "RECORD_MAX_BYTES",
+           "emission_key", "emitted_files", "package_fingerprint"]

@@ -23,7 +23,7 @@ from typing import Any
 import casadi as ca
 import sympy as sp
 
-from ..model.expression import T, X, Y, Z
+from ..model.expression import T, X, Y, Z, tree_function
 from . import step
 from .law import ControlLaw
 
@@ -32,8 +32,8 @@ from .law import ControlLaw
 _CASADI_FUNCTIONS: dict[str, Any] = {
     "sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "exp": ca.exp, "log": ca.log,
     "sqrt": ca.sqrt, "Abs": ca.fabs, "abs": ca.fabs, "asin": ca.asin, "acos": ca.acos,
-    "atan": ca.atan, "sinh": ca.sinh, "cosh": ca.cosh, "tanh": ca.tanh, "pi": math.pi,
-    "E": math.e}
+    "atan": ca.atan, "sinh": ca.sinh, "cosh": ca.cosh, "tanh": ca.tanh, "sign": ca.sign,
+    "pi": math.pi, "E": math.e}
 
 #: The inputs of :func:`casadi_step`'s function, in order, with their sizes as functions of
 #: (n_joints, m deflections, m_f free deflections).
@@ -51,7 +51,11 @@ class CasadiStepBackend:
         self._position, self._jacobian = f["end_effector_position"], f["end_effector_jacobian"]
         self._mass, self._gravity = f["mass_matrix"], f["gravity_vector"]
         grad = [sp.diff(law.constraint.expr, s) for s in (X, Y, Z)]
-        self._gradient = sp.lambdify((X, Y, Z, T), grad, modules=[_CASADI_FUNCTIONS])
+        try:
+            parts = [tree_function(g, (X, Y, Z, T), _CASADI_FUNCTIONS) for g in grad]
+            self._gradient = lambda *a: [part(*a) for part in parts]
+        except ValueError:  # a node the walk does not know
+            self._gradient = sp.lambdify((X, Y, Z, T), grad, modules=[_CASADI_FUNCTIONS])
 
     def kinematics(self, theta: list, e: list) -> tuple[ca.SX, ca.SX]:
         q = ca.vertcat(*theta, *e)

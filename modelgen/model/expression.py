@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import ast
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import sympy as sp
@@ -258,6 +258,67 @@ def plane_expression(normal: Sequence[float], offset: float) -> str:
     return text[2:] if text.startswith("+ ") else "-" + text[2:]
 
 
+#: The NumPy functions of a constraint's elementary functions (the SymPy class names of
+#: :data:`FUNCTIONS`, and ``sign``, which the derivative of ``Abs`` brings in).
+NUMPY_FUNCTIONS: dict[str, Any] = {
+    "sin": "sin", "cos": "cos", "tan": "tan", "exp": "exp", "log": "log", "sqrt": "sqrt",
+    "Abs": "abs", "asin": "arcsin", "acos": "arccos", "atan": "arctan", "sinh": "sinh",
+    "cosh": "cosh", "tanh": "tanh", "sign": "sign", "Pow": "power",
+}
+
+
+def tree_function(expr: sp.Expr, args: Sequence[sp.Symbol],
+                  functions: Mapping[str, Any]) -> Callable[..., Any]:
+    """A Python function of ``args`` that evaluates ``expr`` (a parsed constraint or one of its
+    derivatives: numbers, ``args``, sums, products, powers and the functions named in
+    ``functions``, by SymPy class name, powers by its ``Pow`` where it has one) on whatever
+    values ``functions`` take: NumPy arrays
+    (:data:`NUMPY_FUNCTIONS`, resolved on :mod:`numpy`) or CasADi scalars. The tree is walked
+    once into nested closures, without SymPy's code printer; a node of another kind raises
+    ``ValueError``."""
+    index = {s: i for i, s in enumerate(args)}
+    if functions is NUMPY_FUNCTIONS:
+        import numpy as np
+
+        functions = {name: getattr(np, attr) for name, attr in NUMPY_FUNCTIONS.items()}
+    return _node_function(expr, index, functions, 0)
+
+
+def _node_function(node: sp.Expr, index: Mapping[sp.Symbol, int],
+                   functions: Mapping[str, Any], depth: int) -> Callable[..., Any]:
+    if depth > 4 * MAX_NESTING:
+        raise ValueError("the expression is nested too deeply")
+    if node.is_Number or node in (sp.pi, sp.E):
+        value = float(node)
+        return lambda *a: value
+    if node in index:
+        k = index[node]
+        return lambda *a: a[k]
+    parts = [_node_function(c, index, functions, depth + 1) for c in node.args]
+    if isinstance(node, sp.Add):
+        return lambda *a: _fold(parts, a, lambda u, v: u + v)
+    if isinstance(node, sp.Mul):
+        return lambda *a: _fold(parts, a, lambda u, v: u * v)
+    if isinstance(node, sp.Pow):
+        base, exponent = parts
+        power = functions.get("Pow")  # NumPy's: NaN, not a complex, for (-1) ** 0.5
+        if power is not None:
+            return lambda *a: power(base(*a), exponent(*a))
+        return lambda *a: base(*a) ** exponent(*a)
+    name = type(node).__name__
+    if isinstance(node, sp.Function) and name in functions and len(parts) == 1:
+        fn, (arg,) = functions[name], parts
+        return lambda *a: fn(arg(*a))
+    raise ValueError(f"cannot evaluate a {name} node")
+
+
+def _fold(parts: Sequence[Callable[..., Any]], a: tuple, op: Callable[[Any, Any], Any]) -> Any:
+    out = parts[0](*a)
+    for part in parts[1:]:
+        out = op(out, part(*a))
+    return out
+
+
 def _finite(value: Any, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) and \
             not hasattr(value, "__float__"):
@@ -269,4 +330,5 @@ def _finite(value: Any, what: str) -> float:
 
 
 __all__ = ["ALLOWED_CHARACTERS", "CONSTANTS", "FUNCTIONS", "MAX_LENGTH", "MAX_NESTING",
-           "SYMBOLS", "T", "X", "Y", "Z", "parse_constraint", "plane_expression"]
+           "NUMPY_FUNCTIONS", "SYMBOLS", "T", "X", "Y", "Z", "parse_constraint",
+           "plane_expression", "tree_function"]

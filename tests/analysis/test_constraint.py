@@ -448,3 +448,44 @@ def test_static_deflection_errors(adam: modelgen.Model) -> None:
         modelgen.static_deflection(adam, NOMINAL, max_iter=0)
     with pytest.raises(ValueError, match="3 joint angles"):
         modelgen.static_deflection(adam, np.zeros(7))
+
+
+_EVERY_FUNCTION = ("exp(x/3)*tanh(y) - atan(z) + log(2 + x) - asin(y/2) + acos(z/2) + sinh(x)"
+                   " - cosh(y/2) + tan(z/2) + sqrt(1.5 + x*y) + Abs(z - 0.1) + pi*E"
+                   " + sin(3*x)*cos(t) + (x - 0.5)^3 - y/(1 + x**2) + 2**(x*t)")
+
+
+@pytest.mark.parametrize("text", ["y - 0.375", "x**2 + y**2 + z**2 - 0.25", _EVERY_FUNCTION])
+def test_values_and_gradients_are_sympys_lambdify(text: str) -> None:
+    """The constraint's value and gradient (walked into closures, not printed as code) equal
+    SymPy's lambdify of the same expression and its derivatives, on NumPy and on CasADi
+    values, for every elementary function a constraint may call (Abs's derivative brings in
+    sign)."""
+    import casadi as ca
+
+    from modelgen.control.casadi_step import _CASADI_FUNCTIONS
+    from modelgen.model.expression import T, X, Y, Z, tree_function
+
+    c = constraint.Constraint(text)
+    args = (X, Y, Z, T)
+    pts = np.random.default_rng(3).uniform(-0.9, 0.9, (40, 3))
+    for t in (0.0, 0.7):
+        ref = sp.lambdify(args, c.expr, "numpy")(pts[:, 0], pts[:, 1], pts[:, 2], t)
+        np.testing.assert_allclose(c.value(pts, t), ref, rtol=1e-14, atol=1e-14)
+        grads = [sp.lambdify(args, sp.diff(c.expr, s), "numpy") for s in (X, Y, Z)]
+        ref_g = np.stack([np.broadcast_to(g(pts[:, 0], pts[:, 1], pts[:, 2], t), (40,))
+                          for g in grads], axis=1)
+        np.testing.assert_allclose(c.gradient(pts, t), ref_g, rtol=1e-14, atol=1e-14)
+        sym = [ca.SX.sym(n) for n in "xyzt"]
+        for s, ref_col in zip((X, Y, Z), ref_g.T, strict=True):
+            fn = ca.Function("g", sym, [tree_function(sp.diff(c.expr, s), args,
+                                                      _CASADI_FUNCTIONS)(*sym)])
+            got = [float(fn(*p, t)) for p in pts[:5]]
+            np.testing.assert_allclose(got, ref_col[:5], rtol=1e-13, atol=1e-14)
+
+
+def test_a_node_the_walk_does_not_know_is_named() -> None:
+    from modelgen.model.expression import NUMPY_FUNCTIONS, X, tree_function
+
+    with pytest.raises(ValueError, match="cannot evaluate a StrictGreaterThan node"):
+        tree_function(sp.Piecewise((X, X > 0), (0, True)), (X,), NUMPY_FUNCTIONS)

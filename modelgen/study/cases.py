@@ -86,8 +86,9 @@ def _plant(model: Any, experiment: Any) -> Any:
 
 def emitted_controller(pipe: Any, law: Any, arm_key: str) -> Any:
     """The emitted C controller of ``pipe``'s arm (what a user compiles) with ``law``'s gains:
-    emitted into a private temporary folder and built (the library cached by its source's
-    hash) once per process, thread and arm, its parameters set from ``law`` for each case."""
+    emitted into a private temporary folder (its files rendered once per arm and kept in the
+    cache: :mod:`modelgen.emit.reuse`) and built (the library cached by its source's hash)
+    once per process, thread and arm, its parameters set from ``law`` for each case."""
     import atexit
     import shutil
     import tempfile
@@ -101,7 +102,7 @@ def emitted_controller(pipe: Any, law: Any, arm_key: str) -> Any:
     def build() -> Any:
         folder = Path(tempfile.mkdtemp(prefix="modelgen-case-c-"))
         atexit.register(shutil.rmtree, folder, True)
-        emit(pipe.law, "c", folder)
+        emit(pipe.law, "c", folder, reuse=True)  # rendered once per arm, not per worker
         return CController(folder)
 
     ctl = _remember(_CONTROLLERS, (arm_key, threading.get_ident()), build, MAX_ARMS)

@@ -16,7 +16,6 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import jinja2
 import sympy as sp
 
 from .._version import __version__
@@ -53,7 +52,11 @@ class EmittedFile:
     text: str
 
 
-def _environment(target: Target) -> jinja2.Environment:
+def _environment(target: Target) -> Any:
+    """The Jinja2 environment of ``target``'s templates (Jinja2 imported here: an emission
+    whose files come from the cache, :mod:`.reuse`, never renders)."""
+    import jinja2
+
     return jinja2.Environment(
         loader=jinja2.FileSystemLoader(TEMPLATES / target.config.template_dir),
         undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,

@@ -24,6 +24,7 @@ from .elements import (
     PointMass,
     RigidBody,
     beam_coordinate_names,
+    interior_coordinates,
 )
 from .reader import MAX_NAME_LENGTH, FieldReader, Vector3, join
 from .reader import kind as _kind
@@ -37,7 +38,7 @@ _ELEMENT_KEYS = {
         {"type", "name", "length", "elastic_length", "EI", "GJ", "tip_mass", "tip_inertia",
          "bending", "twist", "slope_coupling", "deflections", "density", "diameter", "area",
          "second_moments", "mass_per_length", "damping_ratio", "rayleigh_beta", "field",
-         "elements"},
+         "elements", "modes"},
         {"type", "name", "length", "elastic_length", "EI", "tip_mass"},
     ),
     "point_mass": ({"type", "name", "mass", "position"}, {"type", "name", "mass"}),
@@ -248,12 +249,13 @@ def _with_beam_nodes(r: FieldReader, link: ElasticLink, d: dict, path: str) -> E
     ``elements`` key anywhere else is refused."""
     p = lambda key: join(path, key)  # noqa: E731
     name, deflections, twist = link.name, link.deflections, link.twist
-    if "elements" in d and not link.has_beam_nodes:
-        why = ("the cantilever field has no elements (give 'field: beam')"
-               if link.field == "cantilever" else
-               "a massless rod in the beam field is one exact element (condensed); elements "
-               "divide a rod with mass ('density' with a section, or 'mass_per_length')")
-        raise r.fail(p("elements"), f"has no effect here: {why}")
+    for key in ("elements", "modes"):
+        if key in d and not link.has_beam_nodes:
+            why = (f"the cantilever field has no {key} (give 'field: beam')"
+                   if link.field == "cantilever" else
+                   f"a massless rod in the beam field is one exact element (condensed); {key} "
+                   "divide a rod with mass ('density' with a section, or 'mass_per_length')")
+            raise r.fail(p(key), f"has no effect here: {why}")
     if not link.has_beam_nodes:
         return link
     _check_beam_nodes(r, link, d, path)
@@ -264,8 +266,16 @@ def _with_beam_nodes(r: FieldReader, link: ElasticLink, d: dict, path: str) -> E
                                 f"<link>_<dof><node> (e.g. {name[:8]}..._rz{elements}): the "
                                 f"link's name may have at most {MAX_NAME_LENGTH - 6} "
                                 f"characters, got {len(name)}")
-    names = beam_coordinate_names(name, deflections, elements, twist)
-    return replace(link, elements=elements, deflections=names)
+    modes = None
+    if "modes" in d:  # the interior nodes reduced to their lowest clamped modes
+        most, raw = interior_coordinates(elements), d["modes"]
+        if isinstance(raw, int) and not isinstance(raw, bool) and raw > most:
+            raise r.fail(p("modes"), f"must be at most {most}, the clamped modes of the "
+                                     f"interior nodes of {elements} element(s) (5 a node), "
+                                     f"got {raw}")
+        modes = r.integer(raw, p("modes"), 0, most)
+    names = beam_coordinate_names(name, deflections, elements, twist, modes)
+    return replace(link, elements=elements, modes=modes, deflections=names)
 
 
 def _check_beam_nodes(r: FieldReader, link: ElasticLink, d: dict, path: str) -> None:

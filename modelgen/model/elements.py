@@ -101,6 +101,10 @@ class ElasticLink:
     every coordinate of the link, in the order of :meth:`beam_dofs`: first the user's names
     (the tip node's ``u_y``, ``u_z`` and, with ``twist``, ``r_x``), then the generated
     ``<link>_<dof><node>`` (:func:`beam_coordinate_names`). ``elements`` is 1 otherwise.
+    ``modes`` (a rod with mass in the beam field only; None: every node kept) reduces the
+    link's interior nodes to its ``modes`` lowest clamped-clamped modes (Craig-Bampton:
+    :mod:`modelgen.model.fields.modal_beam`): the coordinates are then the tip node's five
+    (named as without ``modes``), then the modal amplitudes ``<link>_m<k>`` [m].
     """
 
     name: str
@@ -120,6 +124,7 @@ class ElasticLink:
     rayleigh_beta: float | None = None
     field: str = "cantilever"
     elements: int = 1
+    modes: int | None = None
 
     @property
     def rod_mass(self) -> float:
@@ -146,15 +151,23 @@ class ElasticLink:
     def beam_dofs(self) -> tuple[tuple[int, str], ...]:
         """``(node, dof)`` of each coordinate of a link with beam nodes (node 1 .. elements,
         the root node 0 clamped; dof one of :data:`BEAM_NODE_DOFS`), in the order of
-        ``deflections``; empty for any other link."""
-        return beam_dofs(self.elements, self.twist) if self.has_beam_nodes else ()
+        ``deflections``; empty for any other link. With ``modes``: those of the tip node's
+        coordinates, which come first (the modal amplitudes after them are no node's)."""
+        if not self.has_beam_nodes:
+            return ()
+        dofs = beam_dofs(self.elements, self.twist)
+        if self.modes is None:
+            return dofs
+        return tuple(d for d in dofs if d[0] == self.elements)
 
     @property
     def coordinate_units(self) -> tuple[str, ...]:
         """The unit of each of the link's coordinates: ``m`` for a displacement, ``rad`` for
         a twist or a node rotation."""
         if self.has_beam_nodes:
-            return tuple("m" if dof.startswith("u") else "rad" for _, dof in self.beam_dofs())
+            modal = ("m",) * (self.modes or 0)  # amplitudes scaled to the mode's largest u
+            return tuple("m" if dof.startswith("u") else "rad"
+                         for _, dof in self.beam_dofs()) + modal
         return tuple("m" if k < len(self.bending) else "rad"
                      for k in range(len(self.deflections)))
 
@@ -183,12 +196,22 @@ def beam_dofs(elements: int, twist: bool) -> tuple[tuple[int, str], ...]:
 
 
 def beam_coordinate_names(link_name: str, named: tuple[str, ...], elements: int,
-                          twist: bool) -> tuple[str, ...]:
+                          twist: bool, modes: int | None = None) -> tuple[str, ...]:
     """Every coordinate name of a beam-field link with rod mass: the ``named`` ones
     (:meth:`ElasticLink.named_deflections`), then ``<link>_<dof><node>`` for the others, e.g.
-    ``link3_uy1``, ``link3_rz4`` (:func:`beam_dofs`)."""
+    ``link3_uy1``, ``link3_rz4`` (:func:`beam_dofs`); with ``modes``, the tip node's only,
+    then the modal amplitudes ``<link>_m1`` .. ``<link>_m<modes>``."""
     dofs = beam_dofs(elements, twist)
-    return tuple(named) + tuple(f"{link_name}_{dof}{node}" for node, dof in dofs[len(named):])
+    if modes is not None:
+        dofs = tuple(d for d in dofs if d[0] == elements)
+    nodes = tuple(f"{link_name}_{dof}{node}" for node, dof in dofs[len(named):])
+    return tuple(named) + nodes + tuple(f"{link_name}_m{k}" for k in range(1, (modes or 0) + 1))
+
+
+def interior_coordinates(elements: int) -> int:
+    """How many coordinates a beam-field link's interior nodes have (5 each, the root node
+    clamped and the tip node kept): the most ``modes`` it can keep."""
+    return len(BEAM_NODE_DOFS) * (elements - 1)
 
 
 def elastic_link_in_field(link: ElasticLink, field: str) -> ElasticLink:
@@ -199,9 +222,10 @@ def elastic_link_in_field(link: ElasticLink, field: str) -> ElasticLink:
     named = link.named_deflections
     if field == "beam" and link.has_rod_mass:
         elements = link.elements if link.has_beam_nodes else DEFAULT_BEAM_ELEMENTS
-        names = beam_coordinate_names(link.name, named, elements, link.twist)
-        return replace(link, field=field, elements=elements, deflections=names)
-    return replace(link, field=field, elements=1, deflections=named)
+        modes = link.modes if link.has_beam_nodes else None
+        names = beam_coordinate_names(link.name, named, elements, link.twist, modes)
+        return replace(link, field=field, elements=elements, modes=modes, deflections=names)
+    return replace(link, field=field, elements=1, modes=None, deflections=named)
 
 @dataclass(frozen=True)
 class PointMass:

@@ -83,7 +83,8 @@ _KNOWN_FIELDS: dict[type, set[str]] = {
     Offset: {"translation", "axis", "angle"},
     ElasticLink: {"name", "length", "elastic_length", "EI", "tip_mass", "deflections",
                   "bending", "GJ", "twist", "slope_coupling", "tip_inertia", "mass_per_length",
-                  "rod_inertia", "damping_ratio", "rayleigh_beta", "field", "elements"},
+                  "rod_inertia", "damping_ratio", "rayleigh_beta", "field", "elements",
+                  "modes"},
     PointMass: {"name", "mass", "position"},
     RigidBody: {"name", "mass", "com", "inertia"},
 }
@@ -159,6 +160,10 @@ def parameterise(arm: Arm) -> ParameterisedArm:
             raise ArmError(f"symbolic parameters: {what} not known to the parameteriser "
                            "(derive with symbolic_parameters=False)", source=arm.source,
                            field=f"chain[{i}]")
+        if isinstance(element, ElasticLink) and element.modes is not None:
+            raise ArmError("symbolic parameters: a link reduced to modes ('modes') has a "
+                           "numeric basis (derive with symbolic_parameters=False)",
+                           source=arm.source, field=f"chain[{i}].modes")
         if type(element) is Joint:
             chain.append(_joint(table, element))
         elif type(element) is Offset:

@@ -27,6 +27,7 @@ from ..model.elements import (
     MAX_BEAM_ELEMENTS,
     ElasticLink,
     beam_coordinate_names,
+    interior_coordinates,
 )
 from ..model.fields.registry import arm_with_field
 from .fields import field_label
@@ -68,7 +69,7 @@ def plant_from_data(controller: Arm, plant: Mapping[str, Any]) -> Arm:
 def with_elements(arm: Arm, elements: int) -> Arm:
     """``arm`` with ``elements`` beam elements on every beam-field rod with mass, its nodes'
     coordinates renamed to match (as :func:`~modelgen.model.elements.elastic_link_in_field`
-    names them). Raises :class:`ModelgenError` for a count out of 1 ..
+    names them; a link reduced to ``modes`` keeps them). Raises :class:`ModelgenError` for a count out of 1 ..
     :data:`MAX_BEAM_ELEMENTS` or an arm without such a rod."""
     if not 1 <= elements <= MAX_BEAM_ELEMENTS:
         raise ModelgenError(f"--plant-elements: expected 1 .. {MAX_BEAM_ELEMENTS} elements per "
@@ -78,7 +79,12 @@ def with_elements(arm: Arm, elements: int) -> Arm:
                             "field (a massless rod's one element is exact)")
 
     def link_with(link: ElasticLink) -> ElasticLink:
-        names = beam_coordinate_names(link.name, link.named_deflections, elements, link.twist)
+        most = interior_coordinates(elements)
+        if link.modes is not None and link.modes > most:
+            raise ModelgenError(f"--plant-elements: {link.name} keeps modes: {link.modes}, more "
+                                f"than the {most} clamped modes of {elements} element(s)")
+        names = beam_coordinate_names(link.name, link.named_deflections, elements, link.twist,
+                                      link.modes)
         return replace(link, elements=elements, deflections=names)
 
     return replace(arm, chain=tuple(link_with(e) if isinstance(e, ElasticLink)

@@ -2,10 +2,10 @@
 
 A description names a link's field (``field: cantilever`` or ``field: beam``, per link or for
 the whole arm); :data:`REGISTRY` maps that name to the form that covers the link
-(:func:`field_of`): the beam field is the node model for a rod with mass and the condensed
-element for a massless rod. The derivation asks each link's field for its motion, rod and
-energy (:func:`strain_energy` sums them), and refuses what a field does not cover
-(:func:`check_fields`) before it walks the chain.
+(:func:`field_of`): the beam field is the node model for a rod with mass (reduced to a few
+modes with ``modes``) and the condensed element for a massless rod. The derivation asks
+each link's field for its motion, rod and energy (:func:`strain_energy` sums them), and
+refuses what a field does not cover (:func:`check_fields`) before it walks the chain.
 """
 
 from __future__ import annotations
@@ -23,15 +23,18 @@ from .base import ElasticField
 from .beam_nodes import BeamNodesField
 from .cantilever import CantileverField
 from .condensed_beam import CondensedBeamField
+from .modal_beam import ModalBeamField
 
 CANTILEVER = CantileverField()
 BEAM_NODES = BeamNodesField()
 CONDENSED_BEAM = CondensedBeamField()
+MODAL_BEAM = ModalBeamField()
 
 #: The elastic fields by the name a description gives them, each picking its form for a link.
 REGISTRY: dict[str, Callable[[ElasticLink], ElasticField]] = {
     "cantilever": lambda link: CANTILEVER,
-    "beam": lambda link: BEAM_NODES if link.has_rod_mass else CONDENSED_BEAM,
+    "beam": lambda link: ((BEAM_NODES if link.modes is None else MODAL_BEAM)
+                          if link.has_rod_mass else CONDENSED_BEAM),
 }
 #: The names of the elastic fields (those a description accepts, ``ELASTIC_FIELDS``).
 FIELDS: tuple[str, ...] = tuple(REGISTRY)

@@ -11,7 +11,8 @@ Every field here is linear in the link's coordinates at the gauge, so a gauge's 
   ``c tw / l_e`` and the 45-degree strain half of it;
 * the beam field of a rod with mass (``field: beam`` with nodes): the curvature of the cubic
   Hermite interpolation of the gauge's element (``w'' `` of the nodes' ``u_y, r_z`` in
-  plane, ``u_z, -r_y`` out of plane) and the element's linear twist rate.
+  plane, ``u_z, -r_y`` out of plane) and the element's linear twist rate; reduced to modes
+  (``modes``), the same through the link's Craig-Bampton basis.
 
 The condensed beam of massless rods condenses its tip rotations over the chain, so its
 curvature depends on the posture; its gauges are refused (:func:`check_gauge`).
@@ -24,6 +25,7 @@ from typing import Any
 from ...errors import ArmError
 from ..elements import ElasticLink
 from ..sensors import StrainGauge
+from .modal_beam import nodal_link, project_coefficients, reduction
 
 
 def check_gauge(link: ElasticLink, gauge: StrainGauge, path: str) -> None:
@@ -47,6 +49,9 @@ def gauge_coefficients(link: ElasticLink, gauge: StrainGauge) -> dict[int, float
     ``link.deflections``): ``strain = sum c_k e_k`` [-], before the bridge factor and the
     offset. Raises :class:`ArmError` for a field it does not cover."""
     check_gauge(link, gauge, gauge.name)
+    if link.has_beam_nodes and link.modes is not None:  # the node model's, through T
+        return project_coefficients(_beam_nodes(nodal_link(link), gauge),
+                                    reduction(link).basis)
     if link.has_beam_nodes:
         return _beam_nodes(link, gauge)
     le, c, s = link.elastic_length, gauge.fibre, gauge.at

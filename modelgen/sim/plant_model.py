@@ -69,8 +69,9 @@ def plant_from_data(controller: Arm, plant: Mapping[str, Any]) -> Arm:
 def with_elements(arm: Arm, elements: int) -> Arm:
     """``arm`` with ``elements`` beam elements on every beam-field rod with mass, its nodes'
     coordinates renamed to match (as :func:`~modelgen.model.elements.elastic_link_in_field`
-    names them; a link reduced to ``modes`` keeps them). Raises :class:`ModelgenError` for a count out of 1 ..
-    :data:`MAX_BEAM_ELEMENTS` or an arm without such a rod."""
+    names them; a link reduced to ``modes`` keeps them). Raises :class:`ModelgenError` for a
+    count out of 1 .. :data:`MAX_BEAM_ELEMENTS`, fewer interior coordinates than a link's
+    ``modes`` or an arm without such a rod."""
     if not 1 <= elements <= MAX_BEAM_ELEMENTS:
         raise ModelgenError(f"--plant-elements: expected 1 .. {MAX_BEAM_ELEMENTS} elements per "
                             f"link, got {elements}")

@@ -5,7 +5,7 @@ reproduce``, cold and warm.
 Run from anywhere (with modelgen installed, e.g. ``pip install -e .``)::
 
     python benchmarks/simulate.py [--repeat N] [--reproduce-repeat R] [--no-reproduce]
-                                  [--profile]
+                                  [--profile] [--beam] [--beam-only]
 
 It prints, from one run, Markdown tables of medians over N repeats (default 3), the runs
 interleaved:
@@ -42,7 +42,9 @@ interleaved:
 * ``python -m modelgen.cli reproduce --out TMP`` in a subprocess (interpreter start-up and
   imports included), cold with a fresh empty ``MODELGEN_CACHE_DIR`` (derivation, C compilation
   and everything else from scratch), then warm with the same cache into a fresh output
-  folder; median of R cold/warm pairs (default 2), and the stage times ``reproduce`` prints.
+  folder; median of R cold/warm pairs (default 2), and the stage times ``reproduce`` prints;
+* with ``--beam`` (``--beam-only``: nothing else): the experiments against ADAM's beam-field
+  plants, all node coordinates and reduced to ``modes: 2`` (:mod:`_beam`).
 
 The derivation for the experiments uses the normal modelgen cache (built if missing; not timed).
 """
@@ -69,6 +71,7 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from _beam import beam_rows, beam_table
 from _common import ARM_FILE, EXPERIMENTS_FILE, load_average, nproc, versions
 
 from modelgen.sim.drive import Drive, DriveKind
@@ -465,7 +468,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="skip the `modelgen reproduce` rows")
     parser.add_argument("--profile", action="store_true",
                         help="profile experiment z with the compiled plant (cProfile)")
+    parser.add_argument("--beam", action="store_true",
+                        help="add the beam-field plants (all nodes against modes: 2)")
+    parser.add_argument("--beam-only", action="store_true",
+                        help="only the beam-field plants")
     args = parser.parse_args(argv)
+    if args.beam_only:
+        with tempfile.TemporaryDirectory(prefix="modelgen-simbench-") as tmp:
+            rows = beam_rows(args.repeat, Path(tmp))
+        print("## ADAM's experiments against the beam-field plants\n")
+        print(machine_info())
+        print(f"- median of {args.repeat} runs per row, the rows interleaved\n")
+        print(beam_table(rows))
+        return 0
     if args.repeat < 1 or args.reproduce_repeat < 1:
         parser.error("--repeat and --reproduce-repeat must be >= 1")
 
@@ -478,6 +493,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         stages: dict[str, dict[str, list]] = {}
         if not args.no_reproduce:
             walls, stages = reproduce_rows(args.reproduce_repeat, work)
+        beam = beam_table(beam_rows(args.repeat, work)) if args.beam else ""
 
     print("## ADAM experiments: the plant before, interpreted and compiled\n")
     print(info)
@@ -504,6 +520,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("\n## Experiment z, compiled plant, emitted Python controller: cProfile "
               "(by own time)\n")
         print(profile)
+    if beam:
+        print("\n## ADAM's experiments against the beam-field plants\n")
+        print(beam)
     if walls:
         print(f"\n## `modelgen reproduce` (median of {args.reproduce_repeat} cold/warm pairs, "
               "`MODELGEN_CACHE_DIR` a fresh folder per pair)\n")

@@ -45,7 +45,8 @@ CACHE_ENTRY_MAX_BYTES = 64 * 2**20
 #: The modules a derivation runs (beside this package's version), hashed into the key.
 CONSTRUCTION = ("arm.py", "elements.py", "element_read.py", "checks.py",
                 "algebra.py", "fields/base.py", "fields/cantilever.py",
-                "fields/beam_nodes.py", "fields/condensed_beam.py", "fields/registry.py",
+                "fields/beam_nodes.py", "fields/condensed_beam.py", "fields/modal_beam.py",
+                "fields/registry.py",
                 "kinematics.py", "rod.py", "backends.py", "symbolic.py", "derive.py",
                 "numeric.py", "parameters.py")
 

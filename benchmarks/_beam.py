@@ -18,9 +18,11 @@ from typing import Any
 import yaml
 from _common import ARM_FILE, EXPERIMENTS_FILE
 
+#: The experiments (those ``reproduce`` runs against the plant: no sensors in the loop).
+EXPERIMENTS = ("y", "z", "z-suppressed")
 #: (label, elements a link, modes or None for every node)
 PLANTS = (("4 elements, all nodes", 4, None), ("4 elements, modes: 2", 4, 2),
-          ("5 elements, all nodes (adam-plant.yaml)", 5, None), ("5 elements, modes: 2", 5, 2))
+          ("5 elements, all nodes", 5, None), ("5 elements, modes: 2 (adam-plant.yaml)", 5, 2))
 
 
 @dataclass
@@ -43,6 +45,7 @@ def _plant_arm(elements: int, modes: int | None) -> Any:
     for element in data["chain"]:
         if element.get("type") == "elastic_link":
             element["elements"] = elements
+            element.pop("modes", None)
             if modes is not None:
                 element["modes"] = modes
     return modelgen.arm_from_dict(data)
@@ -64,7 +67,8 @@ def beam_rows(repeat: int, work: Path) -> list[BeamRow]:
     emitted = {"python": work / "beam" / "python"}
     emit(pipe.law, Target.PYTHON, emitted["python"])
     free = pipe.decomposition.free_deflections
-    experiments = load_experiments(EXPERIMENTS_FILE)
+    experiments = {name: exp for name, exp in load_experiments(EXPERIMENTS_FILE).items()
+                   if name in EXPERIMENTS}
     runs = []
     for label, elements, modes in PLANTS:
         arm = _plant_arm(elements, modes)

@@ -4,11 +4,15 @@
 # model), unchanged. Each elastic link is 5 Euler-Bernoulli beam elements (bending in both
 # planes and torsion) of a solid steel rod, 13 mm (link 3) and 10 mm (link 5), with the rod's
 # own mass, and stiffness-proportional structural damping; everything else (joints, tip masses,
-# geometry, drives, task, controller) is adam.yaml's. Values marked (assumed) are choices, not
-# measured data.
+# geometry, drives, task, controller) is adam.yaml's. Each link's interior nodes are reduced to
+# the rod's two lowest clamped modes (modes: 2, Craig-Bampton; the tip node's coordinates kept):
+# 17 coordinates instead of 53, the four lowest locked-joint frequencies within 2e-4 of a
+# converged frame FEM and the experiments' figures of merit within 2e-4 of all 53 (see
+# docs/arm-format.md); delete the two `modes` lines for every node. Values marked (assumed) are
+# choices, not measured data.
 name: adam_plant
 field: beam                            # every elastic link in the beam field
-description: ADAM left arm, precise plant (beam field, steel rods with mass, 5 elements per link)
+description: ADAM left arm, precise plant (beam field, steel rods with mass, 5 elements per link, 2 clamped modes kept)
 gravity: [-9.81, 0.0, 0.0]          # m/s^2, along -x (x is up)
 base:
   rotation: {axis: [0, 1, 0], angle_deg: 180}   # link frame at zero angles (assumed)
@@ -28,6 +32,7 @@ chain:
     density: 7850.0                     # kg/m^3, steel
     diameter: 0.013                     # m, 13 mm solid round rod (paper)
     elements: 5                         # beam elements, as the paper's ADAMS model
+    modes: 2                            # the interior nodes' two lowest clamped modes kept
     damping_ratio: 0.02                 # of the link's own first mode (assumed)
   - {type: joint, name: theta4, axis: [0, 0, 1], drive_inertia: 0.05}   # elbow; drive inertia (assumed)
   - {type: joint, name: joint5, axis: [1, 0, 0], fixed_angle: 0.0}      # held at 0; roll axis (assumed)
@@ -43,6 +48,7 @@ chain:
     density: 7850.0                     # kg/m^3, steel
     diameter: 0.010                     # m, 10 mm solid round rod (paper)
     elements: 5                         # beam elements, as the paper's ADAMS model
+    modes: 2                            # the interior nodes' two lowest clamped modes kept
     damping_ratio: 0.02                 # of the link's own first mode (assumed)
   - {type: joint, name: joint6, axis: [0, 0, 1], fixed_angle_deg: 90}   # held at pi/2 (paper)
   - {type: joint, name: joint7, axis: [1, 0, 0], fixed_angle: 0.0}      # held at 0; roll axis (assumed)

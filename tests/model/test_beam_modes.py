@@ -106,6 +106,7 @@ def _adam(elements: int, modes: int | None) -> dict:
     for element in data["chain"]:
         if element.get("type") == "elastic_link":
             element["elements"] = elements
+            element.pop("modes", None)
             if modes is not None:
                 element["modes"] = modes
     return data

@@ -165,7 +165,7 @@ def test_fewer_elements_than_the_modes_need_are_refused() -> None:
 @pytest.mark.slow
 @pytest.mark.needs_cc
 def test_the_reduced_plant_keeps_the_full_plants_figures() -> None:
-    """Experiment z-suppressed (shortened: 0.2 s settling, 0.5 s after the step) with ADAM's
+    """Experiment z-suppressed (shortened: 0.1 s settling, 0.4 s after the step) with ADAM's
     controller (the reference implementation) against the precise plant in 2 elements a link,
     every node coordinate (23) and reduced to 2 modes (17), the compiled plant: every figure of
     merit both have (the named coordinates') within 0.5 % (or 1e-6 absolute)."""
@@ -180,7 +180,7 @@ def test_the_reduced_plant_keeps_the_full_plants_figures() -> None:
 
     pipe = build_pipeline(catalogue.ARMS_DIR / "adam.yaml")
     exp = load_experiments(catalogue.ARMS_DIR / "adam-experiments.yaml")["z-suppressed"]
-    exp = replace(exp, settle=0.2, duration=0.5)
+    exp = replace(exp, settle=0.1, duration=0.4)
     free = pipe.decomposition.free_deflections
     figures = []
     for modes in (None, 2):

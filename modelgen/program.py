@@ -305,3 +305,65 @@ def ldlt_solve(b: ProgramBuilder, f: LDLT, B: sp.Matrix) -> sp.Matrix:
         for i in range(k):
             X[i, col] = x[i]
     return X
+
+
+# ---- closed forms of the small solves ----------------------------------------------------------
+
+
+#: The largest symmetric matrix :func:`adjugate_solve` inverts in closed form (k x k); larger
+#: ones go through the LDL^T.
+MAX_ADJUGATE = 3
+
+
+def cofactor_det(b: ProgramBuilder, A: sp.Matrix) -> Any:
+    """det A of a square ``A`` (k, k), k <= :data:`MAX_ADJUGATE`, by cofactor expansion along
+    the first row (the 2 x 2 minors of the last two rows named in ``b``); zero entries of
+    ``A`` drop their terms. No division."""
+    k = A.shape[0]
+    if A.shape != (k, k) or not 1 <= k <= MAX_ADJUGATE:
+        raise ValueError(f"cofactor_det: a square matrix of 1 to {MAX_ADJUGATE} rows, not "
+                         f"{A.shape}")
+    if k == 1:
+        return A[0, 0]
+    if k == 2:
+        return A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    minors = [b.let(A[1, (j + 1) % 3] * A[2, (j + 2) % 3] - A[1, (j + 2) % 3] * A[2, (j + 1) % 3])
+              for j in range(3)]
+    return sp.Add(*[A[0, j] * minors[j] for j in range(3)])
+
+
+def adjugate_solve(b: ProgramBuilder, G: sp.Matrix, B: sp.Matrix) -> sp.Matrix:
+    """``G^-1 B`` for the symmetric positive definite ``G`` (k, k), k <= :data:`MAX_ADJUGATE`
+    (only its lower triangle read), as ``adj(G) B / det G``: the cofactors and one reciprocal
+    of the determinant (expanded along the first row, with the cofactors), unrolled into
+    ``b``. One division where the LDL^T has k in a dependent chain; as accurate for these
+    sizes (error of order eps cond(G), like the factorisation's)."""
+    k = G.shape[0]
+    if G.shape != (k, k) or not 1 <= k <= MAX_ADJUGATE:
+        raise ValueError(f"adjugate_solve: a square matrix of 1 to {MAX_ADJUGATE} rows, not "
+                         f"{G.shape}")
+    if B.shape[0] != k:
+        raise ValueError(f"a {k}x{k} matrix cannot solve {B.shape[0]} rows")
+
+    def g(i: int, j: int) -> Any:
+        return G[max(i, j), min(i, j)]
+
+    if k == 1:
+        inv = b.let(1 / g(0, 0))
+        return b.let_matrix(B * inv)
+    C: dict[tuple[int, int], Any] = {}
+    if k == 2:
+        C[0, 0], C[0, 1], C[1, 1] = g(1, 1), -g(0, 1), g(0, 0)
+    else:
+        for i, j in ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)):
+            r, c = [x for x in range(3) if x != i], [x for x in range(3) if x != j]
+            sign = -1 if (i + j) % 2 else 1
+            C[i, j] = b.let(sign * (g(r[0], c[0]) * g(r[1], c[1])
+                                    - g(r[0], c[1]) * g(r[1], c[0])))
+    inv = b.let(1 / sp.Add(*[g(0, j) * C[0, j] for j in range(k)]))
+    X = sp.zeros(k, B.shape[1])
+    for col in range(B.shape[1]):
+        for i in range(k):
+            X[i, col] = b.let(inv * sp.Add(*[C[min(i, j), max(i, j)] * B[j, col]
+                                             for j in range(k)]))
+    return X

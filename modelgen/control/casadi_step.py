@@ -119,7 +119,7 @@ class CasadiStepBackend:
         return x * y
 
     @staticmethod
-    def det(G: ca.SX) -> Any:
+    def det(G: ca.SX, A: ca.SX | None = None) -> Any:
         return ca.det(G)
 
     @staticmethod

@@ -105,7 +105,7 @@ class NumericBackend:
         return x * y
 
     @staticmethod
-    def det(G: np.ndarray) -> float:
+    def det(G: np.ndarray, A: np.ndarray | None = None) -> float:
         return np.linalg.det(G)
 
     @staticmethod

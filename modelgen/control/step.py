@@ -63,8 +63,10 @@ class StepBackend(Protocol):
         """``v_0 v_0 + v_1 v_1 + ...`` in that order (as the plausibility check compares)."""
 
     def product(self, x: Scalar, y: Scalar) -> Scalar: ...
-    def det(self, G: Mat) -> Scalar:
-        """Determinant of a symmetric positive semi-definite matrix (a Gram matrix)."""
+    def det(self, G: Mat, A: Mat | None = None) -> Scalar:
+        """Determinant of a symmetric positive semi-definite matrix (a Gram matrix), ``A``
+        the matrix it is the Gram matrix of, where known (a backend may use it: for a
+        square ``A``, det G = (det A)^2)."""
 
     def solve(self, G: Mat, B: Mat) -> Mat:
         """``G^-1 B`` for a symmetric positive definite ``G`` (k, k) and ``B`` (k, c): the
@@ -153,7 +155,7 @@ def damped_pinv(b: StepBackend, A: Mat, sigma0: Scalar, hint: str) -> tuple[Mat,
     r, c = A.shape
     G = _name_rows(b, A @ A.T if r <= c else A.T @ A)
     k = G.shape[0]
-    det = b.name(b.det(G), f"{hint}_gram_det")
+    det = b.name(b.det(G, A), f"{hint}_gram_det")
     trace = sum(G[i, i] for i in range(k))
     ref = b.name(sigma0**2 * (trace / k) ** (k - 1), f"{hint}_gram_ref")
     # ref = 0 only where G = 0 (then det = 0 too): full damping, without dividing by zero.

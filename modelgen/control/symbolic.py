@@ -9,7 +9,17 @@ from typing import Any
 import sympy as sp
 
 from ..model.expression import T, X, Y, Z
-from ..program import Clamp, Program, ProgramBuilder, check_solve_size, ldlt, ldlt_solve
+from ..program import (
+    MAX_ADJUGATE,
+    Clamp,
+    Program,
+    ProgramBuilder,
+    adjugate_solve,
+    check_solve_size,
+    cofactor_det,
+    ldlt,
+    ldlt_solve,
+)
 from .law import ControlLaw
 from .step import StepValues, control_step, input_bounds, parameter_values
 
@@ -130,13 +140,22 @@ class SymbolicBackend:
     def product(self, x: Any, y: Any) -> Any:
         return sp.Mul(x, y, evaluate=False)
 
-    def det(self, G: sp.Matrix) -> Any:
+    def det(self, G: sp.Matrix, A: sp.Matrix | None = None) -> Any:
+        """det G; for the Gram matrix of a square ``A`` of up to :data:`MAX_ADJUGATE` rows,
+        (det A)^2 by cofactors (no division, and det A's error is of order eps cond(A)
+        against cond(A)^2 for any expansion of G), else the guarded LDL^T pivots."""
         check_solve_size(G.shape[0], "the Gram matrix of a damped pseudo-inverse")
+        if A is not None and A.shape == G.shape and G.shape[0] <= MAX_ADJUGATE:
+            d = self.b.let(cofactor_det(self.b, A))
+            return sp.Mul(d, d, evaluate=False)
         return _det(self.b, G)
 
     def solve(self, G: sp.Matrix, B: sp.Matrix) -> sp.Matrix:
-        """``G^-1 B`` for the symmetric positive definite ``G`` by an unrolled LDL^T."""
+        """``G^-1 B`` for the symmetric positive definite ``G``: up to :data:`MAX_ADJUGATE`
+        rows by its adjugate and one reciprocal of det G, beyond by an unrolled LDL^T."""
         check_solve_size(G.shape[0], "the Gram matrix of a damped pseudo-inverse")
+        if G.shape[0] <= MAX_ADJUGATE:
+            return self.b.let_matrix(adjugate_solve(self.b, G, B))
         return self.b.let_matrix(ldlt_solve(self.b, ldlt(self.b, G), B))
 
     def name(self, x: Any, hint: str | None = None) -> Any:

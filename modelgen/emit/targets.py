@@ -262,6 +262,7 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
                                            zero=zero)
                     for m in spec.params for s in m.symbols]
     bound_checks = [printer.doprint(b) for b in spec.input_bounds]
+    fast_checks = _fast_input_checks(spec, storage, printer) if cfg.name == "c" else []
     functions = [_function_context(f, cfg, single) for f in spec.functions]
     texts = escaped_texts(spec, cfg)
     defaults = [(m, [_literal(v, cfg, single) for v in m.defaults]) for m in texts.params]
@@ -271,10 +272,39 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
         "flags": flags, "output_checks": output_checks, "output_writes": output_writes,
         "state_writes": state_writes, "input_checks": input_checks,
         "param_checks": param_checks, "bound_checks": bound_checks,
+        "fast_checks": fast_checks,
         "functions": functions, "param_defaults": defaults,
         "comment": cfg.comment, "controller": spec.controller, "unit": spec.unit,
         "real": _real(single), "single": single, "zero": zero, "precision": precision,
     }
+
+
+def _fast_input_checks(spec: EmissionSpec, storage: dict[sp.Symbol, str], printer: Any
+                       ) -> list[str]:
+    """The C step's one pass over its inputs, true exactly when every input is finite and
+    every input bound holds (the parameters already checked finite and in range): a bound
+    ``|x| <= limit`` (a positive finite limit) as one unsigned comparison of the bits,
+    ``(bits(x) & magnitude) <= bits(limit)``, which also fails for an infinite or NaN ``x``
+    (their magnitude bits exceed every finite number's); the other inputs by ``mg_finite``,
+    the other bounds as printed. Only where it fails does the step work out which of
+    NOT_FINITE and IMPLAUSIBLE_INPUT it is (the checks in their documented order)."""
+    inputs = {s for m in spec.inputs for s in m.symbols}
+    params = {s for m in spec.params for s in m.symbols}
+    fast: list[str] = []
+    bitwise: set[sp.Symbol] = set()
+    rest: list[str] = []
+    for bound in spec.input_bounds:
+        lhs = bound.lhs if isinstance(bound, sp.LessThan) else None
+        if (isinstance(lhs, sp.Abs) and lhs.args[0] in inputs and bound.rhs in params):
+            x = lhs.args[0]
+            fast.append(f"(mg_bits({storage[x]}) & MG_MAGNITUDE) <= mg_bits("
+                        f"{storage[bound.rhs]})")
+            bitwise.add(x)
+        else:
+            rest.append(printer.doprint(bound))
+    finite = [printer.finite(storage[s]) for m in spec.inputs for s in m.symbols
+              if s not in bitwise]
+    return finite + fast + rest
 
 
 def _output_lines(spec: EmissionSpec, cfg: TargetConfig, printer: Any, lines: list[str],

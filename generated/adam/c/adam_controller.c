@@ -35,15 +35,56 @@ MG_INLINE int mg_finite(double x)
     return (mg_bits(x) & MG_EXPONENT) != MG_EXPONENT;
 }
 
+/* sin and cos of |x| in [0.1, MG_TRIG_REDUCED) (joint angles; the reduced argument is
+ * within pi/4): x reduced by pi/2 in three parts (33 + 33 + 53 bits, Cody and Waite; the
+ * first two products exact), the remainder kept as a sum y0 + y1, then the minimax
+ * polynomials of fdlibm's kernels on [-pi/4, pi/4] and the quadrant. Inline and without a
+ * call: within 1 ulp of the exact values over the range (tests/emit/test_emitted_trig.py
+ * measures it against a 50-digit reference and the C library). Below 0.1 rad a Taylor
+ * polynomial, beyond MG_TRIG_REDUCED, infinite and NaN the C library. */
+#define MG_TRIG_REDUCED 100.0
+
+typedef struct { double s, c; } mg_sincos_pair;
+
+MG_INLINE mg_sincos_pair mg_sincos_reduced(double x)
+{
+    const long n = (long)(x * 6.36619772367581382433e-01 + (x < 0.0 ? -0.5 : 0.5));
+    const double fn = (double)n;
+    const double t = x - fn * 1.57079632673412561417e+00;
+    const double w = fn * 6.07710050630396597660e-11;
+    const double r = t - w;
+    const double wt = fn * 2.02226624879595063154e-21 - ((t - r) - w);
+    const double y0 = r - wt;
+    const double y1 = (r - y0) - wt;
+    const double z = y0 * y0, zz = z * z, v = z * y0;
+    const double rs = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04
+        + z * 2.75573137070700676789e-06) + z * zz * (-2.50507602534068634195e-08
+        + z * 1.58969099521155010221e-10);
+    const double s = y0 - ((z * (0.5 * y1 - v * rs) - y1) - v * -1.66666666666666324348e-01);
+    const double rc = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03
+        + z * 2.48015872894767294178e-05)) + zz * zz * (-2.75573143513906633035e-07
+        + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
+    const double hz = 0.5 * z, a = 1.0 - hz;
+    const double c = a + (((1.0 - a) - hz) + (z * rc - y0 * y1));
+    const unsigned long quadrant = (unsigned long)n & 3u;
+    mg_sincos_pair out;
+    out.s = quadrant == 0u ? s : quadrant == 1u ? c : quadrant == 2u ? -s : -c;
+    out.c = quadrant == 0u ? c : quadrant == 1u ? -s : quadrant == 2u ? -c : s;
+    return out;
+}
+
 /* sin and cos: below 0.1 rad (deflection slopes) a Taylor polynomial, exact to double
- * precision there (relative error < 3e-16); elsewhere the C library. */
+ * precision there (its truncation error below 3e-17 relative, the first term left out
+ * x^11/11! and x^10/10!); up to MG_TRIG_REDUCED the reduced form above;
+ * elsewhere the C library. */
 MG_INLINE double mg_sin(double x)
 {
     if (fabs(x) < 0.1) {
         const double x2 = x * x;
         return x * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0
-            + x2 * (1.0 / 362880.0 + x2 * (-1.0 / 39916800.0))))));
+            + x2 * (1.0 / 362880.0)))));
     }
+    if (fabs(x) < MG_TRIG_REDUCED) return mg_sincos_reduced(x).s;
     return sin(x);
 }
 
@@ -51,22 +92,23 @@ MG_INLINE double mg_cos(double x)
 {
     if (fabs(x) < 0.1) {
         const double x2 = x * x;
-        return 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0
-            + x2 * (-1.0 / 3628800.0 + x2 * (1.0 / 479001600.0))))));
+        return 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0
+            + x2 * (1.0 / 40320.0))));
     }
+    if (fabs(x) < MG_TRIG_REDUCED) return mg_sincos_reduced(x).c;
     return cos(x);
 }
 
 /* sin and cos of one argument together (as mg_sin and mg_cos; the library branch computes
  * both next to each other, which the compiler may merge into one sincos). */
-typedef struct { double s, c; } mg_sincos_pair;
-
 MG_INLINE mg_sincos_pair mg_sincos(double x)
 {
     mg_sincos_pair r;
     if (fabs(x) < 0.1) {
         r.s = mg_sin(x);
         r.c = mg_cos(x);
+    } else if (fabs(x) < MG_TRIG_REDUCED) {
+        r = mg_sincos_reduced(x);
     } else {
         r.s = sin(x);
         r.c = cos(x);
@@ -135,7 +177,7 @@ void adam_controller_init(adam_controller_state *state)
     state->saturated = 0.0;
 }
 
-/* The control step: 496 operations. */
+/* The control step: 475 operations. */
 int adam_controller_step(adam_controller_state *state,
     const adam_inputs *inputs, adam_outputs *outputs)
 {
@@ -178,38 +220,39 @@ int adam_controller_step(adam_controller_state *state,
         status = ADAM_STATUS_BAD_PARAMETER;
         goto refuse;
     }
+    /* every input finite and within its bound, in one pass; where not, which of the two */
     if (!(
-        mg_finite(inputs->theta[0]) &&
-        mg_finite(inputs->theta[1]) &&
-        mg_finite(inputs->theta[2]) &&
-        mg_finite(inputs->e[0]) &&
-        mg_finite(inputs->e[1]) &&
-        mg_finite(inputs->e[2]) &&
-        mg_finite(inputs->e[3]) &&
-        mg_finite(inputs->p_d[0]) &&
-        mg_finite(inputs->p_d[1]) &&
-        mg_finite(inputs->p_d[2]) &&
-        mg_finite(inputs->f_n) &&
-        mg_finite(inputs->f_d)
-    )) {
-        status = ADAM_STATUS_NOT_FINITE;
-        goto refuse;
-    }
-    if (!(
-        fabs(inputs->theta[0]) <= state->params.theta_limit[0] &&
-        fabs(inputs->theta[1]) <= state->params.theta_limit[1] &&
-        fabs(inputs->theta[2]) <= state->params.theta_limit[2] &&
-        fabs(inputs->e[0]) <= state->params.deflection_limit[0] &&
-        fabs(inputs->e[1]) <= state->params.deflection_limit[1] &&
-        fabs(inputs->e[2]) <= state->params.deflection_limit[2] &&
-        fabs(inputs->e[3]) <= state->params.deflection_limit[3] &&
-        fabs(inputs->f_n) <= state->params.force_limit &&
-        fabs(inputs->f_d) <= state->params.force_limit &&
-        fabs(inputs->p_d[0]) <= state->params.reach_limit &&
-        fabs(inputs->p_d[1]) <= state->params.reach_limit &&
-        fabs(inputs->p_d[2]) <= state->params.reach_limit &&
+        (mg_bits(inputs->theta[0]) & MG_MAGNITUDE) <= mg_bits(state->params.theta_limit[0]) &&
+        (mg_bits(inputs->theta[1]) & MG_MAGNITUDE) <= mg_bits(state->params.theta_limit[1]) &&
+        (mg_bits(inputs->theta[2]) & MG_MAGNITUDE) <= mg_bits(state->params.theta_limit[2]) &&
+        (mg_bits(inputs->e[0]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[0]) &&
+        (mg_bits(inputs->e[1]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[1]) &&
+        (mg_bits(inputs->e[2]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[2]) &&
+        (mg_bits(inputs->e[3]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[3]) &&
+        (mg_bits(inputs->f_n) & MG_MAGNITUDE) <= mg_bits(state->params.force_limit) &&
+        (mg_bits(inputs->f_d) & MG_MAGNITUDE) <= mg_bits(state->params.force_limit) &&
+        (mg_bits(inputs->p_d[0]) & MG_MAGNITUDE) <= mg_bits(state->params.reach_limit) &&
+        (mg_bits(inputs->p_d[1]) & MG_MAGNITUDE) <= mg_bits(state->params.reach_limit) &&
+        (mg_bits(inputs->p_d[2]) & MG_MAGNITUDE) <= mg_bits(state->params.reach_limit) &&
         inputs->p_d[0]*inputs->p_d[0] + inputs->p_d[1]*inputs->p_d[1] + inputs->p_d[2]*inputs->p_d[2] <= state->params.reach_limit*state->params.reach_limit
     )) {
+        if (!(
+            mg_finite(inputs->theta[0]) &&
+            mg_finite(inputs->theta[1]) &&
+            mg_finite(inputs->theta[2]) &&
+            mg_finite(inputs->e[0]) &&
+            mg_finite(inputs->e[1]) &&
+            mg_finite(inputs->e[2]) &&
+            mg_finite(inputs->e[3]) &&
+            mg_finite(inputs->p_d[0]) &&
+            mg_finite(inputs->p_d[1]) &&
+            mg_finite(inputs->p_d[2]) &&
+            mg_finite(inputs->f_n) &&
+            mg_finite(inputs->f_d)
+        )) {
+            status = ADAM_STATUS_NOT_FINITE;
+            goto refuse;
+        }
         status = ADAM_STATUS_IMPLAUSIBLE_INPUT;
         goto refuse;
     }
@@ -335,51 +378,30 @@ int adam_controller_step(adam_controller_state *state,
         const double w111 = (J_theta_1_1*J_theta_1_1) + (J_theta_1_2*J_theta_1_2);
         const double w112 = J_theta_1_1*J_theta_2_1 + J_theta_1_2*J_theta_2_2;
         const double w113 = (J_theta_2_0*J_theta_2_0) + (J_theta_2_1*J_theta_2_1) + (J_theta_2_2*J_theta_2_2);
-        const double wc12 = w108 > 0;
-        const double w114 = ((wc12) ? (w108) : (1));
-        const double w115 = ((wc12) ? (1.0/w114) : (0));
-        const double w116 = w110*w115;
-        const double w117 = w109*w115;
-        const double w118 = -w110*w116 + w111;
-        const double wc13 = w118 > 0;
-        const double w119 = ((wc13) ? (w118) : (1));
-        const double w120 = ((wc13) ? (1.0/w119) : (0));
-        const double wc14 = -w112;
-        const double w121 = -w109*w116 - wc14;
-        const double w122 = w120*w121;
-        const double w123 = -w109*w117 + w113 - w121*w122;
-        const double J_theta_gram_det = ((0) > (w108) ? (0) : (w108))*((0) > (w118) ? (0) : (w118))*((0) > (w123) ? (0) : (w123));
-        const double wc15 = (state->params.singular_jacobian*state->params.singular_jacobian);
-        const double J_theta_gram_ref = wc15*(((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113)*((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113));
-        const double w128 = ((J_theta_gram_ref > 0) ? (J_theta_gram_det/J_theta_gram_ref) : (0));
-        const double J_theta_mu2 = wc15*((0) > (1 - w128) ? (0) : (1 - w128));
-        const double w130 = w108 + J_theta_mu2;
-        const double w131 = w111 + J_theta_mu2;
-        const double w132 = w113 + J_theta_mu2;
-        const double w133 = 1.0/w130;
-        const double w134 = w110*w133;
-        const double w135 = w109*w133;
-        const double w136 = -w110*w134 + w131;
-        const double w137 = 1.0/w136;
-        const double w138 = -w109*w134 - wc14;
-        const double w139 = w137*w138;
-        const double w140 = -w109*w135 + w132 - w138*w139;
-        const double w141 = 1.0/w140;
-        const double w142 = -w134*J_theta_0_0;
-        const double w143 = -w135*J_theta_0_0 - w139*w142 + J_theta_2_0;
-        const double J_theta_pinv_0_2 = w141*w143;
-        const double J_theta_pinv_0_1 = w137*w142 - w139*J_theta_pinv_0_2;
-        const double J_theta_pinv_0_0 = w133*J_theta_0_0 - w134*J_theta_pinv_0_1 - w135*J_theta_pinv_0_2;
-        const double w147 = -w134*J_theta_0_1 + J_theta_1_1;
-        const double w148 = -w135*J_theta_0_1 - w139*w147 + J_theta_2_1;
-        const double J_theta_pinv_1_2 = w141*w148;
-        const double J_theta_pinv_1_1 = w137*w147 - w139*J_theta_pinv_1_2;
-        const double J_theta_pinv_1_0 = w133*J_theta_0_1 - w134*J_theta_pinv_1_1 - w135*J_theta_pinv_1_2;
-        const double w152 = -w134*J_theta_0_2 + J_theta_1_2;
-        const double w153 = -w135*J_theta_0_2 - w139*w152 + J_theta_2_2;
-        const double J_theta_pinv_2_2 = w141*w153;
-        const double J_theta_pinv_2_1 = w137*w152 - w139*J_theta_pinv_2_2;
-        const double J_theta_pinv_2_0 = w133*J_theta_0_2 - w134*J_theta_pinv_2_1 - w135*J_theta_pinv_2_2;
+        const double w114 = J_theta_1_1*J_theta_2_2 - J_theta_2_1*J_theta_1_2;
+        const double w115 = J_theta_2_0*J_theta_1_2;
+        const double w116 = -J_theta_2_0*J_theta_1_1;
+        const double w117 = w114*J_theta_0_0 + w115*J_theta_0_1 + w116*J_theta_0_2;
+        const double J_theta_gram_det = (w117*w117);
+        const double wc12 = (state->params.singular_jacobian*state->params.singular_jacobian);
+        const double J_theta_gram_ref = wc12*(((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113)*((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113));
+        const double w120 = ((J_theta_gram_ref > 0) ? (J_theta_gram_det/J_theta_gram_ref) : (0));
+        const double J_theta_mu2 = wc12*((0) > (1 - w120) ? (0) : (1 - w120));
+        const double w122 = w108 + J_theta_mu2;
+        const double w123 = w111 + J_theta_mu2;
+        const double w124 = w113 + J_theta_mu2;
+        const double w125 = -(w112*w112) + w123*w124;
+        const double w126 = w109*w112 - w110*w124;
+        const double w127 = -w109*w123 + w110*w112;
+        const double w129 = w109*w110 - w112*w122;
+        const double w130 = -(w110*w110) + w122*w123;
+        const double w131 = 1.0/(w109*w127 + w110*w126 + w122*w125);
+        const double J_theta_pinv_0_0 = w131*(w125*J_theta_0_0 + w127*J_theta_2_0);
+        const double J_theta_pinv_0_2 = w131*(w127*J_theta_0_0 + w130*J_theta_2_0);
+        const double J_theta_pinv_1_0 = w131*(w125*J_theta_0_1 + w126*J_theta_1_1 + w127*J_theta_2_1);
+        const double J_theta_pinv_1_2 = w131*(w127*J_theta_0_1 + w129*J_theta_1_1 + w130*J_theta_2_1);
+        const double J_theta_pinv_2_0 = w131*(w125*J_theta_0_2 + w126*J_theta_1_2 + w127*J_theta_2_2);
+        const double J_theta_pinv_2_2 = w131*(w127*J_theta_0_2 + w129*J_theta_1_2 + w130*J_theta_2_2);
         const double theta_dot_t_0 = v_t_0*J_theta_pinv_0_0 + v_t_2*J_theta_pinv_0_2;
         const double theta_dot_t_1 = v_t_0*J_theta_pinv_1_0 + v_t_2*J_theta_pinv_1_2;
         const double theta_dot_t_2 = v_t_0*J_theta_pinv_2_0 + v_t_2*J_theta_pinv_2_2;
@@ -391,55 +413,55 @@ int adam_controller_step(adam_controller_state *state,
         const double theta_dot_f_2 = force*Jt_n_2/state->params.Lambda[2];
         /* ---- Eqs. 10, 13: M(theta) and g(theta) at zero deflection; e_0f = -K22f^-1 g2f and Delta e_f
          *      = e_f - e_0f */
-        const double w163 = wc0;
-        const double w165 = wc1;
-        const double w169 = w30*w4 + w31*w5;
-        const double w171 = w2*w31 + w3*w30;
-        const double w173 = w30*w6 + w31*w7;
-        const double w175 = 0.5*w169;
-        const double w176 = 0.5*w171;
-        const double w177 = 0.5*w173;
-        const double w178 = w165 + w177;
-        const double w179 = -w163 - w175;
-        const double w186 = -w1 + 4.178272980501393*w176*w7 - 4.178272980501393*w177*w2;
-        const double w187 = -4.178272980501393*w175*w7 + 4.178272980501393*w177*w5;
-        const double w188 = -w0 + 4.178272980501393*w175*w2 - 4.178272980501393*w176*w5;
-        const double wc16 = 0.5*w178;
-        const double wc17 = 0.5*w179;
-        const double M21f_0_0 = 0.7*w0*w163 - 0.7*w1*w165 + w186*wc16 + w188*wc17;
-        const double M21f_1_0 = -w0*wc17 - w1*wc16;
-        const double wc18 = (w0*w0);
-        const double wc19 = (w1*w1);
-        const double M22f_0_0 = 0.5*(w186*w186) + 0.5*(w187*w187) + 0.5*(w188*w188) + 0.7*wc18 + 0.7*wc19;
-        const double M22f_0_1 = -0.5*w0*w188 - 0.5*w1*w186;
-        const double M22f_1_1 = 0.5*wc18 + 0.5*wc19;
+        const double w147 = wc0;
+        const double w149 = wc1;
+        const double w153 = w30*w4 + w31*w5;
+        const double w155 = w2*w31 + w3*w30;
+        const double w157 = w30*w6 + w31*w7;
+        const double w159 = 0.5*w153;
+        const double w160 = 0.5*w155;
+        const double w161 = 0.5*w157;
+        const double w162 = w149 + w161;
+        const double w163 = -w147 - w159;
+        const double w170 = -w1 + 4.178272980501393*w160*w7 - 4.178272980501393*w161*w2;
+        const double w171 = -4.178272980501393*w159*w7 + 4.178272980501393*w161*w5;
+        const double w172 = -w0 + 4.178272980501393*w159*w2 - 4.178272980501393*w160*w5;
+        const double wc13 = 0.5*w162;
+        const double wc14 = 0.5*w163;
+        const double M21f_0_0 = 0.7*w0*w147 - 0.7*w1*w149 + w170*wc13 + w172*wc14;
+        const double M21f_1_0 = -w0*wc14 - w1*wc13;
+        const double wc15 = (w0*w0);
+        const double wc16 = (w1*w1);
+        const double M22f_0_0 = 0.5*(w170*w170) + 0.5*(w171*w171) + 0.5*(w172*w172) + 0.7*wc15 + 0.7*wc16;
+        const double M22f_0_1 = -0.5*w0*w172 - 0.5*w1*w170;
+        const double M22f_1_1 = 0.5*wc15 + 0.5*wc16;
         const double M22f_1_0 = M22f_0_1;
-        const double e_0f_0 = 0.0003676087838632419*w1 - 0.00026257770275945854*w186;
+        const double e_0f_0 = 0.0003676087838632419*w1 - 0.00026257770275945854*w170;
         const double e_0f_1 = 0.0009920781630952382*w1;
         const double Delta_e_f_0 = inputs->e[1] - e_0f_0;
         const double Delta_e_f_1 = inputs->e[3] - e_0f_1;
         const double raw_I_e_0 = state->I_e[0] + Delta_e_f_0*wc10;
         const double raw_I_e_1 = state->I_e[1] + Delta_e_f_1*wc10;
-        const double wc20 = -I_e_limit;
-        const double next_I_e_0 = mg_clamp(raw_I_e_0, wc20, I_e_limit);
-        const double next_I_e_1 = mg_clamp(raw_I_e_1, wc20, I_e_limit);
+        const double wc17 = -I_e_limit;
+        const double next_I_e_0 = mg_clamp(raw_I_e_0, wc17, I_e_limit);
+        const double next_I_e_1 = mg_clamp(raw_I_e_1, wc17, I_e_limit);
         /* ---- Eqs. 16-19: K_ep = M21f^+ M22f K_v and K_ei = M21f^+ M22f K_p (or, law: full, M21f^+
          *      (M22f K_p - K22f)), with the damped pseudo-inverse of M21f */
         const double M21f_gram_det = (M21f_0_0*M21f_0_0) + (M21f_1_0*M21f_1_0);
-        const double wc21 = (state->params.singular_coupling*state->params.singular_coupling);
-        const double M21f_gram_ref = wc21;
-        const double w207 = ((M21f_gram_ref > 0) ? (M21f_gram_det/M21f_gram_ref) : (0));
-        const double M21f_mu2 = wc21*((0) > (1 - w207) ? (0) : (1 - w207));
-        const double w209 = M21f_gram_det + M21f_mu2;
-        const double w210 = 1.0/w209;
-        const double M21f_pinv_0_0 = M21f_0_0*w210;
-        const double M21f_pinv_0_1 = M21f_1_0*w210;
-        const double w213 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1;
-        const double w214 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1;
-        const double K_ep_0_0 = state->params.K_v[0]*w213;
-        const double K_ep_0_1 = state->params.K_v[1]*w214;
-        const double K_ei_0_0 = state->params.K_p[0]*w213;
-        const double K_ei_0_1 = state->params.K_p[1]*w214;
+        const double wc18 = (state->params.singular_coupling*state->params.singular_coupling);
+        const double M21f_gram_ref = wc18;
+        const double w191 = ((M21f_gram_ref > 0) ? (M21f_gram_det/M21f_gram_ref) : (0));
+        const double M21f_mu2 = wc18*((0) > (1 - w191) ? (0) : (1 - w191));
+        const double w193 = M21f_gram_det + M21f_mu2;
+        const double w194 = 1.0/w193;
+        const double M21f_pinv_0_0 = M21f_0_0*w194;
+        const double M21f_pinv_0_1 = M21f_1_0*w194;
+        const double w197 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1;
+        const double w198 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1;
+        const double K_ep_0_0 = state->params.K_v[0]*w197;
+        const double K_ep_0_1 = state->params.K_v[1]*w198;
+        const double K_ei_0_0 = state->params.K_p[0]*w197;
+        const double K_ei_0_1 = state->params.K_p[1]*w198;
         /* ---- Eq. 18: theta_dot_e = K_ep Delta e_f + K_ei I_e on the free joints */
         const double theta_dot_e_0 = Delta_e_f_0*K_ep_0_0 + Delta_e_f_1*K_ep_0_1 + next_I_e_0*K_ei_0_0 + next_I_e_1*K_ei_0_1;
         /* ---- Eqs. 20-21: theta_dot_com = theta_dot_t + theta_dot_f (constrained joints) or +
@@ -450,14 +472,14 @@ int adam_controller_step(adam_controller_state *state,
         const double theta_dot_com_0 = mg_clamp(u_0, -state->params.theta_dot_limit[0], state->params.theta_dot_limit[0]);
         const double theta_dot_com_1 = mg_clamp(u_1, -state->params.theta_dot_limit[1], state->params.theta_dot_limit[1]);
         const double theta_dot_com_2 = mg_clamp(u_2, -state->params.theta_dot_limit[2], state->params.theta_dot_limit[2]);
-        const double wc22 = fabs(u_0);
-        const double wc23 = fabs(u_1);
-        const double wc24 = fabs(u_2);
+        const double wc19 = fabs(u_0);
+        const double wc20 = fabs(u_1);
+        const double wc21 = fabs(u_2);
         /* ---- outputs and the next state */
         const double theta_dot_f_0 = 0;
         const double theta_dot_e_1 = 0;
         const double theta_dot_e_2 = 0;
-        const double next_saturated_0 = ((state->params.theta_dot_limit[0] < wc22 || state->params.theta_dot_limit[1] < wc23 || state->params.theta_dot_limit[2] < wc24) ? (1) : (0));
+        const double next_saturated_0 = ((state->params.theta_dot_limit[0] < wc19 || state->params.theta_dot_limit[1] < wc20 || state->params.theta_dot_limit[2] < wc21) ? (1) : (0));
         if (!(
             mg_finite(theta_dot_com_0) &&
             mg_finite(theta_dot_com_1) &&
@@ -484,7 +506,7 @@ int adam_controller_step(adam_controller_state *state,
         }
         if (J_theta_gram_ref == 0 || J_theta_gram_det < J_theta_gram_ref) status |= ADAM_STATUS_JACOBIAN_DAMPED;
         if (M21f_gram_ref == 0 || M21f_gram_det < M21f_gram_ref) status |= ADAM_STATUS_COUPLING_DAMPED;
-        if (wc22 > state->params.theta_dot_limit[0] || wc23 > state->params.theta_dot_limit[1] || wc24 > state->params.theta_dot_limit[2]) status |= ADAM_STATUS_SATURATED;
+        if (wc19 > state->params.theta_dot_limit[0] || wc20 > state->params.theta_dot_limit[1] || wc21 > state->params.theta_dot_limit[2]) status |= ADAM_STATUS_SATURATED;
         if (fabs(raw_I_f) > I_f_limit || fabs(raw_I_e_0) > I_e_limit || fabs(raw_I_e_1) > I_e_limit || fabs(raw_I_p_0) > I_p_limit || fabs(raw_I_p_1) > I_p_limit || fabs(raw_I_p_2) > I_p_limit) status |= ADAM_STATUS_INTEGRATOR_CLAMPED;
         outputs->theta_dot_com[0] = theta_dot_com_0;
         outputs->theta_dot_com[1] = theta_dot_com_1;
@@ -954,42 +976,42 @@ int adam_vibration_gain(const double theta[3], const adam_params *params, double
     const mg_sincos_pair mg_sc2 = mg_sincos(theta[2]);
     const double w30 = mg_sc2.c;
     const double w31 = mg_sc2.s;
-    const double w163 = 0.5*w4;
-    const double w165 = 0.5*w6;
-    const double w169 = w30*w4 + w31*w5;
-    const double w171 = w2*w31 + w3*w30;
-    const double w173 = w30*w6 + w31*w7;
-    const double w175 = 0.5*w169;
-    const double w176 = 0.5*w171;
-    const double w177 = 0.5*w173;
-    const double w178 = w165 + w177;
-    const double w179 = -w163 - w175;
-    const double w186 = -w1 + 4.178272980501393*w176*w7 - 4.178272980501393*w177*w2;
-    const double w187 = -4.178272980501393*w175*w7 + 4.178272980501393*w177*w5;
-    const double w188 = -w0 + 4.178272980501393*w175*w2 - 4.178272980501393*w176*w5;
-    const double wc0 = 0.5*w178;
-    const double wc1 = 0.5*w179;
-    const double M21f_0_0 = 0.7*w0*w163 - 0.7*w1*w165 + w186*wc0 + w188*wc1;
+    const double w147 = 0.5*w4;
+    const double w149 = 0.5*w6;
+    const double w153 = w30*w4 + w31*w5;
+    const double w155 = w2*w31 + w3*w30;
+    const double w157 = w30*w6 + w31*w7;
+    const double w159 = 0.5*w153;
+    const double w160 = 0.5*w155;
+    const double w161 = 0.5*w157;
+    const double w162 = w149 + w161;
+    const double w163 = -w147 - w159;
+    const double w170 = -w1 + 4.178272980501393*w160*w7 - 4.178272980501393*w161*w2;
+    const double w171 = -4.178272980501393*w159*w7 + 4.178272980501393*w161*w5;
+    const double w172 = -w0 + 4.178272980501393*w159*w2 - 4.178272980501393*w160*w5;
+    const double wc0 = 0.5*w162;
+    const double wc1 = 0.5*w163;
+    const double M21f_0_0 = 0.7*w0*w147 - 0.7*w1*w149 + w170*wc0 + w172*wc1;
     const double M21f_1_0 = -w0*wc1 - w1*wc0;
     const double wc2 = (w0*w0);
     const double wc3 = (w1*w1);
-    const double M22f_0_0 = 0.5*(w186*w186) + 0.5*(w187*w187) + 0.5*(w188*w188) + 0.7*wc2 + 0.7*wc3;
-    const double M22f_0_1 = -0.5*w0*w188 - 0.5*w1*w186;
+    const double M22f_0_0 = 0.5*(w170*w170) + 0.5*(w171*w171) + 0.5*(w172*w172) + 0.7*wc2 + 0.7*wc3;
+    const double M22f_0_1 = -0.5*w0*w172 - 0.5*w1*w170;
     const double M22f_1_1 = 0.5*wc2 + 0.5*wc3;
     const double M22f_1_0 = M22f_0_1;
     const double M21f_gram_det = (M21f_0_0*M21f_0_0) + (M21f_1_0*M21f_1_0);
     const double wc4 = (params->singular_coupling*params->singular_coupling);
     const double M21f_gram_ref = wc4;
-    const double w207 = ((M21f_gram_ref > 0) ? (M21f_gram_det/M21f_gram_ref) : (0));
-    const double M21f_mu2 = wc4*((0) > (1 - w207) ? (0) : (1 - w207));
-    const double w209 = M21f_gram_det + M21f_mu2;
-    const double w210 = 1.0/w209;
-    const double M21f_pinv_0_0 = M21f_0_0*w210;
-    const double M21f_pinv_0_1 = M21f_1_0*w210;
-    const double w213 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1;
-    const double w214 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1;
-    const double K_ep_0_0 = params->K_v[0]*w213;
-    const double K_ep_0_1 = params->K_v[1]*w214;
+    const double w191 = ((M21f_gram_ref > 0) ? (M21f_gram_det/M21f_gram_ref) : (0));
+    const double M21f_mu2 = wc4*((0) > (1 - w191) ? (0) : (1 - w191));
+    const double w193 = M21f_gram_det + M21f_mu2;
+    const double w194 = 1.0/w193;
+    const double M21f_pinv_0_0 = M21f_0_0*w194;
+    const double M21f_pinv_0_1 = M21f_1_0*w194;
+    const double w197 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1;
+    const double w198 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1;
+    const double K_ep_0_0 = params->K_v[0]*w197;
+    const double K_ep_0_1 = params->K_v[1]*w198;
     K_ep[0] = K_ep_0_0;
     K_ep[1] = K_ep_0_1;
     return 0;

@@ -25,7 +25,16 @@ from modelgen.emit.cbinding import STRICT_FLAGS, CController
 from modelgen.emit.targets import PYTHON, _program_lines
 from modelgen.errors import ModelgenError
 from modelgen.pipeline import build_pipeline
-from modelgen.program import MAX_SOLVE, Program, ProgramBuilder, check_solve_size, ldlt, ldlt_solve
+from modelgen.program import (
+    MAX_SOLVE,
+    Program,
+    ProgramBuilder,
+    adjugate_solve,
+    check_solve_size,
+    cofactor_det,
+    ldlt,
+    ldlt_solve,
+)
 
 SEVEN = Path(__file__).resolve().parents[1] / "data" / "seven_joint_flex.yaml"
 
@@ -68,6 +77,40 @@ def test_unrolled_ldlt_solve_agrees_with_numpy(k):
         cond = np.linalg.cond(Gv)
         np.testing.assert_allclose(x, expected, rtol=0,
                                    atol=50 * k * cond * 2.2e-16 * np.abs(expected).max())
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_adjugate_solve_and_cofactor_determinant_agree_with_numpy(k):
+    """The closed forms of the small solves (the step's damped Gram matrices up to 3 x 3):
+    adj(G) B / det G against NumPy's solve, well and badly conditioned, only the lower
+    triangle read; det A by cofactors against NumPy's LU determinant; and the emission
+    backend's det of a square matrix's Gram matrix, (det A)^2, against det(A A^T)."""
+    rng = np.random.default_rng(30 + k)
+    G, B, A = _symbols("G", (k, k)), _symbols("B", (k, 2)), _symbols("A", (k, k))
+    b = ProgramBuilder()
+    X = adjugate_solve(b, G, B)
+    gram_det = SymbolicBackend(None, b).det(A * A.T, A)
+    f = _python_function(b.build({"X": X}), "G, B")
+    g = _python_function(b.build({"det": [cofactor_det(b, A)], "gram": [gram_det]}), "A")
+    for scale in (1.0, 1e-3, 1e-6):
+        Av = rng.normal(size=(k, k))
+        Av[-1] = Av[0] + scale * rng.normal(size=k) if k > 1 else scale * Av[-1]
+        Gv, Bv = Av @ Av.T + 1e-9 * np.eye(k), rng.normal(size=(k, 2))
+        Gv_lower = np.tril(Gv) + np.triu(np.full((k, k), 1e300), 1)
+        x = np.array(f(list(Gv_lower.ravel()), list(Bv.ravel()))["X"]).reshape(k, 2)
+        expected = np.linalg.solve(Gv, Bv)
+        atol = 50 * k * np.linalg.cond(Gv) * 2.2e-16 * np.abs(expected).max()
+        np.testing.assert_allclose(x, expected, rtol=0, atol=atol)
+        out = g(list(Av.ravel()))
+        det = np.linalg.det(Av)
+        tol = 20 * np.linalg.cond(Av) * 2.2e-16 * abs(det)
+        assert abs(out["det"][0] - det) <= tol
+        assert abs(out["gram"][0] - det**2) <= 2.5 * tol * abs(det)
+    for bad in ((k + 1, k), (k, k + 1)):
+        with pytest.raises(ValueError, match="square matrix"):
+            adjugate_solve(b, _symbols("G", bad), B)
+    with pytest.raises(ValueError, match="square matrix"):
+        cofactor_det(b, _symbols("A", (4, 4)))
 
 
 @pytest.mark.parametrize("k", [2, 4, 6])

@@ -21,7 +21,9 @@ the ratio to the emitted C controller step. Measured:
   step runs with the gains of experiment ``z-suppressed`` (K_v = 32), so the vibration part is
   live, at the nominal posture with small deflections, f_n = 5 N, f_d = 10 N. Two more C rows
   time library calls alone: the sine and cosine of the step's 7 angles (one ``sincos`` call
-  each; the emitted step evaluates the 4 small slope angles by polynomials instead) and 20
+  each, as CasADi's code of the law makes them; the emitted step calls none: the 4 small
+  slope angles by Taylor polynomials, the joint angles by its inline reduction and kernel
+  polynomials) and 20
   ``fmin``/``fmax``, which gcc leaves as library calls at -O2 (their NaN and signed-zero
   rules differ from the minsd/maxsd instructions): the emitted step compares inline,
   CasADi's code of the law calls them. The estimator
@@ -33,7 +35,15 @@ the ratio to the emitted C controller step. Measured:
   temporary folder) beside CasADi's code generation of the same law
   (``modelgen.control.casadi_step``, gains as constants, no input or parameter checks), in a
   second table with the ratio to CasADi's; the target is the double step at most 0.6 times
-  CasADi's.
+  CasADi's. Per call CasADi's function computes the command and the next integrators from
+  the measurements, references and integrators (its gains and limits folded in as
+  constants: zero gains drop their terms). The emitted step computes the same plus the
+  parts theta_dot_t, theta_dot_f, theta_dot_e, the saturation flag and the status bits, with
+  its gains and limits read from the parameter record; it checks every input (finite,
+  within its bound) and every output, and its parameter record where it differs from the
+  last one a completed step accepted (here: a comparison of the record with that copy).
+  CasADi's code could be given the same split (the gains as inputs) only by a different
+  function; it is not timed here.
 * Python, ``time.perf_counter_ns`` around a loop calibrated to about ``--target`` seconds per
   repeat, cycling over 64 precomputed slightly different inputs: the CasADi Functions of M(q)
   and of the forward kinematics p(q) (``model.functions[...](q)``, returning a DM); SymPy

@@ -96,6 +96,9 @@ def render(spec: EmissionSpec, target: Target, precision: str = "double",
             "sizes": spec.sizes,
             "params": [[m.name, m.size] for m in spec.params],
             "state": [[m.name, m.size] for m in spec.state],
+            # after the state's members, in this order: the parameter records (a C controller
+            # only) and the flag of the checked copy
+            "state_records": ["params", "checked"] if spec.controller else [],
             "inputs": [[m.name, m.size] for m in spec.inputs],
             "outputs": [[m.name, m.size] for m in spec.outputs],
             "functions": [[f.name, [list(a) for a in f.args], f.size, list(f.shape)]

@@ -150,7 +150,11 @@ class CController:
         self.layout = layout
         self.real = real = real_type(manifest)
         self.Params = _record("Params", layout["params"], real=real)
-        self.State = _record("State", layout["state"], [("params", self.Params)], real=real)
+        records = layout.get("state_records", ["params"])  # "checked": its flag follows
+        tail = [(name, self.Params) for name in records]
+        if "checked" in records:
+            tail.append(("params_checked", real))
+        self.State = _record("State", layout["state"], tail, real=real)
         self.Inputs = _record("Inputs", layout["inputs"], real=real)
         self.Outputs = _record("Outputs", layout["outputs"], real=real)
         records = {"State": self.State, "Inputs": self.Inputs, "Outputs": self.Outputs}

@@ -258,6 +258,7 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
     input_checks = [finite(storage[s]) for m in spec.inputs for s in m.symbols]
     output_checks = [finite(local) for local in locals_]
     zero = _literal(0.0, cfg, single)
+    one = _literal(1.0, cfg, single)
     param_checks = [cfg.param_check.format(x=storage[s], op=spec.param_rules[m.name],
                                            zero=zero)
                     for m in spec.params for s in m.symbols]
@@ -275,7 +276,8 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
         "fast_checks": fast_checks,
         "functions": functions, "param_defaults": defaults,
         "comment": cfg.comment, "controller": spec.controller, "unit": spec.unit,
-        "real": _real(single), "single": single, "zero": zero, "precision": precision,
+        "real": _real(single), "single": single, "zero": zero, "one": one,
+        "precision": precision,
     }
 
 

@@ -19,6 +19,7 @@ from modelgen.control import (
     STATUS_INTEGRATOR_CLAMPED,
     STATUS_NOT_FINITE,
     STATUS_SATURATED,
+    ControllerState,
     Gains,
     ReferenceController,
     default_limits,
@@ -273,6 +274,51 @@ def test_bad_parameters_written_into_the_record_are_refused(emitted, name, index
         else:
             getattr(params, name)[index] = current[index]
         assert probe.step(0.02, *GOOD) >= 0, probe.kind
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not HAS_CC, reason="no C compiler")
+def test_the_c_step_never_computes_with_parameters_it_has_not_checked(emitted) -> None:
+    """The C step checks its parameter record again wherever it differs, bit for bit, from
+    the last one a completed step accepted (state.checked): a valid change takes effect at
+    the next step (the same command as a controller made with it, against the reference),
+    a bad one is refused at once, also after a refused step, and after init the record is
+    checked again."""
+    pipe, out = emitted
+    g = pipe.law.gains
+    c = CController(out / "c")
+
+    def status(t, *args):
+        c.step(t, *args)
+        return c.status
+
+    assert status(0.0, *GOOD) >= 0 and c.state.params_checked == 1.0
+    assert bytes(c.state.checked) == bytes(c.state.params)
+    faster = tuple(2.0 * k for k in g.K_tp)
+    ref = ReferenceController(pipe.law.with_gains(g.replace(K_tp=faster)))
+    ref.step(0.0, *GOOD)
+    c.reset()
+    for i, k in enumerate(faster):
+        c.state.params.K_tp[i] = k
+    assert c.state.params_checked == 0.0
+    c.step(0.0, *GOOD)
+    np.testing.assert_allclose(c.output("theta_dot_t"), ref.last.theta_dot_t, rtol=1e-12,
+                               atol=1e-15)
+    c.state.params.K_tp[0] = 3.0  # written after a completed step, before the next
+    ref = ReferenceController(pipe.law.with_gains(g.replace(K_tp=(3.0, *faster[1:]))))
+    ref.state = ControllerState(np.array(c.state.I_p[:]), float(c.state.I_f),
+                                np.array(c.state.I_e[:]), bool(c.state.saturated))
+    ref.step(0.01, *GOOD)
+    c.step(0.01, *GOOD)
+    np.testing.assert_allclose(c.output("theta_dot_t"), ref.last.theta_dot_t, rtol=1e-12,
+                               atol=1e-15)
+    bad = (np.array(GOOD[0]), np.array(GOOD[1]), math.nan, np.array(GOOD[3]), GOOD[4])
+    c.state.params.K_fp = -1.0
+    assert status(0.01, *bad) == STATUS_BAD_PARAMETER  # refused before the input's NaN
+    assert status(0.01, *GOOD) == STATUS_BAD_PARAMETER  # and again: nothing was recorded
+    c.state.params.K_fp = g.K_fp
+    assert status(0.01, *bad) == STATUS_NOT_FINITE
+    assert status(0.02, *GOOD) >= 0
 
 
 def test_reference_python_and_c_agree_on_mixed_inputs(emitted) -> None:

@@ -168,6 +168,8 @@ void adam_controller_init(adam_controller_state *state)
     state->params.reach_limit = 2.25;
     state->params.singular_jacobian = 0.02;
     state->params.singular_coupling = 0.01;
+    memset(&state->checked, 0, sizeof state->checked);
+    state->params_checked = 0.0;
     state->I_p[0] = 0.0;
     state->I_p[1] = 0.0;
     state->I_p[2] = 0.0;
@@ -182,7 +184,11 @@ int adam_controller_step(adam_controller_state *state,
     const adam_inputs *inputs, adam_outputs *outputs)
 {
     int status = 0;
-    if (!(
+    /* the parameters are checked where they differ, bit for bit, from the last ones a
+     * completed step found valid (state->checked); the step computes with state->params */
+    const int params_known = state->params_checked == 1.0 &&
+        memcmp(&state->params, &state->checked, sizeof state->params) == 0;
+    if (!params_known && !(
         mg_finite(state->params.period) && state->params.period > 0.0 &&
         mg_finite(state->params.K_tp[0]) && state->params.K_tp[0] >= 0.0 &&
         mg_finite(state->params.K_tp[1]) && state->params.K_tp[1] >= 0.0 &&
@@ -527,6 +533,10 @@ int adam_controller_step(adam_controller_state *state,
         state->I_e[0] = next_I_e_0;
         state->I_e[1] = next_I_e_1;
         state->saturated = next_saturated_0;
+        if (!params_known) {
+            state->checked = state->params;
+            state->params_checked = 1.0;
+        }
     }
     return status;
 refuse:

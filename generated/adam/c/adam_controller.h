@@ -48,13 +48,17 @@ typedef struct {
     double singular_coupling; /* damping threshold of the M21f pseudo-inverse [kg m] */
 } adam_params;
 
-/* Controller state: integrators and the parameters in use. */
+/* Controller state: integrators, the parameters in use and the step's record of the last
+ * parameters it found valid (written by the step alone: a step whose params differ from
+ * checked, bit for bit, checks them again, so a changed record is never used unchecked). */
 typedef struct {
     double I_p[3]; /* integral of p_d - p [m s] */
     double I_f; /* integral of f_d - f_n [N s] */
     double I_e[2]; /* integral of the free deflections' Delta e [m s] */
     double saturated; /* 1 when the previous command was limited */
     adam_params params;
+    adam_params checked; /* the last parameters a completed step found valid */
+    double params_checked; /* 1 when checked holds them, 0 after adam_controller_init */
 } adam_controller_state;
 
 /* Measurements and references for one step. */
@@ -79,7 +83,8 @@ void adam_controller_init(adam_controller_state *state);
 
 /* One sampling step. Returns a status: 0 nominal, a positive sum of ADAM_STATUS_* bits
  * (warnings; outputs valid), or a negative ADAM_STATUS_* (outputs zero, state unchanged):
- * checked in this order, BAD_PARAMETER (state->params not finite or out of range),
+ * checked in this order, BAD_PARAMETER (state->params not finite or out of range; checked
+ * again whenever they differ from the last ones a completed step accepted),
  * NOT_FINITE (an input, or a computed output) and IMPLAUSIBLE_INPUT (an input beyond
  * theta_limit, deflection_limit, force_limit or reach_limit). */
 int adam_controller_step(adam_controller_state *state,

@@ -38,7 +38,8 @@ MG_INLINE int mg_finite(double x)
 /* sin and cos of |x| in [0.1, MG_TRIG_REDUCED) (joint angles; the reduced argument is
  * within pi/4): x reduced by pi/2 in three parts (33 + 33 + 53 bits, Cody and Waite; the
  * first two products exact), the remainder kept as a sum y0 + y1, then the minimax
- * polynomials of fdlibm's kernels on [-pi/4, pi/4] and the quadrant. Inline and without a
+ * polynomials of fdlibm's kernels on [-pi/4, pi/4] and the quadrant (within pi/4 of 0 the
+ * kernels of x itself: what the reduction gives there, bit for bit). Inline and without a
  * call: within 1 ulp of the exact values over the range (tests/emit/test_emitted_trig.py
  * measures it against a 50-digit reference and the C library). Below 0.1 rad a Taylor
  * polynomial, beyond MG_TRIG_REDUCED, infinite and NaN the C library. */
@@ -46,30 +47,41 @@ MG_INLINE int mg_finite(double x)
 
 typedef struct { double s, c; } mg_sincos_pair;
 
-MG_INLINE mg_sincos_pair mg_sincos_reduced(double x)
+/* fdlibm's kernels: sin and cos of y0 + y1 (|y0| <= pi/4, |y1| below half an ulp of y0). */
+MG_INLINE mg_sincos_pair mg_sincos_kernel(double y0, double y1)
 {
-    const long n = (long)(x * 6.36619772367581382433e-01 + (x < 0.0 ? -0.5 : 0.5));
-    const double fn = (double)n;
-    const double t = x - fn * 1.57079632673412561417e+00;
-    const double w = fn * 6.07710050630396597660e-11;
-    const double r = t - w;
-    const double wt = fn * 2.02226624879595063154e-21 - ((t - r) - w);
-    const double y0 = r - wt;
-    const double y1 = (r - y0) - wt;
     const double z = y0 * y0, zz = z * z, v = z * y0;
     const double rs = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04
         + z * 2.75573137070700676789e-06) + z * zz * (-2.50507602534068634195e-08
         + z * 1.58969099521155010221e-10);
-    const double s = y0 - ((z * (0.5 * y1 - v * rs) - y1) - v * -1.66666666666666324348e-01);
     const double rc = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03
         + z * 2.48015872894767294178e-05)) + zz * zz * (-2.75573143513906633035e-07
         + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
     const double hz = 0.5 * z, a = 1.0 - hz;
-    const double c = a + (((1.0 - a) - hz) + (z * rc - y0 * y1));
-    const unsigned long quadrant = (unsigned long)n & 3u;
     mg_sincos_pair out;
-    out.s = quadrant == 0u ? s : quadrant == 1u ? c : quadrant == 2u ? -s : -c;
-    out.c = quadrant == 0u ? c : quadrant == 1u ? -s : quadrant == 2u ? -c : s;
+    out.s = y0 - ((z * (0.5 * y1 - v * rs) - y1) - v * -1.66666666666666324348e-01);
+    out.c = a + (((1.0 - a) - hz) + (z * rc - y0 * y1));
+    return out;
+}
+
+MG_INLINE mg_sincos_pair mg_sincos_reduced(double x)
+{
+    long n;
+    double fn, t, w, r, wt, y0;
+    unsigned long quadrant;
+    mg_sincos_pair k, out;
+    if (fabs(x) <= 0.785398163397448279) return mg_sincos_kernel(x, 0.0);  /* n = 0 */
+    n = (long)(x * 6.36619772367581382433e-01 + (x < 0.0 ? -0.5 : 0.5));
+    fn = (double)n;
+    t = x - fn * 1.57079632673412561417e+00;
+    w = fn * 6.07710050630396597660e-11;
+    r = t - w;
+    wt = fn * 2.02226624879595063154e-21 - ((t - r) - w);
+    y0 = r - wt;
+    k = mg_sincos_kernel(y0, (r - y0) - wt);
+    quadrant = (unsigned long)n & 3u;
+    out.s = quadrant == 0u ? k.s : quadrant == 1u ? k.c : quadrant == 2u ? -k.s : -k.c;
+    out.c = quadrant == 0u ? k.c : quadrant == 1u ? -k.s : quadrant == 2u ? -k.c : k.s;
     return out;
 }
 

@@ -1,7 +1,8 @@
 """Straight-line programs: the intermediate form of everything modelgen emits (the controller
 step, the model functions), with hash-consing and common-subexpression elimination, and the
 fixed-size LDL^T factorisation and solve unrolled into a program (the damped Gram matrices of
-the step, the mass matrix of the model-only forward dynamics)."""
+the step beyond 3 x 3, the mass matrix of the model-only forward dynamics), with the closed
+forms of the small ones (the adjugate solve and the cofactor determinant, up to 3 x 3)."""
 
 from __future__ import annotations
 

@@ -238,21 +238,22 @@ int adam_controller_step(adam_controller_state *state,
         status = ADAM_STATUS_BAD_PARAMETER;
         goto refuse;
     }
-    /* every input finite and within its bound, in one pass; where not, which of the two */
+    /* every input finite and within its bound, in one pass without branches (& of the
+     * comparisons); where not, which of the two */
     if (!(
-        (mg_bits(inputs->theta[0]) & MG_MAGNITUDE) <= mg_bits(state->params.theta_limit[0]) &&
-        (mg_bits(inputs->theta[1]) & MG_MAGNITUDE) <= mg_bits(state->params.theta_limit[1]) &&
-        (mg_bits(inputs->theta[2]) & MG_MAGNITUDE) <= mg_bits(state->params.theta_limit[2]) &&
-        (mg_bits(inputs->e[0]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[0]) &&
-        (mg_bits(inputs->e[1]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[1]) &&
-        (mg_bits(inputs->e[2]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[2]) &&
-        (mg_bits(inputs->e[3]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[3]) &&
-        (mg_bits(inputs->f_n) & MG_MAGNITUDE) <= mg_bits(state->params.force_limit) &&
-        (mg_bits(inputs->f_d) & MG_MAGNITUDE) <= mg_bits(state->params.force_limit) &&
-        (mg_bits(inputs->p_d[0]) & MG_MAGNITUDE) <= mg_bits(state->params.reach_limit) &&
-        (mg_bits(inputs->p_d[1]) & MG_MAGNITUDE) <= mg_bits(state->params.reach_limit) &&
-        (mg_bits(inputs->p_d[2]) & MG_MAGNITUDE) <= mg_bits(state->params.reach_limit) &&
-        inputs->p_d[0]*inputs->p_d[0] + inputs->p_d[1]*inputs->p_d[1] + inputs->p_d[2]*inputs->p_d[2] <= state->params.reach_limit*state->params.reach_limit
+        ((mg_bits(inputs->theta[0]) & MG_MAGNITUDE) <= mg_bits(state->params.theta_limit[0])) &
+        ((mg_bits(inputs->theta[1]) & MG_MAGNITUDE) <= mg_bits(state->params.theta_limit[1])) &
+        ((mg_bits(inputs->theta[2]) & MG_MAGNITUDE) <= mg_bits(state->params.theta_limit[2])) &
+        ((mg_bits(inputs->e[0]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[0])) &
+        ((mg_bits(inputs->e[1]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[1])) &
+        ((mg_bits(inputs->e[2]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[2])) &
+        ((mg_bits(inputs->e[3]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[3])) &
+        ((mg_bits(inputs->f_n) & MG_MAGNITUDE) <= mg_bits(state->params.force_limit)) &
+        ((mg_bits(inputs->f_d) & MG_MAGNITUDE) <= mg_bits(state->params.force_limit)) &
+        ((mg_bits(inputs->p_d[0]) & MG_MAGNITUDE) <= mg_bits(state->params.reach_limit)) &
+        ((mg_bits(inputs->p_d[1]) & MG_MAGNITUDE) <= mg_bits(state->params.reach_limit)) &
+        ((mg_bits(inputs->p_d[2]) & MG_MAGNITUDE) <= mg_bits(state->params.reach_limit)) &
+        (inputs->p_d[0]*inputs->p_d[0] + inputs->p_d[1]*inputs->p_d[1] + inputs->p_d[2]*inputs->p_d[2] <= state->params.reach_limit*state->params.reach_limit)
     )) {
         if (!(
             mg_finite(inputs->theta[0]) &&

@@ -21,18 +21,20 @@ centrifugal terms, no gravity):
 * modelgen, compiled, batched: one call on ``B`` configurations (default 1000), divided by B;
 * Pinocchio from Python: ``pin.crba`` for M, and for h ``pin.rnea(q, qd, 0)`` on a copy of
   the model with gravity set to zero (so that it computes h alone);
-* the Panda's emitted C M(q) (``modelgen emit --lang c``, model-only), in a C loop of K calls
-  per repeat (default 1e6; driver and emitted file compiled with ``cc -O2 -std=c99`` as
-  separate translation units, the input changed every iteration, the output summed into a
-  ``volatile`` sink); skipped with a note where emission or the build fails.
+* in native loops of K calls per repeat (default 1e6), built at ``-O3 -march=native``
+  (:mod:`_native`): the Panda's emitted C M(q), h(q, qd) and forward dynamics (``modelgen emit
+  --lang c``, model-only; driver and emitted file as separate translation units) beside
+  Pinocchio's C++ CRBA, RNEA (gravity zero, qdd = 0) and ABA, from a C++ driver built against
+  the headers of the ``pin`` wheel (skipped with a note where they, a compiler or the build
+  are missing); the two drivers run alternately repeat by repeat. The input changes every
+  iteration, the output is summed into a ``volatile`` sink.
 
-Ratios are to Pinocchio's call of the same quantity; a second ratio column gives how much
-faster per configuration a batch is than a Python loop of single calls. The Pinocchio rows are
-left out (with a note) where ``import pinocchio`` fails; Pinocchio is not a modelgen
-dependency. Pinocchio's C++ CRBA is not timed in a C++ loop here (that needs a C++ build
-against its headers): the emitted C row stands beside ``pin.crba`` called from Python. Checks
-below the table: the compiled path and the emitted C against the CasADi path, and modelgen's M
-and h against Pinocchio's.
+Ratios are to Pinocchio's call of the same quantity (from Python for the Python rows, its C++
+for the native ones); a second ratio column gives how much faster per configuration a batch
+is than a Python loop of single calls. The Pinocchio rows are left out (with a note) where
+``import pinocchio`` fails; Pinocchio is not a modelgen dependency. Checks below the tables:
+the compiled path and both native drivers against the CasADi path, and modelgen's M and h
+against Pinocchio's.
 """
 
 from __future__ import annotations
@@ -123,89 +125,72 @@ def import_panda(urdf: Path, work: Path) -> tuple[Any, Path, Path, float]:
     return model, pruned, arm_file, time.perf_counter() - start
 
 
-#: The C loop over the emitted M(q): @NAME@ placeholders filled in by emitted_c_mass_matrix.
-DRIVER_C = """#define _POSIX_C_SOURCE 199309L
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-#include "@HEADER@"
-
-static double now(void) {
-    struct timespec t;
-    clock_gettime(CLOCK_MONOTONIC, &t);
-    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
-
-int main(int argc, char **argv) {
-    const double q0[@N@] = @Q0@;
-    double q[@N@], M[@N@ * @N@];
-    volatile double sink = 0.0;
-    long i, iterations = argc > 1 ? atol(argv[1]) : 1000000;
-    int j, r, repeat = argc > 2 ? atoi(argv[2]) : 7;
-    @FUNCTION@(q0, M);
-    printf("check");
-    for (j = 0; j < @N@ * @N@; ++j) printf(" %.17g", M[j]);
-    printf("\\n");
-    for (r = 0; r < repeat; ++r) {
-        double start = now();
-        for (i = 0; i < iterations; ++i) {
-            for (j = 0; j < @N@; ++j) q[j] = q0[j] + 1e-7 * (double)(i % 1024);
-            @FUNCTION@(q, M);
-            sink += M[0];
-        }
-        printf("ns %.3f\\n", (now() - start) / (double)iterations * 1e9);
-    }
-    return sink == 12345.678;
-}
-"""
-
-
-def emitted_c_mass_matrix(arm_file: Path, work: Path, q0: np.ndarray, iterations: int,
-                          repeat: int) -> tuple[list[float] | None, np.ndarray | None, str]:
-    """``modelgen emit --lang c`` of the arm and its M(q) timed in a C loop (driver and emitted
-    file compiled with ``cc -O2 -std=c99`` as separate translation units; the input changes
-    every iteration, the output goes to a volatile sink): ns per call per repeat, M at
-    ``q0`` and a note; None and why where emission or the build fails."""
+def native(arm_file: Path, work: Path, pm: Any, inputs: dict[str, np.ndarray],
+           iterations: int, repeat: int) -> tuple[dict[str, list[float]], dict, list[str]]:
+    """``modelgen emit --lang c`` of the arm, its M, h and forward dynamics and Pinocchio's
+    CRBA, RNEA (g = 0) and ABA in native loops (:mod:`_native`): ns per call by
+    ``"<emitted|pinocchio> <M|h|FD>"``, each driver's values at ``inputs`` and notes."""
     import json
-    import shutil
-    import subprocess
+
+    import _native
 
     out = work / "emitted"
+    notes, exes = [], {}
     status, err = quiet_cli(["emit", str(arm_file), "--lang", "c", "--out", str(out),
                              "--force"])
     if status != 0:
-        return None, None, f"emitted C M(q): not timed (emit failed: {err})"
-    manifest = json.loads((out / "manifest.json").read_text())
-    prefix, n = manifest["arm"], len(q0)
-    functions = {f[0]: f for f in manifest.get("layout", {}).get("functions", [])}
-    if functions.get("mass_matrix", [None, None])[1] != [["q", n]]:
-        return None, None, "emitted C M(q): not timed (no mass_matrix(q) in the manifest)"
-    (header,) = [f for f in out.glob("*.h")]
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        return None, None, "emitted C M(q): not timed (no C compiler)"
-    values = {"HEADER": header.name, "N": str(n), "FUNCTION": f"{prefix}_mass_matrix",
-              "Q0": "{" + ", ".join(f"{v:.17g}" for v in q0) + "}"}
-    source = DRIVER_C
-    for name, value in values.items():
-        source = source.replace(f"@{name}@", value)
-    (work / "driver.c").write_text(source)
-    exe = work / "driver"
-    cmd = [cc, "-O2", "-std=c99", "-I", str(out), "-o", str(exe), str(work / "driver.c"),
-           *[str(c) for c in out.glob("*.c")], "-lm"]
-    built = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if built.returncode != 0:
-        return None, None, f"emitted C M(q): not timed (build failed: {built.stderr[-200:]})"
-    run = subprocess.run([str(exe), str(iterations), str(repeat)], capture_output=True,
-                         text=True, check=True)
-    times, check = [], None
-    for line in run.stdout.splitlines():
-        name, *numbers = line.split()
-        if name == "check":
-            check = np.array([float(v) for v in numbers]).reshape(n, n)
-        elif name == "ns":
-            times.append(float(numbers[0]))
-    return times, check, f"emitted C M(q): `{prefix}_mass_matrix` of `modelgen emit --lang c`"
+        notes.append(f"emitted C: not timed (emit failed: {err})")
+    else:
+        prefix = json.loads((out / "manifest.json").read_text())["arm"]
+        header = min(out.glob("*.h"), key=lambda f: f.name.endswith("_test_vectors.h"))
+        exe, note = _native.build_emitted(out, prefix, header.name, len(inputs["q"]), inputs,
+                                          work)
+        notes.append(note)
+        if exe is not None:
+            exes["emitted"] = exe
+    exe, note = _native.build_pinocchio(pm, inputs, work)
+    notes.append(note)
+    if exe is not None:
+        exes["pinocchio"] = exe
+    times, values = _native.run_alternately(exes, iterations, repeat)
+    return times, values, notes
+
+
+def native_table(times: dict[str, list[float]]) -> str:
+    """The Markdown table of the native loops: ns per call (medians) and the ratio of the
+    emitted C to Pinocchio's C++."""
+    import _native
+
+    rows = ["| quantity | emitted C | ns/call (median) | min - max | Pinocchio C++ | ns/call "
+            "(median) | min - max | emitted / Pinocchio |", "|---|---|--:|--:|---|--:|--:|--:|"]
+    what = {"M": "M(q)", "h": "h(q, qd)", "FD": "forward dynamics"}
+    for quantity, (function, algorithm) in _native.QUANTITIES.items():
+        cells, medians = [], []
+        for driver, label in (("emitted", f"`{function}`"), ("pinocchio", f"`{algorithm}`")):
+            samples = times.get(f"{driver} {quantity}")
+            if samples is None:
+                cells += [label, "-", "-"]
+                continue
+            medians.append(statistics.median(samples))
+            cells += [label, _fmt(medians[-1]), f"{_fmt(min(samples))} - {_fmt(max(samples))}"]
+        ratio = f"{medians[0] / medians[1]:.2f}" if len(medians) == 2 else "-"
+        rows.append(f"| {what[quantity]} | " + " | ".join(cells) + f" | {ratio} |")
+    return "\n".join(rows)
+
+
+def native_checks(model: Any, inputs: dict[str, np.ndarray], values: dict) -> list[str]:
+    """Agreement lines: each native driver's M, h and forward dynamics at ``inputs`` against
+    the CasADi path."""
+    q, qd, tau = inputs["q"], inputs["qd"], inputs["tau"]
+    reference = {"M": np.ravel(model.mass_matrix(q)), "h": np.ravel(model.bias_vector(q, qd)),
+                 "FD": np.ravel(model.forward_dynamics(q, qd, tau))}
+    lines = []
+    for driver, got in values.items():
+        diffs = ", ".join(f"{k} {np.abs(got[k] - v).max() / np.abs(v).max():.1e}"
+                          for k, v in reference.items() if k in got)
+        lines.append(f"- {driver} (native) vs the CasADi path at one configuration: max |diff|"
+                     f" / max |value| {diffs}")
+    return lines
 
 
 def pinocchio_models(urdf: Path) -> tuple[Any, Any, Any, Any, str] | None:
@@ -257,14 +242,13 @@ def table(times: dict[str, list[float]], batch: int) -> str:
     labels = {"casadi": "modelgen, CasADi path (one per call)",
               "single": "modelgen, compiled (one per call)",
               "batched": f"modelgen, compiled, batched ({batch} per call)",
-              "pinocchio": "Pinocchio from Python (one per call)",
-              "emitted": "emitted C `mass_matrix` (`modelgen emit`), C loop"}
+              "pinocchio": "Pinocchio from Python (one per call)"}
     calls = {"M": {"pinocchio": "`pin.crba`"}, "h": {"pinocchio": "`pin.rnea(q, qd, 0)`, g = 0"}}
     rows = ["| quantity | path | ns/config (median) | min - max | x Pinocchio | "
             "x faster than a loop of singles |", "|---|---|--:|--:|--:|--:|"]
     for quantity in ("M", "h"):
         base = per_config.get(f"{quantity} pinocchio")
-        for path in ("casadi", "single", "batched", "emitted", "pinocchio"):
+        for path in ("casadi", "single", "batched", "pinocchio"):
             samples = per_config.get(f"{quantity} {path}")
             if samples is None:
                 continue
@@ -319,7 +303,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--batch", type=int, default=1000,
                         help="configurations per batched call, default 1000")
     parser.add_argument("--iterations", type=int, default=1_000_000,
-                        help="calls per repeat in the C loop of the emitted M(q), default 1e6")
+                        help="calls per repeat in the native loops, default 1e6")
     parser.add_argument("--urdf", help="the Panda URDF (default: example-robot-data's)")
     return parser
 
@@ -344,12 +328,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         rng = np.random.default_rng(12)
         qs = rng.uniform(-np.pi, np.pi, (VARIANTS, model.n))
         qds = rng.uniform(-2.0, 2.0, (VARIANTS, model.n))
-        emitted_ns, emitted_M, emitted_note = emitted_c_mass_matrix(
-            arm_file, Path(tmp), qs[0], args.iterations, args.repeat)
+        inputs = {"q": qs[0], "qd": qds[0], "tau": rng.uniform(-5.0, 5.0, model.n)}
+        native_ns, native_values, native_notes = native(
+            arm_file, Path(tmp), pin[0] if pin else None, inputs, args.iterations, args.repeat)
     times = time_python(benches(model, casadi_model, pin, qs, qds, args.batch), args.repeat,
                         args.target)
-    if emitted_ns is not None:
-        times["M emitted"] = emitted_ns
 
     print("## Panda model functions from Python: ns per configuration\n")
     print(f"- python {sys.version.split()[0]}; cpu: {cpu_model()}; nproc {nproc()}"
@@ -363,14 +346,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
     for line in checks(model, casadi_model, pin, qs, qds):
         print(line)
-    if emitted_M is not None:
-        print(f"- {emitted_note} vs the CasADi path at one configuration: max |diff| "
-              f"{np.abs(emitted_M - casadi_model.mass_matrix(qs[0])).max():.1e}; its C loop "
-              f"({args.iterations:,} calls per repeat) includes changing the input each "
-              "iteration (not subtracted); Pinocchio's C++ CRBA is not timed in a C++ loop "
-              "here, its row is `pin.crba` from Python")
-    else:
-        print(f"- {emitted_note}")
+    print(f"\n## Panda model functions in native loops ({args.iterations:,} calls per "
+          f"repeat, {args.repeat} repeats, alternating): ns per call\n")
+    print(native_table(native_ns))
+    print()
+    for line in native_notes + native_checks(casadi_model, inputs, native_values):
+        print(f"- {line}" if not line.startswith("- ") else line)
+    print("- each native loop changes q every call (included in the time); h is Pinocchio's "
+          "RNEA with gravity zero and qdd = 0; FD is ABA against the emitted LDL^T solve "
+          "(tau - h - g)")
     print(f"- setup, not timed above: derive {derive_s:.2f} s, compile (or load from the "
           f"cache) {compile_s:.2f} s")
     return 0

@@ -11,6 +11,7 @@ that supports ``+ - *`` with floats; vectors are lists of 3 scalars, matrices li
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any, Protocol
 
@@ -98,3 +99,31 @@ def matmul(b: Backend, a: Sequence[Sequence[Scalar]], c: Sequence[Sequence[Scala
 def is_zero_vec(b: Backend, v: Sequence[Scalar]) -> bool:
     """Whether every entry of ``v`` is an exact zero."""
     return all(b.is_zero(x) for x in v)
+
+
+def _snap(x: float) -> float:
+    """Round values within 1e-14 of 0 or +-1 (from cos(pi/2) and the like) onto them."""
+    for target in (0.0, 1.0, -1.0):
+        if abs(x - target) < 1e-14:
+            return target
+    return x
+
+
+def rotation_coefficients(axis: Sequence[float]) -> list[list[tuple[float, float, float]]]:
+    """R(axis, a)[i][j] = c_ij cos(a) + s_ij sin(a) + k_ij for a unit axis (Rodrigues)."""
+    u = axis
+    eps = [[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]]
+    return [[(_snap((1.0 if i == j else 0.0) - u[i] * u[j]), _snap(eps[i][j]),
+              _snap(u[i] * u[j])) for j in range(3)] for i in range(3)]
+
+
+def rotation_matrix(b: Backend, axis: Sequence[float], angle: Scalar) -> list:
+    """The 3x3 rotation about the unit ``axis`` by ``angle`` (a float or a backend scalar)."""
+    if isinstance(angle, (int, float)):
+        c, s = math.cos(angle), math.sin(angle)
+        return [[_snap(cc * c + ss * s + kk) for cc, ss, kk in row]
+                for row in rotation_coefficients(axis)]
+    angle = b.name(angle, "angle")  # a compound angle once, not inside both cos and sin
+    c, s = b.name(b.cos(angle), "cos"), b.name(b.sin(angle), "sin")
+    return [[add(b, mul(b, cc, c), mul(b, ss, s), kk) for cc, ss, kk in row]
+            for row in rotation_coefficients(axis)]

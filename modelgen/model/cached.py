@@ -36,8 +36,9 @@ log = logging.getLogger(__name__)
 
 T = TypeVar("T")
 
-#: Bump when the cached content changes shape (3: the damping matrix among the outputs).
-CACHE_FORMAT = 3
+#: Bump when the cached content changes (3: the damping matrix among the outputs; 4: M by the
+#: composite-rigid-body recursion where it is shorter).
+CACHE_FORMAT = 4
 #: What the MAC of an entry names it (see :func:`modelgen.cache.seal`).
 ENTRY_KIND = "entry"
 #: Largest cache entry read [bytes].
@@ -46,8 +47,8 @@ CACHE_ENTRY_MAX_BYTES = 64 * 2**20
 CONSTRUCTION = ("arm.py", "elements.py", "element_read.py", "checks.py",
                 "algebra.py", "fields/base.py", "fields/cantilever.py",
                 "fields/beam_nodes.py", "fields/condensed_beam.py", "fields/registry.py",
-                "kinematics.py", "rod.py", "backends.py", "symbolic.py", "derive.py",
-                "numeric.py", "parameters.py")
+                "kinematics.py", "recursive.py", "rod.py", "backends.py", "symbolic.py",
+                "derive.py", "numeric.py", "parameters.py")
 
 
 def code_fingerprint() -> str:

@@ -43,7 +43,13 @@ from .cached import (
     store_entry,
 )
 from .fields import check_fields, field_of, strain_energy
-from .kinematics import ChainKinematics, Dynamics, equations_of_motion, walk_chain
+from .kinematics import (
+    ChainKinematics,
+    Dynamics,
+    equations_of_motion,
+    uses_recursion,
+    walk_chain,
+)
 from .numeric import Model
 from .parameters import exact_numbers, parameterise
 from .singular import (
@@ -116,7 +122,8 @@ def derive_symbolic(arm: Arm, *, symbolic_parameters: bool = False) -> SymbolicM
     check_fields(walked)
     kin = walk_chain(walked, b, q, qd)
     energy = strain_energy(walked, b, q)
-    dyn = equations_of_motion(walked, b, kin)
+    # M's form chosen on the numbers (the expanded sum with symbolic parameters)
+    dyn = equations_of_motion(walked, b, kin, not symbolic_parameters and uses_recursion(arm))
 
     def hessian(energy: Any, qs: list) -> tuple[list, list]:
         energy = sp.sympify(energy)

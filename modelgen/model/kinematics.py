@@ -23,7 +23,6 @@ The walk is written over a scalar backend and the vector algebra of
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -38,6 +37,7 @@ from .algebra import (
     matmul,
     matvec,
     mul,
+    rotation_matrix,
     vadd,
     vscale,
 )
@@ -45,37 +45,10 @@ from .arm import Arm
 from .elements import ElasticLink, Joint, Matrix3, Offset, PointMass, RigidBody
 from .fields import TipMotion, field_of
 from .reader import Vector3
+from .recursive import composite_mass_terms
 from .rod import RodMass, rod_integrals, rod_terms
 
 Columns = dict  # coordinate index -> Vec
-
-
-def _snap(x: float) -> float:
-    """Round values within 1e-14 of 0 or +-1 (from cos(pi/2) and the like) onto them."""
-    for target in (0.0, 1.0, -1.0):
-        if abs(x - target) < 1e-14:
-            return target
-    return x
-
-
-def rotation_coefficients(axis: Vector3) -> list[list[tuple[float, float, float]]]:
-    """R(axis, a)[i][j] = c_ij cos(a) + s_ij sin(a) + k_ij for a unit axis (Rodrigues)."""
-    u = axis
-    eps = [[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]]
-    return [[(_snap((1.0 if i == j else 0.0) - u[i] * u[j]), _snap(eps[i][j]),
-              _snap(u[i] * u[j])) for j in range(3)] for i in range(3)]
-
-
-def rotation_matrix(b: Backend, axis: Vector3, angle: Scalar) -> list:
-    """The 3x3 rotation about the unit ``axis`` by ``angle`` (a float or a backend scalar)."""
-    if isinstance(angle, (int, float)):
-        c, s = math.cos(angle), math.sin(angle)
-        return [[_snap(cc * c + ss * s + kk) for cc, ss, kk in row]
-                for row in rotation_coefficients(axis)]
-    angle = b.name(angle, "angle")  # a compound angle once, not inside both cos and sin
-    c, s = b.name(b.cos(angle), "cos"), b.name(b.sin(angle), "sin")
-    return [[add(b, mul(b, cc, c), mul(b, ss, s), kk) for cc, ss, kk in row]
-            for row in rotation_coefficients(axis)]
 
 
 # ---- the walk -------------------------------------------------------------------------------
@@ -112,6 +85,7 @@ class ChainKinematics:
     rods: list[RodMass] = field(default_factory=list)  # the elastic rods' own mass
     end_effector: Frame | None = None
     drive_inertia: dict[int, float] = field(default_factory=dict)
+    q: list = field(default_factory=list)  # the coordinates walked with
 
 
 def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
@@ -124,7 +98,7 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
     frame past each chain element (at a body or point mass: the frame at its position), for
     drawing the arm (:mod:`modelgen.model.frames`)."""
     index = {name: i for i, name in enumerate(arm.coordinates)}
-    out = ChainKinematics()
+    out = ChainKinematics(q=list(q))
     frame = Frame(R=[[1.0 if i == j else 0.0 for j in range(3)] for i in range(3)],
                   p=[0.0, 0.0, 0.0], Jv={}, Jw={}, w=[0, 0, 0], a_bias=[0, 0, 0],
                   alpha_bias=[0, 0, 0])
@@ -260,6 +234,38 @@ def _translate(b: Backend, f: Frame, r: Vec, rates: dict[int, Vec], qd: Sequence
 # ---- equations of motion from the walk ------------------------------------------------------
 
 
+#: Each arm's choice of :func:`uses_recursion`, by the arm's fingerprint (at most 64 kept).
+_RECURSION_CHOICE: dict[str, bool] = {}
+
+
+def uses_recursion(arm: Arm) -> bool:
+    """Whether M of ``arm`` (numbers, not symbolic parameters) is built by the
+    composite-rigid-body recursion (:mod:`modelgen.model.recursive`) rather than expanded
+    over the stations: whichever is shorter, measured as the CasADi instructions of M(q) from
+    one walk at rest (the Panda: 684 against 2,613; ADAM: 484 against 418, so ADAM stays
+    expanded). The same for an arm whatever the machine; remembered per arm."""
+    import casadi as ca
+
+    from .backends import CasadiBackend
+
+    key = arm.fingerprint()
+    if key not in _RECURSION_CHOICE:
+        n = len(arm.coordinates)
+        q = ca.SX.sym("q", n)
+        qs = [q[i] for i in range(n)]
+        b = CasadiBackend()
+        kin = walk_chain(arm, b, qs, [0] * n)
+        counts = []
+        for recursive in (False, True):
+            rows = equations_of_motion(arm, b, kin, recursive).mass_matrix
+            M = ca.vertcat(*[ca.horzcat(*[ca.SX(x) for x in row]) for row in rows])
+            counts.append(ca.Function("M", [q], [M]).n_instructions())
+        if len(_RECURSION_CHOICE) >= 64:
+            _RECURSION_CHOICE.clear()
+        _RECURSION_CHOICE[key] = counts[1] < counts[0]
+    return _RECURSION_CHOICE[key]
+
+
 @dataclass
 class Dynamics:
     """Equations of motion ``M qdd + h + g + dV_e/dq = tau`` in backend scalars (lists); the
@@ -271,16 +277,23 @@ class Dynamics:
     gravity_potential: Scalar  # J
 
 
-def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
+def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics,
+                        recursive: bool | None = None) -> Dynamics:
     """Assemble M, h, g from the stations of a walk (see the module docstring). Each entry's
     terms are collected over the stations and summed once
-    (:func:`~modelgen.model.algebra.add`)."""
+    (:func:`~modelgen.model.algebra.add`). ``recursive``: M's lumped masses by the
+    composite-rigid-body recursion (:mod:`modelgen.model.recursive`) instead of the stations'
+    sum (default: :func:`uses_recursion`)."""
     n = len(arm.coordinates)
     M_terms: list = [[[] for _ in range(n)] for _ in range(n)]
     h_terms: list = [[] for _ in range(n)]
     g_terms: list = [[] for _ in range(n)]
     V_terms: list = []
     gvec = list(arm.gravity)
+    if recursive is None:
+        recursive = uses_recursion(arm)
+    if recursive:
+        M_terms = composite_mass_terms(arm, b, kin.q)
     for k, inertia in kin.drive_inertia.items():
         M_terms[k][k].append(inertia)
     for st in kin.stations:
@@ -291,7 +304,7 @@ def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
             h_terms[i].append(mul(b, m, dot(b, ci, f.a_bias)))
             g_terms[i].append(mul(b, -m, dot(b, ci, gvec)))
             for j, cj in f.Jv.items():
-                if j >= i:
+                if j >= i and not recursive:
                     M_terms[i][j].append(mul(b, m, dot(b, ci, cj)))
         if st.inertia is not None:
             Rt = [[f.R[j][i] for j in range(3)] for i in range(3)]
@@ -301,6 +314,8 @@ def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics) -> Dynamics:
             torque = vadd(b, matvec(b, Iw, f.alpha_bias), cross(b, f.w, Iw_w))
             for i, ci in f.Jw.items():
                 h_terms[i].append(dot(b, ci, torque))
+                if recursive:
+                    continue
                 Ici = matvec(b, Iw, ci)
                 for j, cj in f.Jw.items():
                     if j >= i:

@@ -47,7 +47,7 @@ from .kinematics import (
     ChainKinematics,
     Dynamics,
     equations_of_motion,
-    uses_recursion,
+    recursive_quantities,
     walk_chain,
 )
 from .numeric import Model
@@ -122,8 +122,9 @@ def derive_symbolic(arm: Arm, *, symbolic_parameters: bool = False) -> SymbolicM
     check_fields(walked)
     kin = walk_chain(walked, b, q, qd)
     energy = strain_energy(walked, b, q)
-    # M's form chosen on the numbers (the expanded sum with symbolic parameters)
-    dyn = equations_of_motion(walked, b, kin, not symbolic_parameters and uses_recursion(arm))
+    # the forms of M and h chosen on the numbers (the expanded sums with symbolic parameters)
+    dyn = equations_of_motion(walked, b, kin,
+                              frozenset() if symbolic_parameters else recursive_quantities(arm))
 
     def hessian(energy: Any, qs: list) -> tuple[list, list]:
         energy = sp.sympify(energy)

@@ -17,6 +17,10 @@ acceleration). Point masses, bodies (at the centre of mass, with their inertia) 
 tips are the stations; an elastic rod's own mass enters through whole-rod integrals at the
 link's root (:mod:`modelgen.model.rod`).
 
+Where they are shorter (:func:`recursive_quantities`, per arm and quantity), the lumped
+masses' terms of M and h come instead from the composite-rigid-body and Newton-Euler
+recursions of :mod:`modelgen.model.recursive` (the rods' terms and g stay as above).
+
 The walk is written over a scalar backend and the vector algebra of
 :mod:`modelgen.model.algebra` (which says what a backend supplies).
 """
@@ -45,7 +49,7 @@ from .arm import Arm
 from .elements import ElasticLink, Joint, Matrix3, Offset, PointMass, RigidBody
 from .fields import TipMotion, field_of
 from .reader import Vector3
-from .recursive import composite_mass_terms
+from .recursive import bias_terms, composite_mass_terms
 from .rod import RodMass, rod_integrals, rod_terms
 
 Columns = dict  # coordinate index -> Vec
@@ -85,7 +89,8 @@ class ChainKinematics:
     rods: list[RodMass] = field(default_factory=list)  # the elastic rods' own mass
     end_effector: Frame | None = None
     drive_inertia: dict[int, float] = field(default_factory=dict)
-    q: list = field(default_factory=list)  # the coordinates walked with
+    q: list = field(default_factory=list)  # the coordinates and rates walked with
+    qd: list = field(default_factory=list)
 
 
 def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
@@ -98,7 +103,7 @@ def walk_chain(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar],
     frame past each chain element (at a body or point mass: the frame at its position), for
     drawing the arm (:mod:`modelgen.model.frames`)."""
     index = {name: i for i, name in enumerate(arm.coordinates)}
-    out = ChainKinematics(q=list(q))
+    out = ChainKinematics(q=list(q), qd=list(qd))
     frame = Frame(R=[[1.0 if i == j else 0.0 for j in range(3)] for i in range(3)],
                   p=[0.0, 0.0, 0.0], Jv={}, Jw={}, w=[0, 0, 0], a_bias=[0, 0, 0],
                   alpha_bias=[0, 0, 0])
@@ -234,16 +239,20 @@ def _translate(b: Backend, f: Frame, r: Vec, rates: dict[int, Vec], qd: Sequence
 # ---- equations of motion from the walk ------------------------------------------------------
 
 
-#: Each arm's choice of :func:`uses_recursion`, by the arm's fingerprint (at most 64 kept).
-_RECURSION_CHOICE: dict[str, bool] = {}
+#: The quantities the recursions can build (:mod:`modelgen.model.recursive`).
+RECURSIVE = frozenset({"mass_matrix", "bias_vector"})
+#: Each arm's choice of :func:`recursive_quantities`, by the arm's fingerprint (at most 64).
+_RECURSION_CHOICE: dict[str, frozenset[str]] = {}
 
 
-def uses_recursion(arm: Arm) -> bool:
-    """Whether M of ``arm`` (numbers, not symbolic parameters) is built by the
-    composite-rigid-body recursion (:mod:`modelgen.model.recursive`) rather than expanded
-    over the stations: whichever is shorter, measured as the CasADi instructions of M(q) from
-    one walk at rest (the Panda: 684 against 2,613; ADAM: 484 against 418, so ADAM stays
-    expanded). The same for an arm whatever the machine; remembered per arm."""
+def recursive_quantities(arm: Arm) -> frozenset[str]:
+    """Which of M and h (``"mass_matrix"``, ``"bias_vector"``) of ``arm`` (numbers, not
+    symbolic parameters) are built by the recursions of :mod:`modelgen.model.recursive`
+    (composite rigid bodies for M, Newton-Euler for h) rather than expanded over the
+    stations: each where it is shorter, measured as the CasADi instructions of the quantity's
+    function from one walk (the Panda: M 930 against 2,613, h 1,157 against 2,257; ADAM's M
+    484 against 418, so it stays expanded). The same for an arm whatever the machine;
+    remembered per arm."""
     import casadi as ca
 
     from .backends import CasadiBackend
@@ -251,18 +260,20 @@ def uses_recursion(arm: Arm) -> bool:
     key = arm.fingerprint()
     if key not in _RECURSION_CHOICE:
         n = len(arm.coordinates)
-        q = ca.SX.sym("q", n)
-        qs = [q[i] for i in range(n)]
+        q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
         b = CasadiBackend()
-        kin = walk_chain(arm, b, qs, [0] * n)
-        counts = []
-        for recursive in (False, True):
-            rows = equations_of_motion(arm, b, kin, recursive).mass_matrix
-            M = ca.vertcat(*[ca.horzcat(*[ca.SX(x) for x in row]) for row in rows])
-            counts.append(ca.Function("M", [q], [M]).n_instructions())
+        kin = walk_chain(arm, b, [q[i] for i in range(n)], [qd[i] for i in range(n)])
+        counts = {}
+        for form in (frozenset(), RECURSIVE):
+            dyn = equations_of_motion(arm, b, kin, form)
+            M = ca.vertcat(*[ca.horzcat(*[ca.SX(x) for x in row]) for row in dyn.mass_matrix])
+            h = ca.vertcat(*[ca.SX(x) for x in dyn.bias])
+            counts[form] = {"mass_matrix": ca.Function("M", [q], [M]).n_instructions(),
+                            "bias_vector": ca.Function("h", [q, qd], [h]).n_instructions()}
         if len(_RECURSION_CHOICE) >= 64:
             _RECURSION_CHOICE.clear()
-        _RECURSION_CHOICE[key] = counts[1] < counts[0]
+        _RECURSION_CHOICE[key] = frozenset(
+            k for k in RECURSIVE if counts[RECURSIVE][k] < counts[frozenset()][k])
     return _RECURSION_CHOICE[key]
 
 
@@ -278,12 +289,13 @@ class Dynamics:
 
 
 def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics,
-                        recursive: bool | None = None) -> Dynamics:
+                        recursive: frozenset[str] | None = None) -> Dynamics:
     """Assemble M, h, g from the stations of a walk (see the module docstring). Each entry's
     terms are collected over the stations and summed once
-    (:func:`~modelgen.model.algebra.add`). ``recursive``: M's lumped masses by the
-    composite-rigid-body recursion (:mod:`modelgen.model.recursive`) instead of the stations'
-    sum (default: :func:`uses_recursion`)."""
+    (:func:`~modelgen.model.algebra.add`). ``recursive``: the quantities (of
+    :data:`RECURSIVE`) whose lumped masses' terms come from the recursions of
+    :mod:`modelgen.model.recursive` instead of the stations' sums (default:
+    :func:`recursive_quantities`)."""
     n = len(arm.coordinates)
     M_terms: list = [[[] for _ in range(n)] for _ in range(n)]
     h_terms: list = [[] for _ in range(n)]
@@ -291,9 +303,12 @@ def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics,
     V_terms: list = []
     gvec = list(arm.gravity)
     if recursive is None:
-        recursive = uses_recursion(arm)
-    if recursive:
+        recursive = recursive_quantities(arm)
+    rec_M, rec_h = "mass_matrix" in recursive, "bias_vector" in recursive
+    if rec_M:
         M_terms = composite_mass_terms(arm, b, kin.q)
+    if rec_h:
+        h_terms = bias_terms(arm, b, kin.q, kin.qd)
     for k, inertia in kin.drive_inertia.items():
         M_terms[k][k].append(inertia)
     for st in kin.stations:
@@ -301,20 +316,23 @@ def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics,
         m = st.mass
         V_terms.append(mul(b, -m, dot(b, gvec, f.p)))
         for i, ci in f.Jv.items():
-            h_terms[i].append(mul(b, m, dot(b, ci, f.a_bias)))
+            if not rec_h:
+                h_terms[i].append(mul(b, m, dot(b, ci, f.a_bias)))
             g_terms[i].append(mul(b, -m, dot(b, ci, gvec)))
             for j, cj in f.Jv.items():
-                if j >= i and not recursive:
+                if j >= i and not rec_M:
                     M_terms[i][j].append(mul(b, m, dot(b, ci, cj)))
-        if st.inertia is not None:
+        if st.inertia is not None and not (rec_M and rec_h):
             Rt = [[f.R[j][i] for j in range(3)] for i in range(3)]
             Iw = [_name_vec(b, row, f"I_{st.name}")
                   for row in matmul(b, matmul(b, f.R, st.inertia), Rt)]
-            Iw_w = matvec(b, Iw, f.w)
-            torque = vadd(b, matvec(b, Iw, f.alpha_bias), cross(b, f.w, Iw_w))
+            if not rec_h:
+                Iw_w = matvec(b, Iw, f.w)
+                torque = vadd(b, matvec(b, Iw, f.alpha_bias), cross(b, f.w, Iw_w))
             for i, ci in f.Jw.items():
-                h_terms[i].append(dot(b, ci, torque))
-                if recursive:
+                if not rec_h:
+                    h_terms[i].append(dot(b, ci, torque))
+                if rec_M:
                     continue
                 Ici = matvec(b, Iw, ci)
                 for j, cj in f.Jw.items():

@@ -15,10 +15,12 @@ one, ``(k, axis, 0)``, a translation one ``(k, 0, rate)`` per coordinate, a rota
 elastic link one ``(k, c_k axis, 0)`` per coordinate in its angle.
 
 Exact zeros and ones are trimmed by the algebra (:mod:`modelgen.model.algebra`), and the
-entries of the fixed rotations within :data:`GEOMETRY_SNAP` of 0 or +-1 are taken as those (a
-URDF's right angle written to 12 digits), so that right-angle geometry costs no
-multiplications. The rods' own mass and the drives' inertia are not here:
-:func:`~modelgen.model.kinematics.equations_of_motion` adds them, as for the expanded form.
+fixed geometry is folded in floats, so that an axis-aligned offset or body costs no
+multiplications; a fixed rotation's entries within :data:`GEOMETRY_SNAP` of 0 or +-1 are
+taken as those, as the walk takes them (a right angle's cosine in floats). The rods' own mass
+and the drives' inertia are not here: :func:`~modelgen.model.kinematics.equations_of_motion`
+adds them, as for the expanded form. :func:`bias_terms` builds h (the Coriolis and
+centrifugal terms) over the same elementary joints by the recursive Newton-Euler algorithm.
 """
 
 from __future__ import annotations
@@ -31,9 +33,10 @@ from .arm import Arm
 from .elements import ElasticLink, Joint, Offset, PointMass, RigidBody
 from .fields import field_of
 
-#: Fixed rotations' entries this close to 0 or +-1 are taken as those (1.57079632679, a right
-#: angle to 12 digits, leaves cos = 4.9e-12).
-GEOMETRY_SNAP = 1e-10
+#: Fixed rotations' entries this close to 0 or +-1 are taken as those (as in the walk's
+#: :func:`~modelgen.model.algebra.rotation_matrix`: cos(pi/2) = 6e-17 is 0; a URDF's
+#: 1.57079632679 leaves 4.9e-12, kept).
+GEOMETRY_SNAP = 1e-14
 _EYE = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 Column = tuple[int, Vec, Vec]  # (coordinate index, angular part, linear part)
 
@@ -267,4 +270,64 @@ def composite_mass_terms(arm: Arm, b: Backend, q: Sequence[Scalar]) -> list:
                 nn, f = _force_to_parent(b, joints[up + 1], nn, f)
                 for k2, w2, v2 in joints[up].columns:
                     put(k, k2, _sum(b, _dot(b, w2, nn), _dot(b, v2, f)), k == k2)
+    return terms
+
+
+# ---- h by the recursive Newton-Euler algorithm ----------------------------------------------
+
+
+def _motion_to_child(b: Backend, J: _Elementary, w: Vec, v: Vec) -> tuple[Vec, Vec]:
+    """A spatial motion (angular ``w``, the origin's velocity ``v``) in the frame before ``J``,
+    in ``J``'s frame (``x_parent = R (rot x) + p``)."""
+    v = vadd(b, v, cross(b, w, J.p))
+    RT = [list(r) for r in zip(*J.R, strict=True)]
+    w, v = _matvec(b, RT, w), _matvec(b, RT, v)
+    if J.rot is not None:
+        rotT = [list(r) for r in zip(*J.rot, strict=True)]
+        w, v = _matvec(b, rotT, w), _matvec(b, rotT, v)
+    return _name(b, w, "w"), _name(b, v, "v")
+
+
+def _momentum(b: Backend, m: float, h: Vec, inr: list, w: Vec, v: Vec) -> tuple[Vec, Vec]:
+    """The spatial momentum (angular about the origin, linear) of inertia ``(m, h, inr)``
+    moving with ``(w, v)``."""
+    n = vadd(b, _matvec(b, inr, w), cross(b, h, v))
+    f = vadd(b, [mul(b, m, x) for x in v], cross(b, w, h))
+    return n, f
+
+
+def bias_terms(arm: Arm, b: Backend, q: Sequence[Scalar], qd: Sequence[Scalar]) -> list:
+    """The lumped masses' terms of h (n lists of terms: Coriolis and centrifugal, gravity
+    and ``qdd`` zero) by the recursive Newton-Euler algorithm over the elementary joints
+    (module docstring): velocities and bias accelerations outwards, forces inwards,
+    ``h_k += S_k . f``."""
+    joints = _cut_chain(arm, b, q).joints
+    terms: list = [[] for _ in range(len(arm.coordinates))]
+    zero: Vec = [0, 0, 0]
+    w, v, dw, dv = zero, zero, zero, zero
+    forces = []
+    for J in joints:
+        w, v = _motion_to_child(b, J, w, v)
+        dw, dv = _motion_to_child(b, J, dw, dv)
+        sw = vadd(b, *([mul(b, qd[k], x) for x in cw] for k, cw, _ in J.columns))
+        sv = vadd(b, *([mul(b, qd[k], x) for x in cv] for k, _, cv in J.columns))
+        # a = X a_parent + v x (S qd), with v the joint's velocity after its own motion
+        w, v = _name(b, vadd(b, w, sw), "w"), _name(b, vadd(b, v, sv), "v")
+        dw = _name(b, vadd(b, dw, cross(b, w, sw)), "dw")
+        dv = _name(b, vadd(b, dv, cross(b, w, sv), cross(b, v, sw)), "dv")
+        # f = I a + v x* (I v)
+        inr = J.inertia
+        pn, pf = _momentum(b, J.mass, J.moment, inr, w, v)
+        an, af = _momentum(b, J.mass, J.moment, inr, dw, dv)
+        n = vadd(b, an, cross(b, w, pn), cross(b, v, pf))
+        f = vadd(b, af, cross(b, w, pf))
+        forces.append((_name(b, n, "n"), _name(b, f, "f")))
+    for a in range(len(joints) - 1, -1, -1):
+        n, f = forces[a]
+        for k, cw, cv in joints[a].columns:
+            terms[k].append(_sum(b, _dot(b, cw, n), _dot(b, cv, f)))
+        if a > 0:
+            n_up, f_up = _force_to_parent(b, joints[a], n, f)
+            pn, pf = forces[a - 1]
+            forces[a - 1] = (_name(b, vadd(b, pn, n_up), "n"), _name(b, vadd(b, pf, f_up), "f"))
     return terms

@@ -1,9 +1,10 @@
-"""The mass matrix by the composite-rigid-body recursion (modelgen.model.recursive) against the
-expanded sum over the stations (an independent construction: Jacobians of every station, no
-composite inertias) at seeded random postures, for ADAM (point masses), the rigid Panda (URDF
-bodies, right-angle geometry), the flexible Panda (elastic links among bodies) and a beam-field
-arm (rods with mass and tip inertia, a prismatic joint, a locked joint, a turned offset); and
-the rigid Panda's recursion against Pinocchio's CRBA where Pinocchio is installed."""
+"""M by the composite-rigid-body recursion and h by the recursive Newton-Euler algorithm
+(modelgen.model.recursive) against the expanded sums over the stations (an independent
+construction: Jacobians and bias accelerations of every station, Kane's form; no composite
+inertias, no spatial forces) at seeded random postures and rates, for ADAM (point masses), the
+rigid Panda (URDF bodies), the flexible Panda (elastic links among bodies) and a beam-field arm
+(rods with mass and tip inertia, a prismatic joint, a locked joint, a turned offset); and the
+rigid Panda's recursions against Pinocchio's CRBA and RNEA where Pinocchio is installed."""
 
 from __future__ import annotations
 
@@ -16,22 +17,29 @@ import pytest
 import modelgen
 from modelgen.model.backends import CasadiBackend
 from modelgen.model.fields import check_fields
-from modelgen.model.kinematics import equations_of_motion, uses_recursion, walk_chain
+from modelgen.model.kinematics import (
+    RECURSIVE,
+    equations_of_motion,
+    recursive_quantities,
+    walk_chain,
+)
 
 ARMS = Path(modelgen.__file__).resolve().parent.parent / "arms"
 POSTURES = 12
 
 
-def _mass_matrix(arm: modelgen.Arm, recursive: bool) -> ca.Function:
-    """M(q) of ``arm`` on the CasADi backend, by the recursion or the expanded sum."""
+def _functions(arm: modelgen.Arm, form: frozenset[str]) -> tuple[ca.Function, ca.Function]:
+    """M(q) and h(q, qd) of ``arm`` on the CasADi backend, the quantities in ``form`` by the
+    recursions, the others expanded."""
     n = len(arm.coordinates)
-    q = ca.SX.sym("q", n)
+    q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
     b = CasadiBackend()
     check_fields(arm)
-    kin = walk_chain(arm, b, [q[i] for i in range(n)], [0] * n)
-    rows = equations_of_motion(arm, b, kin, recursive).mass_matrix
-    M = ca.vertcat(*[ca.horzcat(*[ca.SX(x) for x in row]) for row in rows])
-    return ca.Function("M", [q], [M])
+    kin = walk_chain(arm, b, [q[i] for i in range(n)], [qd[i] for i in range(n)])
+    dyn = equations_of_motion(arm, b, kin, form)
+    M = ca.vertcat(*[ca.horzcat(*[ca.SX(x) for x in row]) for row in dyn.mass_matrix])
+    h = ca.vertcat(*[ca.SX(x) for x in dyn.bias])
+    return ca.Function("M", [q], [M]), ca.Function("h", [q, qd], [h])
 
 
 def _rigid_panda() -> modelgen.Arm:
@@ -72,41 +80,51 @@ ARM_MAKERS = {
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(ARM_MAKERS))
-def test_recursion_equals_the_expanded_mass_matrix(name: str) -> None:
+def test_recursions_equal_the_expanded_forms(name: str) -> None:
     arm = ARM_MAKERS[name]()
-    expanded, recursive = _mass_matrix(arm, False), _mass_matrix(arm, True)
+    (M_exp, h_exp), (M_rec, h_rec) = _functions(arm, frozenset()), _functions(arm, RECURSIVE)
     rng = np.random.default_rng(7)
     n = len(arm.coordinates)
-    for q in rng.uniform(-np.pi, np.pi, (POSTURES, n)) * np.where(
-            [c in arm.joint_names for c in arm.coordinates], 1.0, 0.01):
-        want, got = np.array(expanded(q)), np.array(recursive(q))
-        # the recursion takes the fixed rotations' 12-digit right angles as exact
-        assert np.abs(got - want).max() <= 1e-10 * np.abs(want).max(), name
+    scale = np.where([c in arm.joint_names for c in arm.coordinates], 1.0, 0.01)
+    for q, qd in zip(rng.uniform(-np.pi, np.pi, (POSTURES, n)) * scale,
+                     rng.uniform(-2.0, 2.0, (POSTURES, n)) * scale, strict=True):
+        want, got = np.array(M_exp(q)), np.array(M_rec(q))
+        assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max(), name
         assert np.allclose(got, got.T, rtol=0, atol=1e-14 * np.abs(want).max())
+        want, got = np.array(h_exp(q, qd)), np.array(h_rec(q, qd))
+        assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max(), name
 
 
 @pytest.mark.slow
 def test_the_shorter_form_is_chosen() -> None:
     for arm in (_rigid_panda(), modelgen.load_arm(ARMS / "adam.yaml")):
-        counts = [_mass_matrix(arm, r).n_instructions() for r in (False, True)]
-        assert uses_recursion(arm) == (counts[1] < counts[0])
-    assert uses_recursion(_rigid_panda())  # 684 instructions against 2,613
+        exp, rec = _functions(arm, frozenset()), _functions(arm, RECURSIVE)
+        shorter = {k for k, e, r in zip(("mass_matrix", "bias_vector"), exp, rec, strict=True)
+                   if r.n_instructions() < e.n_instructions()}
+        assert recursive_quantities(arm) == shorter
+    # the Panda: M 930 instructions against 2,613, h 1,157 against 2,257
+    assert recursive_quantities(_rigid_panda()) == RECURSIVE
 
 
 @pytest.mark.slow
 @pytest.mark.pinocchio
-def test_recursion_against_pinocchio_crba() -> None:
+def test_recursions_against_pinocchio() -> None:
     pin = pytest.importorskip("pinocchio", reason="the reference is Pinocchio")
     arm = _rigid_panda()
     full = pin.buildModelFromUrdf(str(ARMS / "urdf" / "panda.urdf"))
     locked = [j for j in range(1, full.njoints) if full.names[j] not in arm.coordinates]
     model = pin.buildReducedModel(full, locked, pin.neutral(full))
     assert list(model.names)[1:] == list(arm.coordinates)
+    model.gravity.linear[:] = 0.0
     data = model.createData()
-    M_of = _mass_matrix(arm, True)
+    M_of, h_of = _functions(arm, RECURSIVE)
     rng = np.random.default_rng(3)
-    for q in rng.uniform(-np.pi, np.pi, (POSTURES, model.nq)):
+    zero = np.zeros(model.nv)
+    for q, qd in zip(rng.uniform(-np.pi, np.pi, (POSTURES, model.nq)),
+                     rng.uniform(-2.0, 2.0, (POSTURES, model.nv)), strict=True):
         upper = np.array(pin.crba(model, data, q))
         want = np.triu(upper) + np.triu(upper, 1).T
-        got = np.array(M_of(q))
+        assert np.abs(np.array(M_of(q)) - want).max() <= 1e-10 * np.abs(want).max()
+        want = np.array(pin.rnea(model, data, q, qd, zero))
+        got = np.ravel(np.array(h_of(q, qd)))
         assert np.abs(got - want).max() <= 1e-10 * np.abs(want).max()

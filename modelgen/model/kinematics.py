@@ -241,40 +241,24 @@ def _translate(b: Backend, f: Frame, r: Vec, rates: dict[int, Vec], qd: Sequence
 
 #: The quantities the recursions can build (:mod:`modelgen.model.recursive`).
 RECURSIVE = frozenset({"mass_matrix", "bias_vector"})
-#: Each arm's choice of :func:`recursive_quantities`, by the arm's fingerprint (at most 64).
-_RECURSION_CHOICE: dict[str, frozenset[str]] = {}
-
-
 def recursive_quantities(arm: Arm) -> frozenset[str]:
-    """Which of M and h (``"mass_matrix"``, ``"bias_vector"``) of ``arm`` (numbers, not
-    symbolic parameters) are built by the recursions of :mod:`modelgen.model.recursive`
-    (composite rigid bodies for M, Newton-Euler for h) rather than expanded over the
-    stations: each where it is shorter, measured as the CasADi instructions of the quantity's
-    function from one walk (the Panda: M 930 against 2,613, h 1,157 against 2,257; ADAM's M
-    484 against 418, so it stays expanded). The same for an arm whatever the machine;
-    remembered per arm."""
-    import casadi as ca
-
-    from .backends import CasadiBackend
-
-    key = arm.fingerprint()
-    if key not in _RECURSION_CHOICE:
-        n = len(arm.coordinates)
-        q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
-        b = CasadiBackend()
-        kin = walk_chain(arm, b, [q[i] for i in range(n)], [qd[i] for i in range(n)])
-        counts = {}
-        for form in (frozenset(), RECURSIVE):
-            dyn = equations_of_motion(arm, b, kin, form)
-            M = ca.vertcat(*[ca.horzcat(*[ca.SX(x) for x in row]) for row in dyn.mass_matrix])
-            h = ca.vertcat(*[ca.SX(x) for x in dyn.bias])
-            counts[form] = {"mass_matrix": ca.Function("M", [q], [M]).n_instructions(),
-                            "bias_vector": ca.Function("h", [q, qd], [h]).n_instructions()}
-        if len(_RECURSION_CHOICE) >= 64:
-            _RECURSION_CHOICE.clear()
-        _RECURSION_CHOICE[key] = frozenset(
-            k for k in RECURSIVE if counts[RECURSIVE][k] < counts[frozenset()][k])
-    return _RECURSION_CHOICE[key]
+    """Which of M and h (``"mass_matrix"``, ``"bias_vector"``) of ``arm`` are built by the
+    recursions of :mod:`modelgen.model.recursive` (composite rigid bodies for M, Newton-Euler
+    for h) rather than expanded over the stations: both where some lumped mass turns with
+    rotary inertia (a body's, an elastic link tip's), neither for point masses alone. The
+    expanded sums then carry each station's world inertia ``R I R^T`` and a product of
+    Jacobian columns per pair of coordinates and station, the recursions one composite inertia
+    per joint; with point masses alone the expanded sums share their Jacobians with g and are
+    as short. Measured as CasADi instructions (expanded against recursive; the test of the
+    recursions checks the catalogued arms): the Panda M 2,613 / 930, h 2,257 / 1,157; the
+    flexible Panda M 4,943 / 1,890, h 3,092 / 1,394; ADAM M 418 / 484, h 400 / 404; ADAM's
+    plant M 6,246 / 6,337, h 4,757 / 5,008 (planar2, point masses: M 128 / 113, h 124 / 139,
+    kept expanded). A rule of the description, free to apply: a fit's many variants of one
+    arm pay nothing for it, and the choice never depends on what was derived before."""
+    turning = any((isinstance(el, RigidBody) and el.has_rotary_inertia)
+                  or (isinstance(el, ElasticLink) and el.tip_inertia is not None)
+                  for el in arm.chain)
+    return RECURSIVE if turning else frozenset()
 
 
 @dataclass

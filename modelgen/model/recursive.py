@@ -1,4 +1,6 @@
-"""The mass matrix by the composite-rigid-body recursion, written once for any scalar backend.
+"""M by the composite-rigid-body recursion and h by the recursive Newton-Euler algorithm,
+written once for any scalar backend (used where
+:func:`~modelgen.model.kinematics.recursive_quantities` says).
 
 The chain is cut into *elementary joints*: each joint coordinate (a turn about its axis or a
 move along it) and each elastic link's motion (its tip's translation, affine in the link's
@@ -20,7 +22,9 @@ multiplications; a fixed rotation's entries within :data:`GEOMETRY_SNAP` of 0 or
 taken as those, as the walk takes them (a right angle's cosine in floats). The rods' own mass
 and the drives' inertia are not here: :func:`~modelgen.model.kinematics.equations_of_motion`
 adds them, as for the expanded form. :func:`bias_terms` builds h (the Coriolis and
-centrifugal terms) over the same elementary joints by the recursive Newton-Euler algorithm.
+centrifugal terms) over the same elementary joints: each joint's velocity ``v = X v_parent +
+S qd`` and bias acceleration ``a = X a_parent + v x S qd`` outwards, its masses' force ``f = I a
++ v x* I v`` inwards, summed towards the base, and ``h_k += S_k . f``.
 """
 
 from __future__ import annotations

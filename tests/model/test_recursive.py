@@ -96,14 +96,15 @@ def test_recursions_equal_the_expanded_forms(name: str) -> None:
 
 
 @pytest.mark.slow
-def test_the_shorter_form_is_chosen() -> None:
-    for arm in (_rigid_panda(), modelgen.load_arm(ARMS / "adam.yaml")):
-        exp, rec = _functions(arm, frozenset()), _functions(arm, RECURSIVE)
-        shorter = {k for k, e, r in zip(("mass_matrix", "bias_vector"), exp, rec, strict=True)
-                   if r.n_instructions() < e.n_instructions()}
-        assert recursive_quantities(arm) == shorter
-    # the Panda: M 930 instructions against 2,613, h 1,157 against 2,257
-    assert recursive_quantities(_rigid_panda()) == RECURSIVE
+@pytest.mark.parametrize("name", sorted(ARM_MAKERS))
+def test_the_rule_picks_the_shorter_form(name: str) -> None:
+    """recursive_quantities (a rule of the description) against the CasADi instructions of
+    each form of M and h."""
+    arm = ARM_MAKERS[name]()
+    exp, rec = _functions(arm, frozenset()), _functions(arm, RECURSIVE)
+    shorter = {k for k, e, r in zip(("mass_matrix", "bias_vector"), exp, rec, strict=True)
+               if r.n_instructions() < e.n_instructions()}
+    assert recursive_quantities(arm) == shorter, name
 
 
 @pytest.mark.slow

@@ -11,7 +11,7 @@ fingers and the TCP frame removed: a branched file needs ``import-urdf --tip``, 
 file gives Pinocchio the same 7-joint model), then imported with
 ``modelgen import-urdf PRUNED.urdf --flex FLEX.yaml`` (no elastic links) and derived.
 
-It prints the machine and one Markdown table of nanoseconds per configuration, the median of N
+It prints the machine and two Markdown tables of nanoseconds per configuration, the median of N
 repeats (default 7) taken in this one run, each repeat a loop calibrated to about ``--target``
 seconds cycling over 64 random configurations, for M(q) and h(q, qd) (Coriolis and
 centrifugal terms, no gravity):

@@ -5,8 +5,9 @@ build M, h and g from these few operations, so that the same construction gives 
 expressions (to read) and CasADi ones (to evaluate and generate code). A backend supplies
 ``sin``, ``cos``, ``is_zero`` and ``name`` (which may replace an expression by a fresh symbol,
 as the SymPy backend does to keep expressions small, or return it unchanged, as the CasADi
-backend does), and optionally ``add_many`` (one n-ary sum) and ``mul``. Scalars are anything
-that supports ``+ - *`` with floats; vectors are lists of 3 scalars, matrices lists of rows.
+backend does), and optionally ``add_many`` (one n-ary sum), ``mul`` and ``sub``. Scalars are
+anything that supports ``+ - *`` with floats; vectors are lists of 3 scalars, matrices lists
+of rows.
 """
 
 from __future__ import annotations
@@ -61,7 +62,10 @@ def sub(b: Backend, x: Scalar, y: Scalar) -> Scalar:
     """``x - y``, skipping an exact zero on either side."""
     if b.is_zero(y):
         return x
-    return -y if b.is_zero(x) else x - y
+    if b.is_zero(x):
+        return -y
+    difference = getattr(b, "sub", None)
+    return x - y if difference is None else difference(x, y)
 
 
 def dot(b: Backend, u: Sequence[Scalar], v: Sequence[Scalar]) -> Scalar:

@@ -4,14 +4,14 @@ CasADi SX, which shares subexpressions by construction."""
 
 from __future__ import annotations
 
-import functools
+import operator
 from typing import Any
 
 import casadi as ca
 import sympy as sp
 
-#: SymPy's order of the arguments of a sum or product (what their flattening sorts by)
-_CANONICAL = functools.cmp_to_key(sp.Basic.compare)
+from . import sympy_arith
+
 
 class SympyBackend:
     """SymPy scalars; every compound intermediate becomes a symbol ``_v<N>``."""
@@ -24,40 +24,33 @@ class SympyBackend:
 
     @staticmethod
     def is_zero(x: Any) -> bool:
+        """Whether ``x`` is an exact zero (only a number can be: SymPy's ``==`` is
+        structural)."""
+        if isinstance(x, sp.Basic):
+            return x.is_Number and x == 0
         return x == 0
 
     @staticmethod
     def add_many(terms: list) -> Any:
-        """One n-ary sum (flattened once). A sum of distinct symbols, each alone or times a
-        number (a linear form, most sums of a walk), and at most one number first, is built
-        directly in the form ``sp.Add`` gives (the terms in SymPy's canonical order)."""
-        constant = [t for t in terms if isinstance(t, (float, sp.Float))]
-        rest = [t for t in terms if not isinstance(t, (float, sp.Float))]
-        symbols = [t if isinstance(t, sp.Symbol) else
-                   t.args[1] if (isinstance(t, sp.Mul) and len(t.args) == 2
-                                 and isinstance(t.args[0], sp.Float)
-                                 and isinstance(t.args[1], sp.Symbol)) else None
-                   for t in rest]
-        if len(constant) > 1 or None in symbols or len(set(symbols)) < len(symbols) \
-                or (constant and float(constant[0]) == 0.0):
-            return sp.Add(*terms)
-        ordered = sorted(rest, key=_CANONICAL)
-        if constant:
-            ordered.insert(0, sp.Float(constant[0]))
-        return ordered[0] if len(ordered) == 1 else sp.Add._from_args(ordered)
+        """One n-ary sum, the tree ``sp.Add(*terms)`` gives (:func:`sympy_arith.add`)."""
+        return sympy_arith.add(*terms)
 
     @staticmethod
     def mul(x: Any, y: Any) -> Any:
-        """``x * y``. The product of two distinct symbols, or of a number and a symbol, is
-        built directly in the form ``x * y`` gives (the factors in SymPy's canonical order),
-        without its flattening and assumption queries: most products of a walk are these."""
-        if isinstance(x, float) and isinstance(y, sp.Symbol):
-            return sp.Mul._from_args((sp.Float(x), y))
-        if isinstance(y, float) and isinstance(x, sp.Symbol):
-            return sp.Mul._from_args((sp.Float(y), x))
-        if isinstance(x, sp.Symbol) and isinstance(y, sp.Symbol) and x != y:
-            return sp.Mul._from_args(tuple(sorted((x, y), key=_CANONICAL)))
-        return x * y
+        """``x * y``, the tree SymPy gives (:func:`sympy_arith.mul`; floats stay floats)."""
+        if not isinstance(x, sp.Basic) and not isinstance(y, sp.Basic):
+            return x * y
+        return sympy_arith.mul(x, y)
+
+    @staticmethod
+    def sub(x: Any, y: Any) -> Any:
+        """``x - y``, the tree SymPy gives (``x + (-y)``, :func:`sympy_arith.add`)."""
+        if not isinstance(x, sp.Basic) and not isinstance(y, sp.Basic):
+            return x - y
+        try:
+            return sympy_arith.add(x, -sympy_arith.sympified(y))
+        except sympy_arith.UnsupportedError:
+            return x - y
 
     def name(self, x: Any, hint: str) -> Any:
         if isinstance(x, (int, float)) or x.is_Atom:
@@ -69,17 +62,70 @@ class SympyBackend:
         return symbol
 
 
-class CasadiBackend:
-    """CasADi SX scalars, shared by construction."""
+#: CasADi's scalar operations called directly (``SX.binary`` and ``SX.unary``): what ``x * y``,
+#: ``x + y``, ``x - y``, ``sin(x)`` on SX run, without the Python operators' type dispatch
+#: (some 20 us an operation, most of a CasADi derivation's time).
+_BINARY, _UNARY = ca.SX.binary, ca.SX.unary
+_SX_CONSTANTS: dict[float, ca.SX] = {}
 
-    sin = staticmethod(ca.sin)
-    cos = staticmethod(ca.cos)
+
+def _sx(x: Any) -> Any:
+    """``x`` as an SX operand: an SX as it is, a number as an SX constant (memoised; CasADi
+    shares its constant nodes anyway), None for anything else."""
+    if isinstance(x, ca.SX):
+        return x
+    if isinstance(x, (int, float)) and not isinstance(x, bool):
+        value = float(x)
+        c = _SX_CONSTANTS.get(value)
+        if c is None:
+            c = _SX_CONSTANTS[value] = ca.SX(value)
+        return c
+    return None
+
+
+def _casadi_op(op: int, x: Any, y: Any, fallback: Any) -> Any:
+    """``x op y`` on SX (a number on either side), as the operator gives it; two numbers, or
+    any other operand, by the operator itself (``fallback``)."""
+    if isinstance(x, ca.SX) or isinstance(y, ca.SX):
+        a, b = _sx(x), _sx(y)
+        if a is not None and b is not None:
+            return _BINARY(op, a, b)
+    return fallback(x, y)
+
+
+class CasadiBackend:
+    """CasADi SX scalars, shared by construction. The operations build the graph the Python
+    operators build (the same nodes in the same order), through CasADi's scalar operations."""
+
+    @staticmethod
+    def sin(x: Any) -> Any:
+        return _UNARY(ca.OP_SIN, x) if isinstance(x, ca.SX) else ca.sin(x)
+
+    @staticmethod
+    def cos(x: Any) -> Any:
+        return _UNARY(ca.OP_COS, x) if isinstance(x, ca.SX) else ca.cos(x)
 
     @staticmethod
     def is_zero(x: Any) -> bool:
         if isinstance(x, (int, float)):
             return x == 0
         return bool(x.is_zero())
+
+    @staticmethod
+    def add_many(terms: list) -> Any:
+        """``terms[0] + terms[1] + ...``, left to right."""
+        out = terms[0]
+        for t in terms[1:]:
+            out = _casadi_op(ca.OP_ADD, out, t, operator.add)
+        return out
+
+    @staticmethod
+    def mul(x: Any, y: Any) -> Any:
+        return _casadi_op(ca.OP_MUL, x, y, operator.mul)
+
+    @staticmethod
+    def sub(x: Any, y: Any) -> Any:
+        return _casadi_op(ca.OP_SUB, x, y, operator.sub)
 
     @staticmethod
     def name(x: Any, hint: str) -> Any:

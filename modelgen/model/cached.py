@@ -46,8 +46,8 @@ CACHE_ENTRY_MAX_BYTES = 64 * 2**20
 CONSTRUCTION = ("arm.py", "elements.py", "element_read.py", "checks.py",
                 "algebra.py", "fields/base.py", "fields/cantilever.py",
                 "fields/beam_nodes.py", "fields/condensed_beam.py", "fields/registry.py",
-                "kinematics.py", "rod.py", "backends.py", "symbolic.py", "derive.py",
-                "numeric.py", "parameters.py")
+                "kinematics.py", "rod.py", "backends.py", "sympy_arith.py", "symbolic.py",
+                "derive.py", "numeric.py", "parameters.py")
 
 
 def code_fingerprint() -> str:

@@ -25,8 +25,9 @@ from __future__ import annotations
 import contextlib
 import gc
 import logging
+import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 import casadi as ca
@@ -155,8 +156,9 @@ def _gradient(expr: sp.Expr, qs: Sequence[sp.Symbol]) -> list:
             for s in qs]
 
 
-def derive_casadi(arm: Arm) -> dict[str, ca.Function]:
-    """Run the construction on the CasADi backend and wrap the outputs as Functions."""
+def derive_casadi(arm: Arm) -> LazyFunctions:
+    """Run the construction on the CasADi backend and wrap the outputs as Functions (the
+    Coriolis matrix's on first use: :func:`_coriolis_function`)."""
     n = len(arm.coordinates)
     q = ca.SX.sym("q", n)
     qd = ca.SX.sym("qd", n)
@@ -189,17 +191,53 @@ def derive_casadi(arm: Arm) -> dict[str, ca.Function]:
         "forward_dynamics", [q, qd, tau], [checked_solve(exprs["mass_matrix"], rhs)],
         ["q", "qd", "tau"], ["qdd"])
     check_mass_matrix(arm, functions["mass_matrix"])
-    # Coriolis matrix from Christoffel symbols of M (automatic differentiation; used to check
-    # the bias vector, which the walk builds without differentiating):
-    # C_ij = 1/2 sum_k (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) qd_k = 1/2 (Mdot + A - A^T)_ij
-    # with Mdot = sum_k dM/dq_k qd_k and A = d(M qd)/dq at fixed qd.
     M = exprs["mass_matrix"]
+    return LazyFunctions(functions, {"coriolis_matrix": lambda: _coriolis_function(M, q, qd)})
+
+
+def _coriolis_function(M: ca.SX, q: ca.SX, qd: ca.SX) -> ca.Function:
+    """The Coriolis matrix from Christoffel symbols of ``M`` (automatic differentiation; used
+    to check the bias vector, which the walk builds without differentiating):
+    ``C_ij = 1/2 sum_k (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) qd_k = 1/2 (Mdot + A - A^T)_ij``
+    with ``Mdot = sum_k dM/dq_k qd_k`` and ``A = d(M qd)/dq`` at fixed ``qd``. Its graph grows
+    as n^4 (2.4e6 instructions at 43 coordinates, most of a derivation's CasADi time), so
+    :func:`derive_casadi` builds it only when first asked for (:class:`LazyFunctions`)."""
     Mdot = ca.jtimes(M, q, qd)
     A = ca.jacobian(ca.mtimes(M, qd), q)
     C = 0.5 * (Mdot + A - A.T)
-    functions["coriolis_matrix"] = ca.Function("coriolis_matrix", [q, qd], [C], ["q", "qd"],
-                                               ["coriolis_matrix"])
-    return functions
+    return ca.Function("coriolis_matrix", [q, qd], [C], ["q", "qd"], ["coriolis_matrix"])
+
+
+class LazyFunctions(Mapping[str, ca.Function]):
+    """The numeric functions of a model by name: ``built`` ones, and ``lazy`` ones (name ->
+    a function making it) built on first access (under a lock, once). Iterating gives the
+    names in order, built first; reading every value (``items()``) builds them all."""
+
+    def __init__(self, built: dict[str, ca.Function],
+                 lazy: dict[str, Callable[[], ca.Function]]) -> None:
+        self._built = dict(built)
+        self._lazy = dict(lazy)
+        self._names = (*self._built, *(k for k in self._lazy if k not in self._built))
+        self._lock = threading.Lock()
+
+    def __getitem__(self, key: str) -> ca.Function:
+        try:
+            return self._built[key]
+        except KeyError:
+            pass
+        with self._lock:
+            if key not in self._built:
+                self._built[key] = self._lazy[key]()  # KeyError for an unknown name
+            return self._built[key]
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._built or key in self._lazy
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
 
 
 def _sx_matrix(rows: list) -> ca.SX:

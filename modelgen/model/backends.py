@@ -12,6 +12,9 @@ import sympy as sp
 
 from . import sympy_arith
 
+#: The assumptions of a symbol made without any (commutative only)
+_PLAIN = sp.Symbol("x")._assumptions0
+
 
 class SympyBackend:
     """SymPy scalars; every compound intermediate becomes a symbol ``_v<N>``."""
@@ -38,7 +41,10 @@ class SympyBackend:
     @staticmethod
     def mul(x: Any, y: Any) -> Any:
         """``x * y``, the tree SymPy gives (:func:`sympy_arith.mul`; floats stay floats)."""
-        if not isinstance(x, sp.Basic) and not isinstance(y, sp.Basic):
+        if type(x) is sp.Symbol and type(y) is sp.Symbol:  # most products of a walk
+            if x._assumptions0 == y._assumptions0 == _PLAIN and x.name != y.name:
+                return sp.Mul._from_args((x, y) if x.name < y.name else (y, x), True)
+        elif not isinstance(x, sp.Basic) and not isinstance(y, sp.Basic):
             return x * y
         return sympy_arith.mul(x, y)
 

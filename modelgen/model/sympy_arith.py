@@ -22,6 +22,7 @@ from typing import Any
 
 import sympy as sp
 from mpmath.libmp import finf, fnan, fninf, mpf_add, mpf_mul, round_nearest
+from sympy.core.basic import ordering_of_classes
 from sympy.core.parameters import global_parameters
 
 #: SymPy's order of the arguments of a sum or product (what its flattening sorts by)
@@ -81,19 +82,55 @@ def _plus(a: Any, b: Any) -> Any:
 
 
 def _sort(args: list) -> None:
-    """Sort ``args`` in place in SymPy's canonical order; plain symbols (the usual case) by
-    name, which is what :meth:`sp.Basic.compare` compares for them."""
-    first = args[0]
-    if type(first) is sp.Symbol:
-        facts = first._assumptions0
-        if all(type(a) is sp.Symbol and a._assumptions0 == facts for a in args):
-            args.sort(key=_name)
-            return
-    args.sort(key=CANONICAL)
+    """Sort ``args`` in place in SymPy's canonical order (:data:`CANONICAL`), by a key that
+    orders as :meth:`sp.Basic.compare` does (:func:`canonical_key`) where it applies."""
+    try:
+        args.sort(key=canonical_key)
+    except UnsupportedError:
+        args.sort(key=CANONICAL)
 
 
-def _name(symbol: sp.Symbol) -> str:
-    return symbol.name
+#: :meth:`sp.Basic.compare`'s order of classes by name (``ordering_of_classes``, then others
+#: after them by name)
+_CLASS_ORDER = {name: i for i, name in reversed(list(enumerate(ordering_of_classes)))}
+_UNKNOWN_CLASS = len(ordering_of_classes) + 1
+_CLASS_KEYS: dict[type, tuple[int, str]] = {}
+_SIMPLE = (sp.Symbol, sp.Float, sp.Rational)
+
+
+def _class_key(cls: type) -> tuple[int, str]:
+    key = _CLASS_KEYS.get(cls)
+    if key is None:
+        name = cls.__name__
+        i = _CLASS_ORDER.get(name)
+        key = _CLASS_KEYS[cls] = (i, "") if i is not None else (_UNKNOWN_CLASS, name)
+    return key
+
+
+def canonical_key(e: Any) -> tuple:
+    """A sort key of ``e`` that orders as :meth:`sp.Basic.compare` (its class, by
+    :func:`_class_key`; then the length of its hashable content; then that content, item by
+    item, a SymPy object by its own key); raises :class:`UnsupportedError` for content that
+    is neither a SymPy object, a string, a number, a boolean nor a tuple of these (a set)."""
+    cls = type(e)
+    if cls is sp.Symbol:  # content: its name and assumptions
+        facts = e._assumptions0
+        return (_SYMBOL_KEY, 1 + len(facts), e.name, *facts)
+    if cls is sp.Float:
+        return (_FLOAT_KEY, 2, e._mpf_, e._prec)
+    content = e._hashable_content() if isinstance(e, _SIMPLE) else e._args
+    items = []
+    for x in content:
+        if isinstance(x, sp.Basic):
+            items.append(canonical_key(x))
+        elif isinstance(x, (str, int, tuple)):
+            items.append(x)
+        else:
+            raise UnsupportedError
+    return (_class_key(cls), len(content), *items)
+
+
+_FLOAT_KEY, _SYMBOL_KEY = _class_key(sp.Float), _class_key(sp.Symbol)
 
 
 def _finite_number(o: Any) -> bool:
@@ -170,9 +207,52 @@ def _mul(seq: list) -> Any:
         _sort(factors)
     if coeff is not _ONE:
         if len(factors) == 1 and isinstance(factors[0], sp.Add):  # 2*(a + b) -> 2*a + 2*b
+            if type(coeff) is sp.Float:
+                return _scaled_sum(coeff, factors[0])
             return _add([_mul([coeff, f]) for f in factors[0].args])
         factors.insert(0, coeff)
     return factors[0] if len(factors) == 1 else sp.Mul._from_args(factors, True)
+
+
+def _scaled_sum(coeff: sp.Float, total: sp.Add) -> Any:
+    """``Add(*[coeff * t for t in total.args])``, what ``Mul.flatten`` makes of a float times a
+    sum. The sum was built evaluated, so its terms are canonical products with distinct
+    non-number parts; scaled, they stay distinct (nothing to collect) and need only sorting.
+    Anything else (a term that is a number times a sum, a zero product) goes the general way."""
+    out = []
+    constant = None
+    for t in total.args:
+        if t.is_Number:
+            if not _finite_number(t) or constant is not None:
+                raise UnsupportedError
+            constant = _times(coeff, t)
+            if not constant:
+                raise UnsupportedError
+            continue
+        if isinstance(t, sp.Mul):
+            if t.is_commutative is not True:
+                raise UnsupportedError
+            args = t.args
+            if args[0].is_Number:
+                if len(args) == 2 and isinstance(args[1], sp.Add) \
+                        or not _finite_number(args[0]):
+                    raise UnsupportedError
+                k = _times(coeff, args[0])
+                if not k:
+                    raise UnsupportedError
+                out.append(sp.Mul._from_args((k, *args[1:]), True))
+            else:
+                out.append(sp.Mul._from_args((coeff, *args), True))
+        else:
+            _base(t)
+            if t.is_commutative is not True:
+                raise UnsupportedError
+            out.append(sp.Mul._from_args((coeff, t), True))
+    if len(out) > 1:
+        _sort(out)
+    if constant is not None:
+        out.insert(0, constant)
+    return out[0] if len(out) == 1 else sp.Add._from_args(out, True)
 
 
 def _add(seq: list) -> Any:
@@ -184,50 +264,55 @@ def _add(seq: list) -> Any:
     if len(seq) == 2 and any(isinstance(o, sp.Rational) for o in seq):
         raise UnsupportedError  # Add.flatten's two-argument shortcut for a rational
     coeff: Any = _ZERO
-    terms: dict = {}
+    # a term's non-number part ``s`` (what Add.flatten collects by) as the tuple of its
+    # factors: equal tuples, equal parts, without building the part
+    terms: dict[tuple, tuple[Any, Any]] = {}
     i = 0
     while i < len(seq):  # nested sums appended at the end, as Add.flatten does
         o = seq[i]
         i += 1
-        if isinstance(o, sp.Add):
+        cls = type(o)
+        if cls is sp.Add:
             seq.extend(o.args)
             continue
-        if o.is_Number:
+        if cls is sp.Mul:
+            if o.is_commutative is not True:
+                raise UnsupportedError
+            args = o.args
+            c = args[0]
+            if c.is_Number:
+                if c is _ONE or not c or not _finite_number(c):
+                    raise UnsupportedError  # 1 * x, 0 * x: products no constructor builds
+                part = args[1:]
+            else:
+                c, part = _ONE, args
+        elif o.is_Number:
             if not _finite_number(o):
                 raise UnsupportedError
             coeff = _plus(coeff, o)
             continue
-        if isinstance(o, sp.Mul):
-            if not o.is_commutative:
-                raise UnsupportedError
-            c, s = o.as_coeff_Mul()
-            if not _finite_number(c):
-                raise UnsupportedError
-        elif isinstance(o, sp.Pow):
-            if not isinstance(o.base, sp.Symbol):
-                raise UnsupportedError
-            c, s = _ONE, o
-        elif isinstance(o, sp.Symbol) or (isinstance(o, _FUNCTIONS)
-                                          and isinstance(o.args[0], sp.Symbol)):
-            c, s = _ONE, o
+        elif cls is sp.Symbol or (cls is sp.Pow and isinstance(o.base, sp.Symbol)) \
+                or (isinstance(o, _FUNCTIONS) and isinstance(o.args[0], sp.Symbol)):
+            c, part = _ONE, (o,)
         else:
             raise UnsupportedError
-        if s in terms:
-            terms[s] = _plus(terms[s], c)
-        else:
-            terms[s] = c
+        entry = terms.get(part)
+        # like terms: their coefficients summed, the term rebuilt below
+        terms[part] = (c, o) if entry is None else (_plus(entry[0], c), None)
     out = []
-    for s, c in terms.items():
-        if not c:
+    for part, (c, o) in terms.items():
+        if o is not None:  # alone: Add.flatten's rebuilt term is the term itself
+            out.append(o)
+        elif not c:
             continue
-        if c is _ONE:
-            out.append(s)
-        elif isinstance(s, sp.Mul):
-            out.append(s._new_rawargs(c, *s.args))
-        elif isinstance(s, sp.Add) or s.is_commutative is not True:
+        elif c is _ONE:
+            out.append(part[0] if len(part) == 1 else sp.Mul._from_args(part, True))
+        elif len(part) > 1:
+            out.append(sp.Mul._from_args((c, *part), True))
+        elif part[0].is_commutative is not True:
             raise UnsupportedError
         else:
-            out.append(_mul([c, s]))
+            out.append(_mul([c, part[0]]))
     if len(out) > 1:
         _sort(out)
     if coeff is not _ZERO:

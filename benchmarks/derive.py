@@ -56,9 +56,14 @@ element per link, the tip rotations condensed) and ``adam_beam_rods`` (the steel
 4 elements per link: 40 node coordinates), beside the cantilever field's ``adam``; the
 baselines model the cantilever field only, so they are not run on these rows ("n/a").
 
+The deep chains ``deep6``, ``deep10``, ``deep14`` (:func:`deep_chain`: a yaw joint, then n
+times a pitch joint and an elastic link bending in both planes, 3n + 1 = 19, 31, 43
+coordinates) measure how the derivation grows with the depth of a chain.
+
 ``--arms`` picks rows by name (e.g. ``--arms panda,panda_flex``). Targets: ADAM <= 0.2 s,
 ADAM in the beam field with the rods' mass <= 1 s, six links <= 2 s, the Panda <= 2 s rigid
-and <= 4 s flexible (cold, modelgen total).
+and <= 4 s flexible, the deep chain of 31 coordinates <= 2 s and of 43 <= 4 s, and from 19 to
+43 coordinates a growth of at most the square of the coordinate ratio (cold, modelgen total).
 """
 
 from __future__ import annotations
@@ -89,7 +94,12 @@ from modelgen.model.urdf import import_urdf
 
 SEED = 20240611
 #: Cold-derivation targets [s] by arm name (modelgen total).
-TARGETS = {"adam": 0.2, "adam_beam_rods": 1.0, "chain6": 2.0, "panda": 2.0, "panda_flex": 4.0}
+TARGETS = {"adam": 0.2, "adam_beam_rods": 1.0, "chain6": 2.0, "panda": 2.0, "panda_flex": 4.0,
+           "deep10": 2.0, "deep14": 4.0}
+#: The deep chains' links (19, 31 and 43 coordinates) and the pair whose growth is bounded by
+#: the square of their coordinate ratio.
+DEEP_LINKS = (6, 10, 14)
+GROWTH = ("deep6", "deep14")
 #: ADAM's rods (paper): steel, 13 mm (link 3) and 10 mm (link 5).
 ADAM_RODS = {"link3": 0.013, "link5": 0.010}
 STEEL_DENSITY = 7850.0  # kg/m^3
@@ -109,6 +119,21 @@ def beam_arms() -> list[Arm]:
             element.update(density=STEEL_DENSITY, diameter=ADAM_RODS[element["name"]],
                            elements=4)
     return [massless, modelgen.arm_from_dict(data)]
+
+
+def deep_chain(n: int) -> Arm:
+    """A yaw joint (about z), then ``n`` times a pitch joint (about y) and an elastic link
+    (0.4 m, 0.3 m elastic, EI 200 N m^2 in both planes, a 0.5 kg tip): 3n + 1 coordinates."""
+    chain: list[dict[str, Any]] = [{"type": "joint", "name": "yaw", "axis": [0, 0, 1],
+                                    "drive_inertia": 0.05}]
+    for k in range(1, n + 1):
+        chain.append({"type": "joint", "name": f"p{k}", "axis": [0, 1, 0],
+                      "drive_inertia": 0.05})
+        chain.append({"type": "elastic_link", "name": f"l{k}", "length": 0.4,
+                      "elastic_length": 0.3, "EI": 200.0, "tip_mass": 0.5,
+                      "deflections": [f"dy{k}", f"dz{k}"]})
+    return modelgen.arm_from_dict({"name": f"deep{n}", "gravity": [0, 0, -9.81],
+                                   "chain": chain, "end_effector": {"point": [0, 0, 0]}})
 
 
 def panda_arms() -> list[Arm]:
@@ -221,6 +246,14 @@ def print_report(rows: list[Row], args: argparse.Namespace) -> None:
     verdicts = [f"{row.arm.name} <= {TARGETS[row.arm.name]:g} s "
                 f"{'met' if row.total <= TARGETS[row.arm.name] else 'NOT met'} "
                 f"({_seconds(row.total)} s)" for row in rows if row.arm.name in TARGETS]
+    by_name = {row.arm.name: row for row in rows}
+    if all(name in by_name for name in GROWTH):
+        small, large = (by_name[name] for name in GROWTH)
+        ratio = large.total / small.total
+        bound = (len(large.arm.coordinates) / len(small.arm.coordinates)) ** 2
+        verdicts.append(f"{GROWTH[1]} / {GROWTH[0]} <= {bound:.2f} (coordinates "
+                        f"{len(large.arm.coordinates)} / {len(small.arm.coordinates)}, squared) "
+                        f"{'met' if ratio <= bound else 'NOT met'} ({ratio:.2f})")
     if verdicts:
         print("Targets (cold, modelgen total): " + "; ".join(verdicts) + ".")
         print()
@@ -307,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--max-links and --repeat must be at least 1, --cap positive")
 
     arms = ([adam(), *beam_arms()] + [flexible_chain(n) for n in range(1, args.max_links + 1)]
-            + panda_arms())
+            + panda_arms() + [deep_chain(n) for n in DEEP_LINKS])
     if args.arms:
         wanted = [name.strip() for name in args.arms.split(",") if name.strip()]
         unknown = sorted(set(wanted) - {arm.name for arm in arms})
@@ -322,13 +355,14 @@ def main(argv: list[str] | None = None) -> int:
         warm_report(arms, args.repeat)
         return 0
     rows: list[Row] = []
-    capped: set[str] = set()  # methods that exceeded the cap on a chain
+    capped: dict[str, set[str]] = {}  # methods that exceeded the cap on a chain, by family
     for arm in arms:
-        is_chain = arm.name.startswith("chain")
-        row = benchmark_arm(arm, args, capped if is_chain and not args.no_skip else set(), rng)
-        if is_chain:
-            capped |= {m for m, r in (("kane", row.kane), ("lagrange", row.lagrange))
-                       if r.status == "cap"}
+        family = next((f for f in ("chain", "deep") if arm.name.startswith(f)), None)
+        skip = capped.setdefault(family, set()) if family and not args.no_skip else set()
+        row = benchmark_arm(arm, args, skip, rng)
+        if family:
+            capped[family] |= {m for m, r in (("kane", row.kane), ("lagrange", row.lagrange))
+                               if r.status == "cap"}
         print(f"[{arm.name}] modelgen {row.total:.3f} s, Kane {_baseline_cell(row.kane, args.cap)}"
               f", Lagrange {_baseline_cell(row.lagrange, args.cap)}", file=sys.stderr, flush=True)
         rows.append(row)

@@ -137,3 +137,12 @@ def test_the_casadi_graph_is_the_operators(arm, monkeypatch):
     assert list(fast) == list(plain)
     for key in fast:
         assert fast[key].serialize() == plain[key].serialize(), key
+
+
+def test_the_sort_key_orders_as_basic_compare():
+    rng = random.Random(7)
+    for _ in range(150):
+        xs = [sp.sympify(_expression(rng, 3)) for _ in range(rng.randrange(2, 10))]
+        by_key = sorted(xs, key=sympy_arith.canonical_key)
+        assert [sp.srepr(x) for x in by_key] == [
+            sp.srepr(x) for x in sorted(xs, key=sympy_arith.CANONICAL)], xs

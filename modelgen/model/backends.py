@@ -68,10 +68,14 @@ class SympyBackend:
         return symbol
 
 
-#: CasADi's scalar operations called directly (``SX.binary`` and ``SX.unary``): what ``x * y``,
+#: CasADi's scalar operations called directly (``SX.binary``, ``SX.unary`` and ``is_zero``,
+#: without their Python wrappers where the extension module has them): what ``x * y``,
 #: ``x + y``, ``x - y``, ``sin(x)`` on SX run, without the Python operators' type dispatch
 #: (some 20 us an operation, most of a CasADi derivation's time).
-_BINARY, _UNARY = ca.SX.binary, ca.SX.unary
+_BINARY = getattr(ca._casadi, "SX_binary", ca.SX.binary)
+_UNARY = getattr(ca._casadi, "SX_unary", ca.SX.unary)
+_IS_ZERO = getattr(ca._casadi, "SX_is_zero", ca.SX.is_zero)
+_SX = ca.SX
 _SX_CONSTANTS: dict[float, ca.SX] = {}
 
 
@@ -92,7 +96,10 @@ def _sx(x: Any) -> Any:
 def _casadi_op(op: int, x: Any, y: Any, fallback: Any) -> Any:
     """``x op y`` on SX (a number on either side), as the operator gives it; two numbers, or
     any other operand, by the operator itself (``fallback``)."""
-    if isinstance(x, ca.SX) or isinstance(y, ca.SX):
+    tx, ty = type(x) is _SX, type(y) is _SX
+    if tx and ty:
+        return _BINARY(op, x, y)
+    if tx or ty or isinstance(x, ca.SX) or isinstance(y, ca.SX):
         a, b = _sx(x), _sx(y)
         if a is not None and b is not None:
             return _BINARY(op, a, b)
@@ -113,6 +120,8 @@ class CasadiBackend:
 
     @staticmethod
     def is_zero(x: Any) -> bool:
+        if type(x) is _SX:
+            return bool(_IS_ZERO(x))
         if isinstance(x, (int, float)):
             return x == 0
         return bool(x.is_zero())

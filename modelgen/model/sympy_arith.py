@@ -121,7 +121,13 @@ def canonical_key(e: Any) -> tuple:
     content = e._hashable_content() if isinstance(e, _SIMPLE) else e._args
     items = []
     for x in content:
-        if isinstance(x, sp.Basic):
+        t = type(x)
+        if t is sp.Symbol:  # the common arguments inline, as above
+            facts = x._assumptions0
+            items.append((_SYMBOL_KEY, 1 + len(facts), x.name, *facts))
+        elif t is sp.Float:
+            items.append((_FLOAT_KEY, 2, x._mpf_, x._prec))
+        elif isinstance(x, sp.Basic):
             items.append(canonical_key(x))
         elif isinstance(x, (str, int, tuple)):
             items.append(x)

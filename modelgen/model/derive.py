@@ -253,8 +253,9 @@ def _sx_matrix(rows: list) -> ca.SX:
 
 
 #: The most coordinates :func:`derive` takes unless told otherwise. The derivation's time grows
-#: about as n^2.5 (a rigid chain of 40 joints: 35 s on 2 cores), so 200 is about half an hour
-#: and a URDF of thousands of joints would run for days.
+#: about as n^3 from some 40 coordinates on (a rigid chain of 40 joints: about 2 s, of 80:
+#: about 15 s, on 2 cores), so 200 takes minutes and a URDF of thousands of joints would run
+#: for days.
 MAX_COORDINATES = 200
 #: The environment variable that sets another limit (an integer >= 1).
 MAX_COORDINATES_ENV = "MODELGEN_MAX_COORDINATES"
@@ -292,8 +293,8 @@ def check_coordinate_count(arm: Arm, max_coordinates: int | None = None) -> None
     if n > limit:
         raise ArmError(f"{n} coordinates ({len(arm.joint_names)} joints, "
                        f"{len(arm.deflection_names)} deflections) exceed the limit of {limit} "
-                       "that derive takes (the derivation's time grows about as n^2.5: 40 "
-                       f"coordinates take about 35 s); to derive it anyway set "
+                       "that derive takes (the derivation's time grows about as n^3: 80 "
+                       f"coordinates take about 15 s); to derive it anyway set "
                        f"{MAX_COORDINATES_ENV}={n} or call derive(..., max_coordinates={n})",
                        source=arm.source, field="chain")
 

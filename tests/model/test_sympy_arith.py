@@ -146,3 +146,20 @@ def test_the_sort_key_orders_as_basic_compare():
         by_key = sorted(xs, key=sympy_arith.canonical_key)
         assert [sp.srepr(x) for x in by_key] == [
             sp.srepr(x) for x in sorted(xs, key=sympy_arith.CANONICAL)], xs
+
+
+def test_lazy_functions_build_once_on_first_access():
+    x = ca.SX.sym("x")
+    made = []
+
+    def make():
+        made.append(1)
+        return ca.Function("g", [x], [2 * x])
+
+    functions = derive.LazyFunctions({"f": ca.Function("f", [x], [x * x])}, {"g": make})
+    assert list(functions) == ["f", "g"] and len(functions) == 2
+    assert "g" in functions and "h" not in functions and not made
+    assert float(functions["g"](3.0)) == 6.0 and float(functions["g"](1.0)) == 2.0
+    assert made == [1]
+    with pytest.raises(KeyError):
+        functions["h"]

@@ -88,6 +88,8 @@ def _sx(x: Any) -> Any:
         value = float(x)
         c = _SX_CONSTANTS.get(value)
         if c is None:
+            if len(_SX_CONSTANTS) >= sympy_arith.MEMO_MAX:
+                _SX_CONSTANTS.clear()
             c = _SX_CONSTANTS[value] = ca.SX(value)
         return c
     return None

@@ -8,7 +8,7 @@ zero, finite, ...), which deduces all facts of each new object: most of a cold d
 time. :func:`add` and :func:`mul` give the *same* expression trees for operands made of
 numbers (floats and rationals), symbols, powers of symbols to integers, sines and cosines, and
 sums and products of these, with the same number arithmetic in the same order (so the same
-last bits), and hand anything else to SymPy's constructor (:data:`GENERIC`). The cases they
+last bits), and hand anything else to SymPy's constructor. The cases they
 mirror: ``Mul.flatten`` (numbers multiplied in argument order, nested products appended, equal
 bases refused here and left to SymPy, ``number * sum`` distributed over the sum's terms, the
 two-argument shortcut for a rational left to SymPy) and ``Add.flatten`` (nested sums appended,
@@ -27,13 +27,13 @@ from sympy.core.parameters import global_parameters
 
 #: SymPy's order of the arguments of a sum or product (what its flattening sorts by)
 CANONICAL = functools.cmp_to_key(sp.Basic.compare)
-#: The constructors the fast paths stand in for (and fall back to).
-GENERIC = (sp.Add, sp.Mul)
 
 _ZERO, _ONE = sp.S.Zero, sp.S.One
 _FUNCTIONS = (sp.sin, sp.cos)
 _NOT_FINITE = (finf, fninf, fnan)
 _floats: dict[float, sp.Float] = {}
+#: The most floats :func:`number` keeps (then it starts afresh)
+MEMO_MAX = 1 << 16
 
 
 class UnsupportedError(Exception):
@@ -44,6 +44,8 @@ def number(x: float) -> sp.Float:
     """``sympify(x)`` of a Python float (memoised: a Float is immutable)."""
     f = _floats.get(x)
     if f is None:
+        if len(_floats) >= MEMO_MAX:
+            _floats.clear()
         f = _floats[x] = sp.Float(x)
     return f
 

@@ -5,9 +5,9 @@ build M, h and g from these few operations, so that the same construction gives 
 expressions (to read) and CasADi ones (to evaluate and generate code). A backend supplies
 ``sin``, ``cos``, ``is_zero`` and ``name`` (which may replace an expression by a fresh symbol,
 as the SymPy backend does to keep expressions small, or return it unchanged, as the CasADi
-backend does), and optionally ``add_many`` (one n-ary sum), ``mul`` and ``sub``. Scalars are
-anything that supports ``+ - *`` with floats; vectors are lists of 3 scalars, matrices lists
-of rows.
+backend does), and optionally ``add_many`` (one n-ary sum), ``mul``, ``sub`` and ``product``
+(all of :func:`mul`, its checks for 0 and +-1 among them). Scalars are anything that supports
+``+ - *`` with floats; vectors are lists of 3 scalars, matrices lists of rows.
 """
 
 from __future__ import annotations
@@ -43,7 +43,16 @@ def add(b: Backend, *terms: Scalar) -> Scalar:
 
 
 def mul(b: Backend, x: Scalar, y: Scalar) -> Scalar:
-    """``x * y``: 0 when either is zero, the other when one is an exact +-1."""
+    """``x * y``: 0 when either is zero, the other when one is an exact +-1 (a backend's
+    ``product``, when it has one, does all of this itself)."""
+    fused = getattr(b, "product", None)
+    if fused is not None:
+        return fused(x, y)
+    return checked_product(b, x, y)
+
+
+def checked_product(b: Backend, x: Scalar, y: Scalar) -> Scalar:
+    """:func:`mul` without the backend's ``product``."""
     if b.is_zero(x) or b.is_zero(y):
         return 0
     if isinstance(x, (int, float)) and x == 1:

@@ -11,9 +11,11 @@ import casadi as ca
 import sympy as sp
 
 from . import sympy_arith
+from .algebra import checked_product
 
 #: The assumptions of a symbol made without any (commutative only)
 _PLAIN = sp.Symbol("x")._assumptions0
+_TWO = sp.Integer(2)
 
 
 class SympyBackend:
@@ -42,11 +44,20 @@ class SympyBackend:
     def mul(x: Any, y: Any) -> Any:
         """``x * y``, the tree SymPy gives (:func:`sympy_arith.mul`; floats stay floats)."""
         if type(x) is sp.Symbol and type(y) is sp.Symbol:  # most products of a walk
-            if x._assumptions0 == y._assumptions0 == _PLAIN and x.name != y.name:
+            if x._assumptions0 == y._assumptions0 == _PLAIN:
+                if x.name == y.name:  # the same symbol: its square
+                    return sp.Pow(x, _TWO, evaluate=False)
                 return sp.Mul._from_args((x, y) if x.name < y.name else (y, x), True)
         elif not isinstance(x, sp.Basic) and not isinstance(y, sp.Basic):
             return x * y
         return sympy_arith.mul(x, y)
+
+    def product(self, x: Any, y: Any) -> Any:
+        """:func:`modelgen.model.algebra.mul`: two distinct plain symbols (neither 0 nor
+        +-1) directly, anything else through its checks."""
+        if type(x) is sp.Symbol and type(y) is sp.Symbol:
+            return self.mul(x, y)
+        return checked_product(self, x, y)
 
     @staticmethod
     def sub(x: Any, y: Any) -> Any:
@@ -139,6 +150,13 @@ class CasadiBackend:
     @staticmethod
     def mul(x: Any, y: Any) -> Any:
         return _casadi_op(ca.OP_MUL, x, y, operator.mul)
+
+    def product(self, x: Any, y: Any) -> Any:
+        """:func:`modelgen.model.algebra.mul`: two SX operands (0 when either is a structural
+        zero) directly, anything else through its checks."""
+        if type(x) is _SX and type(y) is _SX:
+            return 0 if _IS_ZERO(x) or _IS_ZERO(y) else _BINARY(ca.OP_MUL, x, y)
+        return checked_product(self, x, y)
 
     @staticmethod
     def sub(x: Any, y: Any) -> Any:

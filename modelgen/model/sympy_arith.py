@@ -87,9 +87,25 @@ def _sort(args: list) -> None:
     """Sort ``args`` in place in SymPy's canonical order (:data:`CANONICAL`), by a key that
     orders as :meth:`sp.Basic.compare` does (:func:`canonical_key`) where it applies."""
     try:
-        args.sort(key=canonical_key)
+        args.sort(key=_remembered_key)
     except UnsupportedError:
         args.sort(key=CANONICAL)
+
+
+#: Sort keys of the terms sorted lately, by ``id`` (with the term, which keeps the id its own
+#: while remembered): a term of a sum is sorted again in every larger sum it joins
+_KEYS: dict[int, tuple[Any, tuple]] = {}
+
+
+def _remembered_key(e: Any) -> tuple:
+    entry = _KEYS.get(id(e))
+    if entry is not None and entry[0] is e:
+        return entry[1]
+    if len(_KEYS) >= MEMO_MAX:
+        _KEYS.clear()
+    key = canonical_key(e)
+    _KEYS[id(e)] = (e, key)
+    return key
 
 
 #: :meth:`sp.Basic.compare`'s order of classes by name (``ordering_of_classes``, then others

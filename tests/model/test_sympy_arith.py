@@ -93,6 +93,8 @@ class _PlainSympy(backends.SympyBackend):
     def sub(x, y):
         return x - y
 
+    product = None
+
 
 class _PlainCasadi(backends.CasadiBackend):
     """The CasADi backend with the Python operators and CasADi's sin and cos."""
@@ -109,6 +111,7 @@ class _PlainCasadi(backends.CasadiBackend):
 
     mul = staticmethod(operator.mul)
     sub = staticmethod(operator.sub)
+    product = None
 
 
 @pytest.fixture(params=["cantilever", pytest.param("beam", marks=pytest.mark.slow)])
@@ -163,3 +166,10 @@ def test_lazy_functions_build_once_on_first_access():
     assert made == [1]
     with pytest.raises(KeyError):
         functions["h"]
+
+
+def test_the_backends_products_of_symbols_are_sympys():
+    b = backends.SympyBackend()
+    x, y, z = X[:3]
+    for u, v in ((x, y), (y, x), (z, z), (X[3], X[4]), (X[4], X[5]), (x, X[6])):
+        assert _same(b.mul(u, v), u * v) and _same(b.product(u, v), u * v), (u, v)

@@ -57,6 +57,8 @@ class SympyBackend:
         +-1) directly, anything else through its checks."""
         if type(x) is sp.Symbol and type(y) is sp.Symbol:
             return self.mul(x, y)
+        if type(x) is float and type(y) is sp.Add and x not in (0.0, 1.0, -1.0):
+            return sympy_arith.scaled(x, y)  # a mass times a sum of products
         return checked_product(self, x, y)
 
     @staticmethod

@@ -18,6 +18,7 @@ like terms collected by their non-number part, numbers summed in order, zero ter
 from __future__ import annotations
 
 import functools
+import math
 from typing import Any
 
 import sympy as sp
@@ -101,11 +102,15 @@ def _remembered_key(e: Any) -> tuple:
     entry = _KEYS.get(id(e))
     if entry is not None and entry[0] is e:
         return entry[1]
+    key = canonical_key(e)
+    _remember(e, key)
+    return key
+
+
+def _remember(e: Any, key: tuple) -> None:
     if len(_KEYS) >= MEMO_MAX:
         _KEYS.clear()
-    key = canonical_key(e)
     _KEYS[id(e)] = (e, key)
-    return key
 
 
 #: :meth:`sp.Basic.compare`'s order of classes by name (``ordering_of_classes``, then others
@@ -154,7 +159,8 @@ def canonical_key(e: Any) -> tuple:
     return (_class_key(cls), len(content), *items)
 
 
-_FLOAT_KEY, _SYMBOL_KEY = _class_key(sp.Float), _class_key(sp.Symbol)
+_FLOAT_KEY, _SYMBOL_KEY, _MUL_KEY = (_class_key(sp.Float), _class_key(sp.Symbol),
+                                     _class_key(sp.Mul))
 
 
 def _finite_number(o: Any) -> bool:
@@ -194,6 +200,17 @@ def add(*terms: Any) -> Any:
         return _add([sympified(t) for t in terms])
     except UnsupportedError:
         return sp.Add(*terms)
+
+
+def scaled(c: float, total: sp.Add) -> Any:
+    """``c * total`` of a Python float ``c`` (not 0 or +-1) and a sum: ``sp.Mul(c, total)``,
+    the float distributed over the sum's terms (:func:`_scaled_sum`)."""
+    if global_parameters.evaluate and global_parameters.distribute and math.isfinite(c):
+        try:
+            return _scaled_sum(number(c), total)
+        except UnsupportedError:
+            pass
+    return sp.Mul(c, total)
 
 
 def _mul(seq: list) -> Any:
@@ -241,9 +258,10 @@ def _mul(seq: list) -> Any:
 def _scaled_sum(coeff: sp.Float, total: sp.Add) -> Any:
     """``Add(*[coeff * t for t in total.args])``, what ``Mul.flatten`` makes of a float times a
     sum. The sum was built evaluated, so its terms are canonical products with distinct
-    non-number parts; scaled, they stay distinct (nothing to collect) and need only sorting.
+    non-number parts; scaled, they stay distinct (nothing to collect) and need only sorting,
+    each by its term's key with the new coefficient's in front (:func:`_scaled_key`).
     Anything else (a term that is a number times a sum, a zero product) goes the general way."""
-    out = []
+    out, keys = [], []
     constant = None
     for t in total.args:
         if t.is_Number:
@@ -253,9 +271,9 @@ def _scaled_sum(coeff: sp.Float, total: sp.Add) -> Any:
             if not constant:
                 raise UnsupportedError
             continue
+        if t.is_commutative is not True:
+            raise UnsupportedError
         if isinstance(t, sp.Mul):
-            if t.is_commutative is not True:
-                raise UnsupportedError
             args = t.args
             if args[0].is_Number:
                 if len(args) == 2 and isinstance(args[1], sp.Add) \
@@ -265,18 +283,42 @@ def _scaled_sum(coeff: sp.Float, total: sp.Add) -> Any:
                 if not k:
                     raise UnsupportedError
                 out.append(sp.Mul._from_args((k, *args[1:]), True))
+                keys.append(_scaled_key(k, t, 3))
             else:
                 out.append(sp.Mul._from_args((coeff, *args), True))
+                keys.append(_scaled_key(coeff, t, 2))
         else:
             _base(t)
-            if t.is_commutative is not True:
-                raise UnsupportedError
             out.append(sp.Mul._from_args((coeff, t), True))
+            keys.append(_scaled_key(coeff, t, None))
     if len(out) > 1:
-        _sort(out)
+        if None in keys:
+            _sort(out)
+        else:
+            order = sorted(range(len(out)), key=keys.__getitem__)
+            for i in order:
+                _remember(out[i], keys[i])
+            out = [out[i] for i in order]
     if constant is not None:
         out.insert(0, constant)
     return out[0] if len(out) == 1 else sp.Add._from_args(out, True)
+
+
+def _scaled_key(c: Any, t: Any, kept: int | None) -> tuple | None:
+    """The sort key of ``c * t`` (a float ``c``): the product's class and length, ``c``'s key,
+    then the keys of ``t``'s non-number factors, read from ``t``'s key from item ``kept`` on
+    (2 for a product without a number, 3 for one with, None for a single factor ``t``); None
+    when ``t`` has no key (its product is then sorted the general way)."""
+    if type(c) is not sp.Float:
+        return None
+    try:
+        old = _remembered_key(t)
+    except UnsupportedError:
+        return None
+    head = (_FLOAT_KEY, 2, c._mpf_, c._prec)
+    if kept is None:
+        return (_MUL_KEY, 2, head, old)
+    return (_MUL_KEY, old[1] + (3 - kept), head, *old[kept:])
 
 
 def _add(seq: list) -> Any:

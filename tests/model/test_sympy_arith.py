@@ -173,3 +173,13 @@ def test_the_backends_products_of_symbols_are_sympys():
     x, y, z = X[:3]
     for u, v in ((x, y), (y, x), (z, z), (X[3], X[4]), (X[4], X[5]), (x, X[6])):
         assert _same(b.mul(u, v), u * v) and _same(b.product(u, v), u * v), (u, v)
+
+
+def test_a_float_times_a_sum_is_sympys():
+    b = backends.SympyBackend()
+    x, y, z = X[:3]
+    for c in (0.5, -2.0, 1e-310, float("inf"), float("nan"), 3.0):
+        for total in (x * y + z, 2.0 * x * y - z + 0.25, x**2 + sp.sin(y) * z,
+                      sp.Rational(1, 2) * x + y):
+            expected = sp.Mul(c, total)
+            assert sp.srepr(b.product(c, total)) == sp.srepr(expected), (c, total)

@@ -5,9 +5,10 @@ build M, h and g from these few operations, so that the same construction gives 
 expressions (to read) and CasADi ones (to evaluate and generate code). A backend supplies
 ``sin``, ``cos``, ``is_zero`` and ``name`` (which may replace an expression by a fresh symbol,
 as the SymPy backend does to keep expressions small, or return it unchanged, as the CasADi
-backend does), and optionally ``add_many`` (one n-ary sum), ``mul``, ``sub`` and ``product``
-(all of :func:`mul`, its checks for 0 and +-1 among them). Scalars are anything that supports
-``+ - *`` with floats; vectors are lists of 3 scalars, matrices lists of rows.
+backend does), and optionally ``add_many`` (one n-ary sum), ``mul``, ``sub``, ``product``
+(all of :func:`mul`, its checks for 0 and +-1 among them) and ``total`` (all of :func:`add`).
+Scalars are anything that supports ``+ - *`` with floats; vectors are lists of 3 scalars,
+matrices lists of rows.
 """
 
 from __future__ import annotations
@@ -30,7 +31,11 @@ class Backend(Protocol):
 
 def add(b: Backend, *terms: Scalar) -> Scalar:
     """The sum of the nonzero ``terms``, in one n-ary sum where the backend has one
-    (``b.add_many``), else term by term; 0 when every term is zero."""
+    (``b.add_many``), else term by term; 0 when every term is zero (a backend's ``total``,
+    when it has one, does all of this itself)."""
+    total = getattr(b, "total", None)
+    if total is not None:
+        return total(terms)
     kept = [t for t in terms if not b.is_zero(t)]
     if not kept:
         return 0

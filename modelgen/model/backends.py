@@ -5,6 +5,7 @@ CasADi SX, which shares subexpressions by construction."""
 from __future__ import annotations
 
 import operator
+from collections.abc import Sequence
 from typing import Any
 
 import casadi as ca
@@ -37,7 +38,22 @@ class SympyBackend:
 
     @staticmethod
     def add_many(terms: list) -> Any:
-        """One n-ary sum, the tree ``sp.Add(*terms)`` gives (:func:`sympy_arith.add`)."""
+        """One n-ary sum, the tree ``sp.Add(*terms)`` gives (:func:`sympy_arith.add`; a sum
+        of distinct products of two plain symbols, a dot product of named columns, sorted by
+        their names: what SymPy's canonical order compares for them)."""
+        names = []
+        for t in terms:
+            if type(t) is not sp.Mul or len(t.args) != 2:
+                break
+            x, y = t.args
+            if type(x) is not sp.Symbol or type(y) is not sp.Symbol \
+                    or x._assumptions0 != _PLAIN or y._assumptions0 != _PLAIN:
+                break
+            names.append((x.name, y.name))
+        else:
+            if len(set(names)) == len(names):
+                order = sorted(range(len(terms)), key=names.__getitem__)
+                return sp.Add._from_args([terms[i] for i in order], True)
         return sympy_arith.add(*terms)
 
     @staticmethod
@@ -140,6 +156,16 @@ class CasadiBackend:
         if isinstance(x, (int, float)):
             return x == 0
         return bool(x.is_zero())
+
+    @staticmethod
+    def total(terms: Sequence[Any]) -> Any:
+        """:func:`modelgen.model.algebra.add`: the nonzero terms summed left to right (0 when
+        there are none)."""
+        kept = [t for t in terms
+                if not (_IS_ZERO(t) if type(t) is _SX else CasadiBackend.is_zero(t))]
+        if not kept:
+            return 0
+        return kept[0] if len(kept) == 1 else CasadiBackend.add_many(kept)
 
     @staticmethod
     def add_many(terms: list) -> Any:

@@ -111,7 +111,7 @@ class _PlainCasadi(backends.CasadiBackend):
 
     mul = staticmethod(operator.mul)
     sub = staticmethod(operator.sub)
-    product = None
+    product = total = None
 
 
 @pytest.fixture(params=["cantilever", pytest.param("beam", marks=pytest.mark.slow)])

@@ -6,7 +6,8 @@ expressions (to read) and CasADi ones (to evaluate and generate code). A backend
 ``sin``, ``cos``, ``is_zero`` and ``name`` (which may replace an expression by a fresh symbol,
 as the SymPy backend does to keep expressions small, or return it unchanged, as the CasADi
 backend does), and optionally ``add_many`` (one n-ary sum), ``mul``, ``sub``, ``product``
-(all of :func:`mul`, its checks for 0 and +-1 among them) and ``total`` (all of :func:`add`).
+(all of :func:`mul`, its checks for 0 and +-1 among them), ``total`` (all of :func:`add`) and
+``dot_product`` (all of :func:`dot`).
 Scalars are anything that supports ``+ - *`` with floats; vectors are lists of 3 scalars,
 matrices lists of rows.
 """
@@ -83,7 +84,11 @@ def sub(b: Backend, x: Scalar, y: Scalar) -> Scalar:
 
 
 def dot(b: Backend, u: Sequence[Scalar], v: Sequence[Scalar]) -> Scalar:
-    """``u . v`` for vectors of equal length."""
+    """``u . v`` for vectors of equal length (a backend's ``dot_product``, when it has one,
+    does all of this itself)."""
+    fused = getattr(b, "dot_product", None)
+    if fused is not None:
+        return fused(u, v)
     return add(b, *(mul(b, x, y) for x, y in zip(u, v, strict=True)))
 
 

@@ -12,7 +12,7 @@ import casadi as ca
 import sympy as sp
 
 from . import sympy_arith
-from .algebra import checked_product
+from .algebra import add, checked_product
 
 #: The assumptions of a symbol made without any (commutative only)
 _PLAIN = sp.Symbol("x")._assumptions0
@@ -76,6 +76,10 @@ class SympyBackend:
         if type(x) is float and type(y) is sp.Add and x not in (0.0, 1.0, -1.0):
             return sympy_arith.scaled(x, y)  # a mass times a sum of products
         return checked_product(self, x, y)
+
+    def dot_product(self, u: Sequence[Any], v: Sequence[Any]) -> Any:
+        """:func:`modelgen.model.algebra.dot` (its products and sum, as it builds them)."""
+        return add(self, *[self.product(x, y) for x, y in zip(u, v, strict=True)])
 
     @staticmethod
     def sub(x: Any, y: Any) -> Any:
@@ -156,6 +160,18 @@ class CasadiBackend:
         if isinstance(x, (int, float)):
             return x == 0
         return bool(x.is_zero())
+
+    def dot_product(self, u: Sequence[Any], v: Sequence[Any]) -> Any:
+        """:func:`modelgen.model.algebra.dot`: the nonzero products summed left to right (two
+        SX factors multiplied directly)."""
+        terms = []
+        for x, y in zip(u, v, strict=True):
+            if type(x) is _SX and type(y) is _SX:
+                if not (_IS_ZERO(x) or _IS_ZERO(y)):
+                    terms.append(_BINARY(ca.OP_MUL, x, y))
+            else:
+                terms.append(self.product(x, y))
+        return CasadiBackend.total(terms)
 
     @staticmethod
     def total(terms: Sequence[Any]) -> Any:

@@ -93,7 +93,7 @@ class _PlainSympy(backends.SympyBackend):
     def sub(x, y):
         return x - y
 
-    product = None
+    product = dot_product = None
 
 
 class _PlainCasadi(backends.CasadiBackend):
@@ -111,7 +111,7 @@ class _PlainCasadi(backends.CasadiBackend):
 
     mul = staticmethod(operator.mul)
     sub = staticmethod(operator.sub)
-    product = total = None
+    product = total = dot_product = None
 
 
 @pytest.fixture(params=["cantilever", pytest.param("beam", marks=pytest.mark.slow)])

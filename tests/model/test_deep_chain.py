@@ -95,7 +95,6 @@ def _state(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     return q, rng.uniform(-1.5, 1.5, len(q))
 
 
-@pytest.mark.slow
 def test_deep_chain_matches_an_independent_model(model):
     assert len(model.coordinates) == 3 * LINKS + 1
     assert model.coordinates[:1 + LINKS] == ("yaw", *(f"p{k}" for k in range(1, LINKS + 1)))

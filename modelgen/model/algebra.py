@@ -5,8 +5,11 @@ build M, h and g from these few operations, so that the same construction gives 
 expressions (to read) and CasADi ones (to evaluate and generate code). A backend supplies
 ``sin``, ``cos``, ``is_zero`` and ``name`` (which may replace an expression by a fresh symbol,
 as the SymPy backend does to keep expressions small, or return it unchanged, as the CasADi
-backend does), and optionally ``add_many`` (one n-ary sum) and ``mul``. Scalars are anything
-that supports ``+ - *`` with floats; vectors are lists of 3 scalars, matrices lists of rows.
+backend does), and optionally ``add_many`` (one n-ary sum), ``mul``, ``sub``, ``product``
+(all of :func:`mul`, its checks for 0 and +-1 among them), ``total`` (all of :func:`add`) and
+``dot_product`` (all of :func:`dot`).
+Scalars are anything that supports ``+ - *`` with floats; vectors are lists of 3 scalars,
+matrices lists of rows.
 """
 
 from __future__ import annotations
@@ -30,7 +33,11 @@ class Backend(Protocol):
 
 def add(b: Backend, *terms: Scalar) -> Scalar:
     """The sum of the nonzero ``terms``, in one n-ary sum where the backend has one
-    (``b.add_many``), else term by term; 0 when every term is zero."""
+    (``b.add_many``), else term by term; 0 when every term is zero (a backend's ``total``,
+    when it has one, does all of this itself)."""
+    total = getattr(b, "total", None)
+    if total is not None:
+        return total(terms)
     kept = [t for t in terms if not b.is_zero(t)]
     if not kept:
         return 0
@@ -43,7 +50,16 @@ def add(b: Backend, *terms: Scalar) -> Scalar:
 
 
 def mul(b: Backend, x: Scalar, y: Scalar) -> Scalar:
-    """``x * y``: 0 when either is zero, the other when one is an exact +-1."""
+    """``x * y``: 0 when either is zero, the other when one is an exact +-1 (a backend's
+    ``product``, when it has one, does all of this itself)."""
+    fused = getattr(b, "product", None)
+    if fused is not None:
+        return fused(x, y)
+    return checked_product(b, x, y)
+
+
+def checked_product(b: Backend, x: Scalar, y: Scalar) -> Scalar:
+    """:func:`mul` without the backend's ``product``."""
     if b.is_zero(x) or b.is_zero(y):
         return 0
     if isinstance(x, (int, float)) and x == 1:
@@ -62,11 +78,18 @@ def sub(b: Backend, x: Scalar, y: Scalar) -> Scalar:
     """``x - y``, skipping an exact zero on either side."""
     if b.is_zero(y):
         return x
-    return -y if b.is_zero(x) else x - y
+    if b.is_zero(x):
+        return -y
+    difference = getattr(b, "sub", None)
+    return x - y if difference is None else difference(x, y)
 
 
 def dot(b: Backend, u: Sequence[Scalar], v: Sequence[Scalar]) -> Scalar:
-    """``u . v`` for vectors of equal length."""
+    """``u . v`` for vectors of equal length (a backend's ``dot_product``, when it has one,
+    does all of this itself)."""
+    fused = getattr(b, "dot_product", None)
+    if fused is not None:
+        return fused(u, v)
     return add(b, *(mul(b, x, y) for x, y in zip(u, v, strict=True)))
 
 

@@ -48,7 +48,7 @@ CONSTRUCTION = ("arm.py", "elements.py", "element_read.py", "checks.py",
                 "algebra.py", "fields/base.py", "fields/cantilever.py",
                 "fields/beam_nodes.py", "fields/condensed_beam.py", "fields/modal_beam.py",
                 "fields/registry.py", "kinematics.py", "recursive.py", "rod.py", "backends.py",
-                "symbolic.py", "derive.py", "numeric.py", "parameters.py")
+                "sympy_arith.py", "symbolic.py", "derive.py", "numeric.py", "parameters.py")
 
 
 def code_fingerprint() -> str:

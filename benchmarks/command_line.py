@@ -6,7 +6,7 @@ Run from the repository root (with modelgen installed, e.g. ``pip install -e .``
 
 Each row is the median wall time of R fresh processes (``subprocess.run``, from the start of the
 process to its exit, the interpreter's start-up and every import included), beside its target
-(issue 26, item 4) and the interpreter alone (``python -c pass``) as the baseline measured in the
+and the interpreter alone (``python -c pass``) as the baseline measured in the
 same run, and the processor time the process used (user + system: what the run costs with
 the machine to itself, where other work stretches the wall time):
 

@@ -27,6 +27,7 @@ import hashlib
 import json
 import logging
 import math
+import re
 import shutil
 from collections.abc import Callable, Mapping
 from functools import cache
@@ -59,6 +60,8 @@ RECORD_FORMAT = 1
 RECORD_MAX_BYTES = 32 * 2**20
 #: Most files a record may hold.
 MAX_FILES = 64
+#: A file name a record may hold: one plain name in the output folder (no folder, no dot first).
+_FILE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}")
 #: Largest package file hashed into the key [bytes] (the package's own sources).
 _SOURCE_MAX_BYTES = 4 * 2**20
 
@@ -147,8 +150,8 @@ def _load(path: Path, key: str, secret: bytes) -> list[NamedText] | None:
             raise ValueError("not a record of this key and format")
         if not (isinstance(files, list) and 0 < len(files) <= MAX_FILES and all(
                 isinstance(f, list) and len(f) == 2 and all(isinstance(s, str) for s in f)
-                for f in files)):
-            raise ValueError("not a list of (name, text) pairs")
+                and _FILE_NAME.fullmatch(f[0]) for f in files)):
+            raise ValueError("not a list of (file name, text) pairs")
         return [(name, text) for name, text in files]
     except UntrustedError as exc:
         log.warning("refusing the emitted-files record %s; emitting afresh", exc)

@@ -82,3 +82,24 @@ def test_the_key_follows_the_package_and_the_precision(adam_pipeline):
             for t, p in [("c", "double"), ("c", "single"), ("python", "double")]}
     assert len(keys) == 3
     assert len(reuse_mod.package_fingerprint()) == 64
+
+
+def test_a_sealed_record_naming_a_path_outside_the_folder_is_not_used(adam_pipeline, fresh,
+                                                                       tmp_path):
+    """Even under a valid MAC, a record whose file name leaves the output folder (or is
+    hidden) is refused: the files are emitted afresh and nothing lands outside."""
+    from modelgen.cache import cache_secret, seal
+
+    law = adam_pipeline.law
+    emit(law, Target.PYTHON, tmp_path / "a", reuse=True)
+    (record,) = _records(fresh)
+    key = reuse_mod.emission_key(law, "python", "double", False)
+    for name in ("../escaped.py", ".hidden.py", "sub/x.py"):
+        payload = json.dumps({"format": reuse_mod.RECORD_FORMAT, "key": key,
+                              "files": [[name, "print('planted')\n"]]},
+                             separators=(",", ":")).encode()
+        record.write_bytes(seal(record, reuse_mod.RECORD_KIND, payload, cache_secret()))
+        out = tmp_path / "out"
+        emit(law, Target.PYTHON, out, reuse=True, force=True)
+        assert not (tmp_path / "escaped.py").exists()
+        assert _texts(out) == _texts(tmp_path / "a")

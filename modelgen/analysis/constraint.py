@@ -51,9 +51,9 @@ from ..model.expression import (
     X,
     Y,
     Z,
+    evaluator,
     parse_constraint,
     plane_expression,
-    tree_function,
 )
 from ..model.settings import (
     TaskConstraintError,
@@ -99,16 +99,6 @@ def _check_canonical(text: str) -> None:
 # --------------------------------------------------------------------------------------------
 
 
-def _numpy_function(expr: sp.Expr, args: tuple[sp.Symbol, ...]) -> Any:
-    """``expr`` as a NumPy function of ``args``: walked into closures
-    (:func:`~modelgen.model.expression.tree_function`), or by SymPy's ``lambdify`` for a node
-    that walk does not know."""
-    try:
-        return tree_function(expr, args, NUMPY_FUNCTIONS)
-    except ValueError:
-        return sp.lambdify(args, expr, modules="numpy")
-
-
 @dataclass(frozen=True)
 class Constraint:
     """A constraint ``phi(p, t) = 0`` on the end-effector position (paper Eq. 1).
@@ -143,8 +133,10 @@ class Constraint:
         grad = [sp.diff(expr, s) for s in (X, Y, Z)]
         args = (X, Y, Z, T)
         object.__setattr__(self, "expr", expr)
-        object.__setattr__(self, "_value_fn", _numpy_function(expr, args))
-        object.__setattr__(self, "_grad_fns", tuple(_numpy_function(g, args) for g in grad))
+        object.__setattr__(self, "_value_fn",
+                           evaluator(expr, args, NUMPY_FUNCTIONS, "numpy"))
+        object.__setattr__(self, "_grad_fns", tuple(evaluator(g, args, NUMPY_FUNCTIONS, "numpy")
+                                                    for g in grad))
 
     def __reduce__(self) -> tuple[Any, tuple[str, str | None]]:
         return (Constraint, (self.expression, self.task_field))

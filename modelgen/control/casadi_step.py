@@ -23,7 +23,7 @@ from typing import Any
 import casadi as ca
 import sympy as sp
 
-from ..model.expression import T, X, Y, Z, tree_function
+from ..model.expression import T, X, Y, Z, evaluator
 from . import step
 from .law import ControlLaw
 
@@ -51,11 +51,9 @@ class CasadiStepBackend:
         self._position, self._jacobian = f["end_effector_position"], f["end_effector_jacobian"]
         self._mass, self._gravity = f["mass_matrix"], f["gravity_vector"]
         grad = [sp.diff(law.constraint.expr, s) for s in (X, Y, Z)]
-        try:
-            parts = [tree_function(g, (X, Y, Z, T), _CASADI_FUNCTIONS) for g in grad]
-            self._gradient = lambda *a: [part(*a) for part in parts]
-        except ValueError:  # a node the walk does not know
-            self._gradient = sp.lambdify((X, Y, Z, T), grad, modules=[_CASADI_FUNCTIONS])
+        parts = [evaluator(g, (X, Y, Z, T), _CASADI_FUNCTIONS, [_CASADI_FUNCTIONS])
+                 for g in grad]
+        self._gradient = lambda *a: [part(*a) for part in parts]
 
     def kinematics(self, theta: list, e: list) -> tuple[ca.SX, ca.SX]:
         q = ca.vertcat(*theta, *e)

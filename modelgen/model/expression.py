@@ -284,6 +284,16 @@ def tree_function(expr: sp.Expr, args: Sequence[sp.Symbol],
     return _node_function(expr, index, functions, 0)
 
 
+def evaluator(expr: sp.Expr, args: Sequence[sp.Symbol], functions: Mapping[str, Any],
+              modules: Any) -> Callable[..., Any]:
+    """:func:`tree_function` of ``expr``, or SymPy's ``lambdify`` with ``modules`` for an
+    expression holding a node the walk does not know (its derivatives may bring in such)."""
+    try:
+        return tree_function(expr, args, functions)
+    except ValueError:
+        return sp.lambdify(list(args), expr, modules=modules)
+
+
 def _node_function(node: sp.Expr, index: Mapping[sp.Symbol, int],
                    functions: Mapping[str, Any], depth: int) -> Callable[..., Any]:
     if depth > 4 * MAX_NESTING:
@@ -330,5 +340,5 @@ def _finite(value: Any, what: str) -> float:
 
 
 __all__ = ["ALLOWED_CHARACTERS", "CONSTANTS", "FUNCTIONS", "MAX_LENGTH", "MAX_NESTING",
-           "NUMPY_FUNCTIONS", "SYMBOLS", "T", "X", "Y", "Z", "parse_constraint",
+           "NUMPY_FUNCTIONS", "SYMBOLS", "T", "X", "Y", "Z", "evaluator", "parse_constraint",
            "plane_expression", "tree_function"]

@@ -24,8 +24,6 @@ from ..analysis.constraint import Constraint
 from ..errors import ModelgenError
 from ..model.arm import Arm, load_arm
 from ..model.catalogue import ARMS_DIR
-from ..model.derive import derive
-from ..model.numeric import Model
 from ..output import OutputFolder
 from ..pipeline import Pipeline, build_pipeline
 from ..viewer.picture import ARM_PICTURE
@@ -44,7 +42,13 @@ from .merit import FiguresOfMerit
 from .plant_model import SensorMap, models_text, plant_arm, sensor_map
 from .report import coordinate_units, output_names, suppression_statement, write_report
 from .reproduce_fields import in_other_field
-from .reproduce_plant import PLANT_FOLDER, against_plant, kept_groups, plant_file
+from .reproduce_plant import (
+    PLANT_FOLDER,
+    against_plant,
+    derived_plant,
+    kept_groups,
+    plant_file,
+)
 from .reproduce_report import report_notes, summary_table
 from .sensed_report import sensed_statements
 from .settled_force import SettledForce
@@ -204,7 +208,7 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     progress(f"\n{pipe.decomposition.report()}\n")
     plant_side = None
     if plant_data is not None and sensors is not None and not checking:
-        plant_side = _plant_model(plant_data, sensors, steps)
+        plant_side = derived_plant(plant_data, sensors, steps, "  the plant:")
     emitted, difference = emit_and_check(pipe, out, controller, force, steps, check=check)
     runs = Runs(all_experiments, names, controller, force, steps, all_coordinates)
     first = runs.run(pipe, emitted, out, plant=plant_side)
@@ -316,18 +320,6 @@ def _arm_picture(pipe: Pipeline, out: Path, force: bool, steps: Steps) -> str:
             f"{scene.static_label}. Grey: rigid parts (dotted: undeformed), orange: elastic "
             "parts, blue: the moving joints and their axes, green: the wall and the side the "
             "arm is on, red star: the end-effector. `modelgen view` draws it in 3-D.")
-
-
-def _plant_model(plant: Arm, sensors: SensorMap, steps: Steps) -> tuple[Model, SensorMap]:
-    """The plant's model derived (timed), the map of what the controller senses printed."""
-    steps.progress(f"  the plant: {plant.name}, field {fields.field_label(plant)}, "
-                   f"{len(plant.coordinates)} coordinates; the controller senses:")
-    for line in sensors.lines:
-        steps.progress(f"    {line}")
-    steps.begin()
-    model = derive(plant)
-    steps.done("derive the plant")
-    return model, sensors
 
 
 def _check_targets(out: Path, names: tuple[str, ...], comparisons: tuple[tuple[str, ...], ...],

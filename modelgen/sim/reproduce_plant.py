@@ -11,9 +11,10 @@ from pathlib import Path
 
 from ..model.arm import Arm
 from ..model.derive import derive
+from ..model.numeric import Model
 from ..pipeline import Pipeline
 from . import fields
-from .experiment_runs import FieldRun, Runs
+from .experiment_runs import FieldRun, Runs, Steps
 from .plant_model import SensorMap, models_text
 from .report import suppression_statement
 
@@ -33,6 +34,20 @@ def kept_groups(groups: list[tuple[str, ...]], names: tuple[str, ...] | list[str
     """The comparison groups with only the runs of ``names``, those left with two or more."""
     kept = [tuple(n for n in g if n in names) for g in groups]
     return [g for g in kept if len(g) > 1]
+
+
+def derived_plant(plant: Arm, sensors: SensorMap, steps: Steps, intro: str
+                  ) -> tuple[Model, SensorMap]:
+    """The plant's model derived (timed), after ``intro``, the plant's name, field and size
+    and the map of what the controller senses are printed."""
+    steps.progress(f"{intro} {plant.name}, field {fields.field_label(plant)}, "
+                   f"{len(plant.coordinates)} coordinates; the controller senses:")
+    for line in sensors.lines:
+        steps.progress(f"    {line}")
+    steps.begin()
+    model = derive(plant)
+    steps.done("derive the plant")
+    return model, sensors
 
 
 def against_plant(pipe: Pipeline, arm_path: Path, plant: Arm, plant_path: str | Path | None,
@@ -56,15 +71,9 @@ def against_plant(pipe: Pipeline, arm_path: Path, plant: Arm, plant_path: str | 
             settled={n: v for n, v in first.settled.items() if n in names})
         comparisons = kept_groups(comparisons, names)
     steps.progress("")
-    steps.progress(f"  the experiments again, the same controller against the plant "
-                   f"{plant.name} (field {fields.field_label(plant)}, "
-                   f"{len(plant.coordinates)} coordinates); it senses:")
-    for line in sensors.lines:
-        steps.progress(f"    {line}")
-    steps.begin()
-    model = derive(plant)
-    steps.done("derive the plant")
-    second = runs.run(pipe, emitted, out / PLANT_FOLDER, plant=(model, sensors))
+    plant_side = derived_plant(plant, sensors, steps, "  the experiments again, the same "
+                               "controller against the plant")
+    second = runs.run(pipe, emitted, out / PLANT_FOLDER, plant=plant_side)
     labels = (f"own model ({pipe.arm.name})", f"plant ({plant.name})")
     table = fields.merit_table(labels, first.figures, second.figures,
                                ({n: s.static for n, s in first.settled.items()},

@@ -487,5 +487,12 @@ def test_values_and_gradients_are_sympys_lambdify(text: str) -> None:
 def test_a_node_the_walk_does_not_know_is_named() -> None:
     from modelgen.model.expression import NUMPY_FUNCTIONS, X, tree_function
 
+    ramp = sp.Piecewise((X, X > 0), (0, True))
     with pytest.raises(ValueError, match="cannot evaluate a StrictGreaterThan node"):
-        tree_function(sp.Piecewise((X, X > 0), (0, True)), (X,), NUMPY_FUNCTIONS)
+        tree_function(ramp, (X,), NUMPY_FUNCTIONS)
+    # evaluator falls back on SymPy's lambdify for it: max(x, 0)
+    from modelgen.model.expression import evaluator
+
+    x = np.array([-1.5, 0.0, 2.5])
+    np.testing.assert_array_equal(evaluator(ramp, (X,), NUMPY_FUNCTIONS, "numpy")(x),
+                                  [0.0, 0.0, 2.5])

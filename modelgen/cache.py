@@ -268,3 +268,30 @@ def unseal(path: Path, kind: str, data: bytes, key: bytes) -> bytes:
         raise UntrustedError(f"{path}: its MAC does not verify (changed since modelgen wrote "
                              "it, written under another cache key, or copied from another name)")
     return payload
+
+
+def library_version(name: str) -> str:
+    """The installed version of the Python distribution ``name`` (e.g. ``"sympy"``), for the
+    keys of cached results: the imported module's ``__version__`` when it is loaded, else
+    the name of its ``<name>-<version>.dist-info`` folder beside the package (found without
+    importing it, which for SymPy takes a fraction of a second), else the module's
+    ``__version__`` after all; ``"unknown"`` when it is not installed."""
+    import importlib
+    import importlib.util
+    import sys
+
+    module = sys.modules.get(name)
+    if module is not None and isinstance(getattr(module, "__version__", None), str):
+        return module.__version__
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        spec = None
+    if spec is None or spec.origin is None:
+        return "unknown"
+    wanted = re.sub(r"[-_.]+", "_", name).lower()
+    for info in sorted(Path(spec.origin).parent.parent.glob("*.dist-info")):
+        stem, _, version = info.name[:-len(".dist-info")].partition("-")
+        if re.sub(r"[-_.]+", "_", stem).lower() == wanted and version:
+            return version
+    return str(getattr(importlib.import_module(name), "__version__", "unknown"))

@@ -77,8 +77,6 @@ def _float_value(node: list) -> float:
     precision]``, checked to be mpmath's normal form (an odd mantissa of exactly ``bits`` bits,
     at most ``precision``, or the zero ``0, 0, 0, 0``) with a value that is zero or within the
     range of a double."""
-    from mpmath.libmp import to_float
-
     sign = _int(node[1], "float sign", 1)
     man = _int(node[2], "float mantissa", MAX_FLOAT_PRECISION)
     exp = _int(node[3], "float exponent", 16)
@@ -103,7 +101,12 @@ def _float_value(node: list) -> float:
         raise ExprFormatError(f"bad float: a mantissa of {bc} bits beyond its precision of "
                               f"{prec} bits")
     low, high = _DOUBLE_EXPONENTS
-    value = to_float((sign, man, exp, bc)) if low <= exp + bc <= high else math.inf
+    value = math.inf
+    if low <= exp + bc <= high:  # Python's integer conversions are correctly rounded
+        try:
+            value = float(man << exp) if exp >= 0 else man / (1 << -exp)
+        except OverflowError:  # rounds up to 2**1024
+            value = math.inf
     if value == 0.0 or not math.isfinite(value):
         raise ExprFormatError(f"bad float: {'-' if sign else ''}{man}*2**{exp} is outside the "
                               "range of a double")
@@ -257,16 +260,23 @@ class ExprEncoder:
         return index
 
 
-def _symbol(node: list) -> object:
-    """A symbol node ``["S", name, assumptions]``."""
-    import sympy as sp
-    from sympy.core.assumptions import _assume_defined
-
+def _check_symbol(node: list) -> None:
+    """A symbol node ``["S", name, assumptions]``: an identifier and a mapping of names to
+    booleans (which names SymPy knows is checked when it is built)."""
     if (len(node) != 3 or not isinstance(node[1], str) or not _IDENTIFIER.fullmatch(node[1])
             or not isinstance(node[2], dict)):
         raise ExprFormatError("bad symbol node")
+    if any(not isinstance(k, str) or type(v) is not bool for k, v in node[2].items()):
+        raise ExprFormatError("bad symbol assumptions")
+
+
+def _symbol(node: list) -> object:
+    """The symbol of a checked symbol node."""
+    import sympy as sp
+    from sympy.core.assumptions import _assume_defined
+
     assumptions = node[2]
-    if any(k not in _assume_defined or type(v) is not bool for k, v in assumptions.items()):
+    if any(k not in _assume_defined for k in assumptions):
         raise ExprFormatError("bad symbol assumptions")
     return sp.Symbol(node[1], **assumptions)
 
@@ -297,16 +307,25 @@ def _build(node: list, out: list) -> object:
     return getattr(sp, node[1])(*args, evaluate=False)
 
 
-def decode_exprs(nodes: object) -> list:
-    """The SymPy expressions of a node table (as written by :class:`ExprEncoder`); raises
-    :class:`ExprFormatError` for anything unknown, malformed or beyond the limits (sizes and
-    values: see :func:`node_cost`)."""
+def check_table(nodes: object) -> None:
+    """Check a node table (as written by :class:`ExprEncoder`) without building it, so without
+    SymPy: raises :class:`ExprFormatError` for anything unknown, malformed or beyond the
+    limits (sizes and values: see :func:`node_cost`)."""
     if not isinstance(nodes, list) or len(nodes) > MAX_NODES:
         raise ExprFormatError("the node table is not a list of at most "
                               f"{MAX_NODES} nodes")
-    out: list = []
     costs: list[Cost] = []
     for node in nodes:
         costs.append(node_cost(node, nodes, costs))
+        if node[0] == "S":
+            _check_symbol(node)
+
+
+def decode_exprs(nodes: object) -> list:
+    """The SymPy expressions of a node table (as written by :class:`ExprEncoder`), after
+    :func:`check_table`'s checks (raising :class:`ExprFormatError`)."""
+    check_table(nodes)
+    out: list = []
+    for node in nodes:  # type: ignore[union-attr]
         out.append(_build(node, out))
     return out

@@ -20,79 +20,41 @@ environment pushes the end-effector along ``-n``. Write phi so that the arm live
 back along -y).
 
 Expressions are parsed by SymPy's parser after two checks: the text is one line of the
-printable ASCII characters the grammar needs (:data:`ALLOWED_CHARACTERS`: no comments, quotes,
-newlines or control characters) nested at most :data:`MAX_NESTING` levels deep, and its syntax
-tree admits only numbers, the symbols ``x, y, z, t``, arithmetic (``+ - * / ** ^``) and calls of
-the elementary functions in :data:`FUNCTIONS`; nothing else reaches the parser (no attribute
+printable ASCII characters the grammar needs (no comments, quotes, newlines or control
+characters) nested boundedly deep, and its syntax tree admits only numbers, the symbols
+``x, y, z, t``, arithmetic (``+ - * / ** ^``) and calls of the elementary functions
+(:mod:`modelgen.model.expression_text`); nothing else reaches the parser (no attribute
 access, no other names). What is emitted into code is :attr:`Constraint.canonical`, printed
-from the parsed expression, never the text as written.
+from the parsed expression, never the text as written. The canonical form, the gradient and
+the flags are worked out once per text and kept in the cache folder
+(:mod:`modelgen.model.constraint_form`); phi and its gradient are evaluated from those texts,
+so a run of an arm seen before imports no SymPy until something symbolic is asked for.
 """
 
 from __future__ import annotations
 
 import logging
-import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sympy as sp
-from sympy.printing.str import StrPrinter
 
 from ..errors import ConstraintError
 from ..model import settings as _settings
-from ..model.expression import (
-    CONSTANTS,
-    FUNCTIONS,
-    NUMPY_FUNCTIONS,
-    SYMBOLS,
-    T,
-    X,
-    Y,
-    Z,
-    evaluator,
-    parse_constraint,
-    plane_expression,
-)
+from ..model.constraint_form import ConstraintForm, constraint_form
+from ..model.expression_text import NUMPY_FUNCTIONS, plane_expression, text_function
 from ..model.settings import (
     TaskConstraintError,
 )
 from .kernels import kernels as _kernels
 
 if TYPE_CHECKING:  # pragma: no cover
+    import sympy as sp
+
     from ..model.numeric import Model
 
 log = logging.getLogger(__name__)
-
-# --------------------------------------------------------------------------------------------
-# Parsing
-# --------------------------------------------------------------------------------------------
-
-
-class _CanonicalPrinter(StrPrinter):
-    """SymPy's string printer with floats as their shortest round-trip decimal."""
-
-    def _print_Float(self, expr: sp.Float) -> str:
-        return repr(float(expr))
-
-
-_CANONICAL_TOKEN = re.compile(r"\s*(?:(?P<name>[A-Za-z]+)|(?P<number>\d+(?:\.\d*)?"
-                              r"(?:[eE][+-]?\d+)?)|(?P<op>\*\*|[-+*/()]))")
-
-
-def _check_canonical(text: str) -> None:
-    """Refuse (ConstraintError) a printed expression with anything but the allowed names,
-    numbers, operators, parentheses and spaces (SymPy printing something unexpected)."""
-    allowed = set(SYMBOLS) | set(FUNCTIONS) | set(CONSTANTS)
-    pos = 0
-    while pos < len(text.rstrip()):
-        match = _CANONICAL_TOKEN.match(text, pos)
-        if match is None or (match.group("name") and match.group("name") not in allowed):
-            raise ConstraintError(f"constraint prints as {text!r}, which has more than the "
-                                  "allowed names, numbers and operators")
-        pos = match.end()
-
 
 # --------------------------------------------------------------------------------------------
 # The constraint
@@ -124,19 +86,18 @@ class Constraint:
 
     expression: str
     task_field: str | None = field(default=None, repr=False, compare=False)
-    expr: sp.Expr = field(init=False, repr=False, compare=False)
+    _form: ConstraintForm = field(init=False, repr=False, compare=False)
     _value_fn: Any = field(init=False, repr=False, compare=False)
     _grad_fns: Any = field(init=False, repr=False, compare=False)
+    _sympy: dict[str, Any] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        expr = parse_constraint(self.expression)
-        grad = [sp.diff(expr, s) for s in (X, Y, Z)]
-        args = (X, Y, Z, T)
-        object.__setattr__(self, "expr", expr)
-        object.__setattr__(self, "_value_fn",
-                           evaluator(expr, args, NUMPY_FUNCTIONS, "numpy"))
-        object.__setattr__(self, "_grad_fns", tuple(evaluator(g, args, NUMPY_FUNCTIONS, "numpy")
-                                                    for g in grad))
+        form = constraint_form(self.expression)
+        object.__setattr__(self, "_form", form)
+        object.__setattr__(self, "_sympy", {})
+        value, gradient = self.functions(NUMPY_FUNCTIONS, "numpy")
+        object.__setattr__(self, "_value_fn", value)
+        object.__setattr__(self, "_grad_fns", gradient)
 
     def __reduce__(self) -> tuple[Any, tuple[str, str | None]]:
         return (Constraint, (self.expression, self.task_field))
@@ -176,17 +137,51 @@ class Constraint:
     @property
     def is_rheonomous(self) -> bool:
         """Whether phi depends on time."""
-        return T in self.expr.free_symbols
+        return self._form.rheonomous
 
     @property
     def is_linear(self) -> bool:
         """Whether phi is affine in the position (a plane: constant normal)."""
-        return all(not sp.diff(self.expr, s).free_symbols & {X, Y, Z} for s in (X, Y, Z))
+        return self._form.linear
+
+    @property
+    def expr(self) -> sp.Expr:
+        """phi as a SymPy expression in x, y, z, t (parsed when first asked for)."""
+        if "expr" not in self._sympy:
+            from ..model.expression import parse_constraint
+
+            self._sympy["expr"] = parse_constraint(self.expression)
+        return self._sympy["expr"]
 
     @property
     def symbolic_gradient(self) -> sp.Matrix:
         """grad phi = d phi / d p as a SymPy row (1 x 3) in x, y, z, t."""
+        import sympy as sp
+
+        from ..model.expression import X, Y, Z
+
         return sp.Matrix([[sp.diff(self.expr, s) for s in (X, Y, Z)]])
+
+    def functions(self, functions: Mapping[str, Any], modules: Any
+                  ) -> tuple[Callable[..., Any], tuple[Callable[..., Any], ...]]:
+        """phi and the three components of grad phi as functions of ``(x, y, z, t)`` on the
+        values ``functions`` works on (by the names of the grammar, and ``Pow``: NumPy's,
+        :data:`~modelgen.model.expression_text.NUMPY_FUNCTIONS`, or CasADi's): evaluated
+        from the canonical texts (:func:`~modelgen.model.expression_text.text_function`),
+        or, for a gradient that prints outside the grammar, from SymPy's expression
+        (:func:`~modelgen.model.expression.evaluator`, with ``modules`` for its fallback)."""
+        form = self._form
+        if form.gradient is not None:
+            return (text_function(form.canonical, functions),
+                    tuple(text_function(g, functions) for g in form.gradient))
+        import sympy as sp
+
+        from ..model.expression import T, X, Y, Z, evaluator
+
+        args = (X, Y, Z, T)
+        return (evaluator(self.expr, args, functions, modules),
+                tuple(evaluator(sp.diff(self.expr, s), args, functions, modules)
+                      for s in (X, Y, Z)))
 
     @property
     def canonical(self) -> str:
@@ -194,9 +189,7 @@ class Constraint:
         functions of :data:`FUNCTIONS`, the constants pi and E, numbers, operators, parentheses
         and spaces (floats as their shortest exact decimal). It parses back to phi. This, never
         the text as written, is what emitted code contains."""
-        text = _CanonicalPrinter().doprint(self.expr)
-        _check_canonical(text)
-        return text
+        return self._form.canonical
 
     def __str__(self) -> str:
         return self.expression
@@ -281,6 +274,8 @@ class Constraint:
 
     def symbolic_value(self, model: Model) -> sp.Expr:
         """phi(p(q), t) in the model's coordinate symbols ``model.symbolic.q`` (and t)."""
+        from ..model.expression import X, Y, Z
+
         p = model.symbolic.end_effector_position
         return self.expr.xreplace({X: p[0], Y: p[1], Z: p[2]})
 
@@ -289,6 +284,8 @@ class Constraint:
 
         ``grad phi`` evaluated at the symbolic end-effector position, times the symbolic
         end-effector Jacobian (both fully expanded)."""
+        from ..model.expression import X, Y, Z
+
         p = model.symbolic.end_effector_position
         jac = model.symbolic.end_effector_jacobian
         grad = self.symbolic_gradient.xreplace({X: p[0], Y: p[1], Z: p[2]})

@@ -57,7 +57,6 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 
 from ..errors import ArmError, ModelgenError, SingularMassMatrixError
 from ..model.numeric import Model
@@ -339,6 +338,8 @@ def _first_order(model: Model, q: np.ndarray, M: np.ndarray, D: np.ndarray, K: n
     nj, n = model.n_joints, M.shape[0]
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-K, -D]])
     B = np.block([[np.eye(n), np.zeros((n, n))], [np.zeros((n, n)), M]])
+    import scipy.linalg  # here: the modes' callers only
+
     s, vectors = scipy.linalg.eig(A, B)
     finite = np.isfinite(s)
     scale = np.max(np.abs(s[finite]), initial=0.0)
@@ -374,6 +375,8 @@ def _locked(model: Model, q: np.ndarray, M: np.ndarray, K: np.ndarray,
     if m == 0:
         values, vectors = np.zeros(0), np.zeros((0, 0))
     else:
+        import scipy.linalg
+
         values, vectors = scipy.linalg.eigh(K22, M22)  # M22 checked positive definite
     if np.any(values <= 0):
         log.warning("dropping %d locked mode(s) with non-positive stiffness at q = %s "

@@ -70,7 +70,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         from .view import write_run_views
 
         write_run_views(result.pipeline.model, result.out, list(result.results),
-                        experiments=args.experiments, force=args.force)
+                        experiments=result.experiments, force=args.force)
     bad = [n for n, v in result.verdicts.items() if not v.stable]
     return strict_status(args, not bad, f"{', '.join(bad)} {'is' if len(bad) == 1 else 'are'}")
 
@@ -92,7 +92,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         from .view import write_run_views
 
         write_run_views(result.pipeline.model, result.out, list(dict.fromkeys(args.experiment)),
-                        experiments=args.experiments, force=args.force)
+                        experiments=result.experiments, force=args.force)
     bad = [n for n, v in result.verdicts.items() if not v.stable]
     return strict_status(args, not bad, f"{', '.join(bad)} {'is' if len(bad) == 1 else 'are'}")
 

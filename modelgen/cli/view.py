@@ -55,9 +55,10 @@ RUN_VIEW_FRAMES = 150
 
 
 def write_run_views(model: Any, out: Path, names: Sequence[str], *,
-                    experiments: str | None, force: bool) -> list[Path]:
+                    experiments: Any, force: bool) -> list[Path]:
     """``<name>.html`` beside each run's CSV in ``out`` (the replay of :mod:`modelgen.viewer`,
-    at most :data:`RUN_VIEW_FRAMES` frames) and one ``plotly.min.js`` they share (so the
+    at most :data:`RUN_VIEW_FRAMES` frames, the desired position from ``experiments``: the
+    experiments as read, by name, or their file) and one ``plotly.min.js`` they share (so the
     pages open offline); nothing, with a note, without plotly. A run that cannot be replayed
     is named in a note and skipped."""
     import importlib.util

@@ -43,6 +43,8 @@ itself, written once in :mod:`~modelgen.control.step` over a small backend, run 
 :func:`~modelgen.control.symbolic.symbolic_step`, for code emission).
 """
 
+from typing import Any
+
 from ..model.settings import LAWS
 from .gains import (
     GENERIC_LIMITS,
@@ -67,7 +69,19 @@ from .reference import (
     damped_pinv,
     plausible_inputs,
 )
-from .symbolic import SCALAR_PARAMS, SymbolicStep, symbolic_step
+
+#: Names of :mod:`.symbolic` (the program builder for code emission, on SymPy), imported when
+#: first used, so that a run of the law never imports SymPy.
+_SYMBOLIC = ("SCALAR_PARAMS", "SymbolicStep", "symbolic_step")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _SYMBOLIC:
+        from . import symbolic
+
+        return getattr(symbolic, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "GENERIC_LIMITS", "INTEGRATOR_HORIZON", "LAWS", "NONNEGATIVE_PARAMS", "POSITIVE_PARAMS",

@@ -3,7 +3,7 @@
 
 :func:`casadi_step` runs :func:`~modelgen.control.step.control_step` once on a backend whose
 scalars are CasADi ``SX`` (the model's kinematics and rigid dynamics are its CasADi
-functions, the constraint's gradient its SymPy expression turned into SX) and wraps the result
+functions, the constraint's gradient its canonical texts evaluated on SX) and wraps the result
 as a :class:`casadi.Function` of the measured signals, the references and the controller's
 state. Its value is the reference implementation's (the refusals excepted: a refused step is
 not differentiable); its Jacobians, by automatic differentiation, are the linear controller of
@@ -21,14 +21,12 @@ from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
-import sympy as sp
 
-from ..model.expression import T, X, Y, Z, evaluator
 from . import step
 from .law import ControlLaw
 
 #: The elementary functions of a constraint as CasADi functions (the names of
-#: :data:`modelgen.model.expression.FUNCTIONS`, as SymPy's printer names them).
+#: :data:`modelgen.model.expression_text.FUNCTION_NAMES`, as SymPy's printer names them).
 _CASADI_FUNCTIONS: dict[str, Any] = {
     "sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "exp": ca.exp, "log": ca.log,
     "sqrt": ca.sqrt, "Abs": ca.fabs, "abs": ca.fabs, "asin": ca.asin, "acos": ca.acos,
@@ -50,9 +48,7 @@ class CasadiStepBackend:
         f = law.model.functions
         self._position, self._jacobian = f["end_effector_position"], f["end_effector_jacobian"]
         self._mass, self._gravity = f["mass_matrix"], f["gravity_vector"]
-        grad = [sp.diff(law.constraint.expr, s) for s in (X, Y, Z)]
-        parts = [evaluator(g, (X, Y, Z, T), _CASADI_FUNCTIONS, [_CASADI_FUNCTIONS])
-                 for g in grad]
+        _, parts = law.constraint.functions(_CASADI_FUNCTIONS, [_CASADI_FUNCTIONS])
         self._gradient = lambda *a: [part(*a) for part in parts]
 
     def kinematics(self, theta: list, e: list) -> tuple[ca.SX, ca.SX]:

@@ -16,19 +16,16 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import sympy as sp
-
 from .._version import __version__
 from ..errors import ModelgenError
-from ..model.numeric import Model
-from .ccheck import check_context
-from .spec import EmissionSpec, build_model_spec
-from .targets import C_NAME_LIMIT, Target, c_prefix, check_precision, render_context
-from .vectors import Vectors, controller_vectors, model_vectors
+from .target_kinds import Target, check_precision
 
 if TYPE_CHECKING:  # pragma: no cover - the law's spec imports the control package
     from ..control import ControlLaw
+    from ..model.numeric import Model
     from .law_spec import build_spec
+    from .spec import EmissionSpec, build_model_spec
+    from .vectors import Vectors
 
 log = logging.getLogger(__name__)
 
@@ -71,6 +68,11 @@ def render(spec: EmissionSpec, target: Target, precision: str = "double",
     ``vectors`` (C), also the test vectors and their check (``make check``); ``mcu`` (C): the
     manifest records the Cortex-M4F build (:mod:`modelgen.emit.mcu`) where its toolchain is
     on PATH."""
+    import sympy as sp
+
+    from .ccheck import check_context
+    from .targets import C_NAME_LIMIT, c_prefix, render_context
+
     env = _environment(target)
     if target is Target.C:
         prefix = c_prefix(spec)
@@ -158,6 +160,7 @@ def _law_files(law: ControlLaw, target: Target, precision: str, mcu: bool
     """The rendered files of :func:`emit`."""
     from .estimator_spec import estimator_files
     from .law_spec import build_spec
+    from .vectors import controller_vectors
 
     spec = build_spec(law)
     vectors = None
@@ -182,6 +185,9 @@ def emit_model(model: Model, target: Target | str, out_dir: str | Path, *,
     p(q), J(q) and the forward dynamics (:func:`~modelgen.emit.spec.build_model_spec`); C
     also gets test vectors of the model's functions and their check. The same rules for
     existing files, ``precision`` and ``mcu`` as :func:`emit`."""
+    from .spec import build_model_spec
+    from .vectors import model_vectors
+
     target = Target(target) if isinstance(target, str) else target
     single = check_precision(precision, target)
     spec = build_model_spec(model, single)
@@ -213,10 +219,16 @@ def _is_generated(path: Path) -> bool:
 
 
 def __getattr__(name: str) -> Any:
-    """``build_spec``, imported from :mod:`.law_spec` on first use, so that model-only emission
-    (:func:`emit_model`, :mod:`.spec`, :mod:`.targets`) never imports the control package."""
+    """``build_spec`` (from :mod:`.law_spec`) and ``build_model_spec`` (from :mod:`.spec`),
+    imported on first use: model-only emission (:func:`emit_model`, :mod:`.spec`,
+    :mod:`.targets`) never imports the control package, and an emission whose files come from
+    the cache (:mod:`.reuse`) imports neither, nor SymPy."""
     if name == "build_spec":
         from .law_spec import build_spec
 
         return build_spec
+    if name == "build_model_spec":
+        from .spec import build_model_spec
+
+        return build_model_spec
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

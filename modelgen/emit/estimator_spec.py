@@ -18,7 +18,8 @@ from ..control.estimator_program import EstimatorProgram, estimator_program
 from ..model.fields.strain import uncovered_gauges
 from ..model.measurement import force_program
 from ..program import Program
-from .targets import Target, TargetConfig
+from .target_kinds import Target
+from .targets import TargetConfig
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..control.law import ControlLaw

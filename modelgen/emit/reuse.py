@@ -38,6 +38,7 @@ from .._version import __version__
 from ..cache import (
     UntrustedError,
     cache_secret,
+    library_version,
     read_trusted,
     safe_stem,
     seal,
@@ -58,6 +59,8 @@ RECORD_KIND = "emitted"
 RECORD_FORMAT = 1
 #: Largest record read [bytes].
 RECORD_MAX_BYTES = 32 * 2**20
+#: The libraries that print and render, whose versions are in the key.
+LIBRARIES = ("sympy", "casadi", "numpy", "jinja2")
 #: Most files a record may hold.
 MAX_FILES = 64
 #: A file name a record may hold: one plain name in the output folder (no folder, no dot first).
@@ -113,15 +116,10 @@ def _plain(value: Any, depth: int = 0) -> Any:
 def emission_key(law: ControlLaw, target: str, precision: str, mcu: bool) -> str:
     """The key of ``law``'s files for ``target`` (``c`` or ``python``) in ``precision`` (module
     docstring)."""
-    import casadi as ca
-    import jinja2
-    import numpy as np
-    import sympy as sp
-
     toolchain = shutil.which("arm-none-eabi-gcc") if mcu else None
     data = {
         "format": RECORD_FORMAT, "modelgen": __version__, "package": package_fingerprint(),
-        "libraries": [sp.__version__, ca.__version__, np.__version__, jinja2.__version__],
+        "libraries": [library_version(name) for name in LIBRARIES],
         "target": target, "precision": precision, "mcu": mcu, "toolchain": toolchain,
         "arm": _plain(law.model.arm), "constraint": law.constraint.canonical,
         "decomposition": _plain(law.decomposition), "gains": _plain(law.gains),
@@ -193,5 +191,5 @@ def emitted_files(law: ControlLaw, target: str, precision: str, mcu: bool,
     return files, False
 
 
-__all__ = ["MAX_FILES", "NamedText", "RECORD_FORMAT", "RECORD_KIND", "RECORD_MAX_BYTES",
-           "emission_key", "emitted_files", "package_fingerprint"]
+__all__ = ["LIBRARIES", "MAX_FILES", "NamedText", "RECORD_FORMAT", "RECORD_KIND",
+           "RECORD_MAX_BYTES", "emission_key", "emitted_files", "package_fingerprint"]

@@ -6,7 +6,6 @@ branches on the language.
 
 from __future__ import annotations
 
-import enum
 import re
 import textwrap
 from collections.abc import Callable
@@ -19,6 +18,7 @@ from ..errors import ModelgenError
 from ..program import Program
 from .printers import CPrinter, PythonPrinter, _float_literal, single_literal
 from .spec import EmissionSpec, FunctionSpec, Member, SpecError
+from .target_kinds import PRECISIONS, Target, check_precision
 
 
 @dataclass(frozen=True)
@@ -81,32 +81,6 @@ PYTHON = TargetConfig(
     let="{name} = {code}", store="{target} = {code}", comment="#", inf="inf",
     param_check="{x} {op} {zero} and {x} < inf", status_macro="STATUS_{name}",
     heading=("# ---- ", "#      ", ""))
-
-
-#: The precisions of emitted C: the C type of every real and the printer's ``single`` flag.
-PRECISIONS = {"double": "double", "single": "float"}
-
-
-def check_precision(precision: str, target: Target) -> bool:
-    """Whether ``precision`` is single (raises :class:`ModelgenError` for an unknown one, or
-    single precision for a target other than C)."""
-    if precision not in PRECISIONS:
-        raise ModelgenError(f"precision: unknown {precision!r} (double or single)")
-    if precision == "single" and target is not Target.C:
-        raise ModelgenError("precision: single precision is for --lang c only (the emitted "
-                            "Python computes in NumPy's double)")
-    return precision == "single"
-
-
-class Target(enum.Enum):
-    """The languages modelgen emits."""
-
-    C = "c"
-    PYTHON = "python"
-
-    @property
-    def config(self) -> TargetConfig:
-        return {Target.C: C, Target.PYTHON: PYTHON}[self]
 
 
 def _storage(members: tuple[Member, ...], record: Callable[[str], str]

@@ -18,12 +18,12 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import casadi as ca
-import sympy as sp
 
 from .._version import __version__
 from ..cache import (
     UntrustedError,
     cache_secret,
+    library_version,
     read_trusted,
     safe_stem,
     seal,
@@ -48,7 +48,8 @@ CONSTRUCTION = ("arm.py", "elements.py", "element_read.py", "checks.py",
                 "algebra.py", "fields/base.py", "fields/cantilever.py",
                 "fields/beam_nodes.py", "fields/condensed_beam.py", "fields/modal_beam.py",
                 "fields/registry.py", "kinematics.py", "recursive.py", "rod.py", "backends.py",
-                "sympy_arith.py", "symbolic.py", "derive.py", "numeric.py", "parameters.py")
+                "sympy_backend.py", "sympy_arith.py", "symbolic.py", "derive.py", "numeric.py",
+                "parameters.py")
 
 
 def code_fingerprint() -> str:
@@ -65,7 +66,7 @@ def cache_key(arm: Arm, *, symbolic_parameters: bool = False) -> str:
     """Hash of the description (its links' fields among it), whether the physical parameters
     are kept as symbols, modelgen's version and derivation code."""
     text = (f"{arm.fingerprint()}|{__version__}|{CACHE_FORMAT}|"
-            f"{sp.__version__}|{ca.__version__}|{code_fingerprint()}")
+            f"{library_version('sympy')}|{ca.__version__}|{code_fingerprint()}")
     if symbolic_parameters:
         text += "|symbolic-parameters"
     return hashlib.sha256(text.encode()).hexdigest()

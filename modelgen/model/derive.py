@@ -23,20 +23,20 @@ with ``q = [theta; e]`` ordered as ``arm.coordinates``, ``V_e`` the strain energ
 from __future__ import annotations
 
 import contextlib
+import functools
 import gc
 import logging
 import threading
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
-import sympy as sp
 
 from ..cache import trusted_dir
 from ..errors import ArmError, ModelgenError
 from .arm import Arm
-from .backends import CasadiBackend, SympyBackend
+from .backends import CasadiBackend
 from .cached import (
     cache_key,
     entry_path,
@@ -59,6 +59,11 @@ from .singular import (
     refuse_without_inertia,
 )
 from .symbolic import SymbolicModel
+
+if TYPE_CHECKING:  # pragma: no cover
+    from pathlib import Path
+
+    import sympy as sp
 
 log = logging.getLogger(__name__)
 
@@ -111,6 +116,10 @@ def derive_symbolic(arm: Arm, *, symbolic_parameters: bool = False) -> SymbolicM
     With ``symbolic_parameters`` the walk runs on :func:`~modelgen.model.parameters.parameterise`'s
     copy of ``arm`` (physical numbers as named symbols, their values kept in
     :attr:`SymbolicModel.parameters`) and every float of the data's precision is made exact."""
+    import sympy as sp
+
+    from .sympy_backend import SympyBackend
+
     parameters: tuple[tuple[sp.Symbol, float], ...] = ()
     walked = arm
     if symbolic_parameters:
@@ -154,6 +163,8 @@ def derive_symbolic(arm: Arm, *, symbolic_parameters: bool = False) -> SymbolicM
 def _gradient(expr: sp.Expr, qs: Sequence[sp.Symbol]) -> list:
     """``[d expr / d q for q in qs]``; a sum is differentiated term by term, each term only by
     the coordinates in it (a strain energy of many coordinates has many short terms)."""
+    import sympy as sp
+
     terms = expr.args if isinstance(expr, sp.Add) else (expr,)
     wanted = set(qs)
     by_symbol: dict = {}
@@ -332,12 +343,12 @@ def derive(arm: Arm, *, use_cache: bool = True, symbolic_parameters: bool = Fals
         if folder is not None:
             key = cache_key(arm, symbolic_parameters=symbolic_parameters)
             path = entry_path(folder, arm, key)
-            symbolic = load_entry(path, key,
-                                  lambda data: _decode(data, arm, symbolic_parameters))
-            if symbolic is not None:
+            data = load_entry(path, key, lambda data: _checked(data, arm, symbolic_parameters))
+            if data is not None:
                 functions = derive_casadi(arm)
-                return Model(arm, symbolic, functions, time.perf_counter() - start,
-                             from_cache=True)
+                return Model(arm, functools.partial(_built, data, arm, symbolic_parameters,
+                                                    path, key),
+                             functions, time.perf_counter() - start, from_cache=True)
         symbolic = derive_symbolic(arm, symbolic_parameters=symbolic_parameters)
         functions = derive_casadi(arm)
     if path is not None and key is not None:
@@ -360,17 +371,34 @@ def _cyclic_gc_paused() -> Iterator[None]:
             gc.enable()
 
 
-def _decode(data: Any, arm: Arm, symbolic_parameters: bool = False) -> SymbolicModel:
-    """The symbolic model of a cache entry's data, checked to be in ``arm``'s coordinates
-    (and to carry parameters exactly when asked for them)."""
-    symbolic = SymbolicModel.from_data(data)
+def _checked(data: Any, arm: Arm, symbolic_parameters: bool = False) -> Any:
+    """A cache entry's data, checked without building it (:meth:`SymbolicModel.check_data`)
+    and checked to be in ``arm``'s coordinates (and to carry parameters exactly when asked for
+    them); raises ValueError otherwise."""
+    SymbolicModel.check_data(data)
+    nodes = data["nodes"]
     expected = ({p.name for p in parameterise(arm).parameters} if symbolic_parameters
                 else set())
-    if not {s.name for s, _ in symbolic.parameters} <= expected:
+    if not {nodes[s][1] for s, _ in data.get("parameters", [])} <= expected:
         raise ValueError("the entry's parameters are not the arm's")
-    if ([s.name for s in symbolic.q] != list(arm.coordinates)
-            or [s.name for s in symbolic.qd] != [f"{c}_dot" for c in arm.coordinates]):
+    if ([nodes[i][1] for i in data["q"]] != list(arm.coordinates)
+            or [nodes[i][1] for i in data["qd"]] != [f"{c}_dot" for c in arm.coordinates]):
         raise ValueError("the entry's coordinates are not the arm's")
+    return data
+
+
+def _built(data: Any, arm: Arm, symbolic_parameters: bool, path: Path, key: str
+           ) -> SymbolicModel:
+    """The symbolic model of a checked cache entry's data (:func:`_checked`), built when a
+    model read from the cache is first asked for its equations; an entry that still does not
+    build (what only SymPy can tell) is warned about, derived afresh and stored again."""
+    try:
+        with _cyclic_gc_paused():
+            return SymbolicModel.from_data(data)
+    except Exception as exc:  # noqa: BLE001 - a broken entry is rebuilt, never fatal
+        log.warning("ignoring unreadable cache entry %s (%s); rebuilding", path, str(exc)[:200])
+    symbolic = derive_symbolic(arm, symbolic_parameters=symbolic_parameters)
+    store_entry(path, key, symbolic.to_data)
     return symbolic
 
 

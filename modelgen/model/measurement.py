@@ -127,7 +127,7 @@ def measurement_symbolic(arm: Arm) -> tuple[tuple[Any, ...], Any, tuple[Any, ...
     readings, every intermediate substituted."""
     import sympy as sp
 
-    from .backends import SympyBackend
+    from .sympy_backend import SympyBackend
 
     q = tuple(sp.Symbol(name) for name in arm.coordinates)
     f_n = sp.Symbol("f_n")
@@ -147,9 +147,9 @@ def force_program(arm: Arm, normal: Any) -> tuple[tuple[Any, ...], list, list]:
     them and the coordinates' symbols ``q``; none without a force sensor."""
     import sympy as sp
 
-    from .backends import SympyBackend
     from .fields import check_fields
     from .kinematics import walk_chain
+    from .sympy_backend import SympyBackend
 
     q = tuple(sp.Symbol(name) for name in arm.coordinates)
     mm = measurement_model(arm)

@@ -10,6 +10,7 @@ matrix met in the forward dynamics is named (:mod:`modelgen.model.singular`).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import casadi as ca
@@ -34,10 +35,10 @@ class Model:
     results).
     """
 
-    def __init__(self, arm: Arm, symbolic: SymbolicModel, functions: dict[str, ca.Function],
-                 derive_seconds: float, from_cache: bool):
+    def __init__(self, arm: Arm, symbolic: SymbolicModel | Callable[[], SymbolicModel],
+                 functions: dict[str, ca.Function], derive_seconds: float, from_cache: bool):
         self.arm = arm
-        self.symbolic = symbolic
+        self._symbolic = symbolic
         self.functions = functions
         self.derive_seconds = derive_seconds
         self.from_cache = from_cache
@@ -47,6 +48,14 @@ class Model:
         self.station_names: tuple[str, ...] = tuple(
             e.name for e in arm.chain if isinstance(e, (ElasticLink, *MASS_ELEMENTS)))
         self._compiled: Any = None  # a modelgen.model.compiled.CompiledModel after compile()
+
+    @property
+    def symbolic(self) -> SymbolicModel:
+        """The equations in SymPy (:class:`~modelgen.model.symbolic.SymbolicModel`); a model
+        read from the cache builds them from the entry when first asked for."""
+        if not isinstance(self._symbolic, SymbolicModel):
+            self._symbolic = self._symbolic()
+        return self._symbolic
 
     @property
     def n(self) -> int:

@@ -31,13 +31,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields, replace
 from functools import lru_cache
-from typing import Any
-
-import sympy as sp
+from typing import TYPE_CHECKING, Any
 
 from ..errors import ArmError
 from .arm import Arm
 from .elements import ElasticLink, Joint, Offset, PointMass, RigidBody
+
+if TYPE_CHECKING:  # pragma: no cover
+    import sympy as sp
 
 _AXES = "xyz"
 #: Largest denominator an exact number of the data's precision may have (data carry at most a
@@ -103,6 +104,8 @@ class _Table:
             positive: bool = False) -> Any:
         """The symbol ``name`` standing for ``value`` (returned unchanged when it is 0:
         structure, not data)."""
+        import sympy as sp
+
         if value == 0:
             return value
         if name in self.taken:
@@ -268,6 +271,8 @@ def exact_number(x: float) -> sp.Expr:
     (0.7071... -> sqrt(2)/2, from a normalised axis); any other number (one computed from the
     data, such as a damping coefficient from a natural frequency) stays a float, which views
     print rounded."""
+    import sympy as sp
+
     if x == int(x):
         return sp.Integer(int(x))
     decimal = sp.Rational(repr(float(x)))
@@ -282,6 +287,8 @@ def exact_number(x: float) -> sp.Expr:
 def exact_numbers(expr: sp.Expr) -> sp.Expr:
     """``expr`` with every float of the data's precision replaced by :func:`exact_number` of
     it."""
+    import sympy as sp
+
     floats = expr.atoms(sp.Float)
     if not floats:
         return expr

@@ -20,7 +20,8 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from ..errors import ArmError, ConstraintError, FieldError
-from .expression import parse_constraint, plane_expression
+from .constraint_form import constraint_form
+from .expression_text import plane_expression
 from .reader import MAX_INTEGER, FieldReader, Vector3
 
 #: The control laws: Eq. (17)-(18) and Eq. (16).
@@ -187,7 +188,7 @@ def read_task(value: Any, *, source: str | None = None,
 
 def _expression(r: FieldReader, text: Any, path: str) -> str:
     try:
-        parse_constraint(text)
+        constraint_form(text)
     except ConstraintError as exc:
         raise r.fail(path, str(exc)) from None
     return text

@@ -7,14 +7,16 @@ Built by :func:`modelgen.model.derive.derive_symbolic`.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import sympy as sp
+from ..expr_format import ExprEncoder, check_table, decode_exprs
 
-from ..expr_format import ExprEncoder, decode_exprs
+if TYPE_CHECKING:  # pragma: no cover
+    import sympy as sp
 
 #: The outputs every model has; the order is the order of the CasADi functions' outputs.
 OUTPUTS = ("mass_matrix", "bias_vector", "gravity_vector", "elastic_force", "stiffness_matrix",
@@ -84,6 +86,8 @@ class SymbolicModel:
     @property
     def parameter_values(self) -> dict[sp.Symbol, sp.Float]:
         """Each parameter symbol -> its value as a SymPy float (to substitute)."""
+        import sympy as sp
+
         return {s: sp.Float(v) for s, v in self.parameters}
 
     def with_values(self) -> SymbolicModel:
@@ -100,6 +104,8 @@ class SymbolicModel:
     def lambdify(self, key: str) -> Any:
         """A NumPy function ``f(q, qd)`` of output ``key``, evaluated from the compact program
         (SymPy's code printer, independent of CasADi)."""
+        import sympy as sp
+
         values = self.parameter_values
         defs = [(s, e.xreplace(values)) for s, e in self.used_definitions((key,))]
         return sp.lambdify([list(self.q), list(self.qd)], self.compact[key].xreplace(values),
@@ -107,6 +113,8 @@ class SymbolicModel:
 
     def operation_count(self, keys: tuple[str, ...] | None = None) -> int:
         """Operations in the compact program for ``keys`` (default: all outputs)."""
+        import sympy as sp
+
         keys = keys or tuple(self.compact)
         defs = self.used_definitions(keys)
         return int(sum(sp.count_ops(e) for _, e in defs)
@@ -125,40 +133,64 @@ class SymbolicModel:
         return {"nodes": enc.nodes, "q": q, "qd": qd, "definitions": definitions,
                 "compact": compact, "parameters": parameters}
 
-    @classmethod
-    def from_data(cls, data: Any) -> SymbolicModel:
-        """The model of :meth:`to_data` output, structurally identical to the original; raises
-        ValueError (or another Exception) for malformed data."""
-        nodes = decode_exprs(data["nodes"])
+    @staticmethod
+    def check_data(data: Any) -> None:
+        """Check :meth:`to_data` output without building it (so without SymPy): the node
+        table (:func:`~modelgen.expr_format.check_table`), every reference, that coordinates,
+        definitions and parameters are symbols, that no other symbol occurs, the names of
+        intermediates (``_v<N>``) and parameters, the parameter values and the matrices'
+        sizes. Raises ValueError (or another Exception) for malformed data."""
+        nodes = data["nodes"]
+        check_table(nodes)
 
-        def node(i: Any, symbol: bool = False) -> Any:
+        def ref(i: Any, symbol: bool = False) -> int:
             if type(i) is not int or not 0 <= i < len(nodes):
                 raise ValueError(f"bad node reference {str(i)[:40]!r}")
-            if symbol and not isinstance(nodes[i], sp.Symbol):
+            if symbol and nodes[i][0] != "S":
                 raise ValueError("a coordinate or definition is not a symbol")
-            return nodes[i]
+            return i
 
-        q = tuple(node(i, True) for i in data["q"])
-        qd = tuple(node(i, True) for i in data["qd"])
-        definitions = tuple((node(s, True), node(e)) for s, e in data["definitions"])
-        parameters = tuple((node(s, True), _finite(v)) for s, v in data.get("parameters", []))
-        allowed = set(q) | set(qd) | {s for s, _ in definitions} | {s for s, _ in parameters}
-        if any(isinstance(x, sp.Symbol) and x not in allowed for x in nodes):
+        def identity(node: list) -> tuple[str, str]:  # what tells two symbols apart
+            return node[1], json.dumps(node[2], sort_keys=True)
+
+        q = [ref(i, True) for i in data["q"]]
+        qd = [ref(i, True) for i in data["qd"]]
+        definitions = [(ref(s, True), ref(e)) for s, e in data["definitions"]]
+        parameters = [(ref(s, True), _finite(v)) for s, v in data.get("parameters", [])]
+        symbols = q + qd + [s for s, _ in definitions] + [s for s, _ in parameters]
+        allowed = {identity(nodes[i]) for i in symbols}
+        if any(node[0] == "S" and identity(node) not in allowed for node in nodes):
             raise ValueError("a symbol that is neither an input nor a definition")
-        if any(not re.fullmatch(r"_v\d+", s.name) for s, _ in definitions):
+        if any(not re.fullmatch(r"_v\d+", nodes[s][1]) for s, _ in definitions):
             raise ValueError("a definition symbol that is not an intermediate _v<N>")
-        inputs = {s.name for s in q + qd}
-        names = [s.name for s, _ in parameters]
+        inputs = {nodes[i][1] for i in q + qd}
+        names = [nodes[s][1] for s, _ in parameters]
         if (len(set(names)) != len(names)
                 or any(n in inputs or re.fullmatch(r"_v\d+", n) for n in names)):
             raise ValueError("a parameter named like a coordinate, an intermediate or another "
                              "parameter")
-        compact = {}
         for key in OUTPUTS:
             rows, cols, flat = data["compact"][key]
             if type(rows) is not int or type(cols) is not int or len(flat) != rows * cols:
                 raise ValueError(f"bad matrix {key}")
-            compact[key] = sp.Matrix(rows, cols, [node(i) for i in flat])
+            for i in flat:
+                ref(i)
+
+    @classmethod
+    def from_data(cls, data: Any) -> SymbolicModel:
+        """The model of :meth:`to_data` output, structurally identical to the original, after
+        :meth:`check_data`'s checks; raises ValueError (or another Exception) for malformed
+        data."""
+        import sympy as sp
+
+        cls.check_data(data)
+        nodes = decode_exprs(data["nodes"])
+        q = tuple(nodes[i] for i in data["q"])
+        qd = tuple(nodes[i] for i in data["qd"])
+        definitions = tuple((nodes[s], nodes[e]) for s, e in data["definitions"])
+        parameters = tuple((nodes[s], float(v)) for s, v in data.get("parameters", []))
+        compact = {key: sp.Matrix(rows, cols, [nodes[i] for i in flat])
+                   for key in OUTPUTS for rows, cols, flat in (data["compact"][key],)}
         return cls(q=q, qd=qd, definitions=definitions, compact=compact, parameters=parameters)
 
     mass_matrix = property(lambda self: self.expanded("mass_matrix"))

@@ -2,19 +2,21 @@
 deflections and the posture touching the wall.
 
 :func:`static_equilibrium` solves the full static equations of the plant (joints and
-deflections, the wall's penalty spring, the drives' torques at rest) with SciPy's ``hybr``;
-the deflections alone (:func:`static_deflections`) and the touching posture
-(:func:`touching_posture`) are the solver of :mod:`modelgen.analysis.statics`.
+deflections, the wall's penalty spring, the drives' torques at rest) by Newton's method (a
+finite-difference Jacobian, kept while it converges, and halved steps), and with SciPy's
+``hybr`` where Newton does not converge; the deflections alone (:func:`static_deflections`)
+and the touching posture (:func:`touching_posture`) are the solver of
+:mod:`modelgen.analysis.statics`.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import optimize
 
 from ..analysis import statics
 from ..model.numeric import Model
@@ -58,7 +60,8 @@ def static_equilibrium(model: Model, wall: Wall | None, theta_guess: Any, e_gues
     theta_guess : (n_joints,) [rad]; e_guess : (m,) [m] (default zeros).
     joint_torque_fn : tau_joint(q) (n,) -> (n_joints,) [N m], the drives' torques at rest (for
         the paper's law with a velocity servo: ``Lambda theta_dot_com(q)``); None for zero.
-    tol : tolerance on the solution (scipy.optimize.root, 'hybr').
+    tol : relative tolerance on the solution's last step (Newton's, or
+        scipy.optimize.root's 'hybr' where Newton does not converge).
 
     Raises
     ------
@@ -75,17 +78,80 @@ def static_equilibrium(model: Model, wall: Wall | None, theta_guess: Any, e_gues
     def fun(x: np.ndarray) -> np.ndarray:
         return static_residual(model, wall, x, joint_torque_fn) * scale
 
-    sol = optimize.root(fun, x0, method="hybr", tol=tol)
-    q = sol.x
+    q = newton_root(fun, x0, tol=tol)
+    message = "Newton's method converged"
+    if q is None:
+        from scipy import optimize
+
+        sol = optimize.root(fun, x0, method="hybr", tol=tol)
+        q, message = sol.x, sol.message if not sol.success else ""
     residual = float(np.linalg.norm(static_residual(model, wall, q, joint_torque_fn)))
-    if not sol.success and residual > 1e-6:
-        raise RuntimeError(f"static equilibrium not found: {sol.message} "
+    if message and residual > 1e-6:
+        raise RuntimeError(f"static equilibrium not found: {message} "
                            f"(residual {residual:.3g})")
     p = model.end_effector_position(q)
     f_n = wall.normal_force(p) if wall is not None else 0.0
     tau = (np.asarray(joint_torque_fn(q), dtype=float).reshape(-1) if joint_torque_fn
            else np.zeros(nj))
     return StaticEquilibrium(q=q, p=p, f_n=f_n, tau=tau, residual=residual)
+
+
+#: The most iterations (each one residual, plus n for a new Jacobian) Newton's method takes.
+NEWTON_MAX_ITER = 60
+
+
+def newton_root(fun: Callable[[np.ndarray], np.ndarray], x0: np.ndarray, *, tol: float = 1e-10,
+                max_iter: int = NEWTON_MAX_ITER) -> np.ndarray | None:
+    """A root of ``fun`` (n,) -> (n,) near ``x0`` (n,) by Newton's method, or None where it
+    does not converge within ``max_iter`` iterations.
+
+    The Jacobian is a forward difference (steps of sqrt(eps) relative, 1e-3 at least in
+    magnitude), kept from step to step while the residual at least halves (the chord method)
+    and formed anew otherwise; a step that does not lower the residual is halved (at most 20
+    times). Converged when the last step is within ``tol`` of the solution's size
+    (``|dx| <= tol (|x| + tol)``, MINPACK's test) or the residual is exactly zero."""
+    x = np.array(x0, dtype=float).reshape(-1)
+    r = np.asarray(fun(x), dtype=float)
+    norm = float(np.linalg.norm(r))
+    jacobian = None
+    for _ in range(max_iter):
+        if not math.isfinite(norm):
+            return None
+        if norm == 0.0:
+            return x
+        if jacobian is None:
+            jacobian = _forward_jacobian(fun, x, r)
+        try:
+            dx = np.linalg.solve(jacobian, -r)
+        except np.linalg.LinAlgError:
+            return None
+        for _halving in range(20):
+            x_new = x + dx
+            r_new = np.asarray(fun(x_new), dtype=float)
+            norm_new = float(np.linalg.norm(r_new))
+            if norm_new < norm:
+                break
+            dx = 0.5 * dx
+        else:
+            return None
+        if norm_new > 0.5 * norm:
+            jacobian = None  # slow progress: a fresh Jacobian at the next iterate
+        x, r, norm = x_new, r_new, norm_new
+        if float(np.linalg.norm(dx)) <= tol * (float(np.linalg.norm(x)) + tol):
+            return x
+    return None
+
+
+def _forward_jacobian(fun: Callable[[np.ndarray], np.ndarray], x: np.ndarray,
+                      r: np.ndarray) -> np.ndarray:
+    """d fun / dx at ``x`` (fun(x) = ``r``) by forward differences, shape (n, n)."""
+    jacobian = np.empty((r.size, x.size))
+    for j in range(x.size):
+        h = math.sqrt(np.finfo(float).eps) * max(abs(x[j]), 1e-3)
+        shifted = x.copy()
+        shifted[j] += h
+        jacobian[:, j] = (np.asarray(fun(shifted), dtype=float) - r) / (shifted[j] - x[j])
+    return jacobian
 
 
 def static_deflections(model: Model, theta: Any, e_guess: Any = None) -> np.ndarray:
@@ -112,5 +178,5 @@ def touching_posture(model: Model, wall: Wall, theta: Any, *, deflections: Any =
                                     max_iter=iterations)
 
 
-__all__ = ["StaticEquilibrium", "static_deflections", "static_equilibrium", "static_residual",
-           "touching_posture"]
+__all__ = ["NEWTON_MAX_ITER", "StaticEquilibrium", "newton_root", "static_deflections",
+           "static_equilibrium", "static_residual", "touching_posture"]

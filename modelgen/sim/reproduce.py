@@ -86,6 +86,8 @@ class ReproduceResult:
     verdicts: dict[str, Verdict] = dataclasses.field(default_factory=dict)
     #: With the plant check: the figures of merit against the plant, by experiment.
     plant_figures: dict[str, FiguresOfMerit] | None = None
+    #: The experiments file's experiments, as read for the runs (by name).
+    experiments: ExperimentSet | None = None
 
     @property
     def stable(self) -> bool:
@@ -255,7 +257,8 @@ def _run(arm: str | Path, *, out: str | Path | None, experiments: str | Path | N
     return ReproduceResult(out, pipe, first.results, first.figures, first.settled, changes,
                            difference, report, steps.timings,
                            second.figures if second is not None else None, verdicts,
-                           checked.figures if checked is not None else None)
+                           checked.figures if checked is not None else None,
+                           all_experiments)
 
 
 def _check_controller(controller: str) -> None:

@@ -104,15 +104,23 @@ def _mode_animations(model: Model, q: np.ndarray, count: int, contact: Any, scen
     return out
 
 
-def _desired(model: Model, run_name: str, experiments: str | Path | None) -> Any:
-    """p_d(t) of the experiment named ``run_name`` in ``experiments`` (default: the arm's
-    experiments file beside it), None when there is no such file or experiment (or the
-    default file cannot be read or run; a file given that cannot is an error)."""
+def _desired(model: Model, run_name: str,
+             experiments: str | Path | Mapping[str, Any] | None) -> Any:
+    """p_d(t) of the experiment named ``run_name`` in ``experiments`` (experiments already
+    read, by name, or their file; default: the arm's experiments file beside it), None when
+    there is no such file or experiment (or the default file cannot be read or run; a file
+    given that cannot is an error)."""
     from ..sim.experiment_file import load_experiments
     from ..sim.experiments import initial_state
 
     arm = model.arm
     given = experiments is not None
+    if isinstance(experiments, Mapping):
+        found = experiments.get(run_name)
+        if found is None:
+            return None
+        start = model.end_effector_position(initial_state(model, found).q)
+        return found.reference.resolve(start).p_d
     if experiments is None:
         if arm.source is None:
             return None
@@ -133,7 +141,8 @@ def _desired(model: Model, run_name: str, experiments: str | Path | None) -> Any
 
 def view_scene(arm: Arm | str | Path, *, posture: Mapping[str, float] | None = None,
                field: str | None = None, modes: int = 0, contact: float | None = None,
-               run: str | Path | None = None, experiments: str | Path | None = None,
+               run: str | Path | None = None,
+               experiments: str | Path | Mapping[str, Any] | None = None,
                model: Model | None = None, max_frames: int = MAX_RUN_FRAMES,
                frames: bool = False) -> Scene:
     """The scene of ``arm`` (an :class:`Arm` or its file; ``model`` its derived model when at
@@ -141,7 +150,8 @@ def view_scene(arm: Arm | str | Path, *, posture: Mapping[str, float] | None = N
     the elastic ``field`` (default the file's), with the ``modes`` lowest modes animated (of
     the free arm, or against the task's wall of normal stiffness ``contact`` [N/m]) and the
     run CSV ``run`` replayed (its desired position from the experiment of its name in
-    ``experiments``, default the arm's experiments file; at most ``max_frames`` frames);
+    ``experiments``: experiments already read, by name, or their file, default the arm's
+    experiments file; at most ``max_frames`` frames);
     ``frames``: the frames of the base, the joints and the elastic-link tips drawn."""
     if not isinstance(arm, Arm):
         arm = load_arm(arm)

@@ -18,6 +18,7 @@ from modelgen.analysis.statics import StaticDeflectionError
 from modelgen.errors import ArmError, ConstraintError
 from modelgen.model import catalogue
 from modelgen.model.expression import T
+from modelgen.model.expression_text import FUNCTION_NAMES
 from modelgen.model.settings import TaskConstraintError, TaskSettings
 
 WALL = "y - 0.375"
@@ -234,8 +235,8 @@ def test_canonical_text_is_printed_from_the_expression(text: str, canonical: str
     if canonical is not None:
         assert c.canonical == canonical
     tokens = re.findall(r"[A-Za-z]+", c.canonical)
-    assert set(tokens) <= {"x", "y", "z", "t", "pi", "E", "e", *constraint.FUNCTIONS}
-    assert set(c.canonical) <= set("xyztpiE0123456789.+-*/() e" + "".join(constraint.FUNCTIONS))
+    assert set(tokens) <= {"x", "y", "z", "t", "pi", "E", "e", *FUNCTION_NAMES}
+    assert set(c.canonical) <= set("xyztpiE0123456789.+-*/() e" + "".join(FUNCTION_NAMES))
     again = modelgen.Constraint(c.canonical)  # parses back to the same expression
     assert sp.simplify(again.expr - c.expr) == 0
     assert again.canonical == c.canonical

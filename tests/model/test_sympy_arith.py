@@ -11,7 +11,7 @@ import casadi as ca
 import pytest
 import sympy as sp
 
-from modelgen.model import backends, catalogue, derive, sympy_arith
+from modelgen.model import backends, catalogue, derive, sympy_arith, sympy_backend
 
 X = sp.symbols("x y z _v1 _v10 _v2 theta1_dot")
 
@@ -78,7 +78,7 @@ def test_under_evaluate_false_the_generic_constructors_run():
         assert _same(sympy_arith.mul(2.0, x + y), sp.Mul(2.0, x + y))
 
 
-class _PlainSympy(backends.SympyBackend):
+class _PlainSympy(sympy_backend.SympyBackend):
     """The SymPy backend with SymPy's own operators."""
 
     @staticmethod
@@ -124,7 +124,7 @@ def arm(request):
 
 def test_the_sympy_program_is_the_generic_constructors(arm, monkeypatch):
     fast = derive.derive_symbolic(arm)
-    monkeypatch.setattr(derive, "SympyBackend", _PlainSympy)
+    monkeypatch.setattr(sympy_backend, "SympyBackend", _PlainSympy)
     plain = derive.derive_symbolic(arm)
     assert len(fast.definitions) == len(plain.definitions)
     for (s1, e1), (s2, e2) in zip(fast.definitions, plain.definitions, strict=True):
@@ -169,14 +169,14 @@ def test_lazy_functions_build_once_on_first_access():
 
 
 def test_the_backends_products_of_symbols_are_sympys():
-    b = backends.SympyBackend()
+    b = sympy_backend.SympyBackend()
     x, y, z = X[:3]
     for u, v in ((x, y), (y, x), (z, z), (X[3], X[4]), (X[4], X[5]), (x, X[6])):
         assert _same(b.mul(u, v), u * v) and _same(b.product(u, v), u * v), (u, v)
 
 
 def test_a_float_times_a_sum_is_sympys():
-    b = backends.SympyBackend()
+    b = sympy_backend.SympyBackend()
     x, y, z = X[:3]
     for c in (0.5, -2.0, 1e-310, float("inf"), float("nan"), 3.0):
         for total in (x * y + z, 2.0 * x * y - z + 0.25, x**2 + sp.sin(y) * z,

@@ -32,7 +32,6 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-import scipy.linalg
 
 from ...errors import ArmError
 from ..elements import ElasticLink, Matrix3
@@ -124,6 +123,8 @@ class LinkField:
             raise ArmError("the link's own deflections move no mass, so it has no first mode "
                            "to damp; give 'rayleigh_beta' [s] instead",
                            field=f"{link.name}.damping_ratio")
+        import scipy.linalg
+
         values = scipy.linalg.eigh(K[np.ix_(finite, finite)], M[np.ix_(finite, finite)],
                                    eigvals_only=True)
         return float(math.sqrt(values.min()))

@@ -4,11 +4,11 @@ part (:class:`BeamNodesField`)."""
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import sympy as sp
 
 from ...errors import ArmError
 from ..elements import ElasticLink, Matrix3, beam_dofs
@@ -155,7 +155,8 @@ class BeamNodesField(LinkField):
                 c = float(K[j, k]) * (0.5 if j == k else 1.0)
                 if c != 0.0:
                     terms.append(c * ej * deflections[k])
-        if terms and all(isinstance(t, sp.Expr) for t in terms):
+        sp = sys.modules.get("sympy")  # SymPy terms only where SymPy is in use
+        if sp is not None and terms and all(isinstance(t, sp.Expr) for t in terms):
             return sp.Add(*terms)  # one flattening, not one per term
         return sum(terms[1:], terms[0]) if terms else 0
 

@@ -36,7 +36,6 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 
 from ...errors import ArmError
 from ..elements import ElasticLink, beam_coordinate_names, interior_coordinates
@@ -103,6 +102,8 @@ def _reduction(link: ElasticLink) -> ModalReduction:
         rows = [k for k in interior if dofs[k][1] in group]
         if not rows:
             continue
+        import scipy.linalg
+
         values, vectors = scipy.linalg.eigh(K[np.ix_(rows, rows)], M[np.ix_(rows, rows)])
         for value, vector in zip(values, vectors.T, strict=True):
             vector = vector * math.sqrt(rod_mass / float(vector @ M[np.ix_(rows, rows)] @ vector))

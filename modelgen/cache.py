@@ -27,6 +27,7 @@ What a derivation entry holds, SymPy expressions as data, is :mod:`modelgen.expr
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import hmac
 import logging
@@ -295,3 +296,70 @@ def library_version(name: str) -> str:
         if re.sub(r"[-_.]+", "_", stem).lower() == wanted and version:
             return version
     return str(getattr(importlib.import_module(name), "__version__", "unknown"))
+
+
+def load_record(path: Path, kind: str, key: str, max_bytes: int) -> dict | None:
+    """The members of the sealed JSON record at ``path`` (:func:`seal`, ``kind``) made under
+    ``key`` (its ``"key"`` member), or None: when there is no usable cache key or no record,
+    and, warned about, when the record is untrusted, does not verify, is not JSON or is of
+    another key (the caller then works the content out afresh). The caller checks the
+    members it uses."""
+    import json
+
+    secret = cache_secret()
+    if secret is None:
+        return None
+    try:
+        data = read_trusted(path, max_bytes)
+        if data is None:
+            return None
+        record = json.loads(unseal(path, kind, data, secret))
+        if not isinstance(record, dict) or record.get("key") != key:
+            raise ValueError("not a record of this key")
+        return record
+    except UntrustedError as exc:
+        log.warning("refusing the %s record %s; working it out afresh", kind, exc)
+    except (OSError, ValueError) as exc:
+        log.warning("ignoring the unreadable %s record %s (%s); working it out afresh", kind,
+                    path, str(exc)[:200])
+    return None
+
+
+def store_record(path: Path, kind: str, key: str, members: dict, max_bytes: int) -> None:
+    """Keep ``members`` (JSON data) with ``"key": key`` as a sealed record at ``path``; nothing
+    without a usable cache key, and a record larger than ``max_bytes`` or a write that fails
+    is skipped (the cache is an optimisation, never fatal)."""
+    import json
+
+    secret = cache_secret()
+    if secret is None:
+        return
+    payload = json.dumps({"key": key, **members}, separators=(",", ":")).encode()
+    if len(payload) > max_bytes - 200:
+        log.info("not keeping the %s record %s (%d bytes)", kind, path.name, len(payload))
+        return
+    try:
+        write_atomic(path, seal(path, kind, payload, secret))
+    except OSError as exc:
+        log.warning("could not keep the %s record %s (%s)", kind, path, exc)
+
+
+#: Largest package file hashed into :func:`package_fingerprint` [bytes] (the package's own
+#: sources).
+_SOURCE_MAX_BYTES = 4 * 2**20
+
+
+@functools.cache
+def package_fingerprint() -> str:
+    """SHA-256 over the names and contents of every file of this package (``modelgen/``: its
+    modules, templates and bundled data, sorted by path; byte code left out)."""
+    root = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    paths = sorted(p for p in root.rglob("*") if "__pycache__" not in p.parts
+                   and p.suffix != ".pyc" and p.is_file() and not p.is_symlink())
+    for path in paths:
+        with path.open("rb") as fh:
+            data = fh.read(_SOURCE_MAX_BYTES + 1)
+        digest.update(str(path.relative_to(root)).encode() + b"\0")
+        digest.update(hashlib.sha256(data).digest())
+    return digest.hexdigest()

@@ -251,6 +251,17 @@ def compile_library(source: str | bytes, name: str, *,
         raise CompileError(f"cannot build the C library in {folder} ({exc})") from None
 
 
+def recorded_library(name: str, key: str) -> Path | None:
+    """The library :func:`compile_library` built for ``name`` under the key ``key``
+    (:func:`library_key` of its source, headers, compiler and flags), checked and copied as it
+    checks a cached one, without its source; None when there is none or it fails a check."""
+    if not re.fullmatch(r"[0-9a-f]{16}", key):
+        return None
+    folder, secret = _library_place()
+    stem = f"lib{safe_stem(name)}-{key}"
+    return _recorded_library(folder, folder / f"{stem}.json", secret)
+
+
 def compiled_library(source: str | bytes, name: str, *,
                      headers: Mapping[str, str | bytes] | None = None,
                      flags: Sequence[str] = FAST_FLAGS, rebuild: bool = False) -> Path | None:
@@ -283,4 +294,5 @@ def load_library(build: Callable[[bool], Path], load: Callable[[Path], T]) -> T:
 
 
 __all__ = ["FAST_FLAGS", "LIBRARY_MAX_BYTES", "CompileError", "compile_library",
-           "compiled_library", "compiler", "library_folder", "library_key", "load_library"]
+           "compiled_library", "compiler", "library_folder", "library_key", "load_library",
+           "recorded_library"]

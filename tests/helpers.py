@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -92,3 +93,13 @@ def free_swing_energy(model: Any, q0: Any, duration: float, points: int, *,
     energy = np.array([model.kinetic_energy(x[:n], x[n:]) + model.potential_energy(x[:n])
                        for x in sol.y.T])
     return sol, energy, float(abs(energy[0]) + 1.0)
+
+
+def reseal(path: Path, kind: str, content: dict, key: bytes | None = None) -> None:
+    """Write ``content`` (its ``mac`` member dropped) to ``path`` sealed like modelgen does,
+    with the session's cache key or ``key``: a forged file that passes the MAC."""
+    from modelgen import cache
+
+    content = {k: v for k, v in content.items() if k != "mac"}
+    path.write_bytes(cache.seal(path, kind, json.dumps(content).encode(),
+                                key or cache.cache_secret()))

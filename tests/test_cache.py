@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import sympy as sp
+from helpers import reseal
 
 import modelgen
 from modelgen import cache, expr_format
@@ -44,15 +45,33 @@ def entry_path(folder: Path, arm: modelgen.Arm) -> Path:
     return path
 
 
-def reseal(path: Path, kind: str, content: dict, key: bytes | None = None) -> None:
-    """Write ``content`` (its ``mac`` member dropped) to ``path`` sealed like modelgen does,
-    with the session's cache key or ``key``: a forged file that passes the MAC."""
-    content = {k: v for k, v in content.items() if k != "mac"}
-    path.write_bytes(cache.seal(path, kind, json.dumps(content).encode(),
-                                key or cache.cache_secret()))
-
-
 # ---- the expression format ------------------------------------------------------------------
+
+
+def test_a_float_nodes_value_is_mpmaths_without_mpmath():
+    """The value the format checks a float node by (its range, a power's exponent) is the
+    node's number correctly rounded to a double: within one unit in the last place of
+    mpmath's (not correctly rounded) conversion, and refused exactly where mpmath's is zero or
+    infinite, over random normal-form floats of every size."""
+    import math
+    import random
+
+    from mpmath.libmp import to_float
+
+    rng = random.Random(3)
+    for _ in range(5000):
+        bits = rng.randint(1, 300)
+        mantissa = rng.getrandbits(bits) | 1 | (1 << (bits - 1))
+        exponent = rng.randint(-1400, 1100)
+        node = ["F", 0, mantissa, exponent, bits, max(bits, 53)]
+        low, high = -1073, 1024
+        theirs = (to_float((0, mantissa, exponent, bits)) if low <= exponent + bits <= high
+                  else math.inf)
+        if theirs == 0.0 or not math.isfinite(theirs):
+            with pytest.raises(expr_format.ExprFormatError):
+                expr_format._float_value(node)
+        else:
+            assert abs(expr_format._float_value(node) - theirs) <= math.ulp(theirs)
 
 
 def float_bits(expr: sp.Basic) -> list:
@@ -743,3 +762,58 @@ def test_concurrent_bindings_all_succeed(tiny, tmp_path):
         clib = base / f"round{r}" / "clib"
         assert len(list(clib.glob("*.json"))) == 1
         assert not list(clib.glob(".tmp-*"))
+
+
+# ---- the plant record -----------------------------------------------------------------------
+
+
+def _plant(model, calls: list):
+    from modelgen.sim.plant_library import plant_library
+    from modelgen.sim.plant_rhs import plant_equations
+
+    def equations():
+        calls.append(1)
+        return plant_equations(model, False)
+
+    return plant_library(model.arm, False, "modelgen_plant", f"{model.arm.name}_modelgen_plant",
+                         equations)
+
+
+@NEEDS_CC
+def test_a_plant_record_loads_the_library_without_its_equations(fresh, one_link):
+    """The second plant library of one arm comes from its record: the equations are not built
+    again, and it computes what the first does."""
+    calls: list = []
+    first, sha = _plant(one_link, calls)
+    again, sha_again = _plant(one_link, calls)
+    assert calls == [1] and sha_again == sha
+    x = np.linspace(0.1, 0.4, first.nx)
+    p = np.zeros(first.n_parameters)
+    assert (first.nx, first.nq, first.n_parameters) == (again.nx, again.nq, again.n_parameters)
+    from modelgen.sim.plant_library import CompiledIntegrator
+
+    out = [np.zeros(first.nx), np.zeros(first.nx)]
+    for library, dx in zip((first, again), out, strict=True):
+        CompiledIntegrator(library).call_entry("rhs_at", x, p, dx)
+    np.testing.assert_array_equal(out[0], out[1])
+    assert np.all(np.isfinite(out[0])) and np.any(out[0] != 0)
+
+
+@NEEDS_CC
+@pytest.mark.parametrize("spoil", ["forged", "unknown-library", "bad-sizes"])
+def test_a_bad_plant_record_builds_the_plant_afresh(fresh, one_link, caplog, spoil):
+    """A plant record changed without the key, or sealed with it but naming a library that is
+    not there or sizes that are not counts, is not used: the equations are built again."""
+    calls: list = []
+    _plant(one_link, calls)
+    (path,) = (fresh / "plants").glob("*.json")
+    record = json.loads(path.read_bytes())
+    if spoil == "forged":
+        path.write_bytes(path.read_bytes().replace(b'"sizes":[', b'"sizes":[1,'))
+    else:
+        record.update({"unknown-library": {"library_key": "0123456789abcdef"},
+                       "bad-sizes": {"sizes": [-1, 2, 3]}}[spoil])
+        reseal(path, "plant", record)
+    with caplog.at_level(logging.WARNING):
+        _plant(one_link, calls)
+    assert calls == [1, 1]

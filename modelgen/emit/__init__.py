@@ -54,8 +54,10 @@ def _environment(target: Target) -> Any:
     whose files come from the cache, :mod:`.reuse`, never renders)."""
     import jinja2
 
+    from .targets import target_config
+
     return jinja2.Environment(
-        loader=jinja2.FileSystemLoader(TEMPLATES / target.config.template_dir),
+        loader=jinja2.FileSystemLoader(TEMPLATES / target_config(target).template_dir),
         undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
         keep_trailing_newline=True, autoescape=False)
 
@@ -71,7 +73,7 @@ def render(spec: EmissionSpec, target: Target, precision: str = "double",
     import sympy as sp
 
     from .ccheck import check_context
-    from .targets import C_NAME_LIMIT, c_prefix, render_context
+    from .targets import C_NAME_LIMIT, c_prefix, render_context, target_config
 
     env = _environment(target)
     if target is Target.C:
@@ -82,11 +84,12 @@ def render(spec: EmissionSpec, target: Target, precision: str = "double",
                         C_NAME_LIMIT, prefix)
             spec = replace(spec, prefix=prefix)
     context = render_context(spec, target, precision)
-    templates = list(target.config.files)
-    context["check"] = vectors is not None and bool(target.config.check_files)
+    config = target_config(target)
+    templates = list(config.files)
+    context["check"] = vectors is not None and bool(config.check_files)
     if context["check"]:
         context.update(check_context(spec, vectors, spec.prefix))
-        templates += target.config.check_files
+        templates += config.check_files
     files = []
     for template, pattern in templates:
         text = env.get_template(template).render(**context)

@@ -19,7 +19,7 @@ from ..model.fields.strain import uncovered_gauges
 from ..model.measurement import force_program
 from ..program import Program
 from .target_kinds import Target
-from .targets import TargetConfig
+from .targets import TargetConfig, target_config
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..control.law import ControlLaw
@@ -92,7 +92,7 @@ def _lines(program: Program, storage: dict[sp.Symbol, str], cfg: TargetConfig,
 
 def estimator_context(law: ControlLaw, target: Target) -> dict[str, Any]:
     """What the estimator templates of ``target`` lay out."""
-    cfg = target.config
+    cfg = target_config(target)
     design, ep = build_estimator(law)
     prefix = law.model.arm.name
     storage: dict[sp.Symbol, str] = {}
@@ -151,7 +151,7 @@ def estimator_files(law: ControlLaw, target: Target) -> list[tuple[str, str]]:
     if not has_estimator(law):
         return []
     env = jinja2.Environment(
-        loader=jinja2.FileSystemLoader(TEMPLATES / target.config.template_dir),
+        loader=jinja2.FileSystemLoader(TEMPLATES / target_config(target).template_dir),
         undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True,
         keep_trailing_newline=True, autoescape=False)
     context = estimator_context(law, target)

@@ -30,7 +30,6 @@ import math
 import re
 import shutil
 from collections.abc import Callable, Mapping
-from functools import cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -39,6 +38,7 @@ from ..cache import (
     UntrustedError,
     cache_secret,
     library_version,
+    package_fingerprint,
     read_trusted,
     safe_stem,
     seal,
@@ -65,24 +65,6 @@ LIBRARIES = ("sympy", "casadi", "numpy", "jinja2")
 MAX_FILES = 64
 #: A file name a record may hold: one plain name in the output folder (no folder, no dot first).
 _FILE_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}")
-#: Largest package file hashed into the key [bytes] (the package's own sources).
-_SOURCE_MAX_BYTES = 4 * 2**20
-
-
-@cache
-def package_fingerprint() -> str:
-    """SHA-256 over the names and contents of every file of this package (``modelgen/``: its
-    modules, templates and bundled data, sorted by path; byte code left out)."""
-    root = Path(__file__).resolve().parent.parent
-    digest = hashlib.sha256()
-    paths = sorted(p for p in root.rglob("*") if "__pycache__" not in p.parts
-                   and p.suffix != ".pyc" and p.is_file() and not p.is_symlink())
-    for path in paths:
-        with path.open("rb") as fh:
-            data = fh.read(_SOURCE_MAX_BYTES + 1)
-        digest.update(str(path.relative_to(root)).encode() + b"\0")
-        digest.update(hashlib.sha256(data).digest())
-    return digest.hexdigest()
 
 
 def _plain(value: Any, depth: int = 0) -> Any:
@@ -192,4 +174,4 @@ def emitted_files(law: ControlLaw, target: str, precision: str, mcu: bool,
 
 
 __all__ = ["LIBRARIES", "MAX_FILES", "NamedText", "RECORD_FORMAT", "RECORD_KIND",
-           "RECORD_MAX_BYTES", "emission_key", "emitted_files", "package_fingerprint"]
+           "RECORD_MAX_BYTES", "emission_key", "emitted_files"]

@@ -1,15 +1,12 @@
 """The languages modelgen emits (:class:`Target`) and the precisions of emitted C, without
-the printers (:mod:`.targets`), so that choosing a target imports no SymPy."""
+the printers (:mod:`.targets`, whose :func:`~modelgen.emit.targets.target_config` says how
+each is written), so that choosing a target imports no SymPy."""
 
 from __future__ import annotations
 
 import enum
-from typing import TYPE_CHECKING
 
 from ..errors import ModelgenError
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .targets import TargetConfig
 
 #: The precisions of emitted C: the C type of every real and the printer's ``single`` flag.
 PRECISIONS = {"double": "double", "single": "float"}
@@ -31,14 +28,6 @@ class Target(enum.Enum):
 
     C = "c"
     PYTHON = "python"
-
-    @property
-    def config(self) -> TargetConfig:
-        """How the language is written (:mod:`.targets`, imported here: its printers are
-        SymPy's, which an emission taken from the cache never needs)."""
-        from .targets import PYTHON, C
-
-        return {Target.C: C, Target.PYTHON: PYTHON}[self]
 
 
 __all__ = ["PRECISIONS", "Target", "check_precision"]

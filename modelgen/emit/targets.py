@@ -83,6 +83,11 @@ PYTHON = TargetConfig(
     heading=("# ---- ", "#      ", ""))
 
 
+def target_config(target: Target) -> TargetConfig:
+    """How ``target``'s language is written."""
+    return {Target.C: C, Target.PYTHON: PYTHON}[target]
+
+
 def _storage(members: tuple[Member, ...], record: Callable[[str], str]
              ) -> dict[sp.Symbol, str]:
     """Map each member's symbols to ``<record access>`` (a scalar) or with its index."""
@@ -212,7 +217,7 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
                    ) -> dict[str, Any]:
     """The printed lines and names the templates of ``target`` lay out, every real in
     ``precision`` (``double``, or ``single``: C only)."""
-    cfg = target.config
+    cfg = target_config(target)
     single = check_precision(precision, target)
     if not _IDENTIFIER.match(spec.prefix):
         raise ModelgenError(f"the emitted names' prefix {spec.prefix!r} is not an identifier")

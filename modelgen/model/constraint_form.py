@@ -20,23 +20,13 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from .._version import __version__
-from ..cache import (
-    UntrustedError,
-    cache_secret,
-    library_version,
-    read_trusted,
-    seal,
-    trusted_dir,
-    unseal,
-    write_atomic,
-)
+from ..cache import cache_secret, library_version, load_record, store_record, trusted_dir
 from .expression_text import NUMPY_FUNCTIONS, canonical_tokens_only, checked_tree, text_function
 
 log = logging.getLogger(__name__)
@@ -81,17 +71,16 @@ def constraint_form(text: Any) -> ConstraintForm:
 
 @functools.lru_cache(maxsize=64)
 def _form_of(text: str) -> ConstraintForm:
-    secret = cache_secret()
-    folder = trusted_dir("constraints") if secret is not None else None
+    folder = trusted_dir("constraints") if cache_secret() is not None else None
     key = record_key(text)
     path = None if folder is None else folder / f"{key[:32]}.json"
-    if path is not None and secret is not None:
-        form = _load(path, key, secret)
+    if path is not None:
+        form = _load(path, key)
         if form is not None:
             return form
     form = _work_out(text)
-    if path is not None and secret is not None:
-        _store(path, key, form, secret)
+    if path is not None:
+        _store(path, key, form)
     return form
 
 
@@ -126,21 +115,17 @@ def _work_out(text: str) -> ConstraintForm:
     return ConstraintForm(canonical, gradient, T in expr.free_symbols, linear)
 
 
-def _load(path: Path, key: str, secret: bytes) -> ConstraintForm | None:
+def _load(path: Path, key: str) -> ConstraintForm | None:
+    record = load_record(path, RECORD_KIND, key, RECORD_MAX_BYTES)
+    if record is None:
+        return None
     try:
-        data = read_trusted(path, RECORD_MAX_BYTES)
-        if data is None:
-            return None
-        record = json.loads(unseal(path, RECORD_KIND, data, secret))
-        if (not isinstance(record, dict) or record.get("format") != RECORD_FORMAT
-                or record.get("key") != key):
-            raise ValueError("not a record of this key and format")
+        if record.get("format") != RECORD_FORMAT:
+            raise ValueError("a record of another format")
         return _form(record)
-    except UntrustedError as exc:
-        log.warning("refusing the constraint record %s; working it out afresh", exc)
-    except Exception as exc:  # noqa: BLE001 - a broken record is worked out again, never fatal
-        log.warning("ignoring the unreadable constraint record %s (%s); working it out afresh",
-                    path, str(exc)[:200])
+    except (ValueError, TypeError) as exc:
+        log.warning("ignoring the constraint record %s (%s); working it out afresh", path,
+                    str(exc)[:200])
     return None
 
 
@@ -161,18 +146,11 @@ def _form(record: dict[str, Any]) -> ConstraintForm:
                           rheonomous, linear)
 
 
-def _store(path: Path, key: str, form: ConstraintForm, secret: bytes) -> None:
-    record = {"format": RECORD_FORMAT, "key": key, "canonical": form.canonical,
-              "gradient": None if form.gradient is None else list(form.gradient),
-              "rheonomous": form.rheonomous, "linear": form.linear}
-    payload = json.dumps(record, separators=(",", ":")).encode()
-    if len(payload) > RECORD_MAX_BYTES - 200:
-        log.info("not keeping the constraint record %s (%d bytes)", path.name, len(payload))
-        return
-    try:
-        write_atomic(path, seal(path, RECORD_KIND, payload, secret))
-    except OSError as exc:
-        log.warning("could not keep the constraint record %s (%s)", path, exc)
+def _store(path: Path, key: str, form: ConstraintForm) -> None:
+    store_record(path, RECORD_KIND, key, {
+        "format": RECORD_FORMAT, "canonical": form.canonical,
+        "gradient": None if form.gradient is None else list(form.gradient),
+        "rheonomous": form.rheonomous, "linear": form.linear}, RECORD_MAX_BYTES)
 
 
 __all__ = ["CODE", "RECORD_FORMAT", "RECORD_KIND", "RECORD_MAX_BYTES", "ConstraintForm",

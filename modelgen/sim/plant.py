@@ -53,7 +53,7 @@ from .plant_library import (
     PlantEquations,
     PlantLibrary,
     array_address,
-    compile_plant_library,
+    plant_library,
 )
 from .plant_rhs import plant_equations, plant_parameters
 from .wall import Wall
@@ -118,8 +118,9 @@ def plant_functions(model: Model, ideal: bool, compiled: bool) -> PlantFunctions
     name = "modelgen_plant_ideal" if ideal else "modelgen_plant"
     if compiled:
         try:
-            library, sha = compile_plant_library(plant_equations(model, ideal), name,
-                                                 f"{safe_stem(model.arm.name)}_{name}")
+            library, sha = plant_library(model.arm, ideal, name,
+                                         f"{safe_stem(model.arm.name)}_{name}",
+                                         lambda: plant_equations(model, ideal))
         except CompileError as exc:
             _failures.setdefault(model, {})[ideal] = exc
             raise

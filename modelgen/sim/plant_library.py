@@ -14,15 +14,29 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import json
+import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 
-from ..compile import compile_library, load_library
+from ..cache import (
+    cache_secret,
+    load_record,
+    package_fingerprint,
+    safe_stem,
+    store_record,
+    trusted_dir,
+)
+from ..compile import compile_library, compiler, library_key, load_library, recorded_library
 from ..native import EntryPoint, NativeLibrary, integrator_source
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..model.arm import Arm
 
 #: Default relative and absolute tolerances of the integrator (halving them changes the
 #: figures of merit of the ADAM experiments by far less than 1 %; see the tests).
@@ -106,13 +120,86 @@ def compile_plant_library(eq: PlantEquations, name: str, library_name: str
     """Build (or take from the cache) and load the plant library of ``eq`` (C prefix
     ``name``, library file named after ``library_name``); returns it and the SHA-256 of its
     source. Raises :class:`~modelgen.compile.CompileError`."""
+    library, sha, _ = _compiled(eq, name, library_name)
+    return library, sha
+
+
+def _compiled(eq: PlantEquations, name: str, library_name: str
+              ) -> tuple[PlantLibrary, str, dict[str, Any]]:
+    """:func:`compile_plant_library` and the record that finds the library again without
+    its source (:func:`plant_library`)."""
     source = equations_source(eq, name)
     sizes = (eq.x.numel(), eq.q.numel(), eq.p.numel())
+    flags = plant_flags(source)
     library = load_library(
-        lambda rebuild: compile_library(source, library_name, flags=plant_flags(source),
-                                        rebuild=rebuild),
+        lambda rebuild: compile_library(source, library_name, flags=flags, rebuild=rebuild),
         lambda path: PlantLibrary(path, name, *sizes))
-    return library, hashlib.sha256(source.encode()).hexdigest()
+    sha = hashlib.sha256(source.encode()).hexdigest()
+    cc = compiler() or ""
+    return library, sha, {"library_key": library_key(source, {}, cc, flags), "source_sha": sha,
+                          "sizes": list(sizes)}
+
+
+#: What the MAC of a plant record names it (see :func:`modelgen.cache.seal`).
+PLANT_RECORD_KIND = "plant"
+#: Version of a plant record's layout.
+PLANT_RECORD_FORMAT = 1
+
+
+def plant_library(arm: Arm, ideal: bool, name: str, library_name: str,
+                  equations: Callable[[], PlantEquations]) -> tuple[PlantLibrary, str]:
+    """The plant library of ``arm``'s plant (the ideal drive's with ``ideal``; C prefix
+    ``name``, file named after ``library_name``) and the SHA-256 of its source, as
+    :func:`compile_plant_library` of ``equations()`` gives them; but when the cache holds
+    the record of an earlier build of the same plant by the same code, the library it names
+    is loaded without building the equations or generating their source (a tenth of a second
+    for ADAM). The record (sealed, kind :data:`PLANT_RECORD_KIND`, in the cache's ``plants``
+    folder) is keyed by a hash of the whole arm description, ``ideal``, the names, every file
+    of this package (:func:`modelgen.cache.package_fingerprint`), CasADi's version and the C
+    compiler; it names the library by its own key, which :mod:`modelgen.compile` checks and
+    loads under its rules. Raises :class:`~modelgen.compile.CompileError`."""
+    folder = trusted_dir("plants") if cache_secret() is not None else None
+    key = _plant_key(arm, ideal, name, library_name)
+    path = None if folder is None else folder / f"{safe_stem(library_name)}-{key[:24]}.json"
+    if path is not None:
+        found = _recorded_plant(path, key, name, library_name)
+        if found is not None:
+            return found
+    library, sha, record = _compiled(equations(), name, library_name)
+    if path is not None:
+        store_record(path, PLANT_RECORD_KIND, key, {"format": PLANT_RECORD_FORMAT, **record},
+                     4096)
+    return library, sha
+
+
+def _plant_key(arm: Arm, ideal: bool, name: str, library_name: str) -> str:
+    text = json.dumps({"format": PLANT_RECORD_FORMAT, "arm": arm.to_dict(), "ideal": ideal,
+                       "name": name, "library": library_name,
+                       "package": package_fingerprint(), "casadi": ca.__version__,
+                       "cc": compiler() or ""}, sort_keys=True, default=list)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _recorded_plant(path: Path, key: str, name: str, library_name: str
+                    ) -> tuple[PlantLibrary, str] | None:
+    """The library a plant record names, loaded, and its source's SHA-256; None when there
+    is no usable record or library (then it is built)."""
+    record = load_record(path, PLANT_RECORD_KIND, key, 4096)
+    if record is None or record.get("format") != PLANT_RECORD_FORMAT:
+        return None
+    library_id, sha, sizes = (record.get(k) for k in ("library_key", "source_sha", "sizes"))
+    if not (isinstance(library_id, str) and re.fullmatch(r"[0-9a-f]{16}", library_id)
+            and isinstance(sha, str) and re.fullmatch(r"[0-9a-f]{64}", sha)
+            and isinstance(sizes, list) and len(sizes) == 3
+            and all(type(v) is int and 0 <= v <= 1_000_000 for v in sizes)):
+        return None
+    library = recorded_library(library_name, library_id)
+    if library is None:
+        return None
+    try:
+        return PlantLibrary(library, name, *sizes), sha
+    except (OSError, RuntimeError):
+        return None
 
 
 def _generated_functions(eq: PlantEquations, name: str) -> dict[str, ca.Function]:
@@ -202,5 +289,5 @@ class CompiledIntegrator:
 
 __all__ = ["DEFAULT_ATOL", "PlantEquations", "DEFAULT_RTOL", "INTEGRATOR_STATUS", "PLANT_FLAGS",
            "PLANT_OPTIMISE_MAX_BYTES", "STATISTICS", "CompiledIntegrator", "PlantLibrary",
-           "array_address", "compile_plant_library", "equations_source", "is_second_order",
-           "plant_flags"]
+           "PLANT_RECORD_FORMAT", "PLANT_RECORD_KIND", "array_address", "compile_plant_library",
+           "equations_source", "is_second_order", "plant_flags", "plant_library"]

@@ -231,10 +231,10 @@ def figure(scene: Scene) -> dict[str, Any]:
                     name="desired position",
                     marker={"size": 7, "color": "#c92a2a", "symbol": "cross"},
                     meta={"kind": "desired"})]
+    frames = _frames(scene, animated, extras)
     replay = next((a for a in scene.animations if a.force is not None), None)
     if replay is not None:  # the force and desired position shown from the replay's start
-        first_frame = _frames(Scene(**{**scene.__dict__, "animations": (replay,)}),
-                              animated, extras)[0]["data"]
+        first_frame = next(f for f in frames if f["name"] == f"{replay.name}:0")["data"]
         traces[extras].update({k: first_frame[-2][k] for k in "xyz"})
         if replay.desired is not None:
             traces[extras + 1].update({k: first_frame[-1][k] for k in "xyz"})
@@ -257,8 +257,7 @@ def figure(scene: Scene) -> dict[str, Any]:
         "margin": {"l": 0, "r": 0, "t": 90, "b": 40 + 70 * len(scene.animations)},
         "height": 720 + 70 * len(scene.animations), "updatemenus": menus, "sliders": sliders,
         "legend": {"font": {"size": 10}}}
-    return {"data": traces, "layout": layout,
-            "frames": _frames(scene, animated, extras)}
+    return {"data": traces, "layout": layout, "frames": frames}
 
 
 def html(scene: Scene, *, plotlyjs: bool | str = True) -> str:

@@ -9,6 +9,7 @@ import json
 
 import pytest
 
+from modelgen import cache
 from modelgen.emit import Target, emit
 from modelgen.emit import reuse as reuse_mod
 
@@ -81,7 +82,7 @@ def test_the_key_follows_the_package_and_the_precision(adam_pipeline):
     keys = {reuse_mod.emission_key(law, t, p, False)
             for t, p in [("c", "double"), ("c", "single"), ("python", "double")]}
     assert len(keys) == 3
-    assert len(reuse_mod.package_fingerprint()) == 64
+    assert len(cache.package_fingerprint()) == 64
 
 
 def test_a_sealed_record_naming_a_path_outside_the_folder_is_not_used(adam_pipeline, fresh,

@@ -212,6 +212,30 @@ def test_static_equilibrium_of_a_link_pushed_by_a_constant_torque():
     assert sol.residual < 1e-9
 
 
+def test_newton_finds_a_closed_form_root_and_reports_none_without_one():
+    from modelgen.sim.equilibrium import newton_root
+
+    root = newton_root(lambda x: np.array([x[0] ** 3 - 8.0, x[0] + x[1] - 5.0]),
+                       np.array([1.0, 0.0]))
+    np.testing.assert_allclose(root, [2.0, 3.0], rtol=1e-9)  # the last step within 1e-10
+    assert newton_root(lambda x: np.array([x[0] ** 2 + 1.0]), np.array([0.5])) is None
+    assert newton_root(lambda x: np.array([np.nan]), np.array([0.0])) is None
+
+
+def test_the_static_equilibrium_is_hybrs_where_newton_gives_up(monkeypatch):
+    """With Newton's method out of the way the solution comes from SciPy's hybr, and equals
+    Newton's."""
+    from modelgen.sim import equilibrium
+
+    pusher = _pusher()
+    wall = Wall((0.0, 1.0, 0.0), 0.0, 1.0e4, friction=0.2)
+    newton = static_equilibrium(pusher, wall, [0.0], None, lambda q: [2.5])
+    monkeypatch.setattr(equilibrium, "newton_root", lambda *a, **k: None)
+    hybr = static_equilibrium(pusher, wall, [0.0], None, lambda q: [2.5])
+    np.testing.assert_allclose(hybr.q, newton.q, rtol=1e-9, atol=1e-12)
+    assert hybr.f_n == pytest.approx(newton.f_n, rel=1e-9)
+
+
 @pytest.mark.slow
 def test_settled_push_matches_the_static_equilibrium():
     """A constant velocity command against the servo presses with tau = Lambda u at rest."""

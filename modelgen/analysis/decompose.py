@@ -45,6 +45,7 @@ Method
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Mapping, Sequence
@@ -426,18 +427,18 @@ def decompose(model: Model, constraint: Constraint | str, *,
                     coupling.inertia, coupling.pair)
     for note in notes:
         log.info("decompose: %s", note)
-    path = constraint_path(model, opts.constraint, centre, t, opts.static, opts.half, direction,
-                           path_length, path_points)
-    return _result(model, opts, kinds, split, coupling, centre, Q, jphi, norm, notes, path)
+    result = _result(model, opts, kinds, split, coupling, centre, Q, jphi, norm, notes)
+    return result.with_path(functools.partial(
+        constraint_path, model, opts.constraint, centre.copy(), t, opts.static, opts.half,
+        direction, path_length, path_points))
 
 
 def _result(model: Model, opts: Any, kinds: tuple[str, ...], split: Any, coupling: Any,
             centre: np.ndarray, Q: np.ndarray, jphi: np.ndarray, norm: np.ndarray,
-            notes: list[str], path: tuple) -> Decomposition:
-    """The :class:`Decomposition` of :func:`decompose`'s steps."""
+            notes: list[str]) -> Decomposition:
+    """The :class:`Decomposition` of :func:`decompose`'s steps (its path still to add)."""
     names = model.coordinates
     absj = np.abs(jphi)
-    path_s, path_q, path_jphi, label = path
     return Decomposition(
         constraint=opts.constraint.expression, coordinates=tuple(names), kinds=kinds,
         constrained_joints=tuple(names[i] for i in split.cj),
@@ -452,8 +453,7 @@ def _result(model: Model, opts: Any, kinds: tuple[str, ...], split: Any, couplin
         seed=opts.seed, nominal=centre[:model.n_joints].copy(), samples_q=Q, samples_jphi=jphi,
         samples_normalised=norm, n_requested=opts.samples, coupling=coupling.matrix,
         inertia_coupling=coupling.inertia, inertia_coupling_pair=coupling.pair,
-        drives=coupling.drives, notes=tuple(notes), path_s=path_s, path_q=path_q,
-        path_jphi=path_jphi, path_label=label)
+        drives=coupling.drives, notes=tuple(notes))
 
 
 def _notes(names: Sequence[str], free: np.ndarray, peak: np.ndarray, threshold: float,

@@ -5,8 +5,8 @@ constrained/free split, its table, summary and plot) and the path on the constra
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -41,7 +41,8 @@ class Decomposition:
     over the samples of ``|M_ij| / sqrt(M_ii M_jj)``; ``inertia_coupling`` its largest entry
     between a constrained and a free coordinate (``inertia_coupling_pair``). ``drives`` maps
     each joint to the deflections it drives most. ``path_*`` hold ``j_phi`` along a path on the
-    constraint through the nominal posture (for :meth:`plot`).
+    constraint through the nominal posture (for :meth:`plot`; computed when first asked for,
+    :meth:`with_path`).
     """
 
     constraint: str
@@ -71,10 +72,44 @@ class Decomposition:
     inertia_coupling_pair: tuple[str, str] | None
     drives: Mapping[str, tuple[str, ...]]
     notes: tuple[str, ...] = ()
-    path_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    path_q: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
-    path_jphi: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
-    path_label: str = ""
+
+    def with_path(self, path: Callable[[], tuple[np.ndarray, np.ndarray, np.ndarray, str]]
+                  ) -> Decomposition:
+        """This decomposition with the path on the constraint that :meth:`plot` draws: the
+        ``(path_s, path_q, path_jphi, path_label)`` that ``path()`` computes when one of them
+        is first asked for (:func:`constraint_path`, a third of a decomposition's time, which
+        a run of the law never needs)."""
+        object.__setattr__(self, "_path_source", path)
+        return self
+
+    def _path(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
+        found = self.__dict__.get("_path_value")
+        if found is None:
+            source = self.__dict__.get("_path_source")
+            found = (source() if source is not None
+                     else (np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), ""))
+            object.__setattr__(self, "_path_value", found)
+        return found
+
+    @property
+    def path_s(self) -> np.ndarray:
+        """The path's abscissa (N,) [m, or rad along a joint-space line]."""
+        return self._path()[0]
+
+    @property
+    def path_q(self) -> np.ndarray:
+        """The configurations along the path (N, n)."""
+        return self._path()[1]
+
+    @property
+    def path_jphi(self) -> np.ndarray:
+        """``j_phi`` along the path (N, n)."""
+        return self._path()[2]
+
+    @property
+    def path_label(self) -> str:
+        """What the path's abscissa is, for a plot's axis."""
+        return self._path()[3]
 
     @property
     def constrained(self) -> tuple[str, ...]:

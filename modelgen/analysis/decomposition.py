@@ -82,6 +82,14 @@ class Decomposition:
         object.__setattr__(self, "_path_source", path)
         return self
 
+    def __getstate__(self) -> dict:
+        """Pickled as data: the path computed first (its source holds the model)."""
+        state = dict(self.__dict__)
+        if "_path_source" in state:
+            state["_path_value"] = self._path()
+            del state["_path_source"]
+        return state
+
     def _path(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, str]:
         found = self.__dict__.get("_path_value")
         if found is None:

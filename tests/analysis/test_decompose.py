@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import pickle
 import time
 
 import numpy as np
@@ -264,6 +265,16 @@ def test_plot(adam_split: modelgen.Decomposition, tmp_path) -> None:
     assert adam_split.path_s.min() < -0.1 and adam_split.path_s.max() > 0.1
     assert np.abs(adam_split.path_jphi[:, 0]).max() < 1e-12
     assert np.abs(adam_split.path_jphi[:, 1]).min() > 0.5
+
+
+def test_the_path_is_computed_when_asked_for_and_pickles_as_data(adam_split) -> None:
+    """A decomposition pickles (its path computed first), and the path it gives then is the
+    one computed in place."""
+    again = pickle.loads(pickle.dumps(adam_split))
+    for name in ("path_s", "path_q", "path_jphi"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(adam_split, name))
+    assert again.path_label == adam_split.path_label
+    assert again.free == adam_split.free
 
 
 # ---- bad input -------------------------------------------------------------------------------

@@ -3,8 +3,9 @@
 The cache holds data only (JSON derivations, compiled libraries with a recorded SHA-256, and
 small sealed JSON records: emitted files, a constraint's worked-out form, the library of a
 plant; :func:`load_record` and :func:`store_record`, keyed by hashes that include
-:func:`package_fingerprint` or the code concerned and :func:`library_version`). A folder or file is trusted only if it is not a symlink, is owned by the current
-user and is not writable by group or others; the folder is created with mode 0700. When the
+:func:`package_fingerprint` or the code concerned and :func:`library_version`). A folder or
+file is trusted only if it is not a symlink, is owned by the current user and is not writable
+by group or others; the folder is created with mode 0700. When the
 folder cannot be trusted (or is not a folder at all) modelgen warns once and works without
 the cache. Files are written to unique temporary names and moved into place with
 :func:`os.replace`, so concurrent processes never see a half-written file.

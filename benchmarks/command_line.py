@@ -17,7 +17,11 @@ the machine to itself, where other work stretches the wall time):
   it), into a temporary output folder with ``--force``; its views (the HTML replay) included.
 
 The cache folder is a temporary one (``MODELGEN_CACHE_DIR``, with its own key file), so the
-user's cache is neither read nor changed.
+user's cache is neither read nor changed. Python's byte code is cached too, as for an installed
+package (pip compiles it at install): into a temporary folder (``PYTHONPYCACHEPREFIX``), filled
+by the untimed run, even where ``PYTHONDONTWRITEBYTECODE`` is set; ``--source`` measures with
+every module compiled from source in every process instead (what an editable install under
+``PYTHONDONTWRITEBYTECODE`` does).
 """
 
 from __future__ import annotations
@@ -55,6 +59,8 @@ def _wall(cmd: list[str], env: dict[str, str], cwd: Path) -> tuple[float, float]
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeat", type=int, default=5, help="fresh processes per row")
+    parser.add_argument("--source", action="store_true",
+                        help="no byte code cache: every module compiled in every process")
     args = parser.parse_args()
     if args.repeat < 1:
         parser.error("--repeat: at least 1")
@@ -62,6 +68,11 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         env = dict(os.environ, MODELGEN_CACHE_DIR=str(Path(tmp) / "cache"),
                    MODELGEN_CACHE_KEY=str(Path(tmp) / "key" / "cache-key"))
+        if args.source:
+            env["PYTHONDONTWRITEBYTECODE"] = "1"
+        else:
+            env.pop("PYTHONDONTWRITEBYTECODE", None)
+            env["PYTHONPYCACHEPREFIX"] = str(Path(tmp) / "pycache")
         out = Path(tmp) / "out"
         simulate = [modelgen, "simulate", str(ARM_FILE), "--experiment", "z", "--out",
                     str(out), "--force"]
@@ -71,7 +82,9 @@ def main() -> None:
             "modelgen --help": [modelgen, "--help"],
             "simulate z (warm cache)": simulate,
         }
-        first, _ = _wall(simulate, env, REPO)  # fills the cache: derivation, plant, emission
+        first, _ = _wall(simulate, env, REPO)  # fills the caches: derivation, plant, emission
+        for cmd in rows.values():  # and the byte code of what the other rows import
+            _wall(cmd, env, REPO)
         times: dict[str, list[float]] = {name: [] for name in rows}
         cpu: dict[str, list[float]] = {name: [] for name in rows}
         for _ in range(args.repeat):  # interleaved: a load change touches every row alike
@@ -82,8 +95,10 @@ def main() -> None:
     base = statistics.median(times["python -c pass (baseline)"])
     print(f"# command line, {nproc()} processors, load {load_average()}, "
           f"{versions('sympy', 'casadi', 'numpy')}, Python {sys.version.split()[0]}")
-    print(f"\nmedian of {args.repeat} fresh processes each; the first simulate (filling the "
-          f"cache) took {first:.2f} s\n")
+    code = ("every module compiled from source in every process" if args.source
+            else "byte code cached, as installed")
+    print(f"\nmedian of {args.repeat} fresh processes each ({code}); the first simulate "
+          f"(filling the cache) took {first:.2f} s\n")
     print("| command | wall, median [s] | min-max [s] | over the interpreter [s] | "
           "processor time, median [s] | target [s] | met |")
     print("|---|---|---|---|---|---|---|")

@@ -242,7 +242,8 @@ class OutputFolder:
 
     def write(self, files: Mapping[str, bytes | str]) -> list[Path]:
         """Write ``{name: content}`` (text is UTF-8) into the folder under the rules, then
-        record their hashes in the manifest. Returns the written paths, in order."""
+        record their hashes in the manifest (a file that already holds its content is left
+        untouched, its time kept). Returns the written paths, in order."""
         self.check(files)
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
@@ -255,7 +256,8 @@ class OutputFolder:
             return [self._replace(name, content) for name, content in data.items()]
         with self._locked():  # the check, the files and their records: one writer at a time
             self.check(files)
-            written = [self._replace(name, content) for name, content in data.items()]
+            written = [self.folder / name if self._holds(name, content)
+                       else self._replace(name, content) for name, content in data.items()]
             self._record({name: sha256(content) for name, content in data.items()})
         return written
 
@@ -327,6 +329,20 @@ class OutputFolder:
             except OSError:
                 pass
             os.close(fd)
+
+    def _holds(self, name: str, content: bytes) -> bool:
+        """Whether ``name`` is a regular file (not a link) of this folder that already holds
+        exactly ``content``: left as it is (its time kept, so what was built from it, such as
+        Python's byte code of an emitted module, stays valid)."""
+        path = self.folder / name
+        try:
+            st = os.lstat(path)
+            if not stat.S_ISREG(st.st_mode) or st.st_size != len(content):
+                return False
+            with open(path, "rb") as fh:
+                return fh.read(len(content) + 1) == content
+        except OSError:
+            return False
 
     def _replace(self, name: str, content: bytes) -> Path:
         """Write ``content`` to a temporary file in the folder and move it to ``name``."""

@@ -67,6 +67,22 @@ def test_its_own_file_is_overwritten_silently_and_records_accumulate(tmp_path):
     assert _manifest(tmp_path)["files"] == {"a.txt": sha256(b"three"), "b.txt": sha256(b"two")}
 
 
+def test_a_file_that_holds_its_content_is_left_untouched(tmp_path):
+    """Writing the same content again keeps the file (its inode and time: what was built from
+    it stays valid); other content replaces it."""
+    write_files(tmp_path, {"a.py": "x = 1\n"})
+    before = os.stat(tmp_path / "a.py")
+    os.utime(tmp_path / "a.py", ns=(before.st_atime_ns, before.st_mtime_ns - 10**9))
+    old = os.stat(tmp_path / "a.py")
+    write_files(tmp_path, {"a.py": "x = 1\n"})
+    same = os.stat(tmp_path / "a.py")
+    assert (same.st_ino, same.st_mtime_ns) == (old.st_ino, old.st_mtime_ns)
+    write_files(tmp_path, {"a.py": "x = 2\n"})
+    assert (tmp_path / "a.py").read_text() == "x = 2\n"
+    assert os.stat(tmp_path / "a.py").st_mtime_ns != old.st_mtime_ns
+    assert _manifest(tmp_path)["files"] == {"a.py": sha256(b"x = 2\n")}
+
+
 def test_a_users_file_is_refused_without_force_and_replaced_with_it(tmp_path):
     (tmp_path / "a.txt").write_text("mine")
     with pytest.raises(OutputError, match=r"did not generate.*a\.txt.*--force"):

@@ -147,3 +147,20 @@ def test_a_second_pipeline_and_run_import_neither_sympy_nor_scipy(fresh, tmp_pat
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                              check=True).stdout.split("\n")[-2]
     assert out == "[]", out
+
+
+def test_a_gradient_outside_the_grammar_is_evaluated_from_sympy():
+    """Where a derivative would print outside the grammar (the form has no gradient), the
+    constraint evaluates phi and its gradient from SymPy's expression: the same values."""
+    import dataclasses
+
+    from modelgen.analysis.constraint import Constraint
+
+    c = Constraint("x**2 + sin(y) - z*t - 1")
+    texts = c.functions(NUMPY_FUNCTIONS, "numpy")
+    object.__setattr__(c, "_form", dataclasses.replace(c._form, gradient=None))
+    symbolic = c.functions(NUMPY_FUNCTIONS, "numpy")
+    point = (0.3, -0.2, 0.5, 0.7)
+    assert symbolic[0](*point) == pytest.approx(texts[0](*point), rel=1e-15)
+    for ours, theirs in zip(symbolic[1], texts[1], strict=True):
+        assert ours(*point) == pytest.approx(theirs(*point), rel=1e-15, abs=1e-15)

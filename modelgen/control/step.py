@@ -125,6 +125,11 @@ def parameter_values(g: Gains) -> dict[str, list[float]]:
     return values
 
 
+#: Below this, the damping's scale (trace/k)^(k-1) counts as zero (full damping): its
+#: reciprocal stays finite (below 2^1000).
+SCALE_FLOOR = 2.0**-1000
+
+
 # ---- the law -------------------------------------------------------------------------------
 
 
@@ -157,10 +162,17 @@ def damped_pinv(b: StepBackend, A: Mat, sigma0: Scalar, hint: str) -> tuple[Mat,
     k = G.shape[0]
     det = b.name(b.det(G, A), f"{hint}_gram_det")
     trace = sum(G[i, i] for i in range(k))
-    ref = b.name(sigma0**2 * (trace / k) ** (k - 1), f"{hint}_gram_ref")
-    # ref = 0 only where G = 0 (then det = 0 too): full damping, without dividing by zero.
-    ratio = b.name(b.select(b.greater(ref, 0), det / ref, 0))
-    mu2 = b.name(sigma0**2 * b.max(0, 1 - ratio), f"{hint}_mu2")
+    scale = (trace / k) ** (k - 1)
+    ref = b.name(sigma0**2 * scale, f"{hint}_gram_ref")
+    # mu^2 = sigma0^2 max(0, 1 - det/ref) = max(0, sigma0^2 - det/scale): the reciprocal of
+    # scale is taken beside det (no division after it, no branch); scale = 1 for one row.
+    # A scale below SCALE_FLOOR (G about 0) is taken as SCALE_FLOOR, so that the reciprocal
+    # stays finite: there det/scale <= trace/k is about 0 too, hence (nearly) full damping.
+    if k == 1:
+        mu2 = b.name(b.max(0, sigma0**2 - det), f"{hint}_mu2")
+    else:
+        inverse = b.name(1 / b.max(scale, SCALE_FLOOR))
+        mu2 = b.name(b.max(0, sigma0**2 - det * inverse), f"{hint}_mu2")
     Gd = _name_rows(b, G + mu2 * b.eye(k))
     # A^T Gd^-1 = (Gd^-1 A)^T, Gd being symmetric
     pinv = _name_rows(b, b.solve(Gd, A).T if r <= c else b.solve(Gd, A.T), f"{hint}_pinv")
@@ -209,7 +221,8 @@ def control_step(law: ControlLaw, b: StepBackend, v: StepValues) -> StepOutcome:
     force = b.name(P["K_fp"][0] * err_f + P["K_fi"][0] * I_f, "force")
     Jn = _names(b, J.T @ n, "Jt_n")
     free = [bool(x) for x in law.free_joint_mask]
-    theta_dot_f = [b.name(Jn[i, 0] * force / P["Lambda"][i],
+    # 1/Lambda beside the force (a constant where the parameters are): no division after it
+    theta_dot_f = [b.name(Jn[i, 0] * force * b.name(1 / P["Lambda"][i]),
                           None if free[i] else f"theta_dot_f_{i}") for i in range(nj)]
 
     flags: dict[int, Any] = {STATUS_JACOBIAN_DAMPED: j_damped}

@@ -7,6 +7,7 @@ branches on the language.
 from __future__ import annotations
 
 import enum
+import math
 import re
 import textwrap
 from collections.abc import Callable
@@ -16,7 +17,7 @@ from typing import Any
 import sympy as sp
 
 from ..errors import ModelgenError
-from ..program import Program
+from ..program import Clamp, Program
 from .printers import CPrinter, PythonPrinter, _float_literal, single_literal
 from .spec import EmissionSpec, FunctionSpec, Member, SpecError
 
@@ -42,6 +43,11 @@ class TargetConfig:
     #: a sine and cosine of one argument computed together: the pair ({name}, {code}) and
     #: each part ({pair}); None where the language has no such helper
     sincos: tuple[str, str, str] | None = None
+    #: the test that {x} is finite as one comparison of its bits (joined by ``&`` into one
+    #: pass without branches); None where the language tests finiteness otherwise
+    finite_bits: str | None = None
+    #: the bit test that {x} is not NaN (of a clamp's argument: its result is then finite)
+    not_nan_bits: str | None = None
 
     def section(self, text: str, width: int = 88) -> list[str]:
         """The comment lines of a section heading ``text`` (wrapped, then escaped)."""
@@ -65,14 +71,16 @@ C = TargetConfig(
     files=(("header.h.jinja", "{prefix}_{unit}.h"),
            ("source.c.jinja", "{prefix}_{unit}.c"),
            ("Makefile.jinja", "Makefile")),
-    access="{record}->{member}", params_in_state="state->params.{member}",
+    access="{record}->{member}", params_in_state="mg_params->{member}",
     let="const {real} {name} = {code};", store="{target} = {code};", comment="/*",
     inf="HUGE_VAL", param_check="mg_finite({x}) && {x} {op} {zero}",
     status_macro="{P}_STATUS_{name}",
     heading=("/* ---- ", " *      ", " */"),
     check_files=(("test_vectors.h.jinja", "{prefix}_test_vectors.h"),
                  ("check.c.jinja", "{prefix}_check.c")),
-    sincos=("const mg_sincos_pair {name} = mg_sincos({code});", "{pair}.s", "{pair}.c"))
+    sincos=("const mg_sincos_pair {name} = mg_sincos({code});", "{pair}.s", "{pair}.c"),
+    finite_bits="(mg_bits({x}) & MG_MAGNITUDE) < MG_EXPONENT",
+    not_nan_bits="(mg_bits({x}) & MG_MAGNITUDE) <= MG_EXPONENT")
 
 PYTHON = TargetConfig(
     name="python", printer=PythonPrinter, template_dir="python",
@@ -256,7 +264,10 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
              for name, exprs in spec.step.outputs.items() if name.startswith("flag_")]
     finite = cfg.printer.finite
     input_checks = [finite(storage[s]) for m in spec.inputs for s in m.symbols]
-    output_checks = [finite(local) for local in locals_]
+    if cfg.finite_bits is None or cfg.not_nan_bits is None:
+        output_checks = [finite(local) for local, _ in locals_]
+    else:
+        output_checks = _output_bit_checks(spec, locals_, printer, cfg)
     zero = _literal(0.0, cfg, single)
     one = _literal(1.0, cfg, single)
     param_checks = [cfg.param_check.format(x=storage[s], op=spec.param_rules[m.name],
@@ -267,6 +278,8 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
     functions = [_function_context(f, cfg, single) for f in spec.functions]
     texts = escaped_texts(spec, cfg)
     defaults = [(m, [_literal(v, cfg, single) for v in m.defaults]) for m in texts.params]
+    if spec.controller:
+        _check_defaults(spec)
     return {
         "spec": texts, "P": spec.prefix.upper(), "prefix": spec.prefix,
         "step_lines": step_lines, "step_ops": spec.step.operation_count(),
@@ -277,8 +290,50 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
         "functions": functions, "param_defaults": defaults,
         "comment": cfg.comment, "controller": spec.controller, "unit": spec.unit,
         "real": _real(single), "single": single, "zero": zero, "one": one,
-        "precision": precision,
+        "precision": precision, "fixed_macro": f"{spec.prefix.upper()}_FIXED_PARAMS",
+        "fixed_params": [f".{m.name} = {{{', '.join(values)}}}" if m.size is not None
+                         else f".{m.name} = {values[0]}" for m, values in defaults],
     }
+
+
+def _output_bit_checks(spec: EmissionSpec, locals_: list[tuple[str, sp.Expr]], printer: Any,
+                       cfg: TargetConfig) -> list[str]:
+    """The C step's one pass over its results, true exactly when no output is infinite or
+    NaN: every clamp's argument not NaN (``mg_clamp`` has no NaN rule of its own; its limits
+    are finite, so its result is then finite), and every other output finite, except those
+    finite by their form (:func:`_always_finite`)."""
+    values = dict(spec.step.assignments)
+    if any(f.program.assignments and any(e.has(Clamp) for _, e in f.program.assignments)
+           for f in spec.functions):  # pragma: no cover - no model function limits a value
+        raise SpecError("a model function clamps a value: its NaN would not be tested")
+    checks: dict[str, None] = {}
+    for _, expr in spec.step.assignments:
+        for clamp in sorted(expr.atoms(Clamp), key=str):
+            checks[cfg.not_nan_bits.format(x=printer.doprint(clamp.args[0]))] = None
+    for local, e in locals_:
+        if not (isinstance(values.get(e, e), Clamp) or _always_finite(e)):
+            checks[cfg.finite_bits.format(x=local)] = None
+    return list(checks)
+
+
+def _always_finite(expr: sp.Expr) -> bool:
+    """Whether ``expr`` is finite whatever its symbols: a finite number, or a piecewise
+    choice between finite numbers (a flag)."""
+    if isinstance(expr, sp.Piecewise):
+        return all(_always_finite(arg.expr) for arg in expr.args)
+    return bool(expr.is_Number) and bool(expr.is_finite)
+
+
+def _check_defaults(spec: EmissionSpec) -> None:
+    """Raise :class:`ModelgenError` where a parameter's default (the value the C step's
+    fixed-parameter build computes with, unchecked at run time) is not finite or breaks its
+    range rule (``>`` or ``>=`` 0), as the step's run-time check would refuse it."""
+    for m in spec.params:
+        rule = spec.param_rules[m.name]
+        for v in m.defaults:
+            if not (math.isfinite(v) and (v > 0.0 if rule == ">" else v >= 0.0)):
+                raise ModelgenError(f"parameter {m.name}: default {v!r} is not finite and "
+                                    f"{rule} 0")
 
 
 def _fast_input_checks(spec: EmissionSpec, storage: dict[sp.Symbol, str], printer: Any
@@ -310,12 +365,14 @@ def _fast_input_checks(spec: EmissionSpec, storage: dict[sp.Symbol, str], printe
 
 
 def _output_lines(spec: EmissionSpec, cfg: TargetConfig, printer: Any, lines: list[str],
-                  real: str) -> tuple[list[str], list[tuple[str, str]], list[tuple[str, str]]]:
+                  real: str) -> tuple[list[tuple[str, sp.Expr]], list[tuple[str, str]],
+                                      list[tuple[str, str]]]:
     """Append a local per output and next-state value to ``lines`` (none where the step
-    already computes it under that name); the locals and their writes to outputs and state."""
+    already computes it under that name); the locals (each with its expression) and their
+    writes to outputs and state."""
     named = set(spec.step.names.values())
     scalar_state = {m.name for m in spec.state if m.size is None}
-    locals_: list[str] = []
+    locals_: list[tuple[str, sp.Expr]] = []
     output_writes: list[tuple[str, str]] = []
     state_writes: list[tuple[str, str]] = []
     for name, exprs in spec.step.outputs.items():
@@ -328,7 +385,7 @@ def _output_lines(spec: EmissionSpec, cfg: TargetConfig, printer: Any, lines: li
                 if local in named:
                     raise SpecError(f"the step names another value {local!r}")
                 lines.append(cfg.let.format(name=local, code=code, real=real))
-            locals_.append(local)
+            locals_.append((local, e))
             if name.startswith("next_"):
                 group = name[5:]
                 index = "" if group in scalar_state else f"[{i}]"

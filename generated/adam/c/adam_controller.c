@@ -87,14 +87,16 @@ MG_INLINE mg_sincos_pair mg_sincos_reduced(double x)
 
 /* sin and cos: below 0.1 rad (deflection slopes) a Taylor polynomial, exact to double
  * precision there (its truncation error below 3e-17 relative, the first term left out
- * x^11/11! and x^10/10!); up to MG_TRIG_REDUCED the reduced form above;
+ * x^11/11! and x^10/10!), evaluated in two halves (x^2 and x^4 first: a shorter chain of
+ * dependent operations than Horner's); up to MG_TRIG_REDUCED the reduced form above;
  * elsewhere the C library. */
 MG_INLINE double mg_sin(double x)
 {
     if (fabs(x) < 0.1) {
         const double x2 = x * x;
-        return x * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0
-            + x2 * (1.0 / 362880.0)))));
+        const double x4 = x2 * x2;
+        return x + (x * x2) * ((-1.0 / 6.0 + x2 * (1.0 / 120.0)) + x4 * (-1.0 / 5040.0
+            + x2 * (1.0 / 362880.0)));
     }
     if (fabs(x) < MG_TRIG_REDUCED) return mg_sincos_reduced(x).s;
     return sin(x);
@@ -104,8 +106,9 @@ MG_INLINE double mg_cos(double x)
 {
     if (fabs(x) < 0.1) {
         const double x2 = x * x;
-        return 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0
-            + x2 * (1.0 / 40320.0))));
+        const double x4 = x2 * x2;
+        return 1.0 + (x2 * (-0.5 + x2 * (1.0 / 24.0)) + (x4 * x2) * (-1.0 / 720.0
+            + x2 * (1.0 / 40320.0)));
     }
     if (fabs(x) < MG_TRIG_REDUCED) return mg_sincos_reduced(x).c;
     return cos(x);
@@ -128,22 +131,40 @@ MG_INLINE mg_sincos_pair mg_sincos(double x)
     return r;
 }
 
-/* 1 if x is NaN (exponent field all ones, fraction not zero), else 0. */
-MG_INLINE int mg_nan(double x)
-{
-    return (mg_bits(x) & MG_MAGNITUDE) > MG_EXPONENT;
-}
-
-/* x limited to [lo, hi] (lo <= hi): max(x, lo), then min with hi. A NaN x stays NaN (as in
- * the reference and the emitted Python), so that the step's check of its outputs refuses it
- * instead of commanding a limit. */
+/* x limited to [lo, hi] (lo <= hi, both finite): max(x, lo), then min with hi. No rule for a
+ * NaN x (the compiler may order the comparisons as it likes, -ffast-math included): the step
+ * refuses a NaN argument of every mg_clamp in its one pass over the results, on the bits, so
+ * a result it keeps is finite. */
 MG_INLINE double mg_clamp(double x, double lo, double hi)
 {
-    double y;
-    if (mg_nan(x)) return x;
-    y = x > lo ? x : lo;
+    const double y = x > lo ? x : lo;
     return hi < y ? hi : y;
 }
+
+#ifdef ADAM_FIXED_PARAMS
+/* The fixed-parameter build (compiled with -DADAM_FIXED_PARAMS): the step computes with these
+ * parameters, the arm description's at emission time (checked finite and in range by the
+ * generator), constants the compiler folds into the step; it neither reads nor checks
+ * state->params (nor the record checked), so BAD_PARAMETER is never returned. */
+static const adam_params mg_fixed_params = {
+    .period = 0.01,
+    .K_tp = {4.0, 4.0, 4.0},
+    .K_ti = {0.0, 0.0, 0.0},
+    .K_fp = 0.4,
+    .K_fi = 0.0,
+    .K_v = {0.0, 0.0},
+    .K_p = {0.0, 0.0},
+    .Lambda = {300.0, 300.0, 75.0},
+    .theta_dot_limit = {2.0, 2.0, 3.6},
+    .integrator_limit = {22.5, 19500.0, 3.94},
+    .theta_limit = {6.28, 6.28, 6.28},
+    .deflection_limit = {0.359, 0.359, 0.394, 0.394},
+    .force_limit = 1950.0,
+    .reach_limit = 2.25,
+    .singular_jacobian = 0.02,
+    .singular_coupling = 0.01
+};
+#endif
 
 void adam_controller_init(adam_controller_state *state)
 {
@@ -191,69 +212,74 @@ void adam_controller_init(adam_controller_state *state)
     state->saturated = 0.0;
 }
 
-/* The control step: 475 operations. */
+/* The control step: 474 operations. */
 int adam_controller_step(adam_controller_state *state,
     const adam_inputs *inputs, adam_outputs *outputs)
 {
     int status = 0;
+#ifdef ADAM_FIXED_PARAMS
+    const adam_params *const mg_params = &mg_fixed_params;
+#else
     /* the parameters are checked where they differ, bit for bit, from the last ones a
      * completed step found valid (state->checked); the step computes with state->params */
+    const adam_params *const mg_params = &state->params;
     const int params_known = state->params_checked == 1.0 &&
         memcmp(&state->params, &state->checked, sizeof state->params) == 0;
     if (!params_known && !(
-        mg_finite(state->params.period) && state->params.period > 0.0 &&
-        mg_finite(state->params.K_tp[0]) && state->params.K_tp[0] >= 0.0 &&
-        mg_finite(state->params.K_tp[1]) && state->params.K_tp[1] >= 0.0 &&
-        mg_finite(state->params.K_tp[2]) && state->params.K_tp[2] >= 0.0 &&
-        mg_finite(state->params.K_ti[0]) && state->params.K_ti[0] >= 0.0 &&
-        mg_finite(state->params.K_ti[1]) && state->params.K_ti[1] >= 0.0 &&
-        mg_finite(state->params.K_ti[2]) && state->params.K_ti[2] >= 0.0 &&
-        mg_finite(state->params.K_fp) && state->params.K_fp >= 0.0 &&
-        mg_finite(state->params.K_fi) && state->params.K_fi >= 0.0 &&
-        mg_finite(state->params.K_v[0]) && state->params.K_v[0] >= 0.0 &&
-        mg_finite(state->params.K_v[1]) && state->params.K_v[1] >= 0.0 &&
-        mg_finite(state->params.K_p[0]) && state->params.K_p[0] >= 0.0 &&
-        mg_finite(state->params.K_p[1]) && state->params.K_p[1] >= 0.0 &&
-        mg_finite(state->params.Lambda[0]) && state->params.Lambda[0] > 0.0 &&
-        mg_finite(state->params.Lambda[1]) && state->params.Lambda[1] > 0.0 &&
-        mg_finite(state->params.Lambda[2]) && state->params.Lambda[2] > 0.0 &&
-        mg_finite(state->params.theta_dot_limit[0]) && state->params.theta_dot_limit[0] > 0.0 &&
-        mg_finite(state->params.theta_dot_limit[1]) && state->params.theta_dot_limit[1] > 0.0 &&
-        mg_finite(state->params.theta_dot_limit[2]) && state->params.theta_dot_limit[2] > 0.0 &&
-        mg_finite(state->params.integrator_limit[0]) && state->params.integrator_limit[0] > 0.0 &&
-        mg_finite(state->params.integrator_limit[1]) && state->params.integrator_limit[1] > 0.0 &&
-        mg_finite(state->params.integrator_limit[2]) && state->params.integrator_limit[2] > 0.0 &&
-        mg_finite(state->params.theta_limit[0]) && state->params.theta_limit[0] > 0.0 &&
-        mg_finite(state->params.theta_limit[1]) && state->params.theta_limit[1] > 0.0 &&
-        mg_finite(state->params.theta_limit[2]) && state->params.theta_limit[2] > 0.0 &&
-        mg_finite(state->params.deflection_limit[0]) && state->params.deflection_limit[0] > 0.0 &&
-        mg_finite(state->params.deflection_limit[1]) && state->params.deflection_limit[1] > 0.0 &&
-        mg_finite(state->params.deflection_limit[2]) && state->params.deflection_limit[2] > 0.0 &&
-        mg_finite(state->params.deflection_limit[3]) && state->params.deflection_limit[3] > 0.0 &&
-        mg_finite(state->params.force_limit) && state->params.force_limit > 0.0 &&
-        mg_finite(state->params.reach_limit) && state->params.reach_limit > 0.0 &&
-        mg_finite(state->params.singular_jacobian) && state->params.singular_jacobian > 0.0 &&
-        mg_finite(state->params.singular_coupling) && state->params.singular_coupling > 0.0
+        mg_finite(mg_params->period) && mg_params->period > 0.0 &&
+        mg_finite(mg_params->K_tp[0]) && mg_params->K_tp[0] >= 0.0 &&
+        mg_finite(mg_params->K_tp[1]) && mg_params->K_tp[1] >= 0.0 &&
+        mg_finite(mg_params->K_tp[2]) && mg_params->K_tp[2] >= 0.0 &&
+        mg_finite(mg_params->K_ti[0]) && mg_params->K_ti[0] >= 0.0 &&
+        mg_finite(mg_params->K_ti[1]) && mg_params->K_ti[1] >= 0.0 &&
+        mg_finite(mg_params->K_ti[2]) && mg_params->K_ti[2] >= 0.0 &&
+        mg_finite(mg_params->K_fp) && mg_params->K_fp >= 0.0 &&
+        mg_finite(mg_params->K_fi) && mg_params->K_fi >= 0.0 &&
+        mg_finite(mg_params->K_v[0]) && mg_params->K_v[0] >= 0.0 &&
+        mg_finite(mg_params->K_v[1]) && mg_params->K_v[1] >= 0.0 &&
+        mg_finite(mg_params->K_p[0]) && mg_params->K_p[0] >= 0.0 &&
+        mg_finite(mg_params->K_p[1]) && mg_params->K_p[1] >= 0.0 &&
+        mg_finite(mg_params->Lambda[0]) && mg_params->Lambda[0] > 0.0 &&
+        mg_finite(mg_params->Lambda[1]) && mg_params->Lambda[1] > 0.0 &&
+        mg_finite(mg_params->Lambda[2]) && mg_params->Lambda[2] > 0.0 &&
+        mg_finite(mg_params->theta_dot_limit[0]) && mg_params->theta_dot_limit[0] > 0.0 &&
+        mg_finite(mg_params->theta_dot_limit[1]) && mg_params->theta_dot_limit[1] > 0.0 &&
+        mg_finite(mg_params->theta_dot_limit[2]) && mg_params->theta_dot_limit[2] > 0.0 &&
+        mg_finite(mg_params->integrator_limit[0]) && mg_params->integrator_limit[0] > 0.0 &&
+        mg_finite(mg_params->integrator_limit[1]) && mg_params->integrator_limit[1] > 0.0 &&
+        mg_finite(mg_params->integrator_limit[2]) && mg_params->integrator_limit[2] > 0.0 &&
+        mg_finite(mg_params->theta_limit[0]) && mg_params->theta_limit[0] > 0.0 &&
+        mg_finite(mg_params->theta_limit[1]) && mg_params->theta_limit[1] > 0.0 &&
+        mg_finite(mg_params->theta_limit[2]) && mg_params->theta_limit[2] > 0.0 &&
+        mg_finite(mg_params->deflection_limit[0]) && mg_params->deflection_limit[0] > 0.0 &&
+        mg_finite(mg_params->deflection_limit[1]) && mg_params->deflection_limit[1] > 0.0 &&
+        mg_finite(mg_params->deflection_limit[2]) && mg_params->deflection_limit[2] > 0.0 &&
+        mg_finite(mg_params->deflection_limit[3]) && mg_params->deflection_limit[3] > 0.0 &&
+        mg_finite(mg_params->force_limit) && mg_params->force_limit > 0.0 &&
+        mg_finite(mg_params->reach_limit) && mg_params->reach_limit > 0.0 &&
+        mg_finite(mg_params->singular_jacobian) && mg_params->singular_jacobian > 0.0 &&
+        mg_finite(mg_params->singular_coupling) && mg_params->singular_coupling > 0.0
     )) {
         status = ADAM_STATUS_BAD_PARAMETER;
         goto refuse;
     }
+#endif
     /* every input finite and within its bound, in one pass without branches (& of the
      * comparisons); where not, which of the two */
     if (!(
-        ((mg_bits(inputs->theta[0]) & MG_MAGNITUDE) <= mg_bits(state->params.theta_limit[0])) &
-        ((mg_bits(inputs->theta[1]) & MG_MAGNITUDE) <= mg_bits(state->params.theta_limit[1])) &
-        ((mg_bits(inputs->theta[2]) & MG_MAGNITUDE) <= mg_bits(state->params.theta_limit[2])) &
-        ((mg_bits(inputs->e[0]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[0])) &
-        ((mg_bits(inputs->e[1]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[1])) &
-        ((mg_bits(inputs->e[2]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[2])) &
-        ((mg_bits(inputs->e[3]) & MG_MAGNITUDE) <= mg_bits(state->params.deflection_limit[3])) &
-        ((mg_bits(inputs->f_n) & MG_MAGNITUDE) <= mg_bits(state->params.force_limit)) &
-        ((mg_bits(inputs->f_d) & MG_MAGNITUDE) <= mg_bits(state->params.force_limit)) &
-        ((mg_bits(inputs->p_d[0]) & MG_MAGNITUDE) <= mg_bits(state->params.reach_limit)) &
-        ((mg_bits(inputs->p_d[1]) & MG_MAGNITUDE) <= mg_bits(state->params.reach_limit)) &
-        ((mg_bits(inputs->p_d[2]) & MG_MAGNITUDE) <= mg_bits(state->params.reach_limit)) &
-        (inputs->p_d[0]*inputs->p_d[0] + inputs->p_d[1]*inputs->p_d[1] + inputs->p_d[2]*inputs->p_d[2] <= state->params.reach_limit*state->params.reach_limit)
+        ((mg_bits(inputs->theta[0]) & MG_MAGNITUDE) <= mg_bits(mg_params->theta_limit[0])) &
+        ((mg_bits(inputs->theta[1]) & MG_MAGNITUDE) <= mg_bits(mg_params->theta_limit[1])) &
+        ((mg_bits(inputs->theta[2]) & MG_MAGNITUDE) <= mg_bits(mg_params->theta_limit[2])) &
+        ((mg_bits(inputs->e[0]) & MG_MAGNITUDE) <= mg_bits(mg_params->deflection_limit[0])) &
+        ((mg_bits(inputs->e[1]) & MG_MAGNITUDE) <= mg_bits(mg_params->deflection_limit[1])) &
+        ((mg_bits(inputs->e[2]) & MG_MAGNITUDE) <= mg_bits(mg_params->deflection_limit[2])) &
+        ((mg_bits(inputs->e[3]) & MG_MAGNITUDE) <= mg_bits(mg_params->deflection_limit[3])) &
+        ((mg_bits(inputs->f_n) & MG_MAGNITUDE) <= mg_bits(mg_params->force_limit)) &
+        ((mg_bits(inputs->f_d) & MG_MAGNITUDE) <= mg_bits(mg_params->force_limit)) &
+        ((mg_bits(inputs->p_d[0]) & MG_MAGNITUDE) <= mg_bits(mg_params->reach_limit)) &
+        ((mg_bits(inputs->p_d[1]) & MG_MAGNITUDE) <= mg_bits(mg_params->reach_limit)) &
+        ((mg_bits(inputs->p_d[2]) & MG_MAGNITUDE) <= mg_bits(mg_params->reach_limit)) &
+        (inputs->p_d[0]*inputs->p_d[0] + inputs->p_d[1]*inputs->p_d[1] + inputs->p_d[2]*inputs->p_d[2] <= mg_params->reach_limit*mg_params->reach_limit)
     )) {
         if (!(
             mg_finite(inputs->theta[0]) &&
@@ -370,14 +396,14 @@ int adam_controller_step(adam_controller_state *state,
         /* ---- Eq. 22: errors and integrators (forward Euler over the period; frozen while the previous
          *      command was saturated, clamped to integrator_limit) */
         const double gate = 1 - state->saturated;
-        const double I_p_limit = state->params.integrator_limit[0];
-        const double I_f_limit = state->params.integrator_limit[1];
-        const double I_e_limit = state->params.integrator_limit[2];
+        const double I_p_limit = mg_params->integrator_limit[0];
+        const double I_f_limit = mg_params->integrator_limit[1];
+        const double I_e_limit = mg_params->integrator_limit[2];
         const double err_p_0 = inputs->p_d[0] - p_0;
         const double err_p_1 = inputs->p_d[1] - p_1;
         const double err_p_2 = inputs->p_d[2] - p_2;
         const double err_f = inputs->f_d - inputs->f_n;
-        const double wc10 = state->params.period*gate;
+        const double wc10 = mg_params->period*gate;
         const double raw_I_p_0 = state->I_p[0] + err_p_0*wc10;
         const double raw_I_p_1 = state->I_p[1] + err_p_1*wc10;
         const double raw_I_p_2 = state->I_p[2] + err_p_2*wc10;
@@ -389,8 +415,8 @@ int adam_controller_step(adam_controller_state *state,
         const double next_I_f_0 = mg_clamp(raw_I_f, -I_f_limit, I_f_limit);
         /* ---- Eq. 22: theta_dot_t = j_theta^+ (I - n n^T) (K_tp (p_d - p) + K_ti I_p), with the damped
          *      pseudo-inverse of j_theta */
-        const double v_t_0 = state->params.K_ti[0]*next_I_p_0 + state->params.K_tp[0]*err_p_0;
-        const double v_t_2 = state->params.K_ti[2]*next_I_p_2 + state->params.K_tp[2]*err_p_2;
+        const double v_t_0 = mg_params->K_ti[0]*next_I_p_0 + mg_params->K_tp[0]*err_p_0;
+        const double v_t_2 = mg_params->K_ti[2]*next_I_p_2 + mg_params->K_tp[2]*err_p_2;
         const double w108 = (J_theta_0_0*J_theta_0_0) + (J_theta_0_1*J_theta_0_1) + (J_theta_0_2*J_theta_0_2);
         const double w109 = J_theta_0_0*J_theta_2_0 + J_theta_0_1*J_theta_2_1 + J_theta_0_2*J_theta_2_2;
         const double w110 = J_theta_0_1*J_theta_1_1 + J_theta_0_2*J_theta_1_2;
@@ -402,10 +428,11 @@ int adam_controller_step(adam_controller_state *state,
         const double w116 = -J_theta_2_0*J_theta_1_1;
         const double w117 = w114*J_theta_0_0 + w115*J_theta_0_1 + w116*J_theta_0_2;
         const double J_theta_gram_det = (w117*w117);
-        const double wc12 = (state->params.singular_jacobian*state->params.singular_jacobian);
-        const double J_theta_gram_ref = wc12*(((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113)*((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113));
-        const double w120 = ((J_theta_gram_ref > 0) ? (J_theta_gram_det/J_theta_gram_ref) : (0));
-        const double J_theta_mu2 = wc12*((0) > (1 - w120) ? (0) : (1 - w120));
+        const double wc12 = (mg_params->singular_jacobian*mg_params->singular_jacobian);
+        const double wc13 = (((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113)*((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113));
+        const double J_theta_gram_ref = wc12*wc13;
+        const double w120 = 1.0/((9.332636185032189e-302) > (wc13) ? (9.332636185032189e-302) : (wc13));
+        const double J_theta_mu2 = ((0) > (-J_theta_gram_det*w120 + wc12) ? (0) : (-J_theta_gram_det*w120 + wc12));
         const double w122 = w108 + J_theta_mu2;
         const double w123 = w111 + J_theta_mu2;
         const double w124 = w113 + J_theta_mu2;
@@ -425,62 +452,63 @@ int adam_controller_step(adam_controller_state *state,
         const double theta_dot_t_1 = v_t_0*J_theta_pinv_1_0 + v_t_2*J_theta_pinv_1_2;
         const double theta_dot_t_2 = v_t_0*J_theta_pinv_2_0 + v_t_2*J_theta_pinv_2_2;
         /* ---- Eq. 22: theta_dot_f = Lambda^-1 j_theta^T n (K_fp (f_d - f_n) + K_fi I_f) */
-        const double force = state->params.K_fi*next_I_f_0 + state->params.K_fp*err_f;
+        const double force = mg_params->K_fi*next_I_f_0 + mg_params->K_fp*err_f;
         const double Jt_n_1 = J_theta_1_1;
         const double Jt_n_2 = J_theta_1_2;
-        const double theta_dot_f_1 = force*Jt_n_1/state->params.Lambda[1];
-        const double theta_dot_f_2 = force*Jt_n_2/state->params.Lambda[2];
+        const double w146 = 1.0/mg_params->Lambda[1];
+        const double theta_dot_f_1 = force*w146*Jt_n_1;
+        const double w148 = 1.0/mg_params->Lambda[2];
+        const double theta_dot_f_2 = force*w148*Jt_n_2;
         /* ---- Eqs. 10, 13: M(theta) and g(theta) at zero deflection; e_0f = -K22f^-1 g2f and Delta e_f
          *      = e_f - e_0f */
-        const double w147 = wc0;
-        const double w149 = wc1;
-        const double w153 = w30*w4 + w31*w5;
-        const double w155 = w2*w31 + w3*w30;
-        const double w157 = w30*w6 + w31*w7;
-        const double w159 = 0.5*w153;
-        const double w160 = 0.5*w155;
-        const double w161 = 0.5*w157;
-        const double w162 = w149 + w161;
-        const double w163 = -w147 - w159;
-        const double w170 = -w1 + 4.178272980501393*w160*w7 - 4.178272980501393*w161*w2;
-        const double w171 = -4.178272980501393*w159*w7 + 4.178272980501393*w161*w5;
-        const double w172 = -w0 + 4.178272980501393*w159*w2 - 4.178272980501393*w160*w5;
-        const double wc13 = 0.5*w162;
-        const double wc14 = 0.5*w163;
-        const double M21f_0_0 = 0.7*w0*w147 - 0.7*w1*w149 + w170*wc13 + w172*wc14;
-        const double M21f_1_0 = -w0*wc14 - w1*wc13;
-        const double wc15 = (w0*w0);
-        const double wc16 = (w1*w1);
-        const double M22f_0_0 = 0.5*(w170*w170) + 0.5*(w171*w171) + 0.5*(w172*w172) + 0.7*wc15 + 0.7*wc16;
-        const double M22f_0_1 = -0.5*w0*w172 - 0.5*w1*w170;
-        const double M22f_1_1 = 0.5*wc15 + 0.5*wc16;
+        const double w150 = wc0;
+        const double w152 = wc1;
+        const double w156 = w30*w4 + w31*w5;
+        const double w158 = w2*w31 + w3*w30;
+        const double w160 = w30*w6 + w31*w7;
+        const double w162 = 0.5*w156;
+        const double w163 = 0.5*w158;
+        const double w164 = 0.5*w160;
+        const double w165 = w152 + w164;
+        const double w166 = -w150 - w162;
+        const double w173 = -w1 + 4.178272980501393*w163*w7 - 4.178272980501393*w164*w2;
+        const double w174 = -4.178272980501393*w162*w7 + 4.178272980501393*w164*w5;
+        const double w175 = -w0 + 4.178272980501393*w162*w2 - 4.178272980501393*w163*w5;
+        const double wc14 = 0.5*w165;
+        const double wc15 = 0.5*w166;
+        const double M21f_0_0 = 0.7*w0*w150 - 0.7*w1*w152 + w173*wc14 + w175*wc15;
+        const double M21f_1_0 = -w0*wc15 - w1*wc14;
+        const double wc16 = (w0*w0);
+        const double wc17 = (w1*w1);
+        const double M22f_0_0 = 0.5*(w173*w173) + 0.5*(w174*w174) + 0.5*(w175*w175) + 0.7*wc16 + 0.7*wc17;
+        const double M22f_0_1 = -0.5*w0*w175 - 0.5*w1*w173;
+        const double M22f_1_1 = 0.5*wc16 + 0.5*wc17;
         const double M22f_1_0 = M22f_0_1;
-        const double e_0f_0 = 0.0003676087838632419*w1 - 0.00026257770275945854*w170;
+        const double e_0f_0 = 0.0003676087838632419*w1 - 0.00026257770275945854*w173;
         const double e_0f_1 = 0.0009920781630952382*w1;
         const double Delta_e_f_0 = inputs->e[1] - e_0f_0;
         const double Delta_e_f_1 = inputs->e[3] - e_0f_1;
         const double raw_I_e_0 = state->I_e[0] + Delta_e_f_0*wc10;
         const double raw_I_e_1 = state->I_e[1] + Delta_e_f_1*wc10;
-        const double wc17 = -I_e_limit;
-        const double next_I_e_0 = mg_clamp(raw_I_e_0, wc17, I_e_limit);
-        const double next_I_e_1 = mg_clamp(raw_I_e_1, wc17, I_e_limit);
+        const double wc18 = -I_e_limit;
+        const double next_I_e_0 = mg_clamp(raw_I_e_0, wc18, I_e_limit);
+        const double next_I_e_1 = mg_clamp(raw_I_e_1, wc18, I_e_limit);
         /* ---- Eqs. 16-19: K_ep = M21f^+ M22f K_v and K_ei = M21f^+ M22f K_p (or, law: full, M21f^+
          *      (M22f K_p - K22f)), with the damped pseudo-inverse of M21f */
         const double M21f_gram_det = (M21f_0_0*M21f_0_0) + (M21f_1_0*M21f_1_0);
-        const double wc18 = (state->params.singular_coupling*state->params.singular_coupling);
-        const double M21f_gram_ref = wc18;
-        const double w191 = ((M21f_gram_ref > 0) ? (M21f_gram_det/M21f_gram_ref) : (0));
-        const double M21f_mu2 = wc18*((0) > (1 - w191) ? (0) : (1 - w191));
-        const double w193 = M21f_gram_det + M21f_mu2;
-        const double w194 = 1.0/w193;
-        const double M21f_pinv_0_0 = M21f_0_0*w194;
-        const double M21f_pinv_0_1 = M21f_1_0*w194;
-        const double w197 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1;
-        const double w198 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1;
-        const double K_ep_0_0 = state->params.K_v[0]*w197;
-        const double K_ep_0_1 = state->params.K_v[1]*w198;
-        const double K_ei_0_0 = state->params.K_p[0]*w197;
-        const double K_ei_0_1 = state->params.K_p[1]*w198;
+        const double wc19 = (mg_params->singular_coupling*mg_params->singular_coupling);
+        const double M21f_gram_ref = wc19;
+        const double M21f_mu2 = ((0) > (-M21f_gram_det + wc19) ? (0) : (-M21f_gram_det + wc19));
+        const double w195 = M21f_gram_det + M21f_mu2;
+        const double w196 = 1.0/w195;
+        const double M21f_pinv_0_0 = M21f_0_0*w196;
+        const double M21f_pinv_0_1 = M21f_1_0*w196;
+        const double w199 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1;
+        const double w200 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1;
+        const double K_ep_0_0 = mg_params->K_v[0]*w199;
+        const double K_ep_0_1 = mg_params->K_v[1]*w200;
+        const double K_ei_0_0 = mg_params->K_p[0]*w199;
+        const double K_ei_0_1 = mg_params->K_p[1]*w200;
         /* ---- Eq. 18: theta_dot_e = K_ep Delta e_f + K_ei I_e on the free joints */
         const double theta_dot_e_0 = Delta_e_f_0*K_ep_0_0 + Delta_e_f_1*K_ep_0_1 + next_I_e_0*K_ei_0_0 + next_I_e_1*K_ei_0_1;
         /* ---- Eqs. 20-21: theta_dot_com = theta_dot_t + theta_dot_f (constrained joints) or +
@@ -488,44 +516,42 @@ int adam_controller_step(adam_controller_state *state,
         const double u_0 = theta_dot_t_0 + theta_dot_e_0;
         const double u_1 = theta_dot_t_1 + theta_dot_f_1;
         const double u_2 = theta_dot_t_2 + theta_dot_f_2;
-        const double theta_dot_com_0 = mg_clamp(u_0, -state->params.theta_dot_limit[0], state->params.theta_dot_limit[0]);
-        const double theta_dot_com_1 = mg_clamp(u_1, -state->params.theta_dot_limit[1], state->params.theta_dot_limit[1]);
-        const double theta_dot_com_2 = mg_clamp(u_2, -state->params.theta_dot_limit[2], state->params.theta_dot_limit[2]);
-        const double wc19 = fabs(u_0);
-        const double wc20 = fabs(u_1);
-        const double wc21 = fabs(u_2);
+        const double theta_dot_com_0 = mg_clamp(u_0, -mg_params->theta_dot_limit[0], mg_params->theta_dot_limit[0]);
+        const double theta_dot_com_1 = mg_clamp(u_1, -mg_params->theta_dot_limit[1], mg_params->theta_dot_limit[1]);
+        const double theta_dot_com_2 = mg_clamp(u_2, -mg_params->theta_dot_limit[2], mg_params->theta_dot_limit[2]);
+        const double wc20 = fabs(u_0);
+        const double wc21 = fabs(u_1);
+        const double wc22 = fabs(u_2);
         /* ---- outputs and the next state */
         const double theta_dot_f_0 = 0;
         const double theta_dot_e_1 = 0;
         const double theta_dot_e_2 = 0;
-        const double next_saturated_0 = ((state->params.theta_dot_limit[0] < wc19 || state->params.theta_dot_limit[1] < wc20 || state->params.theta_dot_limit[2] < wc21) ? (1) : (0));
+        const double next_saturated_0 = ((mg_params->theta_dot_limit[0] < wc20 || mg_params->theta_dot_limit[1] < wc21 || mg_params->theta_dot_limit[2] < wc22) ? (1) : (0));
+        /* every computed output finite, in one pass without branches (& of the bit tests;
+         * outputs that are numbers by their form are not tested) */
         if (!(
-            mg_finite(theta_dot_com_0) &&
-            mg_finite(theta_dot_com_1) &&
-            mg_finite(theta_dot_com_2) &&
-            mg_finite(theta_dot_t_0) &&
-            mg_finite(theta_dot_t_1) &&
-            mg_finite(theta_dot_t_2) &&
-            mg_finite(theta_dot_f_0) &&
-            mg_finite(theta_dot_f_1) &&
-            mg_finite(theta_dot_f_2) &&
-            mg_finite(theta_dot_e_0) &&
-            mg_finite(theta_dot_e_1) &&
-            mg_finite(theta_dot_e_2) &&
-            mg_finite(next_I_p_0) &&
-            mg_finite(next_I_p_1) &&
-            mg_finite(next_I_p_2) &&
-            mg_finite(next_I_f_0) &&
-            mg_finite(next_I_e_0) &&
-            mg_finite(next_I_e_1) &&
-            mg_finite(next_saturated_0)
+            ((mg_bits(raw_I_p_0) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(raw_I_p_1) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(raw_I_p_2) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(raw_I_f) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(raw_I_e_0) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(raw_I_e_1) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(u_0) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(u_1) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(u_2) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(theta_dot_t_0) & MG_MAGNITUDE) < MG_EXPONENT) &
+            ((mg_bits(theta_dot_t_1) & MG_MAGNITUDE) < MG_EXPONENT) &
+            ((mg_bits(theta_dot_t_2) & MG_MAGNITUDE) < MG_EXPONENT) &
+            ((mg_bits(theta_dot_f_1) & MG_MAGNITUDE) < MG_EXPONENT) &
+            ((mg_bits(theta_dot_f_2) & MG_MAGNITUDE) < MG_EXPONENT) &
+            ((mg_bits(theta_dot_e_0) & MG_MAGNITUDE) < MG_EXPONENT)
         )) {
             status = ADAM_STATUS_NOT_FINITE;
             goto refuse;
         }
         if (J_theta_gram_ref == 0 || J_theta_gram_det < J_theta_gram_ref) status |= ADAM_STATUS_JACOBIAN_DAMPED;
         if (M21f_gram_ref == 0 || M21f_gram_det < M21f_gram_ref) status |= ADAM_STATUS_COUPLING_DAMPED;
-        if (wc19 > state->params.theta_dot_limit[0] || wc20 > state->params.theta_dot_limit[1] || wc21 > state->params.theta_dot_limit[2]) status |= ADAM_STATUS_SATURATED;
+        if (wc20 > mg_params->theta_dot_limit[0] || wc21 > mg_params->theta_dot_limit[1] || wc22 > mg_params->theta_dot_limit[2]) status |= ADAM_STATUS_SATURATED;
         if (fabs(raw_I_f) > I_f_limit || fabs(raw_I_e_0) > I_e_limit || fabs(raw_I_e_1) > I_e_limit || fabs(raw_I_p_0) > I_p_limit || fabs(raw_I_p_1) > I_p_limit || fabs(raw_I_p_2) > I_p_limit) status |= ADAM_STATUS_INTEGRATOR_CLAMPED;
         outputs->theta_dot_com[0] = theta_dot_com_0;
         outputs->theta_dot_com[1] = theta_dot_com_1;
@@ -546,10 +572,12 @@ int adam_controller_step(adam_controller_state *state,
         state->I_e[0] = next_I_e_0;
         state->I_e[1] = next_I_e_1;
         state->saturated = next_saturated_0;
+#ifndef ADAM_FIXED_PARAMS
         if (!params_known) {
             state->checked = state->params;
             state->params_checked = 1.0;
         }
+#endif
     }
     return status;
 refuse:
@@ -981,7 +1009,7 @@ int adam_mass_matrix(const double q[7], double M[49])
     return 0;
 }
 
-/* vibration_gain: K_ep(theta) = M21f^+ M22f K_v, free joints x free deflections (Eq. 19); 105 operations. */
+/* vibration_gain: K_ep(theta) = M21f^+ M22f K_v, free joints x free deflections (Eq. 19); 102 operations. */
 int adam_vibration_gain(const double theta[3], const adam_params *params, double K_ep[2])
 {
     (void)theta;
@@ -999,42 +1027,39 @@ int adam_vibration_gain(const double theta[3], const adam_params *params, double
     const mg_sincos_pair mg_sc2 = mg_sincos(theta[2]);
     const double w30 = mg_sc2.c;
     const double w31 = mg_sc2.s;
-    const double w147 = 0.5*w4;
-    const double w149 = 0.5*w6;
-    const double w153 = w30*w4 + w31*w5;
-    const double w155 = w2*w31 + w3*w30;
-    const double w157 = w30*w6 + w31*w7;
-    const double w159 = 0.5*w153;
-    const double w160 = 0.5*w155;
-    const double w161 = 0.5*w157;
-    const double w162 = w149 + w161;
-    const double w163 = -w147 - w159;
-    const double w170 = -w1 + 4.178272980501393*w160*w7 - 4.178272980501393*w161*w2;
-    const double w171 = -4.178272980501393*w159*w7 + 4.178272980501393*w161*w5;
-    const double w172 = -w0 + 4.178272980501393*w159*w2 - 4.178272980501393*w160*w5;
-    const double wc0 = 0.5*w162;
-    const double wc1 = 0.5*w163;
-    const double M21f_0_0 = 0.7*w0*w147 - 0.7*w1*w149 + w170*wc0 + w172*wc1;
+    const double w150 = 0.5*w4;
+    const double w152 = 0.5*w6;
+    const double w156 = w30*w4 + w31*w5;
+    const double w158 = w2*w31 + w3*w30;
+    const double w160 = w30*w6 + w31*w7;
+    const double w162 = 0.5*w156;
+    const double w163 = 0.5*w158;
+    const double w164 = 0.5*w160;
+    const double w165 = w152 + w164;
+    const double w166 = -w150 - w162;
+    const double w173 = -w1 + 4.178272980501393*w163*w7 - 4.178272980501393*w164*w2;
+    const double w174 = -4.178272980501393*w162*w7 + 4.178272980501393*w164*w5;
+    const double w175 = -w0 + 4.178272980501393*w162*w2 - 4.178272980501393*w163*w5;
+    const double wc0 = 0.5*w165;
+    const double wc1 = 0.5*w166;
+    const double M21f_0_0 = 0.7*w0*w150 - 0.7*w1*w152 + w173*wc0 + w175*wc1;
     const double M21f_1_0 = -w0*wc1 - w1*wc0;
     const double wc2 = (w0*w0);
     const double wc3 = (w1*w1);
-    const double M22f_0_0 = 0.5*(w170*w170) + 0.5*(w171*w171) + 0.5*(w172*w172) + 0.7*wc2 + 0.7*wc3;
-    const double M22f_0_1 = -0.5*w0*w172 - 0.5*w1*w170;
+    const double M22f_0_0 = 0.5*(w173*w173) + 0.5*(w174*w174) + 0.5*(w175*w175) + 0.7*wc2 + 0.7*wc3;
+    const double M22f_0_1 = -0.5*w0*w175 - 0.5*w1*w173;
     const double M22f_1_1 = 0.5*wc2 + 0.5*wc3;
     const double M22f_1_0 = M22f_0_1;
     const double M21f_gram_det = (M21f_0_0*M21f_0_0) + (M21f_1_0*M21f_1_0);
-    const double wc4 = (params->singular_coupling*params->singular_coupling);
-    const double M21f_gram_ref = wc4;
-    const double w191 = ((M21f_gram_ref > 0) ? (M21f_gram_det/M21f_gram_ref) : (0));
-    const double M21f_mu2 = wc4*((0) > (1 - w191) ? (0) : (1 - w191));
-    const double w193 = M21f_gram_det + M21f_mu2;
-    const double w194 = 1.0/w193;
-    const double M21f_pinv_0_0 = M21f_0_0*w194;
-    const double M21f_pinv_0_1 = M21f_1_0*w194;
-    const double w197 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1;
-    const double w198 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1;
-    const double K_ep_0_0 = params->K_v[0]*w197;
-    const double K_ep_0_1 = params->K_v[1]*w198;
+    const double M21f_mu2 = ((0) > ((params->singular_coupling*params->singular_coupling) - M21f_gram_det) ? (0) : ((params->singular_coupling*params->singular_coupling) - M21f_gram_det));
+    const double w195 = M21f_gram_det + M21f_mu2;
+    const double w196 = 1.0/w195;
+    const double M21f_pinv_0_0 = M21f_0_0*w196;
+    const double M21f_pinv_0_1 = M21f_1_0*w196;
+    const double w199 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1;
+    const double w200 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1;
+    const double K_ep_0_0 = params->K_v[0]*w199;
+    const double K_ep_0_1 = params->K_v[1]*w200;
     K_ep[0] = K_ep_0_0;
     K_ep[1] = K_ep_0_1;
     return 0;

@@ -99,7 +99,7 @@ int adam_gravity_vector(const double q[7], double g[7]);
 int adam_joint_jacobian(const double q[7], double J[9]);
 /* mass_matrix: M(q), row-major [kg, kg m, kg m^2]; 385 operations. */
 int adam_mass_matrix(const double q[7], double M[49]);
-/* vibration_gain: K_ep(theta) = M21f^+ M22f K_v, free joints x free deflections (Eq. 19); 105 operations. */
+/* vibration_gain: K_ep(theta) = M21f^+ M22f K_v, free joints x free deflections (Eq. 19); 102 operations. */
 int adam_vibration_gain(const double theta[3], const adam_params *params, double K_ep[2]);
 
 #endif /* ADAM_CONTROLLER_H */

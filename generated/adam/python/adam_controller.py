@@ -91,7 +91,7 @@ def controller_init(state=None):
 
 
 def controller_step(state, inputs, outputs):
-    """One sampling step (475 operations). Returns a status: 0 nominal, a positive
+    """One sampling step (474 operations). Returns a status: 0 nominal, a positive
     sum of STATUS_* bits (warnings; outputs valid), or a negative STATUS_* (outputs zero, state
     unchanged): checked in this order, STATUS_BAD_PARAMETER (state.params not finite or out of
     range), STATUS_NOT_FINITE (an input, or a computed output) and STATUS_IMPLAUSIBLE_INPUT (an
@@ -284,9 +284,10 @@ def controller_step(state, inputs, outputs):
     w117 = w114*J_theta_0_0 + w115*J_theta_0_1 + w116*J_theta_0_2
     J_theta_gram_det = w117**2
     wc12 = state.params.singular_jacobian**2
-    J_theta_gram_ref = wc12*((1/3)*w108 + (1/3)*w111 + (1/3)*w113)**2
-    w120 = ((J_theta_gram_det/J_theta_gram_ref) if (J_theta_gram_ref > 0) else (0))
-    J_theta_mu2 = wc12*max(0, 1 - w120)
+    wc13 = ((1/3)*w108 + (1/3)*w111 + (1/3)*w113)**2
+    J_theta_gram_ref = wc12*wc13
+    w120 = 1/max(9.332636185032189e-302, wc13)
+    J_theta_mu2 = max(0, -J_theta_gram_det*w120 + wc12)
     w122 = w108 + J_theta_mu2
     w123 = w111 + J_theta_mu2
     w124 = w113 + J_theta_mu2
@@ -309,59 +310,60 @@ def controller_step(state, inputs, outputs):
     force = state.params.K_fi*next_I_f_0 + state.params.K_fp*err_f
     Jt_n_1 = J_theta_1_1
     Jt_n_2 = J_theta_1_2
-    theta_dot_f_1 = force*Jt_n_1/state.params.Lambda[1]
-    theta_dot_f_2 = force*Jt_n_2/state.params.Lambda[2]
+    w146 = 1/state.params.Lambda[1]
+    theta_dot_f_1 = force*w146*Jt_n_1
+    w148 = 1/state.params.Lambda[2]
+    theta_dot_f_2 = force*w148*Jt_n_2
     # ---- Eqs. 10, 13: M(theta) and g(theta) at zero deflection; e_0f = -K22f^-1 g2f and Delta e_f
     #      = e_f - e_0f
-    w147 = wc0
-    w149 = wc1
-    w153 = w30*w4 + w31*w5
-    w155 = w2*w31 + w3*w30
-    w157 = w30*w6 + w31*w7
-    w159 = 0.5*w153
-    w160 = 0.5*w155
-    w161 = 0.5*w157
-    w162 = w149 + w161
-    w163 = -w147 - w159
-    w170 = -w1 + 4.178272980501393*w160*w7 - 4.178272980501393*w161*w2
-    w171 = -4.178272980501393*w159*w7 + 4.178272980501393*w161*w5
-    w172 = -w0 + 4.178272980501393*w159*w2 - 4.178272980501393*w160*w5
-    wc13 = 0.5*w162
-    wc14 = 0.5*w163
-    M21f_0_0 = 0.7*w0*w147 - 0.7*w1*w149 + w170*wc13 + w172*wc14
-    M21f_1_0 = -w0*wc14 - w1*wc13
-    wc15 = w0**2
-    wc16 = w1**2
-    M22f_0_0 = 0.5*w170**2 + 0.5*w171**2 + 0.5*w172**2 + 0.7*wc15 + 0.7*wc16
-    M22f_0_1 = -0.5*w0*w172 - 0.5*w1*w170
-    M22f_1_1 = 0.5*wc15 + 0.5*wc16
+    w150 = wc0
+    w152 = wc1
+    w156 = w30*w4 + w31*w5
+    w158 = w2*w31 + w3*w30
+    w160 = w30*w6 + w31*w7
+    w162 = 0.5*w156
+    w163 = 0.5*w158
+    w164 = 0.5*w160
+    w165 = w152 + w164
+    w166 = -w150 - w162
+    w173 = -w1 + 4.178272980501393*w163*w7 - 4.178272980501393*w164*w2
+    w174 = -4.178272980501393*w162*w7 + 4.178272980501393*w164*w5
+    w175 = -w0 + 4.178272980501393*w162*w2 - 4.178272980501393*w163*w5
+    wc14 = 0.5*w165
+    wc15 = 0.5*w166
+    M21f_0_0 = 0.7*w0*w150 - 0.7*w1*w152 + w173*wc14 + w175*wc15
+    M21f_1_0 = -w0*wc15 - w1*wc14
+    wc16 = w0**2
+    wc17 = w1**2
+    M22f_0_0 = 0.5*w173**2 + 0.5*w174**2 + 0.5*w175**2 + 0.7*wc16 + 0.7*wc17
+    M22f_0_1 = -0.5*w0*w175 - 0.5*w1*w173
+    M22f_1_1 = 0.5*wc16 + 0.5*wc17
     M22f_1_0 = M22f_0_1
-    e_0f_0 = 0.0003676087838632419*w1 - 0.00026257770275945854*w170
+    e_0f_0 = 0.0003676087838632419*w1 - 0.00026257770275945854*w173
     e_0f_1 = 0.0009920781630952382*w1
     Delta_e_f_0 = inputs.e[1] - e_0f_0
     Delta_e_f_1 = inputs.e[3] - e_0f_1
     raw_I_e_0 = state.I_e[0] + Delta_e_f_0*wc10
     raw_I_e_1 = state.I_e[1] + Delta_e_f_1*wc10
-    wc17 = -I_e_limit
-    next_I_e_0 = min(max(raw_I_e_0, wc17), I_e_limit)
-    next_I_e_1 = min(max(raw_I_e_1, wc17), I_e_limit)
+    wc18 = -I_e_limit
+    next_I_e_0 = min(max(raw_I_e_0, wc18), I_e_limit)
+    next_I_e_1 = min(max(raw_I_e_1, wc18), I_e_limit)
     # ---- Eqs. 16-19: K_ep = M21f^+ M22f K_v and K_ei = M21f^+ M22f K_p (or, law: full, M21f^+
     #      (M22f K_p - K22f)), with the damped pseudo-inverse of M21f
     M21f_gram_det = M21f_0_0**2 + M21f_1_0**2
-    wc18 = state.params.singular_coupling**2
-    M21f_gram_ref = wc18
-    w191 = ((M21f_gram_det/M21f_gram_ref) if (M21f_gram_ref > 0) else (0))
-    M21f_mu2 = wc18*max(0, 1 - w191)
-    w193 = M21f_gram_det + M21f_mu2
-    w194 = 1/w193
-    M21f_pinv_0_0 = M21f_0_0*w194
-    M21f_pinv_0_1 = M21f_1_0*w194
-    w197 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1
-    w198 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1
-    K_ep_0_0 = state.params.K_v[0]*w197
-    K_ep_0_1 = state.params.K_v[1]*w198
-    K_ei_0_0 = state.params.K_p[0]*w197
-    K_ei_0_1 = state.params.K_p[1]*w198
+    wc19 = state.params.singular_coupling**2
+    M21f_gram_ref = wc19
+    M21f_mu2 = max(0, -M21f_gram_det + wc19)
+    w195 = M21f_gram_det + M21f_mu2
+    w196 = 1/w195
+    M21f_pinv_0_0 = M21f_0_0*w196
+    M21f_pinv_0_1 = M21f_1_0*w196
+    w199 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1
+    w200 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1
+    K_ep_0_0 = state.params.K_v[0]*w199
+    K_ep_0_1 = state.params.K_v[1]*w200
+    K_ei_0_0 = state.params.K_p[0]*w199
+    K_ei_0_1 = state.params.K_p[1]*w200
     # ---- Eq. 18: theta_dot_e = K_ep Delta e_f + K_ei I_e on the free joints
     theta_dot_e_0 = Delta_e_f_0*K_ep_0_0 + Delta_e_f_1*K_ep_0_1 + next_I_e_0*K_ei_0_0 + next_I_e_1*K_ei_0_1
     # ---- Eqs. 20-21: theta_dot_com = theta_dot_t + theta_dot_f (constrained joints) or +
@@ -372,14 +374,14 @@ def controller_step(state, inputs, outputs):
     theta_dot_com_0 = min(max(u_0, -state.params.theta_dot_limit[0]), state.params.theta_dot_limit[0])
     theta_dot_com_1 = min(max(u_1, -state.params.theta_dot_limit[1]), state.params.theta_dot_limit[1])
     theta_dot_com_2 = min(max(u_2, -state.params.theta_dot_limit[2]), state.params.theta_dot_limit[2])
-    wc19 = abs(u_0)
-    wc20 = abs(u_1)
-    wc21 = abs(u_2)
+    wc20 = abs(u_0)
+    wc21 = abs(u_1)
+    wc22 = abs(u_2)
     # ---- outputs and the next state
     theta_dot_f_0 = 0
     theta_dot_e_1 = 0
     theta_dot_e_2 = 0
-    next_saturated_0 = ((1) if (state.params.theta_dot_limit[0] < wc19) or (state.params.theta_dot_limit[1] < wc20) or (state.params.theta_dot_limit[2] < wc21) else (0))
+    next_saturated_0 = ((1) if (state.params.theta_dot_limit[0] < wc20) or (state.params.theta_dot_limit[1] < wc21) or (state.params.theta_dot_limit[2] < wc22) else (0))
     if not (
         isfinite(theta_dot_com_0) and
         isfinite(theta_dot_com_1) and
@@ -406,7 +408,7 @@ def controller_step(state, inputs, outputs):
         status |= STATUS_JACOBIAN_DAMPED
     if (M21f_gram_ref == 0) or (M21f_gram_det < M21f_gram_ref):
         status |= STATUS_COUPLING_DAMPED
-    if (wc19 > state.params.theta_dot_limit[0]) or (wc20 > state.params.theta_dot_limit[1]) or (wc21 > state.params.theta_dot_limit[2]):
+    if (wc20 > state.params.theta_dot_limit[0]) or (wc21 > state.params.theta_dot_limit[1]) or (wc22 > state.params.theta_dot_limit[2]):
         status |= STATUS_SATURATED
     if (abs(raw_I_f) > I_f_limit) or (abs(raw_I_e_0) > I_e_limit) or (abs(raw_I_e_1) > I_e_limit) or (abs(raw_I_p_0) > I_p_limit) or (abs(raw_I_p_1) > I_p_limit) or (abs(raw_I_p_2) > I_p_limit):
         status |= STATUS_INTEGRATOR_CLAMPED
@@ -834,7 +836,7 @@ def mass_matrix(q):
 
 
 def vibration_gain(theta, params):
-    """K_ep(theta) = M21f^+ M22f K_v, free joints x free deflections (Eq. 19); 105 operations. Returns shape (1, 2)."""
+    """K_ep(theta) = M21f^+ M22f K_v, free joints x free deflections (Eq. 19); 102 operations. Returns shape (1, 2)."""
     w0 = cos(theta[0])
     w1 = sin(theta[0])
     w2 = cos(theta[1])
@@ -845,42 +847,39 @@ def vibration_gain(theta, params):
     w7 = -w1*w3
     w30 = cos(theta[2])
     w31 = sin(theta[2])
-    w147 = 0.5*w4
-    w149 = 0.5*w6
-    w153 = w30*w4 + w31*w5
-    w155 = w2*w31 + w3*w30
-    w157 = w30*w6 + w31*w7
-    w159 = 0.5*w153
-    w160 = 0.5*w155
-    w161 = 0.5*w157
-    w162 = w149 + w161
-    w163 = -w147 - w159
-    w170 = -w1 + 4.178272980501393*w160*w7 - 4.178272980501393*w161*w2
-    w171 = -4.178272980501393*w159*w7 + 4.178272980501393*w161*w5
-    w172 = -w0 + 4.178272980501393*w159*w2 - 4.178272980501393*w160*w5
-    wc0 = 0.5*w162
-    wc1 = 0.5*w163
-    M21f_0_0 = 0.7*w0*w147 - 0.7*w1*w149 + w170*wc0 + w172*wc1
+    w150 = 0.5*w4
+    w152 = 0.5*w6
+    w156 = w30*w4 + w31*w5
+    w158 = w2*w31 + w3*w30
+    w160 = w30*w6 + w31*w7
+    w162 = 0.5*w156
+    w163 = 0.5*w158
+    w164 = 0.5*w160
+    w165 = w152 + w164
+    w166 = -w150 - w162
+    w173 = -w1 + 4.178272980501393*w163*w7 - 4.178272980501393*w164*w2
+    w174 = -4.178272980501393*w162*w7 + 4.178272980501393*w164*w5
+    w175 = -w0 + 4.178272980501393*w162*w2 - 4.178272980501393*w163*w5
+    wc0 = 0.5*w165
+    wc1 = 0.5*w166
+    M21f_0_0 = 0.7*w0*w150 - 0.7*w1*w152 + w173*wc0 + w175*wc1
     M21f_1_0 = -w0*wc1 - w1*wc0
     wc2 = w0**2
     wc3 = w1**2
-    M22f_0_0 = 0.5*w170**2 + 0.5*w171**2 + 0.5*w172**2 + 0.7*wc2 + 0.7*wc3
-    M22f_0_1 = -0.5*w0*w172 - 0.5*w1*w170
+    M22f_0_0 = 0.5*w173**2 + 0.5*w174**2 + 0.5*w175**2 + 0.7*wc2 + 0.7*wc3
+    M22f_0_1 = -0.5*w0*w175 - 0.5*w1*w173
     M22f_1_1 = 0.5*wc2 + 0.5*wc3
     M22f_1_0 = M22f_0_1
     M21f_gram_det = M21f_0_0**2 + M21f_1_0**2
-    wc4 = params.singular_coupling**2
-    M21f_gram_ref = wc4
-    w191 = ((M21f_gram_det/M21f_gram_ref) if (M21f_gram_ref > 0) else (0))
-    M21f_mu2 = wc4*max(0, 1 - w191)
-    w193 = M21f_gram_det + M21f_mu2
-    w194 = 1/w193
-    M21f_pinv_0_0 = M21f_0_0*w194
-    M21f_pinv_0_1 = M21f_1_0*w194
-    w197 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1
-    w198 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1
-    K_ep_0_0 = params.K_v[0]*w197
-    K_ep_0_1 = params.K_v[1]*w198
+    M21f_mu2 = max(0, params.singular_coupling**2 - M21f_gram_det)
+    w195 = M21f_gram_det + M21f_mu2
+    w196 = 1/w195
+    M21f_pinv_0_0 = M21f_0_0*w196
+    M21f_pinv_0_1 = M21f_1_0*w196
+    w199 = M22f_0_0*M21f_pinv_0_0 + M22f_1_0*M21f_pinv_0_1
+    w200 = M22f_0_1*M21f_pinv_0_0 + M22f_1_1*M21f_pinv_0_1
+    K_ep_0_0 = params.K_v[0]*w199
+    K_ep_0_1 = params.K_v[1]*w200
     K_ep = np.empty(2)
     K_ep[0] = K_ep_0_0
     K_ep[1] = K_ep_0_1

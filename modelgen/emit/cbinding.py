@@ -142,7 +142,10 @@ class CController:
     :attr:`outputs` hold the last step's status and outputs.
     """
 
-    def __init__(self, c_dir: str | Path):
+    def __init__(self, c_dir: str | Path, *, fixed_params: bool = False):
+        """Build and load the controller of ``c_dir``; ``fixed_params``: its fixed-parameter
+        build (``-D<PREFIX>_FIXED_PARAMS``: the step computes with the emitted parameters and
+        ignores :attr:`state` ``.params``)."""
         c_dir = Path(c_dir)
         manifest = _read_manifest(c_dir)
         layout = manifest["layout"]
@@ -158,7 +161,8 @@ class CController:
         self.Inputs = _record("Inputs", layout["inputs"], real=real)
         self.Outputs = _record("Outputs", layout["outputs"], real=real)
         records = {"State": self.State, "Inputs": self.Inputs, "Outputs": self.Outputs}
-        self.lib = load_shared(c_dir, flags=_flags(real),
+        fixed = (f"-D{prefix.upper()}_FIXED_PARAMS",) if fixed_params else ()
+        self.lib = load_shared(c_dir, flags=_flags(real) + fixed,
                                entries=manifest_entries(manifest, records))
         self._step = self.lib[f"{prefix}_controller_step"]
         self._init = self.lib[f"{prefix}_controller_init"]

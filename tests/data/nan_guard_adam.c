@@ -8,7 +8,9 @@
  * (BAD_PARAMETER for a parameter), zero every output and leave the state unchanged, byte for
  * byte. The cases: each input alone NaN, +inf and -inf; all inputs NaN; each integrator and
  * the saturation flag NaN; each parameter NaN, +inf and -inf; a force gain so large that the
- * force part overflows. Values are tested on their bits only (no isfinite, no comparison
+ * force part overflows. Built with -DADAM_FIXED_PARAMS (from files emitted with the gains set
+ * below), the parameter cases instead check that the record is ignored: the step computes as
+ * with the record unchanged. Values are tested on their bits only (no isfinite, no comparison
  * with a NaN), since the flags under test may fold those away.
  *
  * Prints one line per broken case, "cases N failures F", and the status and outputs of one
@@ -78,6 +80,32 @@ static void refused(const char *what, int index, const char *value,
     }
 }
 
+#ifdef ADAM_FIXED_PARAMS
+/* The fixed-parameter build: a step from `changed` (`start` with its params record changed)
+ * must give the status (>= 0), outputs and next state of a step from `start`, bit for bit,
+ * and leave the record as it was. */
+static void ignored(const char *what, int index, const char *value,
+                    const adam_controller_state *changed, const adam_controller_state *start,
+                    const adam_inputs *in)
+{
+    adam_controller_state a, b;
+    adam_outputs out_a, out_b;
+    int status_a, status_b;
+    memcpy(&a, changed, sizeof a);
+    memcpy(&b, start, sizeof b);
+    status_a = adam_controller_step(&a, in, &out_a);
+    status_b = adam_controller_step(&b, in, &out_b);
+    cases++;
+    if (status_a != status_b || status_a < 0 || memcmp(&out_a, &out_b, sizeof out_a) != 0 ||
+            memcmp(&a, &b, offsetof(adam_controller_state, params)) != 0 ||
+            memcmp(&a.params, &changed->params, sizeof a.params) != 0) {
+        failures++;
+        printf("%s[%d] = %s: status %d (unchanged record: %d), outputs or state differ\n",
+               what, index, value, status_a, status_b);
+    }
+}
+#endif
+
 int main(void)
 {
     const double bad[3] = {from_bits(UINT64_C(0x7ff8000000000000)),
@@ -134,13 +162,21 @@ int main(void)
             memcpy(flat, &state.params, sizeof state.params);
             flat[i] = bad[j];
             memcpy(&state.params, flat, sizeof state.params);
+#ifdef ADAM_FIXED_PARAMS
+            ignored("params", (int)i, bad_names[j], &state, &start, &good);
+#else
             refused("params", (int)i, bad_names[j], &state, &good, ADAM_STATUS_BAD_PARAMETER);
+#endif
         }
     }
 
     memcpy(&state, &start, sizeof state);
     state.params.K_fp = 1e308;
+#ifdef ADAM_FIXED_PARAMS
+    ignored("params.K_fp", 0, "1e308", &state, &start, &good);
+#else
     refused("params.K_fp", 0, "1e308 (overflow)", &state, &good, ADAM_STATUS_NOT_FINITE);
+#endif
 
     memcpy(&state, &start, sizeof state);
     status = adam_controller_step(&state, &good, &out);

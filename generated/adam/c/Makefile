@@ -5,6 +5,9 @@
 # finiteness on the bits, so its NaN and infinity guards hold under every one of them.
 # `make check` builds adam_check from adam_check.c and runs it: the test vectors of
 # adam_test_vectors.h through the code, the worst difference against the tolerance.
+# `make check-fixed` does the same for the fixed-parameter build (-DADAM_FIXED_PARAMS: the
+# parameters as emitted, constants in the step; state->params is not read): every vector
+# runs, none of them changes the parameters.
 CC ?= cc
 CFLAGS ?= -std=c99 -Wall -Wextra -Werror -pedantic -O2
 AR ?= ar
@@ -21,7 +24,14 @@ adam_check: adam_check.c adam_test_vectors.h libadam_controller.a
 check: adam_check
 	./adam_check
 
-clean:
-	rm -f adam_controller.o libadam_controller.a adam_check
+adam_check_fixed: adam_check.c adam_test_vectors.h adam_controller.c adam_controller.h
+	$(CC) $(CFLAGS) -DADAM_FIXED_PARAMS -o $@ adam_check.c adam_controller.c -lm
 
-.PHONY: clean check
+check-fixed: adam_check_fixed
+	./adam_check_fixed
+
+clean:
+	rm -f adam_controller.o libadam_controller.a adam_check adam_check_fixed
+
+.PHONY: clean check check-fixed
+

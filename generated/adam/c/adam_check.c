@@ -3,7 +3,9 @@
  * Runs the test vectors of adam_test_vectors.h through the emitted controller (double
  * precision) and prints the worst difference against the tolerance; exits 0 when every case
  * passes. Build and run it with `make check` (the host compiler), or cross-compile it with the
- * emitted source to check the code on a target.
+ * emitted source to check the code on a target. `make check-fixed` builds it with the
+ * fixed-parameter build (-DADAM_FIXED_PARAMS) of the source: the same cases (none changes the
+ * parameters).
  */
 #include <math.h>
 #include <stdint.h>
@@ -14,6 +16,11 @@
 #include "adam_test_vectors.h"
 
 #define TOLERANCE ADAM_TV_TOLERANCE_DOUBLE
+#ifdef ADAM_FIXED_PARAMS
+#define FIXED_NOTE ", fixed parameters"
+#else
+#define FIXED_NOTE ""
+#endif
 
 static double worst = 0.0;
 static int failures = 0;
@@ -95,7 +102,7 @@ int main(void)
         compare(k, "next I_e", st.I_e, adam_tv_next_I_e[k], 2, scale);
         compare(k, "next saturated", &st.saturated, adam_tv_next_saturated[k], 1, scale);
     }
-    printf("adam_controller (double): %d cases, worst difference %.3g (tolerance %.3g): %s\n",
-           ADAM_TV_CASES, worst, TOLERANCE, failures ? "FAIL" : "pass");
+    printf("adam_controller (double%s): %d cases, worst difference %.3g (tolerance %.3g): %s\n",
+FIXED_NOTE, ADAM_TV_CASES, worst, TOLERANCE, failures ? "FAIL" : "pass");
     return failures ? 1 : 0;
 }

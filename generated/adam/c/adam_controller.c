@@ -64,13 +64,31 @@ MG_INLINE mg_sincos_pair mg_sincos_kernel(double y0, double y1)
     return out;
 }
 
+/* The kernels at y1 = 0 (|x| <= pi/4, no reduction), bit for bit those above with y1 = 0
+ * (their products with y1 and sums with 0 dropped: exact, x being at least 0.1 here). */
+MG_INLINE mg_sincos_pair mg_sincos_kernel0(double x)
+{
+    const double z = x * x, zz = z * z, v = z * x;
+    const double rs = 8.33333333332248946124e-03 + z * (-1.98412698298579493134e-04
+        + z * 2.75573137070700676789e-06) + z * zz * (-2.50507602534068634195e-08
+        + z * 1.58969099521155010221e-10);
+    const double rc = z * (4.16666666666666019037e-02 + z * (-1.38888888888741095749e-03
+        + z * 2.48015872894767294178e-05)) + zz * zz * (-2.75573143513906633035e-07
+        + z * (2.08757232129817482790e-09 + z * -1.13596475577881948265e-11));
+    const double hz = 0.5 * z, a = 1.0 - hz;
+    mg_sincos_pair out;
+    out.s = x + (z * (v * rs) + v * -1.66666666666666324348e-01);
+    out.c = a + (((1.0 - a) - hz) + z * rc);
+    return out;
+}
+
 MG_INLINE mg_sincos_pair mg_sincos_reduced(double x)
 {
     long n;
     double fn, t, w, r, wt, y0;
     unsigned long quadrant;
     mg_sincos_pair k, out;
-    if (fabs(x) <= 0.785398163397448279) return mg_sincos_kernel(x, 0.0);  /* n = 0 */
+    if (fabs(x) <= 0.785398163397448279) return mg_sincos_kernel0(x);  /* n = 0 */
     n = (long)(x * 6.36619772367581382433e-01 + (x < 0.0 ? -0.5 : 0.5));
     fn = (double)n;
     t = x - fn * 1.57079632673412561417e+00;

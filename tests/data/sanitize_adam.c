@@ -11,11 +11,14 @@
  *   - a status >= 0 comes with finite outputs, commands within theta_dot_limit and a finite
  *     state with the integrators within integrator_limit;
  *   - a status < 0 comes with zero outputs and the state unchanged.
+ * Built with -DADAM_FIXED_PARAMS the step ignores the parameter record: the contract is then
+ * checked against the emitted parameters (the defaults), and no record is bad.
  * It also calls every model function (outputs must be finite for finite, plausible q).
  * Prints a summary line of status counts; exits 1 on the first broken contract.
  */
 #include <float.h>
 #include <math.h>
+#include <stddef.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <string.h>
@@ -25,6 +28,11 @@
 #define SAMPLES 10000
 #define N_OUT (sizeof(adam_outputs) / sizeof(double))
 #define N_STATE (sizeof(adam_controller_state) / sizeof(double))
+#ifdef ADAM_FIXED_PARAMS /* the record is the caller's, unread: the integrators must be finite */
+#define N_CHECKED_STATE (offsetof(adam_controller_state, params) / sizeof(double))
+#else
+#define N_CHECKED_STATE N_STATE
+#endif
 #define PI 3.14159265358979323846
 
 static uint64_t rng = UINT64_C(0x2545F4914F6CDD1D);
@@ -170,6 +178,7 @@ int main(void)
 {
     adam_controller_state state, before;
     adam_params defaults;
+    const adam_params *used;
     adam_inputs in;
     adam_outputs out;
     double flat_out[N_OUT], flat_state[N_STATE], flat_before[N_STATE];
@@ -236,9 +245,14 @@ int main(void)
         memcpy(flat_state, &state, sizeof(state));
         memcpy(flat_before, &before, sizeof(before));
 
-        if (!params_ok(&before.params)) expected = ADAM_STATUS_BAD_PARAMETER;
+#ifdef ADAM_FIXED_PARAMS
+        used = &defaults; /* the fixed-parameter build computes with the emitted parameters */
+#else
+        used = &before.params;
+#endif
+        if (!params_ok(used)) expected = ADAM_STATUS_BAD_PARAMETER;
         else if (!inputs_finite(&in)) expected = ADAM_STATUS_NOT_FINITE;
-        else if (!inputs_plausible(&in, &before.params)) expected = ADAM_STATUS_IMPLAUSIBLE_INPUT;
+        else if (!inputs_plausible(&in, used)) expected = ADAM_STATUS_IMPLAUSIBLE_INPUT;
         else expected = 0;
         if (expected < 0 && status != expected) fail(k, "wrong refusal status", status);
         if (expected == 0 && status < 0 && status != ADAM_STATUS_NOT_FINITE) {
@@ -249,21 +263,21 @@ int main(void)
                 if (!isfinite(flat_out[i])) fail(k, "non-finite output with status >= 0",
                                                  flat_out[i]);
             }
-            for (i = 0; i < N_STATE; i++) {
+            for (i = 0; i < N_CHECKED_STATE; i++) {
                 if (!isfinite(flat_state[i])) fail(k, "non-finite state with status >= 0",
                                                    flat_state[i]);
             }
             for (i = 0; i < ADAM_NJ; i++) {
-                if (fabs(out.theta_dot_com[i]) > before.params.theta_dot_limit[i]) {
+                if (fabs(out.theta_dot_com[i]) > used->theta_dot_limit[i]) {
                     fail(k, "command beyond theta_dot_limit", out.theta_dot_com[i]);
                 }
             }
             for (i = 0; i < 3; i++) {
-                if (fabs(state.I_p[i]) > before.params.integrator_limit[0]) {
+                if (fabs(state.I_p[i]) > used->integrator_limit[0]) {
                     fail(k, "I_p beyond its limit", state.I_p[i]);
                 }
             }
-            if (fabs(state.I_f) > before.params.integrator_limit[1]) {
+            if (fabs(state.I_f) > used->integrator_limit[1]) {
                 fail(k, "I_f beyond its limit", state.I_f);
             }
             counts[0]++;

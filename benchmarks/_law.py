@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 LAW_DRIVER = Path(__file__).resolve().parent / "emitted_law_driver.c"
+FIXED_MACRO = "ADAM_FIXED_PARAMS"  # the emitted step's fixed-parameter build
 
 
 def run_law(law: Any, values: dict[str, str], c_dir: Path, work: Path, cc: str,
@@ -33,13 +34,16 @@ def run_law(law: Any, values: dict[str, str], c_dir: Path, work: Path, cc: str,
     gen = casadi.CodeGenerator("casadi_law.c", {"with_header": True})
     gen.add(casadi_step(law).function)
     gen.generate(str(work) + os.sep)
-    single_dir = work / "single"
+    single_dir, fixed_dir = work / "single", work / "fixed"
     emit(law, Target.C, single_dir, precision="single")
+    emit(law, Target.C, fixed_dir)
+    casadi = ["-DWITH_CASADI", str(work / "casadi_law.c")]
     times: dict[str, list[float]] = {}
     checks: dict[str, np.ndarray] = {}
     shown = ""
     for name, real, folder, extra in (
-            ("double_step", "double", c_dir, ["-DWITH_CASADI", str(work / "casadi_law.c")]),
+            ("double_step", "double", c_dir, casadi),
+            ("fixed_step", "double", fixed_dir, [f"-D{FIXED_MACRO}", *casadi]),
             ("single_step", "float", single_dir, [])):
         source = LAW_DRIVER.read_text().replace("@NAME@", name)
         for key, value in values.items():
@@ -61,6 +65,8 @@ def run_law(law: Any, values: dict[str, str], c_dir: Path, work: Path, cc: str,
                 checks[key] = np.array([float(v) for v in numbers])
             else:
                 times.setdefault(key, []).append(float(numbers[0]))
+                if key == "casadi_law":  # alternating with this step in its executable
+                    times.setdefault(f"casadi_law_{name}", []).append(float(numbers[0]))
         if name == "double_step":
             shown = " ".join(Path(c).name if i == 0 else c for i, c in enumerate(cmd))
             shown = shown.replace(str(work), "TMP").replace(str(c_dir), "generated/adam/c")

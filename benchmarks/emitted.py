@@ -107,7 +107,7 @@ from _common import (
     tool_version,
     versions,
 )
-from _law import run_law
+from _law import FIXED_MACRO, run_law
 from _pinocchio import rigid_spec, run_pinocchio, worker
 
 C_DIR = REPO / "generated" / "adam" / "c"
@@ -242,15 +242,24 @@ def law_rows(pipe: Any, point: Point, work: Path, args: argparse.Namespace
               "KV": f"{GAINS['K_v']:.17g}", "DELTA": f"{DELTA:.17g}"}
     times, checks, shown = run_law(law, values, C_DIR, work, c_compiler(), args.iterations,
                                    args.repeat, _c_array)
-    rows = [Row("emitted C step, double (law driver)", "C loop", times["double_step"]),
-            Row("emitted C step, single (`--precision single`)", "C loop",
-                times["single_step"]),
+    rows = [Row(f"emitted C step, double, fixed parameters (`-D{FIXED_MACRO}`)", "C loop",
+                times["fixed_step"]),
+            Row("emitted C step, double, run-time parameters (law driver)", "C loop",
+                times["double_step"]),
+            Row("emitted C step, single, run-time parameters (`--precision single`)",
+                "C loop", times["single_step"]),
             Row("CasADi codegen of the same law (`casadi_step`, gains constant)", "C loop",
                 times["casadi_law"])]
-    d, f, c = (checks[f"check_{k}"] for k in ("double_step", "single_step", "casadi_law"))
+    d, x, f, c = (checks[f"check_{k}"]
+                  for k in ("double_step", "fixed_step", "single_step", "casadi_law"))
+    fixed, runtime = (statistics.median(times[k]) / statistics.median(times[f"casadi_law_{k}"])
+                      for k in ("fixed_step", "double_step"))
     lines = [f"- law: emitted double step vs CasADi's codegen: max |diff| "
-             f"{np.abs(d - c).max():.1e} rad/s; single vs double {np.abs(f - d).max():.1e} "
-             "rad/s"]
+             f"{np.abs(d - c).max():.1e} rad/s; fixed-parameter vs CasADi's "
+             f"{np.abs(x - c).max():.1e} rad/s; single vs double {np.abs(f - d).max():.1e} "
+             "rad/s",
+             f"- each step against CasADi's repeats in its own executable (they alternate): "
+             f"fixed parameters {fixed:.2f}, run-time parameters {runtime:.2f}"]
     return rows, lines, shown
 
 
@@ -259,13 +268,17 @@ def print_law(law_table: tuple[list[Row], list[str], str], args: argparse.Namesp
     rows, checks, cmd = law_table
     print("\n## The control law in C: emitted step (double, single) and CasADi's codegen\n")
     print(f"- {args.repeat} repeats, {args.iterations:,} calls per repeat, `{cmd}` "
-          "(the single step alike, `-DMG_REAL=float`)\n")
-    casadi_ns = rows[2].median
+          f"(the fixed-parameter step alike with `-D{FIXED_MACRO}`, from files emitted with "
+          "the benchmark's gains; the single step with `-DMG_REAL=float`); CasADi's row: "
+          "its repeats in both executables\n")
+    casadi_ns = rows[3].median
     print(table(rows, casadi_ns).replace("x C step", "x CasADi law"))
     ratio = rows[0].median / casadi_ns
     verdict = "met" if ratio <= TARGET_LAW_RATIO else "NOT met"
-    print(f"\nTarget: emitted double step <= {TARGET_LAW_RATIO} x CasADi's codegen of the law: "
-          f"{verdict} ({ratio:.2f}; single {rows[1].median / casadi_ns:.2f})")
+    print(f"\nTarget, read on the fixed-parameter double step (like for like: CasADi's "
+          f"function has the same gains and limits as constants): <= {TARGET_LAW_RATIO} x "
+          f"CasADi's codegen of the law: {verdict} ({ratio:.2f}); run-time parameters: "
+          f"double {rows[1].median / casadi_ns:.2f}, single {rows[2].median / casadi_ns:.2f}")
     print("\n".join(checks))
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from helpers import ADAM, GOLDEN, NEEDS_CC
 from test_emit import BUSY, _random_inputs, step_scale
-from test_emitted_fast_math import WARNINGS, guard_nominal, guard_summary, run_guard
+from test_emitted_fast_math import guard_nominal, guard_summary, run_guard
 
 from modelgen.compile import compiler
 from modelgen.control import STATUS_BAD_PARAMETER, ReferenceController

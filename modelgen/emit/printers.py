@@ -175,7 +175,8 @@ class CPrinter(_StoragePrinter, C99CodePrinter):
         return text
 
     def _print_Clamp(self, expr: sp.Expr) -> str:
-        """The source's helper ``mg_clamp(x, lo, hi)`` (a NaN ``x`` stays NaN)."""
+        """The source's helper ``mg_clamp(x, lo, hi)`` (no rule for a NaN ``x``: the step
+        tests every clamp's argument for NaN on its bits and refuses it)."""
         return "mg_clamp({})".format(", ".join(self._print(a) for a in expr.args))
 
     def _print_Piecewise(self, expr: sp.Piecewise) -> str:

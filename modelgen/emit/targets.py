@@ -299,20 +299,25 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
 def _output_bit_checks(spec: EmissionSpec, locals_: list[tuple[str, sp.Expr]], printer: Any,
                        cfg: TargetConfig) -> list[str]:
     """The C step's one pass over its results, true exactly when no output is infinite or
-    NaN: every clamp's argument not NaN (``mg_clamp`` has no NaN rule of its own; its limits
-    are finite, so its result is then finite), and every other output finite, except those
-    finite by their form (:func:`_always_finite`)."""
+    NaN: every output finite, except those finite by their form (:func:`_always_finite`) and
+    clamp results; every clamp's argument not NaN (``mg_clamp`` has no NaN rule of its own;
+    its limits are finite, so its result is then finite), except an argument that is a sum of
+    outputs tested finite (never NaN: a sum of finite numbers at worst overflows)."""
     values = dict(spec.step.assignments)
     if any(f.program.assignments and any(e.has(Clamp) for _, e in f.program.assignments)
            for f in spec.functions):  # pragma: no cover - no model function limits a value
         raise SpecError("a model function clamps a value: its NaN would not be tested")
+    finite = [(local, e) for local, e in locals_
+              if not (isinstance(values.get(e, e), Clamp) or _always_finite(e))]
+    tested = {e for _, e in finite}
     checks: dict[str, None] = {}
     for _, expr in spec.step.assignments:
         for clamp in sorted(expr.atoms(Clamp), key=str):
-            checks[cfg.not_nan_bits.format(x=printer.doprint(clamp.args[0]))] = None
-    for local, e in locals_:
-        if not (isinstance(values.get(e, e), Clamp) or _always_finite(e)):
-            checks[cfg.finite_bits.format(x=local)] = None
+            x = clamp.args[0]
+            total = values.get(x, x)
+            if not (isinstance(total, sp.Add) and all(t in tested for t in total.args)):
+                checks[cfg.not_nan_bits.format(x=printer.doprint(x))] = None
+    checks.update((cfg.finite_bits.format(x=local), None) for local, _ in finite)
     return list(checks)
 
 

@@ -1,8 +1,10 @@
 """The emitted C fails closed under any compiler flags: its finiteness tests look at the bits of
 each double, so -ffast-math, -ffinite-math-only or -Ofast (which let gcc fold ``isfinite`` to
 true) cannot turn a NaN input into a full-speed command or integrators at their bounds; and a
-NaN reaching a clamp stays NaN (as in the reference and the emitted Python), so the step
-refuses it instead of commanding a limit."""
+NaN reaching a clamp is refused (the step tests every clamp's argument on its bits, as the
+reference and the emitted Python refuse the NaN the clamp passes on) instead of commanding a
+limit. tests/emit/test_emitted_fixed_params.py runs the same harness on the fixed-parameter
+build."""
 
 from __future__ import annotations
 

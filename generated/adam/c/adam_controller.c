@@ -545,8 +545,9 @@ int adam_controller_step(adam_controller_state *state,
         const double theta_dot_e_1 = 0;
         const double theta_dot_e_2 = 0;
         const double next_saturated_0 = ((mg_params->theta_dot_limit[0] < wc20 || mg_params->theta_dot_limit[1] < wc21 || mg_params->theta_dot_limit[2] < wc22) ? (1) : (0));
-        /* every computed output finite, in one pass without branches (& of the bit tests;
-         * outputs that are numbers by their form are not tested) */
+        /* every computed output finite, in one pass without branches (& of the bit tests): a
+         * clamp's result by its argument not NaN (not tested where that is a sum of tested
+         * outputs); outputs that are numbers by their form not tested */
         if (!(
             ((mg_bits(raw_I_p_0) & MG_MAGNITUDE) <= MG_EXPONENT) &
             ((mg_bits(raw_I_p_1) & MG_MAGNITUDE) <= MG_EXPONENT) &
@@ -554,9 +555,6 @@ int adam_controller_step(adam_controller_state *state,
             ((mg_bits(raw_I_f) & MG_MAGNITUDE) <= MG_EXPONENT) &
             ((mg_bits(raw_I_e_0) & MG_MAGNITUDE) <= MG_EXPONENT) &
             ((mg_bits(raw_I_e_1) & MG_MAGNITUDE) <= MG_EXPONENT) &
-            ((mg_bits(u_0) & MG_MAGNITUDE) <= MG_EXPONENT) &
-            ((mg_bits(u_1) & MG_MAGNITUDE) <= MG_EXPONENT) &
-            ((mg_bits(u_2) & MG_MAGNITUDE) <= MG_EXPONENT) &
             ((mg_bits(theta_dot_t_0) & MG_MAGNITUDE) < MG_EXPONENT) &
             ((mg_bits(theta_dot_t_1) & MG_MAGNITUDE) < MG_EXPONENT) &
             ((mg_bits(theta_dot_t_2) & MG_MAGNITUDE) < MG_EXPONENT) &

@@ -9,6 +9,12 @@
  * (double precision). Finiteness is tested on the bits of each double, so the NaN and
  * infinity guards hold under any compiler flags, -ffast-math, -ffinite-math-only and -Ofast
  * included.
+ * Two builds of adam_controller.c, the same state layout: by default the step computes
+ * with state->params (checked whenever it changed); compiled with -DADAM_FIXED_PARAMS (the
+ * fixed-parameter build) it computes with the parameters as emitted, the defaults that
+ * adam_controller_init writes (the generator checked them finite and in range),
+ * constants the compiler folds into the step, and neither reads nor checks state->params
+ * (nor checked, params_checked): a changed record has no effect, BAD_PARAMETER never occurs.
  */
 #ifndef ADAM_CONTROLLER_H
 #define ADAM_CONTROLLER_H
@@ -50,7 +56,9 @@ typedef struct {
 
 /* Controller state: integrators, the parameters in use and the step's record of the last
  * parameters it found valid (written by the step alone: a step whose params differ from
- * checked, bit for bit, checks them again, so a changed record is never used unchecked). */
+ * checked, bit for bit, checks them again, so a changed record is never used unchecked).
+ * The fixed-parameter build (-DADAM_FIXED_PARAMS) reads none of params, checked and
+ * params_checked: it computes with the emitted parameters. */
 typedef struct {
     double I_p[3]; /* integral of p_d - p [m s] */
     double I_f; /* integral of f_d - f_n [N s] */
@@ -84,7 +92,8 @@ void adam_controller_init(adam_controller_state *state);
 /* One sampling step. Returns a status: 0 nominal, a positive sum of ADAM_STATUS_* bits
  * (warnings; outputs valid), or a negative ADAM_STATUS_* (outputs zero, state unchanged):
  * checked in this order, BAD_PARAMETER (state->params not finite or out of range; checked
- * again whenever they differ from the last ones a completed step accepted),
+ * again whenever they differ from the last ones a completed step accepted; never in the
+ * fixed-parameter build, which does not read state->params),
  * NOT_FINITE (an input, or a computed output) and IMPLAUSIBLE_INPUT (an input beyond
  * theta_limit, deflection_limit, force_limit or reach_limit). */
 int adam_controller_step(adam_controller_state *state,

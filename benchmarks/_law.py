@@ -1,9 +1,11 @@
 """The control law's step in C for benchmarks/emitted.py: the emitted ADAM step in double
-(``generated/adam/c``) and single precision (``modelgen emit --precision single``, written to
-the temporary folder) beside CasADi's code generation of the same law
+(``generated/adam/c``, run-time parameters), its fixed-parameter build (``-DADAM_FIXED_PARAMS``
+on files emitted with the benchmark's gains into the temporary folder, so that its constants
+are CasADi's) and single precision (``modelgen emit --precision single``, written to the
+temporary folder) beside CasADi's code generation of the same law
 (:func:`modelgen.control.casadi_step.casadi_step`, its gains constants), each in a tight loop
-of ``emitted_law_driver.c`` compiled with ``-O2``; the double step and CasADi's are in one
-executable and alternate repeat by repeat."""
+of ``emitted_law_driver.c`` compiled with ``-O2``; each step is in one executable with
+CasADi's function, the two alternating repeat by repeat."""
 
 from __future__ import annotations
 
@@ -22,7 +24,8 @@ FIXED_MACRO = "ADAM_FIXED_PARAMS"  # the emitted step's fixed-parameter build
 def run_law(law: Any, values: dict[str, str], c_dir: Path, work: Path, cc: str,
             iterations: int, repeat: int, c_array: Callable[[Sequence[float]], str]
             ) -> tuple[dict[str, list[float]], dict[str, np.ndarray], str]:
-    """Per-repeat ns/call of ``double_step``, ``single_step`` and ``casadi_law``, their
+    """Per-repeat ns/call of ``double_step``, ``fixed_step``, ``single_step`` and
+    ``casadi_law`` (all its repeats; ``casadi_law_<step>`` those beside each step), their
     commands at the operating point (``check_*``), and the double build's compile command
     (the temporary folder shown as TMP). ``law`` carries the benchmark's gains (CasADi's
     constants); ``values`` fills the driver's placeholders."""
@@ -44,7 +47,7 @@ def run_law(law: Any, values: dict[str, str], c_dir: Path, work: Path, cc: str,
     for name, real, folder, extra in (
             ("double_step", "double", c_dir, casadi),
             ("fixed_step", "double", fixed_dir, [f"-D{FIXED_MACRO}", *casadi]),
-            ("single_step", "float", single_dir, [])):
+            ("single_step", "float", single_dir, casadi)):
         source = LAW_DRIVER.read_text().replace("@NAME@", name)
         for key, value in values.items():
             source = source.replace(f"@{key}@", value)

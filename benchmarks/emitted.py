@@ -31,19 +31,20 @@ the ratio to the emitted C controller step. Measured:
   gauges' noise-free readings at the operating point, the encoders, 5 N on the force sensor)
   and then as one sensed sample: the estimator, its estimate into the step.
 * The control law (benchmarks/_law.py, ``emitted_law_driver.c``): the emitted step in double
-  (``generated/adam/c``) and in single precision (``emit(..., precision="single")`` into the
-  temporary folder) beside CasADi's code generation of the same law
-  (``modelgen.control.casadi_step``, gains as constants, no input or parameter checks), in a
-  second table with the ratio to CasADi's; the target is the double step at most 0.6 times
-  CasADi's. Per call CasADi's function computes the command and the next integrators from
-  the measurements, references and integrators (its gains and limits folded in as
-  constants: zero gains drop their terms). The emitted step computes the same plus the
-  parts theta_dot_t, theta_dot_f, theta_dot_e, the saturation flag and the status bits, with
-  its gains and limits read from the parameter record; it checks every input (finite,
-  within its bound) and every output, and its parameter record where it differs from the
-  last one a completed step accepted (here: a comparison of the record with that copy).
-  CasADi's code could be given the same split (the gains as inputs) only by a different
-  function; it is not timed here.
+  with run-time parameters (``generated/adam/c``), its fixed-parameter build
+  (``-DADAM_FIXED_PARAMS``, from files emitted with the benchmark's gains into the temporary
+  folder) and in single precision (``emit(..., precision="single")``) beside CasADi's code
+  generation of the same law (``modelgen.control.casadi_step``, gains as constants, no input
+  or parameter checks), in a second table with the ratio to CasADi's (each step in one
+  executable with CasADi's function, alternating, the ratio to CasADi's median there); the
+  target, at most 0.6 times CasADi's, is read on the fixed-parameter step: like CasADi's
+  function it has the gains and limits as constants. Per call CasADi's function computes the
+  command and the next integrators from the measurements, references and integrators (zero
+  gains drop their terms). The emitted step computes the same plus the parts theta_dot_t,
+  theta_dot_f, theta_dot_e, the saturation flag and the status bits, and checks every input
+  (finite, within its bound) and every output; with run-time parameters it reads its gains
+  and limits from the parameter record and checks the record where it differs from the last
+  one a completed step accepted (here: a comparison of the record with that copy).
 * Python, ``time.perf_counter_ns`` around a loop calibrated to about ``--target`` seconds per
   repeat, cycling over 64 precomputed slightly different inputs: the CasADi Functions of M(q)
   and of the forward kinematics p(q) (``model.functions[...](q)``, returning a DM); SymPy
@@ -231,9 +232,11 @@ def run_c(model: Any, point: Point, work: Path, iterations: int, repeat: int
 
 
 def law_rows(pipe: Any, point: Point, work: Path, args: argparse.Namespace
-             ) -> tuple[list[Row], list[str], str]:
-    """The control law's rows (emitted step in double and single, CasADi's codegen of the
-    same law), their check lines and the compile command shown."""
+             ) -> tuple[list[tuple[Row, float]], list[str], str]:
+    """The control law's rows (the emitted step with fixed and with run-time parameters in
+    double, with run-time parameters in single; CasADi's codegen of the same law), each with
+    its ratio to CasADi's repeats in its own executable, the check lines and the compile
+    command shown."""
     from modelgen.pipeline import build_pipeline
 
     law = build_pipeline(ARM_FILE, overrides=GAINS).law
@@ -242,43 +245,50 @@ def law_rows(pipe: Any, point: Point, work: Path, args: argparse.Namespace
               "KV": f"{GAINS['K_v']:.17g}", "DELTA": f"{DELTA:.17g}"}
     times, checks, shown = run_law(law, values, C_DIR, work, c_compiler(), args.iterations,
                                    args.repeat, _c_array)
-    rows = [Row(f"emitted C step, double, fixed parameters (`-D{FIXED_MACRO}`)", "C loop",
-                times["fixed_step"]),
-            Row("emitted C step, double, run-time parameters (law driver)", "C loop",
-                times["double_step"]),
-            Row("emitted C step, single, run-time parameters (`--precision single`)",
-                "C loop", times["single_step"]),
-            Row("CasADi codegen of the same law (`casadi_step`, gains constant)", "C loop",
-                times["casadi_law"])]
+
+    def ratio(key: str) -> float:
+        return statistics.median(times[key]) / statistics.median(times[f"casadi_law_{key}"])
+
+    rows = [(Row(f"emitted C step, double, fixed parameters (`-D{FIXED_MACRO}`)", "C loop",
+                 times["fixed_step"]), ratio("fixed_step")),
+            (Row("emitted C step, double, run-time parameters", "C loop",
+                 times["double_step"]), ratio("double_step")),
+            (Row("emitted C step, single, run-time parameters (`--precision single`)",
+                 "C loop", times["single_step"]), ratio("single_step")),
+            (Row("CasADi codegen of the same law (`casadi_step`, gains constant)", "C loop",
+                 times["casadi_law"]), 1.0)]
     d, x, f, c = (checks[f"check_{k}"]
                   for k in ("double_step", "fixed_step", "single_step", "casadi_law"))
-    fixed, runtime = (statistics.median(times[k]) / statistics.median(times[f"casadi_law_{k}"])
-                      for k in ("fixed_step", "double_step"))
     lines = [f"- law: emitted double step vs CasADi's codegen: max |diff| "
              f"{np.abs(d - c).max():.1e} rad/s; fixed-parameter vs CasADi's "
              f"{np.abs(x - c).max():.1e} rad/s; single vs double {np.abs(f - d).max():.1e} "
-             "rad/s",
-             f"- each step against CasADi's repeats in its own executable (they alternate): "
-             f"fixed parameters {fixed:.2f}, run-time parameters {runtime:.2f}"]
+             "rad/s"]
     return rows, lines, shown
 
 
-def print_law(law_table: tuple[list[Row], list[str], str], args: argparse.Namespace) -> None:
+def print_law(law_table: tuple[list[tuple[Row, float]], list[str], str],
+              args: argparse.Namespace) -> None:
     """The law's table (ratios to CasADi's codegen of the law), its target and checks."""
     rows, checks, cmd = law_table
-    print("\n## The control law in C: emitted step (double, single) and CasADi's codegen\n")
-    print(f"- {args.repeat} repeats, {args.iterations:,} calls per repeat, `{cmd}` "
-          f"(the fixed-parameter step alike with `-D{FIXED_MACRO}`, from files emitted with "
-          "the benchmark's gains; the single step with `-DMG_REAL=float`); CasADi's row: "
-          "its repeats in both executables\n")
-    casadi_ns = rows[3].median
-    print(table(rows, casadi_ns).replace("x C step", "x CasADi law"))
-    ratio = rows[0].median / casadi_ns
-    verdict = "met" if ratio <= TARGET_LAW_RATIO else "NOT met"
+    print("\n## The control law in C: emitted step (fixed and run-time parameters) and "
+          "CasADi's codegen\n")
+    print(f"- {args.repeat} repeats, {args.iterations:,} calls per repeat, `{cmd}` (the "
+          f"fixed-parameter step alike with `-D{FIXED_MACRO}`, from files emitted with the "
+          "benchmark's gains; the single step with `-DMG_REAL=float`). Each step is in its "
+          "own executable with CasADi's function, the two alternating repeat by repeat; the "
+          "ratio is to CasADi's median in that executable (CasADi's row: all its repeats)\n")
+    print("| what | caller | ns/call (median) | min - max | x CasADi law |")
+    print("|---|---|--:|--:|--:|")
+    for r, x in rows:
+        print(f"| {r.what} | {r.caller} | {_fmt(r.median)} | "
+              f"{_fmt(min(r.samples))} - {_fmt(max(r.samples))} | {x:.2f} |")
+    fixed, runtime, single = (x for _, x in rows[:3])
+    verdict = "met" if fixed <= TARGET_LAW_RATIO else "NOT met"
     print(f"\nTarget, read on the fixed-parameter double step (like for like: CasADi's "
           f"function has the same gains and limits as constants): <= {TARGET_LAW_RATIO} x "
-          f"CasADi's codegen of the law: {verdict} ({ratio:.2f}); run-time parameters: "
-          f"double {rows[1].median / casadi_ns:.2f}, single {rows[2].median / casadi_ns:.2f}")
+          f"CasADi's codegen of the law: {verdict} ({fixed:.2f}); with run-time parameters "
+          f"(read from the record, checked where it changed): double {runtime:.2f}, single "
+          f"{single:.2f}")
     print("\n".join(checks))
 
 

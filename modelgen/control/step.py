@@ -291,8 +291,10 @@ def _command(law: ControlLaw, b: StepBackend, v: StepValues, theta_dot_t: list,
          for i in range(nj)]
     lim = P["theta_dot_limit"]
     command = [b.name(b.clip(u[i], -lim[i], lim[i]), f"theta_dot_com_{i}") for i in range(nj)]
-    saturated = b.any([b.greater(b.abs(u[i]), lim[i]) for i in range(nj)])
-    flags[STATUS_SATURATED] = saturated
+    # the next saturation flag, named, and the status bit read from it (one comparison)
+    saturated = b.name(b.select(b.any([b.greater(b.abs(u[i]), lim[i]) for i in range(nj)]),
+                                1, 0), "next_saturated_0")
+    flags[STATUS_SATURATED] = b.greater(saturated, 0)
     flags[STATUS_INTEGRATOR_CLAMPED] = b.any(clamped)
     outputs: dict[str, list] = {
         "theta_dot_com": command, "theta_dot_t": theta_dot_t,
@@ -302,7 +304,7 @@ def _command(law: ControlLaw, b: StepBackend, v: StepValues, theta_dot_t: list,
         b.section("Eq. 12: V_ref = G_r K_sv theta_dot_com")
         outputs["V_ref"] = [b.name(P["G_r"][i] * P["K_sv"][i] * command[i], f"V_ref_{i}")
                             for i in range(nj)]
-    next_state = {**next_state, "saturated": [b.select(saturated, 1, 0)]}
+    next_state = {**next_state, "saturated": [saturated]}
     return StepOutcome(outputs, next_state, flags, K_ep)
 
 

@@ -308,7 +308,7 @@ def _output_bit_checks(spec: EmissionSpec, locals_: list[tuple[str, sp.Expr]], p
            for f in spec.functions):  # pragma: no cover - no model function limits a value
         raise SpecError("a model function clamps a value: its NaN would not be tested")
     finite = [(local, e) for local, e in locals_
-              if not (isinstance(values.get(e, e), Clamp) or _always_finite(e))]
+              if not (isinstance(values.get(e, e), Clamp) or _always_finite(values.get(e, e)))]
     tested = {e for _, e in finite}
     checks: dict[str, None] = {}
     for _, expr in spec.step.assignments:

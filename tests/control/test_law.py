@@ -224,7 +224,7 @@ def test_the_emitted_c_step_names_its_landmarks_and_equations():
     assert re.findall(r"status \|= (\w+);", body) == [
         "ADAM_STATUS_JACOBIAN_DAMPED", "ADAM_STATUS_COUPLING_DAMPED", "ADAM_STATUS_SATURATED",
         "ADAM_STATUS_INTEGRATOR_CLAMPED"]
-    assert "const double I_f_limit = state->params.integrator_limit[1];" in body
+    assert "const double I_f_limit = mg_params->integrator_limit[1];" in body
     assert "next_I_f_0 = mg_clamp(raw_I_f, -I_f_limit, I_f_limit);" in body
     assert "integrator_limit[" not in body[body.index("I_e_limit = ") + 60:]
     assert max(len(line) for line in body.splitlines() if "mg_clamp" in line) < 150

@@ -230,7 +230,7 @@ void adam_controller_init(adam_controller_state *state)
     state->saturated = 0.0;
 }
 
-/* The control step: 474 operations. */
+/* The control step: 471 operations. */
 int adam_controller_step(adam_controller_state *state,
     const adam_inputs *inputs, adam_outputs *outputs)
 {
@@ -537,14 +537,11 @@ int adam_controller_step(adam_controller_state *state,
         const double theta_dot_com_0 = mg_clamp(u_0, -mg_params->theta_dot_limit[0], mg_params->theta_dot_limit[0]);
         const double theta_dot_com_1 = mg_clamp(u_1, -mg_params->theta_dot_limit[1], mg_params->theta_dot_limit[1]);
         const double theta_dot_com_2 = mg_clamp(u_2, -mg_params->theta_dot_limit[2], mg_params->theta_dot_limit[2]);
-        const double wc20 = fabs(u_0);
-        const double wc21 = fabs(u_1);
-        const double wc22 = fabs(u_2);
+        const double next_saturated_0 = ((mg_params->theta_dot_limit[0] < fabs(u_0) || mg_params->theta_dot_limit[1] < fabs(u_1) || mg_params->theta_dot_limit[2] < fabs(u_2)) ? (1) : (0));
         /* ---- outputs and the next state */
         const double theta_dot_f_0 = 0;
         const double theta_dot_e_1 = 0;
         const double theta_dot_e_2 = 0;
-        const double next_saturated_0 = ((mg_params->theta_dot_limit[0] < wc20 || mg_params->theta_dot_limit[1] < wc21 || mg_params->theta_dot_limit[2] < wc22) ? (1) : (0));
         /* every computed output finite, in one pass without branches (& of the bit tests): a
          * clamp's result by its argument not NaN (not tested where that is a sum of tested
          * outputs); outputs that are numbers by their form not tested */
@@ -567,7 +564,7 @@ int adam_controller_step(adam_controller_state *state,
         }
         if (J_theta_gram_ref == 0 || J_theta_gram_det < J_theta_gram_ref) status |= ADAM_STATUS_JACOBIAN_DAMPED;
         if (M21f_gram_ref == 0 || M21f_gram_det < M21f_gram_ref) status |= ADAM_STATUS_COUPLING_DAMPED;
-        if (wc20 > mg_params->theta_dot_limit[0] || wc21 > mg_params->theta_dot_limit[1] || wc22 > mg_params->theta_dot_limit[2]) status |= ADAM_STATUS_SATURATED;
+        if (next_saturated_0 > 0) status |= ADAM_STATUS_SATURATED;
         if (fabs(raw_I_f) > I_f_limit || fabs(raw_I_e_0) > I_e_limit || fabs(raw_I_e_1) > I_e_limit || fabs(raw_I_p_0) > I_p_limit || fabs(raw_I_p_1) > I_p_limit || fabs(raw_I_p_2) > I_p_limit) status |= ADAM_STATUS_INTEGRATOR_CLAMPED;
         outputs->theta_dot_com[0] = theta_dot_com_0;
         outputs->theta_dot_com[1] = theta_dot_com_1;

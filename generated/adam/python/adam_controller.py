@@ -91,7 +91,7 @@ def controller_init(state=None):
 
 
 def controller_step(state, inputs, outputs):
-    """One sampling step (474 operations). Returns a status: 0 nominal, a positive
+    """One sampling step (471 operations). Returns a status: 0 nominal, a positive
     sum of STATUS_* bits (warnings; outputs valid), or a negative STATUS_* (outputs zero, state
     unchanged): checked in this order, STATUS_BAD_PARAMETER (state.params not finite or out of
     range), STATUS_NOT_FINITE (an input, or a computed output) and STATUS_IMPLAUSIBLE_INPUT (an
@@ -374,14 +374,11 @@ def controller_step(state, inputs, outputs):
     theta_dot_com_0 = min(max(u_0, -state.params.theta_dot_limit[0]), state.params.theta_dot_limit[0])
     theta_dot_com_1 = min(max(u_1, -state.params.theta_dot_limit[1]), state.params.theta_dot_limit[1])
     theta_dot_com_2 = min(max(u_2, -state.params.theta_dot_limit[2]), state.params.theta_dot_limit[2])
-    wc20 = abs(u_0)
-    wc21 = abs(u_1)
-    wc22 = abs(u_2)
+    next_saturated_0 = ((1) if (state.params.theta_dot_limit[0] < abs(u_0)) or (state.params.theta_dot_limit[1] < abs(u_1)) or (state.params.theta_dot_limit[2] < abs(u_2)) else (0))
     # ---- outputs and the next state
     theta_dot_f_0 = 0
     theta_dot_e_1 = 0
     theta_dot_e_2 = 0
-    next_saturated_0 = ((1) if (state.params.theta_dot_limit[0] < wc20) or (state.params.theta_dot_limit[1] < wc21) or (state.params.theta_dot_limit[2] < wc22) else (0))
     if not (
         isfinite(theta_dot_com_0) and
         isfinite(theta_dot_com_1) and
@@ -408,7 +405,7 @@ def controller_step(state, inputs, outputs):
         status |= STATUS_JACOBIAN_DAMPED
     if (M21f_gram_ref == 0) or (M21f_gram_det < M21f_gram_ref):
         status |= STATUS_COUPLING_DAMPED
-    if (wc20 > state.params.theta_dot_limit[0]) or (wc21 > state.params.theta_dot_limit[1]) or (wc22 > state.params.theta_dot_limit[2]):
+    if (next_saturated_0 > 0):
         status |= STATUS_SATURATED
     if (abs(raw_I_f) > I_f_limit) or (abs(raw_I_e_0) > I_e_limit) or (abs(raw_I_e_1) > I_e_limit) or (abs(raw_I_p_0) > I_p_limit) or (abs(raw_I_p_1) > I_p_limit) or (abs(raw_I_p_2) > I_p_limit):
         status |= STATUS_INTEGRATOR_CLAMPED

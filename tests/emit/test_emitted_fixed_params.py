@@ -54,6 +54,7 @@ def test_make_check_fixed_runs_every_test_vector(tmp_path: Path) -> None:
                          re.M), result.stdout
 
 
+@pytest.mark.slow
 @NEEDS_CC
 def test_fixed_build_agrees_and_ignores_a_changed_record(busy_c) -> None:
     """On random inputs (a third near singular postures) the fixed build gives the default

@@ -250,6 +250,8 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
     single = check_precision(precision, target)
     if not _IDENTIFIER.match(spec.prefix):
         raise ModelgenError(f"the emitted names' prefix {spec.prefix!r} is not an identifier")
+    if spec.controller:
+        _check_defaults(spec)
     storage: dict[sp.Symbol, str] = {}
     storage.update(_storage(spec.inputs, lambda g: cfg.member("inputs", g)))
     storage.update(_storage(spec.state, lambda g: cfg.member("state", g)))
@@ -278,8 +280,6 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
     functions = [_function_context(f, cfg, single) for f in spec.functions]
     texts = escaped_texts(spec, cfg)
     defaults = [(m, [_literal(v, cfg, single) for v in m.defaults]) for m in texts.params]
-    if spec.controller:
-        _check_defaults(spec)
     return {
         "spec": texts, "P": spec.prefix.upper(), "prefix": spec.prefix,
         "step_lines": step_lines, "step_ops": spec.step.operation_count(),

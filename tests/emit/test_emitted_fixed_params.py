@@ -6,6 +6,7 @@ and single-precision flags, fails closed under -ffast-math and is clean under th
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import shutil
 import subprocess
@@ -21,6 +22,9 @@ from modelgen.compile import compiler
 from modelgen.control import STATUS_BAD_PARAMETER, ReferenceController
 from modelgen.emit import Target, emit
 from modelgen.emit.cbinding import SINGLE_FLAGS, STRICT_FLAGS, CController
+from modelgen.emit.law_spec import build_spec
+from modelgen.emit.targets import render_context
+from modelgen.errors import ModelgenError
 from modelgen.pipeline import build_pipeline
 
 MACRO = "-DADAM_FIXED_PARAMS"
@@ -165,3 +169,16 @@ def test_fixed_build_is_clean_under_the_sanitizers(tmp_path: Path) -> None:
     assert counts["samples"] == "10000" and counts["failures"] == "0", result.stdout
     assert counts["bad_parameter"] == "0"
     assert min(int(counts[k]) for k in ("ok", "damped", "not_finite", "implausible")) > 100
+
+
+@pytest.mark.slow
+def test_emission_refuses_defaults_the_fixed_build_would_use_unchecked() -> None:
+    """The fixed-parameter build computes with the emitted defaults and checks none at run
+    time: a default out of its range (Lambda > 0, a gain >= 0, a finite limit) is refused at
+    emission with the parameter named."""
+    spec = build_spec(build_pipeline(ADAM).law)
+    for name, value in (("Lambda", 0.0), ("K_v", -1.0), ("force_limit", float("inf"))):
+        params = tuple(dataclasses.replace(m, defaults=(value,) * len(m.defaults))
+                       if m.name == name else m for m in spec.params)
+        with pytest.raises(ModelgenError, match=f"parameter {name}: default"):
+            render_context(dataclasses.replace(spec, params=params), Target.C)

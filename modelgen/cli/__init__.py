@@ -67,10 +67,22 @@ def _broken_pipe() -> int:
     return EXIT_BROKEN_PIPE
 
 
+#: Environment variables set (where unset) before a command imports NumPy: its bundled
+#: OpenBLAS on one thread. modelgen's matrices are small (tens of rows), where the library's
+#: thread pool only adds the cost of waking and spinning its threads (about a tenth of the
+#: processor time of a warm ``simulate``); a value already set is kept.
+SINGLE_THREADED = {"OPENBLAS_NUM_THREADS": "1"}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``modelgen`` command; returns the exit code (2 on an error, after one line
     ``modelgen: error: ...`` on standard error; argparse's own usage errors exit 2 too;
     :data:`EXIT_BROKEN_PIPE`, quietly, when standard output's reader went away)."""
+    import os
+
+    if "numpy" not in sys.modules:  # too late once NumPy is loaded
+        for name, value in SINGLE_THREADED.items():
+            os.environ.setdefault(name, value)
     try:
         return _main(argv)
     except BrokenPipeError:

@@ -30,6 +30,7 @@ What a derivation entry holds, SymPy expressions as data, is :mod:`modelgen.expr
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import hmac
@@ -39,6 +40,7 @@ import re
 import secrets
 import stat
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 log = logging.getLogger(__name__)
@@ -92,11 +94,29 @@ def untrusted_reason(st: os.stat_result) -> str | None:
     return None
 
 
+_unused = [0]  # how many :func:`unused` blocks are open
+
+
+@contextlib.contextmanager
+def unused() -> Iterator[None]:
+    """Inside this block the cache is not used at all (``derive --no-cache``): no folder, no
+    key (:func:`trusted_dir` and :func:`cache_secret` give None, without a warning), so
+    nothing is read from it or written to it."""
+    _unused[0] += 1
+    try:
+        yield
+    finally:
+        _unused[0] -= 1
+
+
 def trusted_dir(sub: str | None = None) -> Path | None:
     """The cache folder (or its subfolder ``sub``), created with mode 0700 if missing.
 
     Returns None, warning once, when the folder is not usable: not a folder, a symlink, not
-    owned by the current user, writable by group or others, or not creatable."""
+    owned by the current user, writable by group or others, or not creatable (and, without
+    a warning, inside :func:`unused`)."""
+    if _unused[0]:
+        return None
     folders = [cache_dir()]
     if sub is not None:
         folders.append(folders[0] / sub)
@@ -235,7 +255,9 @@ def cache_secret() -> bytes | None:
     """The per-user secret (:data:`KEY_BYTES` bytes) that authenticates the cache, read from
     :func:`key_path` (created on first use: mode 0600 in a folder of mode 0700), or None,
     warning once, when the key file is untrusted, malformed or cannot be created (the caller
-    then works without the cache)."""
+    then works without the cache); None inside :func:`unused`."""
+    if _unused[0]:
+        return None
     path = key_path()
     try:
         return _read_key(path)

@@ -13,14 +13,18 @@ from .options import add_command, parse_integer, parse_number
 
 
 def cmd_derive(args: argparse.Namespace) -> int:
+    import contextlib
+
     import numpy as np
 
+    from ..cache import unused
     from ..model.arm import load_arm
     from ..model.derive import derive
 
     start = time.perf_counter()
-    arm = load_arm(args.arm)
-    model = derive(arm, use_cache=not args.no_cache)
+    with unused() if args.no_cache else contextlib.nullcontext():  # nothing read or written
+        arm = load_arm(args.arm)
+        model = derive(arm, use_cache=not args.no_cache)
     seconds = time.perf_counter() - start
     n = model.n
     print(f"arm           {arm.name} ({args.arm})")

@@ -54,6 +54,32 @@ class Program:
         return int(sum(sp.count_ops(e) for _, e in self.assignments)
                    + sum(sp.count_ops(x) for v in self.outputs.values() for x in v))
 
+    def with_values(self, values: dict[sp.Symbol, Any]) -> Program:
+        """This program with the inputs ``values`` (symbol -> number) substituted, every
+        assignment that becomes a number substituted into the later ones in turn (so terms
+        such as ``0 * x`` fold away, as CasADi folds a constant), and the assignments nothing
+        uses any more left out; the same symbols, names and sections for what is kept."""
+        known = {s: sp.sympify(v) for s, v in values.items()}
+        assignments = []
+        for symbol, expr in self.assignments:
+            expr = expr.xreplace(known)
+            if expr.is_Number:
+                known[symbol] = expr
+            else:
+                assignments.append((symbol, expr))
+        outputs = {k: [x.xreplace(known) for x in v] for k, v in self.outputs.items()}
+        needed: set = set().union(*(x.free_symbols for v in outputs.values() for x in v))
+        kept = []
+        for symbol, expr in reversed(assignments):
+            if symbol in needed:
+                kept.append((symbol, expr))
+                needed |= expr.free_symbols
+        kept.reverse()
+        names = {s for s, _ in kept}
+        return Program(tuple(kept), outputs, dict(self.shapes),
+                       {s: n for s, n in self.names.items() if s in names},
+                       {s: h for s, h in self.sections.items() if s in names})
+
 
 class ProgramBuilder:
     """Builds a :class:`Program`; identical expressions get one symbol (hash-consing).

@@ -235,20 +235,20 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
     storage.update(_storage(spec.inputs, lambda g: cfg.member("inputs", g)))
     storage.update(_storage(spec.state, lambda g: cfg.member("state", g)))
     storage.update(_storage(spec.params, lambda g: cfg.params_in_state.format(member=g)))
-    step_lines, printer = _program_lines(spec.step, storage, cfg, single=single)
-    step_lines.extend(cfg.section("outputs and the next state"))
-    locals_, output_writes, state_writes = _output_lines(spec, cfg, printer, step_lines,
-                                                         _real(single))
-    macros = {value: cfg.status_macro.format(P=spec.prefix.upper(), name=name)
-              for name, value, _ in spec.status}
-    flags = [(macros[int(name[5:])], printer.doprint(exprs[0]))
-             for name, exprs in spec.step.outputs.items() if name.startswith("flag_")]
+    body = _step_body(spec, storage, cfg, single)
+    fixed = None
+    if spec.controller and cfg.name == "c":
+        # the fixed-parameter build's body: the emitted parameters folded in (module text)
+        values = {sym: float(v) for m in spec.params
+                  for sym, v in zip(m.symbols, m.defaults, strict=True)}
+        fixed = _step_body(replace(spec, step=spec.step.with_values(values)), storage, cfg,
+                           single)
+        if fixed["writes"] != body["writes"]:  # pragma: no cover - the same outputs and state
+            raise SpecError("the fixed-parameter step writes other values")
+        fixed = {k: v for k, v in fixed.items() if k in ("lines", "flags", "checks")}
+    printer = body["printer"]
     finite = cfg.printer.finite
     input_checks = [finite(storage[s]) for m in spec.inputs for s in m.symbols]
-    if cfg.finite_bits is None or cfg.not_nan_bits is None:
-        output_checks = [finite(local) for local, _ in locals_]
-    else:
-        output_checks = _output_bit_checks(spec, locals_, printer, cfg)
     zero = _literal(0.0, cfg, single)
     one = _literal(1.0, cfg, single)
     param_checks = [cfg.param_check.format(x=storage[s], op=spec.param_rules[m.name],
@@ -259,10 +259,12 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
     functions = [_function_context(f, cfg, single) for f in spec.functions]
     texts = escaped_texts(spec, cfg)
     defaults = [(m, [_literal(v, cfg, single) for v in m.defaults]) for m in texts.params]
+    output_writes, state_writes = body["writes"]
     return {
         "spec": texts, "P": spec.prefix.upper(), "prefix": spec.prefix,
-        "step_lines": step_lines, "step_ops": spec.step.operation_count(),
-        "flags": flags, "output_checks": output_checks, "output_writes": output_writes,
+        "step_lines": body["lines"], "step_ops": spec.step.operation_count(),
+        "flags": body["flags"], "output_checks": body["checks"],
+        "fixed_step": fixed, "output_writes": output_writes,
         "state_writes": state_writes, "input_checks": input_checks,
         "param_checks": param_checks, "bound_checks": bound_checks,
         "fast_checks": fast_checks,
@@ -273,6 +275,27 @@ def render_context(spec: EmissionSpec, target: Target, precision: str = "double"
         "fixed_params": [f".{m.name} = {{{', '.join(values)}}}" if m.size is not None
                          else f".{m.name} = {values[0]}" for m, values in defaults],
     }
+
+
+def _step_body(spec: EmissionSpec, storage: dict[sp.Symbol, str], cfg: TargetConfig,
+               single: bool) -> dict[str, Any]:
+    """The printed body of ``spec``'s step: its ``lines`` (the assignments and the outputs'
+    locals), the status ``flags`` (macro, condition), the outputs' finiteness ``checks`` and
+    the ``writes`` (to the outputs, to the state)."""
+    lines, printer = _program_lines(spec.step, storage, cfg, single=single)
+    lines.extend(cfg.section("outputs and the next state"))
+    locals_, output_writes, state_writes = _output_lines(spec, cfg, printer, lines,
+                                                         _real(single))
+    macros = {value: cfg.status_macro.format(P=spec.prefix.upper(), name=name)
+              for name, value, _ in spec.status}
+    flags = [(macros[int(name[5:])], printer.doprint(exprs[0]))
+             for name, exprs in spec.step.outputs.items() if name.startswith("flag_")]
+    if cfg.finite_bits is None or cfg.not_nan_bits is None:
+        checks = [cfg.printer.finite(local) for local, _ in locals_]
+    else:
+        checks = _output_bit_checks(spec, locals_, printer, cfg)
+    return {"lines": lines, "flags": flags, "checks": checks,
+            "writes": (output_writes, state_writes), "printer": printer}
 
 
 def _output_bit_checks(spec: EmissionSpec, locals_: list[tuple[str, sp.Expr]], printer: Any,

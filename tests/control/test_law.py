@@ -205,9 +205,20 @@ def test_members_carry_their_symbols_and_shapes(busy):
 # ---- the emitted step reads like the paper --------------------------------------------------
 
 
-def _step_body(text: str) -> str:
+FOLDED = "        /* the fixed-parameter build: the emitted parameters folded in"
+
+
+def _step_body(text: str, fixed: bool = False) -> str:
+    """The C step's text, with the body of one build: the default (run-time parameters) or,
+    with ``fixed``, the fixed-parameter build's folded one."""
     start = text.index("int adam_controller_step(")
-    return text[start:text.index("refuse:", start)]
+    body = text[start:text.index("refuse:", start)]
+    folded = body.index(FOLDED)
+    other = body.index("#else\n", folded)
+    end = body.index("#endif\n", other)
+    if fixed:
+        return body[:folded] + body[folded:other] + body[end + len("#endif\n"):]
+    return body[:folded] + body[other + len("#else\n"):end] + body[end + len("#endif\n"):]
 
 
 def test_the_emitted_c_step_names_its_landmarks_and_equations():
@@ -228,6 +239,23 @@ def test_the_emitted_c_step_names_its_landmarks_and_equations():
     assert "next_I_f_0 = mg_clamp(raw_I_f, -I_f_limit, I_f_limit);" in body
     assert "integrator_limit[" not in body[body.index("I_e_limit = ") + 60:]
     assert max(len(line) for line in body.splitlines() if "mg_clamp" in line) < 150
+
+
+def test_the_fixed_parameter_body_folds_the_emitted_parameters():
+    """The fixed-parameter build's body has the same landmarks and status bits, reads no
+    gain from the record, and leaves out the terms of ADAM's zero gains (K_ti, K_fi, K_p)
+    that the default body computes."""
+    text = (GOLDEN / "c" / "adam_controller.c").read_text()
+    fixed, default = _step_body(text, fixed=True), _step_body(text)
+    for landmark in ("p_0", "J_theta_0_0", "err_p_0", "next_I_p_0", "theta_dot_t_0",
+                     "theta_dot_f_1", "theta_dot_com_0"):
+        assert re.search(rf"const double {landmark} = ", fixed), landmark
+    assert (re.findall(r"status \|= (\w+);", fixed)
+            == re.findall(r"status \|= (\w+);", default))
+    body = fixed[fixed.index(FOLDED):]
+    for gain in ("K_ti", "K_fi", "K_p[", "K_tp", "Lambda"):
+        assert f"mg_params->{gain}" in default and f"mg_params->{gain}" not in body, gain
+    assert "const double v_t_0 = 4.0*err_p_0;" in body
 
 
 def test_the_emitted_python_step_has_the_same_landmarks():

@@ -238,3 +238,31 @@ def test_seven_joint_c_python_and_reference_steps_agree(seven):
         live = max(live, np.abs(ref.last.theta_dot_e).max())
     assert live > 0  # the suppression term, through the 4 x 4 solve, is in the commands
     np.testing.assert_allclose(np.array(c.state.I_e[:]), ref.state.I_e, rtol=1e-10)
+
+
+def test_a_program_with_values_folds_numbers_forward_and_drops_what_is_unused():
+    """Inputs replaced by numbers: a value that becomes a number is carried into the later
+    ones (0 * x and 1 * x fold), what nothing uses any more is left out, names and sections
+    stay on what is kept, and the outputs equal the original's at those inputs."""
+    k, g, x, y = sp.symbols("k g x y")
+    b = ProgramBuilder()
+    b.section("gains")
+    scaled = b.let(k * x * sp.sin(y), "scaled")
+    gained = b.let(g * sp.cos(x) + 2, "gained")
+    out = b.let(scaled + gained * y, "out")
+    program = b.build({"u": [out], "v": [scaled]})
+    folded = program.with_values({k: 0.0, g: 3.0})
+    assert folded.outputs["v"] == [0]
+    assert not any(folded.names.get(s) == "scaled" for s, _ in folded.assignments)
+    assert {folded.names.get(s) for s, _ in folded.assignments} >= {"gained", "out"}
+    assert all(s in folded.sections for s, _ in folded.assignments)
+
+    def value(p: Program, at: dict) -> list[float]:
+        env = dict(at)
+        for s, e in p.assignments:
+            env[s] = e.xreplace(env)
+        return [float(e.xreplace(env)) for v in p.outputs.values() for e in v]
+
+    at = {x: 0.3, y: -1.2}
+    assert value(folded, at) == pytest.approx(value(program, {**at, k: 0.0, g: 3.0}),
+                                               rel=1e-14)

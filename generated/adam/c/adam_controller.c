@@ -320,6 +320,227 @@ int adam_controller_step(adam_controller_state *state,
         goto refuse;
     }
     {
+#ifdef ADAM_FIXED_PARAMS
+        /* the fixed-parameter build: the emitted parameters folded in by the generator (terms
+         * of a zero gain left out, as a constant-gain function folds them) */
+        /* ---- Eq. 22: the end-effector position p(theta, e) and j_theta = dp/dtheta, with the measured
+         *      deflections */
+        const mg_sincos_pair mg_sc0 = mg_sincos(inputs->theta[0]);
+        const double w0 = mg_sc0.c;
+        const double w1 = mg_sc0.s;
+        const mg_sincos_pair mg_sc1 = mg_sincos(inputs->theta[1]);
+        const double w2 = mg_sc1.c;
+        const double w3 = mg_sc1.s;
+        const double w4 = -w0*w2;
+        const double w5 = w0*w3;
+        const double w6 = w1*w2;
+        const double w7 = -w1*w3;
+        const double wc0 = 0.5*w4;
+        const double w8 = inputs->e[0]*w5 - inputs->e[1]*w1 + wc0;
+        const double w9 = inputs->e[0]*w2 + 0.5*w3;
+        const double wc1 = 0.5*w6;
+        const double w10 = inputs->e[0]*w7 - inputs->e[1]*w0 + wc1;
+        const double w11 = w0*w9;
+        const double w12 = -w0*w8 + w1*w10;
+        const double w13 = -w1*w9;
+        const double wc2 = 4.178272980501393*inputs->e[1];
+        const mg_sincos_pair mg_sc2 = mg_sincos(wc2);
+        const double w14 = mg_sc2.c;
+        const double w15 = mg_sc2.s;
+        const double w16 = -w1*w15 + w14*w4;
+        const double w17 = -w1*w14 - w15*w4;
+        const double w18 = w14*w3;
+        const double w19 = -w15*w3;
+        const double w20 = -w0*w15 + w14*w6;
+        const double w21 = -w0*w14 - w15*w6;
+        const double wc3 = 4.178272980501393*inputs->e[0];
+        const mg_sincos_pair mg_sc3 = mg_sincos(wc3);
+        const double w22 = mg_sc3.c;
+        const double w23 = mg_sc3.s;
+        const double w24 = w16*w22 + w23*w5;
+        const double w25 = -w16*w23 + w22*w5;
+        const double w26 = w18*w22 + w2*w23;
+        const double w27 = -w18*w23 + w2*w22;
+        const double w28 = w20*w22 + w23*w7;
+        const double w29 = -w20*w23 + w22*w7;
+        const mg_sincos_pair mg_sc4 = mg_sincos(inputs->theta[2]);
+        const double w30 = mg_sc4.c;
+        const double w31 = mg_sc4.s;
+        const double w32 = w24*w30 + w25*w31;
+        const double w33 = -w24*w31 + w25*w30;
+        const double w34 = w26*w30 + w27*w31;
+        const double w35 = -w26*w31 + w27*w30;
+        const double w36 = w28*w30 + w29*w31;
+        const double w37 = -w28*w31 + w29*w30;
+        const double w38 = inputs->e[2]*w33 + inputs->e[3]*w17 + 0.5*w32;
+        const double w39 = inputs->e[2]*w35 + inputs->e[3]*w19 + 0.5*w34;
+        const double w40 = inputs->e[2]*w37 + inputs->e[3]*w21 + 0.5*w36;
+        const double wc4 = w38 + w8;
+        const double w41 = wc4;
+        const double w42 = w39 + w9;
+        const double w43 = w10 + w40;
+        const double w44 = -wc4;
+        const double w45 = w0*w39 + w11;
+        const double w46 = -w0*w38 + w1*w40 + w12;
+        const double w47 = -w1*w39 + w13;
+        const double w54 = w19*w40 - w21*w39;
+        const double w55 = -w17*w40 + w21*w38;
+        const double w56 = w17*w39 - w19*w38;
+        const double wc5 = 3.807106598984771*inputs->e[3];
+        const mg_sincos_pair mg_sc5 = mg_sincos(wc5);
+        const double w57 = mg_sc5.c;
+        const double w58 = mg_sc5.s;
+        const double w59 = w17*w58 + w32*w57;
+        const double w61 = w19*w58 + w34*w57;
+        const double w63 = w21*w58 + w36*w57;
+        const double wc6 = 3.807106598984771*inputs->e[2];
+        const mg_sincos_pair mg_sc6 = mg_sincos(wc6);
+        const double w65 = mg_sc6.c;
+        const double w66 = mg_sc6.s;
+        const double w67 = w33*w65 - w59*w66;
+        const double w68 = w35*w65 - w61*w66;
+        const double w69 = w37*w65 - w63*w66;
+        const double wc7 = 0.125*w67;
+        const double p_0 = w41 + wc7;
+        const double wc8 = 0.125*w68;
+        const double p_1 = w42 + wc8;
+        const double wc9 = 0.125*w69;
+        const double p_2 = w43 + wc9;
+        const double J_theta_2_0 = w44 - wc7;
+        const double J_theta_0_1 = w0*wc8 + w45;
+        const double J_theta_1_1 = -w0*wc7 + w1*wc9 + w46;
+        const double J_theta_2_1 = -w1*wc8 + w47;
+        const double J_theta_0_2 = w19*wc9 - w21*wc8 + w54;
+        const double J_theta_1_2 = -w17*wc9 + w21*wc7 + w55;
+        const double J_theta_2_2 = w17*wc8 - w19*wc7 + w56;
+        const double J_theta_0_0 = p_2;
+        /* ---- Eq. 22: errors and integrators (forward Euler over the period; frozen while the previous
+         *      command was saturated, clamped to integrator_limit) */
+        const double gate = 1 - state->saturated;
+        const double err_p_0 = inputs->p_d[0] - p_0;
+        const double err_p_1 = inputs->p_d[1] - p_1;
+        const double err_p_2 = inputs->p_d[2] - p_2;
+        const double err_f = inputs->f_d - inputs->f_n;
+        const double wc10 = 0.01*gate;
+        const double raw_I_p_0 = state->I_p[0] + err_p_0*wc10;
+        const double raw_I_p_1 = state->I_p[1] + err_p_1*wc10;
+        const double raw_I_p_2 = state->I_p[2] + err_p_2*wc10;
+        const double raw_I_f = state->I_f + err_f*wc10;
+        const double next_I_p_0 = mg_clamp(raw_I_p_0, -22.5, 22.5);
+        const double next_I_p_1 = mg_clamp(raw_I_p_1, -22.5, 22.5);
+        const double next_I_p_2 = mg_clamp(raw_I_p_2, -22.5, 22.5);
+        const double next_I_f_0 = mg_clamp(raw_I_f, -19500.0, 19500.0);
+        /* ---- Eq. 22: theta_dot_t = j_theta^+ (I - n n^T) (K_tp (p_d - p) + K_ti I_p), with the damped
+         *      pseudo-inverse of j_theta */
+        const double v_t_0 = 4.0*err_p_0;
+        const double v_t_2 = 4.0*err_p_2;
+        const double w108 = (J_theta_0_0*J_theta_0_0) + (J_theta_0_1*J_theta_0_1) + (J_theta_0_2*J_theta_0_2);
+        const double w109 = J_theta_0_0*J_theta_2_0 + J_theta_0_1*J_theta_2_1 + J_theta_0_2*J_theta_2_2;
+        const double w110 = J_theta_0_1*J_theta_1_1 + J_theta_0_2*J_theta_1_2;
+        const double w111 = (J_theta_1_1*J_theta_1_1) + (J_theta_1_2*J_theta_1_2);
+        const double w112 = J_theta_1_1*J_theta_2_1 + J_theta_1_2*J_theta_2_2;
+        const double w113 = (J_theta_2_0*J_theta_2_0) + (J_theta_2_1*J_theta_2_1) + (J_theta_2_2*J_theta_2_2);
+        const double w114 = J_theta_1_1*J_theta_2_2 - J_theta_2_1*J_theta_1_2;
+        const double w115 = J_theta_2_0*J_theta_1_2;
+        const double w116 = -J_theta_2_0*J_theta_1_1;
+        const double w117 = w114*J_theta_0_0 + w115*J_theta_0_1 + w116*J_theta_0_2;
+        const double J_theta_gram_det = (w117*w117);
+        const double wc13 = (((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113)*((1.0/3.0)*w108 + (1.0/3.0)*w111 + (1.0/3.0)*w113));
+        const double J_theta_gram_ref = 0.0004*wc13;
+        const double w120 = 1.0/((9.332636185032189e-302) > (wc13) ? (9.332636185032189e-302) : (wc13));
+        const double J_theta_mu2 = ((0) > (-J_theta_gram_det*w120 + 0.0004) ? (0) : (-J_theta_gram_det*w120 + 0.0004));
+        const double w122 = w108 + J_theta_mu2;
+        const double w123 = w111 + J_theta_mu2;
+        const double w124 = w113 + J_theta_mu2;
+        const double w125 = -(w112*w112) + w123*w124;
+        const double w126 = w109*w112 - w110*w124;
+        const double w127 = -w109*w123 + w110*w112;
+        const double w129 = w109*w110 - w112*w122;
+        const double w130 = -(w110*w110) + w122*w123;
+        const double w131 = 1.0/(w109*w127 + w110*w126 + w122*w125);
+        const double J_theta_pinv_0_0 = w131*(w125*J_theta_0_0 + w127*J_theta_2_0);
+        const double J_theta_pinv_0_2 = w131*(w127*J_theta_0_0 + w130*J_theta_2_0);
+        const double J_theta_pinv_1_0 = w131*(w125*J_theta_0_1 + w126*J_theta_1_1 + w127*J_theta_2_1);
+        const double J_theta_pinv_1_2 = w131*(w127*J_theta_0_1 + w129*J_theta_1_1 + w130*J_theta_2_1);
+        const double J_theta_pinv_2_0 = w131*(w125*J_theta_0_2 + w126*J_theta_1_2 + w127*J_theta_2_2);
+        const double J_theta_pinv_2_2 = w131*(w127*J_theta_0_2 + w129*J_theta_1_2 + w130*J_theta_2_2);
+        const double theta_dot_t_0 = v_t_0*J_theta_pinv_0_0 + v_t_2*J_theta_pinv_0_2;
+        const double theta_dot_t_1 = v_t_0*J_theta_pinv_1_0 + v_t_2*J_theta_pinv_1_2;
+        const double theta_dot_t_2 = v_t_0*J_theta_pinv_2_0 + v_t_2*J_theta_pinv_2_2;
+        /* ---- Eq. 22: theta_dot_f = Lambda^-1 j_theta^T n (K_fp (f_d - f_n) + K_fi I_f) */
+        const double force = 0.4*err_f;
+        const double Jt_n_1 = J_theta_1_1;
+        const double Jt_n_2 = J_theta_1_2;
+        const double theta_dot_f_1 = 0.0033333333333333335*force*Jt_n_1;
+        const double theta_dot_f_2 = 0.013333333333333334*force*Jt_n_2;
+        /* ---- Eqs. 10, 13: M(theta) and g(theta) at zero deflection; e_0f = -K22f^-1 g2f and Delta e_f
+         *      = e_f - e_0f */
+        const double w150 = wc0;
+        const double w152 = wc1;
+        const double w156 = w30*w4 + w31*w5;
+        const double w158 = w2*w31 + w3*w30;
+        const double w160 = w30*w6 + w31*w7;
+        const double w162 = 0.5*w156;
+        const double w163 = 0.5*w158;
+        const double w164 = 0.5*w160;
+        const double w165 = w152 + w164;
+        const double w166 = -w150 - w162;
+        const double w173 = -w1 + 4.178272980501393*w163*w7 - 4.178272980501393*w164*w2;
+        const double w175 = -w0 + 4.178272980501393*w162*w2 - 4.178272980501393*w163*w5;
+        const double wc14 = 0.5*w165;
+        const double wc15 = 0.5*w166;
+        const double M21f_0_0 = 0.7*w0*w150 - 0.7*w1*w152 + w173*wc14 + w175*wc15;
+        const double M21f_1_0 = -w0*wc15 - w1*wc14;
+        const double e_0f_0 = 0.0003676087838632419*w1 - 0.00026257770275945854*w173;
+        const double e_0f_1 = 0.0009920781630952382*w1;
+        const double Delta_e_f_0 = inputs->e[1] - e_0f_0;
+        const double Delta_e_f_1 = inputs->e[3] - e_0f_1;
+        const double raw_I_e_0 = state->I_e[0] + Delta_e_f_0*wc10;
+        const double raw_I_e_1 = state->I_e[1] + Delta_e_f_1*wc10;
+        const double next_I_e_0 = mg_clamp(raw_I_e_0, -3.94, 3.94);
+        const double next_I_e_1 = mg_clamp(raw_I_e_1, -3.94, 3.94);
+        /* ---- Eqs. 16-19: K_ep = M21f^+ M22f K_v and K_ei = M21f^+ M22f K_p (or, law: full, M21f^+
+         *      (M22f K_p - K22f)), with the damped pseudo-inverse of M21f */
+        const double M21f_gram_det = (M21f_0_0*M21f_0_0) + (M21f_1_0*M21f_1_0);
+        /* ---- Eqs. 20-21: theta_dot_com = theta_dot_t + theta_dot_f (constrained joints) or +
+         *      theta_dot_e (free joints), clamped to +-theta_dot_limit */
+        const double u_0 = theta_dot_t_0;
+        const double u_1 = theta_dot_t_1 + theta_dot_f_1;
+        const double u_2 = theta_dot_t_2 + theta_dot_f_2;
+        const double theta_dot_com_0 = mg_clamp(u_0, -2.0, 2.0);
+        const double theta_dot_com_1 = mg_clamp(u_1, -2.0, 2.0);
+        const double theta_dot_com_2 = mg_clamp(u_2, -3.6, 3.6);
+        const double next_saturated_0 = ((fabs(u_0) > 2.0 || fabs(u_1) > 2.0 || fabs(u_2) > 3.6) ? (1) : (0));
+        /* ---- outputs and the next state */
+        const double theta_dot_f_0 = 0;
+        const double theta_dot_e_0 = 0;
+        const double theta_dot_e_1 = 0;
+        const double theta_dot_e_2 = 0;
+        /* every computed output finite, in one pass without branches (& of the bit tests): a
+         * clamp's result by its argument not NaN (not tested where that is a sum of tested
+         * outputs); outputs that are numbers by their form not tested */
+        if (!(
+            ((mg_bits(raw_I_p_0) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(raw_I_p_1) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(raw_I_p_2) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(raw_I_f) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(raw_I_e_0) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(raw_I_e_1) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(u_0) & MG_MAGNITUDE) <= MG_EXPONENT) &
+            ((mg_bits(theta_dot_t_0) & MG_MAGNITUDE) < MG_EXPONENT) &
+            ((mg_bits(theta_dot_t_1) & MG_MAGNITUDE) < MG_EXPONENT) &
+            ((mg_bits(theta_dot_t_2) & MG_MAGNITUDE) < MG_EXPONENT) &
+            ((mg_bits(theta_dot_f_1) & MG_MAGNITUDE) < MG_EXPONENT) &
+            ((mg_bits(theta_dot_f_2) & MG_MAGNITUDE) < MG_EXPONENT)
+        )) {
+            status = ADAM_STATUS_NOT_FINITE;
+            goto refuse;
+        }
+        if (J_theta_gram_ref == 0 || J_theta_gram_det < J_theta_gram_ref) status |= ADAM_STATUS_JACOBIAN_DAMPED;
+        if (M21f_gram_det < 0.0001) status |= ADAM_STATUS_COUPLING_DAMPED;
+        if (next_saturated_0 > 0) status |= ADAM_STATUS_SATURATED;
+        if (fabs(raw_I_f) > 19500.0 || fabs(raw_I_e_0) > 3.94 || fabs(raw_I_e_1) > 3.94 || fabs(raw_I_p_0) > 22.5 || fabs(raw_I_p_1) > 22.5 || fabs(raw_I_p_2) > 22.5) status |= ADAM_STATUS_INTEGRATOR_CLAMPED;
+#else
         /* ---- Eq. 22: the end-effector position p(theta, e) and j_theta = dp/dtheta, with the measured
          *      deflections */
         const mg_sincos_pair mg_sc0 = mg_sincos(inputs->theta[0]);
@@ -566,6 +787,7 @@ int adam_controller_step(adam_controller_state *state,
         if (M21f_gram_ref == 0 || M21f_gram_det < M21f_gram_ref) status |= ADAM_STATUS_COUPLING_DAMPED;
         if (next_saturated_0 > 0) status |= ADAM_STATUS_SATURATED;
         if (fabs(raw_I_f) > I_f_limit || fabs(raw_I_e_0) > I_e_limit || fabs(raw_I_e_1) > I_e_limit || fabs(raw_I_p_0) > I_p_limit || fabs(raw_I_p_1) > I_p_limit || fabs(raw_I_p_2) > I_p_limit) status |= ADAM_STATUS_INTEGRATOR_CLAMPED;
+#endif
         outputs->theta_dot_com[0] = theta_dot_com_0;
         outputs->theta_dot_com[1] = theta_dot_com_1;
         outputs->theta_dot_com[2] = theta_dot_com_2;

@@ -13,7 +13,8 @@
  * with state->params (checked whenever it changed); compiled with -DADAM_FIXED_PARAMS (the
  * fixed-parameter build) it computes with the parameters as emitted, the defaults that
  * adam_controller_init writes (the generator checked them finite and in range),
- * constants the compiler folds into the step, and neither reads nor checks state->params
+ * folded into the step's own body by the generator (a zero gain's terms left out), and
+ * neither reads nor checks state->params
  * (nor checked, params_checked): a changed record has no effect, BAD_PARAMETER never occurs.
  */
 #ifndef ADAM_CONTROLLER_H

@@ -70,8 +70,7 @@ def render(spec: EmissionSpec, target: Target, precision: str = "double",
     ``vectors`` (C), also the test vectors and their check (``make check``); ``mcu`` (C): the
     manifest records the Cortex-M4F build (:mod:`modelgen.emit.mcu`) where its toolchain is
     on PATH."""
-    import sympy as sp
-
+    from ..cache import library_version
     from .ccheck import check_context
     from .targets import C_NAME_LIMIT, c_prefix, render_context, target_config
 
@@ -96,7 +95,7 @@ def render(spec: EmissionSpec, target: Target, precision: str = "double",
         files.append(EmittedFile(pattern.format(prefix=spec.prefix, unit=spec.unit), text))
     files.extend(extra)
     manifest = {
-        "generator": {"modelgen": __version__, "sympy": sp.__version__},
+        "generator": {"modelgen": __version__, "sympy": library_version("sympy")},
         "arm": spec.arm, "prefix": spec.prefix, "target": target.value, "unit": spec.unit,
         "precision": precision,
         "files": {f.name: hashlib.sha256(f.text.encode()).hexdigest() for f in files},

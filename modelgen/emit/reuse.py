@@ -35,17 +35,13 @@ from typing import TYPE_CHECKING, Any
 
 from .._version import __version__
 from ..cache import (
-    UntrustedError,
     cache_secret,
     library_version,
+    load_record,
     package_fingerprint,
-    read_trusted,
     safe_stem,
-    seal,
+    store_record,
     trusted_dir,
-    unseal,
-    warn_once,
-    write_atomic,
 )
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -119,38 +115,24 @@ def _record_path(folder: Path, law: ControlLaw, key: str) -> Path:
 NamedText = tuple[str, str]
 
 
-def _load(path: Path, key: str, secret: bytes) -> list[NamedText] | None:
-    try:
-        data = read_trusted(path, RECORD_MAX_BYTES)
-        if data is None:
-            return None
-        record = json.loads(unseal(path, RECORD_KIND, data, secret))
-        files = record.get("files") if isinstance(record, dict) else None
-        if record.get("format") != RECORD_FORMAT or record.get("key") != key:
-            raise ValueError("not a record of this key and format")
-        if not (isinstance(files, list) and 0 < len(files) <= MAX_FILES and all(
+def _load(path: Path, key: str) -> list[NamedText] | None:
+    record = load_record(path, RECORD_KIND, key, RECORD_MAX_BYTES)
+    if record is None:
+        return None
+    files = record.get("files")
+    if record.get("format") != RECORD_FORMAT or not (
+            isinstance(files, list) and 0 < len(files) <= MAX_FILES and all(
                 isinstance(f, list) and len(f) == 2 and all(isinstance(s, str) for s in f)
                 and _FILE_NAME.fullmatch(f[0]) for f in files)):
-            raise ValueError("not a list of (file name, text) pairs")
-        return [(name, text) for name, text in files]
-    except UntrustedError as exc:
-        log.warning("refusing the emitted-files record %s; emitting afresh", exc)
-    except Exception as exc:  # noqa: BLE001 - a broken record is rebuilt, never fatal
-        log.warning("ignoring the unreadable emitted-files record %s (%s); emitting afresh",
-                    path, str(exc)[:200])
-    return None
+        log.warning("ignoring the emitted-files record %s (not a list of (file name, text) "
+                    "pairs of this format); emitting afresh", path)
+        return None
+    return [(name, text) for name, text in files]
 
 
-def _store(path: Path, key: str, files: list[NamedText], secret: bytes) -> None:
-    record = {"format": RECORD_FORMAT, "key": key, "files": [list(f) for f in files]}
-    payload = json.dumps(record, separators=(",", ":")).encode()
-    if len(payload) > RECORD_MAX_BYTES - 200:
-        log.info("not keeping the emitted files of %s (%d bytes)", path.name, len(payload))
-        return
-    try:
-        write_atomic(path, seal(path, RECORD_KIND, payload, secret))
-    except OSError as exc:
-        warn_once(f"could not keep the emitted files in the cache ({exc}); emitting each time")
+def _store(path: Path, key: str, files: list[NamedText]) -> None:
+    store_record(path, RECORD_KIND, key,
+                 {"format": RECORD_FORMAT, "files": [list(f) for f in files]}, RECORD_MAX_BYTES)
 
 
 def emitted_files(law: ControlLaw, target: str, precision: str, mcu: bool,
@@ -165,11 +147,11 @@ def emitted_files(law: ControlLaw, target: str, precision: str, mcu: bool,
         return render(), False
     key = emission_key(law, target, precision, mcu)
     path = _record_path(folder, law, key)
-    files = _load(path, key, secret)
+    files = _load(path, key)
     if files is not None:
         return files, True
     files = render()
-    _store(path, key, files, secret)
+    _store(path, key, files)
     return files, False
 
 

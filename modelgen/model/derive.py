@@ -47,6 +47,7 @@ from .fields import check_fields, field_of, strain_energy
 from .kinematics import (
     ChainKinematics,
     Dynamics,
+    composite_quantities,
     equations_of_motion,
     recursive_quantities,
     walk_chain,
@@ -132,9 +133,12 @@ def derive_symbolic(arm: Arm, *, symbolic_parameters: bool = False) -> SymbolicM
     check_fields(walked)
     kin = walk_chain(walked, b, q, qd)
     energy = strain_energy(walked, b, q)
-    # the forms of M and h chosen on the numbers (the expanded sums with symbolic parameters)
+    # the forms of M, h and g chosen on the numbers (the expanded sums with symbolic
+    # parameters: each entry a sum over the masses it sees, which simplifies)
+    none: frozenset[str] = frozenset()
     dyn = equations_of_motion(walked, b, kin,
-                              frozenset() if symbolic_parameters else recursive_quantities(arm))
+                              none if symbolic_parameters else recursive_quantities(arm),
+                              none if symbolic_parameters else composite_quantities(arm))
 
     def hessian(energy: Any, qs: list) -> tuple[list, list]:
         energy = sp.sympify(energy)

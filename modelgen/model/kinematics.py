@@ -17,9 +17,11 @@ acceleration). Point masses, bodies (at the centre of mass, with their inertia) 
 tips are the stations; an elastic rod's own mass enters through whole-rod integrals at the
 link's root (:mod:`modelgen.model.rod`).
 
-Where they are shorter (:func:`recursive_quantities`, per arm and quantity), the lumped
-masses' terms of M and h come instead from the composite-rigid-body and Newton-Euler
-recursions of :mod:`modelgen.model.recursive` (the rods' terms and g stay as above).
+Where they are shorter (rules of the description, per arm and quantity), the lumped masses'
+terms come instead from the composite-rigid-body and Newton-Euler recursions of
+:mod:`modelgen.model.recursive` (M and h: :func:`recursive_quantities`) or from the
+composite sums of :mod:`modelgen.model.composite` (M and g: :func:`composite_quantities`);
+the rods' terms stay as above.
 
 The walk is written over a scalar backend and the vector algebra of
 :mod:`modelgen.model.algebra` (which says what a backend supplies).
@@ -46,6 +48,7 @@ from .algebra import (
     vscale,
 )
 from .arm import Arm
+from .composite import COMPOSITE, composite_terms
 from .elements import ElasticLink, Joint, Matrix3, Offset, PointMass, RigidBody
 from .fields import TipMotion, field_of
 from .reader import Vector3
@@ -241,24 +244,75 @@ def _translate(b: Backend, f: Frame, r: Vec, rates: dict[int, Vec], qd: Sequence
 
 #: The quantities the recursions can build (:mod:`modelgen.model.recursive`).
 RECURSIVE = frozenset({"mass_matrix", "bias_vector"})
+#: Mean station depths (:func:`station_depth`) above which h of point masses comes from the
+#: Newton-Euler recursion, and M and g from the composite sums (where no recursion takes
+#: them): the crossovers of the CasADi instruction counts (flexible chains of 3 links, depth
+#: 1.60: h 603 expanded / 575 recursive; of 6 links, depth 2.58: M 4,038 / 3,626 composite,
+#: g 674 / 590; the notebooks' three-joint bench arm, depth 2.36: M 716 / 800).
+RECURSIVE_BIAS_DEPTH = 1.5
+COMPOSITE_DEPTH = 2.5
+
+
+def station_depth(arm: Arm) -> float:
+    """The mean number of lumped masses an entry of ``arm``'s M sums over in the expanded
+    form: ``sum_s k_s (k_s + 1) / 2`` over the stations with mass (``k_s`` the coordinates
+    before a station, its own link's among them) divided by the same for the last station;
+    from the description alone (1.0 without stations)."""
+    reach, pairs, last = 0, 0, 0
+    for el in arm.chain:
+        if isinstance(el, Joint) and el.is_coordinate:
+            reach += 1
+        elif isinstance(el, ElasticLink):
+            reach += len(el.deflections)
+        if isinstance(el, (PointMass, RigidBody)) or isinstance(el, ElasticLink) and (
+                el.tip_mass > 0 or el.tip_inertia is not None):
+            pairs += reach * (reach + 1) // 2
+            last = reach
+    return pairs / (last * (last + 1) // 2) if last else 1.0
+
+
+def _turning(arm: Arm) -> bool:
+    """Whether some lumped mass turns with rotary inertia (a body's, an elastic link tip's)."""
+    return any((isinstance(el, RigidBody) and el.has_rotary_inertia)
+               or (isinstance(el, ElasticLink) and el.tip_inertia is not None)
+               for el in arm.chain)
+
+
 def recursive_quantities(arm: Arm) -> frozenset[str]:
     """Which of M and h (``"mass_matrix"``, ``"bias_vector"``) of ``arm`` are built by the
     recursions of :mod:`modelgen.model.recursive` (composite rigid bodies for M, Newton-Euler
-    for h) rather than expanded over the stations: both where some lumped mass turns with
-    rotary inertia (a body's, an elastic link tip's), neither for point masses alone. The
-    expanded sums then carry each station's world inertia ``R I R^T`` and a product of
-    Jacobian columns per pair of coordinates and station, the recursions one composite inertia
-    per joint; with point masses alone the expanded sums share their Jacobians with g and are
-    as short. Measured as CasADi instructions (expanded against recursive; the test of the
-    recursions checks the catalogued arms): the Panda M 2,613 / 930, h 2,257 / 1,157; the
-    flexible Panda M 4,943 / 1,890, h 3,092 / 1,394; ADAM M 418 / 484, h 400 / 404; ADAM's
-    plant M 6,246 / 6,337, h 4,757 / 5,008 (planar2, point masses: M 128 / 113, h 124 / 139,
-    kept expanded). A rule of the description, free to apply: a fit's many variants of one
-    arm pay nothing for it, and the choice never depends on what was derived before."""
-    turning = any((isinstance(el, RigidBody) and el.has_rotary_inertia)
-                  or (isinstance(el, ElasticLink) and el.tip_inertia is not None)
-                  for el in arm.chain)
-    return RECURSIVE if turning else frozenset()
+    for h) rather than summed over the stations: both where some lumped mass turns with
+    rotary inertia (a body's, an elastic link tip's), and h of point masses where the chain
+    is deeper than :data:`RECURSIVE_BIAS_DEPTH` (:func:`station_depth`). The expanded sums
+    carry each turning station's world inertia ``R I R^T`` and a product of Jacobian columns
+    per pair of coordinates and station, the recursions one composite inertia per joint, in
+    the joints' frames (fixed geometry folded in floats); the expanded h of a shallow chain of
+    point masses shares its Jacobians with g and is as short. Measured as CasADi
+    instructions (expanded / recursive; the test of the recursions checks them): the Panda M
+    2,405 / 684, h 2,111 / 1,010; the flexible Panda M 4,943 / 2,605, h 3,092 / 1,623; ADAM
+    (depth 1.36) M 418 / 484, h 400 / 404; a chain of six flexible links (depth 2.58) h
+    1,929 / 1,286. A rule of the description, free to apply: a fit's many variants of one arm
+    pay nothing for it, and the choice never depends on what was derived before."""
+    if _turning(arm):
+        return RECURSIVE
+    return frozenset({"bias_vector"}) if station_depth(arm) > RECURSIVE_BIAS_DEPTH \
+        else frozenset()
+
+
+def composite_quantities(arm: Arm) -> frozenset[str]:
+    """Which of M and g (``"mass_matrix"``, ``"gravity_vector"``) of ``arm`` are built by
+    the composite sums of :mod:`modelgen.model.composite`: those no recursion takes
+    (:func:`recursive_quantities`) where the chain is deeper than :data:`COMPOSITE_DEPTH`
+    (:func:`station_depth`): an entry of the expanded M then sums over more stations than the
+    composite's two dot products cost. Measured as CasADi instructions (expanded /
+    composite): the 43-coordinate chain (depth 5.34) M 40,089 / 19,506, g 2,823 / 1,889; the
+    Panda (depth 3.00, M and h by the recursions) g 346 / 349; ADAM (depth 1.36) M 418 / 512,
+    g 134 / 128. Where the rule keeps a longer form it is by less than 5 % on the arms the
+    test of the forms checks (ADAM's g, the Panda's g); further out, a chain of five links of
+    the benchmark's deep kind (depth 2.35) keeps M expanded at 3,000 against 2,812."""
+    if station_depth(arm) <= COMPOSITE_DEPTH:
+        return frozenset()
+    return COMPOSITE - recursive_quantities(arm)
 
 
 @dataclass
@@ -273,26 +327,35 @@ class Dynamics:
 
 
 def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics,
-                        recursive: frozenset[str] | None = None) -> Dynamics:
+                        recursive: frozenset[str] | None = None,
+                        composite: frozenset[str] | None = None) -> Dynamics:
     """Assemble M, h, g from the stations of a walk (see the module docstring). Each entry's
     terms are collected over the stations and summed once
     (:func:`~modelgen.model.algebra.add`). ``recursive``: the quantities (of
     :data:`RECURSIVE`) whose lumped masses' terms come from the recursions of
     :mod:`modelgen.model.recursive` instead of the stations' sums (default:
-    :func:`recursive_quantities`)."""
+    :func:`recursive_quantities`); ``composite``: those (of
+    :data:`~modelgen.model.composite.COMPOSITE`, not taken by the recursions) that come from
+    the composite sums of :mod:`modelgen.model.composite` (default:
+    :func:`composite_quantities`)."""
     n = len(arm.coordinates)
-    M_terms: list = [[[] for _ in range(n)] for _ in range(n)]
-    h_terms: list = [[] for _ in range(n)]
-    g_terms: list = [[] for _ in range(n)]
-    V_terms: list = []
     gvec = list(arm.gravity)
     if recursive is None:
         recursive = recursive_quantities(arm)
+    if composite is None:
+        composite = composite_quantities(arm)
     rec_M, rec_h = "mass_matrix" in recursive, "bias_vector" in recursive
+    sums = composite_terms(b, n, kin.stations, gvec, composite - recursive)
+    M_terms, g_terms = sums.mass, sums.gravity
+    h_terms: list = [[] for _ in range(n)]
+    V_terms: list = []
     if rec_M:
         M_terms = composite_mass_terms(arm, b, kin.q)
     if rec_h:
         h_terms = bias_terms(arm, b, kin.q, kin.qd)
+    exp_M = not rec_M and "mass_matrix" not in composite
+    exp_h = not rec_h
+    exp_g = "gravity_vector" not in composite
     for k, inertia in kin.drive_inertia.items():
         M_terms[k][k].append(inertia)
     for st in kin.stations:
@@ -300,23 +363,25 @@ def equations_of_motion(arm: Arm, b: Backend, kin: ChainKinematics,
         m = st.mass
         V_terms.append(mul(b, -m, dot(b, gvec, f.p)))
         for i, ci in f.Jv.items():
-            if not rec_h:
+            if exp_h:
                 h_terms[i].append(mul(b, m, dot(b, ci, f.a_bias)))
-            g_terms[i].append(mul(b, -m, dot(b, ci, gvec)))
-            for j, cj in f.Jv.items():
-                if j >= i and not rec_M:
-                    M_terms[i][j].append(mul(b, m, dot(b, ci, cj)))
-        if st.inertia is not None and not (rec_M and rec_h):
+            if exp_g:
+                g_terms[i].append(mul(b, -m, dot(b, ci, gvec)))
+            if exp_M:
+                for j, cj in f.Jv.items():
+                    if j >= i:
+                        M_terms[i][j].append(mul(b, m, dot(b, ci, cj)))
+        if st.inertia is not None and (exp_M or exp_h):
             Rt = [[f.R[j][i] for j in range(3)] for i in range(3)]
             Iw = [_name_vec(b, row, f"I_{st.name}")
                   for row in matmul(b, matmul(b, f.R, st.inertia), Rt)]
-            if not rec_h:
+            if exp_h:
                 Iw_w = matvec(b, Iw, f.w)
                 torque = vadd(b, matvec(b, Iw, f.alpha_bias), cross(b, f.w, Iw_w))
             for i, ci in f.Jw.items():
-                if not rec_h:
+                if exp_h:
                     h_terms[i].append(dot(b, ci, torque))
-                if rec_M:
+                if not exp_M:
                     continue
                 Ici = matvec(b, Iw, ci)
                 for j, cj in f.Jw.items():

@@ -256,14 +256,17 @@ COMPOSITE_DEPTH = 2.5
 def station_depth(arm: Arm) -> float:
     """The mean number of lumped masses an entry of ``arm``'s M sums over in the expanded
     form: ``sum_s k_s (k_s + 1) / 2`` over the stations with mass (``k_s`` the coordinates
-    before a station, its own link's among them) divided by the same for the last station;
-    from the description alone (1.0 without stations)."""
+    that move a station: the joints before it and the deflections that move the tips of the
+    elastic links before it, its own link's among them) divided by the same for the last
+    station; from the description alone (1.0 without stations)."""
     reach, pairs, last = 0, 0, 0
     for el in arm.chain:
         if isinstance(el, Joint) and el.is_coordinate:
             reach += 1
-        elif isinstance(el, ElasticLink):
-            reach += len(el.deflections)
+        elif isinstance(el, ElasticLink):  # the deflections that move its tip
+            motion = field_of(el).tip_motion(el)
+            reach += len(set(motion.translation_rates).union(
+                *(coeffs for _, coeffs in motion.rotations)))
         if isinstance(el, (PointMass, RigidBody)) or isinstance(el, ElasticLink) and (
                 el.tip_mass > 0 or el.tip_inertia is not None):
             pairs += reach * (reach + 1) // 2
@@ -291,7 +294,8 @@ def recursive_quantities(arm: Arm) -> frozenset[str]:
     instructions (expanded / recursive; the test of the recursions checks them): the Panda M
     2,405 / 684, h 2,111 / 1,010; the flexible Panda M 4,943 / 2,605, h 3,092 / 1,623; ADAM
     (depth 1.36) M 418 / 484, h 400 / 404; a chain of six flexible links (depth 2.58) h
-    1,929 / 1,286. A rule of the description, free to apply: a fit's many variants of one arm
+    1,929 / 1,286 (the planar two-link arm, depth 1.30, keeps M expanded at 128 against
+    113). A rule of the description, free to apply: a fit's many variants of one arm
     pay nothing for it, and the choice never depends on what was derived before."""
     if _turning(arm):
         return RECURSIVE

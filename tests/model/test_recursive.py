@@ -27,6 +27,7 @@ from modelgen.model.kinematics import (
     composite_quantities,
     equations_of_motion,
     recursive_quantities,
+    station_depth,
     walk_chain,
 )
 
@@ -156,3 +157,18 @@ def test_recursions_against_pinocchio() -> None:
         want = np.array(pin.rnea(model, data, q, qd, zero))
         got = np.ravel(np.array(h_of(q, qd)))
         assert np.abs(got - want).max() <= 1e-10 * np.abs(want).max()
+
+
+@pytest.mark.parametrize("name", sorted(ARM_MAKERS))
+def test_station_depth_counts_what_the_walk_sums(name: str) -> None:
+    """The rules' depth, read from the description, against the walk's own stations: the
+    pairs of coordinates with a column at each station with mass, over those of the last."""
+    arm = ARM_MAKERS[name]()
+    n = len(arm.coordinates)
+    q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
+    check_fields(arm)
+    kin = walk_chain(arm, CasadiBackend(), [q[i] for i in range(n)], [qd[i] for i in range(n)])
+    reach = [len({*st.frame.Jv, *st.frame.Jw}) for st in kin.stations
+             if st.mass > 0 or st.inertia is not None]
+    pairs = [k * (k + 1) / 2 for k in reach]
+    assert station_depth(arm) == pytest.approx(sum(pairs) / pairs[-1], rel=1e-12), name

@@ -1,8 +1,8 @@
 """M by the composite-rigid-body recursion and h by the recursive Newton-Euler algorithm
-(modelgen.model.recursive), and M and g by the world-frame composite sums
+(modelgen.model.recursive), and M and g by the sums over composite bodies
 (modelgen.model.composite), against the expanded sums over the stations (an independent
 construction: Jacobians and bias accelerations of every station, Kane's form; no composite
-inertias, no spatial forces, no twists) at seeded random postures and rates, for ADAM (point
+inertias, no spatial forces) at seeded random postures and rates, for ADAM (point
 masses), the rigid Panda (URDF bodies), the flexible Panda (elastic links among bodies), a
 beam-field arm (rods with mass and tip inertia, a prismatic joint, a locked joint, a turned
 offset) and a chain of six flexible links; the rules that pick a form against the CasADi

@@ -103,3 +103,16 @@ def reseal(path: Path, kind: str, content: dict, key: bytes | None = None) -> No
     content = {k: v for k, v in content.items() if k != "mac"}
     path.write_bytes(cache.seal(path, kind, json.dumps(content).encode(),
                                 key or cache.cache_secret()))
+
+
+def copy_of_the_package(folder: Path) -> Path:
+    """A copy of the installed ``modelgen`` package (byte code left out) in ``folder``, for
+    tests that change a byte of its sources and point :mod:`modelgen.cache` at the copy."""
+    import shutil
+
+    import modelgen
+
+    copy = folder / "modelgen"
+    shutil.copytree(Path(modelgen.__file__).resolve().parent, copy,
+                    ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    return copy

@@ -3,7 +3,7 @@
 An entry is one JSON file in the trusted cache folder (:func:`modelgen.cache.trusted_dir`),
 ``{"format": CACHE_FORMAT, "key": <key>, "symbolic": <data>}``, named after the arm and the
 key. The key hashes the description (the links' fields among it), modelgen's, SymPy's and CasADi's
-versions and the code of the construction, so that a changed derivation never reuses an entry
+versions and every file of the package, so that a changed derivation never reuses an entry
 made by the old one. What the data means is the caller's (:mod:`modelgen.model.derive`):
 it passes the encoding and decoding in.
 """
@@ -24,6 +24,7 @@ from ..cache import (
     UntrustedError,
     cache_secret,
     library_version,
+    package_fingerprint,
     read_trusted,
     safe_stem,
     seal,
@@ -43,30 +44,13 @@ CACHE_FORMAT = 4
 ENTRY_KIND = "entry"
 #: Largest cache entry read [bytes].
 CACHE_ENTRY_MAX_BYTES = 64 * 2**20
-#: The modules a derivation runs (beside this package's version), hashed into the key.
-CONSTRUCTION = ("arm.py", "elements.py", "element_read.py", "checks.py",
-                "algebra.py", "fields/base.py", "fields/cantilever.py",
-                "fields/beam_nodes.py", "fields/condensed_beam.py", "fields/modal_beam.py",
-                "fields/registry.py", "kinematics.py", "recursive.py", "rod.py", "backends.py",
-                "sympy_backend.py", "sympy_arith.py", "symbolic.py", "derive.py", "numeric.py",
-                "parameters.py")
-
-
-def code_fingerprint() -> str:
-    """Hash of the modules a derivation runs (:data:`CONSTRUCTION`), so that a changed
-    construction never reuses an entry made by the old one (even without a version bump)."""
-    here = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    for name in CONSTRUCTION:
-        digest.update((here / name).read_bytes())
-    return digest.hexdigest()
-
-
 def cache_key(arm: Arm, *, symbolic_parameters: bool = False) -> str:
     """Hash of the description (its links' fields among it), whether the physical parameters
-    are kept as symbols, modelgen's version and derivation code."""
+    are kept as symbols, modelgen's version and every file of the package
+    (:func:`~modelgen.cache.package_fingerprint`: a changed construction, wherever it lives,
+    never reuses an entry made by the old one, even without a version bump)."""
     text = (f"{arm.fingerprint()}|{__version__}|{CACHE_FORMAT}|"
-            f"{library_version('sympy')}|{ca.__version__}|{code_fingerprint()}")
+            f"{library_version('sympy')}|{ca.__version__}|{package_fingerprint()}")
     if symbolic_parameters:
         text += "|symbolic-parameters"
     return hashlib.sha256(text.encode()).hexdigest()

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import copy
 import difflib
-import functools
 import hashlib
 import itertools
 import json
@@ -387,39 +386,18 @@ def _canonical(data: Any) -> str:
     return json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False, default=str)
 
 
-#: The subpackages whose code decides a case's row: a change there never reuses a stored row.
-RESULT_CODE = ("model", "analysis", "control", "native", "sim", "study")
-#: The C sources compiled into a case's plant: the integrator.
-RESULT_SOURCES = ("native",)
-
-
-@functools.lru_cache(maxsize=1)
-def code_fingerprint() -> str:
-    """SHA-256 of the modules that compute a case (:data:`RESULT_CODE`) and of the C sources
-    compiled into its plant (:data:`RESULT_SOURCES`), so that a changed simulator,
-    integrator or law never reuses a row stored by the old one, even without a version
-    bump."""
-    root = Path(__file__).resolve().parent.parent
-    digest = hashlib.sha256()
-    folders = [(package, "*.py") for package in RESULT_CODE]
-    folders += [(folder, "*.c") for folder in RESULT_SOURCES]
-    for folder, pattern in folders:
-        for path in sorted((root / folder).glob(pattern)):
-            digest.update(f"{folder}/{path.name}\0".encode())
-            digest.update(path.read_bytes())
-    return digest.hexdigest()
-
-
 def case_inputs(setup: StudySetup, parameters: Mapping[str, float], *,
                 linear: bool = False, reference: bool = False) -> dict[str, Any]:
     """The plain-data inputs of one case (what a worker receives): the arm data, the
     experiment entry and the controller overrides with ``parameters`` applied, and ``hash``,
-    the SHA-256 of all of it, modelgen's version, the code that computes a row
-    (:func:`code_fingerprint`) and the rules of a case's row
+    the SHA-256 of all of it, modelgen's version, every file of the package (the code that
+    computes a row, the generator and templates of the C it runs:
+    :func:`modelgen.cache.package_fingerprint`) and the rules of a case's row
     (:data:`modelgen.study.cases.RESULT_VERSION`); with ``linear`` the case also asks for the
     linear prediction (``sweep --linear``), with ``reference`` the reference controller
     instead of the emitted C. Not validated yet: see :func:`validate_case`."""
     from .._version import __version__
+    from ..cache import package_fingerprint
     from .cases import RESULT_VERSION
 
     arm = copy.deepcopy(dict(setup.arm_data))
@@ -437,7 +415,7 @@ def case_inputs(setup: StudySetup, parameters: Mapping[str, float], *,
     if reference:
         inputs["reference"] = True
     digest = hashlib.sha256(_canonical({"modelgen": __version__, "rules": RESULT_VERSION,
-                                        "code": code_fingerprint(), **inputs}).encode())
+                                        "code": package_fingerprint(), **inputs}).encode())
     return {**inputs, "parameters": dict(parameters), "hash": digest.hexdigest()}
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import scipy.integrate
 import scipy.optimize
+from helpers import copy_of_the_package
 
 import modelgen
 from modelgen.model import catalogue
@@ -394,6 +395,32 @@ def test_cache_reuses_rebuilds_and_is_relocatable(tmp_path, monkeypatch, caplog)
     other = catalogue.flexible_chain(2, EI=201.0)
     assert not modelgen.derive(other).from_cache
     assert len(list((tmp_path / "cache").glob("*.json"))) == 2
+
+
+def test_a_changed_construction_never_reuses_an_entry(monkeypatch, tmp_path):
+    """The entry's key covers every module of the derivation, wherever it lives: a byte of
+    the composite sums or of a field's strain energy changed in a copy of the package gives
+    another key (a hand-kept list of modules had missed both)."""
+    from modelgen import cache
+    from modelgen.model.cached import cache_key
+
+    arm = catalogue.flexible_chain(6)
+    before = cache_key(arm)
+    copy = copy_of_the_package(tmp_path)
+    monkeypatch.setattr(cache, "__file__", str(copy / "cache.py"))
+    cache.package_fingerprint.cache_clear()
+    try:
+        keys = [cache_key(arm)]
+        assert keys == [before]
+        for path in (copy / "model" / "composite.py", copy / "model" / "fields" / "strain.py"):
+            path.write_bytes(path.read_bytes() + b"\n")
+            cache.package_fingerprint.cache_clear()
+            keys.append(cache_key(arm))
+            assert keys[-1] not in keys[:-1], path.name
+    finally:
+        monkeypatch.undo()
+        cache.package_fingerprint.cache_clear()
+    assert cache_key(arm) == before
 
 
 def test_stale_cache_entry_is_rebuilt(tmp_path, monkeypatch):

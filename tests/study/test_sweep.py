@@ -17,7 +17,7 @@ import shutil
 
 import numpy as np
 import pytest
-from helpers import ADAM, cli_error
+from helpers import ADAM, cli_error, copy_of_the_package
 
 from modelgen.study.keys import SweepError, case_inputs, load_setup, parse_grid
 from modelgen.study.store import MAX_CASE_BYTES, decode, encode
@@ -359,37 +359,32 @@ def test_a_random_sweep_is_drawn_as_points(tmp_path):
 
 def test_a_changed_simulator_never_reuses_a_stored_row(monkeypatch, tmp_path):
     """The case hash covers the code that computes a row, not only modelgen's version: a
-    copy of the sources with one byte of the plant or of its integrator's C template changed
-    gives another fingerprint, and another fingerprint gives every case another hash."""
-    from pathlib import Path
-
-    from modelgen.study import keys
+    copy of the package with one byte of the plant, of its integrator's C template, of a
+    field module in a subpackage or of the C controller's template changed gives another
+    fingerprint each time, and another fingerprint gives every case another hash."""
+    from modelgen import cache
 
     setup = load_setup(ADAM, "z")
     before = case_inputs(setup, {"K_v": 32.0})["hash"]
-    package = Path(keys.__file__).resolve().parent.parent
-    copy = tmp_path / "modelgen"
-    for sub in dict.fromkeys((*keys.RESULT_CODE, *keys.RESULT_SOURCES)):
-        shutil.copytree(package / sub, copy / sub,
-                        ignore=shutil.ignore_patterns("__pycache__"))
-    plant = copy / "sim" / "plant.py"
-    (template,) = (copy / "native").glob("*.c")
-    fingerprint = keys.code_fingerprint()
-    monkeypatch.setattr(keys, "__file__", str(copy / "study" / "keys.py"))
-    keys.code_fingerprint.cache_clear()
+    copy = copy_of_the_package(tmp_path)
+    (integrator,) = (copy / "native").glob("*.c")
+    edits = [copy / "sim" / "plant.py", integrator, copy / "model" / "fields" / "strain.py",
+             copy / "templates" / "c" / "source.c.jinja"]
+    fingerprint = cache.package_fingerprint()
+    monkeypatch.setattr(cache, "__file__", str(copy / "cache.py"))
+    cache.package_fingerprint.cache_clear()
     try:
-        assert keys.code_fingerprint() == fingerprint      # the same code, the same print
-        plant.write_text(plant.read_text() + "\n# changed\n")
-        keys.code_fingerprint.cache_clear()
-        changed = keys.code_fingerprint()
-        assert changed != fingerprint
+        seen = [cache.package_fingerprint()]
+        assert seen == [fingerprint]      # the same code, the same print
+        for path in edits:
+            path.write_bytes(path.read_bytes() + b"\n")
+            cache.package_fingerprint.cache_clear()
+            seen.append(cache.package_fingerprint())
+            assert seen[-1] not in seen[:-1], path.name
         assert case_inputs(setup, {"K_v": 32.0})["hash"] != before
-        template.write_text(template.read_text() + "\n/* changed */\n")
-        keys.code_fingerprint.cache_clear()
-        assert keys.code_fingerprint() not in (fingerprint, changed)
     finally:
         monkeypatch.undo()
-        keys.code_fingerprint.cache_clear()
+        cache.package_fingerprint.cache_clear()
     assert case_inputs(setup, {"K_v": 32.0})["hash"] == before
 
 

@@ -479,10 +479,10 @@ def test_unwritable_cache_entry_is_a_warning(fresh, monkeypatch, caplog):
     def refuse(path, data):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(sys.modules["modelgen.model.cached"], "write_atomic", refuse)
+    monkeypatch.setattr(cache, "write_atomic", refuse)  # the sealed-record writer's
     with caplog.at_level(logging.WARNING):
         assert not modelgen.derive(catalogue.flexible_chain(1)).from_cache
-    assert "could not write the cache entry" in caplog.text
+    assert "could not keep the entry record" in caplog.text
 
 
 # ---- compiled libraries ---------------------------------------------------------------------

@@ -11,7 +11,6 @@ it passes the encoding and decoding in.
 from __future__ import annotations
 
 import hashlib
-import json
 import logging
 from collections.abc import Callable
 from pathlib import Path
@@ -21,15 +20,12 @@ import casadi as ca
 
 from .._version import __version__
 from ..cache import (
-    UntrustedError,
     cache_secret,
     library_version,
+    load_record,
     package_fingerprint,
-    read_trusted,
     safe_stem,
-    seal,
-    unseal,
-    write_atomic,
+    store_record,
 )
 from .arm import Arm
 
@@ -64,23 +60,16 @@ def entry_path(folder: Path, arm: Arm, key: str) -> Path:
 def load_entry(path: Path, key: str, decode: Callable[[Any], T]) -> T | None:
     """``decode`` of the data stored at ``path`` under ``key``, or None when the entry is
     missing, untrusted, unauthenticated, stale or broken (warned about; the caller rebuilds), or
-    when there is no usable cache key (:func:`modelgen.cache.cache_secret`). ``decode`` raises
-    any exception for data it cannot use."""
-    secret = cache_secret()
-    if secret is None:
+    when there is no usable cache key: the cache's sealed-record reader
+    (:func:`modelgen.cache.load_record`) reads it. ``decode`` raises any exception for data
+    it cannot use."""
+    entry = load_record(path, ENTRY_KIND, key, CACHE_ENTRY_MAX_BYTES)
+    if entry is None:
         return None
     try:
-        data = read_trusted(path, CACHE_ENTRY_MAX_BYTES)
-        if data is None:
-            return None
-        entry = json.loads(unseal(path, ENTRY_KIND, data, secret))
-        if not isinstance(entry, dict) or entry.get("format") != CACHE_FORMAT:
+        if entry.get("format") != CACHE_FORMAT:
             raise ValueError("not a modelgen cache entry of this format")
-        if entry.get("key") != key:
-            raise ValueError("stale entry (key mismatch)")
         return decode(entry["symbolic"])
-    except UntrustedError as exc:
-        log.warning("refusing cache entry %s; rebuilding", exc)
     except Exception as exc:  # noqa: BLE001 - any broken entry is rebuilt, never fatal
         log.warning("ignoring unreadable cache entry %s (%s); rebuilding", path,
                     str(exc)[:200])
@@ -88,20 +77,15 @@ def load_entry(path: Path, key: str, decode: Callable[[Any], T]) -> T | None:
 
 
 def store_entry(path: Path, key: str, encode: Callable[[], Any]) -> None:
-    """Store ``encode()`` (JSON data) at ``path`` under ``key``; a value the format cannot
-    hold (``ValueError``, ``RecursionError`` from ``encode``) or a write that fails is warned
-    about and skipped: the cache is an optimisation, never fatal. Nothing is stored without a
-    usable cache key."""
-    secret = cache_secret()
-    if secret is None:
+    """Store ``encode()`` (JSON data) at ``path`` under ``key`` with the cache's sealed-record
+    writer (:func:`modelgen.cache.store_record`); a value the format cannot hold
+    (``ValueError``, ``RecursionError`` from ``encode``) or a write that fails is warned
+    about and skipped: the cache is an optimisation, never fatal. Nothing is encoded without
+    a usable cache key."""
+    if cache_secret() is None:
         return
     try:
-        entry = {"format": CACHE_FORMAT, "key": key, "symbolic": encode()}
-        data = seal(path, ENTRY_KIND, json.dumps(entry, separators=(",", ":")).encode(), secret)
+        store_record(path, ENTRY_KIND, key, {"format": CACHE_FORMAT, "symbolic": encode()},
+                     CACHE_ENTRY_MAX_BYTES)
     except (ValueError, RecursionError) as exc:  # a node type the format does not know
         log.warning("not caching %s (%s)", path.name, exc)
-        return
-    try:
-        write_atomic(path, data)
-    except OSError as exc:
-        log.warning("could not write the cache entry %s (%s)", path, exc)

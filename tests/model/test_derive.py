@@ -389,7 +389,7 @@ def test_cache_reuses_rebuilds_and_is_relocatable(tmp_path, monkeypatch, caplog)
     entries[0].write_bytes(b"not a cache entry")
     with caplog.at_level("WARNING"):
         third = modelgen.derive(arm)
-    assert not third.from_cache and "rebuilding" in caplog.text
+    assert not third.from_cache and "working it out afresh" in caplog.text
     assert modelgen.derive(arm).from_cache  # the rebuilt entry was stored again
 
     other = catalogue.flexible_chain(2, EI=201.0)
